@@ -1,0 +1,338 @@
+"""kinematics_node: cmd_vel -> wheel_commands through the roller constraints; joint_states -> odom.
+
+Thin ROS glue around the pure core (geometry, limits, odometry): parameters and messages only.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
+
+from .geometry import MecanumGeometry
+from .limits import limit_body_acceleration, limit_wheel_speeds
+from .odometry import OdometryState, WheelOdometry
+
+try:  # TF needs tf2_msgs, which a stock Jazzy install has and the PyPI wheels do not.
+    from geometry_msgs.msg import TransformStamped
+    from tf2_msgs.msg import TFMessage
+except ImportError:  # pragma: no cover - depends on the installation
+    TFMessage = None
+
+JOINT_NAMES = [
+    'front_left_wheel_joint',
+    'front_right_wheel_joint',
+    'rear_left_wheel_joint',
+    'rear_right_wheel_joint',
+]
+GEOMETRY_PARAMETERS = ('wheel_radius', 'half_track', 'rho_front', 'rho_rear', 'roller_angles')
+THROTTLE_S = 5.0
+
+
+def _descriptor(text: str, low: float | None = None, high: float | None = None,
+                read_only: bool = False) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(description=text, read_only=read_only)
+    if low is not None and high is not None:
+        descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high)]
+    return descriptor
+
+
+@dataclass
+class Counters:
+    commands: int = 0
+    rejected_commands: int = 0
+    timeouts: int = 0
+    joint_states: int = 0
+    rejected_joint_states: int = 0
+
+
+def quaternion_from_yaw(yaw: float) -> tuple[float, float, float, float]:
+    return 0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)
+
+
+class KinematicsNode(Node):
+    """Mecanum inverse kinematics with limits and a command timeout, plus wheel odometry."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('kinematics_node', **kwargs)
+        declare = self.declare_parameter
+        declare('wheel_radius', 0.05, _descriptor('wheel radius R (m), Table 4.2'))
+        declare('half_track', 0.18, _descriptor('l: centre of mass to each wheel plane (m)'))
+        declare('rho_front', 0.2, _descriptor('rho2: centre of mass to the front axle (m)'))
+        declare('rho_rear', 0.2, _descriptor('rho1: centre of mass to the rear axle (m)'))
+        declare('roller_angles', [math.pi / 4] * 4,
+                _descriptor('delta1..delta4 (rad): roller axis to wheel axle, FL FR RL RR'))
+        declare('max_wheel_speed', 4.0 * math.pi,
+                _descriptor('wheel speed limit (rad/s); all wheels are scaled by one factor. '
+                            '120 rpm, Table 4.2'))
+        declare('max_linear_accel', 1.0, _descriptor('body acceleration limit (m/s^2), 0: none'))
+        declare('max_angular_accel', 3.0, _descriptor('yaw acceleration limit (rad/s^2), 0: none'))
+        declare('max_command_linear', 5.0,
+                _descriptor('cmd_vel above this speed (m/s) is rejected as absurd, not followed'))
+        declare('max_command_angular', 10.0,
+                _descriptor('cmd_vel above this yaw rate (rad/s) is rejected as absurd'))
+        declare('cmd_timeout', 0.5, _descriptor('no cmd_vel for this long (s): wheels to zero'))
+        declare('publish_rate', 50.0, _descriptor('wheel_commands rate (Hz), also sent on each cmd_vel'))
+        declare('cmd_vel_stamped', False,
+                _descriptor('subscribe geometry_msgs/TwistStamped instead of Twist', read_only=True))
+        declare('wheel_joint_names', JOINT_NAMES, _descriptor('joint names FL, FR, RL, RR'))
+        declare('odom_frame_id', 'odom', _descriptor('parent frame of odom'))
+        declare('base_frame_id', 'base_link', _descriptor('child frame of odom; twist is in it'))
+        declare('publish_odom', True, _descriptor('integrate joint_states into odom'))
+        declare('publish_tf', True, _descriptor('odom -> base_link on /tf (where tf2_msgs exists)'))
+        declare('pose_covariance_diagonal', [0.001, 0.001, 1e6, 1e6, 1e6, 0.01],
+                _descriptor('x y z roll pitch yaw variances of odom pose'))
+        declare('twist_covariance_diagonal', [0.001, 0.001, 1e6, 1e6, 1e6, 0.01],
+                _descriptor('vx vy vz wx wy wz variances of odom twist'))
+
+        self.counters = Counters()
+        self.geometry = self._geometry_from({})
+        self.odometry = WheelOdometry(self.geometry)
+        self._target = np.zeros(3)  # body twist asked for by the last valid command
+        self._current = np.zeros(3)  # body twist of the last wheel command sent
+        self._last_command_time = None
+        self._last_publish_time = None
+        self._timed_out = True
+        self._cached = {}
+        self._cache_parameters()
+        self.add_on_set_parameters_callback(self._validate_parameters)
+
+        self.wheel_pub = self.create_publisher(JointState, 'wheel_commands', 10)
+        self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.tf_pub = None
+        if TFMessage is not None:
+            self.tf_pub = self.create_publisher(TFMessage, '/tf', 10)
+        else:
+            self.get_logger().info('tf2_msgs is not installed: odom is published without TF')
+        if self._cached['cmd_vel_stamped']:
+            self.create_subscription(TwistStamped, 'cmd_vel', lambda m: self._on_command(m.twist), 10)
+        else:
+            self.create_subscription(Twist, 'cmd_vel', self._on_command, 10)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states, 10)
+        self._timer = self.create_timer(1.0 / self._cached['publish_rate'], self._on_timer)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.get_logger().info(f'ready: {self.geometry}')
+
+    # --- parameters -------------------------------------------------------------------------
+    def _geometry_from(self, updates: dict) -> MecanumGeometry:
+        values = {name: updates.get(name, self.get_parameter(name).value) for name in GEOMETRY_PARAMETERS}
+        values['roller_angles'] = tuple(values['roller_angles'])
+        return MecanumGeometry(**values)
+
+    def _cache_parameters(self) -> None:
+        for name in ('max_wheel_speed', 'max_linear_accel', 'max_angular_accel', 'max_command_linear',
+                     'max_command_angular', 'cmd_timeout', 'publish_rate', 'cmd_vel_stamped',
+                     'wheel_joint_names', 'odom_frame_id', 'base_frame_id', 'publish_odom', 'publish_tf',
+                     'pose_covariance_diagonal', 'twist_covariance_diagonal'):
+            self._cached[name] = self.get_parameter(name).value
+
+    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        updates = {p.name: p.value for p in parameters}
+        try:
+            geometry = self._geometry_from(updates)
+            for name in ('max_wheel_speed', 'publish_rate', 'cmd_timeout', 'max_command_linear',
+                         'max_command_angular'):
+                if name in updates and not (isinstance(updates[name], float)
+                                            and math.isfinite(updates[name]) and updates[name] > 0):
+                    raise ValueError(f'{name} must be a finite number > 0, got {updates[name]!r}')
+            for name in ('max_linear_accel', 'max_angular_accel'):
+                if name in updates and not (isinstance(updates[name], float)
+                                            and math.isfinite(updates[name]) and updates[name] >= 0):
+                    raise ValueError(f'{name} must be a finite number >= 0, got {updates[name]!r}')
+            if 'wheel_joint_names' in updates and (len(updates['wheel_joint_names']) != 4
+                                                   or len(set(updates['wheel_joint_names'])) != 4):
+                raise ValueError('wheel_joint_names must be 4 distinct names (FL, FR, RL, RR)')
+            for name in ('pose_covariance_diagonal', 'twist_covariance_diagonal'):
+                if name in updates and (len(updates[name]) != 6
+                                        or not all(math.isfinite(v) and v >= 0 for v in updates[name])):
+                    raise ValueError(f'{name} must hold 6 finite variances >= 0')
+        except (ValueError, TypeError) as error:
+            self.get_logger().warning(f'parameter update refused: {error}')
+            return SetParametersResult(successful=False, reason=str(error))
+        # Valid: apply now (the callback runs right before the values are stored).
+        self._cached.update({k: v for k, v in updates.items() if k in self._cached})
+        if geometry != self.geometry:
+            self.geometry = geometry
+            self.odometry.geometry = geometry
+        if 'publish_rate' in updates:
+            self._timer.cancel()
+            self._timer = self.create_timer(1.0 / updates['publish_rate'], self._on_timer)
+        return SetParametersResult(successful=True)
+
+    # --- commands ---------------------------------------------------------------------------
+    def _reject(self, reason: str) -> None:
+        self.counters.rejected_commands += 1
+        self.get_logger().warning(
+            f'cmd_vel rejected ({reason}); wheels commanded to zero '
+            f'[{self.counters.rejected_commands} rejected so far]', throttle_duration_sec=THROTTLE_S)
+        self._target = np.zeros(3)
+        self._current = np.zeros(3)  # a bad command stops at once, no ramp from the old speed
+        self._publish_wheels()
+
+    def _on_command(self, msg: Twist) -> None:
+        self.counters.commands += 1
+        fields = (msg.linear.x, msg.linear.y, msg.linear.z, msg.angular.x, msg.angular.y, msg.angular.z)
+        if not all(math.isfinite(v) for v in fields):
+            self._reject('non-finite value')
+            return
+        vx, vy, wz = msg.linear.x, msg.linear.y, msg.angular.z
+        if math.hypot(vx, vy) > self._cached['max_command_linear']:
+            self._reject(f'linear speed {math.hypot(vx, vy):.3g} m/s is absurd')
+            return
+        if abs(wz) > self._cached['max_command_angular']:
+            self._reject(f'yaw rate {wz:.3g} rad/s is absurd')
+            return
+        self._target = np.array([vx, vy, wz])
+        self._last_command_time = self.get_clock().now()
+        if self._timed_out:
+            self._timed_out = False
+        self._publish_wheels()
+
+    def _on_timer(self) -> None:
+        now = self.get_clock().now()
+        if self._last_command_time is not None and not self._timed_out:
+            age = (now - self._last_command_time).nanoseconds * 1e-9
+            if age > self._cached['cmd_timeout']:
+                self._timed_out = True
+                self.counters.timeouts += 1
+                self._target = np.zeros(3)
+                self.get_logger().info(f'no cmd_vel for {age:.2f} s: stopping the wheels')
+        self._publish_wheels()
+
+    def _publish_wheels(self) -> None:
+        now = self.get_clock().now()
+        period = 1.0 / self._cached['publish_rate']
+        if self._last_publish_time is None:
+            dt = period
+        else:
+            # Cap the step so a long pause never allows one big jump.
+            dt = min((now - self._last_publish_time).nanoseconds * 1e-9, 2.0 * period)
+        self._last_publish_time = now
+        twist = limit_body_acceleration(self._target, self._current, dt,
+                                        self._cached['max_linear_accel'], self._cached['max_angular_accel'])
+        wheels = limit_wheel_speeds(self.geometry.inverse(*twist), self._cached['max_wheel_speed'])
+        self._current = self.geometry.forward(wheels)
+        msg = JointState()
+        msg.header.stamp = now.to_msg()
+        msg.name = list(self._cached['wheel_joint_names'])
+        msg.velocity = [float(w) for w in wheels]
+        self.wheel_pub.publish(msg)
+
+    def publish_zero(self) -> None:
+        """Send one zero wheel command (on shutdown)."""
+        self._target = np.zeros(3)
+        self._current = np.zeros(3)
+        self._publish_wheels()
+
+    # --- odometry ---------------------------------------------------------------------------
+    def _on_joint_states(self, msg: JointState) -> None:
+        if not self._cached['publish_odom']:
+            return
+        self.counters.joint_states += 1
+        index = {name: i for i, name in enumerate(msg.name)}
+        names = self._cached['wheel_joint_names']
+        if not all(name in index and index[name] < len(msg.position) for name in names):
+            self._reject_joint_state('missing wheel joints or positions')
+            return
+        positions = [msg.position[index[name]] for name in names]
+        header_stamp = msg.header.stamp
+        if header_stamp.sec == 0 and header_stamp.nanosec == 0:  # unstamped: use the receive time
+            header_stamp = self.get_clock().now().to_msg()
+        before = self.odometry.rejected
+        state = self.odometry.update(positions, header_stamp.sec + header_stamp.nanosec * 1e-9)
+        if self.odometry.rejected > before:
+            self._reject_joint_state('non-finite positions or time going backwards')
+        if state is not None:
+            self._publish_odometry(state, header_stamp)
+
+    def _reject_joint_state(self, reason: str) -> None:
+        self.counters.rejected_joint_states += 1
+        self.get_logger().warning(f'joint_states sample skipped: {reason}', throttle_duration_sec=THROTTLE_S)
+
+    def _publish_odometry(self, state: OdometryState, stamp) -> None:
+        msg = Odometry()
+        msg.header.stamp = stamp
+        msg.header.frame_id = self._cached['odom_frame_id']
+        msg.child_frame_id = self._cached['base_frame_id']
+        msg.pose.pose.position.x = state.x
+        msg.pose.pose.position.y = state.y
+        q = quaternion_from_yaw(state.yaw)
+        o = msg.pose.pose.orientation
+        o.x, o.y, o.z, o.w = q
+        msg.twist.twist.linear.x = state.vx
+        msg.twist.twist.linear.y = state.vy
+        msg.twist.twist.angular.z = state.wz
+        msg.pose.covariance = np.diag(self._cached['pose_covariance_diagonal']).ravel().tolist()
+        msg.twist.covariance = np.diag(self._cached['twist_covariance_diagonal']).ravel().tolist()
+        self.odom_pub.publish(msg)
+        if self.tf_pub is not None and self._cached['publish_tf']:
+            transform = TransformStamped()
+            transform.header = msg.header
+            transform.child_frame_id = msg.child_frame_id
+            transform.transform.translation.x = state.x
+            transform.transform.translation.y = state.y
+            transform.transform.rotation = msg.pose.pose.orientation
+            self.tf_pub.publish(TFMessage(transforms=[transform]))
+
+    # --- diagnostics ------------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        c = self.counters
+        status = DiagnosticStatus()
+        status.name = f'{self.get_fully_qualified_name()}: cmd_vel to wheels'
+        status.hardware_id = 'mecanum_kinematics'
+        status.level = DiagnosticStatus.WARN if c.rejected_commands else DiagnosticStatus.OK
+        status.message = 'timed out, wheels stopped' if self._timed_out else 'following cmd_vel'
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in (
+            ('commands', c.commands), ('rejected_commands', c.rejected_commands),
+            ('timeouts', c.timeouts), ('joint_states', c.joint_states),
+            ('rejected_joint_states', c.rejected_joint_states),
+            ('odometry_rejected_samples', self.odometry.rejected))]
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        array.status = [status]
+        self.diag_pub.publish(array)
+
+
+def _raise_keyboard_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def run_until_shutdown(spin: Callable[[], None], on_shutdown: Callable[[], None]) -> None:
+    """Spin until Ctrl-C or SIGTERM, then run ``on_shutdown`` while the context still works.
+
+    rclpy's own signal handler would shut the context down first and make a last zero command
+    impossible, so callers init rclpy with SignalHandlerOptions.NO and use this.
+    """
+    signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    try:
+        spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if rclpy.ok():
+            on_shutdown()
+        rclpy.try_shutdown()
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = KinematicsNode()
+    run_until_shutdown(lambda: rclpy.spin(node), node.publish_zero)
+
+
+if __name__ == '__main__':
+    main()
