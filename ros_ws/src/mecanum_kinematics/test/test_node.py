@@ -1,6 +1,7 @@
 """kinematics_node as a real process, talked to over DDS from the test process."""
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -129,9 +130,13 @@ def test_invalid_parameter_updates_are_refused(processes, ros_probe):
 
 def test_joint_states_integrate_into_odom(processes, ros_probe):
     start_node(processes, ros_probe, 'odom')
-    odom = ros_probe.collect(Odometry, '/odom/odom')
-    pub = ros_probe.node.create_publisher(JointState, '/odom/joint_states', 10)
+    odom = ros_probe.collect(Odometry, '/odom/odom', 100)
+    pub = ros_probe.node.create_publisher(JointState, '/odom/joint_states', 100)
     ros_probe.wait_for_subscribers(pub)
+    ros_probe.wait_for(lambda: ros_probe.node.get_publishers_info_by_topic('/odom/odom') and
+                       all(info.node_name == 'kinematics_node'
+                           for info in ros_probe.node.get_publishers_info_by_topic('/odom/odom')),
+                       what='odom publisher')
     geometry = MecanumGeometry()
     rates = geometry.inverse(0.0, 0.2, 0.0)  # strafing left at 0.2 m/s
     for k in range(11):
@@ -141,9 +146,10 @@ def test_joint_states_integrate_into_odom(processes, ros_probe):
         msg.name = list(reversed(JOINT_NAMES))  # joints matched by name, not by order
         msg.position = [float(p) for p in reversed(rates * 0.1 * k)]
         pub.publish(msg)
+        time.sleep(0.02)  # paced like a real 50 Hz source, so no queue can overflow
     bad = JointState(name=JOINT_NAMES, position=[math.nan] * 4)
     pub.publish(bad)
-    ros_probe.wait_for(lambda: len(odom) >= 11, what='11 odometry messages')
+    ros_probe.wait_for(lambda: odom and odom[-1].header.stamp.sec == 101, what='odom of the last sample')
     last = odom[-1]
     assert last.header.frame_id == 'odom' and last.child_frame_id == 'base_link'
     assert last.pose.pose.position.y == pytest.approx(0.2, abs=1e-9)
