@@ -91,7 +91,9 @@ class KinematicsNode(Node):
         declare('wheel_joint_names', JOINT_NAMES, _descriptor('joint names FL, FR, RL, RR'))
         declare('odom_frame_id', 'odom', _descriptor('parent frame of odom'))
         declare('base_frame_id', 'base_link', _descriptor('child frame of odom; twist is in it'))
-        declare('publish_odom', True, _descriptor('integrate joint_states into odom'))
+        declare('publish_odom', True, _descriptor(
+            'integrate joint_states into odom (off when another node, e.g. sim_node, publishes odom)',
+            read_only=True))
         declare('publish_tf', True, _descriptor('odom -> base_link on /tf (where tf2_msgs exists)'))
         declare('pose_covariance_diagonal', [0.001, 0.001, 1e6, 1e6, 1e6, 0.01],
                 _descriptor('x y z roll pitch yaw variances of odom pose'))
@@ -111,18 +113,20 @@ class KinematicsNode(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
 
         self.wheel_pub = self.create_publisher(JointState, 'wheel_commands', 10)
-        self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
+        self.odom_pub = None
+        if self._cached['publish_odom']:  # no idle odom publisher beside another node's odom
+            self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
+            self.create_subscription(JointState, 'joint_states', self._on_joint_states, 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.tf_pub = None
-        if TFMessage is not None:
+        if TFMessage is not None and self.odom_pub is not None:
             self.tf_pub = self.create_publisher(TFMessage, '/tf', 10)
-        else:
+        elif TFMessage is None:
             self.get_logger().info('tf2_msgs is not installed: odom is published without TF')
         if self._cached['cmd_vel_stamped']:
             self.create_subscription(TwistStamped, 'cmd_vel', lambda m: self._on_command(m.twist), 10)
         else:
             self.create_subscription(Twist, 'cmd_vel', self._on_command, 10)
-        self.create_subscription(JointState, 'joint_states', self._on_joint_states, 10)
         self._timer = self.create_timer(1.0 / self._cached['publish_rate'], self._on_timer)
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(f'ready: {self.geometry}')
@@ -240,8 +244,6 @@ class KinematicsNode(Node):
 
     # --- odometry ---------------------------------------------------------------------------
     def _on_joint_states(self, msg: JointState) -> None:
-        if not self._cached['publish_odom']:
-            return
         self.counters.joint_states += 1
         index = {name: i for i, name in enumerate(msg.name)}
         names = self._cached['wheel_joint_names']
