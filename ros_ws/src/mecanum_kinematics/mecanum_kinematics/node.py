@@ -42,7 +42,7 @@ GEOMETRY_PARAMETERS = ('wheel_radius', 'half_track', 'rho_front', 'rho_rear', 'r
 THROTTLE_S = 5.0
 
 
-def _descriptor(text: str, low: float | None = None, high: float | None = None,
+def parameter_descriptor(text: str, low: float | None = None, high: float | None = None,
                 read_only: bool = False) -> ParameterDescriptor:
     descriptor = ParameterDescriptor(description=text, read_only=read_only)
     if low is not None and high is not None:
@@ -69,36 +69,37 @@ class KinematicsNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('kinematics_node', **kwargs)
         declare = self.declare_parameter
-        declare('wheel_radius', 0.05, _descriptor('wheel radius R (m), Table 4.2'))
-        declare('half_track', 0.18, _descriptor('l: centre of mass to each wheel plane (m)'))
-        declare('rho_front', 0.2, _descriptor('rho2: centre of mass to the front axle (m)'))
-        declare('rho_rear', 0.2, _descriptor('rho1: centre of mass to the rear axle (m)'))
+        declare('wheel_radius', 0.05, parameter_descriptor('wheel radius R (m), Table 4.2'))
+        declare('half_track', 0.18, parameter_descriptor('l: centre of mass to each wheel plane (m)'))
+        declare('rho_front', 0.2, parameter_descriptor('rho2: centre of mass to the front axle (m)'))
+        declare('rho_rear', 0.2, parameter_descriptor('rho1: centre of mass to the rear axle (m)'))
         declare('roller_angles', [math.pi / 4] * 4,
-                _descriptor('delta1..delta4 (rad): roller axis to wheel axle, FL FR RL RR'))
+                parameter_descriptor('delta1..delta4 (rad): roller axis to wheel axle, FL FR RL RR'))
         declare('max_wheel_speed', 4.0 * math.pi,
-                _descriptor('wheel speed limit (rad/s); all wheels are scaled by one factor. '
+                parameter_descriptor('wheel speed limit (rad/s); all wheels are scaled by one factor. '
                             '120 rpm, Table 4.2'))
-        declare('max_linear_accel', 1.0, _descriptor('body acceleration limit (m/s^2), 0: none'))
-        declare('max_angular_accel', 3.0, _descriptor('yaw acceleration limit (rad/s^2), 0: none'))
+        declare('max_linear_accel', 1.0, parameter_descriptor('body acceleration limit (m/s^2), 0: none'))
+        declare('max_angular_accel', 3.0, parameter_descriptor('yaw acceleration limit (rad/s^2), 0: none'))
         declare('max_command_linear', 5.0,
-                _descriptor('cmd_vel above this speed (m/s) is rejected as absurd, not followed'))
+                parameter_descriptor('cmd_vel above this speed (m/s) is rejected as absurd, not followed'))
         declare('max_command_angular', 10.0,
-                _descriptor('cmd_vel above this yaw rate (rad/s) is rejected as absurd'))
-        declare('cmd_timeout', 0.5, _descriptor('no cmd_vel for this long (s): wheels to zero'))
-        declare('publish_rate', 50.0, _descriptor('wheel_commands rate (Hz), also sent on each cmd_vel'))
+                parameter_descriptor('cmd_vel above this yaw rate (rad/s) is rejected as absurd'))
+        declare('cmd_timeout', 0.5, parameter_descriptor('no cmd_vel for this long (s): wheels to zero'))
+        declare('publish_rate', 50.0,
+                parameter_descriptor('wheel_commands rate (Hz), also sent on each cmd_vel'))
         declare('cmd_vel_stamped', False,
-                _descriptor('subscribe geometry_msgs/TwistStamped instead of Twist', read_only=True))
-        declare('wheel_joint_names', JOINT_NAMES, _descriptor('joint names FL, FR, RL, RR'))
-        declare('odom_frame_id', 'odom', _descriptor('parent frame of odom'))
-        declare('base_frame_id', 'base_link', _descriptor('child frame of odom; twist is in it'))
-        declare('publish_odom', True, _descriptor(
+                parameter_descriptor('subscribe geometry_msgs/TwistStamped instead of Twist', read_only=True))
+        declare('wheel_joint_names', JOINT_NAMES, parameter_descriptor('joint names FL, FR, RL, RR'))
+        declare('odom_frame_id', 'odom', parameter_descriptor('parent frame of odom'))
+        declare('base_frame_id', 'base_link', parameter_descriptor('child frame of odom; twist is in it'))
+        declare('publish_odom', True, parameter_descriptor(
             'integrate joint_states into odom (off when another node, e.g. sim_node, publishes odom)',
             read_only=True))
-        declare('publish_tf', True, _descriptor('odom -> base_link on /tf (where tf2_msgs exists)'))
+        declare('publish_tf', True, parameter_descriptor('odom -> base_link on /tf (where tf2_msgs exists)'))
         declare('pose_covariance_diagonal', [0.001, 0.001, 1e6, 1e6, 1e6, 0.01],
-                _descriptor('x y z roll pitch yaw variances of odom pose'))
+                parameter_descriptor('x y z roll pitch yaw variances of odom pose'))
         declare('twist_covariance_diagonal', [0.001, 0.001, 1e6, 1e6, 1e6, 0.01],
-                _descriptor('vx vy vz wx wy wz variances of odom twist'))
+                parameter_descriptor('vx vy vz wx wy wz variances of odom twist'))
 
         self.counters = Counters()
         self.geometry = self._geometry_from({})
