@@ -1,0 +1,123 @@
+"""DrivenVehicle: PIDs and motors in front of the dynamics; the kinematics are the oracle."""
+
+import math
+
+import numpy as np
+import pytest
+from mecanum_dynamics_sim.drive import DrivenVehicle, with_rotor_inertia
+from mecanum_dynamics_sim.motor import MotorParams
+from mecanum_dynamics_sim.params import VehicleParams
+from mecanum_dynamics_sim.stepper import VehicleSimulator
+from mecanum_kinematics import MecanumGeometry, se2_exp
+
+GEOMETRY = MecanumGeometry()
+
+
+@pytest.mark.parametrize('twist', [(0.3, 0.0, 0.0), (0.0, -0.25, 0.0), (0.3, 0.1, 0.2), (0.0, 0.0, -1.0)])
+def test_speed_targets_are_reached_and_the_vehicle_moves_as_the_kinematics_say(twist):
+    drive = DrivenVehicle()
+    targets = GEOMETRY.inverse(*twist)
+    drive.set_speed_targets(targets)
+    state = drive.advance(2.0)
+    np.testing.assert_allclose(state.wheel_speeds, targets, atol=1e-6)
+    np.testing.assert_allclose(state.twist, twist, atol=1e-7)
+    # Then the pose follows the SE(2) exponential of the constant twist.
+    start = drive.state
+    end = drive.advance(1.0)
+    dx, dy = se2_exp(*twist)
+    c, s = math.cos(start.psi), math.sin(start.psi)
+    assert end.x - start.x == pytest.approx(c * dx - s * dy, abs=1e-6)
+    assert end.y - start.y == pytest.approx(s * dx + c * dy, abs=1e-6)
+    assert end.psi - start.psi == pytest.approx(twist[2], abs=1e-6)
+
+
+def test_targets_beyond_the_motor_are_limited_to_its_no_load_speed():
+    drive = DrivenVehicle()
+    drive.set_speed_targets(np.full(4, 30.0))
+    state = drive.advance(3.0)
+    assert np.all(state.wheel_speeds <= drive.motor.no_load_speed + 1e-9)
+    assert np.all(state.wheel_speeds > 0.99 * drive.motor.no_load_speed)
+
+
+def test_open_loop_duty_runs_the_wheels_at_duty_times_no_load_speed():
+    drive = DrivenVehicle()
+    w0 = drive.motor.no_load_speed
+    for duty, expected in ((0.5, 0.5 * w0), (2.0, w0), (-0.25, -0.25 * w0)):  # 2.0 is clipped to 1
+        drive.set_duty(np.full(4, duty))
+        state = drive.advance(3.0)
+        np.testing.assert_allclose(state.wheel_speeds, expected, rtol=1e-6)
+        np.testing.assert_allclose(drive.motor_torques, 0.0, atol=1e-6)  # no load: no moment
+    # A pure rotation at half voltage: wheel speeds -+-+ of half the no-load speed.
+    drive.set_duty([-0.5, 0.5, -0.5, 0.5])
+    state = drive.advance(4.0)
+    np.testing.assert_allclose(state.wheel_speeds, [-w0 / 2, w0 / 2, -w0 / 2, w0 / 2], rtol=1e-5)
+    assert state.vx == pytest.approx(0.0, abs=1e-9) and state.wz > 0.0
+
+
+def test_torque_mode_is_the_bare_simulator():
+    drive = DrivenVehicle()
+    bare = VehicleSimulator(VehicleParams())
+    moments = [0.9, 0.27, 0.9, 0.27]
+    drive.set_torques(moments)
+    for _ in range(500):
+        expected = bare.step(moments)
+    state = drive.advance(0.5)
+    assert state.x == expected.x and state.psi == expected.psi
+    np.testing.assert_array_equal(drive.motor_torques, moments)
+
+
+def test_stop_brakes_to_standstill():
+    drive = DrivenVehicle()
+    drive.set_torques([0.9] * 4)
+    drive.advance(1.0)
+    assert drive.state.vx > 1.0
+    drive.stop()
+    state = drive.advance(3.0)
+    np.testing.assert_allclose(state.wheel_speeds, 0.0, atol=1e-6)
+    assert drive.mode == 'speed'
+
+
+def test_short_advances_add_up_to_whole_steps():
+    drive = DrivenVehicle()
+    for _ in range(100):
+        drive.advance(0.0105)
+    assert drive.state.t == pytest.approx(1.05, abs=1e-9)
+
+
+def test_pid_gains_change_the_response():
+    slow, fast = DrivenVehicle(), DrivenVehicle()
+    slow.set_pid_gains(0.005, 0.1, 0.0)
+    for drive in (slow, fast):
+        drive.set_speed_targets(np.full(4, 6.0))
+        drive.advance(0.1)
+    assert slow.state.wheel_speeds[0] < fast.state.wheel_speeds[0]
+
+
+def test_bad_inputs_raise_and_change_nothing():
+    drive = DrivenVehicle()
+    drive.set_speed_targets(np.full(4, 3.0))
+    for bad in ([math.nan] * 4, [1.0, 2.0, 3.0], [math.inf, 0, 0, 0]):
+        with pytest.raises(ValueError):
+            drive.set_speed_targets(bad)
+        with pytest.raises(ValueError):
+            drive.set_torques(bad)
+        with pytest.raises(ValueError):
+            drive.set_duty(bad)
+    np.testing.assert_array_equal(drive.speed_targets, 3.0)
+    with pytest.raises(ValueError):
+        drive.advance(-1.0)
+    with pytest.raises(ValueError):
+        DrivenVehicle(physics_dt=1e-3, control_period=0.0105)
+
+
+def test_rotor_inertia_adds_to_the_wheel_inertia():
+    vehicle = VehicleParams()
+    assert with_rotor_inertia(vehicle, MotorParams()) is vehicle
+    heavier = with_rotor_inertia(vehicle, MotorParams(rotor_inertia=5.7e-7))
+    assert pytest.approx(vehicle.J1 + 64 ** 2 * 5.7e-7) == heavier.J1
+    # The heavier wheels accelerate the vehicle more slowly under the same moments.
+    light, heavy = DrivenVehicle(), DrivenVehicle(motor=MotorParams(rotor_inertia=5.7e-7))
+    for drive in (light, heavy):
+        drive.set_torques([0.5] * 4)
+        drive.advance(0.5)
+    assert heavy.state.vx < light.state.vx
