@@ -1,0 +1,67 @@
+"""The interface every four-wheeled dynamics model offers to the integrators, the stepper and simulate().
+
+A model integrates a state vector y of its own layout. ``derivative`` and ``outputs`` accept a
+single state (size,) or a stack (..., size) with moments (..., 4), so the same code serves one
+vehicle and a batch.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .params import VehicleParams
+from .state import VehicleState
+
+Array = NDArray[np.float64]
+
+
+class Model(ABC):
+    """A four-wheeled vehicle model: state layout, right-hand side, outputs and kinetic energy."""
+
+    name: str = ''
+    size: int = 0
+    has_multipliers: bool = False
+
+    def __init__(self, params: VehicleParams) -> None:
+        self.params = params
+        self.geometry = params.geometry
+        self.jacobian = params.geometry.jacobian  # R * phid = J @ (vx, vy, wz), (3.78)-(3.91)
+        self.radius = params.wheel_radius
+
+    @abstractmethod
+    def pack(self, state: VehicleState) -> Array:
+        """The model's state vector for a vehicle state (wheel speeds follow the no-slip twist)."""
+
+    @abstractmethod
+    def derivative(self, y: Array, moments: Array) -> Array:
+        """dy/dt for the wheel moments (N m) held, shapes (..., size) and (..., 4)."""
+
+    @abstractmethod
+    def outputs(self, y: Array) -> dict[str, Array]:
+        """x, y, psi, vx, vy, wz (shape (...)) and wheel_angles, wheel_speeds (shape (..., 4))."""
+
+    @abstractmethod
+    def kinetic_energy(self, y: Array) -> Array:
+        """The model's kinetic energy (J), shape (...)."""
+
+    def multipliers(self, y: Array, moments: Array) -> Array | None:
+        """Lagrange multipliers of the constraints, or None for models without them."""
+        return None
+
+    def to_state(self, t: float, y: Array) -> VehicleState:
+        out = self.outputs(y)
+        return VehicleState(t=t, x=float(out['x']), y=float(out['y']), psi=float(out['psi']),
+                            vx=float(out['vx']), vy=float(out['vy']), wz=float(out['wz']),
+                            wheel_angles=out['wheel_angles'], wheel_speeds=out['wheel_speeds'])
+
+    def rk4_step(self, y: Array, moments: Array, dt: float) -> Array:
+        """One classical Runge-Kutta step of dt with the moments held over the step."""
+        f = self.derivative
+        k1 = f(y, moments)
+        k2 = f(y + 0.5 * dt * k1, moments)
+        k3 = f(y + 0.5 * dt * k2, moments)
+        k4 = f(y + dt * k3, moments)
+        return y + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)

@@ -1,0 +1,49 @@
+"""The vehicle state shared by every four-wheeled model, the stepper and the simulator."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+def _zeros4() -> NDArray[np.float64]:
+    return np.zeros(4)
+
+
+@dataclass
+class VehicleState:
+    """Pose of the centre of mass C in the world (odom) frame, body twist, wheel angles and speeds.
+
+    t (s); x, y (m) and psi (rad, unwrapped) of C; vx, vy (m/s) the velocity of C in the body frame
+    (3.77) and wz (rad/s) the yaw rate; wheel_angles (rad) and wheel_speeds (rad/s) in the order
+    FL, FR, RL, RR (thesis wheels 1..4), positive driving the vehicle forward.
+    """
+
+    t: float = 0.0
+    x: float = 0.0
+    y: float = 0.0
+    psi: float = 0.0
+    vx: float = 0.0
+    vy: float = 0.0
+    wz: float = 0.0
+    wheel_angles: NDArray[np.float64] = field(default_factory=_zeros4)
+    wheel_speeds: NDArray[np.float64] = field(default_factory=_zeros4)
+
+    def __post_init__(self) -> None:
+        for name in ('t', 'x', 'y', 'psi', 'vx', 'vy', 'wz'):
+            value = float(getattr(self, name))
+            if not np.isfinite(value):
+                raise ValueError(f'VehicleState.{name} must be finite, got {value}')
+            setattr(self, name, value)
+        for name in ('wheel_angles', 'wheel_speeds'):
+            array = np.array(getattr(self, name), dtype=float).reshape(-1)
+            if array.shape != (4,) or not np.all(np.isfinite(array)):
+                raise ValueError(f'VehicleState.{name} must be 4 finite numbers, got {array}')
+            setattr(self, name, array)
+
+    @property
+    def twist(self) -> NDArray[np.float64]:
+        """Body twist (vx, vy, wz)."""
+        return np.array([self.vx, self.vy, self.wz])

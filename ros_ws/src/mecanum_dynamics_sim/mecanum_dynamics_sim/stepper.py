@@ -1,0 +1,73 @@
+"""Fixed-step simulator of one vehicle: the building block of the sim node and the board emulator.
+
+    sim = VehicleSimulator(VehicleParams(), model='suggested', dt=1e-3)
+    state = sim.step([0.9, 0.9, 0.9, 0.9])   # one RK4 step of dt with the four wheel moments held
+
+Models: ``suggested`` (fast Maggi form), ``suggested_kkt`` (multiplier form), ``approximation``
+(sec. 3.4 as the thesis integrates it) and ``approximation_rotated``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .models import make_model
+from .params import VehicleParams
+from .state import VehicleState
+
+__all__ = ['VehicleSimulator', 'VehicleState']
+
+
+def _check_moments(torques: ArrayLike) -> list[float]:
+    values = np.asarray(torques, dtype=float).reshape(-1)
+    if values.shape != (4,) or not np.all(np.isfinite(values)):
+        raise ValueError(f'torques must be 4 finite wheel moments (N m, FL FR RL RR), got {torques!r}')
+    return values.tolist()
+
+
+class VehicleSimulator:
+    """One vehicle advanced by classical RK4 steps of ``dt`` seconds."""
+
+    def __init__(self, params: VehicleParams, model: str = 'suggested', dt: float = 1e-3,
+                 initial_state: VehicleState | None = None) -> None:
+        if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0.0):
+            raise ValueError(f'dt must be a positive number of seconds, got {dt!r}')
+        self.params = params
+        self.model = make_model(params, model)
+        self.model_name = model
+        self.dt = float(dt)
+        self._initial = initial_state
+        self.reset(initial_state)
+
+    @property
+    def state(self) -> VehicleState:
+        """The current state (a fresh object; changing it does not change the simulation)."""
+        return self.model.to_state(self._t, self._y)
+
+    @property
+    def lambdas(self) -> np.ndarray | None:
+        """Constraint multipliers at the current state and the last moments (suggested_kkt only)."""
+        return self.model.multipliers(self._y, np.asarray(self._last)) if self.model.has_multipliers else None
+
+    def reset(self, state: VehicleState | None = None) -> VehicleState:
+        """Start again from ``state`` (default: the initial state given at construction, else rest)."""
+        start = state if state is not None else (self._initial or VehicleState())
+        if not isinstance(start, VehicleState):
+            raise TypeError(f'state must be a VehicleState, got {type(start).__name__}')
+        self._t0 = self._t = start.t
+        self._y = self.model.pack(start)
+        self._steps = 0
+        self._last = [0.0] * 4
+        return self.state
+
+    def step(self, torques: ArrayLike) -> VehicleState:
+        """Advance one RK4 step of dt with the 4 wheel moments (N m) held; return the new state."""
+        moments = _check_moments(torques)
+        self._y = self.model.rk4_step(self._y, np.asarray(moments), self.dt)
+        self._steps += 1
+        self._t = self._t0 + self._steps * self.dt  # no drift from summing dt
+        self._last = moments
+        return self.state
