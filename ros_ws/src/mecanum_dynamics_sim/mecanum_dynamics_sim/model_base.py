@@ -57,6 +57,10 @@ class Model(ABC):
                             vx=float(out['vx']), vy=float(out['vy']), wz=float(out['wz']),
                             wheel_angles=out['wheel_angles'], wheel_speeds=out['wheel_speeds'])
 
+    def finish_step(self, y: Array) -> Array:
+        """Hook applied after every integrator step (the multiplier model projects its velocities)."""
+        return y
+
     def rk4_step(self, y: Array, moments: Array, dt: float) -> Array:
         """One classical Runge-Kutta step of dt with the moments held over the step."""
         f = self.derivative
@@ -64,4 +68,4 @@ class Model(ABC):
         k2 = f(y + 0.5 * dt * k1, moments)
         k3 = f(y + 0.5 * dt * k2, moments)
         k4 = f(y + dt * k3, moments)
-        return y + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        return self.finish_step(y + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4))

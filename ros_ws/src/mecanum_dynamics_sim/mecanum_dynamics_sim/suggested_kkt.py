@@ -156,8 +156,8 @@ class SuggestedKKTModel(Model):
         out[..., 7:14] = np.einsum('...ij,...j->...i', basis, twist)
         return out
 
-    def rk4_step(self, y: Array, moments: Array, dt: float) -> Array:
-        return self.project(super().rk4_step(y, moments, dt))
+    def finish_step(self, y: Array) -> Array:
+        return self.project(y)
 
     def constraint_residual(self, y: Array) -> Array:
         """A(q) qd (..., 4), zero on the constraint manifold (m/s)."""
