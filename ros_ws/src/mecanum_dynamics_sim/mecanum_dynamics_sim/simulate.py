@@ -259,3 +259,186 @@ def simulate(params: VehicleParams, torques: TorqueInput, duration: float, model
         kinetic_energy=dynamics.kinetic_energy(states), work=work, dissipated=lost,
         lambdas=dynamics.multipliers(states, samples) if dynamics.has_multipliers else None,
         raw=states)
+
+
+@dataclass
+class BatchTrajectory:
+    """Recorded samples of a batch run: arrays (K,) for t and (K, n) / (K, n, 4) per vehicle."""
+
+    t: Array
+    x: Array
+    y: Array
+    psi: Array
+    vx: Array
+    vy: Array
+    wz: Array
+    wheel_angles: Array
+    wheel_speeds: Array
+    kinetic_energy: Array
+    work: Array
+
+
+class _BatchConstants:
+    """The Maggi-form constants of n vehicles, shared (one parameter set) or per vehicle (n, ...)."""
+
+    def __init__(self, params: VehicleParams | list[VehicleParams], n: int) -> None:
+        if isinstance(params, VehicleParams):
+            models = [make_model(params, 'suggested')]
+        else:
+            models = [make_model(p, 'suggested') for p in params]
+            if len(models) != n:
+                raise ValueError(f'{len(models)} parameter sets for {n} vehicles')
+        if any(m.params.has_losses for m in models):
+            raise ValueError('simulate_batch does not model bearing losses; use simulate()')
+
+        def stack(values: list[Array]) -> Array:
+            return values[0] if len(values) == 1 else np.stack(values)
+
+        # body force J^T M / R: (4, 3) shared or (n, 4, 3)
+        self.wheel_rates = stack([m.wheel_rates for m in models])       # phid = (J/R) xi
+        inverse = stack([m.inverse_mass for m in models])
+        self.inv = [inverse[..., i, j] for i in range(3) for j in range(3)]
+        self.m = stack([np.asarray(m.m) for m in models])
+        self.d = stack([np.asarray(m.d) for m in models])
+        self.mass_matrix = stack([m.mass_matrix for m in models])
+        self.shared = len(models) == 1
+
+    def body_force(self, moments: Array) -> Array:
+        """J^T M / R, (n, 3), from moments (n, 4)."""
+        if self.shared:
+            return moments @ self.wheel_rates
+        return np.einsum('ni,nij->nj', moments, self.wheel_rates)
+
+
+def simulate_batch(params: VehicleParams | list[VehicleParams],
+                   torques: Callable[[float], ArrayLike] | ArrayLike, duration: float,
+                   dt: float = 1e-3, initial_states: list[VehicleState] | None = None,
+                   record_every: int | None = None) -> BatchTrajectory:
+    """Many vehicles at once with the suggested model, RK4, vectorised over the vehicles with numpy.
+
+    ``params``: one VehicleParams for all vehicles or one per vehicle. ``torques``: (n, 4) held for
+    the whole run, (steps, n, 4) held over each step, or a callable t -> (n, 4) sampled at the RK4
+    stage times. ``record_every``: keep every k-th step (and the last); None keeps only the start
+    and the end (a 10 000-vehicle run at 1 kHz would not fit in memory otherwise).
+    Same arithmetic as simulate(..., model="suggested", method="rk4") up to round-off.
+    """
+    steps = _steps_for(duration, dt)
+    if callable(torques):
+        first = np.asarray(torques(0.0), dtype=float)
+        n = first.shape[0] if first.ndim == 2 else -1
+        table = None
+    else:
+        table = np.asarray(torques, dtype=float)
+        n = table.shape[-2] if table.ndim in (2, 3) else -1
+        if table.ndim == 3 and table.shape[0] != steps:
+            raise ValueError(f'per-step torques must have shape ({steps}, n, 4), got {table.shape}')
+        if table.shape[-1] != 4 or not np.all(np.isfinite(table)):
+            raise ValueError('torques must be finite with 4 wheel moments in the last axis')
+    if n <= 0:
+        raise ValueError('torques must give moments of shape (n, 4) for n >= 1 vehicles')
+    k = _BatchConstants(params, n)
+    starts = initial_states if initial_states is not None else [VehicleState()] * n
+    if len(starts) != n:
+        raise ValueError(f'{len(starts)} initial states for {n} vehicles')
+    # struct of arrays: rows x, y, psi, xd, yd, wz, phi1..phi4
+    z = np.empty((10, n))
+    for j, s in enumerate(starts):
+        c, si = math.cos(s.psi), math.sin(s.psi)
+        z[:, j] = [s.x, s.y, s.psi, c * s.vx - si * s.vy, si * s.vx + c * s.vy, s.wz, *s.wheel_angles]
+    work = np.zeros(n)
+    every = steps if record_every is None else int(record_every)
+    if every <= 0:
+        raise ValueError(f'record_every must be a positive number of steps, got {record_every!r}')
+    t0 = 0.0 if initial_states is None else float(starts[0].t)
+
+    def moments_at(step: int, t: float) -> Array:
+        if table is None:
+            return _checked(np.asarray(torques(t), dtype=float), (n, 4), 'torques(t)')  # type: ignore[operator]
+        return table if table.ndim == 2 else table[step]
+
+    i00, i01, i02, i10, i11, i12, i20, i21, i22 = k.inv
+    m, d = k.m, k.d
+
+    def rates(p, u, v, w, f):
+        # f: force row of Mt^-1 J^T M / R, (3, n)
+        c, s = np.cos(p), np.sin(p)
+        vx = c * u + s * v
+        vy = c * v - s * u
+        cx = -w * (m * vy + d * w)
+        cy = m * w * vx
+        cw = d * w * vx
+        ax = f[0] - (i00 * cx + i01 * cy + i02 * cw)
+        ay = f[1] - (i10 * cx + i11 * cy + i12 * cw)
+        aw = f[2] - (i20 * cx + i21 * cy + i22 * cw)
+        bx = ax - w * vy
+        by = ay + w * vx
+        return c * bx - s * by, s * bx + c * by, aw, vx, vy
+
+    def forces(moments: Array) -> tuple[Array, Array]:
+        body = k.body_force(moments).T  # (3, n)
+        f = np.stack([i00 * body[0] + i01 * body[1] + i02 * body[2],
+                      i10 * body[0] + i11 * body[1] + i12 * body[2],
+                      i20 * body[0] + i21 * body[1] + i22 * body[2]])
+        return f, body
+
+    records: list[tuple[float, Array, Array]] = [(t0, z.copy(), work.copy())]
+    h = 0.5 * dt
+    q = dt / 6.0
+    ma = moments_at(0, t0) if steps else None
+    for step in range(steps):
+        t = t0 + step * dt
+        if table is None:
+            mb, mc = moments_at(step, t + h), moments_at(step, t + dt)
+        else:
+            ma = mb = mc = moments_at(step, t)
+        fa, ba = forces(ma)
+        if mb is ma:
+            fb, bb = fa, ba
+        else:
+            fb, bb = forces(mb)
+        fc, bc = (fa, ba) if mc is ma else forces(mc)
+        p, u, v, w = z[2], z[3], z[4], z[5]
+        u1, v1, w1, x1, y1 = rates(p, u, v, w, fa)
+        p2, u2, v2, w2 = p + h * w, u + h * u1, v + h * v1, w + h * w1
+        u2d, v2d, w2d, x2, y2 = rates(p2, u2, v2, w2, fb)
+        p3, u3, v3, w3 = p + h * w2, u + h * u2d, v + h * v2d, w + h * w2d
+        u3d, v3d, w3d, x3, y3 = rates(p3, u3, v3, w3, fb)
+        p4, u4, v4, w4 = p + dt * w3, u + dt * u3d, v + dt * v3d, w + dt * w3d
+        u4d, v4d, w4d, x4, y4 = rates(p4, u4, v4, w4, fc)
+        # work: sum M.phid = (J^T M / R) . xi at each stage
+        work = work + q * (ba[0] * x1 + ba[1] * y1 + ba[2] * w
+                           + 2.0 * (bb[0] * (x2 + x3) + bb[1] * (y2 + y3) + bb[2] * (w2 + w3))
+                           + bc[0] * x4 + bc[1] * y4 + bc[2] * w4)
+        sx = q * (x1 + 2.0 * (x2 + x3) + x4)
+        sy = q * (y1 + 2.0 * (y2 + y3) + y4)
+        sw = q * (w + 2.0 * (w2 + w3) + w4)
+        z[0] += q * (u + 2.0 * (u2 + u3) + u4)
+        z[1] += q * (v + 2.0 * (v2 + v3) + v4)
+        z[2] += sw
+        z[3] += q * (u1 + 2.0 * (u2d + u3d) + u4d)
+        z[4] += q * (v1 + 2.0 * (v2d + v3d) + v4d)
+        z[5] += q * (w1 + 2.0 * (w2d + w3d) + w4d)
+        increments = np.stack([sx, sy, sw])  # (3, n)
+        if k.shared:
+            z[6:10] += k.wheel_rates @ increments
+        else:
+            z[6:10] += np.einsum('nij,jn->in', k.wheel_rates, increments)
+        ma = mc
+        if (step + 1) % every == 0 or step + 1 == steps:
+            records.append((t + dt, z.copy(), work.copy()))
+    times = np.array([r[0] for r in records])
+    states = np.stack([r[1] for r in records])  # (K, 10, n)
+    c, s = np.cos(states[:, 2]), np.sin(states[:, 2])
+    vx = c * states[:, 3] + s * states[:, 4]
+    vy = c * states[:, 4] - s * states[:, 3]
+    wz = states[:, 5]
+    xi = np.stack([vx, vy, wz], axis=-1)  # (K, n, 3)
+    if k.shared:
+        speeds = xi @ k.wheel_rates.T
+        energy = 0.5 * np.einsum('kni,ij,knj->kn', xi, k.mass_matrix, xi)
+    else:
+        speeds = np.einsum('nij,knj->kni', k.wheel_rates, xi)
+        energy = 0.5 * np.einsum('kni,nij,knj->kn', xi, k.mass_matrix, xi)
+    return BatchTrajectory(t=times, x=states[:, 0], y=states[:, 1], psi=states[:, 2], vx=vx, vy=vy,
+                           wz=wz, wheel_angles=np.moveaxis(states[:, 6:10], 1, 2), wheel_speeds=speeds,
+                           kinetic_energy=energy, work=np.stack([r[2] for r in records]))
