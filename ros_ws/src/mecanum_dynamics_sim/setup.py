@@ -21,6 +21,9 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'mecanum_sim = mecanum_dynamics_sim.cli:main',
+            'sim_node = mecanum_dynamics_sim.node:main',
+            'sim_stack = mecanum_dynamics_sim.bringup:main',
         ],
     },
 )

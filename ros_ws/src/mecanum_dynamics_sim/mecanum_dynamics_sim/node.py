@@ -1,0 +1,412 @@
+"""sim_node: the simulated vehicle (motors, speed PIDs, suggested dynamics) as a ROS 2 node.
+
+Thin glue around ``drive.DrivenVehicle``: parameters and messages only.
+
+    wheel_commands (JointState velocity, rad/s) -> PIDs -> motors -> dynamics
+    wheel_efforts  (JointState effort, N m)     -> dynamics (moment mode, motors bypassed)
+    -> odom (simulated encoders + WheelOdometry), ground_truth, joint_states, /clock, /tf,
+       path (nav_msgs/Path of C), vehicle_marker (visualization_msgs/Marker), /diagnostics
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
+from mecanum_kinematics import WheelOdometry
+from mecanum_kinematics.node import JOINT_NAMES, quaternion_from_yaw, run_until_shutdown
+from nav_msgs.msg import Odometry, Path
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from visualization_msgs.msg import Marker
+
+from .control import PidGains
+from .drive import DrivenVehicle
+from .models import MODELS
+from .motor import MotorParams
+from .params import VehicleParams
+from .state import VehicleState
+
+try:  # TF needs tf2_msgs, which a stock Jazzy install has and the PyPI wheels do not.
+    from geometry_msgs.msg import TransformStamped
+    from tf2_msgs.msg import TFMessage
+except ImportError:  # pragma: no cover - depends on the installation
+    TFMessage = None
+
+THROTTLE_S = 5.0
+VEHICLE_PARAMETERS = ('wheel_radius', 'half_track', 'rho_front', 'rho_rear', 'roller_angles', 'm0', 'm1')
+RUNTIME_PARAMETERS = ('publish_rate', 'real_time_factor', 'cmd_timeout', 'max_command_speed',
+                      'max_command_effort', 'publish_tf', 'pid_kp', 'pid_ki', 'pid_kd',
+                      'path_length', 'odom_frame_id', 'base_frame_id')
+MAX_CHUNKS_PER_TICK = 50  # publish periods simulated per timer call at most (stays responsive)
+
+
+def _descriptor(text: str, low: float | None = None, high: float | None = None,
+                read_only: bool = False) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(description=text, read_only=read_only)
+    if low is not None and high is not None:
+        descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high)]
+    return descriptor
+
+
+def stamp_of(seconds: float) -> Time:
+    whole = math.floor(seconds)
+    nanoseconds = min(round((seconds - whole) * 1e9), 999_999_999)
+    return Time(sec=int(whole), nanosec=int(nanoseconds))
+
+
+@dataclass
+class Counters:
+    wheel_commands: int = 0
+    rejected_wheel_commands: int = 0
+    wheel_efforts: int = 0
+    rejected_wheel_efforts: int = 0
+    timeouts: int = 0
+
+
+def pick_joints(msg: JointState, field: str, names: list[str], limit: float) -> np.ndarray | str:
+    """The four values of ``field`` for ``names`` (by name, any order), or the reason to reject."""
+    values = list(getattr(msg, field))
+    if len(values) != len(msg.name):
+        return f'{len(msg.name)} names but {len(values)} {field} values'
+    index: dict[str, int] = {}
+    for i, name in enumerate(msg.name):
+        if name in index:
+            return f'joint {name!r} appears twice'
+        index[name] = i
+    missing = [name for name in names if name not in index]
+    if missing:
+        return f'missing joints {missing}'
+    picked = np.array([values[index[name]] for name in names], dtype=float)
+    if not np.all(np.isfinite(picked)):
+        return f'non-finite {field}'
+    if np.any(np.abs(picked) > limit):
+        return f'{field} beyond {limit:g}'
+    return picked
+
+
+class SimNode(Node):
+    """The simulated Mecanum vehicle; see the module docstring and docs/README-mecanum_dynamics_sim.md."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('sim_node', **kwargs)
+        vendor = PidGains.from_vendor()
+        declare = self.declare_parameter
+        declare('model', 'suggested', _descriptor(f'dynamics model: {", ".join(sorted(MODELS))}',
+                                                  read_only=True))
+        declare('physics_rate', 1000.0, _descriptor('RK4 steps per simulated second (Hz)', read_only=True))
+        declare('control_rate', 100.0, _descriptor('speed PID rate (Hz), 10 ms as on the Nexus board; '
+                                                   'physics_rate must be a multiple', read_only=True))
+        declare('publish_rate', 50.0, _descriptor('odom/joint_states/ground_truth/clock rate (Hz of '
+                                                  'simulated time)'))
+        declare('real_time_factor', 1.0, _descriptor('simulated s per wall s; 0: as fast as possible',
+                                                     0.0, 1000.0))
+        declare('wheel_radius', 0.05, _descriptor('wheel radius R (m), Table 4.2', read_only=True))
+        declare('half_track', 0.18, _descriptor('l: centre of mass to each wheel plane (m)', read_only=True))
+        declare('rho_front', 0.2, _descriptor('rho2: centre of mass to the front axle (m)', read_only=True))
+        declare('rho_rear', 0.2, _descriptor('rho1: centre of mass to the rear axle (m)', read_only=True))
+        declare('roller_angles', [math.pi / 4] * 4,
+                _descriptor('delta1..delta4 (rad): roller axis to wheel axle, FL FR RL RR', read_only=True))
+        declare('m0', 20.0, _descriptor('chassis mass (kg), Table 4.2', read_only=True))
+        declare('m1', 0.3, _descriptor('mass of one wheel (kg), Table 4.2', read_only=True))
+        declare('max_wheel_torque', 0.9, _descriptor('motor driver current limit as wheel moment (N m)',
+                                                     read_only=True))
+        declare('initial_x', 0.0, _descriptor('initial x of C (m) in odom', read_only=True))
+        declare('initial_y', 0.0, _descriptor('initial y of C (m) in odom', read_only=True))
+        declare('initial_yaw', 0.0, _descriptor('initial heading (rad)', read_only=True))
+        declare('cmd_timeout', 0.5, _descriptor('no wheel command for this long (s): wheels to zero'))
+        declare('max_command_speed', 50.0, _descriptor('wheel_commands beyond this (rad/s) are rejected'))
+        declare('max_command_effort', 5.0, _descriptor('wheel_efforts beyond this (N m) are rejected'))
+        declare('pid_kp', vendor.kp, _descriptor('speed PID kp (duty per rad/s); vendor Kc 0.31'))
+        declare('pid_ki', vendor.ki, _descriptor('speed PID ki (duty per rad); vendor TauI 0.01 s'))
+        declare('pid_kd', vendor.kd, _descriptor('speed PID kd (duty s per rad); vendor TauD 0'))
+        declare('encoder_counts_per_rev', 768, _descriptor(
+            'encoder counts per wheel turn for odom and joint_states (12 CPR x 64:1); 0: exact angles',
+            read_only=True))
+        declare('wheel_joint_names', JOINT_NAMES, _descriptor('joint names FL, FR, RL, RR', read_only=True))
+        declare('odom_frame_id', 'odom', _descriptor('parent frame of odom, ground_truth, path, marker'))
+        declare('base_frame_id', 'base_link', _descriptor('child frame (at the centre of mass C)'))
+        declare('publish_tf', True, _descriptor('odom -> base_link on /tf (where tf2_msgs exists)'))
+        declare('path_length', 2000, _descriptor('poses kept in the path (0: no path)'))
+
+        get = lambda name: self.get_parameter(name).value  # noqa: E731
+        self.vehicle = VehicleParams(
+            m0=get('m0'), m1=get('m1'), rho_front=get('rho_front'), rho_rear=get('rho_rear'),
+            half_track=get('half_track'), wheel_radius=get('wheel_radius'),
+            roller_angles=tuple(get('roller_angles')))
+        physics_rate, control_rate = get('physics_rate'), get('control_rate')
+        if not (math.isfinite(physics_rate) and physics_rate > 0 and math.isfinite(control_rate)
+                and 0 < control_rate <= physics_rate):
+            raise ValueError('physics_rate and control_rate must be positive, control_rate <= physics_rate')
+        self.drive = DrivenVehicle(
+            self.vehicle, MotorParams(max_torque=get('max_wheel_torque')), model=get('model'),
+            physics_dt=1.0 / physics_rate, control_period=1.0 / control_rate,
+            gains=PidGains(get('pid_kp'), get('pid_ki'), get('pid_kd')),
+            initial_state=VehicleState(x=get('initial_x'), y=get('initial_y'), psi=get('initial_yaw')))
+        self.joint_names = list(get('wheel_joint_names'))
+        if len(self.joint_names) != 4 or len(set(self.joint_names)) != 4:
+            raise ValueError('wheel_joint_names must be 4 distinct names (FL, FR, RL, RR)')
+        counts = int(get('encoder_counts_per_rev'))
+        self._encoder_step = 2.0 * math.pi / counts if counts > 0 else 0.0
+        self.odometry = WheelOdometry(self.vehicle.geometry)
+        self.odometry.reset(get('initial_x'), get('initial_y'), get('initial_yaw'))
+        self.counters = Counters()
+        self._cached = {name: get(name) for name in RUNTIME_PARAMETERS}
+        self.add_on_set_parameters_callback(self._validate_parameters)
+
+        self._last_command_wall: float | None = None
+        self._timed_out = True
+        self._pending = 0.0
+        self._last_wall = time.monotonic()
+        self._wall_start = self._last_wall
+        self._publishes = 0
+        self._path = Path()
+
+        self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
+        self.truth_pub = self.create_publisher(Odometry, 'ground_truth', 10)
+        self.joint_pub = self.create_publisher(JointState, 'joint_states', 10)
+        self.clock_pub = self.create_publisher(Clock, '/clock', 10)
+        self.path_pub = self.create_publisher(Path, 'path', 1)
+        self.marker_pub = self.create_publisher(Marker, 'vehicle_marker', 1)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.tf_pub = None
+        if TFMessage is not None:
+            self.tf_pub = self.create_publisher(TFMessage, '/tf', 10)
+        else:
+            self.get_logger().info('tf2_msgs is not installed: odom is published without TF')
+        self.create_subscription(JointState, 'wheel_commands', self._on_wheel_commands, 10)
+        self.create_subscription(JointState, 'wheel_efforts', self._on_wheel_efforts, 10)
+        self._timer = self.create_timer(self._tick_period(), self._on_tick)
+        self.create_timer(1.0, self._publish_diagnostics)
+        self._publish_outputs()
+        self.get_logger().info(
+            f'ready: model {self.drive.model}, {physics_rate:g} Hz physics, {control_rate:g} Hz PID, '
+            f'real-time factor {self._cached["real_time_factor"]:g}')
+
+    # --- parameters -------------------------------------------------------------------------
+    def _tick_period(self) -> float:
+        period = 1.0 / self._cached['publish_rate']
+        factor = self._cached['real_time_factor']
+        return period / factor if factor > 0.0 else 1e-4
+
+    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        updates = {p.name: p.value for p in parameters}
+        try:
+            for name in ('publish_rate', 'cmd_timeout', 'max_command_speed', 'max_command_effort'):
+                if name in updates and not (isinstance(updates[name], float)
+                                            and math.isfinite(updates[name]) and updates[name] > 0):
+                    raise ValueError(f'{name} must be a finite number > 0, got {updates[name]!r}')
+            if 'real_time_factor' in updates and not (
+                    isinstance(updates['real_time_factor'], float)
+                    and 0.0 <= updates['real_time_factor'] <= 1000.0):
+                raise ValueError('real_time_factor must lie in [0, 1000] (0: as fast as possible)')
+            gains = None
+            if any(name in updates for name in ('pid_kp', 'pid_ki', 'pid_kd')):
+                values = [updates.get(name, self._cached[name]) for name in ('pid_kp', 'pid_ki', 'pid_kd')]
+                if not all(isinstance(v, float) for v in values):
+                    raise ValueError('PID gains must be floats')
+                gains = PidGains(*values)
+            if 'path_length' in updates and not (isinstance(updates['path_length'], int)
+                                                 and updates['path_length'] >= 0):
+                raise ValueError('path_length must be an integer >= 0')
+        except (ValueError, TypeError) as error:
+            self.get_logger().warning(f'parameter update refused: {error}')
+            return SetParametersResult(successful=False, reason=str(error))
+        self._cached.update({k: v for k, v in updates.items() if k in self._cached})
+        if gains is not None:
+            self.drive.pid.set_gains(gains)
+        if 'publish_rate' in updates or 'real_time_factor' in updates:
+            self._timer.cancel()
+            self._timer = self.create_timer(self._tick_period(), self._on_tick)
+        return SetParametersResult(successful=True)
+
+    # --- commands ---------------------------------------------------------------------------
+    def _reject(self, kind: str, reason: str) -> None:
+        setattr(self.counters, f'rejected_{kind}', getattr(self.counters, f'rejected_{kind}') + 1)
+        self.get_logger().warning(
+            f'{kind} rejected ({reason}); previous command held '
+            f'[{getattr(self.counters, f"rejected_{kind}")} rejected so far]',
+            throttle_duration_sec=THROTTLE_S)
+
+    def _on_wheel_commands(self, msg: JointState) -> None:
+        self.counters.wheel_commands += 1
+        values = pick_joints(msg, 'velocity', self.joint_names, self._cached['max_command_speed'])
+        if isinstance(values, str):
+            self._reject('wheel_commands', values)
+            return
+        self.drive.set_speed_targets(values)
+        self._command_received()
+
+    def _on_wheel_efforts(self, msg: JointState) -> None:
+        self.counters.wheel_efforts += 1
+        values = pick_joints(msg, 'effort', self.joint_names, self._cached['max_command_effort'])
+        if isinstance(values, str):
+            self._reject('wheel_efforts', values)
+            return
+        self.drive.set_torques(values)
+        self._command_received()
+
+    def _command_received(self) -> None:
+        self._last_command_wall = time.monotonic()
+        self._timed_out = False
+
+    def _check_timeout(self, now: float) -> None:
+        if self._timed_out or self._last_command_wall is None:
+            return
+        age = now - self._last_command_wall
+        if age > self._cached['cmd_timeout']:
+            self._timed_out = True
+            self.counters.timeouts += 1
+            self.drive.stop()
+            self.get_logger().info(f'no wheel command for {age:.2f} s: speed targets zero')
+
+    # --- simulation -------------------------------------------------------------------------
+    def _on_tick(self) -> None:
+        now = time.monotonic()
+        elapsed, self._last_wall = now - self._last_wall, now
+        self._check_timeout(now)
+        period = 1.0 / self._cached['publish_rate']
+        factor = self._cached['real_time_factor']
+        if factor > 0.0:
+            # a stalled process catches up at most a few periods, never in one huge jump
+            self._pending += min(elapsed * factor, MAX_CHUNKS_PER_TICK * period)
+        else:
+            self._pending = period
+        chunks = 0
+        while self._pending >= period * (1.0 - 1e-9) and chunks < MAX_CHUNKS_PER_TICK:
+            self.drive.advance(period)
+            self._pending -= period
+            chunks += 1
+            self._publish_outputs()
+        if chunks == MAX_CHUNKS_PER_TICK:
+            self._pending = 0.0
+
+    def _encoder(self, angles: np.ndarray) -> np.ndarray:
+        if self._encoder_step == 0.0:
+            return angles
+        return np.floor(angles / self._encoder_step) * self._encoder_step
+
+    def _publish_outputs(self) -> None:
+        state = self.drive.state
+        stamp = stamp_of(state.t)
+        self.clock_pub.publish(Clock(clock=stamp))
+        encoders = self._encoder(state.wheel_angles)
+        joints = JointState()
+        joints.header.stamp = stamp
+        joints.name = list(self.joint_names)
+        joints.position = [float(v) for v in encoders]
+        joints.velocity = [float(v) for v in state.wheel_speeds]
+        joints.effort = [float(v) for v in self.drive.motor_torques]
+        self.joint_pub.publish(joints)
+
+        frame, child = self._cached['odom_frame_id'], self._cached['base_frame_id']
+        truth = Odometry()
+        truth.header.stamp = stamp
+        truth.header.frame_id = frame
+        truth.child_frame_id = child
+        truth.pose.pose.position.x = state.x
+        truth.pose.pose.position.y = state.y
+        o = truth.pose.pose.orientation
+        o.x, o.y, o.z, o.w = quaternion_from_yaw(state.psi)
+        truth.twist.twist.linear.x = state.vx
+        truth.twist.twist.linear.y = state.vy
+        truth.twist.twist.angular.z = state.wz
+        self.truth_pub.publish(truth)
+
+        odom_state = self.odometry.update(encoders, state.t)
+        if odom_state is not None:
+            odom = Odometry()
+            odom.header.stamp = stamp
+            odom.header.frame_id = frame
+            odom.child_frame_id = child
+            odom.pose.pose.position.x = odom_state.x
+            odom.pose.pose.position.y = odom_state.y
+            q = odom.pose.pose.orientation
+            q.x, q.y, q.z, q.w = quaternion_from_yaw(odom_state.yaw)
+            odom.twist.twist.linear.x = odom_state.vx
+            odom.twist.twist.linear.y = odom_state.vy
+            odom.twist.twist.angular.z = odom_state.wz
+            self.odom_pub.publish(odom)
+            if self.tf_pub is not None and self._cached['publish_tf']:
+                transform = TransformStamped()
+                transform.header = odom.header
+                transform.child_frame_id = child
+                transform.transform.translation.x = odom_state.x
+                transform.transform.translation.y = odom_state.y
+                transform.transform.rotation = odom.pose.pose.orientation
+                self.tf_pub.publish(TFMessage(transforms=[transform]))
+
+        self._publishes += 1
+        if self._publishes % 5 == 1:
+            self._publish_visuals(truth)
+
+    def _publish_visuals(self, truth: Odometry) -> None:
+        limit = self._cached['path_length']
+        if limit > 0:
+            pose = PoseStamped()
+            pose.header = truth.header
+            pose.pose = truth.pose.pose
+            self._path.poses.append(pose)
+            del self._path.poses[:-limit]
+            self._path.header = truth.header
+            self.path_pub.publish(self._path)
+        v = self.vehicle
+        marker = Marker()
+        marker.header = truth.header
+        marker.ns = 'vehicle'
+        marker.id = 0
+        marker.type = Marker.CUBE
+        marker.action = Marker.ADD
+        marker.pose = truth.pose.pose
+        # chassis box from the rear to the front axle plus a wheel radius, across both wheels
+        marker.pose.position.x += (v.rho_front - v.rho_rear) / 2.0 * math.cos(self.drive.state.psi)
+        marker.pose.position.y += (v.rho_front - v.rho_rear) / 2.0 * math.sin(self.drive.state.psi)
+        marker.pose.position.z = v.wheel_radius
+        marker.scale.x = v.rho_front + v.rho_rear + 2.0 * v.wheel_radius
+        marker.scale.y = 2.0 * v.half_track
+        marker.scale.z = 0.08
+        marker.color.r, marker.color.g, marker.color.b, marker.color.a = 0.2, 0.4, 0.8, 0.8
+        self.marker_pub.publish(marker)
+
+    # --- diagnostics ------------------------------------------------------------------------
+    def _publish_diagnostics(self) -> None:
+        c = self.counters
+        state = self.drive.state
+        wall = time.monotonic() - self._wall_start
+        status = DiagnosticStatus()
+        status.name = f'{self.get_fully_qualified_name()}: simulated vehicle'
+        status.hardware_id = 'mecanum_dynamics_sim'
+        rejected = c.rejected_wheel_commands + c.rejected_wheel_efforts
+        status.level = DiagnosticStatus.WARN if rejected else DiagnosticStatus.OK
+        status.message = 'timed out, wheels stopped' if self._timed_out else f'{self.drive.mode} mode'
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in (
+            ('wheel_commands', c.wheel_commands), ('rejected_wheel_commands', c.rejected_wheel_commands),
+            ('wheel_efforts', c.wheel_efforts), ('rejected_wheel_efforts', c.rejected_wheel_efforts),
+            ('timeouts', c.timeouts), ('odometry_rejected_samples', self.odometry.rejected),
+            ('sim_time', f'{state.t:.3f}'),
+            ('real_time_factor_achieved', f'{state.t / wall:.3f}' if wall > 0 else 'n/a'),
+            ('mode', self.drive.mode))]
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        array.status = [status]
+        self.diag_pub.publish(array)
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = SimNode()
+    run_until_shutdown(lambda: rclpy.spin(node), lambda: None)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,177 @@
+"""sim_node and sim_stack as real processes, driven and judged over DDS from the test process."""
+
+import itertools
+import math
+import threading
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Twist
+from mecanum_dynamics_sim.motor import MotorParams
+from mecanum_kinematics import MecanumGeometry
+from mecanum_kinematics.node import JOINT_NAMES
+from nav_msgs.msg import Odometry, Path
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from visualization_msgs.msg import Marker
+
+pytestmark = pytest.mark.ros
+
+GEOMETRY = MecanumGeometry()
+SHUFFLED = [JOINT_NAMES[i] for i in (3, 0, 2, 1)]
+
+
+def wheel_msg(values, names=JOINT_NAMES, field='velocity'):
+    msg = JointState()
+    msg.name = list(names)
+    setattr(msg, field, [float(v) for v in values])
+    return msg
+
+
+def counter(diagnostics, namespace, key):
+    values = [int(kv.value) for array in diagnostics for status in array.status
+              if f'/{namespace}/' in status.name for kv in status.values if kv.key == key]
+    return max(values, default=0)
+
+
+def odom_at(ros_probe, odom, stamp):
+    """The odom message stamped like a ground-truth message (it may arrive a little later)."""
+    ros_probe.wait_for(lambda: any(o.header.stamp == stamp for o in odom), what='odom of that stamp')
+    return next(o for o in odom if o.header.stamp == stamp)
+
+
+class Repeater:
+    """Publishes one message at 20 Hz from a thread until stopped (what a commander does)."""
+
+    def __init__(self, publisher, msg):
+        self.publisher, self.msg = publisher, msg
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self):
+        while not self._stop.wait(0.05):
+            self.publisher.publish(self.msg)
+
+    def stop(self):
+        self._stop.set()
+        self._thread.join()
+
+
+def start_sim(processes, ros_probe, namespace, *params):
+    processes.start('sim_node', '--ros-args', '-r', f'__ns:=/{namespace}', *params)
+    truth = ros_probe.collect(Odometry, f'/{namespace}/ground_truth')
+    odom = ros_probe.collect(Odometry, f'/{namespace}/odom')
+    joints = ros_probe.collect(JointState, f'/{namespace}/joint_states')
+    diagnostics = ros_probe.collect(DiagnosticArray, '/diagnostics')
+    ros_probe.wait_for(lambda: len(truth) > 0 and len(odom) > 0, what='first ground_truth and odom')
+    return truth, odom, joints, diagnostics
+
+
+def test_wheel_commands_move_the_vehicle_as_the_motors_allow(processes, ros_probe):
+    truth, odom, joints, _ = start_sim(processes, ros_probe, 'drive', '-p', 'real_time_factor:=2.0')
+    clock = ros_probe.collect(Clock, '/clock')
+    pub = ros_probe.node.create_publisher(JointState, '/drive/wheel_commands', 10)
+    ros_probe.wait_for_subscribers(pub)
+    # Forward-left at 4 and 16 rad/s (names out of order): 16 is beyond the motors' 120 rpm.
+    wanted = GEOMETRY.inverse(0.2, 0.2, 0.0)  # (0, 8, 8, 0)
+    command = np.where(wanted > 0, 16.0, 0.0)
+    repeater = Repeater(pub, wheel_msg([command[JOINT_NAMES.index(n)] for n in SHUFFLED], SHUFFLED))
+    try:
+        ros_probe.wait_for(lambda: truth[-1].pose.pose.position.x > 0.4, timeout=30, what='moving')
+    finally:
+        repeater.stop()
+    last_truth, last_joints = truth[-1], joints[-1]
+    no_load = MotorParams().no_load_speed
+    assert list(last_joints.name) == JOINT_NAMES
+    np.testing.assert_allclose(last_joints.velocity, [0.0, no_load, no_load, 0.0], atol=0.05)
+    # The motors' speed, not the command's: a diagonal at R * 12.57 / 2 m/s each way.
+    speed = GEOMETRY.wheel_radius * no_load / 2.0
+    assert last_truth.twist.twist.linear.x == pytest.approx(speed, abs=0.01)
+    assert last_truth.twist.twist.linear.y == pytest.approx(speed, abs=0.01)
+    p = last_truth.pose.pose.position
+    assert p.y == pytest.approx(p.x, rel=0.02)
+    # Encoder odometry and ground truth agree (no slip is modelled; 768-count encoders).
+    match = odom_at(ros_probe, odom, last_truth.header.stamp)
+    assert match.pose.pose.position.x == pytest.approx(p.x, abs=5e-3)
+    assert match.pose.pose.position.y == pytest.approx(p.y, abs=5e-3)
+    stamps = [c.clock.sec + c.clock.nanosec * 1e-9 for c in clock]
+    assert len(stamps) > 10 and all(b > a for a, b in itertools.pairwise(stamps))
+
+
+def test_bad_commands_do_nothing_and_are_counted(processes, ros_probe):
+    truth, _, joints, diagnostics = start_sim(processes, ros_probe, 'bad', '-p', 'cmd_timeout:=30.0')
+    pub = ros_probe.node.create_publisher(JointState, '/bad/wheel_commands', 10)
+    efforts = ros_probe.node.create_publisher(JointState, '/bad/wheel_efforts', 10)
+    ros_probe.wait_for_subscribers(pub)
+    ros_probe.wait_for_subscribers(efforts)
+    bad = [
+        wheel_msg([math.nan, 1.0, 1.0, 1.0]),
+        wheel_msg([1.0, 1.0, 1.0], JOINT_NAMES[:3]),                    # a wheel missing
+        wheel_msg([1.0, 1.0, 1.0], JOINT_NAMES),                        # fewer values than names
+        wheel_msg([1.0] * 4, [JOINT_NAMES[0]] * 2 + JOINT_NAMES[2:]),   # a name twice
+        wheel_msg([1e6, 0.0, 0.0, 0.0]),                                # absurd speed
+    ]
+    for msg in bad:
+        pub.publish(msg)
+    efforts.publish(wheel_msg([math.inf, 0.0, 0.0, 0.0], field='effort'))
+    efforts.publish(wheel_msg([100.0, 0.0, 0.0, 0.0], field='effort'))
+    ros_probe.wait_for(lambda: counter(diagnostics, 'bad', 'rejected_wheel_commands') == 5
+                       and counter(diagnostics, 'bad', 'rejected_wheel_efforts') == 2,
+                       timeout=20, what='rejections counted')
+    assert all(abs(t.pose.pose.position.x) < 1e-12 and abs(t.pose.pose.position.y) < 1e-12 for t in truth)
+    # A good command, then bad ones: the good one is held.
+    pub.publish(wheel_msg([3.0] * 4))
+    ros_probe.wait_for(lambda: np.allclose(joints[-1].velocity, 3.0, atol=0.01), timeout=20,
+                       what='wheels at 3 rad/s')
+    for msg in bad:
+        pub.publish(msg)
+    ros_probe.wait_for(lambda: counter(diagnostics, 'bad', 'rejected_wheel_commands') == 10,
+                       timeout=20, what='second rejections counted')
+    count = len(joints)
+    ros_probe.wait_for(lambda: len(joints) > count + 10, what='more joint states')
+    np.testing.assert_allclose(joints[-1].velocity, 3.0, atol=0.01)
+
+
+def test_silence_stops_the_wheels_and_efforts_drive_the_moments(processes, ros_probe):
+    truth, _, joints, diagnostics = start_sim(processes, ros_probe, 'quiet', '-p', 'cmd_timeout:=0.3')
+    marker = ros_probe.collect(Marker, '/quiet/vehicle_marker')
+    path = ros_probe.collect(Path, '/quiet/path')
+    efforts = ros_probe.node.create_publisher(JointState, '/quiet/wheel_efforts', 10)
+    ros_probe.wait_for_subscribers(efforts)
+    efforts.publish(wheel_msg([0.2] * 4, SHUFFLED, field='effort'))
+    ros_probe.wait_for(lambda: truth[-1].twist.twist.linear.x > 0.05, what='moment mode accelerates')
+    assert any(np.allclose(j.effort, 0.2) for j in joints)
+    ros_probe.wait_for(lambda: counter(diagnostics, 'quiet', 'timeouts') == 1, timeout=20, what='timeout')
+    ros_probe.wait_for(lambda: abs(truth[-1].twist.twist.linear.x) < 1e-3
+                       and np.allclose(joints[-1].velocity, 0.0, atol=1e-3), timeout=20,
+                       what='the PIDs brake to standstill')
+    assert truth[-1].pose.pose.position.x > 0.0
+    ros_probe.wait_for(lambda: len(marker) > 0 and len(path) > 0, what='marker and path')
+    assert marker[-1].header.frame_id == 'odom' and len(path[-1].poses) > 1
+
+
+def test_sim_stack_cmd_vel_drives_the_simulated_vehicle(processes, ros_probe):
+    processes.start('sim_stack', '--ros-args', '-r', '__ns:=/stack', '-p', 'real_time_factor:=2.0')
+    odom = ros_probe.collect(Odometry, '/stack/odom')
+    truth = ros_probe.collect(Odometry, '/stack/ground_truth')
+    pub = ros_probe.node.create_publisher(Twist, '/stack/cmd_vel', 10)
+    ros_probe.wait_for_subscribers(pub)
+    msg = Twist()
+    msg.linear.y, msg.angular.z = 0.15, 0.3
+    repeater = Repeater(pub, msg)
+    try:
+        ros_probe.wait_for(lambda: len(truth) > 0 and truth[-1].pose.pose.position.y > 0.2,
+                           timeout=30, what='moving left')
+    finally:
+        repeater.stop()
+    last = truth[-1]
+    assert last.twist.twist.linear.y == pytest.approx(0.15, abs=0.01)
+    assert last.twist.twist.angular.z == pytest.approx(0.3, abs=0.01)
+    assert last.twist.twist.linear.x == pytest.approx(0.0, abs=0.01)
+    # odom comes from the simulator's encoders only (the kinematics node's odom is off): one odom
+    # per ground-truth sample, not two.
+    assert len(odom) <= len(truth) + 2
+    match = odom_at(ros_probe, odom, last.header.stamp)
+    assert match.pose.pose.position.y == pytest.approx(last.pose.pose.position.y, abs=5e-3)
