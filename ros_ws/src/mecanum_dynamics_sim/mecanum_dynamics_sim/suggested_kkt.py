@@ -2,15 +2,16 @@
 
 Generalised coordinates q = (x, y, psi, phi1, phi2, phi3, phi4). Kinetic energy (3.102), generalised
 forces Q = (0, 0, 0, M1..M4) (3.124), four nonholonomic constraints A(q) qd = 0: the general-delta
-constraints (3.78), (3.82), (3.85), (3.88) divided by sin(delta_i), which at 45 deg are exactly
-(3.125)-(3.128) with the thesis's signs (phid_i enters with +R for wheels 1, 4 and -R for 2, 3).
+constraints (3.78), (3.82), (3.85), (3.88) divided by sin(delta_i). Their signs are those of the
+coefficients f_a^b of (3.131)-(3.137), which at 45 deg are (3.125)-(3.127) and MINUS (3.128): (3.137)
+is read off -(3.128) (a sign slip in the thesis, harmless for the motion, it only flips lambda_4).
 Each evaluation solves the KKT system
 
     [ M(q)  -A^T ] [ qdd    ]   [ Q - h(q, qd) ]
     [ A(q)   0   ] [ lambda ] = [ -Adot qd     ]
 
 for the accelerations and the multipliers lambda_1..4 (the thesis's lambda_b of (3.138)-(3.151):
-J1 phidd_1 = M1 + R lambda_1, J1 phidd_i = M_i - R lambda_i for i = 2, 3, 4 at 45 deg).
+J1 phidd_1 = M1 + R lambda_1, J1 phidd_i = M_i - R lambda_i for i = 2, 3, 4, (3.145)-(3.151)).
 
 State: (q, qd) with world-frame velocities, 14 numbers.
 """
@@ -18,7 +19,6 @@ State: (q, qd) with world-frame velocities, 14 numbers.
 from __future__ import annotations
 
 import numpy as np
-from mecanum_kinematics import ROLLER_SIGNS
 
 from .losses import effective_moments
 from .model_base import Array, Model
@@ -41,8 +41,8 @@ class SuggestedKKTModel(Model):
         self.jc = params.yaw_inertia
         self.j1 = params.J1
         # Row i of the constraints: sigma_i (R phid_i - J_i . Rot(psi)^T (xd, yd, psid)) = 0, with
-        # sigma = ROLLER_SIGNS = (+1, -1, -1, +1) reproducing the signs of (3.125)-(3.128).
-        self.sigma = np.asarray(ROLLER_SIGNS, dtype=float)
+        # sigma = (+1, -1, -1, -1) reproducing the thesis's f_a^b of (3.131)-(3.137).
+        self.sigma = np.array([1.0, -1.0, -1.0, -1.0])
         self.inverse_body_mass = np.linalg.inv(body_mass_matrix(params))
 
     def pack(self, state: VehicleState) -> Array:
