@@ -10,6 +10,7 @@ the way a controller applies them). Outputs are sampled every dt.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -168,7 +169,8 @@ def _rk4_generic(model: Model, y0: Array, stages: Array, dt: float) -> tuple[Arr
             speeds = model.outputs(stage_y)['wheel_speeds']
             power += weights[i] * float(moments[i] @ speeds)
             if params.has_losses:
-                loss += weights[i] * float((moments[i] - effective_moments(params, moments[i], speeds)) @ speeds)
+                lost_moments = moments[i] - effective_moments(params, moments[i], speeds)
+                loss += weights[i] * float(lost_moments @ speeds)
         y = model.finish_step(y + (dt / 6.0) * (ks[0] + 2.0 * ks[1] + 2.0 * ks[2] + ks[3]))
         states[n + 1] = y
         work[n + 1] = work[n] + dt / 6.0 * power
@@ -213,7 +215,7 @@ def _adaptive(model: Model, y0: Array, torques: TorqueInput, t0: float, dt: floa
         bounds = [0, *change.tolist(), steps]
         pieces = [z0[None, :]]
         z = z0
-        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        for a, b in itertools.pairwise(bounds):
             value = held[a].copy()
             segment = solve(rhs_for(lambda _t, v=value: v), z, (times[a], times[b]), times[a:b + 1])
             # re-project the multiplier model at piece ends, exactly as after an RK4 step

@@ -108,7 +108,7 @@ def simulate_wheelchair(params: WheelchairParams, torques: Callable[[float], Arr
             raise ValueError(f'torques must have shape ({steps + 1}, 2), got {table.shape}')
 
         def moment(t: float) -> Array:
-            return table[min(int(math.floor(t / dt + 1e-9)), table.shape[0] - 1)]
+            return table[min(math.floor(t / dt + 1e-9), table.shape[0] - 1)]
 
     def rhs(t: float, z: Array) -> Array:
         m = moment(t)
