@@ -15,7 +15,9 @@ times the thesis's 0.9 N m, wheels [1, 2, 3, 4] = [FL, FR, RL, RR]:
 - complex run, sec. 4.3.2 / Fig. 4.19: M = (1, -0.8, -0.5, 1) N m.
 
 Every run ramps its moments linearly from 0 in 2 s and holds them (Fig. 4.1); the thesis's
-figures speak of 8 s runs (Fig. 4.15, 4.16), the default duration here.
+figures speak of 8 s runs (Fig. 4.15, 4.16), the default duration here (the complex run: 5.5 s,
+see COMPLEX_DURATION). With 8 s the approximation's lateral arc turns -29430 deg, the thesis's
+Fig. 4.18 box prints -29931 deg.
 """
 
 from __future__ import annotations
@@ -25,6 +27,10 @@ from dataclasses import dataclass
 THESIS_MOMENT = 0.9       # N m, sec. 4.2.2 and Table 4.2
 THESIS_RAMP_TIME = 2.0    # s, Fig. 4.1
 THESIS_DURATION = 8.0     # s, Figs. 4.15 and 4.16
+# The thesis does not print the complex run's duration. Its description (about 5 m towards -x, 3 m
+# towards -y, 6 turns) fits 5.5 s: the suggested model gives x = -6.2 m, y = -3.4 m, 5.7 turns
+# (at 5 s: -5.3 m, -3.6 m, 4.5 turns; no time fits all three numbers better).
+COMPLEX_DURATION = 5.5    # s
 
 
 @dataclass(frozen=True)
@@ -62,7 +68,7 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
              'only the suggested model follows a lateral arc (Table 4.1)'),
     Scenario('rotation', 'Rotation about C', _pattern(-1, 1, -1, 1), 'Fig. 4.11'),
     Scenario('complex', 'Complex run', (1.0, -0.8, -0.5, 1.0), 'Fig. 4.19',
-             'thesis: about 5 m towards -x, 3 m towards -y and 6 turns'),
+             'thesis: about 5 m towards -x, 3 m towards -y and 6 turns', duration=COMPLEX_DURATION),
 )}
 
 
