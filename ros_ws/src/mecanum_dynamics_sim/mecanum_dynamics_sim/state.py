@@ -43,6 +43,15 @@ class VehicleState:
                 raise ValueError(f'VehicleState.{name} must be 4 finite numbers, got {array}')
             setattr(self, name, array)
 
+    @classmethod
+    def trusted(cls, t: float, x: float, y: float, psi: float, vx: float, vy: float, wz: float,
+                wheel_angles: NDArray[np.float64], wheel_speeds: NDArray[np.float64]) -> VehicleState:
+        """Build without validation, for values the integrators produced (the 1 kHz stepper path)."""
+        obj = cls.__new__(cls)
+        obj.__dict__.update(t=t, x=x, y=y, psi=psi, vx=vx, vy=vy, wz=wz, wheel_angles=wheel_angles,
+                            wheel_speeds=wheel_speeds)
+        return obj
+
     @property
     def twist(self) -> NDArray[np.float64]:
         """Body twist (vx, vy, wz)."""

@@ -27,6 +27,8 @@ rate while its world velocity does not, and RK4 at 1 ms is about 1e4 times more 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from . import _kernels
@@ -96,6 +98,13 @@ class SuggestedModel(Model):
         xi = self.body_twist(y)
         return {'x': y[..., 0], 'y': y[..., 1], 'psi': y[..., 2], 'vx': xi[..., 0], 'vy': xi[..., 1],
                 'wz': xi[..., 2], 'wheel_angles': y[..., 6:10], 'wheel_speeds': xi @ self.wheel_rates.T}
+
+    def to_state(self, t: float, y: Array) -> VehicleState:
+        psi, xd, yd, wz = float(y[2]), float(y[3]), float(y[4]), float(y[5])
+        c, s = math.cos(psi), math.sin(psi)
+        vx, vy = c * xd + s * yd, c * yd - s * xd
+        return VehicleState.trusted(float(t), float(y[0]), float(y[1]), psi, vx, vy, wz, y[6:10].copy(),
+                                    self.wheel_rates @ np.array([vx, vy, wz]))
 
     def kinetic_energy(self, y: Array) -> Array:
         xi = self.body_twist(y)
