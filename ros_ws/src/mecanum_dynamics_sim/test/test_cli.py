@@ -42,8 +42,8 @@ def test_every_scenario_runs_and_prints_both_boxes(name, capsys):
     for box in printed.values():
         assert set(box) == {'Xc', 'Yc', 'psi_c', 'M1', 'M2', 'M3', 'M4'}
         # At 1 s the Fig. 4.1 ramp is half-way to the held moments.
-        np.testing.assert_allclose([box[f'M{i}'] for i in range(1, 5)], np.round(np.multiply(moments, 0.5), 2),
-                                   atol=0.006)
+        half = np.multiply(moments, 0.5)
+        np.testing.assert_allclose([box[f'M{i}'] for i in range(1, 5)], half, atol=0.006)
 
 
 def test_complex_run_writes_csv_and_png_that_match_the_box(tmp_path, capsys):
