@@ -13,14 +13,13 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from scipy.integrate import solve_ivp
-
 from mecanum_dynamics_sim import _kernels
 from mecanum_dynamics_sim.models import make_model
 from mecanum_dynamics_sim.params import VehicleParams
 from mecanum_dynamics_sim.simulate import simulate, simulate_batch, thesis_ramp
 from mecanum_dynamics_sim.state import VehicleState
 from mecanum_dynamics_sim.stepper import VehicleSimulator
+from scipy.integrate import solve_ivp
 
 PARAMS = VehicleParams(rho_front=0.15, rho_rear=0.25)
 MOMENTS = (1.0, -0.8, -0.5, 1.0)  # the complex run of Fig. 4.19
@@ -66,7 +65,8 @@ def main() -> None:
     kkt_duration = 1.0
     rtf_kkt = kkt_duration / timed(lambda: simulate(PARAMS, ramp, kkt_duration, model='suggested_kkt'),
                                    repeat=1)
-    rows.append(('suggested_kkt simulate() RK4 1 kHz', rtf_kkt, scipy_baseline('suggested_kkt', kkt_duration)))
+    kkt_base = scipy_baseline('suggested_kkt', kkt_duration)
+    rows.append(('suggested_kkt simulate() RK4 1 kHz', rtf_kkt, kkt_base))
     print(f'{"run":40s} {"real-time factor":>17s} {"solve_ivp RTF":>14s} {"ratio":>8s}')
     for name, value, baseline in rows:
         print(f'{name:40s} {value:17.1f} {baseline:14.1f} {value / baseline:8.1f}')
@@ -78,12 +78,14 @@ def main() -> None:
     for n in (1, 10, 100, 1000, 10000):
         moments = rng.uniform(-0.9, 0.9, (n, 4))
         steps = max(100, min(2000, 2_000_000 // n))
-        elapsed = timed(lambda moments=moments, steps=steps: simulate_batch(PARAMS, moments, steps * 1e-3),
-                        repeat=2)
+        def batch(moments=moments, steps=steps) -> None:
+            simulate_batch(PARAMS, moments, steps * 1e-3)
+        elapsed = timed(batch, repeat=2)
         rate = n * steps / elapsed
         single = single or rate
         print(f'{n:8d} {steps:6d} {rate:16.3g} {rate / single:8.1f}')
-    print(f'target: >= 2e6 vehicle-steps/s at N = 10 000 -> {"MET" if rate >= 2e6 else "MISSED"} ({rate:.3g})')
+    verdict = 'MET' if rate >= 2e6 else 'MISSED'
+    print(f'target: >= 2e6 vehicle-steps/s at N = 10 000 -> {verdict} ({rate:.3g})')
 
 
 if __name__ == '__main__':
