@@ -163,3 +163,31 @@ def test_batch_equals_single_runs():
     shared = simulate_batch(VehicleParams(), moments, 1.0)
     assert shared.x.shape == (2, 3)
     assert np.allclose(shared.kinetic_energy[-1] - shared.kinetic_energy[0], shared.work[-1], rtol=1e-9)
+
+
+def test_pure_python_kernel_matches_the_compiled_one():
+    """The fallback without numba runs the very same code: compare it with the compiled kernel."""
+    from mecanum_dynamics_sim import _kernels
+    from mecanum_dynamics_sim.suggested import SuggestedModel
+
+    model = SuggestedModel(SHIFTED)
+    y = model.pack(VehicleState(psi=0.4, vx=0.3, vy=-0.2, wz=2.0))
+    ma, mb, mc = (np.array(SCENARIOS['complex'].moments) * f for f in (0.5, 0.6, 0.7))
+    compiled = _kernels.rk4_step(model.constants, y, ma, mb, mc, 1e-3)
+    python = getattr(_kernels.rk4_step, 'py_func', _kernels.rk4_step)
+    plain = python(model.constants, y, ma, mb, mc, 1e-3)
+    np.testing.assert_allclose(plain[0], compiled[0], rtol=1e-14, atol=1e-15)
+    assert plain[1] == pytest.approx(compiled[1], rel=1e-13)
+    # and both equal the generic numpy RK4 of the model's derivative with the moments held
+    held = model.rk4_step(y, ma, 1e-3)
+    generic = super(SuggestedModel, model).rk4_step(y, ma, 1e-3)
+    np.testing.assert_allclose(held, generic, rtol=1e-13, atol=1e-15)
+
+
+def test_vehicle_state_validation():
+    with pytest.raises(ValueError, match='finite'):
+        VehicleState(x=np.nan)
+    with pytest.raises(ValueError, match='4 finite'):
+        VehicleState(wheel_angles=[0, 0, 0])
+    state = VehicleState(vx=1.0, wheel_speeds=[1, 2, 3, 4])
+    assert state.twist.tolist() == [1.0, 0.0, 0.0] and state.wheel_speeds.dtype == float
