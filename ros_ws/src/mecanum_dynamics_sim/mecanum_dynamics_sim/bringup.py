@@ -16,7 +16,7 @@ from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
-from .node import SimNode
+from .node import SimNode, interruptible
 
 
 def main(args: list[str] | None = None) -> None:
@@ -26,7 +26,7 @@ def main(args: list[str] | None = None) -> None:
     executor = MultiThreadedExecutor(num_threads=2)
     executor.add_node(kinematics)
     executor.add_node(sim)
-    run_until_shutdown(executor.spin, kinematics.publish_zero)
+    run_until_shutdown(interruptible(executor.spin), kinematics.publish_zero)
 
 
 if __name__ == '__main__':

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -402,10 +403,24 @@ class SimNode(Node):
         self.diag_pub.publish(array)
 
 
+def interruptible(spin: Callable[[], None]) -> Callable[[], None]:
+    """``spin`` with a Ctrl-C that lands inside compiled code (numba, numpy) seen as what it is.
+
+    Such code re-raises the KeyboardInterrupt as a SystemError whose cause is the interrupt."""
+    def run() -> None:
+        try:
+            spin()
+        except SystemError as error:
+            if isinstance(error.__cause__ or error.__context__, KeyboardInterrupt):
+                raise KeyboardInterrupt from None
+            raise
+    return run
+
+
 def main(args: list[str] | None = None) -> None:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = SimNode()
-    run_until_shutdown(lambda: rclpy.spin(node), lambda: None)
+    run_until_shutdown(interruptible(lambda: rclpy.spin(node)), lambda: None)
 
 
 if __name__ == '__main__':

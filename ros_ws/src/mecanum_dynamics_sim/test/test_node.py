@@ -35,10 +35,15 @@ def counter(diagnostics, namespace, key):
     return max(values, default=0)
 
 
-def odom_at(ros_probe, odom, stamp):
-    """The odom message stamped like a ground-truth message (it may arrive a little later)."""
-    ros_probe.wait_for(lambda: any(o.header.stamp == stamp for o in odom), what='odom of that stamp')
-    return next(o for o in odom if o.header.stamp == stamp)
+def latest_pair(ros_probe, truth, odom):
+    """The latest (ground_truth, odom) messages with the same stamp (either may drop a sample)."""
+    def pairs():
+        by_stamp = {(o.header.stamp.sec, o.header.stamp.nanosec): o for o in odom}
+        return [(t, by_stamp[(t.header.stamp.sec, t.header.stamp.nanosec)]) for t in truth
+                if (t.header.stamp.sec, t.header.stamp.nanosec) in by_stamp]
+    ros_probe.wait_for(lambda: len(pairs()) > 0, what='odom and ground truth of one stamp')
+    with ros_probe.lock:
+        return pairs()[-1]
 
 
 class Repeater:
@@ -60,17 +65,17 @@ class Repeater:
 
 
 def start_sim(processes, ros_probe, namespace, *params):
-    processes.start('sim_node', '--ros-args', '-r', f'__ns:=/{namespace}', *params)
+    process = processes.start('sim_node', '--ros-args', '-r', f'__ns:=/{namespace}', *params)
     truth = ros_probe.collect(Odometry, f'/{namespace}/ground_truth')
     odom = ros_probe.collect(Odometry, f'/{namespace}/odom')
     joints = ros_probe.collect(JointState, f'/{namespace}/joint_states')
     diagnostics = ros_probe.collect(DiagnosticArray, '/diagnostics')
     ros_probe.wait_for(lambda: len(truth) > 0 and len(odom) > 0, what='first ground_truth and odom')
-    return truth, odom, joints, diagnostics
+    return truth, odom, joints, diagnostics, process
 
 
 def test_wheel_commands_move_the_vehicle_as_the_motors_allow(processes, ros_probe):
-    truth, odom, joints, _ = start_sim(processes, ros_probe, 'drive', '-p', 'real_time_factor:=2.0')
+    truth, odom, joints, _, process = start_sim(processes, ros_probe, 'drive', '-p', 'real_time_factor:=0.0')
     clock = ros_probe.collect(Clock, '/clock')
     pub = ros_probe.node.create_publisher(JointState, '/drive/wheel_commands', 10)
     ros_probe.wait_for_subscribers(pub)
@@ -93,15 +98,17 @@ def test_wheel_commands_move_the_vehicle_as_the_motors_allow(processes, ros_prob
     p = last_truth.pose.pose.position
     assert p.y == pytest.approx(p.x, rel=0.02)
     # Encoder odometry and ground truth agree (no slip is modelled; 768-count encoders).
-    match = odom_at(ros_probe, odom, last_truth.header.stamp)
-    assert match.pose.pose.position.x == pytest.approx(p.x, abs=5e-3)
-    assert match.pose.pose.position.y == pytest.approx(p.y, abs=5e-3)
+    pair_truth, pair_odom = latest_pair(ros_probe, truth, odom)
+    assert pair_truth.pose.pose.position.x > 0.3
+    assert pair_odom.pose.pose.position.x == pytest.approx(pair_truth.pose.pose.position.x, abs=5e-3)
+    assert pair_odom.pose.pose.position.y == pytest.approx(pair_truth.pose.pose.position.y, abs=5e-3)
     stamps = [c.clock.sec + c.clock.nanosec * 1e-9 for c in clock]
     assert len(stamps) > 10 and all(b > a for a, b in itertools.pairwise(stamps))
+    assert processes.stop(process) == 0  # Ctrl-C while simulating flat out: a clean exit
 
 
 def test_bad_commands_do_nothing_and_are_counted(processes, ros_probe):
-    truth, _, joints, diagnostics = start_sim(processes, ros_probe, 'bad', '-p', 'cmd_timeout:=30.0')
+    truth, _, joints, diagnostics, _ = start_sim(processes, ros_probe, 'bad', '-p', 'cmd_timeout:=30.0')
     pub = ros_probe.node.create_publisher(JointState, '/bad/wheel_commands', 10)
     efforts = ros_probe.node.create_publisher(JointState, '/bad/wheel_efforts', 10)
     ros_probe.wait_for_subscribers(pub)
@@ -135,7 +142,7 @@ def test_bad_commands_do_nothing_and_are_counted(processes, ros_probe):
 
 
 def test_silence_stops_the_wheels_and_efforts_drive_the_moments(processes, ros_probe):
-    truth, _, joints, diagnostics = start_sim(processes, ros_probe, 'quiet', '-p', 'cmd_timeout:=0.3')
+    truth, _, joints, diagnostics, _ = start_sim(processes, ros_probe, 'quiet', '-p', 'cmd_timeout:=0.3')
     marker = ros_probe.collect(Marker, '/quiet/vehicle_marker')
     path = ros_probe.collect(Path, '/quiet/path')
     efforts = ros_probe.node.create_publisher(JointState, '/quiet/wheel_efforts', 10)
@@ -173,5 +180,7 @@ def test_sim_stack_cmd_vel_drives_the_simulated_vehicle(processes, ros_probe):
     # odom comes from the simulator's encoders only (the kinematics node's odom is off): one odom
     # per ground-truth sample, not two.
     assert len(odom) <= len(truth) + 2
-    match = odom_at(ros_probe, odom, last.header.stamp)
-    assert match.pose.pose.position.y == pytest.approx(last.pose.pose.position.y, abs=5e-3)
+    pair_truth, pair_odom = latest_pair(ros_probe, truth, odom)
+    assert pair_truth.pose.pose.position.y > 0.15
+    assert pair_odom.pose.pose.position.y == pytest.approx(pair_truth.pose.pose.position.y, abs=5e-3)
+    assert pair_odom.pose.pose.position.x == pytest.approx(pair_truth.pose.pose.position.x, abs=5e-3)
