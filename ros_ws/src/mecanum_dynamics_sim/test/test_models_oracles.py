@@ -158,3 +158,26 @@ def test_multiplier_equations_3139_3151_and_the_3143_typo():
         phidd = qdd[3:]
         np.testing.assert_allclose(J1 * phidd, M + np.array([1, -1, -1, -1]) * lam * R, atol=1e-12)
     assert printed_off > 1e-3
+
+
+def test_kinetic_energy_3102_equals_the_sum_over_the_bodies():
+    """(3.102) against chassis + four wheels from (3.97)-(3.100), and the Maggi form's 1/2 xi^T Mt xi."""
+    p = VehicleParams(rho_front=0.12, rho_rear=0.28)
+    kkt, maggi = SuggestedKKTModel(p), SuggestedModel(p)
+    l, r1, r2 = p.half_track, p.rho_rear, p.rho_front
+    for _ in range(10):
+        y, _, psi, xd, yd, psid = random_case(p)
+        c, s = np.cos(psi), np.sin(psi)
+        wheels = [  # (3.97)-(3.100)
+            (xd - r2 * psid * s - l * psid * c, yd + r2 * psid * c - l * psid * s),
+            (xd - r2 * psid * s + l * psid * c, yd + r2 * psid * c + l * psid * s),
+            (xd + r1 * psid * s - l * psid * c, yd - r1 * psid * c - l * psid * s),
+            (xd + r1 * psid * s + l * psid * c, yd - r1 * psid * c + l * psid * s),
+        ]
+        phid = y[10:14]
+        energy = (0.5 * p.m0 * (xd**2 + yd**2) + 0.5 * p.J0 * psid**2
+                  + sum(0.5 * p.m1 * (u**2 + v**2) for u, v in wheels)
+                  + 0.5 * p.J1 * np.sum(phid**2) + 4 * 0.5 * p.J2 * psid**2)   # (3.95), (3.96)
+        assert float(kkt.kinetic_energy(y)) == pytest.approx(energy, rel=1e-12)
+        ym = np.concatenate([[0.0, 0.0, psi, xd, yd, psid], np.zeros(4)])
+        assert float(maggi.kinetic_energy(ym)) == pytest.approx(energy, rel=1e-12)
