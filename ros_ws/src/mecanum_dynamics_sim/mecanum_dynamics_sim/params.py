@@ -13,6 +13,14 @@ from dataclasses import dataclass, field
 from mecanum_kinematics import MecanumGeometry
 
 
+class _FormulaValue(float):
+    """A float computed from the thesis's inertia formula (not given by the user).
+
+    ``dataclasses.replace(params, rho_front=...)`` copies every field; marking the computed inertias
+    lets __post_init__ recompute them for the new geometry instead of keeping stale values.
+    """
+
+
 def _number(name: str, value: object, *, positive: bool = True, allow_zero: bool = False) -> float:
     try:
         number = float(value)  # type: ignore[arg-type]
@@ -85,7 +93,8 @@ class VehicleParams:
         }
         for name, default in defaults.items():
             value = getattr(self, name)
-            set_field(self, name, default if value is None else _number(name, value, allow_zero=True))
+            given = value is not None and not isinstance(value, _FormulaValue)
+            set_field(self, name, _number(name, value, allow_zero=True) if given else _FormulaValue(default))
         set_field(self, 'viscous_friction', _number('viscous_friction', self.viscous_friction,
                                                     allow_zero=True))
         set_field(self, 'dry_friction', _four('dry_friction', self.dry_friction))
@@ -157,7 +166,8 @@ class WheelchairParams:
         }
         for name, default in defaults.items():
             value = getattr(self, name)
-            set_field(self, name, default if value is None else _number(name, value, allow_zero=True))
+            given = value is not None and not isinstance(value, _FormulaValue)
+            set_field(self, name, _number(name, value, allow_zero=True) if given else _FormulaValue(default))
 
     @property
     def total_mass(self) -> float:
