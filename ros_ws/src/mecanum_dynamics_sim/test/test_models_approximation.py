@@ -99,8 +99,9 @@ def test_vehicle_params_defaults_and_validation():
     assert VehicleParams(J0=1.5).J0 == 1.5
     # dataclasses.replace recomputes the formula inertias for the new geometry, keeps given ones
     moved = dataclasses.replace(p, rho_front=0.1, rho_rear=0.1, m1=1.0)
-    assert moved.J0 == pytest.approx(20 / 12 * (4 * 0.18**2 + 0.2**2))
-    assert moved.J1 == pytest.approx(0.05**2 / 2)
+    chassis, wheel = moved.J0, moved.J1
+    assert chassis == pytest.approx(20 / 12 * (4 * 0.18**2 + 0.2**2))
+    assert wheel == pytest.approx(0.05**2 / 2)
     assert dataclasses.replace(VehicleParams(J0=1.5), rho_front=0.1).J0 == 1.5
     assert p.geometry.half_track == 0.18 and p.mass == pytest.approx(21.2)
     for bad in ({'m0': -1}, {'m0': math.nan}, {'wheel_radius': 0}, {'rho_front': -0.1},
