@@ -44,6 +44,14 @@ class SuggestedKKTModel(Model):
         # sigma = (+1, -1, -1, -1) reproducing the thesis's f_a^b of (3.131)-(3.137).
         self.sigma = np.array([1.0, -1.0, -1.0, -1.0])
         self.inverse_body_mass = np.linalg.inv(body_mass_matrix(params))
+        # the psi-independent part of the KKT matrix, for the single-state fast path of _solve
+        template = np.zeros((11, 11))
+        template[:7, :7] = self.mass_matrix(0.0)
+        template[:3, :3] = np.diag([self.m, self.m, self.jc])
+        template[7:, 3:7] = np.diag(self.sigma * self.radius)
+        template[3:7, 7:] = -template[7:, 3:7].T
+        self._template = template
+        self._signed_jacobian = self.sigma[:, None] * self.jacobian
 
     def pack(self, state: VehicleState) -> Array:
         c, s = np.cos(state.psi), np.sin(state.psi)
@@ -82,7 +90,30 @@ class SuggestedKKTModel(Model):
         out[..., idx, 3 + idx] = self.sigma * self.radius
         return out
 
+    def _solve_one(self, y: Array, moments: Array) -> tuple[Array, Array]:
+        """_solve for one state: the same KKT system, filled into a preassembled 11x11 matrix."""
+        psi, xd, yd, psid = float(y[2]), float(y[7]), float(y[8]), float(y[9])
+        c, s = np.cos(psi), np.sin(psi)
+        vx, vy = c * xd + s * yd, c * yd - s * xd
+        kkt = self._template.copy()
+        kkt[0, 2] = kkt[2, 0] = -self.d * s
+        kkt[1, 2] = kkt[2, 1] = self.d * c
+        rot_t = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+        a_xyz = -self._signed_jacobian @ rot_t
+        kkt[7:, :3] = a_xyz
+        kkt[:3, 7:] = -a_xyz.T
+        rhs = np.empty(11)
+        rhs[0] = self.d * psid**2 * c
+        rhs[1] = self.d * psid**2 * s
+        rhs[2] = 0.0
+        rhs[3:7] = effective_moments(self.params, np.asarray(moments, dtype=float), y[10:14])
+        rhs[7:] = self._signed_jacobian @ np.array([psid * vy, -psid * vx, 0.0])
+        sol = np.linalg.solve(kkt, rhs)
+        return sol[:7], sol[7:]
+
     def _solve(self, y: Array, moments: Array) -> tuple[Array, Array]:
+        if y.ndim == 1:
+            return self._solve_one(y, moments)
         psi = y[..., 2]
         qd = y[..., 7:14]
         xd, yd, psid = qd[..., 0], qd[..., 1], qd[..., 2]
