@@ -280,6 +280,27 @@ class BatchTrajectory:
     work: Array
 
 
+_EXACT_HEADING_EVERY = 32  # steps between exact cos/sin of the heading in simulate_batch
+_SMALL_ANGLE = 0.25  # rad: below it the Taylor series of _rotated is exact to < 1e-16
+
+
+def _rotated(c: Array, s: Array, angle: Array) -> tuple[Array, Array]:
+    """cos and sin of (heading + angle) from those of the heading, for small per-stage angles.
+
+    numpy's cos/sin of 10 000 headings cost 100 times a multiplication; the stage increments
+    (wz dt <= 0.25 rad) only need their Taylor series (truncation < 3e-17 there).
+    """
+    if np.max(np.abs(angle), initial=0.0) > _SMALL_ANGLE:
+        cd, sd = np.cos(angle), np.sin(angle)
+    else:
+        a2 = angle * angle
+        cd = 1.0 - a2 * (0.5 - a2 * (1.0 / 24 - a2 * (1.0 / 720 - a2 * (1.0 / 40320 - a2 * (
+            1.0 / 3628800 - a2 / 479001600)))))
+        sd = angle * (1.0 - a2 * (1.0 / 6 - a2 * (1.0 / 120 - a2 * (1.0 / 5040 - a2 * (
+            1.0 / 362880 - a2 / 39916800)))))
+    return c * cd - s * sd, s * cd + c * sd
+
+
 class _BatchConstants:
     """The Maggi-form constants of n vehicles, shared (one parameter set) or per vehicle (n, ...)."""
 
@@ -361,9 +382,8 @@ def simulate_batch(params: VehicleParams | list[VehicleParams],
     i00, i01, i02, i10, i11, i12, i20, i21, i22 = k.inv
     m, d = k.m, k.d
 
-    def rates(p, u, v, w, f):
-        # f: force row of Mt^-1 J^T M / R, (3, n)
-        c, s = np.cos(p), np.sin(p)
+    def rates(c, s, u, v, w, f):
+        # c, s: cos and sin of the stage heading; f: force row of Mt^-1 J^T M / R, (3, n)
         vx = c * u + s * v
         vy = c * v - s * u
         cx = -w * (m * vy + d * w)
@@ -387,26 +407,34 @@ def simulate_batch(params: VehicleParams | list[VehicleParams],
     h = 0.5 * dt
     q = dt / 6.0
     ma = moments_at(0, t0) if steps else None
+    constant = table is not None and table.ndim == 2
+    if constant:
+        fa, ba = forces(table)
     for step in range(steps):
         t = t0 + step * dt
         if table is None:
             mb, mc = moments_at(step, t + h), moments_at(step, t + dt)
-        else:
+        elif not constant:
             ma = mb = mc = moments_at(step, t)
-        fa, ba = forces(ma)
-        if mb is ma:
-            fb, bb = fa, ba
+        if constant:
+            fb, bb, fc, bc = fa, ba, fa, ba
         else:
-            fb, bb = forces(mb)
-        fc, bc = (fa, ba) if mc is ma else forces(mc)
-        p, u, v, w = z[2], z[3], z[4], z[5]
-        u1, v1, w1, x1, y1 = rates(p, u, v, w, fa)
-        p2, u2, v2, w2 = p + h * w, u + h * u1, v + h * v1, w + h * w1
-        u2d, v2d, w2d, x2, y2 = rates(p2, u2, v2, w2, fb)
-        p3, u3, v3, w3 = p + h * w2, u + h * u2d, v + h * v2d, w + h * w2d
-        u3d, v3d, w3d, x3, y3 = rates(p3, u3, v3, w3, fb)
-        p4, u4, v4, w4 = p + dt * w3, u + dt * u3d, v + dt * v3d, w + dt * w3d
-        u4d, v4d, w4d, x4, y4 = rates(p4, u4, v4, w4, fc)
+            fa, ba = forces(ma)
+            fb, bb = (fa, ba) if mb is ma else forces(mb)
+            fc, bc = (fa, ba) if mc is ma else forces(mc)
+        if step % _EXACT_HEADING_EVERY == 0:  # exact cos/sin now and then; rotations in between
+            c, s = np.cos(z[2]), np.sin(z[2])
+        u, v, w = z[3], z[4], z[5]
+        u1, v1, w1, x1, y1 = rates(c, s, u, v, w, fa)
+        u2, v2, w2 = u + h * u1, v + h * v1, w + h * w1
+        c2, s2 = _rotated(c, s, h * w)
+        u2d, v2d, w2d, x2, y2 = rates(c2, s2, u2, v2, w2, fb)
+        u3, v3, w3 = u + h * u2d, v + h * v2d, w + h * w2d
+        c3, s3 = _rotated(c, s, h * w2)
+        u3d, v3d, w3d, x3, y3 = rates(c3, s3, u3, v3, w3, fb)
+        u4, v4, w4 = u + dt * u3d, v + dt * v3d, w + dt * w3d
+        c4, s4 = _rotated(c, s, dt * w3)
+        u4d, v4d, w4d, x4, y4 = rates(c4, s4, u4, v4, w4, fc)
         # work: sum M.phid = (J^T M / R) . xi at each stage
         work = work + q * (ba[0] * x1 + ba[1] * y1 + ba[2] * w
                            + 2.0 * (bb[0] * (x2 + x3) + bb[1] * (y2 + y3) + bb[2] * (w2 + w3))
@@ -417,6 +445,7 @@ def simulate_batch(params: VehicleParams | list[VehicleParams],
         z[0] += q * (u + 2.0 * (u2 + u3) + u4)
         z[1] += q * (v + 2.0 * (v2 + v3) + v4)
         z[2] += sw
+        c, s = _rotated(c, s, sw)
         z[3] += q * (u1 + 2.0 * (u2d + u3d) + u4d)
         z[4] += q * (v1 + 2.0 * (v2d + v3d) + v4d)
         z[5] += q * (w1 + 2.0 * (w2d + w3d) + w4d)
@@ -425,7 +454,8 @@ def simulate_batch(params: VehicleParams | list[VehicleParams],
             z[6:10] += k.wheel_rates @ increments
         else:
             z[6:10] += np.einsum('nij,jn->in', k.wheel_rates, increments)
-        ma = mc
+        if table is None:
+            ma = mc
         if (step + 1) % every == 0 or step + 1 == steps:
             records.append((t + dt, z.copy(), work.copy()))
     times = np.array([r[0] for r in records])
