@@ -60,16 +60,9 @@ def thesis_ramp(moments: ArrayLike, ramp_time: float = 2.0) -> ThesisRamp:
 
 
 @dataclass
-class Trajectory:
-    """Samples every dt: pose of C (psi unwrapped), body twist, wheels, moments and energy bookkeeping.
+class _Samples:
+    """What every recorded run holds: times, pose of C (psi unwrapped), body twist, wheels, energy."""
 
-    ``work`` is the integral of sum(M_i phid_i) of the applied moments and ``dissipated`` that of
-    the bearing losses (both from t[0]); without losses kinetic_energy - kinetic_energy[0] == work.
-    ``lambdas`` are the constraint multipliers (N, 4) of ``suggested_kkt`` (None for other models).
-    """
-
-    model: str
-    params: VehicleParams
     t: Array
     x: Array
     y: Array
@@ -79,12 +72,25 @@ class Trajectory:
     wz: Array
     wheel_angles: Array
     wheel_speeds: Array
-    torques: Array
     kinetic_energy: Array
     work: Array
-    dissipated: Array
+
+
+@dataclass
+class Trajectory(_Samples):
+    """Samples every dt: pose of C (psi unwrapped), body twist, wheels, moments and energy bookkeeping.
+
+    ``work`` is the integral of sum(M_i phid_i) of the applied moments and ``dissipated`` that of
+    the bearing losses (both from t[0]); without losses kinetic_energy - kinetic_energy[0] == work.
+    ``lambdas`` are the constraint multipliers (N, 4) of ``suggested_kkt`` (None for other models).
+    """
+
+    model: str = ''
+    params: VehicleParams | None = None
+    torques: Array | None = None
+    dissipated: Array | None = None
     lambdas: Array | None = None
-    raw: Array = field(default=None, repr=False)  # type: ignore[assignment]
+    raw: Array | None = field(default=None, repr=False)
 
     def state_at(self, index: int) -> VehicleState:
         return VehicleState(t=self.t[index], x=self.x[index], y=self.y[index], psi=self.psi[index],
@@ -264,20 +270,8 @@ def simulate(params: VehicleParams, torques: TorqueInput, duration: float, model
 
 
 @dataclass
-class BatchTrajectory:
+class BatchTrajectory(_Samples):
     """Recorded samples of a batch run: arrays (K,) for t and (K, n) / (K, n, 4) per vehicle."""
-
-    t: Array
-    x: Array
-    y: Array
-    psi: Array
-    vx: Array
-    vy: Array
-    wz: Array
-    wheel_angles: Array
-    wheel_speeds: Array
-    kinetic_energy: Array
-    work: Array
 
 
 _EXACT_HEADING_EVERY = 32  # steps between exact cos/sin of the heading in simulate_batch
