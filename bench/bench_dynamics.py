@@ -10,6 +10,7 @@ Runs in well under a minute.
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -49,7 +50,8 @@ def scipy_baseline(model_name: str, duration: float) -> float:
 def main() -> None:
     ramp = thesis_ramp(MOMENTS)
     simulate(PARAMS, ramp, 0.01)  # compile / load the numba kernels once
-    print(f'numba acceleration: {_kernels.ACCELERATED}')
+    print(f'numba acceleration: {_kernels.ACCELERATED}; load average {os.getloadavg()[0]:.1f} on '
+          f'{os.cpu_count()} cores (absolute rates scale with it, the ratios much less)')
     rows = []
     duration = 8.0
     rtf = duration / timed(lambda: simulate(PARAMS, ramp, duration, model='suggested'))

@@ -284,10 +284,14 @@ def _rotated(c: Array, s: Array, angle: Array) -> tuple[Array, Array]:
     numpy's cos/sin of 10 000 headings cost 100 times a multiplication; the stage increments
     (wz dt <= 0.25 rad) only need their Taylor series (truncation < 3e-17 there).
     """
-    if np.max(np.abs(angle), initial=0.0) > _SMALL_ANGLE:
+    largest = np.max(np.abs(angle), initial=0.0)
+    a2 = angle * angle
+    if largest > _SMALL_ANGLE:
         cd, sd = np.cos(angle), np.sin(angle)
+    elif largest < 0.02:  # next terms below 1e-18
+        cd = 1.0 - a2 * (0.5 - a2 * (1.0 / 24 - a2 * (1.0 / 720)))
+        sd = angle * (1.0 - a2 * (1.0 / 6 - a2 * (1.0 / 120 - a2 * (1.0 / 5040))))
     else:
-        a2 = angle * angle
         cd = 1.0 - a2 * (0.5 - a2 * (1.0 / 24 - a2 * (1.0 / 720 - a2 * (1.0 / 40320 - a2 * (
             1.0 / 3628800 - a2 / 479001600)))))
         sd = angle * (1.0 - a2 * (1.0 / 6 - a2 * (1.0 / 120 - a2 * (1.0 / 5040 - a2 * (
