@@ -23,8 +23,9 @@ from . import _kernels
 from .losses import effective_moments
 from .model_base import Model
 from .models import make_model
-from .params import VehicleParams
+from .params import VehicleParams, WheelchairParams
 from .state import VehicleState
+from .wheelchair import simulate_wheelchair
 
 Array = NDArray[np.float64]
 TorqueInput = Callable[[float], ArrayLike] | ArrayLike
@@ -40,7 +41,7 @@ class ThesisRamp:
     Callable with a scalar time (returns (4,)) or an array of times (returns (N, 4)).
     """
 
-    moments: tuple[float, float, float, float]
+    moments: tuple[float, ...]
     ramp_time: float = 2.0
 
     def __call__(self, t: ArrayLike) -> Array:
@@ -50,10 +51,10 @@ class ThesisRamp:
 
 
 def thesis_ramp(moments: ArrayLike, ramp_time: float = 2.0) -> ThesisRamp:
-    """Fig. 4.1's moment profile for the four wheels (N m, FL FR RL RR)."""
+    """Fig. 4.1's moment profile: 4 wheel moments (N m, FL FR RL RR), or 2 for the wheelchair."""
     values = np.asarray(moments, dtype=float).reshape(-1)
-    if values.shape != (4,) or not np.all(np.isfinite(values)):
-        raise ValueError(f'moments must be 4 finite numbers (N m), got {moments!r}')
+    if values.shape not in ((4,), (2,)) or not np.all(np.isfinite(values)):
+        raise ValueError(f'moments must be 4 (or 2) finite numbers (N m), got {moments!r}')
     if not (math.isfinite(ramp_time) and ramp_time >= 0.0):
         raise ValueError(f'ramp_time must be a non-negative number of seconds, got {ramp_time!r}')
     return ThesisRamp(tuple(values.tolist()), float(ramp_time))  # type: ignore[arg-type]
@@ -239,7 +240,14 @@ def simulate(params: VehicleParams, torques: TorqueInput, duration: float, model
 
     ``method``: "rk4" (classical Runge-Kutta, fixed step dt, deterministic) or "adaptive" (scipy
     solve_ivp DOP853 with rtol = atol = 1e-12, output at the same samples).
+    ``model="wheelchair"`` with WheelchairParams and 2 moments runs the two-wheeled model of
+    sec. 3.2 instead (see ``wheelchair.simulate_wheelchair``; initial_state is its 7-vector there).
     """
+    if model == 'wheelchair' or isinstance(params, WheelchairParams):
+        if model != 'wheelchair' or not isinstance(params, WheelchairParams):
+            raise ValueError('the wheelchair model needs WheelchairParams and model="wheelchair"')
+        return simulate_wheelchair(params, torques, duration, dt=dt, method=method,  # type: ignore[return-value]
+                                   initial_state=initial_state)  # type: ignore[arg-type]
     dynamics = make_model(params, model)
     steps = _steps_for(duration, dt)
     start = initial_state if initial_state is not None else VehicleState()

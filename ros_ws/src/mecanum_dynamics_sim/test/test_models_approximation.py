@@ -130,6 +130,10 @@ def test_wheelchair_straight_spin_and_energy():
     straight = simulate_wheelchair(p, lambda t: np.array([5.0, 5.0]) * min(t, 1.0), 3.0)
     assert np.max(np.abs(straight.psi)) == 0.0 and np.max(np.abs(straight.y)) == 0.0
     assert straight.x[-1] > 0.5
+    via_simulate = simulate(p, lambda t: np.array([5.0, 5.0]) * min(t, 1.0), 3.0, model='wheelchair')
+    np.testing.assert_array_equal(via_simulate.x, straight.x)
+    with pytest.raises(ValueError, match='wheelchair'):
+        simulate(VehicleParams(), thesis_ramp([1.0, 1.0]), 1.0, model='wheelchair')
     centred = WheelchairParams(rho=0.0)
     spin = simulate_wheelchair(centred, lambda t: np.array([5.0, -5.0]) * min(t, 1.0), 3.0)
     assert np.max(np.abs(spin.x0)) < 1e-12 and np.max(np.abs(spin.y0)) < 1e-12
