@@ -1,8 +1,8 @@
 """Scalar RK4 kernels of the Maggi-form suggested model, compiled by numba when it is installed.
 
-Pure Python works too (same code, about 3x slower per step than numba would make the whole run
-faster); ``ACCELERATED`` tells which one is in use. The kernels take the model's constants as one
-flat float array ``k``:
+Pure Python runs the same code (tens of times slower: about 10-40x real time for simulate()
+instead of 600-1800x); ``ACCELERATED`` tells which one is in use. The kernels take the model's
+constants as one flat float array ``k``:
     k[0:12]  force gain  Mt^-1 J^T / R  (3x4, row-major)
     k[12:21] Mt^-1 (3x3)
     k[21:33] J / R (4x3): phid = (J / R) xi
@@ -103,8 +103,13 @@ def rk4_run(k, y0, moments, dt, steps):  # pragma: no cover - compiled
     states = np.empty((steps + 1, 10))
     work = np.zeros(steps + 1)
     states[0] = y0
+    y = states[0]
+    total = 0.0
     for n in range(steps):
-        nxt, dw = rk4_step(k, states[n], moments[n, 0], moments[n, 1], moments[n, 2], dt)
-        states[n + 1] = nxt
-        work[n + 1] = work[n] + dw
+        row = moments[n]
+        y, dw = rk4_step(k, y, row[0], row[1], row[2], dt)
+        states[n + 1] = y
+        total += dw
+        work[n + 1] = total
     return states, work
+
