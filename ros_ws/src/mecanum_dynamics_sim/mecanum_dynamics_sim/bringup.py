@@ -10,6 +10,8 @@ parameters reach both nodes, so they agree). The kinematics node's own odometry 
 
 from __future__ import annotations
 
+import time
+
 import rclpy
 from mecanum_kinematics.node import KinematicsNode, run_until_shutdown
 from rclpy.executors import MultiThreadedExecutor
@@ -19,6 +21,17 @@ from rclpy.signals import SignalHandlerOptions
 from .node import SimNode, interruptible
 
 
+def wait_for_callbacks(executor: MultiThreadedExecutor, timeout: float) -> None:
+    """Wait (bounded) until the callbacks handed to the worker threads have finished.
+
+    rclpy 7.1's Executor.shutdown skips its own wait for callbacks in flight, and a callback that
+    publishes after the context is shut down logs an error: wait for them before shutting down."""
+    deadline = time.monotonic() + timeout
+    tasks = list(getattr(executor, '_futures', []))
+    while time.monotonic() < deadline and not all(task.done() for task in tasks):
+        time.sleep(0.01)
+
+
 def main(args: list[str] | None = None) -> None:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     kinematics = KinematicsNode(parameter_overrides=[Parameter('publish_odom', value=False)])
@@ -26,7 +39,13 @@ def main(args: list[str] | None = None) -> None:
     executor = MultiThreadedExecutor(num_threads=2)
     executor.add_node(kinematics)
     executor.add_node(sim)
-    run_until_shutdown(interruptible(executor.spin), kinematics.publish_zero)
+
+    def on_shutdown() -> None:
+        wait_for_callbacks(executor, timeout=2.0)
+        kinematics.publish_zero()
+        executor.shutdown(timeout_sec=2.0)
+
+    run_until_shutdown(interruptible(executor.spin), on_shutdown)
 
 
 if __name__ == '__main__':

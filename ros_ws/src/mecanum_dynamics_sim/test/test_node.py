@@ -160,7 +160,7 @@ def test_silence_stops_the_wheels_and_efforts_drive_the_moments(processes, ros_p
 
 
 def test_sim_stack_cmd_vel_drives_the_simulated_vehicle(processes, ros_probe):
-    processes.start('sim_stack', '--ros-args', '-r', '__ns:=/stack', '-p', 'real_time_factor:=2.0')
+    stack = processes.start('sim_stack', '--ros-args', '-r', '__ns:=/stack', '-p', 'real_time_factor:=2.0')
     odom = ros_probe.collect(Odometry, '/stack/odom')
     truth = ros_probe.collect(Odometry, '/stack/ground_truth')
     pub = ros_probe.node.create_publisher(Twist, '/stack/cmd_vel', 10)
@@ -184,3 +184,7 @@ def test_sim_stack_cmd_vel_drives_the_simulated_vehicle(processes, ros_probe):
     assert pair_truth.pose.pose.position.y > 0.15
     assert pair_odom.pose.pose.position.y == pytest.approx(pair_truth.pose.pose.position.y, abs=5e-3)
     assert pair_odom.pose.pose.position.x == pytest.approx(pair_truth.pose.pose.position.x, abs=5e-3)
+    # Ctrl-C: a clean exit, no callback left publishing into a shut-down context.
+    assert processes.stop(stack) == 0
+    log = processes.started[-1][1].read_text()
+    assert 'Traceback' not in log and 'never retrieved' not in log
