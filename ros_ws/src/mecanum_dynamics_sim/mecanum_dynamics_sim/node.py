@@ -19,11 +19,20 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, TransformStamped
 from mecanum_kinematics import WheelOdometry
-from mecanum_kinematics.node import JOINT_NAMES, quaternion_from_yaw, run_until_shutdown
+
+# Shared with the kinematics node: its parameter-descriptor helper, and TFMessage (None where
+# tf2_msgs is missing, as with the PyPI wheels).
+from mecanum_kinematics.node import (
+    JOINT_NAMES,
+    TFMessage,
+    _descriptor,
+    quaternion_from_yaw,
+    run_until_shutdown,
+)
 from nav_msgs.msg import Odometry, Path
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -38,12 +47,6 @@ from .motor import MotorParams
 from .params import VehicleParams
 from .state import VehicleState
 
-try:  # TF needs tf2_msgs, which a stock Jazzy install has and the PyPI wheels do not.
-    from geometry_msgs.msg import TransformStamped
-    from tf2_msgs.msg import TFMessage
-except ImportError:  # pragma: no cover - depends on the installation
-    TFMessage = None
-
 THROTTLE_S = 5.0
 VEHICLE_PARAMETERS = ('wheel_radius', 'half_track', 'rho_front', 'rho_rear', 'roller_angles', 'm0', 'm1')
 RUNTIME_PARAMETERS = ('publish_rate', 'real_time_factor', 'cmd_timeout', 'max_command_speed',
@@ -52,12 +55,21 @@ RUNTIME_PARAMETERS = ('publish_rate', 'real_time_factor', 'cmd_timeout', 'max_co
 MAX_CHUNKS_PER_TICK = 50  # publish periods simulated per timer call at most (stays responsive)
 
 
-def _descriptor(text: str, low: float | None = None, high: float | None = None,
-                read_only: bool = False) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(description=text, read_only=read_only)
-    if low is not None and high is not None:
-        descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high)]
-    return descriptor
+def odometry_message(stamp: Time, frame: str, child: str, x: float, y: float, yaw: float,
+                     vx: float, vy: float, wz: float) -> Odometry:
+    """nav_msgs/Odometry of a planar pose in ``frame`` and a body twist in ``child`` (REP-105)."""
+    msg = Odometry()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame
+    msg.child_frame_id = child
+    msg.pose.pose.position.x = x
+    msg.pose.pose.position.y = y
+    o = msg.pose.pose.orientation
+    o.x, o.y, o.z, o.w = quaternion_from_yaw(yaw)
+    msg.twist.twist.linear.x = vx
+    msg.twist.twist.linear.y = vy
+    msg.twist.twist.angular.z = wz
+    return msg
 
 
 def stamp_of(seconds: float) -> Time:
@@ -240,21 +252,20 @@ class SimNode(Node):
             throttle_duration_sec=THROTTLE_S)
 
     def _on_wheel_commands(self, msg: JointState) -> None:
-        self.counters.wheel_commands += 1
-        values = pick_joints(msg, 'velocity', self.joint_names, self._cached['max_command_speed'])
-        if isinstance(values, str):
-            self._reject('wheel_commands', values)
-            return
-        self.drive.set_speed_targets(values)
-        self._command_received()
+        self._take(msg, 'wheel_commands', 'velocity', 'max_command_speed', self.drive.set_speed_targets)
 
     def _on_wheel_efforts(self, msg: JointState) -> None:
-        self.counters.wheel_efforts += 1
-        values = pick_joints(msg, 'effort', self.joint_names, self._cached['max_command_effort'])
+        self._take(msg, 'wheel_efforts', 'effort', 'max_command_effort', self.drive.set_torques)
+
+    def _take(self, msg: JointState, kind: str, field: str, limit: str,
+              apply: Callable[[np.ndarray], None]) -> None:
+        """Count the message; apply its four values, or reject it and keep the previous command."""
+        setattr(self.counters, kind, getattr(self.counters, kind) + 1)
+        values = pick_joints(msg, field, self.joint_names, self._cached[limit])
         if isinstance(values, str):
-            self._reject('wheel_efforts', values)
+            self._reject(kind, values)
             return
-        self.drive.set_torques(values)
+        apply(values)
         self._command_received()
 
     def _command_received(self) -> None:
@@ -311,32 +322,14 @@ class SimNode(Node):
         self.joint_pub.publish(joints)
 
         frame, child = self._cached['odom_frame_id'], self._cached['base_frame_id']
-        truth = Odometry()
-        truth.header.stamp = stamp
-        truth.header.frame_id = frame
-        truth.child_frame_id = child
-        truth.pose.pose.position.x = state.x
-        truth.pose.pose.position.y = state.y
-        o = truth.pose.pose.orientation
-        o.x, o.y, o.z, o.w = quaternion_from_yaw(state.psi)
-        truth.twist.twist.linear.x = state.vx
-        truth.twist.twist.linear.y = state.vy
-        truth.twist.twist.angular.z = state.wz
+        truth = odometry_message(stamp, frame, child, state.x, state.y, state.psi,
+                                 state.vx, state.vy, state.wz)
         self.truth_pub.publish(truth)
 
         odom_state = self.odometry.update(encoders, state.t)
         if odom_state is not None:
-            odom = Odometry()
-            odom.header.stamp = stamp
-            odom.header.frame_id = frame
-            odom.child_frame_id = child
-            odom.pose.pose.position.x = odom_state.x
-            odom.pose.pose.position.y = odom_state.y
-            q = odom.pose.pose.orientation
-            q.x, q.y, q.z, q.w = quaternion_from_yaw(odom_state.yaw)
-            odom.twist.twist.linear.x = odom_state.vx
-            odom.twist.twist.linear.y = odom_state.vy
-            odom.twist.twist.angular.z = odom_state.wz
+            odom = odometry_message(stamp, frame, child, odom_state.x, odom_state.y, odom_state.yaw,
+                                    odom_state.vx, odom_state.vy, odom_state.wz)
             self.odom_pub.publish(odom)
             if self.tf_pub is not None and self._cached['publish_tf']:
                 transform = TransformStamped()
