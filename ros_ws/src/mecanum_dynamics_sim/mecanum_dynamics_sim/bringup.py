@@ -13,10 +13,11 @@ from __future__ import annotations
 import time
 
 import rclpy
-from mecanum_kinematics.node import KinematicsNode, run_until_shutdown
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
+
+from mecanum_kinematics.node import KinematicsNode, run_until_shutdown
 
 from .node import SimNode, interruptible
 

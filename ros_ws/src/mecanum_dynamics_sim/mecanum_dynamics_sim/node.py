@@ -20,6 +20,15 @@ import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, TransformStamped
+from nav_msgs.msg import Odometry, Path
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from visualization_msgs.msg import Marker
+
 from mecanum_kinematics import WheelOdometry
 
 # Shared with the kinematics node: its parameter-descriptor helper, and TFMessage (None where
@@ -31,14 +40,6 @@ from mecanum_kinematics.node import (
     quaternion_from_yaw,
     run_until_shutdown,
 )
-from nav_msgs.msg import Odometry, Path
-from rcl_interfaces.msg import SetParametersResult
-from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
-from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-from visualization_msgs.msg import Marker
 
 from .control import PidGains
 from .drive import DrivenVehicle

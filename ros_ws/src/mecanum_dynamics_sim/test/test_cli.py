@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from mecanum_dynamics_sim.cli import CSV_COLUMNS, main
 from mecanum_dynamics_sim.scenarios import SCENARIOS, get_scenario
 

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+
 from mecanum_dynamics_sim.drive import DrivenVehicle, with_rotor_inertia
 from mecanum_dynamics_sim.motor import MotorParams
 from mecanum_dynamics_sim.params import VehicleParams

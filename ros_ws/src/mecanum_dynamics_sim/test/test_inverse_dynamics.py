@@ -6,11 +6,12 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.linalg import null_space
+
 from mecanum_dynamics_sim.inverse_dynamics import InverseDynamics, inverse_dynamics
 from mecanum_dynamics_sim.params import VehicleParams
 from mecanum_dynamics_sim.state import VehicleState
 from mecanum_dynamics_sim.stepper import VehicleSimulator
-from scipy.linalg import null_space
 
 finite = st.floats(-2.0, 2.0)
 

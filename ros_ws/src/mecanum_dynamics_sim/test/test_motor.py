@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+
 from mecanum_dynamics_sim.motor import RPM, MotorParams
 
 MOTOR = MotorParams()

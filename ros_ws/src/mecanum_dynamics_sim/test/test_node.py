@@ -8,13 +8,14 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
-from mecanum_dynamics_sim.motor import MotorParams
-from mecanum_kinematics import MecanumGeometry
-from mecanum_kinematics.node import JOINT_NAMES
 from nav_msgs.msg import Odometry, Path
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker
+
+from mecanum_dynamics_sim.motor import MotorParams
+from mecanum_kinematics import MecanumGeometry
+from mecanum_kinematics.node import JOINT_NAMES
 
 pytestmark = pytest.mark.ros
 
