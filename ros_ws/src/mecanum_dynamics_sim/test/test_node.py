@@ -9,6 +9,9 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry, Path
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker
@@ -34,6 +37,20 @@ def counter(diagnostics, namespace, key):
     values = [int(kv.value) for array in diagnostics for status in array.status
               if f'/{namespace}/' in status.name for kv in status.values if kv.key == key]
     return max(values, default=0)
+
+
+def set_doubles(ros_probe, node_name, **values):
+    """Ask the node to set double parameters one by one; the list of (name, accepted)."""
+    client = ros_probe.node.create_client(SetParameters, f'{node_name}/set_parameters')
+    assert client.wait_for_service(timeout_sec=15.0)
+    answers = []
+    for name, value in values.items():
+        request = SetParameters.Request(parameters=[ParameterMsg(
+            name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))])
+        future = client.call_async(request)
+        ros_probe.wait_for(future.done, what=f'set {name}')
+        answers.append((name, future.result().results[0].successful))
+    return answers
 
 
 def latest_pair(ros_probe, truth, odom):
@@ -158,6 +175,11 @@ def test_silence_stops_the_wheels_and_efforts_drive_the_moments(processes, ros_p
     assert truth[-1].pose.pose.position.x > 0.0
     ros_probe.wait_for(lambda: len(marker) > 0 and len(path) > 0, what='marker and path')
     assert marker[-1].header.frame_id == 'odom' and len(path[-1].poses) > 1
+    # Invalid updates are refused, valid ones taken.
+    assert set_doubles(ros_probe, '/quiet/sim_node', pid_kp=-1.0, real_time_factor=5000.0,
+                       publish_rate=0.0, cmd_timeout=math.nan, pid_ki=1.0, publish_rate_=0.0) == [
+        ('pid_kp', False), ('real_time_factor', False), ('publish_rate', False), ('cmd_timeout', False),
+        ('pid_ki', True), ('publish_rate_', False)]
 
 
 def test_sim_stack_cmd_vel_drives_the_simulated_vehicle(processes, ros_probe):
