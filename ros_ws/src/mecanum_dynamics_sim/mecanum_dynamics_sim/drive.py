@@ -153,9 +153,9 @@ class DrivenVehicle:
         if self._mode == 'speed':
             if self._step_count % self._steps_per_control == 0:
                 self._duty = self.pid.update(self._targets, wheel_speeds)
-            torques = self.motor.torque(self._duty, wheel_speeds)
+            torques = self.motor.torque_floats(self._duty.tolist(), wheel_speeds.tolist())
         elif self._mode == 'duty':
-            torques = self.motor.torque(self._duty, wheel_speeds)
+            torques = self.motor.torque_floats(self._duty.tolist(), wheel_speeds.tolist())
         else:
             torques = self._torques.copy()
         self._motor_torques = np.asarray(torques, dtype=float)

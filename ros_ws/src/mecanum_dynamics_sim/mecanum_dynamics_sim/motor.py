@@ -122,6 +122,15 @@ class MotorParams:
         unlimited = gain * self.current(duty, wheel_speed)
         return np.clip(unlimited, -self.max_torque, self.max_torque)
 
+    def torque_floats(self, duty: list[float], wheel_speed: list[float]) -> list[float]:
+        """``torque`` on plain floats (the simulator's per-step path: numpy costs more than the
+        arithmetic for four wheels). Same formula, same clipping."""
+        gain = self.efficiency * self.gear_ratio * self.torque_constant / self.resistance
+        emf = self.back_emf_constant * self.gear_ratio
+        volts, limit = self.voltage, self.max_torque
+        return [min(max(gain * (min(max(d, -1.0), 1.0) * volts - emf * w), -limit), limit)
+                for d, w in zip(duty, wheel_speed, strict=True)]
+
     def steady_speed(self, duty: float, torque: float) -> float:
         """Wheel speed (rad/s) at which the motor gives ``torque`` (N m) at ``duty`` (no current limit)."""
         return (float(np.clip(duty, -1.0, 1.0)) * self.no_load_speed - torque / self.damping)

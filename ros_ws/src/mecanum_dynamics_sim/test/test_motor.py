@@ -65,6 +65,13 @@ def test_torque_is_linear_in_duty_and_speed_inside_the_limit(duty, speed):
     assert float(unlimited.torque(duty, speed)) == pytest.approx(expected, rel=1e-12, abs=1e-12)
 
 
+@given(duty=st.lists(st.floats(-2.0, 2.0), min_size=4, max_size=4),
+       speed=st.lists(st.floats(-30.0, 30.0), min_size=4, max_size=4))
+def test_float_path_equals_the_array_path(duty, speed):
+    np.testing.assert_allclose(MOTOR.torque_floats(duty, speed), MOTOR.torque(duty, speed),
+                               rtol=1e-12, atol=1e-12)
+
+
 @given(duty=st.floats(0.01, 1.0), fraction=st.floats(0.0, 1.0))
 def test_motoring_never_makes_energy(duty, fraction):
     speed = fraction * duty * MOTOR.no_load_speed
