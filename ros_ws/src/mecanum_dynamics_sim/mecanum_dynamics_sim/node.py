@@ -413,7 +413,12 @@ def interruptible(spin: Callable[[], None]) -> Callable[[], None]:
 
 def main(args: list[str] | None = None) -> None:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = SimNode()
+    try:
+        node = SimNode()
+    except (ValueError, TypeError) as error:  # a bad vehicle/model/rate parameter at start-up
+        rclpy.logging.get_logger('sim_node').fatal(f'cannot start: {error}')
+        rclpy.try_shutdown()
+        raise SystemExit(2) from None
     run_until_shutdown(interruptible(lambda: rclpy.spin(node)), lambda: None)
 
 

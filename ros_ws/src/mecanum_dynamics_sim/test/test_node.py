@@ -211,3 +211,11 @@ def test_sim_stack_cmd_vel_drives_the_simulated_vehicle(processes, ros_probe):
     assert processes.stop(stack) == 0
     log = processes.started[-1][1].read_text()
     assert 'Traceback' not in log and 'never retrieved' not in log
+
+
+@pytest.mark.parametrize('bad', ['model:=foo', 'rho_front:=-1.0', 'control_rate:=300.0'])
+def test_bad_start_up_parameters_end_with_a_message_not_a_traceback(processes, bad):
+    process = processes.start('sim_node', '--ros-args', '-p', bad)
+    assert process.wait(timeout=60) == 2
+    log = processes.started[-1][1].read_text()
+    assert 'cannot start' in log and 'Traceback' not in log
