@@ -16,8 +16,8 @@ times the thesis's 0.9 N m, wheels [1, 2, 3, 4] = [FL, FR, RL, RR]:
 
 Every run ramps its moments linearly from 0 in 2 s and holds them (Fig. 4.1); the thesis's
 figures speak of 8 s runs (Fig. 4.15, 4.16), the default duration here (the complex run: 5.5 s,
-see COMPLEX_DURATION). With 8 s the approximation's lateral arc turns -29430 deg, the thesis's
-Fig. 4.18 box prints -29931 deg.
+see COMPLEX_DURATION). The printed boxes of Figs. 4.17 and 4.18 are met at 6.745 s rather than
+8 s (docs/models.md); ``mecanum_sim scenario ... --duration 6.745`` shows them.
 """
 
 from __future__ import annotations

@@ -67,14 +67,24 @@ def test_complex_run_writes_csv_and_png_that_match_the_box(tmp_path, capsys):
     assert 5.0 < -box['psi_c'] / 360.0 < 6.5
 
 
-def test_lateral_arc_against_the_box_of_fig_4_18(capsys):
-    assert main(['scenario', 'lateral_arc']) == 0
+def test_boxes_of_figs_4_17_and_4_18_at_6_745_s(capsys):
+    # docs/models.md: the thesis's runs pass through its printed boxes at t = 6.745 s (not 8 s);
+    # Fig. 4.17's unprinted mass shift fits rho1 = 0.3, rho2 = 0.1.
+    assert main(['scenario', 'lateral_arc', '--duration', '6.745']) == 0
     printed = boxes(capsys.readouterr().out)
-    # Fig. 4.18 (8 s, centred mass): approximation psi_c -29931.41 deg, suggested Xc -0.51 m, Yc 0.05 m.
-    assert printed['Approximated Model']['psi_c'] == pytest.approx(-29931.41, rel=0.02)
-    assert printed['Approximated Model']['Xc'] == pytest.approx(0.0, abs=0.01)
-    assert printed['Suggested Model']['Xc'] == pytest.approx(-0.51, abs=0.05)
-    assert printed['Suggested Model']['Yc'] == pytest.approx(0.05, abs=0.1)
+    suggested, approximated = printed['Suggested Model'], printed['Approximated Model']
+    assert suggested['psi_c'] == pytest.approx(-19885.38, abs=5.0)
+    assert suggested['Xc'] == pytest.approx(-0.51, abs=0.02)
+    assert suggested['Yc'] == pytest.approx(0.05, abs=0.05)
+    assert approximated['Xc'] == pytest.approx(0.00, abs=0.01)
+    assert approximated['Yc'] == pytest.approx(-27.52, abs=0.05)
+    assert main(['scenario', 'curve', '--model', 'suggested', '--rho-rear', '0.3', '--rho-front', '0.1',
+                 '--duration', '6.745']) == 0
+    curve = boxes(capsys.readouterr().out)['Suggested Model']
+    assert curve['Xc'] == pytest.approx(0.09, abs=0.02)
+    assert curve['Yc'] == pytest.approx(-0.87, abs=0.05)
+    assert curve['psi_c'] == pytest.approx(-13572.09, abs=5.0)
+    assert [curve[f'M{i}'] for i in range(1, 5)] == [0.9, 0.27, 0.9, 0.27]
 
 
 def test_one_model_and_shifted_mass(capsys):
