@@ -1,0 +1,53 @@
+"""sim_stack: kinematics_node and sim_node in one process, so that cmd_vel drives the simulated vehicle.
+
+    sim_stack [--ros-args -r __ns:=/robot1 -p rho_front:=0.15 ...]
+
+cmd_vel -> kinematics_node -> wheel_commands -> sim_node -> odom, ground_truth, joint_states, /clock.
+Both nodes share the process's arguments (namespace, remappings, parameters: vehicle geometry
+parameters reach both nodes, so they agree). The kinematics node's own odometry is switched off
+(``publish_odom:=false``): the simulator publishes ``odom`` from its encoders.
+"""
+
+from __future__ import annotations
+
+import time
+
+import rclpy
+from rclpy.executors import MultiThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+from mecanum_kinematics.node import KinematicsNode, run_until_shutdown
+
+from .node import SimNode, interruptible
+
+
+def wait_for_callbacks(executor: MultiThreadedExecutor, timeout: float) -> None:
+    """Wait (bounded) until the callbacks handed to the worker threads have finished.
+
+    rclpy 7.1's Executor.shutdown skips its own wait for callbacks in flight, and a callback that
+    publishes after the context is shut down logs an error: wait for them before shutting down."""
+    deadline = time.monotonic() + timeout
+    tasks = list(getattr(executor, '_futures', []))
+    while time.monotonic() < deadline and not all(task.done() for task in tasks):
+        time.sleep(0.01)
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    kinematics = KinematicsNode(parameter_overrides=[Parameter('publish_odom', value=False)])
+    sim = SimNode()
+    executor = MultiThreadedExecutor(num_threads=2)
+    executor.add_node(kinematics)
+    executor.add_node(sim)
+
+    def on_shutdown() -> None:
+        wait_for_callbacks(executor, timeout=2.0)
+        kinematics.publish_zero()
+        executor.shutdown(timeout_sec=2.0)
+
+    run_until_shutdown(interruptible(executor.spin), on_shutdown)
+
+
+if __name__ == '__main__':
+    main()
