@@ -14,13 +14,14 @@ import os
 import time
 
 import numpy as np
+from scipy.integrate import solve_ivp
+
 from mecanum_dynamics_sim import _kernels
 from mecanum_dynamics_sim.models import make_model
 from mecanum_dynamics_sim.params import VehicleParams
 from mecanum_dynamics_sim.simulate import simulate, simulate_batch, thesis_ramp
 from mecanum_dynamics_sim.state import VehicleState
 from mecanum_dynamics_sim.stepper import VehicleSimulator
-from scipy.integrate import solve_ivp
 
 PARAMS = VehicleParams(rho_front=0.15, rho_rear=0.25)
 MOMENTS = (1.0, -0.8, -0.5, 1.0)  # the complex run of Fig. 4.19

@@ -36,10 +36,10 @@ from mecanum_kinematics import WheelOdometry
 from mecanum_kinematics.node import (
     JOINT_NAMES,
     TFMessage,
-    _descriptor,
     quaternion_from_yaw,
     run_until_shutdown,
 )
+from mecanum_kinematics.node import parameter_descriptor as describe
 
 from .control import PidGains
 from .drive import DrivenVehicle
@@ -116,42 +116,42 @@ class SimNode(Node):
         super().__init__('sim_node', **kwargs)
         vendor = PidGains.from_vendor()
         declare = self.declare_parameter
-        declare('model', 'suggested', _descriptor(f'dynamics model: {", ".join(sorted(MODELS))}',
+        declare('model', 'suggested', describe(f'dynamics model: {", ".join(sorted(MODELS))}',
                                                   read_only=True))
-        declare('physics_rate', 1000.0, _descriptor('RK4 steps per simulated second (Hz)', read_only=True))
-        declare('control_rate', 100.0, _descriptor('speed PID rate (Hz), 10 ms as on the Nexus board; '
+        declare('physics_rate', 1000.0, describe('RK4 steps per simulated second (Hz)', read_only=True))
+        declare('control_rate', 100.0, describe('speed PID rate (Hz), 10 ms as on the Nexus board; '
                                                    'physics_rate must be a multiple', read_only=True))
-        declare('publish_rate', 50.0, _descriptor('odom/joint_states/ground_truth/clock rate (Hz of '
+        declare('publish_rate', 50.0, describe('odom/joint_states/ground_truth/clock rate (Hz of '
                                                   'simulated time)'))
-        declare('real_time_factor', 1.0, _descriptor('simulated s per wall s; 0: as fast as possible',
+        declare('real_time_factor', 1.0, describe('simulated s per wall s; 0: as fast as possible',
                                                      0.0, 1000.0))
-        declare('wheel_radius', 0.05, _descriptor('wheel radius R (m), Table 4.2', read_only=True))
-        declare('half_track', 0.18, _descriptor('l: centre of mass to each wheel plane (m)', read_only=True))
-        declare('rho_front', 0.2, _descriptor('rho2: centre of mass to the front axle (m)', read_only=True))
-        declare('rho_rear', 0.2, _descriptor('rho1: centre of mass to the rear axle (m)', read_only=True))
+        declare('wheel_radius', 0.05, describe('wheel radius R (m), Table 4.2', read_only=True))
+        declare('half_track', 0.18, describe('l: centre of mass to each wheel plane (m)', read_only=True))
+        declare('rho_front', 0.2, describe('rho2: centre of mass to the front axle (m)', read_only=True))
+        declare('rho_rear', 0.2, describe('rho1: centre of mass to the rear axle (m)', read_only=True))
         declare('roller_angles', [math.pi / 4] * 4,
-                _descriptor('delta1..delta4 (rad): roller axis to wheel axle, FL FR RL RR', read_only=True))
-        declare('m0', 20.0, _descriptor('chassis mass (kg), Table 4.2', read_only=True))
-        declare('m1', 0.3, _descriptor('mass of one wheel (kg), Table 4.2', read_only=True))
-        declare('max_wheel_torque', 0.9, _descriptor('motor driver current limit as wheel moment (N m)',
+                describe('delta1..delta4 (rad): roller axis to wheel axle, FL FR RL RR', read_only=True))
+        declare('m0', 20.0, describe('chassis mass (kg), Table 4.2', read_only=True))
+        declare('m1', 0.3, describe('mass of one wheel (kg), Table 4.2', read_only=True))
+        declare('max_wheel_torque', 0.9, describe('motor driver current limit as wheel moment (N m)',
                                                      read_only=True))
-        declare('initial_x', 0.0, _descriptor('initial x of C (m) in odom', read_only=True))
-        declare('initial_y', 0.0, _descriptor('initial y of C (m) in odom', read_only=True))
-        declare('initial_yaw', 0.0, _descriptor('initial heading (rad)', read_only=True))
-        declare('cmd_timeout', 0.5, _descriptor('no wheel command for this long (s): wheels to zero'))
-        declare('max_command_speed', 50.0, _descriptor('wheel_commands beyond this (rad/s) are rejected'))
-        declare('max_command_effort', 5.0, _descriptor('wheel_efforts beyond this (N m) are rejected'))
-        declare('pid_kp', vendor.kp, _descriptor('speed PID kp (duty per rad/s); vendor Kc 0.31'))
-        declare('pid_ki', vendor.ki, _descriptor('speed PID ki (duty per rad); vendor TauI 0.01 s'))
-        declare('pid_kd', vendor.kd, _descriptor('speed PID kd (duty s per rad); vendor TauD 0'))
-        declare('encoder_counts_per_rev', 768, _descriptor(
+        declare('initial_x', 0.0, describe('initial x of C (m) in odom', read_only=True))
+        declare('initial_y', 0.0, describe('initial y of C (m) in odom', read_only=True))
+        declare('initial_yaw', 0.0, describe('initial heading (rad)', read_only=True))
+        declare('cmd_timeout', 0.5, describe('no wheel command for this long (s): wheels to zero'))
+        declare('max_command_speed', 50.0, describe('wheel_commands beyond this (rad/s) are rejected'))
+        declare('max_command_effort', 5.0, describe('wheel_efforts beyond this (N m) are rejected'))
+        declare('pid_kp', vendor.kp, describe('speed PID kp (duty per rad/s); vendor Kc 0.31'))
+        declare('pid_ki', vendor.ki, describe('speed PID ki (duty per rad); vendor TauI 0.01 s'))
+        declare('pid_kd', vendor.kd, describe('speed PID kd (duty s per rad); vendor TauD 0'))
+        declare('encoder_counts_per_rev', 768, describe(
             'encoder counts per wheel turn for odom and joint_states (12 CPR x 64:1); 0: exact angles',
             read_only=True))
-        declare('wheel_joint_names', JOINT_NAMES, _descriptor('joint names FL, FR, RL, RR', read_only=True))
-        declare('odom_frame_id', 'odom', _descriptor('parent frame of odom, ground_truth, path, marker'))
-        declare('base_frame_id', 'base_link', _descriptor('child frame (at the centre of mass C)'))
-        declare('publish_tf', True, _descriptor('odom -> base_link on /tf (where tf2_msgs exists)'))
-        declare('path_length', 2000, _descriptor('poses kept in the path (0: no path)'))
+        declare('wheel_joint_names', JOINT_NAMES, describe('joint names FL, FR, RL, RR', read_only=True))
+        declare('odom_frame_id', 'odom', describe('parent frame of odom, ground_truth, path, marker'))
+        declare('base_frame_id', 'base_link', describe('child frame (at the centre of mass C)'))
+        declare('publish_tf', True, describe('odom -> base_link on /tf (where tf2_msgs exists)'))
+        declare('path_length', 2000, describe('poses kept in the path (0: no path)'))
 
         get = lambda name: self.get_parameter(name).value  # noqa: E731
         self.vehicle = VehicleParams(

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+
 from mecanum_dynamics_sim.approximation import ApproximationModel, approximation_inertia
 from mecanum_dynamics_sim.params import VehicleParams, WheelchairParams
 from mecanum_dynamics_sim.scenarios import SCENARIOS

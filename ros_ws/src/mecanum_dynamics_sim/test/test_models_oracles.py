@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from mecanum_dynamics_sim.params import VehicleParams
 from mecanum_dynamics_sim.suggested import SuggestedModel
 from mecanum_dynamics_sim.suggested_kkt import SuggestedKKTModel

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
 from mecanum_dynamics_sim.params import VehicleParams
 from mecanum_dynamics_sim.scenarios import SCENARIOS
 from mecanum_dynamics_sim.simulate import simulate, simulate_batch, thesis_ramp
