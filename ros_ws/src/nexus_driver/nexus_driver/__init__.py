@@ -1,0 +1,1 @@
+"""Nexus 10011 board: serial protocol, emulator and driver node."""
