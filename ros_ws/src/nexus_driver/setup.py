@@ -22,6 +22,9 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'driver_node = nexus_driver.node:main',
+            'nexus_emulator = nexus_driver.emulator:main',
+            'hardware_stack = nexus_driver.bringup:main',
         ],
     },
 )

@@ -1,0 +1,598 @@
+"""Board emulator: the Nexus 10011 firmware's behaviour on a pseudo-terminal.
+
+``nexus_emulator [--link PATH] [fault switches]`` opens a pty, prints the slave's path on stdout (and
+optionally symlinks it), then behaves like the firmware (docs/protocol.md): HELLO -> VERSION
+handshake before anything else is accepted, ACK/NAK, FEEDBACK streaming at the period set by
+SET_STREAM, the 250 ms command watchdog (motors stop, status flag), ESTOP/CLEAR, SET_PWM, SET_PID.
+The four motors, their speed loop and the vehicle are ``mecanum_dynamics_sim.drive.DrivenVehicle``;
+the encoders are quantised from the simulated wheel angles (768 counts per turn: 12 CPR on one edge
+x 64:1, DESIGN.md 5a), so counts, speeds and motion agree physically.
+
+Only protocol bytes (``protocol.encode_frame``) are ever written to the pty; logs go to stderr.
+
+Fault injection (CLI flags at start, or at run time through ``--control SOCKET``, one text command per
+connection, answered with one JSON line): ``drop P``, ``corrupt P`` (per byte, both directions unless
+``direction tx|rx|both``), ``delay MS`` (board -> host), ``silent on|off`` (the board answers nothing
+and streams nothing, but keeps running), ``reboot`` (counts and board time reset, HELLO required
+again), ``version N`` (claim protocol version N), ``stats``, ``executed`` (the commands the board
+actually obeyed), ``state`` (board time, wheel speeds, counts). SIGUSR1 reboots, SIGUSR2 toggles silence.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import heapq
+import json
+import math
+import os
+import random
+import select
+import signal
+import socket
+import sys
+import time
+import tty
+from collections import deque
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import protocol
+from .protocol import (
+    PROTOCOL_VERSION,
+    Ack,
+    Clear,
+    Estop,
+    Feedback,
+    FrameDecoder,
+    Hello,
+    Nak,
+    NakError,
+    SetPid,
+    SetPwm,
+    SetStream,
+    SetWheelSpeeds,
+    StatusFlag,
+    Version,
+    encode_frame,
+)
+
+COUNTS_PER_TURN = 12 * 64  # 12 CPR encoder on one edge before the 64:1 gearbox (DESIGN.md 5a)
+WATCHDOG_S = 0.250  # no valid command for 250 ms -> motors stop (docs/protocol.md)
+FIRMWARE_VERSION = 1
+SPEED_WINDOW_S = 0.05  # the measured speed is the count difference over this window (as the firmware)
+MAX_WHEEL_SPEED = 15.0  # rad/s, the protocol's range; larger commands are refused (NAK)
+
+
+def _nak_code(*names: str) -> int:
+    """The first NakError member among ``names`` (the codec's spelling), else its first member."""
+    for name in names:
+        if hasattr(NakError, name):
+            return int(getattr(NakError, name))
+    return int(next(iter(NakError)))
+
+
+def _flag(*names: str) -> int:
+    for name in names:
+        if hasattr(StatusFlag, name):
+            return int(getattr(StatusFlag, name))
+    return 0
+
+
+@dataclass
+class Faults:
+    """Byte-level fault injection; ``rng`` is seeded so a test run is reproducible."""
+
+    drop: float = 0.0  # probability per byte
+    corrupt: float = 0.0  # probability per byte (one random bit flipped)
+    delay_ms: float = 0.0  # board -> host latency added to every written chunk
+    direction: str = 'both'  # which way drop/corrupt apply: tx (board -> host), rx or both
+    silent: bool = False  # the board writes nothing at all
+    rng: random.Random = field(default_factory=lambda: random.Random(1))
+
+    def mangle(self, data: bytes, way: str) -> bytes:
+        if self.direction not in (way, 'both') or (self.drop <= 0.0 and self.corrupt <= 0.0):
+            return data
+        out = bytearray()
+        for byte in data:
+            if self.drop > 0.0 and self.rng.random() < self.drop:
+                continue
+            if self.corrupt > 0.0 and self.rng.random() < self.corrupt:
+                byte ^= 1 << self.rng.randrange(8)
+            out.append(byte)
+        return bytes(out)
+
+
+@dataclass
+class BoardStats:
+    rx_bytes: int = 0
+    tx_bytes: int = 0
+    rx_frames: int = 0
+    tx_frames: int = 0
+    commands: int = 0  # SET_WHEEL_SPEEDS obeyed
+    naks: int = 0
+    watchdog_trips: int = 0
+    reboots: int = 0
+    feedback_frames: int = 0
+    decoder: dict[str, int] = field(default_factory=dict)
+
+
+class Board:
+    """The firmware's behaviour around a DrivenVehicle; time is board time in seconds since boot.
+
+    Pure (no I/O): ``receive(bytes, t)`` and ``advance(t)`` return the frames the board writes.
+    """
+
+    def __init__(self, vehicle: Any, *, protocol_version: int = PROTOCOL_VERSION,
+                 counts_per_turn: int = COUNTS_PER_TURN, motor_signs=(1, 1, 1, 1),
+                 encoder_signs=(1, 1, 1, 1), battery_mv: int = 12300) -> None:
+        self.vehicle = vehicle
+        self.protocol_version = int(protocol_version)
+        self.counts_per_turn = int(counts_per_turn)
+        self.motor_signs = np.asarray(motor_signs, dtype=float)
+        self.encoder_signs = np.asarray(encoder_signs, dtype=float)
+        self.battery_mv = int(battery_mv)
+        self.stats = BoardStats()
+        self.executed: deque[tuple[int, tuple[float, ...]]] = deque(maxlen=20000)
+        self._decoder = FrameDecoder()
+        self._flag_watchdog = _flag('WATCHDOG', 'WATCHDOG_TRIPPED')
+        self._flag_estop = _flag('ESTOP', 'E_STOP')
+        self._boot(0.0)
+
+    # ------------------------------------------------------------------ state
+    def _boot(self, t_sim: float) -> None:
+        """Power-on: no handshake, streaming off, motors off, counts zero at the current angles."""
+        self.t = 0.0  # board time, s since boot
+        self._t_offset = t_sim  # vehicle time at boot
+        self.ready = False
+        self.stream_period = 0.0
+        self.next_feedback = math.inf
+        self.estop = False
+        self.watchdog = False
+        self.last_command = -math.inf
+        self.mode = 'stopped'
+        self._seq = 0
+        self.vehicle.stop()
+        self._angle_zero = np.asarray(self.vehicle.state.wheel_angles, dtype=float).copy()
+        self._history: deque[tuple[float, np.ndarray]] = deque()
+        self._history.append((0.0, self.counts()))
+
+    def reboot(self) -> None:
+        self.stats.reboots += 1
+        self._boot(self._t_offset + self.t)
+        self._decoder = FrameDecoder()
+
+    def counts(self) -> np.ndarray:
+        """Encoder counts (int), quantised from the wheel angles since boot: floor, as an edge count."""
+        angles = np.asarray(self.vehicle.state.wheel_angles, dtype=float) - self._angle_zero
+        return np.floor(self.encoder_signs * angles * self.counts_per_turn / (2.0 * math.pi)).astype(np.int64)
+
+    def measured_speeds(self) -> np.ndarray:
+        """rad/s from the count difference over the last SPEED_WINDOW_S (what the firmware can know)."""
+        t_now, c_now = self._history[-1]
+        t_old, c_old = self._history[0]
+        for t_h, c_h in self._history:
+            if t_now - t_h >= SPEED_WINDOW_S - 1e-9:
+                t_old, c_old = t_h, c_h
+        if t_now - t_old <= 0.0:
+            return np.zeros(4)
+        return (c_now - c_old) * (2.0 * math.pi / self.counts_per_turn) / (t_now - t_old)
+
+    def status(self) -> int:
+        return (self._flag_watchdog if self.watchdog else 0) | (self._flag_estop if self.estop else 0)
+
+    # ------------------------------------------------------------------ time
+    def advance(self, t: float) -> list[bytes]:
+        """Run the motors and vehicle up to board time ``t``: watchdog and feedback on their instants."""
+        out: list[bytes] = []
+        while self.t < t - 1e-9:
+            target = min(t, self.next_feedback)
+            deadline = self.last_command + WATCHDOG_S
+            if self.mode == 'driving' and not self.watchdog and deadline < target:
+                target = max(deadline, self.t)
+            self._simulate_to(target)
+            if self.mode == 'driving' and not self.watchdog and self.t >= deadline - 1e-9:
+                self.watchdog = True  # motors stop exactly WATCHDOG_S after the last command
+                self.stats.watchdog_trips += 1
+                self._stop_motors()
+            if self.t >= self.next_feedback - 1e-9:
+                out.append(self._feedback())
+                self.next_feedback += self.stream_period
+                if self.next_feedback <= self.t:
+                    self.next_feedback = self.t + self.stream_period
+        return out
+
+    def _simulate_to(self, t: float) -> None:
+        if t > self.t:
+            self.vehicle.advance(t - self.t)
+            self.t = t
+            self._history.append((self.t, self.counts()))
+            while len(self._history) > 2 and self.t - self._history[1][0] >= SPEED_WINDOW_S:
+                self._history.popleft()
+
+    def _stop_motors(self) -> None:
+        self.mode = 'stopped'
+        self.vehicle.stop()
+
+    def _feedback(self) -> bytes:
+        self.stats.feedback_frames += 1
+        counts = self.counts()
+        wrapped = tuple(int((c + 2**31) % 2**32 - 2**31) for c in counts)
+        speeds = tuple(float(s) for s in self.measured_speeds())
+        message = Feedback(board_time_ms=round(self.t * 1000.0) % 2**32, counts=wrapped,
+                           speeds=speeds, battery_mv=self.battery_mv, status=self.status())
+        return self._frame(message)
+
+    # ------------------------------------------------------------------ frames
+    def receive(self, data: bytes, t: float) -> list[bytes]:
+        """Bytes from the host at board time ``t``; returns the frames written in reply."""
+        out = self.advance(t)
+        self.stats.rx_bytes += len(data)
+        for frame in self._decoder.feed(data):
+            self.stats.rx_frames += 1
+            out.extend(self._handle(frame))
+        self.stats.decoder = _counters(self._decoder)
+        return out
+
+    def _handle(self, frame: Any) -> list[bytes]:
+        message, seq = frame.message, frame.seq
+        if getattr(frame, 'version', PROTOCOL_VERSION) != self.protocol_version:
+            return [self._nak(seq, 'BAD_VERSION', 'VERSION', 'VERSION_MISMATCH', 'UNSUPPORTED')]
+        if isinstance(message, Hello):
+            self.ready = True
+            return [self._frame(Version(firmware_version=FIRMWARE_VERSION,
+                                        protocol_version=self.protocol_version,
+                                        counts_per_turn=self.counts_per_turn))]
+        if not self.ready:
+            return [self._nak(seq, 'NOT_READY', 'NO_HELLO', 'HANDSHAKE_REQUIRED', 'NO_HANDSHAKE')]
+        if isinstance(message, SetWheelSpeeds):
+            speeds = np.asarray(message.speeds, dtype=float)
+            if not np.all(np.isfinite(speeds)) or np.any(np.abs(speeds) > MAX_WHEEL_SPEED):
+                return [self._nak(seq, 'OUT_OF_RANGE', 'BAD_VALUE', 'RANGE', 'INVALID')]
+            if self.estop:
+                return [self._nak(seq, 'ESTOP', 'E_STOP', 'ESTOPPED')]
+            self.stats.commands += 1
+            self.executed.append((seq, tuple(float(s) for s in speeds)))
+            self._command_received()
+            self.vehicle.set_speed_targets(self.motor_signs * speeds)
+            return [self._ack(seq)]
+        if isinstance(message, SetPwm):
+            duty = np.asarray(message.duty, dtype=float)
+            if not np.all(np.isfinite(duty)) or np.any(np.abs(duty) > 1.0):
+                return [self._nak(seq, 'OUT_OF_RANGE', 'BAD_VALUE', 'RANGE', 'INVALID')]
+            if self.estop:
+                return [self._nak(seq, 'ESTOP', 'E_STOP', 'ESTOPPED')]
+            self._command_received()
+            self.vehicle.set_duty(self.motor_signs * duty)
+            return [self._ack(seq)]
+        if isinstance(message, SetPid):
+            gains = (float(message.kp), float(message.ki), float(message.kd))
+            if not all(math.isfinite(g) and g >= 0.0 for g in gains):
+                return [self._nak(seq, 'OUT_OF_RANGE', 'BAD_VALUE', 'RANGE', 'INVALID')]
+            self.vehicle.set_pid_gains(*gains)
+            return [self._ack(seq)]
+        if isinstance(message, SetStream):
+            period = int(message.period_ms)
+            self.stream_period = period / 1000.0 if period > 0 else 0.0
+            self.next_feedback = self.t + self.stream_period if period > 0 else math.inf
+            return [self._ack(seq)]
+        if isinstance(message, Estop):
+            self.estop = True
+            self._stop_motors()
+            return [self._ack(seq)]
+        if isinstance(message, Clear):
+            self.estop = False
+            self.watchdog = False
+            return [self._ack(seq)]
+        return [self._nak(seq, 'UNKNOWN_TYPE', 'BAD_TYPE', 'UNSUPPORTED', 'UNKNOWN')]
+
+    def _command_received(self) -> None:
+        self.last_command = self.t
+        self.watchdog = False  # a fresh valid command re-arms the motors
+        self.mode = 'driving'
+
+    def _ack(self, seq: int) -> bytes:
+        return self._frame(Ack(seq=seq))
+
+    def _nak(self, seq: int, *names: str) -> bytes:
+        self.stats.naks += 1
+        return self._frame(Nak(seq=seq, error=_nak_code(*names)))
+
+    def _frame(self, message: Any) -> bytes:
+        frame = _encode(message, self._seq, self.protocol_version)
+        self._seq = (self._seq + 1) % 256
+        self.stats.tx_frames += 1
+        return frame
+
+    def snapshot(self) -> dict[str, Any]:
+        state = self.vehicle.state
+        return {
+            'board_time': self.t, 'ready': self.ready, 'watchdog': self.watchdog, 'estop': self.estop,
+            'mode': self.mode, 'stream_period': self.stream_period,
+            'counts': [int(c) for c in self.counts()],
+            'wheel_speeds': [float(w) for w in state.wheel_speeds],
+            'pose': [float(state.x), float(state.y), float(state.psi)],
+        }
+
+
+def _encode(message: Any, seq: int, version: int) -> bytes:
+    """encode_frame, with another protocol version in the header when the board is told to lie."""
+    if version == PROTOCOL_VERSION:
+        return encode_frame(message, seq)
+    try:
+        return encode_frame(message, seq, version=version)  # type: ignore[call-arg]
+    except TypeError:
+        return encode_frame(message, seq)
+
+
+def _counters(decoder: Any) -> dict[str, int]:
+    from .link import decoder_counters
+
+    return decoder_counters(decoder)
+
+
+def make_vehicle(physics_dt: float = 1e-3, model: str = 'suggested') -> Any:
+    """The dynamics package's driven vehicle (motors + speed PID every 10 ms + vehicle model)."""
+    from mecanum_dynamics_sim.drive import DrivenVehicle
+    from mecanum_dynamics_sim.params import VehicleParams
+
+    return DrivenVehicle(vehicle=VehicleParams(), model=model, physics_dt=physics_dt,
+                         control_period=0.01)
+
+
+class Emulator:
+    """Runs a Board on a pty in real time (board time = monotonic time since boot)."""
+
+    def __init__(self, board: Board, faults: Faults, link: Path | None = None,
+                 control: Path | None = None, clock: Callable[[], float] = time.monotonic) -> None:
+        self.board = board
+        self.faults = faults
+        self.clock = clock
+        self.master, self.slave = os.openpty()
+        tty.setraw(self.slave)
+        self.path = os.ttyname(self.slave)
+        self.link = link
+        if link is not None:
+            tmp = link.with_name(link.name + f'.tmp{os.getpid()}')
+            with contextlib.suppress(FileNotFoundError):
+                tmp.unlink()
+            tmp.symlink_to(self.path)
+            tmp.replace(link)  # atomic: a reader never sees a half-made link
+        self.control_path = control
+        self.control: socket.socket | None = None
+        if control is not None:
+            with contextlib.suppress(FileNotFoundError):
+                control.unlink()
+            self.control = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            self.control.bind(str(control))
+            self.control.listen(4)
+        self.boot_time = clock()
+        self.pending: list[tuple[float, int, bytes]] = []  # delayed writes (due, order, bytes)
+        self._order = 0
+        self.running = True
+        self.reboot_requested = False
+        self.toggle_silent_requested = False
+
+    def board_time(self) -> float:
+        return self.clock() - self.boot_time
+
+    def reboot(self) -> None:
+        self.board.reboot()
+        self.boot_time = self.clock()
+        self.pending.clear()
+
+    def send(self, frames: list[bytes]) -> None:
+        if not frames or self.faults.silent:
+            return
+        data = self.faults.mangle(b''.join(frames), 'tx')
+        due = self.clock() + self.faults.delay_ms / 1000.0
+        self._order += 1
+        heapq.heappush(self.pending, (due, self._order, data))
+        self._flush()
+
+    def _flush(self) -> None:
+        now = self.clock()
+        while self.pending and self.pending[0][0] <= now:
+            _, _, data = heapq.heappop(self.pending)
+            self.board.stats.tx_bytes += len(data)
+            # Nobody reads the pty and its buffer is full: the bytes are lost, as on a wire.
+            with contextlib.suppress(BlockingIOError):
+                os.write(self.master, data)
+
+    def run(self) -> None:
+        os.set_blocking(self.master, False)
+        while self.running:
+            if self.reboot_requested:
+                self.reboot_requested = False
+                self.reboot()
+            if self.toggle_silent_requested:
+                self.toggle_silent_requested = False
+                self.faults.silent = not self.faults.silent
+            now_board = self.board_time()
+            self.send(self.board.advance(now_board))
+            wake = self.board.next_feedback - self.board_time()
+            if self.board.mode == 'driving' and not self.board.watchdog:
+                wake = min(wake, self.board.last_command + WATCHDOG_S - self.board_time())
+            if self.pending:
+                wake = min(wake, self.pending[0][0] - self.clock())
+            timeout = min(max(wake, 0.0), 0.05)
+            readers = [self.master] + ([self.control] if self.control is not None else [])
+            try:
+                ready, _, _ = select.select(readers, [], [], timeout)
+            except InterruptedError:
+                continue
+            if self.master in ready:
+                try:
+                    data = os.read(self.master, 65536)
+                except (BlockingIOError, InterruptedError):
+                    data = b''
+                except OSError:  # EIO: nobody has the slave open right now; the board keeps running
+                    data = b''
+                    time.sleep(0.005)
+                if data:
+                    data = self.faults.mangle(data, 'rx')
+                    self.send(self.board.receive(data, self.board_time()))
+            if self.control is not None and self.control in ready:
+                self._serve_control()
+            self._flush()
+
+    def _serve_control(self) -> None:
+        assert self.control is not None
+        conn, _ = self.control.accept()
+        with conn:
+            conn.settimeout(1.0)
+            try:
+                request = conn.recv(4096).decode('utf-8', 'replace').strip()
+                reply = self.command(request)
+            except (OSError, ValueError) as exc:
+                reply = {'ok': False, 'error': str(exc)}
+            with contextlib.suppress(OSError):
+                conn.sendall((json.dumps(reply) + '\n').encode())
+
+    def command(self, request: str) -> dict[str, Any]:
+        """One control command (the text protocol of ``--control``)."""
+        words = request.split()
+        if not words:
+            return {'ok': False, 'error': 'empty command'}
+        name, args = words[0].lower(), words[1:]
+        if name in ('drop', 'corrupt', 'delay'):
+            value = float(args[0])
+            if not math.isfinite(value) or value < 0.0 or (name != 'delay' and value > 1.0):
+                raise ValueError(f'bad value for {name}: {value}')
+            setattr(self.faults, 'delay_ms' if name == 'delay' else name, value)
+        elif name == 'direction':
+            if args[0] not in ('tx', 'rx', 'both'):
+                raise ValueError('direction is tx, rx or both')
+            self.faults.direction = args[0]
+        elif name == 'silent':
+            self.faults.silent = args[0].lower() in ('on', '1', 'true', 'yes')
+        elif name == 'reboot':
+            self.reboot()
+        elif name == 'version':
+            self.board.protocol_version = int(args[0])
+        elif name == 'stats':
+            return {'ok': True, **asdict(self.board.stats)}
+        elif name == 'executed':
+            return {'ok': True, 'executed': [[s, list(v)] for s, v in self.board.executed]}
+        elif name == 'state':
+            self.send(self.board.advance(self.board_time()))
+            return {'ok': True, **self.board.snapshot()}
+        else:
+            return {'ok': False, 'error': f'unknown command {name!r}'}
+        return {'ok': True}
+
+    def close(self) -> None:
+        for fd in (self.master, self.slave):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+        if self.link is not None and self.link.is_symlink() and os.readlink(self.link) == self.path:
+            with contextlib.suppress(FileNotFoundError):
+                self.link.unlink()
+        if self.control is not None:
+            self.control.close()
+            with contextlib.suppress(FileNotFoundError):
+                assert self.control_path is not None
+                self.control_path.unlink()
+
+
+def control_request(path: str | Path, request: str, timeout: float = 5.0) -> dict[str, Any]:
+    """Send one command to a running emulator's control socket and return its JSON answer."""
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as sock:
+        sock.settimeout(timeout)
+        sock.connect(str(path))
+        sock.sendall(request.encode())
+        chunks = []
+        while True:
+            chunk = sock.recv(65536)
+            if not chunk:
+                break
+            chunks.append(chunk)
+    return json.loads(b''.join(chunks))
+
+
+def _signs(text: str) -> tuple[int, ...]:
+    values = tuple(int(v) for v in text.split(','))
+    if len(values) != 4 or any(v not in (-1, 1) for v in values):
+        raise argparse.ArgumentTypeError('four comma-separated signs, e.g. 1,-1,1,-1')
+    return values
+
+
+def _probability(text: str) -> float:
+    value = float(text)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError('a probability in [0, 1]')
+    return value
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog='nexus_emulator', description=__doc__.split('\n\n')[0])
+    parser.add_argument('--link', type=Path, help='place a symlink to the pty here (e.g. /tmp/nexus)')
+    parser.add_argument('--control', type=Path, help='UNIX socket for run-time fault commands')
+    parser.add_argument('--drop', type=_probability, default=0.0, help='probability to drop a byte')
+    parser.add_argument('--corrupt', type=_probability, default=0.0,
+                        help='probability to flip a bit of a byte')
+    parser.add_argument('--delay-ms', type=float, default=0.0, help='delay of every board->host write')
+    parser.add_argument('--direction', choices=('tx', 'rx', 'both'), default='both',
+                        help='which direction drop/corrupt affect (tx = board to host)')
+    parser.add_argument('--silent', action='store_true', help='start silent (answers nothing)')
+    parser.add_argument('--protocol-version', type=int, default=PROTOCOL_VERSION,
+                        help='protocol version the board claims (a wrong one tests the driver)')
+    parser.add_argument('--counts-per-turn', type=int, default=COUNTS_PER_TURN)
+    parser.add_argument('--motor-signs', type=_signs, default=(1, 1, 1, 1),
+                        help='motor direction per wheel FL,FR,RL,RR as wired (a mirrored motor is -1)')
+    parser.add_argument('--encoder-signs', type=_signs, default=(1, 1, 1, 1),
+                        help='encoder direction per wheel FL,FR,RL,RR as wired')
+    parser.add_argument('--battery-mv', type=int, default=12300)
+    parser.add_argument('--physics-dt', type=float, default=1e-3, help='vehicle model step, s')
+    parser.add_argument('--model', default='suggested', help='mecanum_dynamics_sim model name')
+    parser.add_argument('--seed', type=int, default=1, help='seed of the fault injection')
+    args = parser.parse_args(argv)
+    if not math.isfinite(args.delay_ms) or args.delay_ms < 0.0:
+        parser.error('--delay-ms must be >= 0')
+    if args.counts_per_turn <= 0:
+        parser.error('--counts-per-turn must be positive')
+    return args
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    vehicle = make_vehicle(args.physics_dt, args.model)
+    board = Board(vehicle, protocol_version=args.protocol_version, counts_per_turn=args.counts_per_turn,
+                  motor_signs=args.motor_signs, encoder_signs=args.encoder_signs,
+                  battery_mv=args.battery_mv)
+    faults = Faults(drop=args.drop, corrupt=args.corrupt, delay_ms=args.delay_ms,
+                    direction=args.direction, silent=args.silent, rng=random.Random(args.seed))
+    emulator = Emulator(board, faults, link=args.link, control=args.control)
+
+    def stop(_signum: int, _frame: object) -> None:
+        emulator.running = False
+
+    def reboot(_signum: int, _frame: object) -> None:
+        emulator.reboot_requested = True
+
+    def toggle_silent(_signum: int, _frame: object) -> None:
+        emulator.toggle_silent_requested = True
+
+    signal.signal(signal.SIGINT, stop)
+    signal.signal(signal.SIGTERM, stop)
+    signal.signal(signal.SIGUSR1, reboot)
+    signal.signal(signal.SIGUSR2, toggle_silent)
+    print(emulator.path, flush=True)
+    print(f'nexus_emulator: board on {emulator.path}'
+          f'{" (link " + str(args.link) + ")" if args.link else ""}, protocol {args.protocol_version}, '
+          f'{args.counts_per_turn} counts/turn', file=sys.stderr, flush=True)
+    try:
+        emulator.run()
+    finally:
+        emulator.close()
+    return 0
+
+
+__all__ = ['Board', 'Emulator', 'Faults', 'control_request', 'main', 'make_vehicle', 'protocol']
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,411 @@
+"""The host side of the serial link as a pure state machine (no rclpy, no serial port).
+
+The caller owns the port and the clock: it reports ``connected``/``disconnected``, hands in the
+bytes it read (``receive``) and asks ``poll`` what to write; every method takes ``now`` (monotonic
+seconds) and returns the frames to send. That keeps handshake, sequence numbers, command
+scheduling, counters and reconnect backoff testable without a device and without sleeping.
+
+Safety rules enforced here, not in the node:
+- no motion command leaves before the handshake succeeded (VERSION with our protocol version);
+- a protocol-version mismatch is a latched error: nothing but HELLO is ever sent to that board;
+- the first command after every (re)connection or board reboot is zero;
+- NaN/inf commands and commands older than ``cmd_timeout`` are replaced by zero;
+- ``shutdown`` yields a final zero command.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from enum import Enum
+
+from .protocol import (
+    PROTOCOL_VERSION,
+    Ack,
+    Feedback,
+    FrameDecoder,
+    Hello,
+    Nak,
+    NakError,
+    SetStream,
+    SetWheelSpeeds,
+    StatusFlag,
+    Version,
+    encode_frame,
+)
+
+SEQ_MODULO = 256  # the frame's sequence number is one byte
+
+
+class LinkState(str, Enum):
+    DISCONNECTED = 'disconnected'  # no port open; reconnect attempts with backoff
+    HANDSHAKE = 'handshake'  # port open, HELLO sent, waiting for VERSION
+    READY = 'ready'  # version checked, commands flowing, feedback streaming
+    VERSION_MISMATCH = 'version_mismatch'  # latched error: the board speaks another protocol
+
+
+@dataclass
+class LinkConfig:
+    command_period: float = 0.02  # s between SET_WHEEL_SPEEDS frames (50 Hz)
+    cmd_timeout: float = 0.5  # s: a command older than this is sent as zero
+    feedback_period_ms: int = 20  # asked of the board with SET_STREAM after the handshake
+    hello_interval: float = 0.25  # s between HELLO retries while waiting for VERSION
+    mismatch_hello_interval: float = 2.0  # s between HELLOs to a board of the wrong version
+    feedback_timeout: float = 0.5  # s without any frame from a READY board: handshake again
+    backoff_initial: float = 0.1  # s before the first reconnect attempt
+    backoff_max: float = 0.5  # s, cap of the doubling backoff
+
+    def __post_init__(self) -> None:
+        for name in ('command_period', 'cmd_timeout', 'hello_interval', 'mismatch_hello_interval',
+                     'feedback_timeout', 'backoff_initial', 'backoff_max'):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
+                raise ValueError(f'{name} must be a positive number of seconds, got {value!r}')
+        if not 1 <= int(self.feedback_period_ms) <= 65535:
+            raise ValueError(f'feedback_period_ms must be 1..65535, got {self.feedback_period_ms!r}')
+
+
+@dataclass
+class LinkCounters:
+    tx_frames: int = 0
+    tx_bytes: int = 0
+    rx_frames: int = 0
+    rx_bytes: int = 0
+    commands_sent: int = 0
+    zero_commands_sent: int = 0  # of those, forced to zero (stale, NaN, first after connect)
+    rejected_commands: int = 0  # NaN/inf/wrong-length commands from the host side
+    stale_commands: int = 0  # command ticks where the last command was older than cmd_timeout
+    acks: int = 0
+    naks: int = 0
+    dropped_frames: int = 0  # gaps in the board's sequence numbers
+    unexpected_frames: int = 0  # valid frames of a type the host does not expect
+    watchdog_trips: int = 0  # rising edges of the board's watchdog flag
+    handshakes: int = 0  # successful handshakes
+    connects: int = 0
+    disconnects: int = 0
+    feedback_timeouts: int = 0
+    version_mismatches: int = 0
+    board_reboots: int = 0  # board time went backwards between two feedback frames
+
+
+class CountUnwrapper:
+    """Turns the board's 32-bit counters into continuous Python ints across wrap and reboot."""
+
+    def __init__(self, bits: int = 32) -> None:
+        self.modulo = 1 << bits
+        self._last: int | None = None
+        self.total = 0
+
+    def rebase(self) -> None:
+        """The next raw value continues ``total`` instead of jumping (after a board reboot)."""
+        self._last = None
+
+    def update(self, raw: int) -> int:
+        raw = int(raw) % self.modulo
+        if self._last is not None:
+            delta = (raw - self._last) % self.modulo
+            if delta >= self.modulo // 2:
+                delta -= self.modulo
+            self.total += delta
+        self._last = raw
+        return self.total
+
+
+@dataclass
+class WheelFeedback:
+    """One FEEDBACK frame mapped to continuous values (still in the board's sign convention)."""
+
+    board_time: float  # s, continuous across wrap (restarts after a reboot)
+    counts: tuple[int, ...]  # cumulative counts since the link core started, continuous
+    speeds: tuple[float, ...]  # rad/s as measured by the board
+    battery_mv: int
+    status: int
+    message: Feedback = field(repr=False)
+
+
+class Link:
+    """Handshake, sequence numbers, command scheduling, counters and reconnect backoff."""
+
+    def __init__(self, config: LinkConfig | None = None) -> None:
+        self.config = config or LinkConfig()
+        self.counters = LinkCounters()
+        self.state = LinkState.DISCONNECTED
+        self.board_version: Version | None = None
+        self.events: deque[tuple[str, str]] = deque(maxlen=100)  # (level, text) for the node to log
+        self.feedback: deque[WheelFeedback] = deque(maxlen=1000)  # drained by the node
+        self.last_feedback: WheelFeedback | None = None
+        self._decoder = FrameDecoder()
+        self._decoder_totals: dict[str, int] = {}
+        self._seq = 0
+        self._command: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self._command_stamp = -math.inf
+        self._force_zero = True
+        self._next_command = 0.0
+        self._next_hello = 0.0
+        self._last_rx = 0.0
+        self._board_seq: int | None = None
+        self._board_time = CountUnwrapper()
+        self._counts = [CountUnwrapper() for _ in range(4)]
+        self._watchdog_flag = False
+        self._backoff = self.config.backoff_initial
+        self._next_connect = 0.0
+
+    # ---------------------------------------------------------------- connection management
+    def connect_due(self, now: float) -> bool:
+        """True when a DISCONNECTED link should try to open the port now."""
+        return self.state is LinkState.DISCONNECTED and now >= self._next_connect
+
+    def connect_failed(self, now: float) -> None:
+        """An attempt to open the port failed: wait longer (doubling, capped) before the next."""
+        self._next_connect = now + self._backoff
+        self._backoff = min(self._backoff * 2.0, self.config.backoff_max)
+
+    def connected(self, now: float) -> list[bytes]:
+        """The port is open: start the handshake (HELLO), forget partial frames."""
+        self.counters.connects += 1
+        self._fold_decoder_counters()
+        self._decoder = FrameDecoder()
+        self._backoff = self.config.backoff_initial
+        return self._start_handshake(now)
+
+    def disconnected(self, now: float, reason: str = '') -> None:
+        """The port is gone (unplugged, EIO): schedule a reconnect; no command survives it."""
+        if self.state is not LinkState.DISCONNECTED:
+            self.counters.disconnects += 1
+            self._event('warn', f'serial link lost{": " + reason if reason else ""}; reconnecting')
+        self.state = LinkState.DISCONNECTED
+        self.board_version = None
+        self._force_zero = True
+        self._next_connect = now + self._backoff
+        self._backoff = min(self._backoff * 2.0, self.config.backoff_max)
+
+    def _start_handshake(self, now: float) -> list[bytes]:
+        if self.state is not LinkState.VERSION_MISMATCH:
+            self.state = LinkState.HANDSHAKE
+        self.board_version = None
+        self._force_zero = True
+        self._board_seq = None
+        self._board_time.rebase()
+        for counter in self._counts:
+            counter.rebase()
+        self._last_rx = now
+        self._next_hello = now + self.config.hello_interval
+        return [self._frame(Hello())]
+
+    # ---------------------------------------------------------------- commands
+    def set_command(self, speeds: Sequence[float], now: float) -> bool:
+        """Store the latest wheel command (rad/s, board order); bad ones become zero. True if used."""
+        try:
+            values = tuple(float(v) for v in speeds)
+        except (TypeError, ValueError):
+            values = ()
+        if len(values) != 4 or not all(math.isfinite(v) for v in values):
+            self.counters.rejected_commands += 1
+            self._command = (0.0, 0.0, 0.0, 0.0)
+            self._command_stamp = now
+            return False
+        self._command = values  # type: ignore[assignment]
+        self._command_stamp = now
+        return True
+
+    def current_command(self, now: float) -> tuple[float, float, float, float]:
+        """What the next SET_WHEEL_SPEEDS carries: the latest command, or zero when stale."""
+        if now - self._command_stamp > self.config.cmd_timeout:
+            return (0.0, 0.0, 0.0, 0.0)
+        return self._command
+
+    # ---------------------------------------------------------------- periodic work
+    def poll(self, now: float) -> list[bytes]:
+        """Frames due at ``now``: HELLO retries, the periodic command; detects a silent board."""
+        out: list[bytes] = []
+        if self.state is LinkState.HANDSHAKE and now >= self._next_hello:
+            self._next_hello = now + self.config.hello_interval
+            out.append(self._frame(Hello()))
+        elif self.state is LinkState.VERSION_MISMATCH and now >= self._next_hello:
+            self._next_hello = now + self.config.mismatch_hello_interval
+            out.append(self._frame(Hello()))
+        elif self.state is LinkState.READY:
+            if now - self._last_rx > self.config.feedback_timeout:
+                self.counters.feedback_timeouts += 1
+                self._event('warn', f'no frame from the board for {self.config.feedback_timeout} s; '
+                                    'handshaking again')
+                return self._start_handshake(now)
+            if now >= self._next_command:
+                # Fixed rate without drift; after a stall skip the missed ticks instead of bursting.
+                self._next_command = max(self._next_command + self.config.command_period,
+                                         now + 0.5 * self.config.command_period)
+                out.append(self._command_frame(now))
+        return out
+
+    def next_deadline(self, now: float) -> float:
+        """Monotonic time of the next thing ``poll`` will do (for the caller's select timeout)."""
+        if self.state is LinkState.READY:
+            return min(self._next_command, self._last_rx + self.config.feedback_timeout)
+        if self.state is LinkState.DISCONNECTED:
+            return self._next_connect
+        return self._next_hello
+
+    def shutdown(self, now: float) -> list[bytes]:
+        """Frames to send before closing the port: a zero command when the board is ours."""
+        if self.state is not LinkState.READY:
+            return []
+        self._command, self._command_stamp = (0.0, 0.0, 0.0, 0.0), now
+        self._force_zero = True
+        return [self._command_frame(now)]
+
+    def _command_frame(self, now: float) -> bytes:
+        if now - self._command_stamp > self.config.cmd_timeout:
+            self.counters.stale_commands += 1
+            speeds = (0.0, 0.0, 0.0, 0.0)
+        else:
+            speeds = self._command
+        if self._force_zero:
+            speeds = (0.0, 0.0, 0.0, 0.0)
+            self._force_zero = False
+        self.counters.commands_sent += 1
+        self.counters.zero_commands_sent += int(not any(speeds))
+        return self._frame(SetWheelSpeeds(speeds=speeds))
+
+    # ---------------------------------------------------------------- receiving
+    def receive(self, data: bytes, now: float) -> list[bytes]:
+        """Bytes read from the port; returns the frames to send in reply."""
+        self.counters.rx_bytes += len(data)
+        out: list[bytes] = []
+        for frame in self._decoder.feed(data):
+            self.counters.rx_frames += 1
+            self._last_rx = now
+            out.extend(self._handle(frame.seq, frame.message, now))
+        return out
+
+    def _handle(self, seq: int, message: object, now: float) -> list[bytes]:
+        if isinstance(message, Version):
+            return self._on_version(message, now)
+        if self.state is not LinkState.READY:
+            if isinstance(message, (Nak, Feedback)):
+                return []  # a board still streaming from an earlier session: wait for VERSION
+            self.counters.unexpected_frames += 1
+            return []
+        if isinstance(message, Feedback):
+            self._on_feedback(seq, message)
+        elif isinstance(message, Ack):
+            self.counters.acks += 1
+        elif isinstance(message, Nak):
+            self.counters.naks += 1
+            self._event('warn', f'board refused frame {message.seq}: {_nak_name(message.error)}')
+            if _needs_handshake(message.error):
+                self._event('warn', 'the board wants a HELLO (it rebooted?); handshaking again')
+                self.counters.board_reboots += 1
+                return self._start_handshake(now)
+        else:
+            self.counters.unexpected_frames += 1
+        return []
+
+    def _on_version(self, message: Version, now: float) -> list[bytes]:
+        if int(message.protocol_version) != PROTOCOL_VERSION:
+            if self.state is not LinkState.VERSION_MISMATCH:
+                self.counters.version_mismatches += 1
+                self._event('error', f'board speaks protocol version {message.protocol_version}, '
+                                     f'this driver speaks {PROTOCOL_VERSION} (firmware '
+                                     f'{message.firmware_version}): NOT driving. Flash matching '
+                                     'firmware (firmware/README.md).')
+            self.state = LinkState.VERSION_MISMATCH
+            self.board_version = message
+            self._next_hello = now + self.config.mismatch_hello_interval
+            return []
+        if self.state is LinkState.READY:
+            return []  # a duplicate answer to a retried HELLO
+        if int(message.counts_per_turn) <= 0:
+            self.counters.version_mismatches += 1
+            self._event('error', f'board reports {message.counts_per_turn} counts per turn: NOT driving')
+            self.state = LinkState.VERSION_MISMATCH
+            return []
+        self.state = LinkState.READY
+        self.board_version = message
+        self.counters.handshakes += 1
+        self._force_zero = True
+        self._watchdog_flag = False
+        self._event('info', f'board ready: firmware {message.firmware_version}, protocol '
+                            f'{message.protocol_version}, {message.counts_per_turn} counts per turn')
+        self._next_command = now
+        out = [self._frame(SetStream(period_ms=int(self.config.feedback_period_ms)))]
+        out.append(self._command_frame(now))  # zero, the first command of every session
+        self._next_command = now + self.config.command_period
+        return out
+
+    def _on_feedback(self, seq: int, message: Feedback) -> None:
+        if self._board_seq is not None:
+            gap = (seq - self._board_seq - 1) % SEQ_MODULO
+            if gap < SEQ_MODULO // 2:
+                self.counters.dropped_frames += gap
+        self._board_seq = seq
+        previous = self.last_feedback
+        board_time_ms = self._board_time.update(int(message.board_time_ms))
+        if previous is not None and board_time_ms / 1000.0 < previous.board_time:
+            self.counters.board_reboots += 1
+        watchdog = bool(int(message.status) & int(StatusFlag.WATCHDOG))
+        if watchdog and not self._watchdog_flag:
+            self.counters.watchdog_trips += 1
+            self._event('warn', 'board watchdog tripped (no valid command for 250 ms): wheels stopped')
+        self._watchdog_flag = watchdog
+        sample = WheelFeedback(
+            board_time=board_time_ms / 1000.0,
+            counts=tuple(c.update(int(raw)) for c, raw in zip(self._counts, message.counts, strict=True)),
+            speeds=tuple(float(s) for s in message.speeds),
+            battery_mv=int(message.battery_mv),
+            status=int(message.status),
+            message=message,
+        )
+        self.last_feedback = sample
+        self.feedback.append(sample)
+
+    # ---------------------------------------------------------------- helpers
+    def _frame(self, message: object) -> bytes:
+        frame = encode_frame(message, self._seq)
+        self._seq = (self._seq + 1) % SEQ_MODULO
+        self.counters.tx_frames += 1
+        self.counters.tx_bytes += len(frame)
+        return frame
+
+    def _event(self, level: str, text: str) -> None:
+        self.events.append((level, text))
+
+    def _fold_decoder_counters(self) -> None:
+        for name, value in decoder_counters(self._decoder).items():
+            self._decoder_totals[name] = self._decoder_totals.get(name, 0) + value
+
+    def decoder_counters(self) -> dict[str, int]:
+        """CRC errors, resynchronisations, ... summed over every connection of this link."""
+        current = decoder_counters(self._decoder)
+        names = set(current) | set(self._decoder_totals)
+        return {n: self._decoder_totals.get(n, 0) + current.get(n, 0) for n in sorted(names)}
+
+
+def decoder_counters(decoder: FrameDecoder) -> dict[str, int]:
+    """The integer error counters a FrameDecoder keeps (whatever the codec names them)."""
+    stats = getattr(decoder, 'stats', None)
+    source = stats if stats is not None else decoder
+    if hasattr(source, '__dataclass_fields__'):
+        names = list(source.__dataclass_fields__)
+    elif isinstance(source, dict):
+        return {k: int(v) for k, v in source.items() if isinstance(v, int)}
+    else:
+        names = [n for n in vars(source) if not n.startswith('_')]
+    return {n: int(getattr(source, n)) for n in names
+            if isinstance(getattr(source, n), int) and not isinstance(getattr(source, n), bool)}
+
+
+def _nak_name(error: object) -> str:
+    try:
+        return NakError(int(error)).name  # type: ignore[arg-type]
+    except (ValueError, TypeError):
+        return f'error {error!r}'
+
+
+def _needs_handshake(error: object) -> bool:
+    try:
+        name = NakError(int(error)).name  # type: ignore[arg-type]
+    except (ValueError, TypeError):
+        return False
+    return any(word in name.upper() for word in ('HELLO', 'HANDSHAKE', 'NOT_READY'))

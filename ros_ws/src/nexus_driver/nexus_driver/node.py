@@ -1,0 +1,382 @@
+"""driver_node: wheel_commands -> Nexus board over the serial link; encoders -> joint_states, odom.
+
+Thin ROS glue: parameters and messages. The link logic (handshake, version check, sequence
+numbers, command rate, stale/NaN commands, counters, reconnect backoff) is ``link.Link``; the
+port itself is served by one I/O thread so reads are answered without waiting for the executor.
+
+    ros2 run nexus_driver driver_node --ros-args -p port:=/dev/ttyUSB0
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import select
+import threading
+import time
+from dataclasses import asdict
+
+import numpy as np
+import rclpy
+import serial
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from mecanum_kinematics import MecanumGeometry, WheelOdometry, limit_wheel_speeds
+from mecanum_kinematics.node import GEOMETRY_PARAMETERS, JOINT_NAMES, quaternion_from_yaw, run_until_shutdown
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
+
+from .link import Link, LinkConfig, LinkState, WheelFeedback
+from .protocol import StatusFlag
+
+try:  # TF needs tf2_msgs, which a stock Jazzy install has and the PyPI wheels do not.
+    from geometry_msgs.msg import TransformStamped
+    from tf2_msgs.msg import TFMessage
+except ImportError:  # pragma: no cover - depends on the installation
+    TFMessage = None
+
+THROTTLE_S = 5.0
+PROTOCOL_MAX_SPEED = 15.0  # rad/s, the range SET_WHEEL_SPEEDS carries (docs/protocol.md)
+
+
+def _descriptor(text: str, low: float | None = None, high: float | None = None,
+                read_only: bool = False) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(description=text, read_only=read_only)
+    if low is not None and high is not None:
+        descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high)]
+    return descriptor
+
+
+class SerialPort:
+    """The few pyserial calls the I/O thread needs; any failure means 'unplugged'."""
+
+    def __init__(self, path: str, baud: int) -> None:
+        self.port = serial.Serial(path, baudrate=baud, timeout=0, write_timeout=0.5, exclusive=True)
+        self.fd = self.port.fileno()
+
+    def read(self) -> bytes:
+        waiting = self.port.in_waiting
+        data = self.port.read(waiting if waiting else 1)
+        return data
+
+    def write(self, data: bytes) -> None:
+        self.port.write(data)
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError, serial.SerialException):
+            self.port.close()
+
+
+class DriverNode(Node):
+    """Drives the Nexus 10011 board from wheel_commands and publishes its encoders."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__('driver_node', **kwargs)
+        declare = self.declare_parameter
+        declare('port', '/dev/ttyUSB0', _descriptor('serial device of the board', read_only=True))
+        declare('baud', 115200, _descriptor('baud rate (the firmware uses 115200)', read_only=True))
+        declare('wheel_radius', 0.05, _descriptor('wheel radius R (m), Table 4.2'))
+        declare('half_track', 0.18, _descriptor('l: centre of mass to each wheel plane (m)'))
+        declare('rho_front', 0.2, _descriptor('rho2: centre of mass to the front axle (m)'))
+        declare('rho_rear', 0.2, _descriptor('rho1: centre of mass to the rear axle (m)'))
+        declare('roller_angles', [math.pi / 4] * 4,
+                _descriptor('delta1..delta4 (rad): roller axis to wheel axle, FL FR RL RR'))
+        declare('max_wheel_speed', 4.0 * math.pi,
+                _descriptor('wheel speed limit (rad/s), all wheels scaled by one factor; 120 rpm'))
+        declare('command_rate', 50.0, _descriptor('SET_WHEEL_SPEEDS rate (Hz)', 5.0, 500.0, read_only=True))
+        declare('feedback_rate', 50.0, _descriptor('FEEDBACK rate asked of the board (Hz)', 1.0, 500.0,
+                                                   read_only=True))
+        declare('cmd_timeout', 0.5, _descriptor('a wheel command older than this (s) is sent as zero'))
+        declare('wheel_signs', [1, 1, 1, 1],
+                _descriptor('+1/-1 per wheel FL FR RL RR: board motor direction of a forward wheel'))
+        declare('encoder_signs', [1, 1, 1, 1],
+                _descriptor('+1/-1 per wheel FL FR RL RR: board count direction of a forward wheel'))
+        declare('wheel_joint_names', JOINT_NAMES, _descriptor('joint names FL, FR, RL, RR'))
+        declare('odom_frame_id', 'odom', _descriptor('parent frame of odom'))
+        declare('base_frame_id', 'base_link', _descriptor('child frame of odom; twist is in it'))
+        declare('publish_tf', True, _descriptor('odom -> base_link on /tf (where tf2_msgs exists)'))
+
+        self._lock = threading.Lock()
+        self._cached: dict = {}
+        for name in ('max_wheel_speed', 'cmd_timeout', 'wheel_signs', 'encoder_signs',
+                     'wheel_joint_names', 'odom_frame_id', 'base_frame_id', 'publish_tf'):
+            self._cached[name] = self.get_parameter(name).value
+        self._check_signs(self._cached['wheel_signs'], 'wheel_signs')
+        self._check_signs(self._cached['encoder_signs'], 'encoder_signs')
+        self.geometry = self._geometry_from({})
+        self.odometry = WheelOdometry(self.geometry)
+        self.rejected_messages = 0
+        self.link = Link(LinkConfig(
+            command_period=1.0 / self.get_parameter('command_rate').value,
+            cmd_timeout=self._cached['cmd_timeout'],
+            feedback_period_ms=max(1, round(1000.0 / self.get_parameter('feedback_rate').value))))
+        self.add_on_set_parameters_callback(self._validate_parameters)
+
+        self.joint_pub = self.create_publisher(JointState, 'joint_states', 10)
+        self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.tf_pub = None
+        if TFMessage is not None:
+            self.tf_pub = self.create_publisher(TFMessage, '/tf', 10)
+        else:
+            self.get_logger().info('tf2_msgs is not installed: odom is published without TF')
+        self.create_subscription(JointState, 'wheel_commands', self._on_wheel_commands, 10)
+        self.create_timer(1.0, self._publish_diagnostics)
+
+        self.port_path = self.get_parameter('port').value
+        self.baud = int(self.get_parameter('baud').value)
+        self._port: SerialPort | None = None
+        self._stop = threading.Event()
+        self._io = threading.Thread(target=self._io_loop, name='nexus_io', daemon=True)
+        self._io.start()
+        self.get_logger().info(f'driving the board on {self.port_path} at {self.baud} baud')
+
+    # --- parameters -------------------------------------------------------------------------
+    def _geometry_from(self, updates: dict) -> MecanumGeometry:
+        values = {name: updates.get(name, self.get_parameter(name).value) for name in GEOMETRY_PARAMETERS}
+        values['roller_angles'] = tuple(values['roller_angles'])
+        return MecanumGeometry(**values)
+
+    @staticmethod
+    def _check_signs(values, name: str) -> None:
+        if len(values) != 4 or any(v not in (-1, 1) for v in values):
+            raise ValueError(f'{name} must be four values of +1 or -1 (FL FR RL RR), got {list(values)}')
+
+    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
+        updates = {p.name: p.value for p in parameters}
+        try:
+            geometry = self._geometry_from(updates)
+            for name in ('max_wheel_speed', 'cmd_timeout'):
+                if name in updates and not (isinstance(updates[name], float)
+                                            and math.isfinite(updates[name]) and updates[name] > 0):
+                    raise ValueError(f'{name} must be a finite number > 0, got {updates[name]!r}')
+            for name in ('wheel_signs', 'encoder_signs'):
+                if name in updates:
+                    self._check_signs(updates[name], name)
+            if 'wheel_joint_names' in updates and (len(updates['wheel_joint_names']) != 4
+                                                   or len(set(updates['wheel_joint_names'])) != 4):
+                raise ValueError('wheel_joint_names must be 4 distinct names (FL, FR, RL, RR)')
+        except (ValueError, TypeError) as error:
+            self.get_logger().warning(f'parameter update refused: {error}')
+            return SetParametersResult(successful=False, reason=str(error))
+        with self._lock:
+            self._cached.update({k: v for k, v in updates.items() if k in self._cached})
+            if 'cmd_timeout' in updates:
+                self.link.config.cmd_timeout = updates['cmd_timeout']
+            if geometry != self.geometry:
+                self.geometry = geometry
+                self.odometry.geometry = geometry
+        return SetParametersResult(successful=True)
+
+    # --- commands ---------------------------------------------------------------------------
+    def _on_wheel_commands(self, msg: JointState) -> None:
+        names = self._cached['wheel_joint_names']
+        if msg.name:
+            index = {name: i for i, name in enumerate(msg.name)}
+            if not all(name in index and index[name] < len(msg.velocity) for name in names):
+                self._reject('wheel_commands without a velocity for every wheel joint')
+                return
+            speeds = np.array([msg.velocity[index[name]] for name in names], dtype=float)
+        elif len(msg.velocity) == 4:  # unnamed: FL, FR, RL, RR
+            speeds = np.array(msg.velocity, dtype=float)
+        else:
+            self._reject('wheel_commands without joint names and not 4 velocities')
+            return
+        if not np.all(np.isfinite(speeds)):
+            self._reject('non-finite wheel speed: sending zero')
+            with self._lock:
+                self.link.set_command([math.nan] * 4, time.monotonic())  # counted; zero is sent
+            return
+        limit = min(float(self._cached['max_wheel_speed']), PROTOCOL_MAX_SPEED)
+        board = limit_wheel_speeds(speeds, limit) * np.asarray(self._cached['wheel_signs'], dtype=float)
+        with self._lock:
+            self.link.set_command(board, time.monotonic())
+
+    def _reject(self, reason: str) -> None:
+        self.rejected_messages += 1
+        self.get_logger().warning(f'{reason} [{self.rejected_messages} rejected so far]',
+                                  throttle_duration_sec=THROTTLE_S)
+
+    # --- the port ---------------------------------------------------------------------------
+    def _io_loop(self) -> None:
+        while not self._stop.is_set():
+            now = time.monotonic()
+            if self._port is None:
+                with self._lock:
+                    due = self.link.connect_due(now)
+                    wait = max(0.0, self.link.next_deadline(now) - now)
+                if not due:
+                    self._stop.wait(min(wait, 0.05))
+                    continue
+                try:
+                    self._port = SerialPort(self.port_path, self.baud)
+                except (OSError, serial.SerialException) as error:
+                    with self._lock:
+                        self.link.connect_failed(now)
+                    self.get_logger().warning(f'cannot open {self.port_path}: {error}; retrying',
+                                              throttle_duration_sec=THROTTLE_S)
+                    continue
+                with self._lock:
+                    out = self.link.connected(time.monotonic())
+                self.get_logger().info(f'opened {self.port_path}; handshaking')
+                self._write(out)
+                continue
+            with self._lock:
+                timeout = min(max(0.0, self.link.next_deadline(now) - now), 0.05)
+            try:
+                readable, _, _ = select.select([self._port.fd], [], [], timeout)
+                data = self._port.read() if readable else b''
+            except (OSError, ValueError, serial.SerialException) as error:
+                self._lost(str(error))
+                continue
+            with self._lock:
+                out = self.link.receive(data, time.monotonic()) if data else []
+                out += self.link.poll(time.monotonic())
+                samples = list(self.link.feedback)
+                self.link.feedback.clear()
+                events = list(self.link.events)
+                self.link.events.clear()
+            self._write(out)
+            for level, text in events:
+                self._log(level, text)
+            for sample in samples:
+                self._publish_feedback(sample)
+        if self._port is not None:
+            with self._lock:
+                out = self.link.shutdown(time.monotonic())
+            self._write(out)
+            self._port.close()
+            self._port = None
+
+    def _write(self, frames: list[bytes]) -> None:
+        if not frames or self._port is None:
+            return
+        try:
+            self._port.write(b''.join(frames))
+        except (OSError, serial.SerialException) as error:
+            self._lost(str(error))
+
+    def _lost(self, reason: str) -> None:
+        if self._port is not None:
+            self._port.close()
+            self._port = None
+        with self._lock:
+            self.link.disconnected(time.monotonic(), reason)
+            events = list(self.link.events)
+            self.link.events.clear()
+        for level, text in events:
+            self._log(level, text)
+
+    def _log(self, level: str, text: str) -> None:
+        logger = self.get_logger()
+        if level == 'error':
+            logger.error(text, throttle_duration_sec=THROTTLE_S)
+        elif level == 'warn':
+            logger.warning(text, throttle_duration_sec=1.0)
+        else:
+            logger.info(text)
+
+    # --- feedback ---------------------------------------------------------------------------
+    def _publish_feedback(self, sample: WheelFeedback) -> None:
+        version = self.link.board_version
+        if version is None:
+            return
+        stamp = self.get_clock().now().to_msg()
+        signs = np.asarray(self._cached['encoder_signs'], dtype=float)
+        positions = signs * np.asarray(sample.counts, dtype=float) * (2.0 * math.pi / version.counts_per_turn)
+        speeds = signs * np.asarray(sample.speeds, dtype=float)
+        joints = JointState()
+        joints.header.stamp = stamp
+        joints.name = list(self._cached['wheel_joint_names'])
+        joints.position = [float(p) for p in positions]
+        joints.velocity = [float(v) for v in speeds]
+        self.joint_pub.publish(joints)
+        with self._lock:
+            state = self.odometry.update(positions, sample.board_time)
+        if state is None:
+            return
+        odom = Odometry()
+        odom.header.stamp = stamp
+        odom.header.frame_id = self._cached['odom_frame_id']
+        odom.child_frame_id = self._cached['base_frame_id']
+        odom.pose.pose.position.x = state.x
+        odom.pose.pose.position.y = state.y
+        o = odom.pose.pose.orientation
+        o.x, o.y, o.z, o.w = quaternion_from_yaw(state.yaw)
+        odom.twist.twist.linear.x = state.vx
+        odom.twist.twist.linear.y = state.vy
+        odom.twist.twist.angular.z = state.wz
+        self.odom_pub.publish(odom)
+        if self.tf_pub is not None and self._cached['publish_tf']:
+            transform = TransformStamped()
+            transform.header = odom.header
+            transform.child_frame_id = odom.child_frame_id
+            transform.transform.translation.x = state.x
+            transform.transform.translation.y = state.y
+            transform.transform.rotation = odom.pose.pose.orientation
+            self.tf_pub.publish(TFMessage(transforms=[transform]))
+
+    # --- diagnostics ------------------------------------------------------------------------
+    def diagnostic_values(self) -> dict[str, str]:
+        with self._lock:
+            values = {k: str(v) for k, v in asdict(self.link.counters).items()}
+            values.update({f'decoder_{k}': str(v) for k, v in self.link.decoder_counters().items()})
+            last = self.link.last_feedback
+            values['link_state'] = self.link.state.value
+            version = self.link.board_version
+        values['rejected_messages'] = str(self.rejected_messages)
+        values['odometry_rejected_samples'] = str(self.odometry.rejected)
+        values['port'] = self.port_path
+        if version is not None:
+            values['firmware_version'] = str(version.firmware_version)
+            values['protocol_version'] = str(version.protocol_version)
+            values['counts_per_turn'] = str(version.counts_per_turn)
+        if last is not None:
+            values['battery_mv'] = str(last.battery_mv)
+            values['status_flags'] = str(last.status)
+            values['board_time_s'] = f'{last.board_time:.3f}'
+        return values
+
+    def _publish_diagnostics(self) -> None:
+        values = self.diagnostic_values()
+        state = values['link_state']
+        status = DiagnosticStatus()
+        status.name = f'{self.get_fully_qualified_name()}: serial link'
+        status.hardware_id = f'nexus_10011@{self.port_path}'
+        flags = int(values.get('status_flags', '0'))
+        if state == LinkState.VERSION_MISMATCH.value:
+            status.level = DiagnosticStatus.ERROR
+            status.message = 'protocol version mismatch: not driving (flash matching firmware)'
+        elif state != LinkState.READY.value:
+            status.level = DiagnosticStatus.WARN
+            status.message = f'link {state}: not driving'
+        elif flags & int(StatusFlag.WATCHDOG):
+            status.level = DiagnosticStatus.WARN
+            status.message = 'board watchdog tripped: wheels stopped'
+        else:
+            status.level = DiagnosticStatus.OK
+            status.message = 'driving'
+        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
+        array = DiagnosticArray()
+        array.header.stamp = self.get_clock().now().to_msg()
+        array.status = [status]
+        self.diag_pub.publish(array)
+
+    def close(self) -> None:
+        """Stop the I/O thread; it sends a last zero command if the board is ours."""
+        self._stop.set()
+        self._io.join(timeout=2.0)
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = DriverNode()
+    run_until_shutdown(lambda: rclpy.spin(node), node.close)
+    node.close()
+
+
+if __name__ == '__main__':
+    main()
