@@ -41,8 +41,15 @@ from typing import Any
 
 import numpy as np
 
-from . import protocol
 from .protocol import (
+    COMMAND_TIMEOUT_MS,
+    HOST_TO_BOARD,
+    MAX_DUTY,
+    MAX_PID_GAIN,
+    MAX_STREAM_PERIOD_MS,
+    MAX_WHEEL_SPEED,
+    MESSAGE_TYPES,
+    MIN_STREAM_PERIOD_MS,
     PROTOCOL_VERSION,
     Ack,
     Clear,
@@ -50,6 +57,7 @@ from .protocol import (
     Feedback,
     FrameDecoder,
     Hello,
+    Invalid,
     Nak,
     NakError,
     SetPid,
@@ -62,25 +70,10 @@ from .protocol import (
 )
 
 COUNTS_PER_TURN = 12 * 64  # 12 CPR encoder on one edge before the 64:1 gearbox (DESIGN.md 5a)
-WATCHDOG_S = 0.250  # no valid command for 250 ms -> motors stop (docs/protocol.md)
-FIRMWARE_VERSION = 1
-SPEED_WINDOW_S = 0.05  # the measured speed is the count difference over this window (as the firmware)
-MAX_WHEEL_SPEED = 15.0  # rad/s, the protocol's range; larger commands are refused (NAK)
-
-
-def _nak_code(*names: str) -> int:
-    """The first NakError member among ``names`` (the codec's spelling), else its first member."""
-    for name in names:
-        if hasattr(NakError, name):
-            return int(getattr(NakError, name))
-    return int(next(iter(NakError)))
-
-
-def _flag(*names: str) -> int:
-    for name in names:
-        if hasattr(StatusFlag, name):
-            return int(getattr(StatusFlag, name))
-    return 0
+WATCHDOG_S = COMMAND_TIMEOUT_MS / 1000.0  # no valid motion command for 250 ms -> motors stop
+FIRMWARE_VERSION = (0, 1, 0)  # the emulator's own "firmware" version
+SPEED_WINDOW_S = 0.05  # the measured speed is the count difference over this window
+LOW_BATTERY_MV = 10500
 
 
 @dataclass
@@ -139,8 +132,7 @@ class Board:
         self.stats = BoardStats()
         self.executed: deque[tuple[int, tuple[float, ...]]] = deque(maxlen=20000)
         self._decoder = FrameDecoder()
-        self._flag_watchdog = _flag('WATCHDOG', 'WATCHDOG_TRIPPED')
-        self._flag_estop = _flag('ESTOP', 'E_STOP')
+        self._discarded_seen = 0
         self._boot(0.0)
 
     # ------------------------------------------------------------------ state
@@ -148,15 +140,15 @@ class Board:
         """Power-on: no handshake, streaming off, motors off, counts zero at the current angles."""
         self.t = 0.0  # board time, s since boot
         self._t_offset = t_sim  # vehicle time at boot
-        self.ready = False
-        self.stream_period = 0.0
+        self.booted = True  # until the first HELLO
+        self.stream_period = 0.0  # stream off after reset
         self.next_feedback = math.inf
         self.estop = False
-        self.watchdog = False
+        self.watchdog = True  # set after reset until the first motion command
         self.last_command = -math.inf
-        self.mode = 'stopped'
+        self.mode = 'stopped'  # 'speed', 'pwm' or 'stopped'
         self._seq = 0
-        self.vehicle.stop()
+        self._stop_motors()
         self._angle_zero = np.asarray(self.vehicle.state.wheel_angles, dtype=float).copy()
         self._history: deque[tuple[float, np.ndarray]] = deque()
         self._history.append((0.0, self.counts()))
@@ -182,8 +174,25 @@ class Board:
             return np.zeros(4)
         return (c_now - c_old) * (2.0 * math.pi / self.counts_per_turn) / (t_now - t_old)
 
-    def status(self) -> int:
-        return (self._flag_watchdog if self.watchdog else 0) | (self._flag_estop if self.estop else 0)
+    def status(self) -> StatusFlag:
+        flags = StatusFlag.NONE
+        if self.watchdog:
+            flags |= StatusFlag.WATCHDOG
+        if self.estop:
+            flags |= StatusFlag.ESTOP
+        if self.mode == 'pwm':
+            flags |= StatusFlag.PWM_MODE
+        if self.mode != 'stopped' and np.any(np.abs(self.vehicle.duty) >= MAX_DUTY - 1e-9):
+            flags |= StatusFlag.SATURATED
+        if 0 < self.battery_mv < LOW_BATTERY_MV:
+            flags |= StatusFlag.LOW_BATTERY
+        discarded = self._decoder.bytes_discarded
+        if discarded != self._discarded_seen:
+            flags |= StatusFlag.RX_ERROR
+            self._discarded_seen = discarded
+        if self.booted:
+            flags |= StatusFlag.BOOTED
+        return flags
 
     # ------------------------------------------------------------------ time
     def advance(self, t: float) -> list[bytes]:
@@ -192,10 +201,10 @@ class Board:
         while self.t < t - 1e-9:
             target = min(t, self.next_feedback)
             deadline = self.last_command + WATCHDOG_S
-            if self.mode == 'driving' and not self.watchdog and deadline < target:
+            if self.mode != 'stopped' and deadline < target:
                 target = max(deadline, self.t)
             self._simulate_to(target)
-            if self.mode == 'driving' and not self.watchdog and self.t >= deadline - 1e-9:
+            if self.mode != 'stopped' and self.t >= deadline - 1e-9:
                 self.watchdog = True  # motors stop exactly WATCHDOG_S after the last command
                 self.stats.watchdog_trips += 1
                 self._stop_motors()
@@ -215,15 +224,17 @@ class Board:
                 self._history.popleft()
 
     def _stop_motors(self) -> None:
+        """Targets zero, PWM 0, integrators reset (the H-bridges then brake on the back-EMF)."""
         self.mode = 'stopped'
-        self.vehicle.stop()
+        self.vehicle.stop()  # zero targets, resets the speed loop
+        self.vehicle.set_duty(np.zeros(4))
 
     def _feedback(self) -> bytes:
         self.stats.feedback_frames += 1
         counts = self.counts()
         wrapped = tuple(int((c + 2**31) % 2**32 - 2**31) for c in counts)
         speeds = tuple(float(s) for s in self.measured_speeds())
-        message = Feedback(board_time_ms=round(self.t * 1000.0) % 2**32, counts=wrapped,
+        message = Feedback(board_time_ms=math.floor(self.t * 1000.0 + 1e-6), counts=wrapped,
                            speeds=speeds, battery_mv=self.battery_mv, status=self.status())
         return self._frame(message)
 
@@ -235,75 +246,81 @@ class Board:
         for frame in self._decoder.feed(data):
             self.stats.rx_frames += 1
             out.extend(self._handle(frame))
-        self.stats.decoder = _counters(self._decoder)
+        self.stats.decoder = self._decoder.counters()
         return out
 
     def _handle(self, frame: Any) -> list[bytes]:
         message, seq = frame.message, frame.seq
-        if getattr(frame, 'version', PROTOCOL_VERSION) != self.protocol_version:
-            return [self._nak(seq, 'BAD_VERSION', 'VERSION', 'VERSION_MISMATCH', 'UNSUPPORTED')]
-        if isinstance(message, Hello):
-            self.ready = True
+        if isinstance(message, Hello) or (isinstance(message, Invalid) and message.msg_type == 0x01
+                                          and message.error is NakError.BAD_VERSION
+                                          and not message.payload):
+            self.booted = False  # HELLO of any version is answered with VERSION
             return [self._frame(Version(firmware_version=FIRMWARE_VERSION,
                                         protocol_version=self.protocol_version,
                                         counts_per_turn=self.counts_per_turn))]
-        if not self.ready:
-            return [self._nak(seq, 'NOT_READY', 'NO_HELLO', 'HANDSHAKE_REQUIRED', 'NO_HANDSHAKE')]
+        if frame.version != self.protocol_version:
+            return [self._nak(seq, NakError.BAD_VERSION)]
+        if isinstance(message, Invalid):
+            return [self._nak(seq, message.error)]
+        if MESSAGE_TYPES[type(message)] not in HOST_TO_BOARD:
+            return [self._nak(seq, NakError.NOT_A_COMMAND)]
         if isinstance(message, SetWheelSpeeds):
             speeds = np.asarray(message.speeds, dtype=float)
-            if not np.all(np.isfinite(speeds)) or np.any(np.abs(speeds) > MAX_WHEEL_SPEED):
-                return [self._nak(seq, 'OUT_OF_RANGE', 'BAD_VALUE', 'RANGE', 'INVALID')]
+            if not np.all(np.abs(speeds) <= MAX_WHEEL_SPEED):
+                return [self._nak(seq, NakError.VALUE_OUT_OF_RANGE)]
             if self.estop:
-                return [self._nak(seq, 'ESTOP', 'E_STOP', 'ESTOPPED')]
+                return [self._nak(seq, NakError.ESTOP_ACTIVE)]
             self.stats.commands += 1
-            self.executed.append((seq, tuple(float(s) for s in speeds)))
-            self._command_received()
+            self.executed.append((seq, tuple(float(v) for v in speeds)))
+            self._motion_command('speed')
             self.vehicle.set_speed_targets(self.motor_signs * speeds)
             return [self._ack(seq)]
         if isinstance(message, SetPwm):
             duty = np.asarray(message.duty, dtype=float)
-            if not np.all(np.isfinite(duty)) or np.any(np.abs(duty) > 1.0):
-                return [self._nak(seq, 'OUT_OF_RANGE', 'BAD_VALUE', 'RANGE', 'INVALID')]
+            if not np.all(np.abs(duty) <= MAX_DUTY):
+                return [self._nak(seq, NakError.VALUE_OUT_OF_RANGE)]
             if self.estop:
-                return [self._nak(seq, 'ESTOP', 'E_STOP', 'ESTOPPED')]
-            self._command_received()
+                return [self._nak(seq, NakError.ESTOP_ACTIVE)]
+            self._motion_command('pwm')
             self.vehicle.set_duty(self.motor_signs * duty)
             return [self._ack(seq)]
         if isinstance(message, SetPid):
             gains = (float(message.kp), float(message.ki), float(message.kd))
-            if not all(math.isfinite(g) and g >= 0.0 for g in gains):
-                return [self._nak(seq, 'OUT_OF_RANGE', 'BAD_VALUE', 'RANGE', 'INVALID')]
-            self.vehicle.set_pid_gains(*gains)
+            if not all(math.isfinite(g) and 0.0 <= g <= MAX_PID_GAIN for g in gains):
+                return [self._nak(seq, NakError.VALUE_OUT_OF_RANGE)]
+            self.vehicle.set_pid_gains(*gains)  # resets the integrators
             return [self._ack(seq)]
         if isinstance(message, SetStream):
             period = int(message.period_ms)
-            self.stream_period = period / 1000.0 if period > 0 else 0.0
-            self.next_feedback = self.t + self.stream_period if period > 0 else math.inf
+            if period != 0 and not MIN_STREAM_PERIOD_MS <= period <= MAX_STREAM_PERIOD_MS:
+                return [self._nak(seq, NakError.VALUE_OUT_OF_RANGE)]
+            self.stream_period = period / 1000.0
+            self.next_feedback = self.t + self.stream_period if period else math.inf
             return [self._ack(seq)]
         if isinstance(message, Estop):
             self.estop = True
             self._stop_motors()
             return [self._ack(seq)]
         if isinstance(message, Clear):
-            self.estop = False
-            self.watchdog = False
+            self.estop = False  # the motors stay stopped until the next motion command
             return [self._ack(seq)]
-        return [self._nak(seq, 'UNKNOWN_TYPE', 'BAD_TYPE', 'UNSUPPORTED', 'UNKNOWN')]
+        return [self._nak(seq, NakError.UNKNOWN_TYPE)]
 
-    def _command_received(self) -> None:
+    def _motion_command(self, mode: str) -> None:
+        """A valid motion command: feeds the watchdog, clears WATCHDOG (and PWM_MODE by mode)."""
         self.last_command = self.t
-        self.watchdog = False  # a fresh valid command re-arms the motors
-        self.mode = 'driving'
+        self.watchdog = False
+        self.mode = mode
 
     def _ack(self, seq: int) -> bytes:
         return self._frame(Ack(seq=seq))
 
-    def _nak(self, seq: int, *names: str) -> bytes:
+    def _nak(self, seq: int, error: NakError) -> bytes:
         self.stats.naks += 1
-        return self._frame(Nak(seq=seq, error=_nak_code(*names)))
+        return self._frame(Nak(seq=seq, error=error))
 
     def _frame(self, message: Any) -> bytes:
-        frame = _encode(message, self._seq, self.protocol_version)
+        frame = encode_frame(message, self._seq, version=self.protocol_version)
         self._seq = (self._seq + 1) % 256
         self.stats.tx_frames += 1
         return frame
@@ -311,28 +328,12 @@ class Board:
     def snapshot(self) -> dict[str, Any]:
         state = self.vehicle.state
         return {
-            'board_time': self.t, 'ready': self.ready, 'watchdog': self.watchdog, 'estop': self.estop,
+            'board_time': self.t, 'booted': self.booted, 'watchdog': self.watchdog, 'estop': self.estop,
             'mode': self.mode, 'stream_period': self.stream_period,
             'counts': [int(c) for c in self.counts()],
             'wheel_speeds': [float(w) for w in state.wheel_speeds],
             'pose': [float(state.x), float(state.y), float(state.psi)],
         }
-
-
-def _encode(message: Any, seq: int, version: int) -> bytes:
-    """encode_frame, with another protocol version in the header when the board is told to lie."""
-    if version == PROTOCOL_VERSION:
-        return encode_frame(message, seq)
-    try:
-        return encode_frame(message, seq, version=version)  # type: ignore[call-arg]
-    except TypeError:
-        return encode_frame(message, seq)
-
-
-def _counters(decoder: Any) -> dict[str, int]:
-    from .link import decoder_counters
-
-    return decoder_counters(decoder)
 
 
 def make_vehicle(physics_dt: float = 1e-3, model: str = 'suggested') -> Any:
@@ -415,7 +416,7 @@ class Emulator:
             now_board = self.board_time()
             self.send(self.board.advance(now_board))
             wake = self.board.next_feedback - self.board_time()
-            if self.board.mode == 'driving' and not self.board.watchdog:
+            if self.board.mode != 'stopped':
                 wake = min(wake, self.board.last_command + WATCHDOG_S - self.board_time())
             if self.pending:
                 wake = min(wake, self.pending[0][0] - self.clock())
@@ -591,8 +592,6 @@ def main(argv: list[str] | None = None) -> int:
         emulator.close()
     return 0
 
-
-__all__ = ['Board', 'Emulator', 'Faults', 'control_request', 'main', 'make_vehicle', 'protocol']
 
 if __name__ == '__main__':
     sys.exit(main())

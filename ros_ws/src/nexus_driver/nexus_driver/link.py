@@ -22,17 +22,22 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 from .protocol import (
+    DELIMITER,
     PROTOCOL_VERSION,
     Ack,
+    BoardTimeUnwrapper,
     Feedback,
     FrameDecoder,
     Hello,
+    Invalid,
+    MsgType,
     Nak,
     NakError,
     SetStream,
     SetWheelSpeeds,
     StatusFlag,
     Version,
+    decode_payload,
     encode_frame,
 )
 
@@ -53,7 +58,7 @@ class LinkConfig:
     feedback_period_ms: int = 20  # asked of the board with SET_STREAM after the handshake
     hello_interval: float = 0.25  # s between HELLO retries while waiting for VERSION
     mismatch_hello_interval: float = 2.0  # s between HELLOs to a board of the wrong version
-    feedback_timeout: float = 0.5  # s without any frame from a READY board: handshake again
+    feedback_timeout: float = 0.3  # s without any frame from a READY board: handshake again
     backoff_initial: float = 0.1  # s before the first reconnect attempt
     backoff_max: float = 0.5  # s, cap of the doubling backoff
 
@@ -87,7 +92,7 @@ class LinkCounters:
     disconnects: int = 0
     feedback_timeouts: int = 0
     version_mismatches: int = 0
-    board_reboots: int = 0  # board time went backwards between two feedback frames
+    board_reboots: int = 0  # FEEDBACK with the BOOTED flag while the link was ready
 
 
 class CountUnwrapper:
@@ -117,7 +122,7 @@ class CountUnwrapper:
 class WheelFeedback:
     """One FEEDBACK frame mapped to continuous values (still in the board's sign convention)."""
 
-    board_time: float  # s, continuous across wrap (restarts after a reboot)
+    board_time: float  # s, continuous across the 16-bit wrap of the frame's ms clock
     counts: tuple[int, ...]  # cumulative counts since the link core started, continuous
     speeds: tuple[float, ...]  # rad/s as measured by the board
     battery_mv: int
@@ -137,7 +142,6 @@ class Link:
         self.feedback: deque[WheelFeedback] = deque(maxlen=1000)  # drained by the node
         self.last_feedback: WheelFeedback | None = None
         self._decoder = FrameDecoder()
-        self._decoder_totals: dict[str, int] = {}
         self._seq = 0
         self._command: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self._command_stamp = -math.inf
@@ -146,7 +150,7 @@ class Link:
         self._next_hello = 0.0
         self._last_rx = 0.0
         self._board_seq: int | None = None
-        self._board_time = CountUnwrapper()
+        self._board_time = BoardTimeUnwrapper()
         self._counts = [CountUnwrapper() for _ in range(4)]
         self._watchdog_flag = False
         self._backoff = self.config.backoff_initial
@@ -163,12 +167,13 @@ class Link:
         self._backoff = min(self._backoff * 2.0, self.config.backoff_max)
 
     def connected(self, now: float) -> list[bytes]:
-        """The port is open: start the handshake (HELLO), forget partial frames."""
+        """The port is open: flush the board's receiver (a lone 0x00), forget partial frames, HELLO."""
         self.counters.connects += 1
-        self._fold_decoder_counters()
-        self._decoder = FrameDecoder()
+        self._decoder.reset()
         self._backoff = self.config.backoff_initial
-        return self._start_handshake(now)
+        self.state = LinkState.HANDSHAKE
+        self.counters.tx_bytes += len(DELIMITER)
+        return [DELIMITER, *self._start_handshake(now)]
 
     def disconnected(self, now: float, reason: str = '') -> None:
         """The port is gone (unplugged, EIO): schedule a reconnect; no command survives it."""
@@ -187,7 +192,7 @@ class Link:
         self.board_version = None
         self._force_zero = True
         self._board_seq = None
-        self._board_time.rebase()
+        self._board_time.reset()
         for counter in self._counts:
             counter.rebase()
         self._last_rx = now
@@ -276,49 +281,53 @@ class Link:
         for frame in self._decoder.feed(data):
             self.counters.rx_frames += 1
             self._last_rx = now
-            out.extend(self._handle(frame.seq, frame.message, now))
+            out.extend(self._handle(frame.seq, frame.message, frame.version, now))
         return out
 
-    def _handle(self, seq: int, message: object, now: float) -> list[bytes]:
-        if isinstance(message, Version):
-            return self._on_version(message, now)
-        if self.state is not LinkState.READY:
-            if isinstance(message, (Nak, Feedback)):
-                return []  # a board still streaming from an earlier session: wait for VERSION
+    def _handle(self, seq: int, message: object, version: int, now: float) -> list[bytes]:
+        if isinstance(message, Invalid):
+            if message.error is NakError.BAD_VERSION and message.msg_type == MsgType.VERSION:
+                # A board of another protocol version answering our HELLO: HELLO/VERSION keep
+                # their layout across versions, so read it to say what the board is.
+                other = decode_payload(MsgType.VERSION, message.payload)
+                return self._on_version(other if isinstance(other, Version) else None, version, now)
             self.counters.unexpected_frames += 1
             return []
+        if isinstance(message, Version):
+            return self._on_version(message, version, now)
+        if self.state is not LinkState.READY:
+            return []  # a board still streaming or answering from an earlier session: wait for VERSION
         if isinstance(message, Feedback):
-            self._on_feedback(seq, message)
-        elif isinstance(message, Ack):
+            return self._on_feedback(seq, message, now)
+        if isinstance(message, Ack):
             self.counters.acks += 1
         elif isinstance(message, Nak):
             self.counters.naks += 1
             self._event('warn', f'board refused frame {message.seq}: {_nak_name(message.error)}')
-            if _needs_handshake(message.error):
-                self._event('warn', 'the board wants a HELLO (it rebooted?); handshaking again')
-                self.counters.board_reboots += 1
-                return self._start_handshake(now)
         else:
             self.counters.unexpected_frames += 1
         return []
 
-    def _on_version(self, message: Version, now: float) -> list[bytes]:
-        if int(message.protocol_version) != PROTOCOL_VERSION:
+    def _on_version(self, message: Version | None, frame_version: int, now: float) -> list[bytes]:
+        claimed = message.protocol_version if message is not None else frame_version
+        if frame_version != PROTOCOL_VERSION or claimed != PROTOCOL_VERSION:
             if self.state is not LinkState.VERSION_MISMATCH:
                 self.counters.version_mismatches += 1
-                self._event('error', f'board speaks protocol version {message.protocol_version}, '
-                                     f'this driver speaks {PROTOCOL_VERSION} (firmware '
-                                     f'{message.firmware_version}): NOT driving. Flash matching '
-                                     'firmware (firmware/README.md).')
+                firmware = '.'.join(map(str, message.firmware_version)) if message else 'unknown'
+                self._event('error', f'board speaks protocol version {claimed}, this driver speaks '
+                                     f'{PROTOCOL_VERSION} (firmware {firmware}): NOT driving. Flash '
+                                     'matching firmware (firmware/README.md).')
             self.state = LinkState.VERSION_MISMATCH
             self.board_version = message
             self._next_hello = now + self.config.mismatch_hello_interval
             return []
+        assert message is not None
         if self.state is LinkState.READY:
             return []  # a duplicate answer to a retried HELLO
         if int(message.counts_per_turn) <= 0:
-            self.counters.version_mismatches += 1
-            self._event('error', f'board reports {message.counts_per_turn} counts per turn: NOT driving')
+            if self.state is not LinkState.VERSION_MISMATCH:
+                self.counters.version_mismatches += 1
+                self._event('error', f'board reports {message.counts_per_turn} counts per turn: NOT driving')
             self.state = LinkState.VERSION_MISMATCH
             return []
         self.state = LinkState.READY
@@ -326,39 +335,41 @@ class Link:
         self.counters.handshakes += 1
         self._force_zero = True
         self._watchdog_flag = False
-        self._event('info', f'board ready: firmware {message.firmware_version}, protocol '
-                            f'{message.protocol_version}, {message.counts_per_turn} counts per turn')
-        self._next_command = now
+        self._event('info', f'board ready: firmware {".".join(map(str, message.firmware_version))}, '
+                            f'protocol {message.protocol_version}, {message.counts_per_turn} counts per turn')
         out = [self._frame(SetStream(period_ms=int(self.config.feedback_period_ms)))]
         out.append(self._command_frame(now))  # zero, the first command of every session
         self._next_command = now + self.config.command_period
         return out
 
-    def _on_feedback(self, seq: int, message: Feedback) -> None:
+    def _on_feedback(self, seq: int, message: Feedback, now: float) -> list[bytes]:
+        status = int(message.status)
+        if status & int(StatusFlag.BOOTED):
+            # The board was reset since our HELLO (power dip, hardware watchdog, reflash).
+            self.counters.board_reboots += 1
+            self._event('warn', 'the board rebooted (BOOTED flag); handshaking again')
+            return self._start_handshake(now)
         if self._board_seq is not None:
             gap = (seq - self._board_seq - 1) % SEQ_MODULO
             if gap < SEQ_MODULO // 2:
                 self.counters.dropped_frames += gap
         self._board_seq = seq
-        previous = self.last_feedback
-        board_time_ms = self._board_time.update(int(message.board_time_ms))
-        if previous is not None and board_time_ms / 1000.0 < previous.board_time:
-            self.counters.board_reboots += 1
-        watchdog = bool(int(message.status) & int(StatusFlag.WATCHDOG))
+        watchdog = bool(status & int(StatusFlag.WATCHDOG))
         if watchdog and not self._watchdog_flag:
             self.counters.watchdog_trips += 1
             self._event('warn', 'board watchdog tripped (no valid command for 250 ms): wheels stopped')
         self._watchdog_flag = watchdog
         sample = WheelFeedback(
-            board_time=board_time_ms / 1000.0,
+            board_time=self._board_time.update(int(message.board_time_ms)) / 1000.0,
             counts=tuple(c.update(int(raw)) for c, raw in zip(self._counts, message.counts, strict=True)),
             speeds=tuple(float(s) for s in message.speeds),
             battery_mv=int(message.battery_mv),
-            status=int(message.status),
+            status=status,
             message=message,
         )
         self.last_feedback = sample
         self.feedback.append(sample)
+        return []
 
     # ---------------------------------------------------------------- helpers
     def _frame(self, message: object) -> bytes:
@@ -371,29 +382,9 @@ class Link:
     def _event(self, level: str, text: str) -> None:
         self.events.append((level, text))
 
-    def _fold_decoder_counters(self) -> None:
-        for name, value in decoder_counters(self._decoder).items():
-            self._decoder_totals[name] = self._decoder_totals.get(name, 0) + value
-
     def decoder_counters(self) -> dict[str, int]:
-        """CRC errors, resynchronisations, ... summed over every connection of this link."""
-        current = decoder_counters(self._decoder)
-        names = set(current) | set(self._decoder_totals)
-        return {n: self._decoder_totals.get(n, 0) + current.get(n, 0) for n in sorted(names)}
-
-
-def decoder_counters(decoder: FrameDecoder) -> dict[str, int]:
-    """The integer error counters a FrameDecoder keeps (whatever the codec names them)."""
-    stats = getattr(decoder, 'stats', None)
-    source = stats if stats is not None else decoder
-    if hasattr(source, '__dataclass_fields__'):
-        names = list(source.__dataclass_fields__)
-    elif isinstance(source, dict):
-        return {k: int(v) for k, v in source.items() if isinstance(v, int)}
-    else:
-        names = [n for n in vars(source) if not n.startswith('_')]
-    return {n: int(getattr(source, n)) for n in names
-            if isinstance(getattr(source, n), int) and not isinstance(getattr(source, n), bool)}
+        """CRC errors, framing errors, resynchronisations, ... over every connection of this link."""
+        return self._decoder.counters()
 
 
 def _nak_name(error: object) -> str:
@@ -401,11 +392,3 @@ def _nak_name(error: object) -> str:
         return NakError(int(error)).name  # type: ignore[arg-type]
     except (ValueError, TypeError):
         return f'error {error!r}'
-
-
-def _needs_handshake(error: object) -> bool:
-    try:
-        name = NakError(int(error)).name  # type: ignore[arg-type]
-    except (ValueError, TypeError):
-        return False
-    return any(word in name.upper() for word in ('HELLO', 'HANDSHAKE', 'NOT_READY'))
