@@ -88,6 +88,7 @@ class NakError(IntEnum):
     VALUE_OUT_OF_RANGE = 4
     ESTOP_ACTIVE = 5
     NOT_A_COMMAND = 6  # a board -> host type sent to the board
+    NOT_READY = 7  # a motion command before the first HELLO since reset
 
 
 # ----------------------------------------------------------------------------------------------
@@ -482,7 +483,7 @@ class FrameDecoder:
                 self._pending.clear()
                 if not last:
                     self.oversize += 1
-                    self._discard(self._overflow)
+                    self._discard(self._overflow + 1)  # the delimiter too
                     self._overflow = 0
                 continue
             self._pending += chunk
