@@ -130,7 +130,7 @@ class Board:
         self.encoder_signs = np.asarray(encoder_signs, dtype=float)
         self.battery_mv = int(battery_mv)
         self.stats = BoardStats()
-        self.executed: deque[tuple[int, tuple[float, ...]]] = deque(maxlen=20000)
+        self.executed: deque[tuple[int, tuple[float, ...], float]] = deque(maxlen=20000)  # seq, speeds, t
         self._decoder = FrameDecoder()
         self._discarded_seen = 0
         self._boot(0.0)
@@ -271,7 +271,7 @@ class Board:
             if self.estop:
                 return [self._nak(seq, NakError.ESTOP_ACTIVE)]
             self.stats.commands += 1
-            self.executed.append((seq, tuple(float(v) for v in speeds)))
+            self.executed.append((seq, tuple(float(v) for v in speeds), self.t))
             self._motion_command('speed')
             self.vehicle.set_speed_targets(self.motor_signs * speeds)
             return [self._ack(seq)]
@@ -478,7 +478,7 @@ class Emulator:
         elif name == 'stats':
             return {'ok': True, **asdict(self.board.stats)}
         elif name == 'executed':
-            return {'ok': True, 'executed': [[s, list(v)] for s, v in self.board.executed]}
+            return {'ok': True, 'executed': [[s, list(v), t] for s, v, t in self.board.executed]}
         elif name == 'state':
             self.send(self.board.advance(self.board_time()))
             return {'ok': True, **self.board.snapshot()}
