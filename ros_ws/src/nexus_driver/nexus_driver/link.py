@@ -101,7 +101,7 @@ class CountUnwrapper:
     def __init__(self, bits: int = 32) -> None:
         self.modulo = 1 << bits
         self._last: int | None = None
-        self.total = 0
+        self.total: int | None = None  # the first sample is taken as it is (signed)
 
     def rebase(self) -> None:
         """The next raw value continues ``total`` instead of jumping (after a board reboot)."""
@@ -109,7 +109,9 @@ class CountUnwrapper:
 
     def update(self, raw: int) -> int:
         raw = int(raw) % self.modulo
-        if self._last is not None:
+        if self.total is None:
+            self.total = raw - self.modulo if raw >= self.modulo // 2 else raw
+        elif self._last is not None:
             delta = (raw - self._last) % self.modulo
             if delta >= self.modulo // 2:
                 delta -= self.modulo
@@ -262,7 +264,7 @@ class Link:
 
     def _command_frame(self, now: float) -> bytes:
         if now - self._command_stamp > self.config.cmd_timeout:
-            self.counters.stale_commands += 1
+            self.counters.stale_commands += int(math.isfinite(self._command_stamp))
             speeds = (0.0, 0.0, 0.0, 0.0)
         else:
             speeds = self._command
@@ -322,8 +324,8 @@ class Link:
             self._next_hello = now + self.config.mismatch_hello_interval
             return []
         assert message is not None
-        if self.state is LinkState.READY:
-            return []  # a duplicate answer to a retried HELLO
+        if self.state in (LinkState.READY, LinkState.VERSION_MISMATCH):
+            return []  # a duplicate answer to a retried HELLO; a mismatch stays latched
         if int(message.counts_per_turn) <= 0:
             if self.state is not LinkState.VERSION_MISMATCH:
                 self.counters.version_mismatches += 1
