@@ -1,0 +1,85 @@
+/* Board configuration of the Nexus 10011 Mecanum kit firmware (ATmega328P, 16 MHz).
+ *
+ * Wheel index everywhere: 0 FL, 1 FR, 2 RL, 3 RR (thesis wheels 1..4). The vendor's standard
+ * pin-out (Arduino pin numbers: PWM, DIR, encoder A, encoder B) and its AVR ports:
+ *
+ *   FL = vendor wheel1 "upper-left"  (3, 2, 4, 5):     PWM PD3/OC2B, DIR PD2, A PD4 (PCINT20), B PD5 (PCINT21)
+ *   FR = vendor wheel4 "upper-right" (10, 7, 18, 19):  PWM PB2/OC1B, DIR PD7, A PC4 (PCINT12), B PC5 (PCINT13)
+ *   RL = vendor wheel2 "lower-left"  (11, 12, 14, 15): PWM PB3/OC2A, DIR PB4, A PC0 (PCINT8),  B PC1 (PCINT9)
+ *   RR = vendor wheel3 "lower-right" (9, 8, 16, 17):   PWM PB1/OC1A, DIR PB0, A PC2 (PCINT10), B PC3 (PCINT11)
+ *
+ * The right-side motors are mounted mirrored: the same motor rotation drives them backwards, so
+ * their motor and encoder signs are -1 (change them here if a wheel runs the wrong way).
+ * Every value can be overridden from the make command line, e.g. make CFLAGS_EXTRA=-DMOTOR_SIGN_FR=1
+ */
+#ifndef NX_CONFIG_H
+#define NX_CONFIG_H
+
+#define FIRMWARE_VERSION_MAJOR 1
+#define FIRMWARE_VERSION_MINOR 0
+#define FIRMWARE_VERSION_PATCH 0
+
+#ifndef MOTOR_SIGN_FL
+#define MOTOR_SIGN_FL 1
+#endif
+#ifndef MOTOR_SIGN_FR
+#define MOTOR_SIGN_FR (-1)
+#endif
+#ifndef MOTOR_SIGN_RL
+#define MOTOR_SIGN_RL 1
+#endif
+#ifndef MOTOR_SIGN_RR
+#define MOTOR_SIGN_RR (-1)
+#endif
+#ifndef ENCODER_SIGN_FL
+#define ENCODER_SIGN_FL 1
+#endif
+#ifndef ENCODER_SIGN_FR
+#define ENCODER_SIGN_FR (-1)
+#endif
+#ifndef ENCODER_SIGN_RL
+#define ENCODER_SIGN_RL 1
+#endif
+#ifndef ENCODER_SIGN_RR
+#define ENCODER_SIGN_RR (-1)
+#endif
+/* DIR pin level that makes a motor turn in its positive sense (before the signs above). */
+#ifndef DIR_POSITIVE_LEVEL
+#define DIR_POSITIVE_LEVEL 1
+#endif
+
+/* 12 CPR motor encoder x 64:1 gearbox x 4 (both edges of A and B via pin-change interrupts). */
+#ifndef COUNTS_PER_TURN
+#define COUNTS_PER_TURN 3072u
+#endif
+
+#define UART_BAUD 115200ul
+#define CONTROL_PERIOD_MS 10u /* speed PID period, as the vendor's library */
+#define SPEED_WINDOW 4u       /* measured speed = counts over the last 4 control periods (40 ms) */
+
+/* Default speed PID gains (duty fraction per rad/s, per rad, per rad/s^2); SET_PID changes them.
+ * The kit's motors reach about 13 rad/s at the wheel at full duty (12 V). */
+#ifndef PID_KP
+#define PID_KP 0.04f
+#endif
+#ifndef PID_KI
+#define PID_KI 0.40f
+#endif
+#ifndef PID_KD
+#define PID_KD 0.0f
+#endif
+
+/* Battery: the vendor pin-out uses all of PC0..PC5 for encoders, so a Duemilanove has no free
+ * ADC input and the battery reads 0 (= not measured). Boards with ADC6/ADC7 (Nano, SMD 328P) can
+ * wire a divider there: -DBATTERY_ADC_CHANNEL=6 -DBATTERY_DIVIDER=3.0 */
+#ifndef BATTERY_ADC_CHANNEL
+#define BATTERY_ADC_CHANNEL (-1)
+#endif
+#ifndef BATTERY_DIVIDER
+#define BATTERY_DIVIDER 3.0f /* battery voltage / ADC pin voltage */
+#endif
+#ifndef BATTERY_LOW_MV
+#define BATTERY_LOW_MV 10500u
+#endif
+
+#endif /* NX_CONFIG_H */

@@ -1,0 +1,524 @@
+/* Nexus 10011 Mecanum kit firmware for the ATmega328P (16 MHz), plain avr-libc (no Arduino core).
+ *
+ * - four quadrature encoders on pin-change interrupts (x4 decoding, 3072 counts per wheel turn)
+ * - per-wheel speed PID every 10 ms (as the vendor's MotorWheel/PID_Beta6 library), PWM + DIR out
+ * - the host protocol v1 (nx_codec.c, ../../docs/protocol.md) on UART0 at 115200 baud, received
+ *   into a ring buffer by the RX interrupt and sent from a ring buffer by the UDRE interrupt
+ * - command watchdog: no valid motion command for 250 ms -> motors stop, WATCHDOG status flag
+ * - AVR hardware watchdog (120 ms) against a hung main loop
+ * - FEEDBACK streamed at the period set by SET_STREAM
+ * Pins and motor/encoder signs: config.h.
+ */
+#include <avr/interrupt.h>
+#include <avr/io.h>
+#include <avr/wdt.h>
+#include <stdint.h>
+#include <string.h>
+#include <util/atomic.h>
+
+#include "config.h"
+#include "nx_codec.h"
+
+#define TWO_PI 6.28318530718f
+
+/* ------------------------------------------------------------------------------------ reset */
+/* Save the reset cause and stop the watchdog before main (a watchdog reset leaves it running). */
+uint8_t mcusr_at_boot __attribute__((section(".noinit")));
+void early_init(void) __attribute__((naked, used, section(".init3")));
+void early_init(void)
+{
+    mcusr_at_boot = MCUSR;
+    MCUSR = 0;
+    wdt_disable();
+}
+
+/* ------------------------------------------------------------------------------------- time */
+static volatile uint32_t ms_now;
+static volatile uint8_t control_due;
+
+ISR(TIMER0_COMPA_vect)
+{
+    static uint8_t sub;
+    ++ms_now;
+    if (++sub >= CONTROL_PERIOD_MS) {
+        sub = 0;
+        control_due = 1;
+    }
+}
+
+static uint32_t millis(void)
+{
+    uint32_t t;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { t = ms_now; }
+    return t;
+}
+
+/* --------------------------------------------------------------------------------- encoders */
+/* wheel order 0 FL, 1 FR, 2 RL, 3 RR; counts kept unsigned so that they wrap without UB */
+static volatile uint32_t enc_count[4];
+static uint8_t enc_state[4];
+static const int8_t quad_step[16] = {0, -1, 1, 0, 1, 0, 0, -1, -1, 0, 0, 1, 0, 1, -1, 0};
+
+static inline uint8_t ab(uint8_t pins, uint8_t bit_a)
+{
+    return (uint8_t)((((pins >> bit_a) & 1u) << 1) | ((pins >> (bit_a + 1u)) & 1u));
+}
+
+static inline void enc_step(uint8_t w, uint8_t s)
+{
+    enc_count[w] += (uint32_t)(int32_t)quad_step[(enc_state[w] << 2) | s];
+    enc_state[w] = s;
+}
+
+ISR(PCINT2_vect) /* port D: FL A=PD4, B=PD5 */
+{
+    enc_step(0, ab(PIND, 4));
+}
+
+ISR(PCINT1_vect) /* port C: RL A=PC0 B=PC1, RR A=PC2 B=PC3, FR A=PC4 B=PC5 */
+{
+    uint8_t pins = PINC;
+    enc_step(2, ab(pins, 0));
+    enc_step(3, ab(pins, 2));
+    enc_step(1, ab(pins, 4));
+}
+
+static const int8_t encoder_sign[4] = {ENCODER_SIGN_FL, ENCODER_SIGN_FR, ENCODER_SIGN_RL, ENCODER_SIGN_RR};
+static const int8_t motor_sign[4] = {MOTOR_SIGN_FL, MOTOR_SIGN_FR, MOTOR_SIGN_RL, MOTOR_SIGN_RR};
+
+/* counts with the encoder signs applied (positive = the wheel drives forward) */
+static void read_counts(uint32_t out[4])
+{
+    uint8_t w;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
+    {
+        for (w = 0; w < 4; ++w)
+            out[w] = enc_count[w];
+    }
+    for (w = 0; w < 4; ++w)
+        if (encoder_sign[w] < 0)
+            out[w] = 0u - out[w];
+}
+
+/* ----------------------------------------------------------------------------------- motors */
+static void motor_write(uint8_t w, float u) /* u in -1..1, positive drives forward */
+{
+    uint8_t duty, positive, level;
+    if (motor_sign[w] < 0)
+        u = -u;
+    positive = u >= 0.0f;
+    if (!positive)
+        u = -u;
+    if (u > 1.0f)
+        u = 1.0f;
+    duty = (uint8_t)(u * 255.0f + 0.5f);
+    level = positive ? DIR_POSITIVE_LEVEL : !DIR_POSITIVE_LEVEL;
+    switch (w) {
+    case 0: /* FL: PWM PD3/OC2B, DIR PD2 */
+        OCR2B = duty;
+        if (level) PORTD |= _BV(PD2); else PORTD &= (uint8_t)~_BV(PD2);
+        break;
+    case 1: /* FR: PWM PB2/OC1B, DIR PD7 */
+        OCR1B = duty;
+        if (level) PORTD |= _BV(PD7); else PORTD &= (uint8_t)~_BV(PD7);
+        break;
+    case 2: /* RL: PWM PB3/OC2A, DIR PB4 */
+        OCR2A = duty;
+        if (level) PORTB |= _BV(PB4); else PORTB &= (uint8_t)~_BV(PB4);
+        break;
+    default: /* RR: PWM PB1/OC1A, DIR PB0 */
+        OCR1A = duty;
+        if (level) PORTB |= _BV(PB0); else PORTB &= (uint8_t)~_BV(PB0);
+        break;
+    }
+}
+
+/* ------------------------------------------------------------------------------------- UART */
+#define RX_SIZE 64u  /* powers of two */
+#define TX_SIZE 128u
+static volatile uint8_t rx_buf[RX_SIZE], tx_buf[TX_SIZE];
+static volatile uint8_t rx_head, rx_tail, tx_head, tx_tail;
+static volatile uint8_t rx_fault; /* overrun, framing error or full ring since last FEEDBACK */
+
+ISR(USART_RX_vect)
+{
+    uint8_t status = UCSR0A, byte = UDR0, next = (uint8_t)((rx_head + 1u) & (RX_SIZE - 1u));
+    if (status & (_BV(FE0) | _BV(DOR0)))
+        rx_fault = 1;
+    if (next == rx_tail) {
+        rx_fault = 1;
+        return;
+    }
+    rx_buf[rx_head] = byte;
+    rx_head = next;
+}
+
+ISR(USART_UDRE_vect)
+{
+    if (tx_head == tx_tail) {
+        UCSR0B &= (uint8_t)~_BV(UDRIE0);
+        return;
+    }
+    UDR0 = tx_buf[tx_tail];
+    tx_tail = (uint8_t)((tx_tail + 1u) & (TX_SIZE - 1u));
+}
+
+static uint16_t tx_dropped;
+
+static void uart_send(const uint8_t *data, uint8_t n) /* whole frame or nothing, never blocks */
+{
+    uint8_t used, i;
+    ATOMIC_BLOCK(ATOMIC_RESTORESTATE) { used = (uint8_t)((tx_head - tx_tail) & (TX_SIZE - 1u)); }
+    if ((uint8_t)(TX_SIZE - 1u - used) < n) {
+        ++tx_dropped;
+        return;
+    }
+    for (i = 0; i < n; ++i) {
+        tx_buf[tx_head] = data[i];
+        tx_head = (uint8_t)((tx_head + 1u) & (TX_SIZE - 1u));
+    }
+    UCSR0B |= _BV(UDRIE0);
+}
+
+static int16_t uart_read(void)
+{
+    uint8_t b;
+    if (rx_tail == rx_head)
+        return -1;
+    b = rx_buf[rx_tail];
+    rx_tail = (uint8_t)((rx_tail + 1u) & (RX_SIZE - 1u));
+    return b;
+}
+
+/* ---------------------------------------------------------------------------------- battery */
+static uint16_t battery_mv;
+
+static void battery_poll(void)
+{
+#if BATTERY_ADC_CHANNEL >= 0
+    if (!(ADCSRA & _BV(ADSC))) {
+        uint16_t adc = ADC;
+        uint32_t mv = (uint32_t)adc * (uint32_t)(5000.0f * BATTERY_DIVIDER) / 1023u;
+        battery_mv = (uint16_t)(battery_mv ? (3u * battery_mv + mv) / 4u : mv);
+        ADCSRA |= _BV(ADSC);
+    }
+#endif
+}
+
+/* ---------------------------------------------------------------------------------- control */
+enum { MODE_STOPPED, MODE_SPEED, MODE_PWM };
+static uint8_t mode = MODE_STOPPED;
+static int16_t target_mrad[4];
+static int16_t duty_permille[4];
+static float kp = PID_KP, ki = PID_KI, kd = PID_KD;
+static float integ[4], prev_err[4], speed[4];
+static uint32_t history[SPEED_WINDOW][4];
+static uint8_t history_i;
+static uint8_t saturated;
+
+static void reset_controllers(void)
+{
+    memset(integ, 0, sizeof integ);
+    memset(prev_err, 0, sizeof prev_err);
+}
+
+static void stop_motors(void)
+{
+    uint8_t w;
+    mode = MODE_STOPPED;
+    memset(target_mrad, 0, sizeof target_mrad);
+    reset_controllers();
+    for (w = 0; w < 4; ++w)
+        motor_write(w, 0.0f);
+}
+
+static void control(void) /* every CONTROL_PERIOD_MS */
+{
+    const float dt = CONTROL_PERIOD_MS * 1e-3f;
+    const float rad_per_count = TWO_PI / (float)COUNTS_PER_TURN;
+    uint32_t counts[4];
+    uint8_t w, sat = 0;
+    read_counts(counts);
+    for (w = 0; w < 4; ++w) {
+        int32_t delta = (int32_t)(counts[w] - history[history_i][w]);
+        float u = 0.0f;
+        speed[w] = (float)delta * rad_per_count / (SPEED_WINDOW * dt);
+        history[history_i][w] = counts[w];
+        if (mode == MODE_SPEED && target_mrad[w] != 0) {
+            float err = target_mrad[w] * 1e-3f - speed[w];
+            float deriv = (err - prev_err[w]) / dt;
+            prev_err[w] = err;
+            integ[w] += ki * err * dt;
+            if (integ[w] > 1.0f) integ[w] = 1.0f;
+            if (integ[w] < -1.0f) integ[w] = -1.0f;
+            u = kp * err + integ[w] + kd * deriv;
+        } else if (mode == MODE_SPEED) { /* zero set point: let the wheel stop, no hunting */
+            integ[w] = 0.0f;
+            prev_err[w] = 0.0f;
+        } else if (mode == MODE_PWM) {
+            u = duty_permille[w] * 1e-3f;
+        }
+        if (u >= 1.0f || u <= -1.0f)
+            sat = 1;
+        motor_write(w, u);
+    }
+    history_i = (uint8_t)((history_i + 1u) % SPEED_WINDOW);
+    saturated = sat;
+    battery_poll();
+}
+
+/* --------------------------------------------------------------------------------- protocol */
+static nx_decoder_t decoder;
+static uint8_t tx_seq;
+static uint8_t ready;       /* HELLO received since reset */
+static uint8_t estop;
+static uint8_t watchdog_tripped = 1; /* motors stopped for want of commands (also at boot) */
+static uint8_t rx_error;    /* bad frames or bytes since the last FEEDBACK */
+static uint8_t boot_flags;  /* BOOTED, WDT_RESET */
+static uint32_t last_command_ms;
+static uint16_t stream_period;
+static uint32_t next_feedback_ms;
+
+static void send(uint8_t type, const uint8_t *payload, uint8_t len)
+{
+    uint8_t wire[NX_MAX_FRAME];
+    uint8_t n = nx_encode(NX_PROTOCOL_VERSION, type, tx_seq++, payload, len, wire);
+    if (n)
+        uart_send(wire, n);
+}
+
+static void ack(uint8_t seq)
+{
+    uint8_t p[NX_LEN_ACK];
+    send(NX_ACK, p, nx_pack_ack(seq, p));
+}
+
+static void nak(uint8_t seq, uint8_t error)
+{
+    uint8_t p[NX_LEN_NAK];
+    send(NX_NAK, p, nx_pack_nak(seq, error, p));
+}
+
+static uint8_t status_flags(void)
+{
+    uint8_t s = boot_flags;
+    if (watchdog_tripped) s |= NX_ST_WATCHDOG;
+    if (estop) s |= NX_ST_ESTOP;
+    if (mode == MODE_PWM) s |= NX_ST_PWM_MODE;
+    if (saturated) s |= NX_ST_SATURATED;
+    if (battery_mv && battery_mv < BATTERY_LOW_MV) s |= NX_ST_LOW_BATTERY;
+    if (rx_error) s |= NX_ST_RX_ERROR;
+    return s;
+}
+
+static void send_feedback(uint32_t now)
+{
+    nx_feedback_t fb;
+    uint8_t p[NX_LEN_FEEDBACK], w;
+    uint32_t counts[4];
+    read_counts(counts);
+    fb.time_ms = (uint16_t)now;
+    for (w = 0; w < 4; ++w) {
+        float cs = speed[w] * 100.0f;
+        fb.counts[w] = (int32_t)counts[w];
+        if (cs > 2047.0f) cs = 2047.0f;
+        if (cs < -2047.0f) cs = -2047.0f;
+        fb.cspeed[w] = (int16_t)(cs >= 0.0f ? cs + 0.5f : cs - 0.5f);
+    }
+    fb.status = status_flags();
+    fb.battery = (uint8_t)(battery_mv / 100u > 255u ? 255u : battery_mv / 100u);
+    send(NX_FEEDBACK, p, nx_pack_feedback(&fb, p));
+    rx_error = 0;
+}
+
+static uint8_t motion_refused(const nx_quad_t *q, int16_t limit)
+{
+    uint8_t w;
+    if (!ready)
+        return NX_NAK_NOT_READY;
+    for (w = 0; w < 4; ++w)
+        if (q->v[w] > limit || q->v[w] < -limit)
+            return NX_NAK_VALUE_OUT_OF_RANGE;
+    if (estop)
+        return NX_NAK_ESTOP_ACTIVE;
+    return 0;
+}
+
+static void handle(const nx_frame_t *f, uint32_t now)
+{
+    uint8_t err, w;
+    nx_quad_t q;
+    if (f->type == NX_HELLO && f->len == 0) { /* answered in any protocol version */
+        nx_version_t v;
+        uint8_t p[NX_LEN_VERSION];
+        v.firmware[0] = FIRMWARE_VERSION_MAJOR;
+        v.firmware[1] = FIRMWARE_VERSION_MINOR;
+        v.firmware[2] = FIRMWARE_VERSION_PATCH;
+        v.protocol = NX_PROTOCOL_VERSION;
+        v.counts_per_turn = COUNTS_PER_TURN;
+        ready = 1;
+        boot_flags &= (uint8_t)~NX_ST_BOOTED;
+        send(NX_VERSION, p, nx_pack_version(&v, p));
+        return;
+    }
+    err = nx_check(f);
+    if (err) {
+        nak(f->seq, err);
+        return;
+    }
+    switch (f->type) {
+    case NX_SET_WHEEL_SPEEDS:
+    case NX_SET_PWM:
+        nx_unpack_quad(f->payload, &q);
+        err = motion_refused(&q, f->type == NX_SET_PWM ? NX_MAX_DUTY_PERMILLE : NX_MAX_SPEED_MRAD);
+        if (err)
+            break;
+        if (f->type == NX_SET_PWM) {
+            if (mode != MODE_PWM)
+                reset_controllers();
+            mode = MODE_PWM;
+            for (w = 0; w < 4; ++w)
+                duty_permille[w] = q.v[w];
+        } else {
+            if (mode != MODE_SPEED)
+                reset_controllers();
+            mode = MODE_SPEED;
+            for (w = 0; w < 4; ++w)
+                target_mrad[w] = q.v[w];
+        }
+        last_command_ms = now;
+        watchdog_tripped = 0;
+        break;
+    case NX_SET_PID: {
+        nx_pid_t pid;
+        nx_unpack_pid(f->payload, &pid);
+        /* NaN fails every comparison, +inf exceeds the limit */
+        if (!(pid.kp >= 0.0f && pid.kp <= NX_MAX_PID_GAIN && pid.ki >= 0.0f && pid.ki <= NX_MAX_PID_GAIN &&
+              pid.kd >= 0.0f && pid.kd <= NX_MAX_PID_GAIN)) {
+            err = NX_NAK_VALUE_OUT_OF_RANGE;
+            break;
+        }
+        kp = pid.kp;
+        ki = pid.ki;
+        kd = pid.kd;
+        reset_controllers();
+        break;
+    }
+    case NX_SET_STREAM: {
+        uint16_t period = nx_unpack_stream(f->payload);
+        if (period != 0 && (period < NX_MIN_STREAM_MS || period > NX_MAX_STREAM_MS)) {
+            err = NX_NAK_VALUE_OUT_OF_RANGE;
+            break;
+        }
+        stream_period = period;
+        next_feedback_ms = now + period;
+        break;
+    }
+    case NX_ESTOP:
+        estop = 1;
+        stop_motors();
+        break;
+    case NX_CLEAR:
+        estop = 0;
+        break;
+    case NX_HELLO: /* wrong length: nx_check already refused it */
+        break;
+    default: /* VERSION, FEEDBACK, ACK, NAK: board -> host only */
+        err = NX_NAK_NOT_A_COMMAND;
+        break;
+    }
+    if (err)
+        nak(f->seq, err);
+    else
+        ack(f->seq);
+}
+
+/* ------------------------------------------------------------------------------------- init */
+static void hardware_init(void)
+{
+    uint8_t w;
+    uint32_t counts[4];
+    /* motor outputs: PWM PD3, PB1, PB2, PB3; DIR PD2, PD7, PB0, PB4 */
+    DDRD |= _BV(PD2) | _BV(PD3) | _BV(PD7);
+    DDRB |= _BV(PB0) | _BV(PB1) | _BV(PB2) | _BV(PB3) | _BV(PB4);
+    /* Timer1 and Timer2: 8-bit phase-correct PWM, prescaler 8: 16 MHz / 8 / 510 = 3.9 kHz */
+    TCCR1A = _BV(COM1A1) | _BV(COM1B1) | _BV(WGM10);
+    TCCR1B = _BV(CS11);
+    TCCR2A = _BV(COM2A1) | _BV(COM2B1) | _BV(WGM20);
+    TCCR2B = _BV(CS21);
+    OCR1A = OCR1B = 0;
+    OCR2A = OCR2B = 0;
+    /* Timer0: 1 kHz tick (CTC, prescaler 64, 250 counts) */
+    TCCR0A = _BV(WGM01);
+    TCCR0B = _BV(CS01) | _BV(CS00);
+    OCR0A = 249;
+    TIMSK0 = _BV(OCIE0A);
+    /* encoders: inputs with pull-ups, pin-change interrupts */
+    DDRD &= (uint8_t)~(_BV(PD4) | _BV(PD5));
+    PORTD |= _BV(PD4) | _BV(PD5);
+    DDRC &= (uint8_t)~0x3Fu;
+    PORTC |= 0x3Fu;
+    enc_state[0] = ab(PIND, 4);
+    enc_state[2] = ab(PINC, 0);
+    enc_state[3] = ab(PINC, 2);
+    enc_state[1] = ab(PINC, 4);
+    PCMSK2 = _BV(PCINT20) | _BV(PCINT21);
+    PCMSK1 = 0x3Fu; /* PCINT8..13 */
+    PCICR = _BV(PCIE1) | _BV(PCIE2);
+    /* UART0: 115200 8N1, double speed (UBRR 16: 117647 baud, +2.1 %, the Arduino setting) */
+    UCSR0A = _BV(U2X0);
+    UBRR0 = (uint16_t)((F_CPU + 4ul * UART_BAUD) / (8ul * UART_BAUD) - 1ul);
+    UCSR0C = _BV(UCSZ01) | _BV(UCSZ00);
+    UCSR0B = _BV(RXEN0) | _BV(TXEN0) | _BV(RXCIE0);
+#if BATTERY_ADC_CHANNEL >= 0
+    ADMUX = _BV(REFS0) | (BATTERY_ADC_CHANNEL & 0x0F);
+    ADCSRA = _BV(ADEN) | _BV(ADPS2) | _BV(ADPS1) | _BV(ADPS0) | _BV(ADSC);
+#endif
+    read_counts(counts);
+    for (w = 0; w < SPEED_WINDOW; ++w)
+        memcpy(history[w], counts, sizeof counts);
+    for (w = 0; w < 4; ++w)
+        motor_write(w, 0.0f);
+}
+
+int main(void)
+{
+    nx_frame_t frame;
+    boot_flags = NX_ST_BOOTED | ((mcusr_at_boot & _BV(WDRF)) ? NX_ST_WDT_RESET : 0);
+    nx_decoder_init(&decoder);
+    hardware_init();
+    sei();
+    wdt_enable(WDTO_120MS);
+    for (;;) {
+        int16_t byte;
+        uint32_t now;
+        wdt_reset();
+        now = millis();
+        while ((byte = uart_read()) >= 0) {
+            uint8_t ev = nx_decoder_feed(&decoder, (uint8_t)byte, &frame);
+            if (ev == NX_EV_FRAME)
+                handle(&frame, now);
+            else if (ev != NX_EV_NONE)
+                rx_error = 1;
+        }
+        if (rx_fault) {
+            rx_fault = 0;
+            rx_error = 1;
+        }
+        if (control_due) {
+            control_due = 0;
+            control();
+        }
+        now = millis();
+        if (mode != MODE_STOPPED && (uint32_t)(now - last_command_ms) >= NX_COMMAND_TIMEOUT_MS) {
+            stop_motors();
+            watchdog_tripped = 1;
+        }
+        if (stream_period && (int32_t)(now - next_feedback_ms) >= 0) {
+            send_feedback(now);
+            next_feedback_ms += stream_period;
+            if ((int32_t)(now - next_feedback_ms) >= 0) /* fell behind: skip, do not burst */
+                next_feedback_ms = now + stream_period;
+        }
+    }
+}
