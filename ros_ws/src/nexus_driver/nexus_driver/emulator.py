@@ -341,8 +341,11 @@ def make_vehicle(physics_dt: float = 1e-3, model: str = 'suggested') -> Any:
     from mecanum_dynamics_sim.drive import DrivenVehicle
     from mecanum_dynamics_sim.params import VehicleParams
 
-    return DrivenVehicle(vehicle=VehicleParams(), model=model, physics_dt=physics_dt,
-                         control_period=0.01)
+    vehicle = DrivenVehicle(vehicle=VehicleParams(), model=model, physics_dt=physics_dt,
+                            control_period=0.01)
+    vehicle.advance(0.02)  # compile/warm the model's fast path now, not on the first command
+    vehicle.reset()
+    return vehicle
 
 
 class Emulator:

@@ -1,0 +1,187 @@
+"""driver_node and hardware_stack as real processes against the emulator on a real pty."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Twist
+from mecanum_kinematics import MecanumGeometry
+from mecanum_kinematics.node import JOINT_NAMES
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState
+
+pytestmark = pytest.mark.ros
+
+
+def wheel_command(speeds, names=JOINT_NAMES) -> JointState:
+    msg = JointState()
+    msg.name = list(names)
+    msg.velocity = [float(v) for v in speeds]
+    return msg
+
+
+def link_values(diagnostics, namespace) -> dict[str, str]:
+    """Key/values of the newest driver status of ``namespace``."""
+    for array in reversed(diagnostics):
+        for status in array.status:
+            if status.name.startswith(f'/{namespace}/driver_node'):
+                return {kv.key: kv.value for kv in status.values} | {'_level': status.level}
+    return {}
+
+
+def start_driver(processes, ros_probe, board, namespace, *params, executable='driver_node'):
+    processes.start(executable, '--ros-args', '-r', f'__ns:=/{namespace}', '-p', f'port:={board.link}',
+                    *params)
+    joints = ros_probe.collect(JointState, f'/{namespace}/joint_states')
+    diagnostics = ros_probe.collect(DiagnosticArray, '/diagnostics')
+    return joints, diagnostics
+
+
+def executed(board) -> list[tuple[int, list[float], float]]:
+    return board.control('executed')['executed']
+
+
+def test_driver_drives_by_joint_name_zeroes_stale_and_nan_and_stops_on_shutdown(
+        processes, ros_probe, emulator):
+    board = emulator()
+    joints, diagnostics = start_driver(processes, ros_probe, board, 'drv')
+    ros_probe.wait_for(lambda: len(joints) > 3, timeout=30.0, what='joint_states from the driver')
+    first = executed(board)[0]
+    assert first[1] == [0.0] * 4  # the first command of a session is zero
+    pub = ros_probe.node.create_publisher(JointState, '/drv/wheel_commands', 10)
+    ros_probe.wait_for_subscribers(pub)
+    # Wheel speeds the rigid vehicle can follow (a consistent set: forward, left, turning left).
+    target = [round(float(w), 3) for w in MecanumGeometry().inverse(0.1, 0.05, 0.3)]
+    shuffled = [JOINT_NAMES[i] for i in (2, 0, 3, 1)]
+    for _ in range(30):  # 1.5 s at 20 Hz, names in another order
+        pub.publish(wheel_command([target[i] for i in (2, 0, 3, 1)], shuffled))
+        time.sleep(0.05)
+    assert executed(board)[-1][1] == target
+    ros_probe.wait_for(lambda: np.allclose(joints[-1].velocity, target, atol=0.4), what='measured speeds')
+    with ros_probe.lock:
+        last = joints[-1]
+    assert list(last.name) == JOINT_NAMES
+    counts = np.array(board.control('state')['counts'])
+    np.testing.assert_allclose(last.position, counts * 2 * math.pi / 768, atol=0.3)  # positions from counts
+    values = link_values(diagnostics, 'drv')
+    assert values['link_state'] == 'ready' and values['_level'] == DiagnosticStatus.OK
+    assert int(values['battery_mv']) == 12300 and int(values['decoder_crc_errors']) == 0
+
+    # Stale: no more wheel_commands -> after cmd_timeout (0.5 s) zeros go out, at the fixed rate.
+    ros_probe.wait_for(lambda: executed(board)[-1][1] == [0.0] * 4, what='zero after cmd_timeout')
+    stats = board.control('stats')
+    assert stats['watchdog_trips'] == 0  # the driver kept commanding: the board never timed out
+
+    # NaN: never reaches the board; zero is sent instead.
+    for _ in range(5):
+        pub.publish(wheel_command(target))
+        time.sleep(0.05)
+    ros_probe.wait_for(lambda: executed(board)[-1][1] == target, what='driving again')
+    pub.publish(wheel_command([1.0, math.nan, 1.0, 1.0]))
+    ros_probe.wait_for(lambda: executed(board)[-1][1] == [0.0] * 4, what='zero after a NaN command')
+    assert all(all(math.isfinite(v) for v in speeds) for _, speeds, _ in executed(board))
+    ros_probe.wait_for(lambda: int(link_values(diagnostics, 'drv').get('rejected_commands', 0)) >= 1,
+                       what='the NaN command counted')
+
+    # Shutdown (SIGINT) while driving: the last command the board obeyed is zero.
+    for _ in range(5):
+        pub.publish(wheel_command(target))
+        time.sleep(0.05)
+    assert executed(board)[-1][1] == target
+    driver = processes.started[-1][0]
+    assert processes.stop(driver) == 0
+    assert executed(board)[-1][1] == [0.0] * 4
+
+
+def test_wheel_and_encoder_signs_map_a_mirrored_kit(processes, ros_probe, emulator):
+    board = emulator('--motor-signs', '1,-1,1,-1', '--encoder-signs', '1,-1,1,-1')
+    joints, _ = start_driver(processes, ros_probe, board, 'signs', '-p', 'wheel_signs:=[1, -1, 1, -1]',
+                             '-p', 'encoder_signs:=[1, -1, 1, -1]')
+    ros_probe.wait_for(lambda: len(joints) > 3, timeout=30.0, what='joint_states')
+    pub = ros_probe.node.create_publisher(JointState, '/signs/wheel_commands', 10)
+    ros_probe.wait_for_subscribers(pub)
+    for _ in range(20):
+        pub.publish(wheel_command([3.0] * 4))
+        time.sleep(0.05)
+    assert executed(board)[-1][1] == [3.0, -3.0, 3.0, -3.0]  # on the wire: the board's directions
+    state = board.control('state')
+    assert all(w > 2.0 for w in state['wheel_speeds'])  # ... which turn every wheel forward
+    assert state['pose'][0] > 0.05 and abs(state['pose'][1]) < 0.01
+    ros_probe.wait_for(lambda: np.allclose(joints[-1].velocity, 3.0, atol=0.4), what='forward speeds')
+    assert all(p > 0.0 for p in joints[-1].position)
+
+
+def test_cmd_vel_through_hardware_stack_moves_odometry_as_commanded(processes, ros_probe, emulator):
+    board = emulator()
+    _, diagnostics = start_driver(processes, ros_probe, board, 'hw', '-p', 'max_linear_accel:=0.0',
+                                  executable='hardware_stack')
+    odom = ros_probe.collect(Odometry, '/hw/odom')
+    ros_probe.wait_for(lambda: len(odom) > 3, timeout=30.0, what='odom from the hardware stack')
+    pub = ros_probe.node.create_publisher(Twist, '/hw/cmd_vel', 10)
+    ros_probe.wait_for_subscribers(pub)
+    command = Twist()
+    command.linear.x, command.linear.y, command.angular.z = 0.15, 0.1, 0.0
+    for _ in range(40):  # 2 s at 20 Hz
+        pub.publish(command)
+        time.sleep(0.05)
+    pub.publish(Twist())
+    ros_probe.wait_for(lambda: abs(odom[-1].twist.twist.linear.x) < 0.02, what='standstill')
+    time.sleep(0.3)
+    truth = board.control('state')['pose']
+    with ros_probe.lock:
+        pose = odom[-1].pose.pose
+    # The vehicle moved as commanded (2 s at 0.15, 0.1 m/s, minus the PID's lag) ...
+    assert 0.2 < truth[0] < 0.33 and 0.13 < truth[1] < 0.22 and abs(truth[2]) < 0.05
+    # ... and the encoder odometry follows the simulated ground truth (no slip in the model).
+    assert pose.position.x == pytest.approx(truth[0], abs=0.02)
+    assert pose.position.y == pytest.approx(truth[1], abs=0.02)
+    assert link_values(diagnostics, 'hw')['link_state'] == 'ready'
+
+
+def test_emulator_killed_and_restarted_driver_reconnects_and_resumes(processes, ros_probe, emulator):
+    board = emulator()
+    joints, diagnostics = start_driver(processes, ros_probe, board, 'plug')
+    ros_probe.wait_for(lambda: len(joints) > 3, timeout=30.0, what='joint_states')
+    pub = ros_probe.node.create_publisher(JointState, '/plug/wheel_commands', 10)
+    ros_probe.wait_for_subscribers(pub)
+    board.kill()  # unplugged: the pty vanishes under the driver
+    ros_probe.wait_for(lambda: link_values(diagnostics, 'plug').get('link_state') != 'ready',
+                       what='the driver noticing the unplug')
+    for path in (board.link, board.control_path):
+        path.unlink(missing_ok=True)
+    board.start()  # plugged in again (a new pty behind the same link)
+    ready_at = time.monotonic()
+    # Bounded wait: the reconnect backoff is capped at 0.5 s, so 2 s is ample.
+    while not executed(board) and time.monotonic() - ready_at < 2.0:
+        pub.publish(wheel_command([2.0] * 4))
+        time.sleep(0.05)
+    history = executed(board)
+    assert history, 'the driver did not reconnect within 2 s of the board coming back'
+    assert history[0][1] == [0.0] * 4  # the first command after a reconnect is zero
+    for _ in range(10):
+        pub.publish(wheel_command([2.0] * 4))
+        time.sleep(0.05)
+    assert executed(board)[-1][1] == [2.0] * 4  # resumed
+    ros_probe.wait_for(lambda: int(link_values(diagnostics, 'plug').get('disconnects', 0)) >= 1
+                       and link_values(diagnostics, 'plug')['link_state'] == 'ready', what='diagnostics')
+
+
+def test_wrong_protocol_version_is_an_error_and_nothing_moves(processes, ros_probe, emulator):
+    board = emulator('--protocol-version', '2')
+    _, diagnostics = start_driver(processes, ros_probe, board, 'wrong')
+    pub = ros_probe.node.create_publisher(JointState, '/wrong/wheel_commands', 10)
+    ros_probe.wait_for_subscribers(pub)
+    ros_probe.wait_for(lambda: link_values(diagnostics, 'wrong').get('link_state') == 'version_mismatch',
+                       timeout=30.0, what='the version mismatch in diagnostics')
+    for _ in range(20):
+        pub.publish(wheel_command([5.0] * 4))
+        time.sleep(0.05)
+    values = link_values(diagnostics, 'wrong')
+    assert values['_level'] == DiagnosticStatus.ERROR
+    assert values['commands_sent'] == '0' and values['protocol_version'] == '2'
+    assert board.control('stats')['commands'] == 0
+    assert board.control('state')['wheel_speeds'] == [0.0] * 4
