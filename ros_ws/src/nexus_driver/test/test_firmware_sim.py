@@ -1,0 +1,187 @@
+"""The compiled firmware itself, run on simavr's ATmega328P with UART0 on a pseudo-terminal
+(firmware/sim/nexus_sim.c), spoken to with pyserial: handshake, streaming, NAKs, e-stop and the
+250 ms command watchdog, all judged on the board's own clock. Needs simavr, libsimavr-dev,
+libelf-dev and gcc-avr (system-packages.txt); NEXUS_SKIP_FIRMWARE=1 skips on a machine without."""
+
+from __future__ import annotations
+
+import itertools
+import os
+import shutil
+import subprocess
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+import serial
+from nexus_driver import protocol as p
+
+FIRMWARE = Path(__file__).resolve().parents[1] / 'firmware'
+WAIT_S = 20.0  # generous wall-clock bound: the simulation may run slower than real time on a busy CPU
+
+
+@pytest.fixture(scope='module')
+def sim_build(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    missing = [tool for tool in ('avr-gcc', 'make', 'gcc') if shutil.which(tool) is None]
+    if not Path('/usr/include/simavr/sim_avr.h').exists():
+        missing.append('libsimavr-dev')
+    if missing:
+        if os.environ.get('NEXUS_SKIP_FIRMWARE') == '1':
+            pytest.skip(f'missing {missing} and NEXUS_SKIP_FIRMWARE=1')
+        pytest.fail(f'missing {missing}: apt-get install gcc-avr avr-libc simavr libsimavr-dev libelf-dev')
+    build = tmp_path_factory.mktemp('fw')
+    result = subprocess.run(['make', '-C', str(FIRMWARE), f'BUILD={build}', 'sim'],
+                            capture_output=True, text=True, timeout=300, check=False)
+    assert result.returncode == 0, result.stdout + result.stderr
+    return build
+
+
+class SimBoard:
+    """The simulated board on its pty: send messages, collect decoded frames."""
+
+    def __init__(self, build: Path) -> None:
+        self.proc = subprocess.Popen([str(build / 'nexus_sim'), str(build / 'nexus_firmware.elf')],
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        path = None
+        deadline = time.monotonic() + WAIT_S
+        while path is None and time.monotonic() < deadline:
+            line = self.proc.stdout.readline()
+            if not line:
+                break
+            if line.startswith('PTY '):
+                path = line.split()[1]
+        assert path, 'nexus_sim printed no PTY line'
+        self.port = serial.Serial(path, 115200, timeout=0.05)
+        self.decoder = p.FrameDecoder()
+        self.frames: list[p.Frame] = []
+        self.cursor = 0  # frames before it were consumed by wait_for: frames are matched in stream order
+        self.seq = 0
+
+    def send(self, message: p.Message, version: int = p.PROTOCOL_VERSION) -> int:
+        self.seq = (self.seq + 1) % 256
+        self.port.write(p.encode_frame(message, self.seq, version))
+        return self.seq
+
+    def send_raw(self, data: bytes) -> None:
+        self.port.write(data)
+
+    def wait_for(self, cond: Callable[[p.Frame], bool], what: str) -> p.Frame:
+        """The next frame after the previously matched one that satisfies ``cond``."""
+        deadline = time.monotonic() + WAIT_S
+        while time.monotonic() < deadline:
+            for i in range(self.cursor, len(self.frames)):
+                if cond(self.frames[i]):
+                    self.cursor = i + 1
+                    return self.frames[i]
+            self.frames += self.decoder.feed(self.port.read(256))
+        raise AssertionError(f'timed out waiting for {what}; got {self.frames[-5:]}')
+
+    def reply_to(self, seq: int) -> p.Message:
+        frame = self.wait_for(lambda f: isinstance(f.message, (p.Ack, p.Nak)) and f.message.seq == seq,
+                              f'ACK/NAK of seq {seq}')
+        return frame.message
+
+    def close(self) -> None:
+        self.port.close()
+        self.proc.terminate()
+        try:
+            self.proc.wait(10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait(10)
+
+
+@pytest.fixture
+def board(sim_build: Path) -> Iterator[SimBoard]:
+    sim = SimBoard(sim_build)
+    yield sim
+    sim.close()
+
+
+def _feedback(frame: p.Frame) -> bool:
+    return isinstance(frame.message, p.Feedback)
+
+
+def test_hello_gets_version_and_stream_gets_feedback(board: SimBoard) -> None:
+    seq = board.send(p.SetWheelSpeeds((1.0, 0.0, 0.0, 0.0)))
+    assert board.reply_to(seq) == p.Nak(seq, p.NakError.NOT_READY)  # no motion before the handshake
+    seq = board.send(p.SetStream(20))
+    assert board.reply_to(seq) == p.Ack(seq)
+    first = board.wait_for(_feedback, 'FEEDBACK').message
+    assert first.status & p.StatusFlag.BOOTED and first.status & p.StatusFlag.WATCHDOG
+    board.send_raw(b'\x00')
+    board.send(p.Hello())
+    version = board.wait_for(lambda f: isinstance(f.message, p.Version), 'VERSION').message
+    assert version == p.Version((1, 0, 0), p.PROTOCOL_VERSION, 3072)
+    after = board.wait_for(lambda f: _feedback(f) and not f.message.status & p.StatusFlag.BOOTED,
+                           'FEEDBACK without BOOTED')
+    assert after.message.counts == (0, 0, 0, 0) and after.message.battery_mv == 0
+    times = []
+    while len(times) < 10:
+        times.append(board.wait_for(_feedback, 'FEEDBACK').message.board_time_ms)
+    periods = {(b - a) % 65536 for a, b in itertools.pairwise(times)}
+    assert periods == {20}, periods  # on the board's clock
+    assert board.decoder.crc_errors == board.decoder.framing_errors == 0
+
+
+def test_naks_and_estop(board: SimBoard) -> None:
+    board.send(p.Hello())
+    board.wait_for(lambda f: isinstance(f.message, p.Version), 'VERSION')
+    cases = [
+        (p.SetWheelSpeeds((15.001, 0.0, 0.0, 0.0)), p.NakError.VALUE_OUT_OF_RANGE),
+        (p.SetPwm((0.0, 1.5, 0.0, 0.0)), p.NakError.VALUE_OUT_OF_RANGE),
+        (p.SetPid(float('nan'), 0.0, 0.0), p.NakError.VALUE_OUT_OF_RANGE),
+        (p.SetStream(5), p.NakError.VALUE_OUT_OF_RANGE),
+        (p.Feedback(0, (0, 0, 0, 0), (0.0,) * 4, 0, p.StatusFlag.NONE), p.NakError.NOT_A_COMMAND),
+    ]
+    for message, error in cases:
+        seq = board.send(message)
+        assert board.reply_to(seq) == p.Nak(seq, error), message
+    seq = board.send(p.SetStream(20), version=2)
+    assert board.reply_to(seq) == p.Nak(seq, p.NakError.BAD_VERSION)
+    board.send_raw(p.encode_raw(1, 0x1D, 77, b''))
+    assert board.reply_to(77) == p.Nak(77, p.NakError.UNKNOWN_TYPE)
+    board.send_raw(p.encode_raw(1, p.MsgType.SET_STREAM, 78, b'\x14'))
+    assert board.reply_to(78) == p.Nak(78, p.NakError.BAD_LENGTH)
+    bad = bytearray(p.encode_frame(p.SetStream(20), 79))
+    bad[3] ^= 0x40
+    board.send_raw(bytes(bad))  # bad CRC: never answered
+    seq = board.send(p.SetPid(0.05, 0.5, 0.0))
+    assert board.reply_to(seq) == p.Ack(seq)
+    assert not any(isinstance(f.message, (p.Ack, p.Nak)) and f.message.seq == 79 for f in board.frames)
+    seq = board.send(p.SetStream(10))
+    assert board.reply_to(seq) == p.Ack(seq)
+    rx_error = board.wait_for(_feedback, 'FEEDBACK').message
+    assert rx_error.status & p.StatusFlag.RX_ERROR  # the bad-CRC frame was noticed
+    seq = board.send(p.Estop())
+    assert board.reply_to(seq) == p.Ack(seq)
+    seq = board.send(p.SetWheelSpeeds((1.0, 1.0, 1.0, 1.0)))
+    assert board.reply_to(seq) == p.Nak(seq, p.NakError.ESTOP_ACTIVE)
+    board.wait_for(lambda f: _feedback(f) and f.message.status & p.StatusFlag.ESTOP, 'ESTOP flag')
+    seq = board.send(p.Clear())
+    assert board.reply_to(seq) == p.Ack(seq)
+    seq = board.send(p.SetWheelSpeeds((1.0, 1.0, 1.0, 1.0)))
+    assert board.reply_to(seq) == p.Ack(seq)
+
+
+def test_command_watchdog_stops_after_250_ms_of_board_time(board: SimBoard) -> None:
+    board.send(p.Hello())
+    board.wait_for(lambda f: isinstance(f.message, p.Version), 'VERSION')
+    seq = board.send(p.SetStream(10))
+    assert board.reply_to(seq) == p.Ack(seq)
+    board.wait_for(_feedback, 'FEEDBACK')
+    seq = board.send(p.SetPwm((0.2, 0.2, 0.2, 0.2)))
+    assert board.reply_to(seq) == p.Ack(seq)
+    ack_at = board.cursor - 1
+    # the FEEDBACKs just before and just after the ACK bracket the command's board time
+    before = next(f.message for f in reversed(board.frames[:ack_at]) if _feedback(f))
+    running = board.wait_for(_feedback, 'FEEDBACK after the ACK').message
+    assert not running.status & p.StatusFlag.WATCHDOG and running.status & p.StatusFlag.PWM_MODE
+    assert before.status & p.StatusFlag.WATCHDOG
+    tripped = board.wait_for(lambda f: _feedback(f) and f.message.status & p.StatusFlag.WATCHDOG,
+                             'WATCHDOG flag').message
+    assert not tripped.status & p.StatusFlag.PWM_MODE
+    # command at t in [before, running]; motors stop at t + 250 ms, seen by the next 10 ms FEEDBACK
+    assert (tripped.board_time_ms - before.board_time_ms) % 65536 >= 250
+    assert (tripped.board_time_ms - running.board_time_ms) % 65536 <= 250 + 10
