@@ -64,7 +64,7 @@ host-test: $(BUILD)/host_test_c $(BUILD)/host_test_cxx
 	ASAN_OPTIONS=detect_leaks=0 $(BUILD)/host_test_cxx $(VECTORS)
 
 $(BUILD)/nexus_sim: sim/nexus_sim.c | $(BUILD)
-	$(HOST_CC) -std=gnu99 -Wall -Wextra -O2 -I/usr/include/simavr -o $@ $< -lsimavr -lsimavrparts -lelf -lpthread
+	$(HOST_CC) -std=gnu99 -Wall -Wextra -Werror -O2 -I/usr/include/simavr -o $@ $< -lsimavr -lsimavrparts -lelf -lpthread
 
 sim: $(BUILD)/nexus_sim $(ELF)
 

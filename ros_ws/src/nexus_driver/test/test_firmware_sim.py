@@ -1,7 +1,9 @@
 """The compiled firmware itself, run on simavr's ATmega328P with UART0 on a pseudo-terminal
 (firmware/sim/nexus_sim.c), spoken to with pyserial: handshake, streaming, NAKs, e-stop and the
-250 ms command watchdog, all judged on the board's own clock. Needs simavr, libsimavr-dev,
-libelf-dev and gcc-avr (system-packages.txt); NEXUS_SKIP_FIRMWARE=1 skips on a machine without."""
+250 ms command watchdog, all judged on the board's own clock; and the speed PID closing the loop
+over the harness's simulated motors and quadrature encoders (mirrored right side included).
+Needs simavr, libsimavr-dev, libelf-dev and gcc-avr (system-packages.txt); NEXUS_SKIP_FIRMWARE=1
+skips on a machine without."""
 
 from __future__ import annotations
 
@@ -40,9 +42,10 @@ def sim_build(tmp_path_factory: pytest.TempPathFactory) -> Path:
 class SimBoard:
     """The simulated board on its pty: send messages, collect decoded frames."""
 
-    def __init__(self, build: Path) -> None:
-        self.proc = subprocess.Popen([str(build / 'nexus_sim'), str(build / 'nexus_firmware.elf')],
-                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    def __init__(self, build: Path, wheels_log: Path) -> None:
+        self.wheels_log = wheels_log
+        args = [str(build / 'nexus_sim'), str(build / 'nexus_firmware.elf'), '--wheels', str(wheels_log)]
+        self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         path = None
         deadline = time.monotonic() + WAIT_S
         while path is None and time.monotonic() < deadline:
@@ -82,6 +85,15 @@ class SimBoard:
                               f'ACK/NAK of seq {seq}')
         return frame.message
 
+    def wheels(self) -> dict[int, tuple[list[float], list[int]]]:
+        """The harness's truth by board ms: wheel angles (rad, + = forward), encoder counts on the pins."""
+        truth = {}
+        for line in self.wheels_log.read_text().splitlines():
+            fields = line.split()
+            if len(fields) == 9:
+                truth[int(fields[0])] = ([float(x) for x in fields[1:5]], [int(x) for x in fields[5:]])
+        return truth
+
     def close(self) -> None:
         self.port.close()
         self.proc.terminate()
@@ -93,8 +105,8 @@ class SimBoard:
 
 
 @pytest.fixture
-def board(sim_build: Path) -> Iterator[SimBoard]:
-    sim = SimBoard(sim_build)
+def board(sim_build: Path, tmp_path: Path) -> Iterator[SimBoard]:
+    sim = SimBoard(sim_build, tmp_path / 'wheels.txt')
     yield sim
     sim.close()
 
@@ -185,3 +197,42 @@ def test_command_watchdog_stops_after_250_ms_of_board_time(board: SimBoard) -> N
     # command at t in [before, running]; motors stop at t + 250 ms, seen by the next 10 ms FEEDBACK
     assert (tripped.board_time_ms - before.board_time_ms) % 65536 >= 250
     assert (tripped.board_time_ms - running.board_time_ms) % 65536 <= 250 + 10
+
+
+def test_speed_pid_tracks_set_points_on_simulated_motors(board: SimBoard) -> None:
+    board.send(p.Hello())
+    board.wait_for(lambda f: isinstance(f.message, p.Version), 'VERSION')
+    seq = board.send(p.SetStream(20))
+    assert board.reply_to(seq) == p.Ack(seq)
+    targets = (4.0, -3.0, 2.0, 5.0)  # FL, FR, RL, RR in rad/s, + = forward
+    seq = board.send(p.SetWheelSpeeds(targets))
+    assert board.reply_to(seq) == p.Ack(seq)
+    start = board.wait_for(_feedback, 'FEEDBACK').message.board_time_ms
+    settled = []
+    deadline = time.monotonic() + 3 * WAIT_S
+    while len(settled) < 5 and time.monotonic() < deadline:
+        board.send(p.SetWheelSpeeds(targets))  # keep the command watchdog fed
+        time.sleep(0.05)
+        board.frames += board.decoder.feed(board.port.read(4096))
+        for frame in board.frames[board.cursor:]:
+            if _feedback(frame) and (frame.message.board_time_ms - start) % 65536 >= 1000:
+                settled.append(frame.message)
+        board.cursor = len(board.frames)
+    assert len(settled) >= 5, 'the simulation did not reach 1 s of board time'
+    for fb in settled[-5:]:
+        assert not fb.status & (p.StatusFlag.WATCHDOG | p.StatusFlag.SATURATED), fb
+        for measured, target in zip(fb.speeds, targets, strict=True):
+            assert measured == pytest.approx(target, abs=0.3), fb.speeds
+    last = settled[-1]
+    truth = board.wheels()
+    t_truth = min(truth, key=lambda t: abs(t - last.board_time_ms))
+    angles, pin_counts = truth[t_truth]
+    dt = (last.board_time_ms - t_truth) / 1000.0
+    for w, target in enumerate(targets):
+        # the firmware's counts (sign-corrected) follow the physical wheel, forward positive
+        reported_angle = last.counts[w] * 2 * 3.141592653589793 / 3072
+        assert reported_angle == pytest.approx(angles[w] + target * dt, abs=0.05), (w, reported_angle, angles)
+        assert (angles[w] > 2.0) == (target > 0) and abs(angles[w]) > 2.0
+    # the right-side encoders count backwards on the pins (mirrored motors); the firmware's signs undo it
+    assert pin_counts[1] > 0 > last.counts[1] and pin_counts[3] < 0 < last.counts[3]
+    assert pin_counts[0] > 0 and pin_counts[2] > 0

@@ -3,7 +3,16 @@
  * runs until SIGINT/SIGTERM. Simulated time is throttled to wall-clock time (so the firmware's 250 ms
  * command watchdog and its FEEDBACK period mean what they say) unless --fast is given; when the host
  * is too slow the simulation simply runs behind.
- *   usage: nexus_sim firmware.elf [--fast] [--link PATH]   (PATH: a symlink to the pty) */
+ *
+ * Four simulated motors close the loop: every 50 us each motor's duty is read from its PWM compare
+ * register and its DIR pin (vendor pin-out, config.h), a first-order motor (13 rad/s at the wheel at
+ * full duty, 50 ms time constant) turns, and its quadrature encoder (3072 counts per wheel turn, A
+ * leads B in the motor's positive sense) drives the encoder pins, so the firmware's pin-change
+ * decoding and speed PID run for real. The right-side motors are mounted mirrored, as on the kit:
+ * their positive sense drives the wheel backwards. --wheels PATH appends
+ * "t_ms fl fr rl rr cfl cfr crl crr" (wheel angles in rad, positive = forward, i.e. the physical truth, then the encoder counts shown on the
+ * pins, in each motor's own sense) every 20 ms of simulated time.
+ *   usage: nexus_sim firmware.elf [--fast] [--link PATH] [--wheels PATH] */
 #include <errno.h>
 #include <signal.h>
 #include <stdio.h>
@@ -12,11 +21,101 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "avr_ioport.h"
 #include "sim_avr.h"
+#include "sim_cycle_timers.h"
 #include "sim_elf.h"
+#include "sim_time.h"
 #include "parts/uart_pty.h"
 
 #define F_CPU_HZ 16000000u
+#define STEP_US 50u
+#define COUNTS_PER_TURN 3072.0
+#define WHEEL_MAX_SPEED 13.0 /* rad/s at full duty */
+#define MOTOR_TAU 0.05       /* s */
+#define TWO_PI 6.283185307179586
+
+/* data-space addresses of the ATmega328P registers the motors read */
+#define REG_PORTB 0x25
+#define REG_PORTD 0x2B
+#define REG_OCR1AL 0x88
+#define REG_OCR1BL 0x8A
+#define REG_OCR2A 0xB3
+#define REG_OCR2B 0xB4
+
+typedef struct {
+    uint8_t ocr, dir_reg, dir_bit;
+    char enc_port;
+    uint8_t pin_a, pin_b;
+    int mount; /* +1: the motor's positive sense drives the wheel forward; -1: mirrored */
+} motor_wiring_t;
+
+static const motor_wiring_t wiring[4] = {
+    {REG_OCR2B, REG_PORTD, 2, 'D', 4, 5, +1},  /* FL: vendor wheel1 */
+    {REG_OCR1BL, REG_PORTD, 7, 'C', 4, 5, -1}, /* FR: vendor wheel4, mirrored */
+    {REG_OCR2A, REG_PORTB, 4, 'C', 0, 1, +1},  /* RL: vendor wheel2 */
+    {REG_OCR1AL, REG_PORTB, 0, 'C', 2, 3, -1}, /* RR: vendor wheel3, mirrored */
+};
+
+typedef struct {
+    double speed, angle; /* motor sense, rad/s and rad at the wheel */
+    long count;          /* encoder count currently shown on the pins */
+} motor_t;
+
+static motor_t motors[4];
+static FILE *wheels_log;
+static avr_cycle_count_t next_log;
+
+/* The encoder levels are also declared as the pins' "external" state: simavr otherwise re-applies
+ * the internal pull-ups to every input pin at each write to the PORT register (the firmware writes
+ * PORTD for the DIR pins every 10 ms), which a real push-pull encoder output would override. */
+static avr_ioport_external_t external[2] = {{'C', 0x3F, 0}, {'D', 0x30, 0}};
+
+static void show_count(avr_t *avr, int w)
+{
+    static const uint8_t a_of[4] = {0, 1, 1, 0}, b_of[4] = {0, 0, 1, 1}; /* A leads B going up */
+    const motor_wiring_t *wire = &wiring[w];
+    avr_ioport_external_t *ext = &external[wire->enc_port == 'D'];
+    int phase = (int)(((motors[w].count % 4) + 4) % 4);
+    unsigned value = ext->value;
+    value &= ~((1u << wire->pin_a) | (1u << wire->pin_b));
+    value |= ((unsigned)a_of[phase] << wire->pin_a) | ((unsigned)b_of[phase] << wire->pin_b);
+    ext->value = value & 0xFFu;
+    avr_ioctl(avr, AVR_IOCTL_IOPORT_SET_EXTERNAL(wire->enc_port), ext);
+    avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(wire->enc_port), wire->pin_a), a_of[phase]);
+    avr_raise_irq(avr_io_getirq(avr, AVR_IOCTL_IOPORT_GETIRQ(wire->enc_port), wire->pin_b), b_of[phase]);
+}
+
+static avr_cycle_count_t motors_step(avr_t *avr, avr_cycle_count_t when, void *param)
+{
+    const double dt = STEP_US * 1e-6;
+    int w;
+    (void)param;
+    for (w = 0; w < 4; ++w) {
+        motor_t *m = &motors[w];
+        double duty = avr->data[wiring[w].ocr] / 255.0;
+        long target;
+        if (!(avr->data[wiring[w].dir_reg] & (1u << wiring[w].dir_bit))) /* DIR_POSITIVE_LEVEL 1 */
+            duty = -duty;
+        m->speed += (duty * WHEEL_MAX_SPEED - m->speed) * dt / MOTOR_TAU;
+        m->angle += m->speed * dt;
+        target = (long)(m->angle * COUNTS_PER_TURN / TWO_PI);
+        if (target != m->count) { /* one quadrature edge per step at most, as a real encoder */
+            m->count += target > m->count ? 1 : -1;
+            show_count(avr, w);
+        }
+    }
+    if (wheels_log && when >= next_log) {
+        next_log = when + avr_usec_to_cycles(avr, 20000);
+        fprintf(wheels_log, "%llu %.5f %.5f %.5f %.5f %ld %ld %ld %ld\n",
+                (unsigned long long)(when / (F_CPU_HZ / 1000u)), wiring[0].mount * motors[0].angle,
+                wiring[1].mount * motors[1].angle, wiring[2].mount * motors[2].angle,
+                wiring[3].mount * motors[3].angle, motors[0].count, motors[1].count, motors[2].count,
+                motors[3].count);
+        fflush(wheels_log);
+    }
+    return when + avr_usec_to_cycles(avr, STEP_US);
+}
 
 static volatile sig_atomic_t stop_requested;
 
@@ -38,7 +137,7 @@ int main(int argc, char **argv)
     elf_firmware_t fw;
     avr_t *avr;
     uart_pty_t pty;
-    const char *elf = NULL, *link = NULL;
+    const char *elf = NULL, *link = NULL, *wheels = NULL;
     int fast = 0, i, state = cpu_Running;
     avr_cycle_count_t next_check = 0;
     double t0;
@@ -48,11 +147,13 @@ int main(int argc, char **argv)
             fast = 1;
         else if (!strcmp(argv[i], "--link") && i + 1 < argc)
             link = argv[++i];
+        else if (!strcmp(argv[i], "--wheels") && i + 1 < argc)
+            wheels = argv[++i];
         else
             elf = argv[i];
     }
     if (!elf) {
-        fprintf(stderr, "usage: %s firmware.elf [--fast] [--link PATH]\n", argv[0]);
+        fprintf(stderr, "usage: %s firmware.elf [--fast] [--link PATH] [--wheels PATH]\n", argv[0]);
         return 2;
     }
     memset(&fw, 0, sizeof fw);
@@ -69,6 +170,14 @@ int main(int argc, char **argv)
     fw.frequency = F_CPU_HZ;
     avr_load_firmware(avr, &fw);
     avr->frequency = F_CPU_HZ;
+
+    if (wheels && !(wheels_log = fopen(wheels, "a"))) {
+        fprintf(stderr, "nexus_sim: cannot open %s: %s\n", wheels, strerror(errno));
+        return 1;
+    }
+    for (i = 0; i < 4; ++i)
+        show_count(avr, i);
+    avr_cycle_timer_register_usec(avr, STEP_US, motors_step, NULL);
 
     uart_pty_init(avr, &pty);
     uart_pty_connect(&pty, '0');
@@ -94,8 +203,10 @@ int main(int argc, char **argv)
     }
     if (link)
         unlink(link);
-    uart_pty_stop(&pty);
-    avr_terminate(avr);
+    /* no uart_pty_stop(): its pthread_kill/join can hang when the signal misses the select();
+     * returning from main ends the pty thread with the process. */
+    if (wheels_log)
+        fclose(wheels_log);
     if (state == cpu_Crashed) {
         fprintf(stderr, "nexus_sim: the firmware crashed\n");
         return 1;

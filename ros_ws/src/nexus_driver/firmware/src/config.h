@@ -60,10 +60,10 @@
 /* Default speed PID gains (duty fraction per rad/s, per rad, per rad/s^2); SET_PID changes them.
  * The kit's motors reach about 13 rad/s at the wheel at full duty (12 V). */
 #ifndef PID_KP
-#define PID_KP 0.04f
+#define PID_KP 0.05f
 #endif
 #ifndef PID_KI
-#define PID_KI 0.40f
+#define PID_KI 1.0f
 #endif
 #ifndef PID_KD
 #define PID_KD 0.0f
