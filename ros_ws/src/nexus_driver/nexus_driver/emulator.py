@@ -74,6 +74,7 @@ WATCHDOG_S = COMMAND_TIMEOUT_MS / 1000.0  # no valid motion command for 250 ms -
 FIRMWARE_VERSION = (0, 1, 0)  # the emulator's own "firmware" version
 SPEED_WINDOW_S = 0.05  # the measured speed is the count difference over this window
 LOW_BATTERY_MV = 10500
+PHYSICS_SLICE_S = 0.002  # board time simulated between two looks at the pty
 
 
 @dataclass
@@ -148,7 +149,9 @@ class Board:
         self.last_command = -math.inf
         self.mode = 'stopped'  # 'speed', 'pwm' or 'stopped'
         self._seq = 0
-        self._stop_motors()
+        self._actions: deque[tuple[float, Callable[[], None]]] = deque()
+        self._now = 0.0
+        self._motors_off()
         self._angle_zero = np.asarray(self.vehicle.state.wheel_angles, dtype=float).copy()
         self._history: deque[tuple[float, np.ndarray]] = deque()
         self._history.append((0.0, self.counts()))
@@ -195,11 +198,20 @@ class Board:
         return flags
 
     # ------------------------------------------------------------------ time
+    # The board's logic (flags, modes, watchdog deadline, replies) runs at once when a frame arrives,
+    # as the firmware answers from its RX ring at once; the motor inputs it sets are queued with their
+    # board time and applied when the physics, which lags behind, reaches that instant.
     def advance(self, t: float) -> list[bytes]:
         """Run the motors and vehicle up to board time ``t``: watchdog and feedback on their instants."""
         out: list[bytes] = []
-        while self.t < t - 1e-9:
+        while True:
+            while self._actions and self._actions[0][0] <= self.t + 1e-9:
+                self._actions.popleft()[1]()
+            if self.t >= t - 1e-9:
+                break
             target = min(t, self.next_feedback)
+            if self._actions:
+                target = min(target, self._actions[0][0])
             deadline = self.last_command + WATCHDOG_S
             if self.mode != 'stopped' and deadline < target:
                 target = max(deadline, self.t)
@@ -207,7 +219,8 @@ class Board:
             if self.mode != 'stopped' and self.t >= deadline - 1e-9:
                 self.watchdog = True  # motors stop exactly WATCHDOG_S after the last command
                 self.stats.watchdog_trips += 1
-                self._stop_motors()
+                self.mode = 'stopped'
+                self._motors_off()
             if self.t >= self.next_feedback - 1e-9:
                 out.append(self._feedback())
                 self.next_feedback += self.stream_period
@@ -223,11 +236,14 @@ class Board:
             while len(self._history) > 2 and self.t - self._history[1][0] >= SPEED_WINDOW_S:
                 self._history.popleft()
 
-    def _stop_motors(self) -> None:
+    def _motors_off(self) -> None:
         """Targets zero, PWM 0, integrators reset (the H-bridges then brake on the back-EMF)."""
-        self.mode = 'stopped'
         self.vehicle.stop()  # zero targets, resets the speed loop
         self.vehicle.set_duty(np.zeros(4))
+
+    def _defer(self, action: Callable[[], None]) -> None:
+        """Apply a motor input when the physics reaches the board time of the frame being handled."""
+        self._actions.append((self._now, action))
 
     def _feedback(self) -> bytes:
         self.stats.feedback_frames += 1
@@ -241,7 +257,11 @@ class Board:
     # ------------------------------------------------------------------ frames
     def receive(self, data: bytes, t: float) -> list[bytes]:
         """Bytes from the host at board time ``t``; returns the frames written in reply."""
-        out = self.advance(t)
+        t = max(t, self.t)
+        out: list[bytes] = []
+        if self.next_feedback <= t or (self.mode != 'stopped' and self.last_command + WATCHDOG_S <= t):
+            out = self.advance(t)  # a FEEDBACK or the watchdog is due first: keep their order exact
+        self._now = t
         self.stats.rx_bytes += len(data)
         for frame in self._decoder.feed(data):
             self.stats.rx_frames += 1
@@ -271,9 +291,10 @@ class Board:
             if self.estop:
                 return [self._nak(seq, NakError.ESTOP_ACTIVE)]
             self.stats.commands += 1
-            self.executed.append((seq, tuple(float(v) for v in speeds), self.t))
+            self.executed.append((seq, tuple(float(v) for v in speeds), self._now))
             self._motion_command('speed')
-            self.vehicle.set_speed_targets(self.motor_signs * speeds)
+            targets = self.motor_signs * speeds
+            self._defer(lambda: self.vehicle.set_speed_targets(targets))
             return [self._ack(seq)]
         if isinstance(message, SetPwm):
             duty = np.asarray(message.duty, dtype=float)
@@ -282,24 +303,26 @@ class Board:
             if self.estop:
                 return [self._nak(seq, NakError.ESTOP_ACTIVE)]
             self._motion_command('pwm')
-            self.vehicle.set_duty(self.motor_signs * duty)
+            duties = self.motor_signs * duty
+            self._defer(lambda: self.vehicle.set_duty(duties))
             return [self._ack(seq)]
         if isinstance(message, SetPid):
             gains = (float(message.kp), float(message.ki), float(message.kd))
             if not all(math.isfinite(g) and 0.0 <= g <= MAX_PID_GAIN for g in gains):
                 return [self._nak(seq, NakError.VALUE_OUT_OF_RANGE)]
-            self.vehicle.set_pid_gains(*gains)  # resets the integrators
+            self._defer(lambda: self.vehicle.set_pid_gains(*gains))  # resets the integrators
             return [self._ack(seq)]
         if isinstance(message, SetStream):
             period = int(message.period_ms)
             if period != 0 and not MIN_STREAM_PERIOD_MS <= period <= MAX_STREAM_PERIOD_MS:
                 return [self._nak(seq, NakError.VALUE_OUT_OF_RANGE)]
             self.stream_period = period / 1000.0
-            self.next_feedback = self.t + self.stream_period if period else math.inf
+            self.next_feedback = self._now + self.stream_period if period else math.inf
             return [self._ack(seq)]
         if isinstance(message, Estop):
             self.estop = True
-            self._stop_motors()
+            self.mode = 'stopped'
+            self._defer(self._motors_off)
             return [self._ack(seq)]
         if isinstance(message, Clear):
             self.estop = False  # the motors stay stopped until the next motion command
@@ -308,7 +331,7 @@ class Board:
 
     def _motion_command(self, mode: str) -> None:
         """A valid motion command: feeds the watchdog, clears WATCHDOG (and PWM_MODE by mode)."""
-        self.last_command = self.t
+        self.last_command = self._now
         self.watchdog = False
         self.mode = mode
 
@@ -416,9 +439,11 @@ class Emulator:
             if self.toggle_silent_requested:
                 self.toggle_silent_requested = False
                 self.faults.silent = not self.faults.silent
+            # Physics in small slices, so a frame arriving meanwhile is answered within one slice.
             now_board = self.board_time()
-            self.send(self.board.advance(now_board))
-            wake = self.board.next_feedback - self.board_time()
+            self.send(self.board.advance(min(now_board, self.board.t + PHYSICS_SLICE_S)))
+            behind = self.board.t < now_board - 1e-6
+            wake = 0.0 if behind else self.board.next_feedback - self.board_time()
             if self.board.mode != 'stopped':
                 wake = min(wake, self.board.last_command + WATCHDOG_S - self.board_time())
             if self.pending:
