@@ -5,8 +5,9 @@ optionally symlinks it), then behaves like the firmware (docs/protocol.md): HELL
 handshake before anything else is accepted, ACK/NAK, FEEDBACK streaming at the period set by
 SET_STREAM, the 250 ms command watchdog (motors stop, status flag), ESTOP/CLEAR, SET_PWM, SET_PID.
 The four motors, their speed loop and the vehicle are ``mecanum_dynamics_sim.drive.DrivenVehicle``;
-the encoders are quantised from the simulated wheel angles (768 counts per turn: 12 CPR on one edge
-x 64:1, DESIGN.md 5a), so counts, speeds and motion agree physically.
+the encoders are quantised from the simulated wheel angles (3072 counts per turn as the firmware's x4
+decoding of the 12 CPR encoders behind the 64:1 gearbox, DESIGN.md 5a; ``--counts-per-turn 768`` for
+single-edge counting), so counts, speeds and motion agree physically.
 
 Only protocol bytes (``protocol.encode_frame``) are ever written to the pty; logs go to stderr.
 
@@ -69,10 +70,12 @@ from .protocol import (
     encode_frame,
 )
 
-COUNTS_PER_TURN = 12 * 64  # 12 CPR encoder on one edge before the 64:1 gearbox (DESIGN.md 5a)
+# 12 CPR encoders before the 64:1 gearbox (DESIGN.md 5a) are 768 edges of one channel per wheel turn;
+# the firmware decodes both channels on both edges (x4), as does the emulator by default.
+COUNTS_PER_TURN = 4 * 12 * 64
 WATCHDOG_S = COMMAND_TIMEOUT_MS / 1000.0  # no valid motion command for 250 ms -> motors stop
 FIRMWARE_VERSION = (0, 1, 0)  # the emulator's own "firmware" version
-SPEED_WINDOW_S = 0.05  # the measured speed is the count difference over this window
+SPEED_WINDOW_S = 0.04  # measured speed: counts over the last 4 control periods (firmware config.h)
 LOW_BATTERY_MV = 10500
 PHYSICS_SLICE_S = 0.002  # board time simulated between two looks at the pty
 
@@ -142,6 +145,7 @@ class Board:
         self.t = 0.0  # board time, s since boot
         self._t_offset = t_sim  # vehicle time at boot
         self.booted = True  # until the first HELLO
+        self.ready = False  # HELLO received since reset: motion commands are refused before
         self.stream_period = 0.0  # stream off after reset
         self.next_feedback = math.inf
         self.estop = False
@@ -275,6 +279,7 @@ class Board:
                                           and message.error is NakError.BAD_VERSION
                                           and not message.payload):
             self.booted = False  # HELLO of any version is answered with VERSION
+            self.ready = True
             return [self._frame(Version(firmware_version=FIRMWARE_VERSION,
                                         protocol_version=self.protocol_version,
                                         counts_per_turn=self.counts_per_turn))]
@@ -284,6 +289,8 @@ class Board:
             return [self._nak(seq, message.error)]
         if MESSAGE_TYPES[type(message)] not in HOST_TO_BOARD:
             return [self._nak(seq, NakError.NOT_A_COMMAND)]
+        if isinstance(message, (SetWheelSpeeds, SetPwm)) and not self.ready:
+            return [self._nak(seq, NakError.NOT_READY)]  # a rebooted board waits for the host's HELLO
         if isinstance(message, SetWheelSpeeds):
             speeds = np.asarray(message.speeds, dtype=float)
             if not np.all(np.abs(speeds) <= MAX_WHEEL_SPEED):
@@ -351,7 +358,8 @@ class Board:
     def snapshot(self) -> dict[str, Any]:
         state = self.vehicle.state
         return {
-            'board_time': self.t, 'booted': self.booted, 'watchdog': self.watchdog, 'estop': self.estop,
+            'board_time': self.t, 'booted': self.booted, 'ready': self.ready, 'watchdog': self.watchdog,
+            'estop': self.estop,
             'mode': self.mode, 'stream_period': self.stream_period,
             'counts': [int(c) for c in self.counts()],
             'wheel_speeds': [float(w) for w in state.wheel_speeds],

@@ -92,7 +92,7 @@ class LinkCounters:
     disconnects: int = 0
     feedback_timeouts: int = 0
     version_mismatches: int = 0
-    board_reboots: int = 0  # FEEDBACK with the BOOTED flag while the link was ready
+    board_reboots: int = 0  # BOOTED flag or NAK NOT_READY while the link was ready
 
 
 class CountUnwrapper:
@@ -306,6 +306,10 @@ class Link:
         elif isinstance(message, Nak):
             self.counters.naks += 1
             self._event('warn', f'board refused frame {message.seq}: {_nak_name(message.error)}')
+            if message.error == NakError.NOT_READY:
+                # The board was reset since our HELLO and refuses to move until we check it again.
+                self.counters.board_reboots += 1
+                return self._start_handshake(now)
         else:
             self.counters.unexpected_frames += 1
         return []

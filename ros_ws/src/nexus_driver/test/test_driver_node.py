@@ -47,7 +47,7 @@ def executed(board) -> list[tuple[int, list[float], float]]:
 
 def test_driver_drives_by_joint_name_zeroes_stale_and_nan_and_stops_on_shutdown(
         processes, ros_probe, emulator):
-    board = emulator()
+    board = emulator('--counts-per-turn', '768')  # a board counting one edge: the driver adapts
     joints, diagnostics = start_driver(processes, ros_probe, board, 'drv')
     ros_probe.wait_for(lambda: len(joints) > 3, timeout=30.0, what='joint_states from the driver')
     first = executed(board)[0]

@@ -45,7 +45,8 @@ def test_handshake_then_command_gives_consistent_feedback(emulator, host_on):
     host = host_on(board.link)
     version = handshake(host)
     assert version.protocol_version == PROTOCOL_VERSION
-    assert version.counts_per_turn == 768  # 12 CPR x 64:1 on one edge (DESIGN.md 5a)
+    assert version.counts_per_turn == 3072  # 12 CPR x 64:1, x4 decoding (as the firmware)
+    cpt = version.counts_per_turn
     seq = host.send(SetStream(period_ms=20))
     host.wait_for(lambda f: f.message == Ack(seq), what='ACK of SET_STREAM')
     first = host.wait_for(lambda f: isinstance(f.message, Feedback), what='first FEEDBACK').message
@@ -60,14 +61,14 @@ def test_handshake_then_command_gives_consistent_feedback(emulator, host_on):
     assert not last.status & StatusFlag.WATCHDOG
     np.testing.assert_allclose(last.speeds, target, atol=0.35)  # the PID has settled
     state = board.control('state')
-    # Counts are the simulated wheel angles quantised at 768 per turn (floor of the edge count).
-    angles_turns = np.array(state['counts']) / 768.0
-    assert np.all(np.abs(np.array(state['counts'])) > 50)
+    # Counts are the simulated wheel angles quantised at 3072 per turn (floor of the edge count).
+    angles_turns = np.array(state['counts']) / cpt
+    assert np.all(np.abs(np.array(state['counts'])) > 200)
     assert np.all(np.sign(angles_turns) == np.sign(target))
     # ... and consistent with the reported speeds: counts grow by speed x time between FEEDBACKs.
     fb = feedbacks(host)[-11:]
     dt = (fb[-1].board_time_ms - fb[0].board_time_ms) / 1000.0
-    rates = (np.array(fb[-1].counts) - np.array(fb[0].counts)) * 2 * math.pi / 768 / dt
+    rates = (np.array(fb[-1].counts) - np.array(fb[0].counts)) * 2 * math.pi / cpt / dt
     np.testing.assert_allclose(rates, target, atol=0.3)
     assert state['pose'][0] > 0.02 and state['pose'][2] < -0.1  # forward, turning clockwise
 
@@ -181,7 +182,7 @@ def test_reboot_resets_counts_stops_the_stream_and_flags_booted(emulator, host_o
     for _ in range(25):
         host.send(SetWheelSpeeds((5.0, 5.0, 5.0, 5.0)))
         host.pump(0.02)
-    assert feedbacks(host)[-1].counts[0] > 50
+    assert feedbacks(host)[-1].counts[0] > 400
     if how == 'signal':
         os.kill(board.process.pid, signal.SIGUSR1)
     else:
@@ -189,10 +190,13 @@ def test_reboot_resets_counts_stops_the_stream_and_flags_booted(emulator, host_o
     host.pump(0.3)
     host.frames.clear()
     assert not host.pump(0.3), 'a rebooted board has its stream off'
+    seq = host.send(SetWheelSpeeds((5.0, 5.0, 5.0, 5.0)))  # ... and refuses to move before a HELLO
+    nak = host.wait_for(lambda f: isinstance(f.message, Nak), what='NAK').message
+    assert nak == Nak(seq, NakError.NOT_READY)
     handshake(host)
     host.send(SetStream(period_ms=20))
     fb = host.wait_for(lambda f: isinstance(f.message, Feedback), what='FEEDBACK after reboot').message
-    assert fb.board_time_ms < 5000 and all(abs(c) < 100 for c in fb.counts)  # both restarted
+    assert fb.board_time_ms < 5000 and all(abs(c) < 400 for c in fb.counts)  # both restarted
     assert fb.status & StatusFlag.WATCHDOG and not fb.status & StatusFlag.BOOTED
     assert board.control('stats')['reboots'] == 1
 

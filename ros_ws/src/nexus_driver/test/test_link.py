@@ -152,6 +152,15 @@ def test_booted_flag_means_the_board_rebooted_and_triggers_a_new_handshake():
     assert link.last_feedback.counts == (54, 54, 54, 54)
 
 
+def test_nak_not_ready_means_the_board_rebooted_and_triggers_a_new_handshake():
+    link, _ = ready_link()
+    sent = decode(link.receive(encode_frame(Nak(7, NakError.NOT_READY), 1), 0.1))
+    assert sent == [Hello()] and link.state is LinkState.HANDSHAKE
+    assert link.counters.board_reboots == 1
+    sent = decode(link.receive(encode_frame(VERSION, 2), 0.2))
+    assert sent[-1] == SetWheelSpeeds((0.0, 0.0, 0.0, 0.0))
+
+
 def test_counters_for_acks_naks_watchdog_trips_and_dropped_frames():
     link, _ = ready_link()
     link.receive(encode_frame(Ack(3), 1), 0.01)
