@@ -78,6 +78,7 @@ FIRMWARE_VERSION = (0, 1, 0)  # the emulator's own "firmware" version
 SPEED_WINDOW_S = 0.04  # measured speed: counts over the last 4 control periods (firmware config.h)
 LOW_BATTERY_MV = 10500
 PHYSICS_SLICE_S = 0.002  # board time simulated between two looks at the pty
+STALL_S = 0.02  # a loop iteration this much longer than planned is a stall of the emulator process
 
 
 @dataclass
@@ -406,6 +407,7 @@ class Emulator:
             self.control.bind(str(control))
             self.control.listen(4)
         self.boot_time = clock()
+        self.stalls = 0  # times the board clock was held because this process was not running
         self.pending: list[tuple[float, int, bytes]] = []  # delayed writes (due, order, bytes)
         self._order = 0
         self.running = True
@@ -440,7 +442,16 @@ class Emulator:
 
     def run(self) -> None:
         os.set_blocking(self.master, False)
+        last_top, last_timeout = self.clock(), 0.0
         while self.running:
+            # A real board never stalls; this process can (descheduled on a loaded machine). Board time
+            # skips such stalls, so bytes the host sent in time are not read "late" by the watchdog.
+            top = self.clock()
+            overrun = top - last_top - last_timeout
+            if overrun > STALL_S:
+                self.boot_time += overrun
+                self.stalls += 1
+            last_top = top
             if self.reboot_requested:
                 self.reboot_requested = False
                 self.reboot()
@@ -457,6 +468,7 @@ class Emulator:
             if self.pending:
                 wake = min(wake, self.pending[0][0] - self.clock())
             timeout = min(max(wake, 0.0), 0.05)
+            last_timeout = timeout
             readers = [self.master] + ([self.control] if self.control is not None else [])
             try:
                 ready, _, _ = select.select(readers, [], [], timeout)
@@ -512,7 +524,7 @@ class Emulator:
         elif name == 'version':
             self.board.protocol_version = int(args[0])
         elif name == 'stats':
-            return {'ok': True, **asdict(self.board.stats)}
+            return {'ok': True, **asdict(self.board.stats), 'stalls': self.stalls}
         elif name == 'executed':
             return {'ok': True, 'executed': [[s, list(v), t] for s, v, t in self.board.executed]}
         elif name == 'state':

@@ -21,9 +21,16 @@ import rclpy
 import serial
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from mecanum_kinematics import MecanumGeometry, WheelOdometry, limit_wheel_speeds
-from mecanum_kinematics.node import GEOMETRY_PARAMETERS, JOINT_NAMES, quaternion_from_yaw, run_until_shutdown
+from mecanum_kinematics.node import (
+    GEOMETRY_PARAMETERS,
+    JOINT_NAMES,
+    KinematicsNode,
+    TFMessage,
+    _descriptor,
+    run_until_shutdown,
+)
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -32,22 +39,8 @@ from sensor_msgs.msg import JointState
 from .link import Link, LinkConfig, LinkState, WheelFeedback
 from .protocol import StatusFlag
 
-try:  # TF needs tf2_msgs, which a stock Jazzy install has and the PyPI wheels do not.
-    from geometry_msgs.msg import TransformStamped
-    from tf2_msgs.msg import TFMessage
-except ImportError:  # pragma: no cover - depends on the installation
-    TFMessage = None
-
 THROTTLE_S = 5.0
 PROTOCOL_MAX_SPEED = 15.0  # rad/s, the range SET_WHEEL_SPEEDS carries (docs/protocol.md)
-
-
-def _descriptor(text: str, low: float | None = None, high: float | None = None,
-                read_only: bool = False) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(description=text, read_only=read_only)
-    if low is not None and high is not None:
-        descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high)]
-    return descriptor
 
 
 class SerialPort:
@@ -98,11 +91,16 @@ class DriverNode(Node):
         declare('odom_frame_id', 'odom', _descriptor('parent frame of odom'))
         declare('base_frame_id', 'base_link', _descriptor('child frame of odom; twist is in it'))
         declare('publish_tf', True, _descriptor('odom -> base_link on /tf (where tf2_msgs exists)'))
+        declare('pose_covariance_diagonal', [0.001, 0.001, 1e6, 1e6, 1e6, 0.01],
+                _descriptor('x y z roll pitch yaw variances of odom pose'))
+        declare('twist_covariance_diagonal', [0.001, 0.001, 1e6, 1e6, 1e6, 0.01],
+                _descriptor('vx vy vz wx wy wz variances of odom twist'))
 
         self._lock = threading.Lock()
         self._cached: dict = {}
-        for name in ('max_wheel_speed', 'cmd_timeout', 'wheel_signs', 'encoder_signs',
-                     'wheel_joint_names', 'odom_frame_id', 'base_frame_id', 'publish_tf'):
+        for name in ('max_wheel_speed', 'cmd_timeout', 'wheel_signs', 'encoder_signs', 'wheel_joint_names',
+                     'odom_frame_id', 'base_frame_id', 'publish_tf', 'pose_covariance_diagonal',
+                     'twist_covariance_diagonal'):
             self._cached[name] = self.get_parameter(name).value
         self._check_signs(self._cached['wheel_signs'], 'wheel_signs')
         self._check_signs(self._cached['encoder_signs'], 'encoder_signs')
@@ -159,6 +157,10 @@ class DriverNode(Node):
             if 'wheel_joint_names' in updates and (len(updates['wheel_joint_names']) != 4
                                                    or len(set(updates['wheel_joint_names'])) != 4):
                 raise ValueError('wheel_joint_names must be 4 distinct names (FL, FR, RL, RR)')
+            for name in ('pose_covariance_diagonal', 'twist_covariance_diagonal'):
+                if name in updates and (len(updates[name]) != 6
+                                        or not all(math.isfinite(v) and v >= 0 for v in updates[name])):
+                    raise ValueError(f'{name} must hold 6 finite variances >= 0')
         except (ValueError, TypeError) as error:
             self.get_logger().warning(f'parameter update refused: {error}')
             return SetParametersResult(successful=False, reason=str(error))
@@ -298,26 +300,8 @@ class DriverNode(Node):
             state = self.odometry.update(positions, sample.board_time)
         if state is None:
             return
-        odom = Odometry()
-        odom.header.stamp = stamp
-        odom.header.frame_id = self._cached['odom_frame_id']
-        odom.child_frame_id = self._cached['base_frame_id']
-        odom.pose.pose.position.x = state.x
-        odom.pose.pose.position.y = state.y
-        o = odom.pose.pose.orientation
-        o.x, o.y, o.z, o.w = quaternion_from_yaw(state.yaw)
-        odom.twist.twist.linear.x = state.vx
-        odom.twist.twist.linear.y = state.vy
-        odom.twist.twist.angular.z = state.wz
-        self.odom_pub.publish(odom)
-        if self.tf_pub is not None and self._cached['publish_tf']:
-            transform = TransformStamped()
-            transform.header = odom.header
-            transform.child_frame_id = odom.child_frame_id
-            transform.transform.translation.x = state.x
-            transform.transform.translation.y = state.y
-            transform.transform.rotation = odom.pose.pose.orientation
-            self.tf_pub.publish(TFMessage(transforms=[transform]))
+        # kinematics_node's odom/TF publisher, on this node's publishers and parameters of the same names.
+        KinematicsNode._publish_odometry(self, state, stamp)
 
     # --- diagnostics ------------------------------------------------------------------------
     def diagnostic_values(self) -> dict[str, str]:

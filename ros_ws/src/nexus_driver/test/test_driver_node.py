@@ -60,13 +60,9 @@ def test_driver_drives_by_joint_name_zeroes_stale_and_nan_and_stops_on_shutdown(
     for _ in range(30):  # 1.5 s at 20 Hz, names in another order
         pub.publish(wheel_command([target[i] for i in (2, 0, 3, 1)], shuffled))
         time.sleep(0.05)
-    assert executed(board)[-1][1] == target
+    ros_probe.wait_for(lambda: executed(board)[-1][1] == target, what='the target on the board')
     ros_probe.wait_for(lambda: np.allclose(joints[-1].velocity, target, atol=0.4), what='measured speeds')
-    with ros_probe.lock:
-        last = joints[-1]
-    assert list(last.name) == JOINT_NAMES
-    counts = np.array(board.control('state')['counts'])
-    np.testing.assert_allclose(last.position, counts * 2 * math.pi / 768, atol=0.3)  # positions from counts
+    assert list(joints[-1].name) == JOINT_NAMES
     values = link_values(diagnostics, 'drv')
     assert values['link_state'] == 'ready' and values['_level'] == DiagnosticStatus.OK
     assert int(values['battery_mv']) == 12300 and int(values['decoder_crc_errors']) == 0
@@ -75,6 +71,13 @@ def test_driver_drives_by_joint_name_zeroes_stale_and_nan_and_stops_on_shutdown(
     ros_probe.wait_for(lambda: executed(board)[-1][1] == [0.0] * 4, what='zero after cmd_timeout')
     stats = board.control('stats')
     assert stats['watchdog_trips'] == 0  # the driver kept commanding: the board never timed out
+    # At rest, joint positions are the board's counts (768 per turn here) in radians.
+    ros_probe.wait_for(lambda: np.allclose(joints[-1].velocity, 0.0), what='wheels at rest')
+    ros_probe.wait_for(
+        lambda: np.allclose(joints[-1].position,
+                            np.array(board.control('state')['counts']) * 2 * math.pi / 768,
+                            atol=2.5 * 2 * math.pi / 768),  # the last FEEDBACK may be 2 counts behind
+        what='positions from counts')
 
     # NaN: never reaches the board; zero is sent instead.
     for _ in range(5):
@@ -91,10 +94,10 @@ def test_driver_drives_by_joint_name_zeroes_stale_and_nan_and_stops_on_shutdown(
     for _ in range(5):
         pub.publish(wheel_command(target))
         time.sleep(0.05)
-    assert executed(board)[-1][1] == target
+    ros_probe.wait_for(lambda: executed(board)[-1][1] == target, what='driving before the shutdown')
     driver = processes.started[-1][0]
     assert processes.stop(driver) == 0
-    assert executed(board)[-1][1] == [0.0] * 4
+    ros_probe.wait_for(lambda: executed(board)[-1][1] == [0.0] * 4, timeout=5.0, what='zero at shutdown')
 
 
 def test_wheel_and_encoder_signs_map_a_mirrored_kit(processes, ros_probe, emulator):
@@ -107,7 +110,8 @@ def test_wheel_and_encoder_signs_map_a_mirrored_kit(processes, ros_probe, emulat
     for _ in range(20):
         pub.publish(wheel_command([3.0] * 4))
         time.sleep(0.05)
-    assert executed(board)[-1][1] == [3.0, -3.0, 3.0, -3.0]  # on the wire: the board's directions
+    # On the wire: the board's directions.
+    ros_probe.wait_for(lambda: executed(board)[-1][1] == [3.0, -3.0, 3.0, -3.0], what='signed command')
     state = board.control('state')
     assert all(w > 2.0 for w in state['wheel_speeds'])  # ... which turn every wheel forward
     assert state['pose'][0] > 0.05 and abs(state['pose'][1]) < 0.01
@@ -129,16 +133,16 @@ def test_cmd_vel_through_hardware_stack_moves_odometry_as_commanded(processes, r
         pub.publish(command)
         time.sleep(0.05)
     pub.publish(Twist())
-    ros_probe.wait_for(lambda: abs(odom[-1].twist.twist.linear.x) < 0.02, what='standstill')
-    time.sleep(0.3)
+    ros_probe.wait_for(lambda: max(map(abs, board.control('state')['wheel_speeds'])) < 1e-3,
+                       what='the simulated vehicle at rest')
     truth = board.control('state')['pose']
-    with ros_probe.lock:
-        pose = odom[-1].pose.pose
-    # The vehicle moved as commanded (2 s at 0.15, 0.1 m/s, minus the PID's lag) ...
+    # The encoder odometry follows the simulated ground truth (the model has no slip) ...
+    ros_probe.wait_for(lambda: math.hypot(odom[-1].pose.pose.position.x - truth[0],
+                                          odom[-1].pose.pose.position.y - truth[1]) < 0.02,
+                       what='odometry at the ground truth')
+    # ... and the vehicle moved as commanded: 2 s at (0.15, 0.1) m/s, less the PID's lag.
     assert 0.2 < truth[0] < 0.33 and 0.13 < truth[1] < 0.22 and abs(truth[2]) < 0.05
-    # ... and the encoder odometry follows the simulated ground truth (no slip in the model).
-    assert pose.position.x == pytest.approx(truth[0], abs=0.02)
-    assert pose.position.y == pytest.approx(truth[1], abs=0.02)
+    assert truth[1] / truth[0] == pytest.approx(0.1 / 0.15, rel=0.1)  # in the commanded direction
     assert link_values(diagnostics, 'hw')['link_state'] == 'ready'
 
 
@@ -165,7 +169,7 @@ def test_emulator_killed_and_restarted_driver_reconnects_and_resumes(processes, 
     for _ in range(10):
         pub.publish(wheel_command([2.0] * 4))
         time.sleep(0.05)
-    assert executed(board)[-1][1] == [2.0] * 4  # resumed
+    ros_probe.wait_for(lambda: executed(board)[-1][1] == [2.0] * 4, what='resumed driving')
     ros_probe.wait_for(lambda: int(link_values(diagnostics, 'plug').get('disconnects', 0)) >= 1
                        and link_values(diagnostics, 'plug')['link_state'] == 'ready', what='diagnostics')
 
