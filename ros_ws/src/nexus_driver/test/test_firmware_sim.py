@@ -15,6 +15,7 @@ import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 import serial
 from nexus_driver import protocol as p
@@ -42,9 +43,11 @@ def sim_build(tmp_path_factory: pytest.TempPathFactory) -> Path:
 class SimBoard:
     """The simulated board on its pty: send messages, collect decoded frames."""
 
-    def __init__(self, build: Path, wheels_log: Path) -> None:
+    def __init__(self, build: Path, wheels_log: Path, link: Path | None = None) -> None:
         self.wheels_log = wheels_log
         args = [str(build / 'nexus_sim'), str(build / 'nexus_firmware.elf'), '--wheels', str(wheels_log)]
+        if link is not None:  # someone else (driver_node) talks to the board
+            args += ['--link', str(link)]
         self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         path = None
         deadline = time.monotonic() + WAIT_S
@@ -55,7 +58,7 @@ class SimBoard:
             if line.startswith('PTY '):
                 path = line.split()[1]
         assert path, 'nexus_sim printed no PTY line'
-        self.port = serial.Serial(path, 115200, timeout=0.05)
+        self.port = serial.Serial(path, 115200, timeout=0.05) if link is None else None
         self.decoder = p.FrameDecoder()
         self.frames: list[p.Frame] = []
         self.cursor = 0  # frames before it were consumed by wait_for: frames are matched in stream order
@@ -95,7 +98,8 @@ class SimBoard:
         return truth
 
     def close(self) -> None:
-        self.port.close()
+        if self.port is not None:
+            self.port.close()
         self.proc.terminate()
         try:
             self.proc.wait(10)
@@ -208,21 +212,26 @@ def test_speed_pid_tracks_set_points_on_simulated_motors(board: SimBoard) -> Non
     seq = board.send(p.SetWheelSpeeds(targets))
     assert board.reply_to(seq) == p.Ack(seq)
     start = board.wait_for(_feedback, 'FEEDBACK').message.board_time_ms
-    settled = []
+
+    def on_target(fb: p.Feedback) -> bool:
+        return not fb.status & (p.StatusFlag.WATCHDOG | p.StatusFlag.SATURATED) and all(
+            abs(m - t) <= 0.3 for m, t in zip(fb.speeds, targets, strict=True))
+
+    # 5 FEEDBACKs in a row at the set points (a busy host may starve the command stream and trip the
+    # board's watchdog once; the loop must then settle again)
+    settled: list[p.Feedback] = []
     deadline = time.monotonic() + 3 * WAIT_S
     while len(settled) < 5 and time.monotonic() < deadline:
         board.send(p.SetWheelSpeeds(targets))  # keep the command watchdog fed
         time.sleep(0.05)
         board.frames += board.decoder.feed(board.port.read(4096))
         for frame in board.frames[board.cursor:]:
-            if _feedback(frame) and (frame.message.board_time_ms - start) % 65536 >= 1000:
-                settled.append(frame.message)
+            if _feedback(frame):
+                settled = [*settled, frame.message] if on_target(frame.message) else []
         board.cursor = len(board.frames)
-    assert len(settled) >= 5, 'the simulation did not reach 1 s of board time'
-    for fb in settled[-5:]:
-        assert not fb.status & (p.StatusFlag.WATCHDOG | p.StatusFlag.SATURATED), fb
-        for measured, target in zip(fb.speeds, targets, strict=True):
-            assert measured == pytest.approx(target, abs=0.3), fb.speeds
+    assert len(settled) >= 5, f'never settled at {targets}: {board.frames[-3:]}'
+    settle_ms = (settled[0].board_time_ms - start) % 65536
+    print(f'settled within {settle_ms} ms of board time; speeds {settled[-1].speeds}')
     last = settled[-1]
     truth = board.wheels()
     t_truth = min(truth, key=lambda t: abs(t - last.board_time_ms))
@@ -236,3 +245,43 @@ def test_speed_pid_tracks_set_points_on_simulated_motors(board: SimBoard) -> Non
     # the right-side encoders count backwards on the pins (mirrored motors); the firmware's signs undo it
     assert pin_counts[1] > 0 > last.counts[1] and pin_counts[3] < 0 < last.counts[3]
     assert pin_counts[0] > 0 and pin_counts[2] > 0
+
+
+@pytest.mark.ros
+def test_driver_node_drives_the_simulated_firmware(sim_build: Path, tmp_path: Path, processes,
+                                                   ros_probe) -> None:
+    """The stretch goal: driver_node (unchanged, default parameters) on the firmware in simavr."""
+    from mecanum_kinematics.node import JOINT_NAMES
+    from sensor_msgs.msg import JointState
+
+    link = tmp_path / 'nexus-sim'
+    sim = SimBoard(sim_build, tmp_path / 'wheels.txt', link=link)
+    try:
+        processes.start('driver_node', '--ros-args', '-r', '__ns:=/hil', '-p', f'port:={link}')
+        joints = ros_probe.collect(JointState, '/hil/joint_states')
+        ros_probe.wait_for(lambda: len(joints) > 3, timeout=60.0, what='joint_states from the driver')
+        pub = ros_probe.node.create_publisher(JointState, '/hil/wheel_commands', 10)
+        ros_probe.wait_for_subscribers(pub)
+        target = [3.0, -2.0, 2.5, 1.5]
+        command = JointState()
+        command.name = list(JOINT_NAMES)
+        command.velocity = target
+        on_target = 0
+        deadline = time.monotonic() + 60.0
+        while on_target < 10 and time.monotonic() < deadline:  # 10 joint_states in a row at the set points
+            pub.publish(command)
+            time.sleep(0.05)
+            with ros_probe.lock:
+                last = joints[-1]
+            on_target = on_target + 1 if np.allclose(last.velocity, target, atol=0.3) else 0
+        assert on_target >= 10, f'joint_states velocities {list(last.velocity)} never settled at {target}'
+        truth = sim.wheels()
+        angles = truth[max(truth)][0]
+        # positions are the physical wheel angles (the log and the message are a few ms apart)
+        np.testing.assert_allclose(last.position, angles, atol=0.3)
+        assert all((a > 0) == (t > 0) for a, t in zip(angles, target, strict=True))
+        # no more commands: the driver sends zeros after cmd_timeout, the wheels stop
+        ros_probe.wait_for(lambda: np.allclose(joints[-1].velocity, 0.0, atol=0.1), timeout=60.0,
+                           what='standstill after the commands stop')
+    finally:
+        sim.close()

@@ -2,7 +2,8 @@
  * UART0 bridged to a pseudo-terminal (simavr's uart_pty part). Prints "PTY <path>" on stdout, then
  * runs until SIGINT/SIGTERM. Simulated time is throttled to wall-clock time (so the firmware's 250 ms
  * command watchdog and its FEEDBACK period mean what they say) unless --fast is given; when the host
- * is too slow the simulation simply runs behind.
+ * is too slow the simulation simply runs slower (it never races to catch up: simulated time never
+ * passes faster than wall-clock time, so a host's command rate always holds on the board's clock).
  *
  * Four simulated motors close the loop: every 50 us each motor's duty is read from its PWM compare
  * register and its DIR pin (vendor pin-out, config.h), a first-order motor (13 rad/s at the wheel at
@@ -195,10 +196,12 @@ int main(int argc, char **argv)
     while (!stop_requested && state != cpu_Done && state != cpu_Crashed) {
         state = avr_run(avr);
         if (!fast && avr->cycle >= next_check) {
-            double ahead = (double)avr->cycle / F_CPU_HZ - (now_s() - t0);
+            double sim_s = (double)avr->cycle / F_CPU_HZ, wall_s = now_s() - t0;
             next_check = avr->cycle + F_CPU_HZ / 1000u; /* check every simulated ms */
-            if (ahead > 0.002)
-                usleep((useconds_t)(ahead * 1e6));
+            if (sim_s > wall_s + 0.002)
+                usleep((useconds_t)((sim_s - wall_s) * 1e6));
+            else if (sim_s < wall_s - 0.005) /* behind (busy host): never catch up in a burst, */
+                t0 = now_s() - sim_s - 0.005; /* that would starve the firmware of host commands */
         }
     }
     if (link)
