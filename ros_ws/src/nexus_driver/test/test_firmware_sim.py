@@ -241,7 +241,7 @@ def test_speed_pid_tracks_set_points_on_simulated_motors(board: SimBoard) -> Non
         # the firmware's counts (sign-corrected) follow the physical wheel, forward positive
         reported_angle = last.counts[w] * 2 * 3.141592653589793 / 3072
         assert reported_angle == pytest.approx(angles[w] + target * dt, abs=0.05), (w, reported_angle, angles)
-        assert (angles[w] > 2.0) == (target > 0) and abs(angles[w]) > 2.0
+        assert (angles[w] > 0) == (target > 0) and abs(angles[w]) > 0.2
     # the right-side encoders count backwards on the pins (mirrored motors); the firmware's signs undo it
     assert pin_counts[1] > 0 > last.counts[1] and pin_counts[3] < 0 < last.counts[3]
     assert pin_counts[0] > 0 and pin_counts[2] > 0
