@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 import struct
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from enum import IntEnum, IntFlag
 
 PROTOCOL_VERSION = 1
@@ -463,9 +463,7 @@ class FrameDecoder:
 
     def counters(self) -> dict[str, int]:
         """All counters by name (for diagnostics)."""
-        names = ('frames_ok', 'crc_errors', 'framing_errors', 'resyncs', 'oversize', 'unknown_type',
-                 'bad_version', 'bad_length', 'bytes_discarded')
-        return {name: getattr(self, name) for name in names}
+        return {f.name: getattr(self, f.name) for f in fields(self) if not f.name.startswith('_')}
 
     def reset(self) -> None:
         """Drop a partial frame (e.g. after a reconnect); counters are kept."""
