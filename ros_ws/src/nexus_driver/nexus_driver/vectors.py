@@ -36,7 +36,21 @@ from .protocol import (
     encode_payload,
 )
 
-VECTORS_PATH = Path(__file__).resolve().parents[1] / 'protocol' / 'test_vectors.txt'
+
+def _vectors_path() -> Path:
+    """The file next to the sources (editable install, source tree), else the installed share copy."""
+    source = Path(__file__).resolve().parents[1] / 'protocol' / 'test_vectors.txt'
+    if source.exists():
+        return source
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        return Path(get_package_share_directory('nexus_driver')) / 'protocol' / 'test_vectors.txt'
+    except (ImportError, LookupError, ValueError):
+        return source
+
+
+VECTORS_PATH = _vectors_path()
 
 
 @dataclass(frozen=True)
