@@ -5,13 +5,20 @@
 Both nodes see the same parameters (``--ros-args -p`` / ``--params-file`` apply to every node of
 the process), so the geometry is given once. kinematics_node's own odometry is switched off: the
 driver integrates the encoders and is the one publisher of ``odom``.
+
+Executor: one SingleThreadedExecutor for both nodes, not a MultiThreadedExecutor. The driver serves
+the serial port from its own thread, so no callback needs a second executor thread, and rclpy's
+MultiThreadedExecutor (7.1.x) busy-loops while a callback is queued (ros2/rclpy#1452, fixed by
+ros2/rclpy#1547): measured here it took 100 % of a core and starved the serial thread of the GIL,
+253 instead of 750 commands in 15 s and 5 board watchdog trips, against 22 % CPU and none with the
+single-threaded one.
 """
 
 from __future__ import annotations
 
 import rclpy
 from mecanum_kinematics.node import KinematicsNode, run_until_shutdown
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
@@ -22,7 +29,7 @@ def main(args: list[str] | None = None) -> None:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     kinematics = KinematicsNode(parameter_overrides=[Parameter('publish_odom', value=False)])
     driver = DriverNode()
-    executor = MultiThreadedExecutor(num_threads=2)
+    executor = SingleThreadedExecutor()
     executor.add_node(kinematics)
     executor.add_node(driver)
 
