@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import serial
+
 from nexus_driver.protocol import (
     Ack,
     Feedback,

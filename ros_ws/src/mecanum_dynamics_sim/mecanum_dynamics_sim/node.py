@@ -19,7 +19,7 @@ import numpy as np
 import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped, TransformStamped
+from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
@@ -31,15 +31,10 @@ from visualization_msgs.msg import Marker
 
 from mecanum_kinematics import WheelOdometry
 
-# Shared with the kinematics node: its parameter-descriptor helper, and TFMessage (None where
-# tf2_msgs is missing, as with the PyPI wheels).
-from mecanum_kinematics.node import (
-    JOINT_NAMES,
-    TFMessage,
-    quaternion_from_yaw,
-    run_until_shutdown,
-)
+# Shared with the kinematics node: parameter descriptors, the shutdown path, odom and TF messages.
+from mecanum_kinematics.node import JOINT_NAMES, run_until_shutdown
 from mecanum_kinematics.node import parameter_descriptor as describe
+from mecanum_kinematics.ros_odometry import OdometryPublisher, odometry_message
 
 from .control import PidGains
 from .drive import DrivenVehicle
@@ -54,23 +49,6 @@ RUNTIME_PARAMETERS = ('publish_rate', 'real_time_factor', 'cmd_timeout', 'max_co
                       'max_command_effort', 'publish_tf', 'pid_kp', 'pid_ki', 'pid_kd',
                       'path_length', 'odom_frame_id', 'base_frame_id')
 MAX_CHUNKS_PER_TICK = 50  # publish periods simulated per timer call at most (stays responsive)
-
-
-def odometry_message(stamp: Time, frame: str, child: str, x: float, y: float, yaw: float,
-                     vx: float, vy: float, wz: float) -> Odometry:
-    """nav_msgs/Odometry of a planar pose in ``frame`` and a body twist in ``child`` (REP-105)."""
-    msg = Odometry()
-    msg.header.stamp = stamp
-    msg.header.frame_id = frame
-    msg.child_frame_id = child
-    msg.pose.pose.position.x = x
-    msg.pose.pose.position.y = y
-    o = msg.pose.pose.orientation
-    o.x, o.y, o.z, o.w = quaternion_from_yaw(yaw)
-    msg.twist.twist.linear.x = vx
-    msg.twist.twist.linear.y = vy
-    msg.twist.twist.angular.z = wz
-    return msg
 
 
 def stamp_of(seconds: float) -> Time:
@@ -186,18 +164,13 @@ class SimNode(Node):
         self._publishes = 0
         self._path = Path()
 
-        self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
+        self.odom = OdometryPublisher(self)
         self.truth_pub = self.create_publisher(Odometry, 'ground_truth', 10)
         self.joint_pub = self.create_publisher(JointState, 'joint_states', 10)
         self.clock_pub = self.create_publisher(Clock, '/clock', 10)
         self.path_pub = self.create_publisher(Path, 'path', 1)
         self.marker_pub = self.create_publisher(Marker, 'vehicle_marker', 1)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.tf_pub = None
-        if TFMessage is not None:
-            self.tf_pub = self.create_publisher(TFMessage, '/tf', 10)
-        else:
-            self.get_logger().info('tf2_msgs is not installed: odom is published without TF')
         self.create_subscription(JointState, 'wheel_commands', self._on_wheel_commands, 10)
         self.create_subscription(JointState, 'wheel_efforts', self._on_wheel_efforts, 10)
         self._timer = self.create_timer(self._tick_period(), self._on_tick)
@@ -331,15 +304,7 @@ class SimNode(Node):
         if odom_state is not None:
             odom = odometry_message(stamp, frame, child, odom_state.x, odom_state.y, odom_state.yaw,
                                     odom_state.vx, odom_state.vy, odom_state.wz)
-            self.odom_pub.publish(odom)
-            if self.tf_pub is not None and self._cached['publish_tf']:
-                transform = TransformStamped()
-                transform.header = odom.header
-                transform.child_frame_id = child
-                transform.transform.translation.x = odom_state.x
-                transform.transform.translation.y = odom_state.y
-                transform.transform.rotation = odom.pose.pose.orientation
-                self.tf_pub.publish(TFMessage(transforms=[transform]))
+            self.odom.publish(odom, self._cached['publish_tf'])
 
         self._publishes += 1
         if self._publishes % 5 == 1:

@@ -14,7 +14,6 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
-from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -25,12 +24,7 @@ from sensor_msgs.msg import JointState
 from .geometry import MecanumGeometry
 from .limits import limit_body_acceleration, limit_wheel_speeds
 from .odometry import OdometryState, WheelOdometry
-
-try:  # TF needs tf2_msgs, which a stock Jazzy install has and the PyPI wheels do not.
-    from geometry_msgs.msg import TransformStamped
-    from tf2_msgs.msg import TFMessage
-except ImportError:  # pragma: no cover - depends on the installation
-    TFMessage = None
+from .ros_odometry import OdometryPublisher, odometry_message
 
 JOINT_NAMES = [
     'front_left_wheel_joint',
@@ -57,10 +51,6 @@ class Counters:
     timeouts: int = 0
     joint_states: int = 0
     rejected_joint_states: int = 0
-
-
-def quaternion_from_yaw(yaw: float) -> tuple[float, float, float, float]:
-    return 0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)
 
 
 class KinematicsNode(Node):
@@ -114,16 +104,11 @@ class KinematicsNode(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
 
         self.wheel_pub = self.create_publisher(JointState, 'wheel_commands', 10)
-        self.odom_pub = None
+        self.odom = None
         if self._cached['publish_odom']:  # no idle odom publisher beside another node's odom
-            self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
+            self.odom = OdometryPublisher(self)
             self.create_subscription(JointState, 'joint_states', self._on_joint_states, 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.tf_pub = None
-        if TFMessage is not None and self.odom_pub is not None:
-            self.tf_pub = self.create_publisher(TFMessage, '/tf', 10)
-        elif TFMessage is None:
-            self.get_logger().info('tf2_msgs is not installed: odom is published without TF')
         if self._cached['cmd_vel_stamped']:
             self.create_subscription(TwistStamped, 'cmd_vel', lambda m: self._on_command(m.twist), 10)
         else:
@@ -267,29 +252,11 @@ class KinematicsNode(Node):
         self.get_logger().warning(f'joint_states sample skipped: {reason}', throttle_duration_sec=THROTTLE_S)
 
     def _publish_odometry(self, state: OdometryState, stamp) -> None:
-        msg = Odometry()
-        msg.header.stamp = stamp
-        msg.header.frame_id = self._cached['odom_frame_id']
-        msg.child_frame_id = self._cached['base_frame_id']
-        msg.pose.pose.position.x = state.x
-        msg.pose.pose.position.y = state.y
-        q = quaternion_from_yaw(state.yaw)
-        o = msg.pose.pose.orientation
-        o.x, o.y, o.z, o.w = q
-        msg.twist.twist.linear.x = state.vx
-        msg.twist.twist.linear.y = state.vy
-        msg.twist.twist.angular.z = state.wz
-        msg.pose.covariance = np.diag(self._cached['pose_covariance_diagonal']).ravel().tolist()
-        msg.twist.covariance = np.diag(self._cached['twist_covariance_diagonal']).ravel().tolist()
-        self.odom_pub.publish(msg)
-        if self.tf_pub is not None and self._cached['publish_tf']:
-            transform = TransformStamped()
-            transform.header = msg.header
-            transform.child_frame_id = msg.child_frame_id
-            transform.transform.translation.x = state.x
-            transform.transform.translation.y = state.y
-            transform.transform.rotation = msg.pose.pose.orientation
-            self.tf_pub.publish(TFMessage(transforms=[transform]))
+        c = self._cached
+        self.odom.publish(odometry_message(
+            stamp, c['odom_frame_id'], c['base_frame_id'], state.x, state.y, state.yaw,
+            state.vx, state.vy, state.wz, c['pose_covariance_diagonal'], c['twist_covariance_diagonal']),
+            c['publish_tf'])
 
     # --- diagnostics ------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:

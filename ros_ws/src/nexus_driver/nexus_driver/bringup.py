@@ -17,10 +17,11 @@ single-threaded one.
 from __future__ import annotations
 
 import rclpy
-from mecanum_kinematics.node import KinematicsNode, run_until_shutdown
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
+
+from mecanum_kinematics.node import KinematicsNode, run_until_shutdown
 
 from .node import DriverNode
 

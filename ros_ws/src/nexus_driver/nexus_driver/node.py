@@ -20,21 +20,16 @@ import numpy as np
 import rclpy
 import serial
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from mecanum_kinematics import MecanumGeometry, WheelOdometry, limit_wheel_speeds
-from mecanum_kinematics.node import (
-    GEOMETRY_PARAMETERS,
-    JOINT_NAMES,
-    KinematicsNode,
-    TFMessage,
-    _descriptor,
-    run_until_shutdown,
-)
-from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
+
+from mecanum_kinematics import MecanumGeometry, WheelOdometry, limit_wheel_speeds
+from mecanum_kinematics.node import GEOMETRY_PARAMETERS, JOINT_NAMES, run_until_shutdown
+from mecanum_kinematics.node import parameter_descriptor as describe
+from mecanum_kinematics.ros_odometry import OdometryPublisher, odometry_message
 
 from .link import Link, LinkConfig, LinkState, WheelFeedback
 from .protocol import StatusFlag
@@ -69,32 +64,32 @@ class DriverNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__('driver_node', **kwargs)
         declare = self.declare_parameter
-        declare('port', '/dev/ttyUSB0', _descriptor('serial device of the board', read_only=True))
-        declare('baud', 115200, _descriptor('baud rate (the firmware uses 115200)', read_only=True))
-        declare('wheel_radius', 0.05, _descriptor('wheel radius R (m), Table 4.2'))
-        declare('half_track', 0.18, _descriptor('l: centre of mass to each wheel plane (m)'))
-        declare('rho_front', 0.2, _descriptor('rho2: centre of mass to the front axle (m)'))
-        declare('rho_rear', 0.2, _descriptor('rho1: centre of mass to the rear axle (m)'))
+        declare('port', '/dev/ttyUSB0', describe('serial device of the board', read_only=True))
+        declare('baud', 115200, describe('baud rate (the firmware uses 115200)', read_only=True))
+        declare('wheel_radius', 0.05, describe('wheel radius R (m), Table 4.2'))
+        declare('half_track', 0.18, describe('l: centre of mass to each wheel plane (m)'))
+        declare('rho_front', 0.2, describe('rho2: centre of mass to the front axle (m)'))
+        declare('rho_rear', 0.2, describe('rho1: centre of mass to the rear axle (m)'))
         declare('roller_angles', [math.pi / 4] * 4,
-                _descriptor('delta1..delta4 (rad): roller axis to wheel axle, FL FR RL RR'))
+                describe('delta1..delta4 (rad): roller axis to wheel axle, FL FR RL RR'))
         declare('max_wheel_speed', 4.0 * math.pi,
-                _descriptor('wheel speed limit (rad/s), all wheels scaled by one factor; 120 rpm'))
-        declare('command_rate', 50.0, _descriptor('SET_WHEEL_SPEEDS rate (Hz)', 5.0, 500.0, read_only=True))
-        declare('feedback_rate', 50.0, _descriptor('FEEDBACK rate asked of the board (Hz)', 1.0, 500.0,
+                describe('wheel speed limit (rad/s), all wheels scaled by one factor; 120 rpm'))
+        declare('command_rate', 50.0, describe('SET_WHEEL_SPEEDS rate (Hz)', 5.0, 500.0, read_only=True))
+        declare('feedback_rate', 50.0, describe('FEEDBACK rate asked of the board (Hz)', 1.0, 500.0,
                                                    read_only=True))
-        declare('cmd_timeout', 0.5, _descriptor('a wheel command older than this (s) is sent as zero'))
+        declare('cmd_timeout', 0.5, describe('a wheel command older than this (s) is sent as zero'))
         declare('wheel_signs', [1, 1, 1, 1],
-                _descriptor('+1/-1 per wheel FL FR RL RR: board motor direction of a forward wheel'))
+                describe('+1/-1 per wheel FL FR RL RR: board motor direction of a forward wheel'))
         declare('encoder_signs', [1, 1, 1, 1],
-                _descriptor('+1/-1 per wheel FL FR RL RR: board count direction of a forward wheel'))
-        declare('wheel_joint_names', JOINT_NAMES, _descriptor('joint names FL, FR, RL, RR'))
-        declare('odom_frame_id', 'odom', _descriptor('parent frame of odom'))
-        declare('base_frame_id', 'base_link', _descriptor('child frame of odom; twist is in it'))
-        declare('publish_tf', True, _descriptor('odom -> base_link on /tf (where tf2_msgs exists)'))
+                describe('+1/-1 per wheel FL FR RL RR: board count direction of a forward wheel'))
+        declare('wheel_joint_names', JOINT_NAMES, describe('joint names FL, FR, RL, RR'))
+        declare('odom_frame_id', 'odom', describe('parent frame of odom'))
+        declare('base_frame_id', 'base_link', describe('child frame of odom; twist is in it'))
+        declare('publish_tf', True, describe('odom -> base_link on /tf (where tf2_msgs exists)'))
         declare('pose_covariance_diagonal', [0.001, 0.001, 1e6, 1e6, 1e6, 0.01],
-                _descriptor('x y z roll pitch yaw variances of odom pose'))
+                describe('x y z roll pitch yaw variances of odom pose'))
         declare('twist_covariance_diagonal', [0.001, 0.001, 1e6, 1e6, 1e6, 0.01],
-                _descriptor('vx vy vz wx wy wz variances of odom twist'))
+                describe('vx vy vz wx wy wz variances of odom twist'))
 
         self._lock = threading.Lock()
         self._cached: dict = {}
@@ -114,13 +109,8 @@ class DriverNode(Node):
         self.add_on_set_parameters_callback(self._validate_parameters)
 
         self.joint_pub = self.create_publisher(JointState, 'joint_states', 10)
-        self.odom_pub = self.create_publisher(Odometry, 'odom', 10)
+        self.odom = OdometryPublisher(self)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.tf_pub = None
-        if TFMessage is not None:
-            self.tf_pub = self.create_publisher(TFMessage, '/tf', 10)
-        else:
-            self.get_logger().info('tf2_msgs is not installed: odom is published without TF')
         self.create_subscription(JointState, 'wheel_commands', self._on_wheel_commands, 10)
         self.create_timer(1.0, self._publish_diagnostics)
 
@@ -300,8 +290,11 @@ class DriverNode(Node):
             state = self.odometry.update(positions, sample.board_time)
         if state is None:
             return
-        # kinematics_node's odom/TF publisher, on this node's publishers and parameters of the same names.
-        KinematicsNode._publish_odometry(self, state, stamp)
+        c = self._cached
+        self.odom.publish(odometry_message(
+            stamp, c['odom_frame_id'], c['base_frame_id'], state.x, state.y, state.yaw,
+            state.vx, state.vy, state.wz, c['pose_covariance_diagonal'], c['twist_covariance_diagonal']),
+            c['publish_tf'])
 
     # --- diagnostics ------------------------------------------------------------------------
     def diagnostic_values(self) -> dict[str, str]:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 import serial
+
 from nexus_driver.emulator import control_request
 from nexus_driver.protocol import Frame, FrameDecoder, encode_frame
 

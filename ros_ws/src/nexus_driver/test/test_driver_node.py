@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
-from mecanum_kinematics import MecanumGeometry
-from mecanum_kinematics.node import JOINT_NAMES
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
+
+from mecanum_kinematics import MecanumGeometry
+from mecanum_kinematics.node import JOINT_NAMES
 
 pytestmark = pytest.mark.ros
 

@@ -9,6 +9,7 @@ import signal
 
 import numpy as np
 import pytest
+
 from mecanum_kinematics import MecanumGeometry
 from nexus_driver.protocol import (
     PROTOCOL_VERSION,

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import serial
+
 from nexus_driver import protocol as p
 
 FIRMWARE = Path(__file__).resolve().parents[1] / 'firmware'
@@ -251,8 +252,9 @@ def test_speed_pid_tracks_set_points_on_simulated_motors(board: SimBoard) -> Non
 def test_driver_node_drives_the_simulated_firmware(sim_build: Path, tmp_path: Path, processes,
                                                    ros_probe) -> None:
     """The stretch goal: driver_node (unchanged, default parameters) on the firmware in simavr."""
-    from mecanum_kinematics.node import JOINT_NAMES
     from sensor_msgs.msg import JointState
+
+    from mecanum_kinematics.node import JOINT_NAMES
 
     link = tmp_path / 'nexus-sim'
     sim = SimBoard(sim_build, tmp_path / 'wheels.txt', link=link)

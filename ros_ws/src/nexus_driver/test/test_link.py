@@ -8,6 +8,7 @@ import random
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+
 from nexus_driver.link import CountUnwrapper, Link, LinkConfig, LinkState
 from nexus_driver.protocol import (
     PROTOCOL_VERSION,

@@ -9,6 +9,7 @@ import random
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from nexus_driver import protocol as p
 from nexus_driver.vectors import decode_events, describe, load_vectors
 
