@@ -1,0 +1,129 @@
+"""bag_play: publish a rosbag2 bag's serialized messages with the recorded timing (ROS glue).
+
+One publisher per topic with the message class imported by name and the recorded QoS
+(reliability/durability of the first offered profile); the stored CDR bytes are published as they
+are (publish of bytes = rmw publish_serialized). Message k goes out (t_k - t_0 - start_offset)/rate
+seconds after the start of a pass.
+
+    bag_play BAG [-r RATE] [-l] [--start-offset S] [--remap old:=new ...] [--topics T ...]
+             [--wait-for-subscribers SECONDS] [--delay SECONDS] [--ros-args ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from collections.abc import Sequence
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.interfaces import QosDurability, QosReliability
+from rosbags.rosbag2 import Reader
+
+from .bagio import read_bag
+from .msgtypes import import_message
+from .playback import Scheduled, check_rate, parse_remaps, passes, schedule
+from .record_node import interrupt
+
+
+def recorded_qos(path: str) -> dict[str, QoSProfile]:
+    """topic → the QoS to publish it with, from the bag's offered_qos_profiles."""
+    out: dict[str, QoSProfile] = {}
+    with Reader(path) as reader:
+        for connection in reader.connections:
+            offered = list(getattr(connection.ext, 'offered_qos_profiles', []) or [])
+            best_effort = any(q.reliability == QosReliability.BEST_EFFORT for q in offered)
+            latched = bool(offered) and all(q.durability == QosDurability.TRANSIENT_LOCAL for q in offered)
+            out[connection.topic] = QoSProfile(
+                history=HistoryPolicy.KEEP_LAST, depth=100,
+                reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+    return out
+
+
+class Player:
+    """Publishers for a playback plan and the loop that sends it on time."""
+
+    def __init__(self, node: Node, plan: Sequence[Scheduled], qos: dict[str, QoSProfile]) -> None:
+        self.node = node
+        self.plan = plan
+        self.publishers = {}
+        for item in plan:
+            if item.topic not in self.publishers:
+                cls = import_message(item.message.msgtype)
+                profile = qos.get(item.message.topic, QoSProfile(depth=100))
+                self.publishers[item.topic] = node.create_publisher(cls, item.topic, profile)
+        self.published = 0
+
+    def wait_for_subscribers(self, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if all(p.get_subscription_count() > 0 for p in self.publishers.values()):
+                return True
+            time.sleep(0.05)
+        return False
+
+    def play(self, loop: bool = False) -> None:
+        for one_pass in passes(self.plan, loop):
+            start = time.monotonic()
+            for item in one_pass:
+                delay = start + item.due_s - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+                if not rclpy.ok():
+                    return
+                self.publishers[item.topic].publish(item.message.data)
+                self.published += 1
+
+
+def parse_args(argv: Sequence[str]) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog='bag_play', description=__doc__.split('\n\n')[0])
+    parser.add_argument('bag', help='rosbag2 bag directory (sqlite3 or mcap)')
+    parser.add_argument('-r', '--rate', type=float, default=1.0, help='playback speed factor')
+    parser.add_argument('-l', '--loop', action='store_true', help='play again and again')
+    parser.add_argument('--start-offset', type=float, default=0.0, help='skip the first S seconds of the bag')
+    parser.add_argument('--remap', nargs='*', default=[], metavar='OLD:=NEW', help='rename topics')
+    parser.add_argument('--topics', nargs='*', default=None, help='play only these topics')
+    parser.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='SECONDS',
+                        help='before playing, wait (bounded) until every topic has a subscriber')
+    parser.add_argument('--delay', type=float, default=0.0, help='sleep before playing (s)')
+    args = parser.parse_args(argv)
+    try:
+        check_rate(args.rate)
+        args.remaps = parse_remaps(args.remap)
+    except ValueError as error:
+        parser.error(str(error))
+    return args
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv if argv is None else argv)
+    args = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    topics = None if args.topics is None else ['/' + t.lstrip('/') for t in args.topics]
+    plan = schedule(read_bag(args.bag, topics), rate=args.rate, start_offset=args.start_offset,
+                    remaps=args.remaps)
+    rclpy.init(args=argv)
+    signal.signal(signal.SIGTERM, interrupt)
+    node = rclpy.create_node('bag_play')
+    player = Player(node, plan, recorded_qos(args.bag))
+    try:
+        if args.wait_for_subscribers > 0 and not player.wait_for_subscribers(args.wait_for_subscribers):
+            node.get_logger().warning('not every topic has a subscriber; playing anyway')
+        time.sleep(max(0.0, args.delay))
+        player.play(args.loop)
+        time.sleep(0.5)  # let reliable transports deliver the last messages
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        print(f'bag_play: published {player.published} messages from {args.bag}', flush=True)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,169 @@
+"""bag_record: record topics of any importable message type into a rosbag2 bag (ROS glue).
+
+Each wanted topic's type is taken from the graph (node.get_topic_names_and_types()), its class
+imported by name, and a raw subscription (raw=True) hands the serialized CDR bytes to the rosbags
+writer unchanged. Topics that appear later are picked up by a periodic discovery; the QoS of the
+subscription follows the publishers' offered QoS (best effort if any publisher is best effort,
+transient local if all are), and those offered profiles are stored in the bag.
+
+    bag_record cmd_vel odom -o out/run1 [-s mcap|sqlite3] [--duration 10] [--all] [--ros-args ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from .bagio import STORAGES, BagWriter, make_qos
+from .msgtypes import import_message, message_type
+
+IGNORED_TOPICS = frozenset({'/rosout', '/parameter_events'})
+
+
+def bag_qos(profile: QoSProfile):
+    """The rosbag2 metadata entry of an rclpy QoS profile."""
+    return make_qos(
+        history=int(profile.history), depth=profile.depth, reliability=int(profile.reliability),
+        durability=int(profile.durability), deadline_ns=profile.deadline.nanoseconds,
+        lifespan_ns=profile.lifespan.nanoseconds, liveliness=int(profile.liveliness),
+        liveliness_lease_ns=profile.liveliness_lease_duration.nanoseconds,
+        avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions)
+
+
+def subscription_qos(offered: Sequence[QoSProfile], depth: int = 100) -> QoSProfile:
+    """A QoS that matches every offered profile (as ros2 bag record adapts it)."""
+    reliable = all(p.reliability != ReliabilityPolicy.BEST_EFFORT for p in offered)
+    latched = bool(offered) and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def resolve_topic(node: Node, topic: str) -> str:
+    """The fully qualified name of a (relative, ~ or remapped) topic name for this node."""
+    try:
+        return node.resolve_topic_name(topic)
+    except (AttributeError, Exception):  # older rclpy or an invalid name: best effort
+        if topic.startswith('/'):
+            return topic
+        namespace = node.get_namespace().rstrip('/')
+        return f'{namespace}/{topic}'
+
+
+class Recorder:
+    """Subscribes (raw) to the wanted topics as they appear and writes every message to a bag."""
+
+    def __init__(self, node: Node, writer: BagWriter, topics: Sequence[str] = (), *,
+                 record_all: bool = False, discovery_period: float = 0.2,
+                 on_message: Callable[[str], None] | None = None) -> None:
+        self.node = node
+        self.writer = writer
+        self.wanted = {resolve_topic(node, t) for t in topics}
+        self.record_all = record_all
+        self.subscriptions: dict[str, object] = {}
+        self.on_message = on_message
+        self.closed = False
+        self._timer = node.create_timer(discovery_period, self.discover)
+        self.discover()
+
+    def discover(self) -> None:
+        if self.closed:
+            return
+        for topic, types in self.node.get_topic_names_and_types():
+            if topic in self.subscriptions or not types:
+                continue
+            if not (topic in self.wanted or (self.record_all and topic not in IGNORED_TOPICS)):
+                continue
+            self._subscribe(topic, types[0])
+
+    def _subscribe(self, topic: str, typename: str) -> None:
+        try:
+            cls = import_message(typename)
+            info = message_type(typename)
+        except (LookupError, ValueError) as error:
+            self.node.get_logger().warning(f'cannot record {topic} ({typename}): {error}',
+                                           throttle_duration_sec=5.0)
+            return
+        offered = [p.qos_profile for p in self.node.get_publishers_info_by_topic(topic)]
+        self.writer.add_topic(topic, info, [bag_qos(p) for p in offered])
+        self.subscriptions[topic] = self.node.create_subscription(
+            cls, topic, lambda data, t=topic: self._write(t, data), subscription_qos(offered), raw=True)
+        self.node.get_logger().info(f'recording {topic} ({typename})')
+
+    def _write(self, topic: str, data: bytes) -> None:
+        if self.closed:
+            return
+        self.writer.write(topic, self.node.get_clock().now().nanoseconds, data)
+        if self.on_message is not None:
+            self.on_message(topic)
+
+    def close(self) -> None:
+        """Stop recording and finish the bag (metadata.yaml); safe to call twice."""
+        if self.closed:
+            return
+        self.closed = True
+        self.node.destroy_timer(self._timer)
+        for subscription in self.subscriptions.values():
+            self.node.destroy_subscription(subscription)
+        self.writer.close()
+
+
+def interrupt(*_: object) -> None:
+    """SIGTERM handler: end like Ctrl-C (the bag is closed with its metadata)."""
+    raise KeyboardInterrupt
+
+
+def parse_args(argv: Sequence[str]) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(prog='bag_record', description=__doc__.split('\n\n')[0])
+    parser.add_argument('topics', nargs='*', help='topics to record (relative names use the namespace)')
+    parser.add_argument('-o', '--output', required=True, help='bag directory to create (must not exist)')
+    parser.add_argument('-s', '--storage', choices=sorted(STORAGES), default='mcap')
+    parser.add_argument('-a', '--all', action='store_true',
+                        help='record every topic (but rosout and parameter_events)')
+    parser.add_argument('-d', '--duration', type=float, default=0.0,
+                        help='stop after this many seconds (0: until Ctrl-C)')
+    args = parser.parse_args(argv)
+    if not args.topics and not args.all:
+        parser.error('name topics to record or pass --all')
+    if Path(args.output).exists():
+        parser.error(f'{args.output} exists already; rosbag2 bags are never overwritten')
+    return args
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv if argv is None else argv)
+    args = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    rclpy.init(args=argv)
+    signal.signal(signal.SIGTERM, interrupt)
+    node = rclpy.create_node('bag_record')
+    writer = BagWriter(args.output, args.storage)
+    recorder = Recorder(node, writer, args.topics, record_all=args.all)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    end = time.monotonic() + args.duration if args.duration > 0 else None
+    try:
+        while rclpy.ok() and (end is None or time.monotonic() < end):
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        recorder.close()
+        counts = ', '.join(f'{t}: {n}' for t, n in sorted(writer.counts.items())) or 'no messages'
+        print(f'bag_record: wrote {args.output} ({counts})', flush=True)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

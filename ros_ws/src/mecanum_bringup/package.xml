@@ -1,0 +1,30 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>mecanum_bringup</name>
+  <version>0.1.0</version>
+  <description>
+    rosbag2 bag_record / bag_play for any importable message type (rclpy raw subscriptions and
+    the rosbags container, metadata version 9), and drive_demo: the simulator stack driven through
+    the thesis's simple trajectories, recorded to a bag and plotted.
+  </description>
+  <maintainer email="dev@mecanum.local">Mecanum developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>mecanum_kinematics</exec_depend>
+  <exec_depend>mecanum_dynamics_sim</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <!-- rosbags has no rosdep key: pip install rosbags (docker/Dockerfile does it) -->
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

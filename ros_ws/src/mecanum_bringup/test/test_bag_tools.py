@@ -1,0 +1,104 @@
+"""bag_record / bag_play across real processes, and the bag files they make (rosbag2 v9)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from geometry_msgs.msg import Twist
+from mecanum_bringup.bagio import BagMessage, bag_topics, deserialize_all, read_bag, write_bag
+from mecanum_bringup.msgtypes import import_message, message_type, split_type
+from mecanum_bringup.playback import parse_remaps, schedule
+from nav_msgs.msg import Odometry
+from rclpy.serialization import serialize_message
+
+TALKER = str(Path(__file__).with_name('talker.py'))
+
+
+def twist(x: float) -> bytes:
+    msg = Twist()
+    msg.linear.x = x
+    return serialize_message(msg)
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_written_bag_reads_back_and_has_v9_metadata(tmp_path, storage):
+    messages = [BagMessage('/cmd_vel', 'geometry_msgs/msg/Twist', 1_000_000_000 + k * 10_000_000, twist(k))
+                for k in range(5)]
+    bag = write_bag(tmp_path / 'bag', messages, storage)
+    assert [m.data for m in read_bag(bag)] == [m.data for m in messages]
+    assert bag_topics(bag) == {'/cmd_vel': 'geometry_msgs/msg/Twist'}
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert info['version'] == 9
+    assert info['storage_identifier'] == storage
+    assert info['message_count'] == 5
+    assert info['duration']['nanoseconds'] == 40_000_000
+    topic = info['topics_with_message_count'][0]['topic_metadata']
+    assert topic['type_description_hash'] == message_type('geometry_msgs/msg/Twist').rihs01
+    assert topic['type_description_hash'].startswith('RIHS01_')
+    assert topic['serialization_format'] == 'cdr'
+    assert (bag / info['relative_file_paths'][0]).is_file()
+
+
+def test_type_names_and_definitions():
+    assert split_type('nav_msgs/Odometry') == ('nav_msgs', 'msg', 'Odometry')
+    assert import_message('nav_msgs/msg/Odometry') is Odometry
+    with pytest.raises(ValueError):
+        split_type('not a type')
+    with pytest.raises(LookupError):
+        import_message('no_such_pkg/msg/Nothing')
+    definition = message_type('nav_msgs/msg/Odometry').definition
+    # The dependencies are appended in rosbag2's 'ros2msg' form.
+    assert 'MSG: std_msgs/Header' in definition and 'MSG: geometry_msgs/PoseWithCovariance' in definition
+
+
+def test_schedule_keeps_timing_rate_offset_and_remaps():
+    messages = [BagMessage('/a', 't/msg/T', s, b'') for s in (3_000_000_000, 1_000_000_000, 2_000_000_000)]
+    plan = schedule(messages, rate=2.0, start_offset=0.5, remaps=parse_remaps(['a:=/robot1/a']))
+    assert [round(p.due_s, 9) for p in plan] == [0.25, 0.75]
+    assert {p.topic for p in plan} == {'/robot1/a'}
+    with pytest.raises(ValueError):
+        schedule(messages, rate=0.0)
+    with pytest.raises(ValueError):
+        parse_remaps(['nonsense'])
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_record_then_play_back_across_processes(tmp_path, processes, ros_probe, storage):
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    bag = tmp_path / 'recorded'
+    recorder = processes.start('bag_record', 'cmd_vel', 'odom', 'diag', '-o', str(bag), '-s', storage)
+    talker = processes.start(TALKER, '40')
+    # The recorder subscribes once it sees the talker's topics; the talker starts sending then.
+    seen = ros_probe.collect(Twist, '/cmd_vel')
+    ros_probe.wait_for(lambda: any(m.linear.x == 39.0 for m in seen), 40, 'the talker to finish')
+    time.sleep(0.5)
+    assert processes.stop(recorder) == 0
+    processes.stop(talker)
+
+    recorded = deserialize_all(bag)
+    assert [m.linear.x for _, m in recorded['/cmd_vel']] == [float(k) for k in range(40)]
+    assert [m.pose.pose.position.y for _, m in recorded['/odom']] == [0.01 * k for k in range(40)]
+    assert recorded['/diag'][7][1].status[0].name == 'status 7'
+    assert recorded['/diag'][7][1].status[0].message == 'ünïcode ok'
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    topics = [t['topic_metadata'] for t in info['topics_with_message_count']]
+    qos = {t['name']: t['offered_qos_profiles'] for t in topics}
+    assert qos['/odom'][0]['reliability'] == 'best_effort'
+    assert qos['/cmd_vel'][0]['reliability'] == 'reliable'
+
+    # Play it back at double speed onto renamed topics and compare the messages.
+    replayed = ros_probe.collect(Twist, '/robot1/cmd_vel')
+    replayed_diag = ros_probe.collect(DiagnosticArray, '/diag')
+    player = processes.start('bag_play', str(bag), '-r', '2', '--remap', 'cmd_vel:=/robot1/cmd_vel',
+                             '--wait-for-subscribers', '30', '--topics', 'cmd_vel', 'diag')
+    ros_probe.wait_for(lambda: len(replayed) >= 40 and len(replayed_diag) >= 40, 40, 'the replayed bag')
+    assert [m.linear.x for m in replayed] == [float(k) for k in range(40)]
+    assert [m.angular.z for m in replayed] == [-0.5 * k for k in range(40)]
+    assert [d.status[0].name for d in replayed_diag] == [f'status {k}' for k in range(40)]
+    player.wait(30)
+    assert player.returncode == 0
