@@ -23,6 +23,8 @@
   <!-- rosbags has no rosdep key: pip install rosbags (docker/Dockerfile does it) -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-yaml</test_depend>
+  <test_depend>diagnostic_msgs</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -1,0 +1,126 @@
+"""Every ROS package a module imports is declared in its package.xml, and every key resolves.
+
+An AST scan of each package's Python files (the package's own modules against exec/depend keys,
+its test/ folder against test_depend too) maps each imported top-level module to its rosdep key:
+ROS packages by their own name, Python libraries by the rosdep key of Debian's python3-* package.
+A few libraries have no rosdep key (pip only); those must be in the Dockerfile's pip install line.
+"""
+
+from __future__ import annotations
+
+import ast
+import sys
+from pathlib import Path
+
+import pytest
+from syslib import REPO_ROOT, Package, packages
+
+# Python module → rosdep key (rosdistro's rosdep/python.yaml).
+PYTHON_KEYS = {
+    'numpy': 'python3-numpy',
+    'scipy': 'python3-scipy',
+    'serial': 'python3-serial',
+    'yaml': 'python3-yaml',
+    'matplotlib': 'python3-matplotlib',
+    'pytest': 'python3-pytest',
+    'hypothesis': 'python3-hypothesis',
+    'setuptools': 'python3-setuptools',
+}
+# No rosdep key: installed with pip (docker/Dockerfile: pip install --break-system-packages).
+PIP_ONLY = {'rosbags', 'c3d'}
+# ROS packages of a stock Jazzy install that the PyPI wheels of this venv do not ship.
+STOCK_ROS_ONLY = {'tf2_msgs', 'tf2_ros', 'teleop_twist_keyboard', 'ros2cli', 'rosbag2_py'}
+
+
+def ros_packages() -> set[str]:
+    index = Path(sys.prefix) / 'share' / 'ament_index' / 'resource_index' / 'packages'
+    known = {p.name for p in index.iterdir()} if index.is_dir() else set()
+    return known | {p.name for p in packages()} | STOCK_ROS_ONLY
+
+
+def imported_modules(files: list[Path]) -> dict[str, Path]:
+    """Top-level module name → first file importing it (absolute imports only)."""
+    found: dict[str, Path] = {}
+    for path in files:
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            else:
+                continue
+            for name in names:
+                found.setdefault(name.split('.')[0], path)
+    return found
+
+
+def required_keys(package: Package, files: list[Path]) -> dict[str, str]:
+    """rosdep key → why (file) for the imports of ``files``; pip-only modules map to 'pip:<name>'."""
+    ros = ros_packages()
+    keys: dict[str, str] = {}
+    for module, path in imported_modules(files).items():
+        where = str(path.relative_to(REPO_ROOT))
+        if module in sys.stdlib_module_names or module == package.name or module == '__future__':
+            continue
+        if module in ros:
+            keys[module] = where
+        elif module in PYTHON_KEYS:
+            keys[PYTHON_KEYS[module]] = where
+        elif module in PIP_ONLY:
+            keys[f'pip:{module}'] = where
+        else:
+            local = (path.parent / f'{module}.py').exists() or (path.parent / module).is_dir()
+            if not local:  # test helpers next to the tests are fine
+                keys[f'unknown:{module}'] = where
+    return keys
+
+
+def source_files(package: Package) -> list[Path]:
+    return [p for p in (package.path / package.name).rglob('*.py')]
+
+
+def tests_of(package: Package) -> list[Path]:
+    return list((package.path / 'test').rglob('*.py')) if (package.path / 'test').is_dir() else []
+
+
+PACKAGES = packages()
+
+
+@pytest.mark.parametrize('package', PACKAGES, ids=lambda p: p.name)
+def test_runtime_imports_are_declared(package):
+    declared = package.dependencies('depend', 'exec_depend')
+    needed = required_keys(package, source_files(package))
+    unknown = {k: v for k, v in needed.items() if k.startswith('unknown:')}
+    assert not unknown, f'{package.name}: imports with no known rosdep key: {unknown}'
+    missing = {k: v for k, v in needed.items() if not k.startswith('pip:') and k not in declared}
+    assert not missing, f'{package.name}/package.xml does not declare {missing}'
+
+
+@pytest.mark.parametrize('package', PACKAGES, ids=lambda p: p.name)
+def test_test_imports_are_declared(package):
+    declared = package.dependencies('depend', 'exec_depend', 'test_depend')
+    needed = required_keys(package, tests_of(package))
+    missing = {k: v for k, v in needed.items()
+               if not k.startswith(('pip:', 'unknown:')) and k not in declared}
+    assert not missing, f'{package.name}/package.xml does not declare (test_)depend {missing}'
+
+
+@pytest.mark.parametrize('package', PACKAGES, ids=lambda p: p.name)
+def test_every_declared_key_is_a_ros_package_or_a_rosdep_key(package):
+    """What rosdep install in docker/ must resolve: ROS packages and the python3-* keys we know."""
+    allowed = ros_packages() | set(PYTHON_KEYS.values()) | {'ament_python', 'python3-pytest'}
+    unknown = package.dependencies() - allowed
+    assert not unknown, f'{package.name}: keys rosdep may not know: {sorted(unknown)}'
+
+
+def test_pip_only_libraries_are_installed_by_the_dockerfile():
+    dockerfile = (REPO_ROOT / 'docker' / 'Dockerfile').read_text()
+    used = {k.removeprefix('pip:') for p in PACKAGES
+            for k in required_keys(p, source_files(p)) if k.startswith('pip:')}
+    pip_lines = [line for line in dockerfile.splitlines() if 'pip' in line and 'install' in line]
+    assert pip_lines, 'docker/Dockerfile installs nothing with pip'
+    for library in used:
+        assert any(library in line for line in pip_lines), f'docker/Dockerfile does not pip install {library}'
+    requirements = (REPO_ROOT / 'requirements.txt').read_text()
+    for library in used:
+        assert f'{library}==' in requirements, f'requirements.txt does not pin {library}'
