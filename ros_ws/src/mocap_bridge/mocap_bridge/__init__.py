@@ -1,0 +1,1 @@
+"""A.R.T. DTrack2 motion capture into ROS 2 (parser, sources, node) and propulsion analysis."""
