@@ -25,6 +25,8 @@ setup(
             'mocap_node = mocap_bridge.node:main',
             'mocap_to_bag = mocap_bridge.to_bag:main',
             'dtrack_sender = mocap_bridge.sender:main',
+            'mocap_analyze = mocap_bridge.analyze_cli:main',
+            'odom_eval = mocap_bridge.odom_eval:main',
         ],
     },
 )

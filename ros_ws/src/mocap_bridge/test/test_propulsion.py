@@ -1,0 +1,164 @@
+"""The propulsion analysis recovers the truth of the synthetic capture (stated tolerances below)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from mocap_bridge.analyze_cli import main as analyze_main
+from mocap_bridge.joints import fill_gaps, motion_span
+from mocap_bridge.npz_recording import load_npz, save_npz
+from mocap_bridge.propulsion import analyze, classify_recovery, lag_by_xcorr
+from mocap_bridge.synthetic import PATTERNS, SyntheticConfig, generate
+
+ANGLE_TOL = 2.0  # deg, thetaC/thetaR at 60 Hz for a slow run (one frame of rim rotation is ~2.6 deg)
+START_TOL = 2.0  # deg, thetaS (the speed minimum is found to a frame)
+SPEED_TOL = 0.01  # m/s, Table 5.3 statistics
+JOINT_TOL = 3.0  # deg, shoulder/elbow angles with 1 mm marker noise
+
+
+def _matched(pushes, truth_times, tol=1.5 / 60):
+    """Index into the truth of every detected push (each within tol of a true contact)."""
+    idx = [int(np.argmin(np.abs(truth_times - p.t_contact))) for p in pushes]
+    assert all(abs(truth_times[i] - p.t_contact) <= tol for i, p in zip(idx, pushes, strict=True))
+    return idx
+
+
+@pytest.fixture(scope='module')
+def slow():
+    rec, truth = generate(SyntheticConfig())
+    return rec, truth, analyze(rec)
+
+
+def test_push_angles_cadence_and_speed_recovered(slow):
+    _rec, truth, res = slow
+    c = truth.config
+    for side in ('left', 'right'):
+        s = res.sides[side]
+        assert s.rd == 1
+        # every complete push found (a push cut by the end of the run may be dropped)
+        assert len(truth.contact_times[side]) - 1 <= len(s.pushes) <= len(truth.contact_times[side])
+        idx = _matched(s.pushes, truth.contact_times[side])
+        for i, p in zip(idx, s.pushes, strict=True):
+            assert p.contact_deg == pytest.approx(c.contact_angle_deg, abs=ANGLE_TOL)
+            assert p.release_deg == pytest.approx(c.release_angle_deg, abs=ANGLE_TOL)
+            assert p.propulsion_deg == pytest.approx(c.release_angle_deg - c.contact_angle_deg, abs=ANGLE_TOL)
+            assert p.start_deg == pytest.approx(90.0 + truth.start_angles_tdc_deg[side][i], abs=START_TOL)
+            assert p.radius == pytest.approx(c.hand_radius, abs=0.002)
+        assert s.push_frequency == pytest.approx(c.cadence, rel=0.02)
+    st = res.speed_stats
+    assert st.max == pytest.approx(c.mean_speed + c.speed_amplitude, abs=SPEED_TOL)
+    assert st.min == pytest.approx(c.mean_speed - c.speed_amplitude, abs=SPEED_TOL)
+    assert st.mean == pytest.approx(c.mean_speed, abs=SPEED_TOL)
+    assert res.contact_lag == pytest.approx(c.lag, abs=1.0 / 60)
+
+
+def test_joint_angles_and_paths_exact_without_noise(slow):
+    _, truth, res = slow
+    for side in ('left', 'right'):
+        arm = res.sides[side].arm
+        np.testing.assert_allclose(arm.shoulder_deg, truth.shoulder_deg[side], atol=1e-9)
+        np.testing.assert_allclose(arm.elbow_deg, truth.elbow_deg[side], atol=1e-9)
+        np.testing.assert_allclose(arm.hand_xz, truth.hand_xz[side], atol=1e-9)
+        np.testing.assert_allclose(arm.shoulder_xz, truth.shoulder_xz[side], atol=1e-9)
+        ms, _ = motion_span(truth.hand_xz[side])
+        assert res.sides[side].motion_span == pytest.approx(ms, abs=1e-9)
+
+
+@pytest.mark.parametrize('pattern', PATTERNS)
+def test_stroke_pattern_classified(pattern):
+    rec, _ = generate(SyntheticConfig(pattern=pattern, duration=5.0, noise=0.0005, seed=3))
+    res = analyze(rec)
+    assert res.pattern == pattern
+    assert {s.pattern for s in res.sides.values()} == {pattern}
+
+
+def test_fast_run_with_noise_dropouts_and_another_heading():
+    cfg = SyntheticConfig(mean_speed=2.54, speed_amplitude=0.4, cadence=1.6, contact_angle_deg=-70,
+                          release_angle_deg=40, pattern='double_looping', noise=0.001, dropout=0.02,
+                          heading_deg=-130, lag=0.03, seed=7)
+    rec, truth = generate(cfg)
+    res = analyze(rec)
+    for side in ('left', 'right'):
+        s = res.sides[side]
+        _matched(s.pushes, truth.contact_times[side], tol=2.5 / 60)
+        assert len(s.pushes) >= len(truth.contact_times[side]) - 1
+        # fast: a frame is ~8 deg of rim rotation; contact/release within 5 deg, thetaP within 6
+        assert np.median([p.contact_deg for p in s.pushes]) == pytest.approx(cfg.contact_angle_deg, abs=5)
+        assert np.median([p.release_deg for p in s.pushes]) == pytest.approx(cfg.release_angle_deg, abs=5)
+        assert np.median([p.propulsion_deg for p in s.pushes]) == pytest.approx(110, abs=6)
+        assert s.push_frequency == pytest.approx(cfg.cadence, rel=0.03)
+        ok = np.isfinite(s.arm.elbow_deg)
+        assert np.max(np.abs(s.arm.elbow_deg[ok] - truth.elbow_deg[side][ok])) < JOINT_TOL * 3
+        assert np.median(np.abs(s.arm.elbow_deg[ok] - truth.elbow_deg[side][ok])) < JOINT_TOL / 3
+    assert res.speed_stats.mean == pytest.approx(cfg.mean_speed, abs=0.02)
+    assert res.speed_stats.max == pytest.approx(cfg.mean_speed + cfg.speed_amplitude, abs=0.03)
+    assert res.contact_lag == pytest.approx(cfg.lag, abs=1.5 / 60)
+    assert res.pattern == 'double_looping'
+
+
+def test_cross_correlation_lag_of_a_pure_shift():
+    # constant speed: the right arm is the left arm delayed by exactly `lag`
+    rec, _truth = generate(SyntheticConfig(speed_amplitude=0.0, lag=0.08))
+    res = analyze(rec)
+    assert res.lag == pytest.approx(0.08, abs=0.005)
+    assert res.lag_phase_deg == pytest.approx(360 * 0.08 * 1.0, abs=2.0)
+    a = np.sin(np.linspace(0, 20, 600))
+    assert lag_by_xcorr(a[:-6], a[6:], 60.0, 0.5) == pytest.approx(-0.1, abs=1e-3)
+
+
+def test_backward_rolling_flips_rd():
+    """Mirror the run in time: the wheel rolls backwards, angles stay positive along the push."""
+    rec, _ = generate(SyntheticConfig(duration=5.0))
+    back = rec.take(slice(None, None, -1))
+    back.t = rec.t.copy()
+    res = analyze(back)
+    for s in res.sides.values():
+        assert s.rd == -1
+        assert s.pushes
+        for p in s.pushes:
+            # the reversed push runs from the old release to the old contact; thetaP stays > 0
+            assert p.propulsion_deg == pytest.approx(105.0, abs=3.0)
+            assert p.contact_deg == pytest.approx(-50.0, abs=3.0)
+    assert res.speed_stats.mean == pytest.approx(-0.81, abs=0.02)
+
+
+def test_classify_recovery_heuristic():
+    s = np.linspace(0, 1, 50)
+    r = 0.28
+    assert classify_recovery(r + 0.1 * np.sin(np.pi * s) ** 2, r, 0.03) == 'single_looping'
+    assert classify_recovery(r - 0.1 * np.sin(np.pi * s) ** 2, r, 0.03) == 'semicircular'
+    assert classify_recovery(r + 0.1 * np.sin(2 * np.pi * s), r, 0.03) == 'double_looping'
+    assert classify_recovery(r + 0.01 * s, r, 0.03) == 'arcing'
+
+
+def test_fill_gaps_and_motion_span():
+    t = np.arange(10) / 10
+    x = np.arange(10.0)
+    valid = np.ones(10, bool)
+    valid[[3, 4]] = False
+    valid[7:] = False
+    out = fill_gaps(x, valid, t, max_gap=0.35)
+    assert out[3] == pytest.approx(3.0) and out[4] == pytest.approx(4.0)
+    assert np.isnan(out[7:]).all()  # no valid sample after: never extrapolated
+    assert np.isnan(fill_gaps(x, valid, t, max_gap=0.2)[3])
+    ms, _pts = motion_span(np.array([[0, 0], [1, 0], [0.5, 0.2], [0, 1.0], [np.nan, 5]]))
+    assert ms == pytest.approx(np.sqrt(2))
+
+
+def test_npz_round_trip_and_cli(tmp_path, capsys):
+    rec, _ = generate(SyntheticConfig(duration=4.0, dropout=0.02))
+    path = save_npz(rec, tmp_path / 'run.npz')
+    back = load_npz(path)
+    assert sorted(back.bodies) == sorted(rec.bodies)
+    for name, b in rec.bodies.items():
+        np.testing.assert_array_equal(back.bodies[name].tracked, b.tracked)
+        np.testing.assert_array_equal(back.bodies[name].position, b.position)
+    out = tmp_path / 'png'
+    assert analyze_main([str(path), '--out', str(out), '--csv', str(tmp_path / 'p.csv')]) == 0
+    text = capsys.readouterr().out
+    assert 'thetaC' in text and 'chair speed' in text and 'single_looping' in text
+    pngs = sorted(p.name for p in out.glob('*.png'))
+    assert pngs == ['propulsion_joint_angles.png', 'propulsion_paths.png', 'propulsion_push_angles.png']
+    assert all((out / p).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' for p in pngs)
+    assert (tmp_path / 'p.csv').read_text().startswith('side,n,')
+    assert analyze_main([str(tmp_path / 'missing.npz'), '--no-plots']) == 2
