@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import ast
-import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,7 +41,3 @@ def packages() -> list[Package]:
     return sorted((Package(p.parent.name, p.parent) for p in SRC.glob('*/package.xml')),
                   key=lambda p: p.name)
 
-
-def yaw_of(q) -> float:
-    """Yaw (rad) of a geometry_msgs Quaternion."""
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))

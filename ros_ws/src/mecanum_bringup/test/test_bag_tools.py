@@ -8,11 +8,12 @@ from pathlib import Path
 import pytest
 import yaml
 from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
+from rclpy.serialization import serialize_message
+
 from mecanum_bringup.bagio import BagMessage, bag_topics, deserialize_all, read_bag, write_bag
 from mecanum_bringup.msgtypes import import_message, message_type, split_type
 from mecanum_bringup.playback import parse_remaps, schedule
-from nav_msgs.msg import Odometry
-from rclpy.serialization import serialize_message
 
 TALKER = str(Path(__file__).with_name('talker.py'))
 
