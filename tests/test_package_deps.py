@@ -38,11 +38,25 @@ def ros_packages() -> set[str]:
     return known | {p.name for p in packages()} | STOCK_ROS_ONLY
 
 
-def imported_modules(files: list[Path]) -> dict[str, Path]:
-    """Top-level module name → first file importing it (absolute imports only)."""
-    found: dict[str, Path] = {}
+def _catches_import_error(node: ast.Try) -> bool:
+    for handler in node.handlers:
+        names = handler.type.elts if isinstance(handler.type, ast.Tuple) else [handler.type]
+        if any(isinstance(n, ast.Name) and n.id in ('ImportError', 'ModuleNotFoundError') for n in names):
+            return True
+    return False
+
+
+def imported_modules(files: list[Path]) -> dict[str, tuple[Path, bool]]:
+    """Top-level module name → (first file importing it, optional?) for absolute imports.
+
+    An import is optional (feature-detected) when every import of it sits in the body of a
+    ``try`` that catches ImportError/ModuleNotFoundError."""
+    found: dict[str, tuple[Path, bool]] = {}
     for path in files:
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        tree = ast.parse(path.read_text(), str(path))
+        guarded = {id(n) for t in ast.walk(tree) if isinstance(t, ast.Try) and _catches_import_error(t)
+                   for stmt in t.body for n in ast.walk(stmt)}
+        for node in ast.walk(tree):
             if isinstance(node, ast.Import):
                 names = [a.name for a in node.names]
             elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
@@ -50,16 +64,24 @@ def imported_modules(files: list[Path]) -> dict[str, Path]:
             else:
                 continue
             for name in names:
-                found.setdefault(name.split('.')[0], path)
+                top = name.split('.')[0]
+                optional = id(node) in guarded
+                first, was_optional = found.get(top, (path, True))
+                found[top] = (first, was_optional and optional)
     return found
 
 
 def required_keys(package: Package, files: list[Path]) -> dict[str, str]:
-    """rosdep key → why (file) for the imports of ``files``; pip-only modules map to 'pip:<name>'."""
+    """rosdep key → why (file) for the imports of ``files``; pip-only modules map to 'pip:<name>'.
+
+    Feature-detected ROS packages (e.g. tf2_msgs, absent from the PyPI wheels) must still be
+    declared: a stock install has them and the node uses them there."""
     ros = ros_packages()
     keys: dict[str, str] = {}
-    for module, path in imported_modules(files).items():
+    for module, (path, optional) in imported_modules(files).items():
         where = str(path.relative_to(REPO_ROOT))
+        if optional and module not in ros:
+            continue  # feature-detected third-party library: may be absent
         if module in sys.stdlib_module_names or module == package.name or module == '__future__':
             continue
         if module in ros:
@@ -79,7 +101,7 @@ def source_files(package: Package) -> list[Path]:
     return [p for p in (package.path / package.name).rglob('*.py')]
 
 
-def tests_of(package: Package) -> list[Path]:
+def files_of_tests(package: Package) -> list[Path]:
     return list((package.path / 'test').rglob('*.py')) if (package.path / 'test').is_dir() else []
 
 
@@ -99,7 +121,7 @@ def test_runtime_imports_are_declared(package):
 @pytest.mark.parametrize('package', PACKAGES, ids=lambda p: p.name)
 def test_test_imports_are_declared(package):
     declared = package.dependencies('depend', 'exec_depend', 'test_depend')
-    needed = required_keys(package, tests_of(package))
+    needed = required_keys(package, files_of_tests(package))
     missing = {k: v for k, v in needed.items()
                if not k.startswith(('pip:', 'unknown:')) and k not in declared}
     assert not missing, f'{package.name}/package.xml does not declare (test_)depend {missing}'
