@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import contextlib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,3 +42,157 @@ def packages() -> list[Package]:
     return sorted((Package(p.parent.name, p.parent) for p in SRC.glob('*/package.xml')),
                   key=lambda p: p.name)
 
+
+
+# ---------------------------------------------------------------------------------------------
+# Sessions: start a stack, record its topics, play a teleop bag, stop, read the recorded bag.
+
+def _root_harness():
+    """The repository's conftest.py (Processes, RosProbe) as a module of its own name."""
+    import importlib.util
+    import sys
+
+    name = 'mecanum_root_conftest'
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, REPO_ROOT / 'conftest.py')
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    return sys.modules[name]
+
+
+@contextlib.contextmanager
+def session(tmp: Path):
+    """Processes + a probe node for a module-scoped run (the function fixtures, for a module).
+
+    The processes' logs go to stderr when the session fails."""
+    import sys
+
+    harness = _root_harness()
+    processes, probe = harness.Processes(tmp), harness.RosProbe()
+    try:
+        yield processes, probe, tmp
+    except BaseException:
+        sys.stderr.write(processes.logs())
+        raise
+    finally:
+        processes.stop_all()
+        probe.close()
+
+
+def wait_until(condition, timeout: float, what: str) -> None:
+    """Bounded wait (a hang fails the test with ``what``)."""
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f'timed out after {timeout:.0f} s waiting for {what}')
+
+
+def play_and_record(processes, ros_probe, bag: Path, fixture: str | list[str], record: list[str], *,
+                    ready_publishers: list[str], cmd_subscribers: dict[str, int],
+                    play_args: tuple[str, ...] = (), during=None, between=None, settle: float = 1.5,
+                    timeout: float = 60.0) -> dict[str, list]:
+    """Record ``record`` with bag_record, play ``fixture`` (or several, one after the other) with
+    bag_play, return the recorded bag as {topic: [(stamp ns, message)]}, plus '_play_starts': the
+    wall-clock ns at which each bag_play was started (the recorder stamps with the same clock).
+
+    Waits (bounded) until every ``ready_publishers`` topic has a publisher, the recorder has
+    subscribed to all of them, and each ``cmd_subscribers`` topic has that many subscribers (the
+    stack's plus the recorder's). ``during(player, k)`` runs while bag k plays (fault injection),
+    ``between(k)`` after bag k ended and before the next one starts."""
+    import time
+
+    from mecanum_bringup.bagio import deserialize_all
+
+    node = ros_probe.node
+    wait_until(lambda: all(node.count_publishers(t) >= 1 for t in ready_publishers), timeout,
+               f'publishers on {ready_publishers}')
+    recorder = processes.start('bag_record', *record, '-o', str(bag))
+    wait_until(lambda: all(node.count_subscribers(t) >= 1 for t in ready_publishers)
+               and all(node.count_subscribers(t) >= n for t, n in cmd_subscribers.items()), timeout,
+               f'the recorder on {ready_publishers} and subscribers {cmd_subscribers}')
+    time.sleep(0.5)  # a few messages before the drive starts
+    # Every matched subscriber of the stack and the recorder, as the probe counts them (the
+    # player's own matching can lag behind: it waits for the same number).
+    wanted = min(cmd_subscribers.values()) if cmd_subscribers else 1
+    starts = []
+    fixtures = [fixture] if isinstance(fixture, str) else list(fixture)
+    for k, name in enumerate(fixtures):
+        if k and between is not None:
+            between(k - 1)
+        starts.append(time.time_ns())
+        player = processes.start('bag_play', str(FIXTURES / name), '--wait-for-subscribers', '20',
+                                 '--min-subscribers', str(wanted), *play_args)
+        if during is not None:
+            during(player, k)
+        player.wait(timeout)
+        assert player.returncode == 0, f'bag_play {name} failed ({player.returncode})'
+    time.sleep(settle)
+    assert processes.stop(recorder) == 0, 'bag_record did not end cleanly'
+    recorded = deserialize_all(bag)
+    recorded['_play_starts'] = starts
+    return recorded
+
+
+def command_times(recorded: list, t0_ns: int) -> list[tuple[float, tuple[float, float, float]]]:
+    """[(stamp ns, Twist)] → [(t s since t0, (vx, vy, wz))]."""
+    return [((s - t0_ns) * 1e-9, (m.linear.x, m.linear.y, m.angular.z)) for s, m in recorded]
+
+
+def first_motion_ns(cmds: list, after_ns: int = 0) -> int:
+    """Receive stamp of the first non-zero Twist (after ``after_ns``)."""
+    for stamp, m in cmds:
+        if stamp >= after_ns and (m.linear.x or m.linear.y or m.angular.z):
+            return stamp
+    raise AssertionError('no motion command was recorded')
+
+
+def offline_vehicle_from_wheel_commands(wheel_commands: list, t0_ns: int, until_s: float):
+    """Replay the recorded wheel_commands (what sim_node received) through DrivenVehicle offline."""
+    from mecanum_dynamics_sim.drive import DrivenVehicle
+
+    vehicle = DrivenVehicle()
+    t = 0.0
+    for stamp, msg in wheel_commands:
+        at = (stamp - t0_ns) * 1e-9
+        if at < 0:
+            continue
+        if at > t:
+            vehicle.advance(round((at - t) / vehicle.control_period) * vehicle.control_period)
+            t = at
+        vehicle.set_speed_targets(list(msg.velocity))
+    if until_s > t:
+        vehicle.advance(round((until_s - t) / vehicle.control_period) * vehicle.control_period)
+    return vehicle.state
+
+
+def offline_vehicle_from_cmd_vel(cmd_vel: list, t0_ns: int, until_s: float, rate: float = 50.0,
+                                 max_linear_accel: float = 1.0, max_angular_accel: float = 3.0,
+                                 cmd_timeout: float = 0.5):
+    """The whole chain offline: kinematics_node's defaults (acceleration ramp, timeout, 120 rpm
+    limit) at ``rate`` Hz → wheel speed targets → DrivenVehicle."""
+    import numpy as np
+
+    from mecanum_dynamics_sim.drive import DrivenVehicle
+    from mecanum_kinematics import MecanumGeometry, limit_body_acceleration, limit_wheel_speeds
+
+    geometry = MecanumGeometry()
+    vehicle = DrivenVehicle()
+    cmds = command_times(cmd_vel, t0_ns)
+    current = np.zeros(3)
+    dt = 1.0 / rate
+    k, target, last = 0, np.zeros(3), -1e9
+    for step in range(round(until_s * rate)):
+        now = step * dt
+        while k < len(cmds) and cmds[k][0] <= now:
+            target, last = np.array(cmds[k][1]), cmds[k][0]
+            k += 1
+        goal = target if now - last <= cmd_timeout else np.zeros(3)
+        current = limit_body_acceleration(goal, current, dt, max_linear_accel, max_angular_accel)
+        vehicle.set_speed_targets(limit_wheel_speeds(geometry.inverse(*current), 120 * 2 * np.pi / 60))
+        vehicle.advance(dt)
+    return vehicle.state

@@ -6,7 +6,8 @@ are (publish of bytes = rmw publish_serialized). Message k goes out (t_k - t_0 -
 seconds after the start of a pass.
 
     bag_play BAG [-r RATE] [-l] [--start-offset S] [--remap old:=new ...] [--topics T ...]
-             [--wait-for-subscribers SECONDS] [--delay SECONDS] [--ros-args ...]
+             [--wait-for-subscribers SECONDS [--min-subscribers N]]
+             [--delay SECONDS] [--ros-args ...]
 """
 
 from __future__ import annotations
@@ -59,10 +60,10 @@ class Player:
                 self.publishers[item.topic] = node.create_publisher(cls, item.topic, profile)
         self.published = 0
 
-    def wait_for_subscribers(self, timeout: float) -> bool:
+    def wait_for_subscribers(self, timeout: float, count: int = 1) -> bool:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            if all(p.get_subscription_count() > 0 for p in self.publishers.values()):
+            if all(p.get_subscription_count() >= count for p in self.publishers.values()):
                 return True
             time.sleep(0.05)
         return False
@@ -90,6 +91,8 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     parser.add_argument('--topics', nargs='*', default=None, help='play only these topics')
     parser.add_argument('--wait-for-subscribers', type=float, default=0.0, metavar='SECONDS',
                         help='before playing, wait (bounded) until every topic has a subscriber')
+    parser.add_argument('--min-subscribers', type=int, default=1, metavar='N',
+                        help='with --wait-for-subscribers: wait for N subscribers per topic')
     parser.add_argument('--delay', type=float, default=0.0, help='sleep before playing (s)')
     args = parser.parse_args(argv)
     try:
@@ -111,7 +114,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     node = rclpy.create_node('bag_play')
     player = Player(node, plan, recorded_qos(args.bag))
     try:
-        if args.wait_for_subscribers > 0 and not player.wait_for_subscribers(args.wait_for_subscribers):
+        if args.wait_for_subscribers > 0 and not player.wait_for_subscribers(
+                args.wait_for_subscribers, args.min_subscribers):
             node.get_logger().warning('not every topic has a subscriber; playing anyway')
         time.sleep(max(0.0, args.delay))
         player.play(args.loop)

@@ -1,0 +1,105 @@
+"""System test of the simulator stack: a teleop bag in, a recorded bag out, judged offline.
+
+Processes: sim_stack (kinematics_node + sim_node), bag_record, bag_play of the golden
+tests/fixtures/teleop_thesis bag (the thesis's simple trajectories: forward 0.3 m/s 3 s, left strafe
+0.3 m/s 3 s, diagonal (0.2, 0.2) m/s 3 s, rotation 0.6 rad/s 4 s, stop 2 s). Stated tolerances:
+- the body twist of ground_truth, averaged over each segment after its ramp (1 s in), is the
+  commanded one within 0.03 m/s and 0.05 rad/s;
+- the final pose is the ideal (1.5 m, 1.5 m, 2.4 rad) within 0.08 m and 0.08 rad (acceleration
+  ramps of 1 m/s^2 and 3 rad/s^2 and the speed loops shift the path a little);
+- wheel odometry follows ground truth within 0.05 m and 0.05 rad along the whole path (the
+  suggested model has no slip, so only encoder quantisation and timing separate them);
+- an offline DrivenVehicle fed the recorded wheel_commands ends within 0.03 m / 0.03 rad of the
+  recorded ground truth, and one fed the recorded cmd_vel through kinematics_node's defaults
+  (ramps, timeout, 120 rpm) within 0.08 m / 0.08 rad.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from syslib import (
+    first_motion_ns,
+    offline_vehicle_from_cmd_vel,
+    offline_vehicle_from_wheel_commands,
+    play_and_record,
+    session,
+)
+
+from mecanum_bringup.pathplot import path_from_messages
+from mecanum_bringup.teleop_script import THESIS_SIMPLE_TRAJECTORIES, ideal_poses
+
+TOPICS = ['cmd_vel', 'odom', 'ground_truth', 'wheel_commands', 'joint_states']
+
+
+def angle_diff(a: float, b: float) -> float:
+    return (a - b + math.pi) % (2 * math.pi) - math.pi
+
+
+@pytest.fixture(scope='module')
+def recorded(tmp_path_factory):
+    """One session for all the judgements below (the run is the expensive part)."""
+    with session(tmp_path_factory.mktemp('sim')) as (processes, probe, tmp):
+        processes.start('sim_stack')
+        return play_and_record(processes, probe, tmp / 'bag', 'teleop_thesis', TOPICS,
+                               ready_publishers=['/odom', '/ground_truth', '/wheel_commands'],
+                               cmd_subscribers={'/cmd_vel': 2})
+
+
+@pytest.mark.ros
+def test_every_topic_was_recorded(recorded):
+    for topic in TOPICS:
+        assert len(recorded.get('/' + topic, [])) > 10, f'/{topic}: too few messages'
+    assert len(recorded['/cmd_vel']) == 301  # the whole golden bag arrived
+
+
+@pytest.mark.ros
+def test_ground_truth_follows_each_commanded_segment(recorded):
+    t0 = first_motion_ns(recorded['/cmd_vel'])
+    start = 0.0
+    for segment in THESIS_SIMPLE_TRAJECTORIES:
+        window = [(s, m) for s, m in recorded['/ground_truth']
+                  if start + 1.0 <= (s - t0) * 1e-9 <= start + segment.duration - 0.2]
+        assert window, segment.name
+        twist = np.mean([(m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z)
+                         for _, m in window], axis=0)
+        np.testing.assert_allclose(twist[:2], (segment.vx, segment.vy), atol=0.03, err_msg=segment.name)
+        assert twist[2] == pytest.approx(segment.wz, abs=0.05), segment.name
+        start += segment.duration
+
+
+@pytest.mark.ros
+def test_final_pose_is_the_ideal_one(recorded):
+    truth = path_from_messages(recorded['/ground_truth'])
+    x, y, yaw = ideal_poses(THESIS_SIMPLE_TRAJECTORIES)[-1]
+    assert truth.final[0] == pytest.approx(x, abs=0.08)
+    assert truth.final[1] == pytest.approx(y, abs=0.08)
+    assert angle_diff(truth.final[2], yaw) == pytest.approx(0.0, abs=0.08)
+
+
+@pytest.mark.ros
+def test_odometry_follows_ground_truth(recorded):
+    truth = path_from_messages(recorded['/ground_truth'])
+    odom = path_from_messages(recorded['/odom'])
+    times = odom.t[(odom.t >= truth.t[0]) & (odom.t <= truth.t[-1])]
+    assert len(times) > 100
+    gx, gy, gyaw = (np.interp(times, truth.t, a) for a in (truth.x, truth.y, truth.yaw))
+    ox, oy, oyaw = (np.interp(times, odom.t, a) for a in (odom.x, odom.y, odom.yaw))
+    assert np.max(np.hypot(ox - gx, oy - gy)) < 0.05
+    assert np.max(np.abs(oyaw - gyaw)) < 0.05
+
+
+@pytest.mark.ros
+def test_matches_offline_simulation_of_the_same_commands(recorded):
+    truth = path_from_messages(recorded['/ground_truth'])
+    t0 = first_motion_ns(recorded['/cmd_vel'])
+    until = (recorded['/cmd_vel'][-1][0] - t0) * 1e-9 + 1.0
+    x, y, yaw = truth.final
+    from_wheels = offline_vehicle_from_wheel_commands(recorded['/wheel_commands'], t0, until)
+    assert math.hypot(from_wheels.x - x, from_wheels.y - y) < 0.03
+    assert abs(angle_diff(from_wheels.psi, yaw)) < 0.03
+    from_cmd_vel = offline_vehicle_from_cmd_vel(recorded['/cmd_vel'], t0, until)
+    assert math.hypot(from_cmd_vel.x - x, from_cmd_vel.y - y) < 0.08
+    assert abs(angle_diff(from_cmd_vel.psi, yaw)) < 0.08
