@@ -1,0 +1,160 @@
+"""``odom_eval``: odometry against ground truth from a rosbag2 bag.
+
+    odom_eval BAG [--odom odom] [--gt auto|mocap/vehicle/odom|ground_truth|TOPIC]
+              [--align se2|first|none] [--delta 1.0 --unit m|s] [--max-gap 0.1] [--plot paths.png]
+
+Reads nav_msgs/Odometry on both topics (rosbags container, rclpy deserialisation), stamps from the
+message headers (the bag's receive time where a header stamp is zero), interpolates the truth at the
+odometry stamps, aligns the odometry to the truth in SE(2) and prints ATE and RPE
+(see mocap_bridge.trajectory_eval). Topic names match with or without a leading slash, and a
+namespaced topic (``/robot1/odom``) matches ``odom`` when it is the only one that does.
+Exit status: 0 ok, 2 bad input (missing bag or topic, no overlap).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from mocap_bridge.trajectory_eval import Evaluation, Trajectory, evaluate
+
+GT_CANDIDATES = ('mocap/vehicle/odom', 'ground_truth')
+
+
+def _yaw(q) -> float:
+    return float(np.arctan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z)))
+
+
+def _match(topics: list[str], name: str) -> str | None:
+    want = name if name.startswith('/') else '/' + name
+    norm = {t if t.startswith('/') else '/' + t: t for t in topics}
+    if want in norm:
+        return norm[want]
+    hits = [t for n, t in norm.items() if n.endswith(want)]
+    return hits[0] if len(hits) == 1 else None
+
+
+def read_odometry(bag: Path, topics: list[str]) -> dict[str, Trajectory]:
+    """Trajectories of the named Odometry topics (names as given; KeyError if one is missing)."""
+    from nav_msgs.msg import Odometry
+    from rclpy.serialization import deserialize_message
+    from rosbags.rosbag2 import Reader
+
+    out: dict[str, list[tuple[float, float, float, float]]] = {}
+    with Reader(bag) as reader:
+        present = sorted({c.topic for c in reader.connections})
+        resolved = {}
+        for name in topics:
+            topic = _match(present, name)
+            if topic is None:
+                raise KeyError(f'topic {name!r} not in the bag (topics: {present})')
+            resolved[topic] = name
+        conns = [c for c in reader.connections if c.topic in resolved]
+        for c in conns:
+            if c.msgtype != 'nav_msgs/msg/Odometry':
+                raise ValueError(f'{c.topic} carries {c.msgtype}, not nav_msgs/msg/Odometry')
+        bad = 0
+        for conn, stamp_ns, raw in reader.messages(connections=conns):
+            try:
+                msg = deserialize_message(bytes(raw), Odometry)
+            except Exception:  # a corrupt record: count it, keep the rest
+                bad += 1
+                continue
+            st = msg.header.stamp
+            t = st.sec + 1e-9 * st.nanosec if (st.sec or st.nanosec) else stamp_ns * 1e-9
+            p = msg.pose.pose
+            row = (t, p.position.x, p.position.y, _yaw(p.orientation))
+            out.setdefault(resolved[conn.topic], []).append(row)
+        if bad:
+            print(f'odom_eval: skipped {bad} undecodable messages', file=sys.stderr)
+    result = {}
+    for name in topics:
+        rows = np.array(out.get(name, []), float).reshape(-1, 4)
+        result[name] = Trajectory(rows[:, 0], rows[:, 1:3], rows[:, 3])
+    return result
+
+
+def resolve_gt(bag: Path, gt: str) -> str:
+    if gt != 'auto':
+        return gt
+    from rosbags.rosbag2 import Reader
+
+    with Reader(bag) as reader:
+        present = sorted({c.topic for c in reader.connections})
+    for cand in GT_CANDIDATES:
+        if _match(present, cand):
+            return cand
+    raise KeyError(f'no ground truth topic ({", ".join(GT_CANDIDATES)}) in the bag (topics: {present})')
+
+
+def format_report(ev: Evaluation, odom: str, gt: str) -> str:
+    a, r = ev.ate, ev.rpe
+    tx, ty = ev.translation
+    lines = [f'{odom} against {gt}: {a.n} associated poses over {ev.ref.t[-1] - ev.ref.t[0]:.2f} s, '
+             f'{ev.path_length:.3f} m of ground-truth path',
+             f'alignment: rotation {np.degrees(ev.theta):+.3f} deg, translation ({tx:+.4f}, {ty:+.4f}) m',
+             f'ATE (m): rmse {a.rmse:.4f}  mean {a.mean:.4f}  median {a.median:.4f}  max {a.max:.4f}; '
+             f'yaw rmse {a.yaw_rmse_deg:.3f} deg',
+             f'RPE over {r.delta:g} {r.unit} ({r.n} pairs): translation rmse {r.trans_rmse:.4f} m, '
+             f'rotation rmse {r.rot_rmse_deg:.3f} deg'
+             + (f', drift {r.drift_percent:.2f} %' if r.unit == 'm' else '')]
+    return '\n'.join(lines)
+
+
+def plot(ev: Evaluation, path: Path, odom: str, gt: str) -> Path:
+    import matplotlib
+
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 6))
+    ax.plot(ev.ref.xy[:, 0], ev.ref.xy[:, 1], 'k-', lw=1.2, label=f'{gt} (ground truth)')
+    ax.plot(ev.est.xy[:, 0], ev.est.xy[:, 1], '-', color='tab:red', lw=1.0, label=f'{odom} (aligned)')
+    ax.plot(*ev.ref.xy[0], 'go', label='start')
+    ax.set_aspect('equal')
+    ax.set_xlabel('x (m)')
+    ax.set_ylabel('y (m)')
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(f'ATE rmse {ev.ate.rmse:.3f} m, RPE/{ev.rpe.delta:g}{ev.rpe.unit} {ev.rpe.trans_rmse:.3f} m')
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog='odom_eval', description=__doc__.split('\n\n')[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('bag', type=Path)
+    ap.add_argument('--odom', default='odom', help='estimate topic (default: odom)')
+    ap.add_argument('--gt', default='auto', help='ground truth topic: auto (mocap/vehicle/odom, else '
+                    'ground_truth) or a topic name')
+    ap.add_argument('--align', choices=('se2', 'first', 'none'), default='se2')
+    ap.add_argument('--delta', type=float, default=1.0, help='RPE pair spacing (default 1.0)')
+    ap.add_argument('--unit', choices=('m', 's'), default='m', help='RPE spacing in metres or seconds')
+    ap.add_argument('--max-gap', type=float, default=0.1, help='s, longest ground-truth gap to interpolate')
+    ap.add_argument('--plot', type=Path, help='write both paths to this PNG')
+    args = ap.parse_args(argv)
+    try:
+        if not args.bag.exists():
+            raise OSError(f'no bag at {args.bag}')
+        gt = resolve_gt(args.bag, args.gt)
+        tr = read_odometry(args.bag, [args.odom, gt])
+        ev = evaluate(tr[args.odom], tr[gt], args.align, args.delta, args.unit, args.max_gap)
+    except (OSError, ValueError, KeyError) as exc:
+        print(f'odom_eval: {exc}', file=sys.stderr)
+        return 2
+    print(format_report(ev, args.odom, gt))
+    if args.plot:
+        print(f'wrote {plot(ev, args.plot, args.odom, gt)}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
