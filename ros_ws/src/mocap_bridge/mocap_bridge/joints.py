@@ -83,6 +83,33 @@ def body_filled(rec: Recording, name: str, max_gap: float) -> BodyTrack | None:
     return BodyTrack(pos, rot, ok, np.where(ok, np.maximum(b.quality, 0.0), -1.0), b.id)
 
 
+def position_filled(rec: Recording, name: str, max_gap: float) -> np.ndarray | None:
+    """(N, 3) room positions of body ``name`` or, without such a body, of the marker of that name
+    (marker-only files: TRC, C3D, CSV), short gaps interpolated; None if neither is there."""
+    if name in rec.bodies:
+        b = rec.bodies[name]
+        return fill_gaps(b.position, b.tracked, rec.t, max_gap) if b.tracked.sum() >= 2 else None
+    if name in rec.markers:
+        m = rec.markers[name]
+        ok = np.isfinite(m).all(axis=1)
+        return fill_gaps(m, ok, rec.t, max_gap) if ok.sum() >= 2 else None
+    return None
+
+
+def hub_from_track(track_xz: np.ndarray, spread: float = 0.01) -> np.ndarray:
+    """Hub (x, z) from a wheel target's path in the chair frame: the target itself when it sits on
+    the axle (path within ``spread``), else the least-squares circle centre (Kasa fit)."""
+    p = track_xz[np.isfinite(track_xz).all(axis=1)]
+    if len(p) == 0:
+        return np.full(2, np.nan)
+    centre = np.median(p, axis=0)
+    if len(p) < 3 or np.max(np.linalg.norm(p - centre, axis=1)) <= spread:
+        return centre
+    a = np.column_stack([2 * p, np.ones(len(p))])
+    sol, *_ = np.linalg.lstsq(a, (p**2).sum(axis=1), rcond=None)
+    return sol[:2]
+
+
 def chair_frame(rec: Recording, chair: str = 'chair', wheels: tuple[str, str] = ('wheel_left', 'wheel_right'),
                 max_gap: float = 0.5) -> ChairFrame:
     """The chair frame from the chassis target (its body axes: x forward, y left, z up), else from the
@@ -90,15 +117,16 @@ def chair_frame(rec: Recording, chair: str = 'chair', wheels: tuple[str, str] = 
     body = body_filled(rec, chair, max_gap)
     if body is not None:
         return ChairFrame(body.position, body.rotation)
-    left, right = (body_filled(rec, w, max_gap) for w in wheels)
+    left, right = (position_filled(rec, w, max_gap) for w in wheels)
     if left is None or right is None:
-        raise ValueError(f'need a {chair!r} body or both wheel bodies {wheels} for the chair frame')
-    y = left.position - right.position
+        raise ValueError(f'need a {chair!r} body or both wheel targets {wheels} for the chair frame')
+    y = left - right
     y[:, 2] = 0.0
-    y /= np.linalg.norm(y, axis=1, keepdims=True)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        y /= np.linalg.norm(y, axis=1, keepdims=True)
     z = np.tile([0.0, 0.0, 1.0], (len(y), 1))
     x = np.cross(y, z)
-    return ChairFrame(0.5 * (left.position + right.position), np.stack([x, y, z], axis=2))
+    return ChairFrame(0.5 * (left + right), np.stack([x, y, z], axis=2))
 
 
 def down_angle(v_xz: np.ndarray) -> np.ndarray:
@@ -123,30 +151,42 @@ class ArmKinematics:
 
 
 def _in_chair(rec: Recording, frame: ChairFrame, name: str, max_gap: float) -> np.ndarray:
-    b = body_filled(rec, name, max_gap)
-    if b is None:
-        return np.full((len(rec), 3), np.nan)
-    return frame.to_chair(b.position)
+    p = position_filled(rec, name, max_gap)
+    return np.full((len(rec), 3), np.nan) if p is None else frame.to_chair(p)
+
+
+def wheel_angle_of(rec: Recording, frame: ChairFrame, name: str, max_gap: float) -> np.ndarray | None:
+    """Unwrapped wheel angle (rad) about the chair's y axis, forward roll positive, 0 at the first
+    tracked frame, from the wheel body's rotation relative to the chair. The target may be mounted in
+    any orientation: R_rel(t) R_rel(t0)^T = R_y(phi(t) - phi(t0)) whatever the fixed mounting."""
+    wheel = body_filled(rec, name, max_gap)
+    if wheel is None:
+        return None
+    rel = frame.rotation_in_chair(wheel.rotation)
+    good = np.isfinite(rel).all(axis=(1, 2))
+    if good.sum() < 2:
+        return None
+    q = rel @ rel[np.argmax(good)].T
+    phi = np.arctan2(q[:, 0, 2], q[:, 2, 2])  # R_y = [[c, 0, s], [0, 1, 0], [-s, 0, c]]
+    good &= np.isfinite(phi)
+    return np.interp(rec.t, rec.t[good], np.unwrap(phi[good]))
 
 
 def arm_kinematics(rec: Recording, frame: ChairFrame, side: str, max_gap: float = 0.2,
                    hub_chair: np.ndarray | None = None) -> ArmKinematics:
-    """Hand/shoulder paths relative to the hub and the sagittal shoulder and elbow angles of ``side``."""
-    wheel = body_filled(rec, f'wheel_{side}', max_gap)
-    wheel_angle = None
-    if wheel is not None:
-        hub_track = frame.to_chair(wheel.position)
-        rel = frame.rotation_in_chair(wheel.rotation)
-        # rotation about y: R = [[c, 0, s], [0, 1, 0], [-s, 0, c]]
-        phi = np.arctan2(rel[:, 0, 2], rel[:, 2, 2])
-        good = np.isfinite(phi)
-        if good.sum() >= 2:
-            wheel_angle = np.interp(rec.t, rec.t[good], np.unwrap(phi[good]))
-        hub = np.nanmedian(hub_track, axis=0) if hub_chair is None else np.asarray(hub_chair, float)
-    elif hub_chair is not None:
+    """Hand/shoulder paths relative to the hub and the sagittal shoulder and elbow angles of ``side``.
+
+    The hub is ``hub_chair`` (chair frame, m) if given, else found from the ``wheel_<side>`` target
+    (:func:`hub_from_track`)."""
+    wheel_angle = wheel_angle_of(rec, frame, f'wheel_{side}', max_gap)
+    if hub_chair is not None:
         hub = np.asarray(hub_chair, float)
     else:
-        raise ValueError(f'no wheel_{side} body: give the hub position in the chair frame')
+        track = _in_chair(rec, frame, f'wheel_{side}', max_gap)
+        if not np.isfinite(track).any():
+            raise ValueError(f'no wheel_{side} target: give the hub position in the chair frame')
+        xz = hub_from_track(track[:, [0, 2]])
+        hub = np.array([xz[0], np.nanmedian(track[:, 1]), xz[1]])
     shoulder = _in_chair(rec, frame, f'shoulder_{side}', max_gap)
     upper = _in_chair(rec, frame, f'upper_arm_{side}', max_gap)
     fore = _in_chair(rec, frame, f'forearm_{side}', max_gap)

@@ -34,7 +34,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import savgol_filter
 
-from mocap_bridge.joints import SIDES, ArmKinematics, arm_kinematics, body_filled, chair_frame, motion_span
+from mocap_bridge.joints import (
+    SIDES,
+    ArmKinematics,
+    arm_kinematics,
+    chair_frame,
+    motion_span,
+    position_filled,
+)
 from mocap_bridge.recording import Recording
 
 
@@ -120,11 +127,8 @@ def derivative(x: np.ndarray, rate: float, seconds: float) -> np.ndarray:
 def chair_speed(rec: Recording, cfg: AnalysisConfig) -> np.ndarray:
     """Forward speed (m/s) of the hub midpoint (or the chair target) along the chair's x axis."""
     frame = chair_frame(rec, max_gap=0.5)
-    wheels = [body_filled(rec, f'wheel_{s}', 0.5) for s in SIDES]
-    if all(w is not None for w in wheels):
-        p = 0.5 * (wheels[0].position + wheels[1].position)
-    else:
-        p = frame.origin
+    wheels = [position_filled(rec, f'wheel_{s}', 0.5) for s in SIDES]
+    p = 0.5 * (wheels[0] + wheels[1]) if all(w is not None for w in wheels) else frame.origin
     p = _nan_interp(p, rec.t)
     v = derivative(p, rec.rate, cfg.smooth_window * 2)
     x_axis = frame.rotation[:, :, 0]
@@ -262,7 +266,7 @@ def analyze(rec: Recording, cfg: AnalysisConfig | None = None) -> PropulsionResu
     rate = rec.rate
     sides: dict[str, SideResult] = {}
     for side in SIDES:
-        if f'hand_{side}' not in rec.bodies:
+        if position_filled(rec, f'hand_{side}', cfg.max_gap) is None:
             continue
         arm = arm_kinematics(rec, frame, side, cfg.max_gap)
         if arm.wheel_angle is not None:

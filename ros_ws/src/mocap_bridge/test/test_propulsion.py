@@ -8,6 +8,7 @@ from mocap_bridge.analyze_cli import main as analyze_main
 from mocap_bridge.joints import fill_gaps, motion_span
 from mocap_bridge.npz_recording import load_npz, save_npz
 from mocap_bridge.propulsion import analyze, classify_recovery, lag_by_xcorr
+from mocap_bridge.recording import BodyTrack, Recording
 from mocap_bridge.synthetic import PATTERNS, SyntheticConfig, generate
 
 ANGLE_TOL = 2.0  # deg, thetaC/thetaR at 60 Hz for a slow run (one frame of rim rotation is ~2.6 deg)
@@ -162,3 +163,64 @@ def test_npz_round_trip_and_cli(tmp_path, capsys):
     assert all((out / p).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' for p in pngs)
     assert (tmp_path / 'p.csv').read_text().startswith('side,n,')
     assert analyze_main([str(tmp_path / 'missing.npz'), '--no-plots']) == 2
+
+
+def _rot(axis: np.ndarray, angle: float) -> np.ndarray:
+    k = np.asarray(axis, float) / np.linalg.norm(axis)
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(angle) * kx + (1 - np.cos(angle)) * kx @ kx
+
+
+def test_wheel_target_off_the_axle_in_any_mounting_gives_the_same_result(slow):
+    rec, _, res = slow
+    mount = _rot([0.3, -1.0, 0.5], 1.1)  # target axes fixed on the wheel, arbitrary
+    offset = np.array([0.12, 0.0, -0.05])  # target 13 cm from the hub, on the wheel
+    bodies = dict(rec.bodies)
+    for side in ('left', 'right'):
+        w = rec.bodies[f'wheel_{side}']
+        pos = w.position + np.einsum('nij,j->ni', w.rotation, offset)
+        bodies[f'wheel_{side}'] = BodyTrack(pos, w.rotation @ mount, w.tracked, w.quality)
+    moved = analyze(Recording(rec.t, bodies))
+    for side in ('left', 'right'):
+        np.testing.assert_allclose(moved.sides[side].arm.hub, res.sides[side].arm.hub, atol=1e-6)
+        a = [(p.contact_deg, p.release_deg) for p in moved.sides[side].pushes]
+        b = [(p.contact_deg, p.release_deg) for p in res.sides[side].pushes]
+        np.testing.assert_allclose(a, b, atol=1e-6)
+
+
+def test_marker_only_capture_without_chair_body(slow):
+    """TRC/C3D-style data: positions only; chair frame from the hubs, wheel rate from the speed."""
+    rec, truth, _ = slow
+    keep = [n for n in rec.bodies if n != 'chair']
+    markers = {n: rec.bodies[n].position for n in keep}
+    res = analyze(Recording(rec.t, {}, markers))
+    c = truth.config
+    for side in ('left', 'right'):
+        s = res.sides[side]
+        assert s.arm.wheel_angle is None
+        assert len(s.pushes) >= len(truth.contact_times[side]) - 1
+        for p in s.pushes:
+            assert p.contact_deg == pytest.approx(c.contact_angle_deg, abs=ANGLE_TOL)
+            assert p.release_deg == pytest.approx(c.release_angle_deg, abs=ANGLE_TOL)
+        np.testing.assert_allclose(s.arm.elbow_deg, truth.elbow_deg[side], atol=1e-9)
+    assert res.speed_stats.mean == pytest.approx(c.mean_speed, abs=SPEED_TOL)
+
+
+def test_missing_targets_are_clean_errors_or_skipped_sides(tmp_path, capsys):
+    rec, _ = generate(SyntheticConfig(duration=3.0))
+    no_frame = Recording(rec.t, {n: b for n, b in rec.bodies.items() if n not in ('chair', 'wheel_left')})
+    with pytest.raises(ValueError, match='chair frame'):
+        analyze(no_frame)
+    one_side = Recording(rec.t, {n: b for n, b in rec.bodies.items() if not n.endswith('_right')})
+    res = analyze(one_side)
+    assert list(res.sides) == ['left'] and np.isnan(res.lag)
+    with pytest.raises(ValueError):
+        analyze(rec.take(slice(0, 5)))
+    # a hand never tracked: that side is skipped
+    hidden = dict(rec.bodies)
+    hidden['hand_right'] = BodyTrack.empty(len(rec))
+    assert list(analyze(Recording(rec.t, hidden)).sides) == ['left']
+    bad = tmp_path / 'bad.npz'
+    np.savez(bad, x=np.zeros(3))
+    assert analyze_main([str(bad), '--no-plots']) == 2
+    assert 'not a recording' in capsys.readouterr().err
