@@ -1,0 +1,525 @@
+"""A.R.T. DTrack2 ASCII output: a fast parser that never raises, and a formatter.
+
+One UDP datagram per frame, one line per record type, values in ``[...]`` blocks. What this module
+relies on, checked against A.R.T.'s public DTrackSDK (``DTrackParser.cpp``, ``DTrackDataTypes.hpp``):
+
+- ``fr <n>`` frame counter; ``ts <t>`` timestamp (s since midnight, DTrack's clock);
+  ``6dcal <n>`` number of calibrated bodies;
+- ``6d <n> [id qu][sx sy sz][b0 .. b8]`` x n: id from 0, quality 0..1 or -1 (not tracked), location
+  in mm, rotation matrix b0..b8 stored COLUMN-wise (``DTrack_Body_Type_d::rot``, "rotation matrix
+  (column-wise)"); it is the body-to-room rotation, ``p_room = R p_body + loc``. Older DTrack versions
+  send six values in the location block (``sx sy sz eta theta phi``): the parser takes the first three;
+- ``3d <n> [id qu][x y z]`` x n: single markers, ids from 1, mm;
+- ``6di <n> [id st err][sx sy sz][b0 .. b8]`` x n: hybrid (optical-inertial) bodies; ``st`` 0 means not
+  tracked, 1 inertial only, 2 optical and inertial (DTrackSDK ``DTrack_Inertial_Type_d::st``);
+- ``ts2 <sec> <usec> [<latency_usec>]`` (newer DTrack): timestamp as seconds and microseconds; the
+  third value (latency) is taken as documented in DESIGN.md 5b but could NOT be confirmed in the SDK
+  sources searched, so it is optional here;
+- unknown line types are skipped (DTrackParser::parseLine returns true for them), extra values inside
+  a block are ignored (``string_get_block``: "ignore additional data inside the block").
+
+Deviations from the SDK, on purpose: a malformed record is reported in ``DTrackFrame.errors`` and
+skipped while the rest of the frame is kept (the SDK drops the whole frame); a tracked body whose
+rotation is not a rotation (not orthonormal within 1e-3, or det < 0) or whose values are not finite
+is reported and treated as not tracked. Nothing here ever raises on input.
+
+Speed: the canonical layout (what DTrack and :func:`format_frame` send) is recognised with a byte
+"skeleton" comparison and converted with one ``numpy.fromstring`` call per line; anything else goes
+through a per-block reference path. Both give identical results (tests compare them).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+from mocap_bridge.transforms import matrix_to_quaternion
+
+MAX_RECORDS = 10_000  # per line; more is hostile
+MAX_ABS_MM = 1.0e7  # 10 km: anything farther from the room origin is garbage
+MAX_ID = 1_000_000
+ORTHO_TOL = 1.0e-3  # DTrack prints 6 decimals; a real rotation is orthonormal to ~1e-6
+_EYE = np.eye(3)
+
+# numpy warns (DeprecationWarning) when fromstring stops early; the count check below handles that.
+warnings.filterwarnings('ignore', message='string or file could not be read to its end',
+                        category=DeprecationWarning)
+
+
+class DTrackBody(NamedTuple):
+    id: int
+    quality: float
+    position: np.ndarray | None  # (3,) m; None when not tracked
+    rotation: np.ndarray | None  # (3, 3) body-to-room; None when not tracked
+    quaternion: np.ndarray | None  # (4,) x, y, z, w; None when not tracked
+
+    @property
+    def tracked(self) -> bool:
+        return self.position is not None
+
+
+class DTrackMarker(NamedTuple):
+    id: int
+    quality: float
+    position: np.ndarray  # (3,) m
+
+
+class DTrackHybridBody(NamedTuple):
+    id: int
+    state: int  # 0 not tracked, 1 inertial, 2 optical + inertial
+    error: float  # drift error estimate (deg)
+    position: np.ndarray | None
+    rotation: np.ndarray | None
+    quaternion: np.ndarray | None
+
+    @property
+    def tracked(self) -> bool:
+        return self.position is not None
+
+
+def _empty(k: int) -> np.ndarray:
+    return np.zeros((0, k))
+
+
+@dataclass
+class DTrackFrame:
+    """One parsed frame. Array fields hold every well-formed record; poses are NaN where not tracked."""
+
+    frame_number: int | None = None
+    timestamp: float | None = None  # s (DTrack clock)
+    latency: float | None = None  # s (ts2's third value, if sent)
+    calibrated_bodies: int | None = None
+    body_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    body_quality: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    body_tracked: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    body_positions: np.ndarray = field(default_factory=lambda: _empty(3))  # (n, 3) m
+    body_rotations: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))
+    marker_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    marker_quality: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    marker_positions: np.ndarray = field(default_factory=lambda: _empty(3))
+    hybrid_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    hybrid_state: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    hybrid_error: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    hybrid_tracked: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    hybrid_positions: np.ndarray = field(default_factory=lambda: _empty(3))
+    hybrid_rotations: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))
+    errors: list[str] = field(default_factory=list)
+    skipped: list[str] = field(default_factory=list)  # unknown line types (not errors)
+    _quat: np.ndarray | None = field(default=None, repr=False)
+    _hquat: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def ok(self) -> bool:
+        return not self.errors
+
+    @property
+    def body_quaternions(self) -> np.ndarray:
+        """(n, 4) x, y, z, w (NaN where not tracked), computed once."""
+        if self._quat is None:
+            self._quat = matrix_to_quaternion(self.body_rotations) if len(self.body_ids) else _empty(4)
+        return self._quat
+
+    @property
+    def bodies(self) -> list[DTrackBody]:
+        q = self.body_quaternions
+        return [DTrackBody(int(i), float(qu), p, r, qq) if t
+                else DTrackBody(int(i), float(qu), None, None, None)
+                for i, qu, t, p, r, qq in zip(self.body_ids, self.body_quality, self.body_tracked,
+                                              self.body_positions, self.body_rotations, q, strict=True)]
+
+    @property
+    def tracked_bodies(self) -> list[DTrackBody]:
+        return [b for b in self.bodies if b.tracked]
+
+    def body(self, body_id: int) -> DTrackBody | None:
+        for b in self.bodies:
+            if b.id == body_id:
+                return b
+        return None
+
+    @property
+    def markers(self) -> list[DTrackMarker]:
+        return [DTrackMarker(int(i), float(qu), p)
+                for i, qu, p in zip(self.marker_ids, self.marker_quality, self.marker_positions, strict=True)]
+
+    @property
+    def hybrid_bodies(self) -> list[DTrackHybridBody]:
+        if self._hquat is None:
+            self._hquat = matrix_to_quaternion(self.hybrid_rotations) if len(self.hybrid_ids) else _empty(4)
+        return [DTrackHybridBody(int(i), int(s), float(e), *((p, r, q) if t else (None, None, None)))
+                for i, s, e, t, p, r, q in zip(self.hybrid_ids, self.hybrid_state, self.hybrid_error,
+                                               self.hybrid_tracked, self.hybrid_positions,
+                                               self.hybrid_rotations, self._hquat, strict=True)]
+
+
+# ----------------------------------------------------------------------------------------------
+# Parsing
+
+# Block layouts: (minimum values per block, ...). The fast path accepts these exact layouts.
+_LAYOUT = {b'6d': (2, 3, 9), b'3d': (2, 3), b'6di': (3, 3, 9)}
+# Canonical per-record skeletons (digits and '-' deleted, dots kept): ids/states are integers.
+_FAST = {
+    b'6d': [(b'[ .][. . .][. . . . . . . . .]', 14, (0, 1, 2, 3, 4, *range(5, 14))),
+            (b'[ .][. . . . . .][. . . . . . . . .]', 17, (0, 1, 2, 3, 4, *range(8, 17)))],
+    b'3d': [(b'[ .][. . .]', 5, (0, 1, 2, 3, 4))],
+    b'6di': [(b'[  .][. . .][. . . . . . . . .]', 15, tuple(range(15)))],
+}
+_SKELETON_DELETE = b'0123456789'
+_TO_INTS = bytes.maketrans(b'[]', b'  ')  # with the dots deleted: fixed-point mantissas
+_DIGITS_TO_0 = bytes.maketrans(b'123456789', b'000000000')
+_LONG = b'0' * 16  # a mantissa of 16+ digits could overflow int64: reference path
+_TOKEN_OK = frozenset(b'0123456789.-+eE')
+_P10 = 10.0 ** np.arange(20)
+_AFTER_DOT = np.arange(1, 9)
+_PAD = b' ' * 9
+_skeleton_cache: dict[tuple[bytes, int, int], tuple[tuple[bytes, bytes], np.ndarray]] = {}
+
+
+def _canonical(kind: bytes, n: int, variant: int) -> tuple[tuple[bytes, bytes], np.ndarray]:
+    """Accepted skeletons of n records (separated by one space or nothing) and the flat indices of
+    the dotted tokens (a token is dotted when its skeleton is '.'; ids and states are integers)."""
+    key = (kind, n, variant)
+    found = _skeleton_cache.get(key)
+    if found is None:
+        record, width, _ = _FAST[kind][variant]
+        flat = [tok for blk in record[1:-1].split(b'][') for tok in blk.split(b' ')]
+        dotted = np.array([i for i, tok in enumerate(flat) if tok == b'.'], np.intp)
+        flat_dotted = (np.arange(n, dtype=np.intp)[:, None] * width + dotted).ravel()
+        found = ((b' '.join([record] * n), record * n), flat_dotted)
+        if len(_skeleton_cache) > 4096:
+            _skeleton_cache.clear()
+        _skeleton_cache[key] = found
+    return found
+
+
+def _fast_values(kind: bytes, n: int, body: bytes) -> np.ndarray | None:
+    """(n, sum(layout)) values of a canonical line, or None (then the reference path decides).
+
+    Canonical: the skeleton (digits and '-' deleted) is exactly n records of the expected blocks, every
+    '-' starts a token, no run of 16+ digits. Then every token is [-]digits[.digits] and the line
+    converts as integers (dots deleted: fixed-point mantissas, ~4x faster than float parsing) divided
+    by 10**(digits after the dot): the correctly rounded value, the same as float() gives.
+    """
+    # a '-' must start a token: drop those, any other '-' ('1-2') then breaks the skeleton
+    skeleton = body.translate(None, _SKELETON_DELETE).replace(b' -', b' ').replace(b'[-', b'[')
+    for variant, (_, width, columns) in enumerate(_FAST[kind]):
+        accepted, flat_dotted = _canonical(kind, n, variant)
+        if skeleton not in accepted:
+            continue
+        if _LONG in body.translate(_DIGITS_TO_0):
+            return None
+        ints = np.fromstring(body.translate(_TO_INTS, b'.'), dtype=np.int64, sep=' ')
+        if ints.size != n * width:
+            return None  # a digitless token ('-', '.') stopped the conversion
+        chars = np.frombuffer(body + _PAD, np.uint8)
+        dots = (chars == 46).nonzero()[0]
+        if dots.size != flat_dotted.size:
+            return None
+        after = (chars[dots[:, None] + _AFTER_DOT] - 48) >= 10  # non-digits in the 8 after each dot
+        after[:, -1] = True
+        nfrac = after.argmax(axis=1)  # digits after the dot (first non-digit)
+        if nfrac.max() > 6:
+            return None  # 7+ decimals: rare, the reference path handles them
+        divisor = np.ones(ints.size)
+        divisor[flat_dotted] = _P10[nfrac]
+        values = (ints / divisor).reshape(n, width)
+        return values if width == len(columns) else values[:, columns]
+    return None
+
+
+def _token_value(token: bytes) -> float:
+    if not token or not _TOKEN_OK.issuperset(token):
+        return math.nan
+    try:
+        return float(token)
+    except ValueError:
+        return math.nan
+
+
+def _reference_values(kind: bytes, n: int, body: bytes, errors: list[str]) -> np.ndarray:
+    """Per-block parse (the SDK's rules): the first k values of each block, NaN rows when malformed."""
+    layout = _LAYOUT[kind]
+    per = len(layout)
+    blocks: list[bytes] = []
+    for part in body.split(b']')[:-1]:
+        _, sep, content = part.partition(b'[')
+        if not sep or b'[' in content:
+            errors.append(f'{kind.decode()}: malformed block structure')
+            break
+        blocks.append(content)
+    available = len(blocks) // per
+    if available < n:
+        errors.append(f'{kind.decode()}: {n} records declared, {available} complete')
+    rows = np.full((min(n, available), sum(layout)), np.nan)
+    for r in range(rows.shape[0]):
+        col = 0
+        for b, k in enumerate(layout):
+            tokens = blocks[r * per + b].split()
+            if len(tokens) < k:
+                rows[r] = np.nan
+                errors.append(f'{kind.decode()}: record {r} has too few values')
+                break
+            for j in range(k):
+                rows[r, col + j] = _token_value(tokens[j])
+            col += k
+    return rows
+
+
+def _line_values(kind: bytes, n: int, body: bytes, errors: list[str]) -> tuple[np.ndarray, bool]:
+    """Values of a record line and whether they came from the canonical (all finite, integral ids) path."""
+    if n == 0:
+        return np.zeros((0, sum(_LAYOUT[kind]))), True
+    values = _fast_values(kind, n, body)
+    if values is not None:
+        return values, True
+    return _reference_values(kind, n, body, errors), False
+
+
+def _first_of_ids(ids: np.ndarray, keep: np.ndarray, kind: str, errors: list[str]) -> np.ndarray:
+    """Drop repeated ids (keep the first)."""
+    listed = ids.tolist()
+    if len(set(listed)) == len(listed):
+        return keep
+    seen: set[float] = set()
+    keep = keep.copy()
+    for i, (value, good) in enumerate(zip(listed, keep.tolist(), strict=True)):
+        if not good:
+            continue
+        if value in seen:
+            keep[i] = False
+            errors.append(f'{kind}: repeated id {int(value)} ignored')
+        seen.add(value)
+    return keep
+
+
+def _select(values: np.ndarray, clean: bool, id_limit: int, kind: str, errors: list[str],
+            extra_keep: np.ndarray | None = None) -> np.ndarray:
+    """Records with a usable id (integral, in range, not repeated) and finite values."""
+    ids = values[:, 0]
+    keep = (ids >= 0) & (ids < id_limit)
+    if not clean:
+        keep &= np.isfinite(values).all(axis=1) & (ids == np.floor(ids))
+    if extra_keep is not None:
+        keep &= extra_keep
+    if not keep.all():
+        errors.append(f'{kind}: {int((~keep).sum())} malformed record(s) ignored')
+    keep = _first_of_ids(ids, keep, kind, errors)
+    return values if keep.all() else values[keep]
+
+
+def _poses(values: np.ndarray, tracked: np.ndarray, kind: str, errors: list[str]
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Positions (m) and body-to-room rotations from mm and column-wise b0..b8; invalid -> untracked."""
+    n = len(values)
+    if n == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros(0, bool)
+    # b0..b8 column-wise: the rows of the row-major reshape are the columns of R
+    columns = values[:, -9:].reshape(n, 3, 3)
+    gram = np.matmul(columns, columns.transpose(0, 2, 1))
+    gram -= _EYE
+    position = values[:, -12:-9]
+    valid = ((np.abs(gram, out=gram).reshape(n, 9).max(axis=1) <= ORTHO_TOL)
+             & (np.abs(position).max(axis=1) <= MAX_ABS_MM) & (np.linalg.det(columns) > 0))
+    if not valid.all():
+        bad = tracked & ~valid
+        if bad.any():
+            errors.append(f'{kind}: {int(bad.sum())} tracked record(s) with an invalid pose ignored')
+            tracked = tracked & valid
+    position = position * 1e-3
+    rotation = columns.transpose(0, 2, 1).copy()
+    if not tracked.all():
+        position[~tracked] = np.nan
+        rotation[~tracked] = np.nan
+    return position, rotation, tracked
+
+
+def _parse_6d(frame: DTrackFrame, n: int, body: bytes) -> None:
+    v, clean = _line_values(b'6d', n, body, frame.errors)
+    q = v[:, 1]
+    v = _select(v, clean, MAX_ID, '6d', frame.errors, (q <= 1.0) & (q >= -1.0))
+    frame.body_positions, frame.body_rotations, frame.body_tracked = _poses(
+        v, v[:, 1] >= 0.0, '6d', frame.errors)
+    frame.body_ids = v[:, 0].astype(np.int64)
+    frame.body_quality = v[:, 1].copy()
+
+
+def _parse_3d(frame: DTrackFrame, n: int, body: bytes) -> None:
+    v, clean = _line_values(b'3d', n, body, frame.errors)
+    v = _select(v, clean, 1 << 31, '3d', frame.errors, np.abs(v[:, 2:5]).max(axis=1) <= MAX_ABS_MM)
+    if not (v[:, 1] >= 0.0).all():  # quality -1: not a measurement
+        v = v[v[:, 1] >= 0.0]
+    frame.marker_ids = v[:, 0].astype(np.int64)
+    frame.marker_quality = v[:, 1].copy()
+    frame.marker_positions = v[:, 2:5] * 1e-3
+
+
+def _parse_6di(frame: DTrackFrame, n: int, body: bytes) -> None:
+    v, clean = _line_values(b'6di', n, body, frame.errors)
+    st = v[:, 1]
+    v = _select(v, clean, MAX_ID, '6di', frame.errors, (st >= 0) & (st < 1 << 16) & (st == np.floor(st)))
+    frame.hybrid_positions, frame.hybrid_rotations, frame.hybrid_tracked = _poses(
+        v, v[:, 1] > 0, '6di', frame.errors)
+    frame.hybrid_ids = v[:, 0].astype(np.int64)
+    frame.hybrid_state = v[:, 1].astype(np.int64)
+    frame.hybrid_error = v[:, 2].copy()
+
+
+_RECORD_PARSERS = {b'6d': _parse_6d, b'3d': _parse_3d, b'6di': _parse_6di}
+
+
+def _count(text: bytes) -> int | None:
+    if not text.isdigit() or len(text) > 9:
+        return None
+    return int(text)
+
+
+def _scalar(frame: DTrackFrame, kind: bytes, rest: bytes) -> None:
+    tokens = rest.split()
+    errors = frame.errors
+    if kind == b'fr':
+        value = _count(tokens[0]) if tokens else None
+        if value is None:
+            errors.append('fr: malformed frame counter')
+        else:
+            frame.frame_number = value
+    elif kind == b'ts':
+        value = _token_value(tokens[0]) if tokens else math.nan
+        if not (math.isfinite(value) and value >= 0.0):
+            errors.append('ts: malformed timestamp')
+        else:
+            frame.timestamp = value
+    elif kind == b'ts2':
+        sec = _count(tokens[0]) if len(tokens) >= 2 else None
+        usec = _count(tokens[1]) if len(tokens) >= 2 else None
+        if sec is None or usec is None or usec >= 1_000_000:
+            errors.append('ts2: malformed timestamp')
+            return
+        frame.timestamp = sec + usec * 1e-6
+        if len(tokens) >= 3:
+            lat = _count(tokens[2])
+            if lat is None:
+                errors.append('ts2: malformed latency')
+            else:
+                frame.latency = lat * 1e-6
+    elif kind == b'6dcal':
+        value = _count(tokens[0]) if tokens else None
+        if value is None:
+            errors.append('6dcal: malformed count')
+        else:
+            frame.calibrated_bodies = value
+
+
+_SCALARS = frozenset((b'fr', b'ts', b'ts2', b'6dcal'))
+
+
+def parse_frame(data: bytes | bytearray | memoryview | str) -> DTrackFrame:
+    """Parse one DTrack2 datagram (or one recorded frame). Never raises; problems go to ``.errors``."""
+    frame = DTrackFrame()
+    try:
+        if isinstance(data, str):
+            data = data.encode('utf-8', errors='replace')
+        elif not isinstance(data, bytes):
+            data = bytes(data)
+    except (TypeError, ValueError):
+        frame.errors.append(f'not text: {type(data).__name__}')
+        return frame
+    seen: set[bytes] = set()
+    for raw in data.split(b'\n'):
+        line = raw.strip()
+        if not line:
+            continue
+        kind, _, rest = line.partition(b' ')
+        if kind in _SCALARS or kind in _RECORD_PARSERS:
+            if kind in seen:
+                frame.errors.append(f'repeated {kind.decode()} line ignored')
+                continue
+            seen.add(kind)
+        if kind in _RECORD_PARSERS:
+            count, _, body = rest.lstrip().partition(b' ')
+            n = _count(count)
+            if n is None or n > MAX_RECORDS:
+                frame.errors.append(f'{kind.decode()}: malformed record count')
+                continue
+            try:
+                _RECORD_PARSERS[kind](frame, n, body.strip())
+            except Exception as exc:  # defensive: hostile input must never escape as an exception
+                frame.errors.append(f'{kind.decode()}: unparsable ({type(exc).__name__})')
+        elif kind in _SCALARS:
+            _scalar(frame, kind, rest)
+        else:
+            frame.skipped.append(kind[:16].decode('ascii', errors='replace'))
+    return frame
+
+
+# ----------------------------------------------------------------------------------------------
+# Formatting (tests, the sender, recorded files)
+
+def _fmt(values: Iterable[float], digits: int) -> str:
+    return ' '.join(f'{v:.{digits}f}' for v in values)
+
+
+def _pose_blocks(position_m: np.ndarray | None, rotation: np.ndarray | None) -> str:
+    if position_m is None or rotation is None or not np.isfinite(position_m).all():
+        return '[0.000 0.000 0.000][' + _fmt([0.0] * 9, 6) + ']'
+    cols = np.asarray(rotation, float).T.reshape(9)  # column-wise b0..b8
+    return f'[{_fmt(np.asarray(position_m, float) * 1e3, 3)}][{_fmt(cols, 6)}]'
+
+
+def format_frame(frame_number: int, timestamp: float | None = None, *,
+                 bodies: Iterable[tuple[int, float, np.ndarray | None, np.ndarray | None]] = (),
+                 markers: Iterable[tuple[int, float, np.ndarray]] = (),
+                 hybrids: Iterable[tuple[int, int, float, np.ndarray | None, np.ndarray | None]] = (),
+                 calibrated_bodies: int | None = None, latency: float | None = None,
+                 use_ts2: bool = False) -> str:
+    """DTrack2 text of one frame (positions in m in, mm out; rotations body-to-room, written column-wise).
+
+    ``bodies``: (id, quality, position (3,) m, rotation (3, 3)); quality -1 (or a None pose) writes a
+    not-tracked body with zeros, as DTrack does.
+    """
+    lines = [f'fr {int(frame_number)}']
+    if timestamp is not None:
+        if use_ts2:
+            sec = int(timestamp)
+            usec = round((timestamp - sec) * 1e6)
+            if usec >= 1_000_000:
+                sec, usec = sec + 1, usec - 1_000_000
+            lat = '' if latency is None else f' {round(latency * 1e6)}'
+            lines.append(f'ts2 {sec} {usec}{lat}')
+        else:
+            lines.append(f'ts {timestamp:.6f}')
+    bodies = list(bodies)
+    if calibrated_bodies is not None:
+        lines.append(f'6dcal {int(calibrated_bodies)}')
+    if bodies:
+        recs = []
+        for body_id, quality, position, rotation in bodies:
+            tracked = quality >= 0 and position is not None
+            recs.append(f'[{int(body_id)} {quality:.3f}]'
+                        + _pose_blocks(position if tracked else None, rotation if tracked else None))
+        lines.append(f'6d {len(recs)} ' + ' '.join(recs))
+    hybrids = list(hybrids)
+    if hybrids:
+        recs = [f'[{int(i)} {int(st)} {err:.3f}]' + _pose_blocks(p if st > 0 else None, r if st > 0 else None)
+                for i, st, err, p, r in hybrids]
+        lines.append(f'6di {len(recs)} ' + ' '.join(recs))
+    markers = list(markers)
+    if markers:
+        recs = [f'[{int(i)} {qu:.3f}][{_fmt(np.asarray(p, float) * 1e3, 3)}]' for i, qu, p in markers]
+        lines.append(f'3d {len(recs)} ' + ' '.join(recs))
+    return '\r\n'.join(lines) + '\r\n'
+
+
+def format_parsed(frame: DTrackFrame) -> str:
+    """The DTrack2 text of a parsed frame (round trip: parse_frame(format_parsed(f)) equals f)."""
+    return format_frame(
+        frame.frame_number or 0, frame.timestamp,
+        bodies=[(b.id, b.quality, b.position, b.rotation) for b in frame.bodies],
+        markers=[(m.id, m.quality, m.position) for m in frame.markers],
+        hybrids=[(h.id, h.state, h.error, h.position, h.rotation) for h in frame.hybrid_bodies],
+        calibrated_bodies=frame.calibrated_bodies, latency=frame.latency,
+        use_ts2=frame.latency is not None)
