@@ -14,9 +14,10 @@ Conventions (Fig. 5.9 terms; the figure itself is not in the text, so this is ou
   of propulsion is taken as the chair-speed minimum inside the contact phase (the chair stops
   decelerating: the hand begins to drive the wheel), and thetaS is that hand position measured from
   the rearward horizontal through the hub: thetaS = 90 deg + theta(start of propulsion).
-- Push frequency = 1 / median time between contacts; chair speed = forward speed of the hub midpoint
-  (or the chair target) from smoothed finite differences; Table 5.3 statistics over the complete
-  push cycles (first to last contact), or the whole run with fewer than two pushes.
+- Push frequency = (pushes - 1) / (last contact - first contact) of a side; chair speed = forward
+  speed of the hub midpoint (or the chair target) from smoothed finite differences; Table 5.3
+  statistics over the complete push cycles (first to last contact), or the whole run with fewer than
+  two pushes.
 - Left/right synchronisation: the lag that maximises the normalised cross-correlation of the left
   and right hand angles (positive: the right hand is behind the left), also as a phase in degrees.
 - Stroke pattern (heuristic, after the literature's classes cited in sec. 5.2.9, MASON [79]): the
@@ -279,7 +280,8 @@ def analyze(rec: Recording, cfg: AnalysisConfig | None = None) -> PropulsionResu
             seg = (rec.t > p.t_release) & (rec.t < nxt.t_contact)
             p.pattern = classify_recovery(rho[seg], p.radius, cfg.arc_tol)
         contacts = np.array([p.t_contact for p in pushes])
-        freq = 1.0 / float(np.median(np.diff(contacts))) if len(contacts) >= 2 else float('nan')
+        # mean period over the run (first to last contact): not quantised to frames like single cycles
+        freq = (len(contacts) - 1) / float(contacts[-1] - contacts[0]) if len(contacts) >= 2 else float('nan')
         ms, pts = motion_span(arm.hand_xz)
         sms, _ = motion_span(arm.shoulder_xz)
         votes = Counter(p.pattern for p in pushes if p.pattern)
