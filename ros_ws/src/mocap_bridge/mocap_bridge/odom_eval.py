@@ -105,10 +105,7 @@ def format_report(ev: Evaluation, odom: str, gt: str) -> str:
 
 
 def plot(ev: Evaluation, path: Path, odom: str, gt: str) -> Path:
-    import matplotlib
-
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    from mocap_bridge.propulsion_plots import plt, save_figure  # pyplot on the Agg backend
 
     fig, ax = plt.subplots(figsize=(7, 6))
     ax.plot(ev.ref.xy[:, 0], ev.ref.xy[:, 1], 'k-', lw=1.2, label=f'{gt} (ground truth)')
@@ -120,12 +117,7 @@ def plot(ev: Evaluation, path: Path, odom: str, gt: str) -> Path:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(f'ATE rmse {ev.ate.rmse:.3f} m, RPE/{ev.rpe.delta:g}{ev.rpe.unit} {ev.rpe.trans_rmse:.3f} m')
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def main(argv: list[str] | None = None) -> int:

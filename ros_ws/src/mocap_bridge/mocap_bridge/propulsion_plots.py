@@ -39,7 +39,7 @@ def plot_paths(result: PropulsionResult, path: Path, title: str = '') -> Path:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc='lower left')
     fig.suptitle(title or 'Hand and shoulder paths (x-z plane, hub at origin)')
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_joint_angles(result: PropulsionResult, path: Path, title: str = '') -> Path:
@@ -63,7 +63,7 @@ def plot_joint_angles(result: PropulsionResult, path: Path, title: str = '') -> 
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc='upper right')
     fig.suptitle(title or 'Joint angles (sagittal plane) and chair speed')
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_push_angles(result: PropulsionResult, path: Path, title: str = '') -> Path:
@@ -82,10 +82,11 @@ def plot_push_angles(result: PropulsionResult, path: Path, title: str = '') -> P
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
     ax.set_title(title or 'Push angles per push')
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
-def _save(fig, path: Path) -> Path:
+def save_figure(fig, path: Path) -> Path:
+    """Write ``fig`` as a PNG (parent folders created) and close it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout()
