@@ -50,6 +50,44 @@ def fill_gaps(values: np.ndarray, valid: np.ndarray, t: np.ndarray, max_gap: flo
     return out
 
 
+def uniform(rec: Recording) -> Recording:
+    """The recording on a uniform time grid at its median frame interval.
+
+    Frames the capture dropped (gaps in ``t``) become untracked frames, which the analysis bridges
+    like occlusions; a frame whose stamp is off the grid by up to a quarter interval is kept as it is;
+    unsorted, repeated or non-finite stamps are dropped first. Returns ``rec`` itself when it already
+    is uniform.
+    """
+    t = rec.t
+    ok = np.isfinite(t)
+    if ok.all() and len(t) > 1 and np.all(np.diff(t) > 0):
+        dt = float(np.median(np.diff(t)))
+        if np.allclose(np.diff(t), dt, rtol=0.0, atol=0.25 * dt):
+            return rec
+    order = np.flatnonzero(ok)[np.argsort(t[ok], kind='stable')]
+    ts = t[order]
+    keep = np.concatenate([[True], np.diff(ts) > 0]) if len(ts) else np.zeros(0, bool)
+    order = order[keep]
+    rec = rec.take(order)
+    t = rec.t
+    if len(t) < 2:
+        return rec
+    dt = float(np.median(np.diff(t)))
+    grid = t[0] + dt * np.arange(int(np.floor((t[-1] - t[0]) / dt + 0.5)) + 1)
+    near = np.clip(np.searchsorted(t, grid), 1, len(t) - 1)
+    near = np.where(np.abs(t[near - 1] - grid) <= np.abs(t[near] - grid), near - 1, near)
+    hit = np.abs(t[near] - grid) <= 0.25 * dt
+    out = rec.take(near)
+    for b in out.bodies.values():
+        b.tracked = b.tracked & hit
+        b.position[~hit] = np.nan
+        b.rotation[~hit] = np.nan
+        b.quality[~hit] = -1.0
+    for m in out.markers.values():
+        m[~hit] = np.nan
+    return Recording(grid, out.bodies, out.markers, out.frame_numbers, out.meta)
+
+
 def _orthonormalise(r: np.ndarray) -> np.ndarray:
     u, _, vt = np.linalg.svd(np.nan_to_num(r))
     out = u @ vt

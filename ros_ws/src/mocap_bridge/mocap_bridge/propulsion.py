@@ -42,6 +42,7 @@ from mocap_bridge.joints import (
     chair_frame,
     motion_span,
     position_filled,
+    uniform,
 )
 from mocap_bridge.recording import Recording
 
@@ -260,6 +261,7 @@ def lag_by_xcorr(a: np.ndarray, b: np.ndarray, rate: float, max_lag: float) -> f
 def analyze(rec: Recording, cfg: AnalysisConfig | None = None) -> PropulsionResult:
     """The whole ch. 5 analysis of one run."""
     cfg = cfg or AnalysisConfig()
+    rec = uniform(rec)
     if len(rec) < 10:
         raise ValueError('the recording is too short to analyse')
     frame = chair_frame(rec)

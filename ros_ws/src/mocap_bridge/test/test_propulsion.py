@@ -224,3 +224,22 @@ def test_missing_targets_are_clean_errors_or_skipped_sides(tmp_path, capsys):
     np.savez(bad, x=np.zeros(3))
     assert analyze_main([str(bad), '--no-plots']) == 2
     assert 'not a recording' in capsys.readouterr().err
+
+
+def test_dropped_frames_and_shuffled_stamps(slow):
+    """5 % of the frames lost (gaps in t) and the rest delivered out of order: same pushes."""
+    rec, truth, _ = slow
+    rng = np.random.default_rng(5)
+    keep = np.sort(rng.choice(len(rec), size=int(0.95 * len(rec)), replace=False))
+    keep = keep[(keep > 0) & (keep < len(rec) - 1)]
+    lossy = rec.take(np.concatenate([[0], rng.permutation(keep), [len(rec) - 1]]))
+    out = analyze(lossy)
+    np.testing.assert_allclose(out.t, rec.t, atol=1e-12)
+    c = truth.config
+    for side in ('left', 'right'):
+        s = out.sides[side]
+        assert len(s.pushes) >= len(truth.contact_times[side]) - 1
+        _matched(s.pushes, truth.contact_times[side])
+        for attr, want in (('contact_deg', c.contact_angle_deg), ('release_deg', c.release_angle_deg)):
+            assert np.median([getattr(p, attr) for p in s.pushes]) == pytest.approx(want, abs=ANGLE_TOL)
+    assert out.speed_stats.mean == pytest.approx(c.mean_speed, abs=SPEED_TOL)
