@@ -2,13 +2,13 @@
 
     mocap_analyze RUN.npz --out DIR            # a Recording archive (npz_recording)
     mocap_analyze --synthetic single_looping --out DIR [--save-synthetic run.npz]
-    mocap_analyze RUN.npz --rename body3=hand_left --rename body4=hand_right
+    mocap_analyze RUN.dtrack --rename body3=hand_left --rename body4=hand_right
 
 Prints the per-push table (thetaC, thetaR, thetaP, thetaS, cycle and push times, stroke pattern),
 push frequency, motion span, chair speed max/min/mean (Table 5.3), left/right lag and the run's
 stroke pattern; writes <prefix>_paths.png, <prefix>_joint_angles.png, <prefix>_push_angles.png and,
-with --csv, the push table. Other formats (DTrack streams, C3D, TRC, CSV) are read through
-``mocap_bridge.sources`` when that module offers ``load_recording(path)``.
+with --csv, the push table. Other formats (recorded DTrack streams, C3D, TRC, CSV) are read with
+``mocap_bridge.sources.read_recording``; DTrack bodies without names are ``body<id>``: --rename them.
 """
 
 from __future__ import annotations
@@ -25,18 +25,21 @@ from mocap_bridge.recording import Recording
 from mocap_bridge.synthetic import PATTERNS, SyntheticConfig, generate
 
 
-def load_recording(path: Path) -> Recording:
-    """A recorded run from an .npz archive, or any format the bridge's sources read."""
-    if path.suffix == '.npz':
+def load_recording(path: Path, fmt: str = 'auto') -> Recording:
+    """A recorded run: an .npz archive here, any other format through ``mocap_bridge.sources``
+    (recorded DTrack streams, C3D, TRC, CSV)."""
+    if fmt == 'npz' or (fmt == 'auto' and path.suffix == '.npz'):
         return load_npz(path)
+    if not path.exists():
+        raise OSError(f'no file {path}')
     try:
         sources = importlib.import_module('mocap_bridge.sources')
     except ImportError:
         sources = None
-    loader = getattr(sources, 'load_recording', None)
-    if loader is None:
-        raise ValueError(f'{path}: only .npz recordings can be read here (no mocap_bridge.sources loader)')
-    return loader(path)
+    reader = getattr(sources, 'read_recording', None)
+    if reader is None:
+        raise ValueError(f'{path}: only .npz recordings can be read here (no mocap_bridge.sources reader)')
+    return reader(path, fmt)
 
 
 def format_report(result: PropulsionResult) -> str:
@@ -74,6 +77,8 @@ def main(argv: list[str] | None = None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('run', nargs='?', type=Path,
                     help='recorded run (.npz, or a format mocap_bridge.sources reads)')
+    ap.add_argument('--format', default='auto', choices=('auto', 'npz', 'dtrack', 'c3d', 'trc', 'csv'),
+                    help='input format (auto: by suffix; DTrack logs otherwise)')
     ap.add_argument('--synthetic', choices=PATTERNS, help='analyse a synthetic run with this stroke pattern')
     ap.add_argument('--save-synthetic', type=Path, help='also write the synthetic run as .npz')
     ap.add_argument('--rename', action='append', default=[], metavar='OLD=NEW', help='rename a body')
@@ -92,7 +97,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.save_synthetic:
                 save_npz(rec, args.save_synthetic)
         elif args.run is not None:
-            rec = load_recording(args.run)
+            rec = load_recording(args.run, args.format)
         else:
             ap.error('give a recorded run or --synthetic PATTERN')
         names = dict(r.split('=', 1) for r in args.rename)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import csv
+
 import numpy as np
 import pytest
 from mocap_bridge.analyze_cli import main as analyze_main
@@ -243,3 +245,24 @@ def test_dropped_frames_and_shuffled_stamps(slow):
         for attr, want in (('contact_deg', c.contact_angle_deg), ('release_deg', c.release_angle_deg)):
             assert np.median([getattr(p, attr) for p in s.pushes]) == pytest.approx(want, abs=ANGLE_TOL)
     assert out.speed_stats.mean == pytest.approx(c.mean_speed, abs=SPEED_TOL)
+
+
+def test_cli_on_a_recorded_dtrack_stream(tmp_path, capsys):
+    """Synthetic run -> DTrack2 datagrams (mm, column-wise rotations) -> log file -> mocap_analyze."""
+    sources = pytest.importorskip('mocap_bridge.sources')
+    if not hasattr(sources, 'recording_to_datagrams'):
+        pytest.skip('mocap_bridge.sources has no DTrack writer yet')
+    rec, truth = generate(SyntheticConfig(duration=4.0))
+    ids = {name: k for k, name in enumerate(sorted(rec.bodies))}
+    log = tmp_path / 'run.dtrack'
+    datagrams = sources.recording_to_datagrams(rec, ids)
+    sources.write_dtrack_log(log, [(float(t), d) for t, d in zip(rec.t, datagrams, strict=True)])
+    renames = [f'--rename=body{k}={name}' for name, k in ids.items()]
+    assert analyze_main([str(log), '--no-plots', '--csv', str(tmp_path / 'p.csv'), *renames]) == 0
+    out = capsys.readouterr().out
+    assert 'stroke pattern (heuristic): single_looping' in out
+    rows = list(csv.DictReader((tmp_path / 'p.csv').open()))
+    assert rows
+    for r in rows:
+        assert float(r['theta_C']) == pytest.approx(truth.config.contact_angle_deg, abs=ANGLE_TOL)
+        assert float(r['theta_R']) == pytest.approx(truth.config.release_angle_deg, abs=ANGLE_TOL)
