@@ -1,0 +1,163 @@
+"""The ROS messages of one mocap frame, built the same way by the live node and the bag converter.
+
+Topics (relative, so namespaces work):
+- ``mocap/<name>/pose``   geometry_msgs/PoseStamped, one per NAMED body, only while tracked;
+- ``mocap/bodies``        geometry_msgs/PoseArray of the tracked bodies (named or not), ascending id;
+- ``mocap/markers``       sensor_msgs/PointCloud2, fields x, y, z (float32, m) and id (uint32, DTrack id);
+- ``mocap/vehicle/odom``  nav_msgs/Odometry of the body named as the vehicle: pose in ``frame_id``,
+                          twist in ``child_frame_id`` (REP-105) from filtered finite differences.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Pose, PoseArray, PoseStamped
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import PointCloud2, PointField
+
+from mocap_bridge.timing import TwistFilter
+from mocap_bridge.transforms import matrix_to_quaternion
+
+BODIES_TOPIC = 'mocap/bodies'
+MARKERS_TOPIC = 'mocap/markers'
+VEHICLE_TOPIC = 'mocap/vehicle/odom'
+_CLOUD_DTYPE = np.dtype([('x', '<f4'), ('y', '<f4'), ('z', '<f4'), ('id', '<u4')])
+_CLOUD_FIELDS = [PointField(name='x', offset=0, datatype=PointField.FLOAT32, count=1),
+                 PointField(name='y', offset=4, datatype=PointField.FLOAT32, count=1),
+                 PointField(name='z', offset=8, datatype=PointField.FLOAT32, count=1),
+                 PointField(name='id', offset=12, datatype=PointField.UINT32, count=1)]
+
+
+def body_topic(name: str) -> str:
+    return f'mocap/{name}/pose'
+
+
+def stamp_msg(stamp_s: float) -> Time:
+    ns = max(0, round(stamp_s * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def stamp_ns(stamp: Time) -> int:
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def _pose(position: np.ndarray, quaternion: np.ndarray) -> Pose:
+    pose = Pose()
+    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in position)
+    o = pose.orientation
+    o.x, o.y, o.z, o.w = (float(v) for v in quaternion)
+    return pose
+
+
+def markers_cloud(frame_id: str, stamp: Time, ids: np.ndarray, positions: np.ndarray) -> PointCloud2:
+    points = np.zeros(len(ids), _CLOUD_DTYPE)
+    if len(ids):
+        points['x'], points['y'], points['z'] = positions[:, 0], positions[:, 1], positions[:, 2]
+        points['id'] = ids
+    msg = PointCloud2(height=1, width=len(ids), fields=_CLOUD_FIELDS, is_bigendian=False,
+                      point_step=_CLOUD_DTYPE.itemsize, row_step=_CLOUD_DTYPE.itemsize * len(ids),
+                      is_dense=True)
+    msg.header.frame_id = frame_id
+    msg.header.stamp = stamp
+    msg.data = points.tobytes()
+    return msg
+
+
+def cloud_points(msg: PointCloud2) -> tuple[np.ndarray, np.ndarray]:
+    """(ids, positions (m, 3)) of a markers cloud built by :func:`markers_cloud`."""
+    points = np.frombuffer(bytes(msg.data), _CLOUD_DTYPE)
+    xyz = np.stack([points['x'], points['y'], points['z']], axis=1).astype(float)
+    return points['id'].astype(np.int64), xyz
+
+
+class MessageBuilder:
+    """Frame data in, (topic, message) pairs out. Holds the vehicle twist filter (state across frames)."""
+
+    def __init__(self, names: Mapping[int, str], frame_id: str = 'mocap', vehicle: str = '',
+                 vehicle_child_frame: str = 'base_link', twist_cutoff_hz: float = 10.0,
+                 publish_markers: bool = True) -> None:
+        self.names = {int(k): v for k, v in names.items() if v}
+        self.frame_id = frame_id
+        self.vehicle = vehicle
+        self.vehicle_child_frame = vehicle_child_frame
+        self.publish_markers = publish_markers
+        self.twist = TwistFilter(twist_cutoff_hz)
+
+    def topics(self) -> dict[str, type]:
+        """Every topic this builder can produce, with its message type."""
+        out: dict[str, type] = {body_topic(name): PoseStamped for name in self.names.values()}
+        out[BODIES_TOPIC] = PoseArray
+        if self.publish_markers:
+            out[MARKERS_TOPIC] = PointCloud2
+        if self.vehicle:
+            out[VEHICLE_TOPIC] = Odometry
+        return out
+
+    def build(self, stamp_s: float, body_ids: np.ndarray, tracked: np.ndarray, positions: np.ndarray,
+              rotations: np.ndarray, marker_ids: np.ndarray, marker_positions: np.ndarray,
+              quaternions: np.ndarray | None = None) -> list[tuple[str, object]]:
+        stamp = stamp_msg(stamp_s)
+        order = np.argsort(body_ids, kind='stable')
+        sel = order[tracked[order]]
+        quats = (quaternions[sel] if quaternions is not None
+                 else matrix_to_quaternion(rotations[sel]) if len(sel) else np.zeros((0, 4)))
+        out: list[tuple[str, object]] = []
+        array = PoseArray()
+        array.header.frame_id = self.frame_id
+        array.header.stamp = stamp
+        vehicle_seen = False
+        for j, k in enumerate(sel.tolist()):
+            pose = _pose(positions[k], quats[j])
+            array.poses.append(pose)
+            name = self.names.get(int(body_ids[k]))
+            if name is None:
+                continue
+            msg = PoseStamped(pose=pose)
+            msg.header.frame_id = self.frame_id
+            msg.header.stamp = stamp
+            out.append((body_topic(name), msg))
+            if name == self.vehicle:
+                vehicle_seen = True
+                out.append((VEHICLE_TOPIC, self._odometry(stamp, stamp_s, pose, positions[k], rotations[k])))
+        if self.vehicle and not vehicle_seen:
+            self.twist.reset()  # not tracked: no ground truth this frame, and no stale velocity later
+        out.append((BODIES_TOPIC, array))
+        if self.publish_markers:
+            out.append((MARKERS_TOPIC, markers_cloud(self.frame_id, stamp, marker_ids, marker_positions)))
+        return out
+
+    def _odometry(self, stamp: Time, t: float, pose: Pose, position: np.ndarray,
+                  rotation: np.ndarray) -> Odometry:
+        linear, angular = self.twist.update(t, position, rotation)
+        odom = Odometry(child_frame_id=self.vehicle_child_frame)
+        odom.header.frame_id = self.frame_id
+        odom.header.stamp = stamp
+        odom.pose.pose = pose
+        tw = odom.twist.twist
+        tw.linear.x, tw.linear.y, tw.linear.z = (float(v) for v in linear)
+        tw.angular.x, tw.angular.y, tw.angular.z = (float(v) for v in angular)
+        if not self.twist.valid:  # first sample: velocity unknown
+            odom.twist.covariance[0::7] = [-1.0] * 6
+        return odom
+
+    def build_frame(self, stamp_s: float, frame) -> list[tuple[str, object]]:
+        """Messages of a parsed :class:`~mocap_bridge.dtrack.DTrackFrame`."""
+        return self.build(stamp_s, frame.body_ids, frame.body_tracked, frame.body_positions,
+                          frame.body_rotations, frame.marker_ids, frame.marker_positions)
+
+    def build_recording_frame(self, stamp_s: float, recording, i: int, ids: Mapping[str, int]
+                              ) -> list[tuple[str, object]]:
+        """Messages of frame ``i`` of a :class:`~mocap_bridge.recording.Recording`."""
+        names = list(recording.bodies)
+        body_ids = np.array([ids[n] for n in names], np.int64)
+        tracked = np.array([recording.bodies[n].tracked[i] for n in names], bool)
+        positions = np.array([recording.bodies[n].position[i] for n in names]).reshape(-1, 3)
+        rotations = np.array([recording.bodies[n].rotation[i] for n in names]).reshape(-1, 3, 3)
+        mnames = [m for m in recording.markers if np.isfinite(recording.markers[m][i]).all()]
+        all_markers = list(recording.markers)
+        marker_ids = np.array([all_markers.index(m) + 1 for m in mnames], np.int64)
+        marker_positions = np.array([recording.markers[m][i] for m in mnames]).reshape(-1, 3)
+        return self.build(stamp_s, body_ids, tracked, positions, rotations, marker_ids, marker_positions)
