@@ -39,6 +39,7 @@ class SyntheticConfig:
     pattern: str = 'single_looping'
     loop_size: float = 0.10  # m, radial excursion of the recovery path from the rim
     heading_deg: float = 20.0  # direction of travel in the room
+    incline_deg: float = 0.0  # ramp slope, climbing (sec. 5.2.7: about 9 deg)
     wheel_radius: float = 0.30  # m
     hand_radius: float = 0.28  # m, hand target's distance from the hub while gripping the rim
     hub_x: float = 0.0  # m, hub in the chair frame (x, |y|, z=wheel_radius)
@@ -148,8 +149,9 @@ def generate(config: SyntheticConfig | None = None) -> tuple[Recording, Syntheti
 
     truth = SyntheticTruth(c, t, np.interp(t, tf, speed_f))
     bodies: dict[str, BodyTrack] = {}
-    chair_rot = _rot_z(np.full(n, heading))
-    direction = np.array([np.cos(heading), np.sin(heading), 0.0])
+    slope = np.radians(c.incline_deg)
+    chair_rot = _rot_z(np.full(n, heading)) @ _rot_y(np.full(n, -slope))  # nose up on the ramp
+    direction = chair_rot[0, :, 0]
     chair_origin = np.array([1.0, -2.0, 0.0]) + np.interp(t, tf, dist_f)[:, None] * direction
 
     def to_room(p_chair: np.ndarray) -> np.ndarray:

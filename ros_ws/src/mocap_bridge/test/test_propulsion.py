@@ -266,3 +266,14 @@ def test_cli_on_a_recorded_dtrack_stream(tmp_path, capsys):
     for r in rows:
         assert float(r['theta_C']) == pytest.approx(truth.config.contact_angle_deg, abs=ANGLE_TOL)
         assert float(r['theta_R']) == pytest.approx(truth.config.release_angle_deg, abs=ANGLE_TOL)
+
+
+def test_ramp_gives_the_same_chair_frame_result(slow):
+    """Sec. 5.2.7: on a 9 deg ramp the analysis, done in the chair frame, sees the flat-ground run."""
+    _, _, flat = slow
+    ramp = analyze(generate(SyntheticConfig(incline_deg=9.0))[0])
+    for side in ('left', 'right'):
+        np.testing.assert_allclose(ramp.sides[side].arm.elbow_deg, flat.sides[side].arm.elbow_deg, atol=1e-9)
+        np.testing.assert_allclose([p.contact_deg for p in ramp.sides[side].pushes],
+                                   [p.contact_deg for p in flat.sides[side].pushes], atol=1e-6)
+    assert ramp.speed_stats.mean == pytest.approx(flat.speed_stats.mean, abs=1e-9)
