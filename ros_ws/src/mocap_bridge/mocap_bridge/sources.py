@@ -79,11 +79,19 @@ class UdpSource:
         self.close()
 
 
-def udp_sender(host: str = '127.0.0.1', port: int = 5000, multicast_ttl: int = 1) -> socket.socket:
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, multicast_ttl)
-    sock.connect((host, port))
-    return sock
+class UdpSender:
+    """Unconnected UDP sender (no ICMP 'connection refused' errors while nobody listens yet)."""
+
+    def __init__(self, host: str = '127.0.0.1', port: int = 5000, multicast_ttl: int = 1) -> None:
+        self.address = (host, port)
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, multicast_ttl)
+
+    def send(self, data: bytes) -> None:
+        self.sock.sendto(data, self.address)
+
+    def close(self) -> None:
+        self.sock.close()
 
 
 # ----------------------------------------------------------------------------------------------

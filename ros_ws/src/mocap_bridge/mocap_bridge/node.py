@@ -1,0 +1,255 @@
+"""mocap_node: DTrack2 (UDP or a recorded stream) into ROS 2 poses, markers and vehicle ground truth.
+
+Thin glue: parameters and messages only. Parsing (dtrack), timing (timing) and message building
+(messages, shared with the mocap_to_bag CLI) are the pure cores.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data
+
+from mocap_bridge.dtrack import parse_frame
+from mocap_bridge.messages import MessageBuilder
+from mocap_bridge.sources import DTrackLogWriter, UdpSource, iter_log_playback, read_dtrack_log
+from mocap_bridge.timing import ClockOffset, GapCounter, RunningStats
+
+MAX_DATAGRAM = 65_535
+RUNTIME_PARAMETERS = ('stamp_source', 'twist_cutoff_hz')
+
+
+def _describe(text: str, read_only: bool = False) -> ParameterDescriptor:
+    return ParameterDescriptor(description=text, read_only=read_only)
+
+
+def validate_parameter(name: str, value) -> str | None:
+    """Why ``value`` is not acceptable for parameter ``name`` (None when it is)."""
+    checks = {
+        'source': lambda v: v in ('udp', 'file'),
+        'port': lambda v: isinstance(v, int) and 0 <= v <= 65535,
+        'rate': lambda v: isinstance(v, float) and v >= 0.0,
+        'stamp_source': lambda v: v in ('dtrack', 'receive'),
+        'offset_window': lambda v: isinstance(v, float) and 0.0 < v <= 3600.0,
+        'twist_cutoff_hz': lambda v: isinstance(v, float) and 0.0 <= v <= 1000.0,
+        'diagnostics_period': lambda v: isinstance(v, float) and 0.01 <= v <= 3600.0,
+        'frame_id': lambda v: isinstance(v, str) and v.strip() != '',
+    }
+    check = checks.get(name)
+    if check is not None and not check(value):
+        return f'invalid value {value!r} for {name}'
+    return None
+
+
+class MocapNode(Node):
+    def __init__(self) -> None:
+        super().__init__('mocap_node')
+        p = self.declare_parameter
+        p('source', 'udp', _describe('udp (live DTrack2) or file (a recorded .dtrack stream)'))
+        p('bind_address', '0.0.0.0', _describe('address the UDP socket binds to'))
+        p('port', 5000, _describe('UDP port DTrack2 sends to (DTrack2 output settings)'))
+        p('multicast_group', '', _describe('join this multicast group (empty: unicast)'))
+        p('file', '', _describe('recorded DTrack stream (.dtrack) for source=file'))
+        p('rate', 1.0, _describe('playback speed for source=file (1 = as recorded, 0 = as fast as possible)'))
+        p('loop', False, _describe('replay the file forever'))
+        p('frame_id', 'mocap', _describe('frame of every pose (the DTrack room frame)'))
+        p('body_names', [''], _describe('body name per DTrack 6d id (index = id; empty = unnamed)'))
+        p('vehicle_body', '', _describe('name of the body published as mocap/vehicle/odom'))
+        p('vehicle_child_frame', 'base_link', _describe('child_frame_id of mocap/vehicle/odom'))
+        p('stamp_source', 'dtrack', _describe('dtrack: DTrack time + estimated offset; receive: host clock'))
+        p('offset_window', 2.0, _describe('window (s) of the running-minimum clock offset estimate'))
+        p('twist_cutoff_hz', 10.0, _describe('low-pass cutoff of the vehicle twist (0: no filter)'))
+        p('publish_markers', True, _describe('publish 3d markers on mocap/markers'))
+        p('diagnostics_period', 1.0, _describe('period (s) of /diagnostics'))
+        p('record', '', _describe('append every received datagram to this .dtrack file'))
+        for name in ('source', 'port', 'rate', 'stamp_source', 'offset_window', 'twist_cutoff_hz',
+                     'diagnostics_period', 'frame_id'):
+            problem = validate_parameter(name, self.get_parameter(name).value)
+            if problem:
+                raise ValueError(problem)
+        g = lambda name: self.get_parameter(name).value  # noqa: E731
+        names = {i: n for i, n in enumerate(g('body_names')) if n}
+        self.builder = MessageBuilder(names, g('frame_id'), g('vehicle_body'), g('vehicle_child_frame'),
+                                      g('twist_cutoff_hz'), g('publish_markers'))
+        self.stamp_source = g('stamp_source')
+        self.publishers_ = {topic: self.create_publisher(msg_type, topic, qos_profile_sensor_data)
+                            for topic, msg_type in self.builder.topics().items()}
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.offset = ClockOffset(window=g('offset_window'))
+        self.gaps = GapCounter()
+        self.latency = RunningStats()  # receive -> published (s)
+        self.transport = RunningStats()  # receive - stamp (s): delay above the least-delayed frame
+        self.parse_errors = 0
+        self.hostile = 0
+        self.published_frames = 0
+        self._window_frames = 0
+        self._window_start = time.monotonic()
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self.recorder = DTrackLogWriter(g('record')) if g('record') else None
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.create_timer(g('diagnostics_period'), self._publish_diagnostics)
+        self.source_name = g('source')
+        if self.source_name == 'udp':
+            self.udp = UdpSource(g('bind_address'), g('port'), g('multicast_group'))
+            target = self._run_udp
+            where = f'udp {g("bind_address")}:{self.udp.port}' + (
+                f' group {g("multicast_group")}' if g('multicast_group') else '')
+        else:
+            self.udp = None
+            target = self._run_file
+            where = f'file {g("file")} at rate {g("rate")}'
+        self._thread = threading.Thread(target=target, daemon=True, name='mocap_source')
+        self._thread.start()
+        self.get_logger().info(f'mocap_node: {where}, {len(names)} named bodies, '
+                               f'vehicle {g("vehicle_body") or "-"}, frame {g("frame_id")}')
+
+    # ------------------------------------------------------------------ parameters
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        for param in params:
+            if param.name not in RUNTIME_PARAMETERS:
+                return SetParametersResult(successful=False,
+                                           reason=f'{param.name} is fixed at start; restart the node')
+            problem = validate_parameter(param.name, param.value)
+            if problem:
+                return SetParametersResult(successful=False, reason=problem)
+        for param in params:
+            with self._lock:
+                if param.name == 'stamp_source':
+                    self.stamp_source = param.value
+                elif param.name == 'twist_cutoff_hz':
+                    self.builder.twist.cutoff_hz = param.value
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ sources
+    def _run_udp(self) -> None:
+        while not self._stop.is_set():
+            item = self.udp.receive(timeout=0.2)
+            if item is not None:
+                self.on_datagram(*item)
+
+    def _run_file(self) -> None:
+        path = self.get_parameter('file').value
+        try:
+            log = read_dtrack_log(path)
+        except OSError as exc:
+            self.get_logger().error(f'cannot read {path!r}: {exc}')
+            return
+        with self._lock:
+            self.hostile += len(log.errors)
+        for err in log.errors[:5]:
+            self.get_logger().warning(f'{path}: {err}')
+        rate = self.get_parameter('rate').value
+        while not self._stop.is_set():
+            for data in iter_log_playback(log.datagrams, rate,
+                                          sleep=lambda s: self._stop.wait(s)):
+                if self._stop.is_set():
+                    return
+                self.on_datagram(data, time.time())
+            if not self.get_parameter('loop').value:
+                self.get_logger().info(f'playback of {path} finished ({len(log.datagrams)} frames)')
+                return
+            self.offset = ClockOffset(window=self.get_parameter('offset_window').value)
+            self.gaps.last = None
+
+    # ------------------------------------------------------------------ one datagram
+    def on_datagram(self, data: bytes, receive_time: float) -> None:
+        if self.recorder is not None:
+            self.recorder.write(receive_time, data)
+        if len(data) > MAX_DATAGRAM:
+            self._reject('oversized datagram')
+            return
+        frame = parse_frame(data)
+        if frame.frame_number is None and not (len(frame.body_ids) or len(frame.marker_ids)):
+            self._reject('datagram without a DTrack frame: ' + '; '.join(frame.errors[:3]))
+            return
+        if frame.errors:
+            with self._lock:
+                self.parse_errors += 1
+            self.get_logger().warning(f'malformed DTrack data (skipped parts): {"; ".join(frame.errors[:3])}',
+                                      throttle_duration_sec=5.0)
+        with self._lock:
+            missed = self.gaps.update(frame.frame_number)
+            use_dtrack = self.stamp_source == 'dtrack' and frame.timestamp is not None
+            stamp = self.offset.update(frame.timestamp, receive_time) if use_dtrack else receive_time
+            messages = self.builder.build_frame(stamp, frame)
+        if missed:
+            self.get_logger().warning(f'{missed} DTrack frame(s) missed before {frame.frame_number}',
+                                      throttle_duration_sec=5.0)
+        for topic, msg in messages:
+            self.publishers_[topic].publish(msg)
+        done = time.time()
+        with self._lock:
+            self.published_frames += 1
+            self._window_frames += 1
+            self.latency.add(done - receive_time)
+            self.transport.add(receive_time - stamp)
+
+    def _reject(self, why: str) -> None:
+        with self._lock:
+            self.hostile += 1
+        self.get_logger().warning(f'datagram ignored: {why}', throttle_duration_sec=5.0)
+
+    # ------------------------------------------------------------------ diagnostics
+    def _publish_diagnostics(self) -> None:
+        now = time.monotonic()
+        with self._lock:
+            rate = self._window_frames / max(now - self._window_start, 1e-9)
+            self._window_frames, self._window_start = 0, now
+            values = {
+                'source': self.source_name,
+                'frames': self.published_frames,
+                'rate_hz': f'{rate:.2f}',
+                'missed_frames': self.gaps.missed,
+                'gap_events': self.gaps.gap_events,
+                'out_of_order_frames': self.gaps.out_of_order,
+                'parse_errors': self.parse_errors,
+                'hostile_datagrams': self.hostile,
+                'latency_ms_p50': f'{self.latency.percentile(50) * 1e3:.3f}',
+                'latency_ms_p99': f'{self.latency.percentile(99) * 1e3:.3f}',
+                'transport_latency_ms_p50': f'{self.transport.percentile(50) * 1e3:.3f}',
+                'clock_offset_s': f'{self.offset.offset:.6f}' if self.offset.offset is not None else 'nan',
+                'clock_offset_resets': self.offset.resets,
+            }
+        status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: DTrack2', hardware_id='dtrack2')
+        if rate == 0.0:
+            status.level, status.message = DiagnosticStatus.WARN, 'no DTrack frames'
+        else:
+            status.level, status.message = DiagnosticStatus.OK, f'{rate:.1f} Hz'
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(array)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        if self.udp is not None:
+            self.udp.close()
+        if self.recorder is not None:
+            self.recorder.close()
+
+
+def main(args=None) -> None:
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = MocapNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()

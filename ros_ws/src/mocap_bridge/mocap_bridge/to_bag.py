@@ -1,0 +1,133 @@
+"""mocap_to_bag: a recorded DTrack stream, C3D, TRC or CSV file into a rosbag2 bag (rosbags).
+
+The bag holds exactly the data topics mocap_node publishes for the same input (the messages come
+from the same MessageBuilder, serialised with rclpy.serialization.serialize_message):
+mocap/<name>/pose, mocap/bodies, mocap/markers and, with --vehicle, mocap/vehicle/odom.
+/diagnostics is not written (it describes a live connection, not the data).
+
+Stamps: DTrack streams map the DTrack time onto the recorded receive times with the node's offset
+estimator (--stamp-source dtrack, the default) or use the receive times; C3D/TRC/CSV frames are
+stamped --start-time + t. The bag's receive timestamps equal the header stamps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import yaml
+from rclpy.serialization import serialize_message
+
+from mocap_bridge.dtrack import parse_frame
+from mocap_bridge.messages import MessageBuilder, stamp_ns
+from mocap_bridge.sources import detect_format, read_dtrack_log, read_recording
+from mocap_bridge.timing import ClockOffset
+
+
+def load_names(spec: str) -> dict[int, str]:
+    """Body names from a params YAML (body_names list, as the node takes it) or 'name0,name1,...'."""
+    if not spec:
+        return {}
+    path = Path(spec)
+    if path.exists():
+        data = yaml.safe_load(path.read_text())
+        params = next(iter(data.values()))['ros__parameters'] if 'body_names' not in data else data
+        names = params.get('body_names', [])
+    else:
+        names = spec.split(',')
+    return {i: n.strip() for i, n in enumerate(names) if n and n.strip()}
+
+
+def vehicle_from(spec: str) -> str:
+    path = Path(spec) if spec else None
+    if path and path.exists():
+        data = yaml.safe_load(path.read_text())
+        params = next(iter(data.values()))['ros__parameters'] if 'body_names' not in data else data
+        return params.get('vehicle_body', '') or ''
+    return ''
+
+
+def message_stream(path: str, fmt: str, builder: MessageBuilder, stamp_source: str = 'dtrack',
+                   start_time: float = 0.0, offset_window: float = 2.0):
+    """(stamp_ns, topic, msg) for every message the node would publish for this input."""
+    fmt = detect_format(path) if fmt == 'auto' else fmt
+    if fmt == 'dtrack':
+        log = read_dtrack_log(path)
+        for err in log.errors:
+            print(f'mocap_to_bag: {path}: {err}', file=sys.stderr)
+        offset = ClockOffset(window=offset_window)
+        for receive_time, data in log.datagrams:
+            frame = parse_frame(data)
+            if frame.frame_number is None and not (len(frame.body_ids) or len(frame.marker_ids)):
+                continue  # the node skips these too
+            use_dtrack = stamp_source == 'dtrack' and frame.timestamp is not None
+            stamp = offset.update(frame.timestamp, receive_time) if use_dtrack else receive_time
+            for topic, msg in builder.build_frame(stamp, frame):
+                yield stamp_ns(msg.header.stamp), topic, msg
+        return
+    rec = read_recording(path, fmt)
+    ids = {name: (track.id if track.id is not None else k)
+           for k, (name, track) in enumerate(rec.bodies.items())}
+    for i in range(len(rec)):
+        for topic, msg in builder.build_recording_frame(start_time + float(rec.t[i]), rec, i, ids):
+            yield stamp_ns(msg.header.stamp), topic, msg
+
+
+def write_bag(output: str, stream, topics: dict[str, type], storage: str = 'mcap') -> int:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
+    count = 0
+    with Writer(output, version=9, storage_plugin=plugin) as writer:
+        connections = {}
+        for topic, msg_type in topics.items():
+            module = msg_type.__module__.split('.')[0]
+            connections[topic] = writer.add_connection(topic, f'{module}/msg/{msg_type.__name__}',
+                                                       typestore=typestore)
+        for t_ns, topic, msg in stream:
+            writer.write(connections[topic], t_ns, serialize_message(msg))
+            count += 1
+    return count
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog='mocap_to_bag', description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument('input', help='.dtrack log, .c3d, .trc or .csv')
+    ap.add_argument('-o', '--output', required=True, help='bag directory to create')
+    ap.add_argument('--format', default='auto', choices=['auto', 'dtrack', 'c3d', 'trc', 'csv'])
+    ap.add_argument('--storage', default='mcap', choices=['mcap', 'sqlite3'])
+    ap.add_argument('--names', default='', help='params YAML with body_names (e.g. thesis_targets.yaml) '
+                    'or a comma list; index = DTrack id. Recordings with named bodies keep their names')
+    ap.add_argument('--vehicle', default=None, help='body published as mocap/vehicle/odom')
+    ap.add_argument('--vehicle-child-frame', default='base_link')
+    ap.add_argument('--frame-id', default='mocap')
+    ap.add_argument('--stamp-source', default='dtrack', choices=['dtrack', 'receive'])
+    ap.add_argument('--start-time', type=float, default=0.0, help='stamp of t = 0 for c3d/trc/csv (s)')
+    ap.add_argument('--no-markers', action='store_true')
+    args = ap.parse_args(argv)
+
+    fmt = detect_format(args.input) if args.format == 'auto' else args.format
+    names = load_names(args.names)
+    if fmt != 'dtrack':
+        rec = read_recording(args.input, fmt)
+        names = {(t.id if t.id is not None else k): n for k, (n, t) in enumerate(rec.bodies.items())} | names
+    vehicle = args.vehicle if args.vehicle is not None else vehicle_from(args.names)
+    builder = MessageBuilder(names, args.frame_id, vehicle, args.vehicle_child_frame,
+                             publish_markers=not args.no_markers)
+    topics = builder.topics()
+    try:
+        count = write_bag(args.output, message_stream(args.input, fmt, builder, args.stamp_source,
+                                                      args.start_time), topics, args.storage)
+    except FileExistsError:
+        print(f'mocap_to_bag: {args.output} exists', file=sys.stderr)
+        return 1
+    print(f'mocap_to_bag: wrote {count} messages on {len(topics)} topics to {args.output}')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
