@@ -299,7 +299,8 @@ def analyze(rec: Recording, cfg: AnalysisConfig | None = None) -> PropulsionResu
                        t0, t1)
     result = PropulsionResult(rec.t, speed, stats, sides)
     if len(sides) == 2:
-        f = np.nanmean([s.push_frequency for s in sides.values()])
+        freqs = [s.push_frequency for s in sides.values() if np.isfinite(s.push_frequency)]
+        f = float(np.mean(freqs)) if freqs else float('nan')
         max_lag = 0.5 / f if np.isfinite(f) and f > 0 else 1.0
         left, right = sides['left'].theta_deg[span], sides['right'].theta_deg[span]
         result.lag = lag_by_xcorr(left - _trend(left), right - _trend(right), rate, max_lag)

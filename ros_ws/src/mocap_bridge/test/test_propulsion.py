@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import csv
+import warnings
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from mocap_bridge.analyze_cli import main as analyze_main
 from mocap_bridge.joints import fill_gaps, motion_span
 from mocap_bridge.npz_recording import load_npz, save_npz
@@ -277,3 +280,61 @@ def test_ramp_gives_the_same_chair_frame_result(slow):
         np.testing.assert_allclose([p.contact_deg for p in ramp.sides[side].pushes],
                                    [p.contact_deg for p in flat.sides[side].pushes], atol=1e-6)
     assert ramp.speed_stats.mean == pytest.approx(flat.speed_stats.mean, abs=1e-9)
+
+
+_NAMES = ['chair', 'wheel_left', 'wheel_right', 'hand_left', 'shoulder_left', 'upper_arm_left',
+          'forearm_left', 'waist']
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(0, 80), nan_fraction=st.floats(0.0, 1.0),
+       scale=st.sampled_from([1e-6, 1.0, 1e3, 1e12]))
+def test_random_recordings_give_a_result_or_a_value_error(seed, n, nan_fraction, scale):
+    """Random positions/rotations, NaNs, untracked frames, jittery stamps: never an unexpected crash."""
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.uniform(0, 2, n)) if rng.random() < 0.5 else np.arange(n) / 60.0
+    bodies = {}
+    for name in _NAMES[:rng.integers(0, len(_NAMES) + 1)]:
+        pos = rng.normal(0, scale, (n, 3))
+        pos[rng.random(n) < nan_fraction] = np.nan
+        bodies[name] = BodyTrack(pos, rng.normal(0, 1, (n, 3, 3)), rng.random(n) > nan_fraction / 2,
+                                 rng.random(n))
+    try:
+        res = analyze(Recording(t, bodies))
+    except ValueError:
+        return
+    for s in res.sides.values():
+        assert all(p.t_contact <= p.t_release for p in s.pushes)
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1))
+def test_damaged_real_runs_never_crash_and_never_warn(seed):
+    """A run with long occlusions of every target and 2 % of 1 m position spikes."""
+    rng = np.random.default_rng(seed)
+    base, _ = _short_run()
+    bodies = {}
+    for name, b in base.bodies.items():
+        pos, tracked = b.position.copy(), b.tracked.copy()
+        a = rng.integers(0, len(pos))
+        tracked[a:a + rng.integers(0, 200)] = False
+        spikes = rng.random(len(pos)) < 0.02
+        pos[spikes] += rng.normal(0, 1.0, (int(spikes.sum()), 3))
+        bodies[name] = BodyTrack(pos, b.rotation, tracked, b.quality)
+    with warnings.catch_warnings():
+        warnings.simplefilter('error', RuntimeWarning)
+        try:
+            res = analyze(Recording(base.t, bodies))
+        except ValueError:
+            return
+    for s in res.sides.values():
+        assert all(p.t_contact <= p.t_release for p in s.pushes)
+
+
+_SHORT: list = []
+
+
+def _short_run():
+    if not _SHORT:
+        _SHORT.append(generate(SyntheticConfig(duration=3.0)))
+    return _SHORT[0]
