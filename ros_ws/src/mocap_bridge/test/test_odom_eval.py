@@ -92,7 +92,8 @@ def test_association_interpolates_and_drops_samples_outside_or_in_gaps():
         associate(Trajectory([10.0], [[0, 0]], [0]), ref)
 
 
-def _write_bag(path, topics: dict[str, Trajectory], stamp_offset: float = 100.0) -> None:
+def _write_bag(path, topics: dict[str, Trajectory], stamp_offset: float = 100.0,
+               garbage: dict[str, int] | None = None) -> None:
     from builtin_interfaces.msg import Time
     from nav_msgs.msg import Odometry
     from rclpy.serialization import serialize_message
@@ -115,6 +116,8 @@ def _write_bag(path, topics: dict[str, Trajectory], stamp_offset: float = 100.0)
             msg.pose.pose.orientation.w = math.cos(tr.yaw[k] / 2)
             # the bag's receive time lags the stamp by 5 ms: the CLI must use the header stamps
             w.write(conns[name], int((stamp + 0.005) * 1e9), serialize_message(msg))
+            if garbage and garbage.get(name) == k:  # a record that is not CDR Odometry at all
+                w.write(conns[name], int((stamp + 0.006) * 1e9), b'\x00\x01garbage')
 
 
 def test_odom_eval_cli_on_a_bag(tmp_path, capsys):
@@ -142,3 +145,23 @@ def test_odom_eval_cli_on_a_bag(tmp_path, capsys):
     assert odom_eval_main([str(bag2), '--gt', 'mocap/vehicle/odom']) == 2
     assert 'not in the bag' in capsys.readouterr().err
     assert odom_eval_main([str(tmp_path / 'nothing')]) == 2
+
+
+def test_odom_eval_survives_nan_poses_and_corrupt_records(tmp_path, capsys):
+    ref = _path(200, 10.0)
+    odom = Trajectory(ref.t, ref.xy.copy(), ref.yaw.copy())
+    odom.xy[50] = np.nan  # a broken estimate sample
+    bag = tmp_path / 'bad_bag'
+    _write_bag(bag, {'/odom': odom, '/ground_truth': ref}, garbage={'/odom': 10, '/ground_truth': 20})
+    assert odom_eval_main([str(bag)]) == 0
+    captured = capsys.readouterr()
+    assert 'skipped 2 undecodable messages' in captured.err
+    assert '199 associated poses' in captured.out
+    ate_line = next(line for line in captured.out.splitlines() if line.startswith('ATE'))
+    assert float(ate_line.split('rmse')[1].split()[0]) < 1e-9
+    # an estimate that never overlaps the truth in time is a clean error
+    late = Trajectory(ref.t + 1000.0, ref.xy, ref.yaw)
+    bag2 = tmp_path / 'late_bag'
+    _write_bag(bag2, {'/odom': late, '/ground_truth': ref})
+    assert odom_eval_main([str(bag2)]) == 2
+    assert 'no estimate sample' in capsys.readouterr().err
