@@ -17,7 +17,7 @@ COLOURS = {'left': 'tab:blue', 'right': 'tab:red'}
 
 def plot_paths(result: PropulsionResult, path: Path, title: str = '') -> Path:
     """Hand and shoulder paths in the chair's x-z plane relative to the hub (Figs 5.11, 5.14, 5.20)."""
-    fig, axes = plt.subplots(1, len(result.sides), figsize=(6 * len(result.sides), 5.5), squeeze=False)
+    fig, axes = plt.subplots(1, len(result.sides), figsize=(4.5 * len(result.sides), 6.0), squeeze=False)
     for ax, side in zip(axes[0], result.sides.values(), strict=True):
         hand, shoulder = side.arm.hand_xz, side.arm.shoulder_xz
         ax.plot(hand[:, 0], hand[:, 1], color=COLOURS[side.side], lw=0.8, label='hand')

@@ -206,7 +206,9 @@ def generate(config: SyntheticConfig | None = None) -> tuple[Recording, Syntheti
                 s = (tf[seg] - i0_time) / span
             else:
                 seg = np.arange(i0, i1 + 1)
-                span = tf[i1] - tf[i0]
+                # after the last push the recovery runs on as if the next contact came one period on
+                end = tf[i1] if j < len(contacts_a) else max(contacts_a[-1] + period, tf[i1])
+                span = end - tf[i0]
                 s = (tf[seg] - tf[i0]) / span
             w0 = float(omega_f[i0 if i0 is not None else 0])
             w1 = float(omega_f[i1])
