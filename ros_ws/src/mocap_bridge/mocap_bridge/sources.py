@@ -329,6 +329,7 @@ def read_trc(path: str | Path) -> Recording:
 
 def write_trc(path: str | Path, recording: Recording, units: str = 'mm') -> None:
     scale = 1.0 / _UNIT_SCALE[units]
+    digits = max(3, 9 + round(math.log10(_UNIT_SCALE[units])))  # 1 nm in any unit
     labels = list(recording.markers)
     n = len(recording)
     rate = recording.rate
@@ -341,7 +342,7 @@ def write_trc(path: str | Path, recording: Recording, units: str = 'mm') -> None
         cells = [str(int(recording.frame_numbers[i])), f'{recording.t[i]:.6f}']
         for label in labels:
             p = recording.markers[label][i]
-            cells += [f'{v * scale:.6f}' if np.isfinite(v) else '' for v in p]
+            cells += [f'{v * scale:.{digits}f}' if np.isfinite(v) else '' for v in p]
         out.append('\t'.join(cells))
     Path(path).write_text('\n'.join(out[:5]) + '\n\n' + '\n'.join(out[5:]) + '\n')
 
@@ -373,7 +374,7 @@ def write_csv(path: str | Path, recording: Recording) -> None:
     labels = list(recording.markers)
     out = ['frame,time,' + ','.join(f'{m}_x,{m}_y,{m}_z' for m in labels)]
     for i in range(len(recording)):
-        cells = [str(int(recording.frame_numbers[i])), f'{recording.t[i]:.9f}']
+        cells = [str(int(recording.frame_numbers[i])), repr(float(recording.t[i]))]
         for label in labels:
             cells += ['' if not np.isfinite(v) else repr(float(v)) for v in recording.markers[label][i]]
         out.append(','.join(cells))

@@ -1,0 +1,230 @@
+"""DTrack2 parser and formatter: every line type, units, rotation convention, hostile input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from mocap_bridge import dtrack
+from mocap_bridge.dtrack import format_frame, format_parsed, parse_frame
+from mocap_bridge.transforms import matrix_to_quaternion, quaternion_to_matrix
+
+# A frame as DTrack2 documents it (older 6-value location block, which must also work).
+MANUAL_6D = ('6d 1 [0 1.000][326.848 -187.216 109.503 -160.4704 -3.6963 -7.0913]'
+             '[-0.940508 -0.339238 0.019025 0.333599 -0.932599 -0.137735 0.064467 -0.122158 0.990414]')
+
+
+def rot_z(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rot_x(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def reference_parse(data) -> dtrack.DTrackFrame:
+    """The same parse with the canonical fast path switched off."""
+    original = dtrack._fast_values
+    dtrack._fast_values = lambda *a: None
+    try:
+        return parse_frame(data)
+    finally:
+        dtrack._fast_values = original
+
+
+def assert_same(a: dtrack.DTrackFrame, b: dtrack.DTrackFrame) -> None:
+    assert a.frame_number == b.frame_number and a.timestamp == b.timestamp
+    for name in ('body_ids', 'body_quality', 'body_tracked', 'body_positions', 'body_rotations',
+                 'marker_ids', 'marker_quality', 'marker_positions', 'hybrid_ids', 'hybrid_state',
+                 'hybrid_tracked', 'hybrid_positions', 'hybrid_rotations'):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+def test_scalar_lines():
+    f = parse_frame('fr 123456\nts 39599.960938\n6dcal 4\n')
+    assert (f.frame_number, f.timestamp, f.calibrated_bodies, f.errors) == (123456, 39599.960938, 4, [])
+    g = parse_frame(b'fr 7\r\nts2 39599 960938 1250\r\n')
+    assert g.timestamp == pytest.approx(39599.960938, abs=1e-9)
+    assert g.latency == pytest.approx(1.25e-3)
+
+
+def test_6d_from_the_manual_mm_to_m_and_column_wise_rotation():
+    f = parse_frame(MANUAL_6D)
+    assert f.errors == []
+    body = f.bodies[0]
+    assert body.id == 0 and body.quality == 1.0 and body.tracked
+    np.testing.assert_allclose(body.position, [0.326848, -0.187216, 0.109503], rtol=0, atol=1e-12)
+    # b0 b1 b2 is the FIRST COLUMN: R[:, 0] = (-0.940508, -0.339238, 0.019025)
+    np.testing.assert_allclose(body.rotation[:, 0], [-0.940508, -0.339238, 0.019025])
+    np.testing.assert_allclose(body.rotation[0], [-0.940508, 0.333599, 0.064467])
+
+
+def test_known_rotation_gives_the_same_quaternion():
+    rotation = rot_z(0.7) @ rot_x(-0.3)
+    text = format_frame(1, 0.0, bodies=[(3, 0.9, np.array([0.1, 0.2, 0.3]), rotation)])
+    body = parse_frame(text).bodies[0]
+    c, s = math.cos(0.35), math.sin(0.35)  # q = qz(0.7) * qx(-0.3)
+    qz = np.array([0.0, 0.0, s, c])
+    qx = np.array([math.sin(-0.15), 0.0, 0.0, math.cos(-0.15)])
+    x1, y1, z1, w1 = qz
+    x2, y2, z2, w2 = qx
+    expected = np.array([w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2, w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+                         w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2, w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2])
+    np.testing.assert_allclose(body.quaternion, expected, atol=2e-6)
+    np.testing.assert_allclose(body.rotation, rotation, atol=1e-6)
+    np.testing.assert_allclose(body.position, [0.1, 0.2, 0.3], atol=1e-9)
+
+
+def test_rotation_helpers_round_trip_everywhere_including_180_degrees():
+    rng = np.random.default_rng(4)
+    q = rng.normal(size=(500, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q[q[:, 3] < 0] *= -1
+    q[:3] = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0]]  # 180 degrees about x, y, z
+    np.testing.assert_allclose(matrix_to_quaternion(quaternion_to_matrix(q)), q, atol=1e-12)
+
+
+def test_quality_minus_one_is_never_a_pose():
+    f = parse_frame('fr 1\n6d 2 [0 -1.000][100.0 200.0 300.0][1 0 0 0 1 0 0 0 1] '
+                    '[1 0.500][1.000 2.000 3.000][1.000000 0.000000 0.000000 0.000000 1.000000 0.000000 '
+                    '0.000000 0.000000 1.000000]\n')
+    assert [b.id for b in f.bodies] == [0, 1]
+    untracked, tracked = f.bodies
+    assert untracked.quality == -1.0 and not untracked.tracked
+    assert untracked.position is None and untracked.rotation is None and untracked.quaternion is None
+    assert np.isnan(f.body_positions[0]).all()
+    assert tracked.tracked and tracked.quality == 0.5
+    assert [b.id for b in f.tracked_bodies] == [1]
+
+
+def test_3d_markers_and_6di_hybrid_bodies():
+    f = parse_frame('fr 2\n3d 2 [1 1.000][1000.0 -2000.0 500.5] [7 0.800][1.000 2.000 3.000]\n'
+                    '6di 2 [0 2 0.120][1000.0 0.0 0.0][1 0 0 0 1 0 0 0 1] [1 0 0.000][0 0 0][1 0 0 0 1 0 0 0 1]\n')
+    assert f.errors == []
+    assert [m.id for m in f.markers] == [1, 7]
+    np.testing.assert_allclose(f.markers[0].position, [1.0, -2.0, 0.5005])
+    assert f.markers[1].quality == 0.8
+    tracked, idle = f.hybrid_bodies
+    assert tracked.state == 2 and tracked.error == pytest.approx(0.12) and tracked.tracked
+    np.testing.assert_allclose(tracked.position, [1.0, 0.0, 0.0])
+    assert idle.state == 0 and not idle.tracked and idle.position is None
+
+
+def test_unknown_lines_skipped_and_extra_values_in_a_block_ignored():
+    text = ('fr 3\n6df2 1 1 [0 1.000 3 2][0 0 0][1 0 0 0 1 0 0 0 1][0 0.5 0.5]\ngl 0\n'
+            '6d 1 [4 1.000 99 98][10.0 20.0 30.0 7 7 7 7][1 0 0 0 1 0 0 0 1 5 5]\n'
+            '3d 1 [2 1.000 9][1.0 2.0 3.0 4.0]\nfuture_line whatever [1 2 3]\n')
+    f = parse_frame(text)
+    assert f.errors == []
+    assert f.skipped == ['6df2', 'gl', 'future_line']
+    np.testing.assert_allclose(f.bodies[0].position, [0.01, 0.02, 0.03])
+    np.testing.assert_allclose(f.markers[0].position, [0.001, 0.002, 0.003])
+
+
+def test_malformed_records_are_reported_and_the_rest_kept():
+    text = ('fr 9\n6d 3 [0 1.000][1 2 3][1 0 0 0 1 0 0 0 1] [1 1.000][1 2][1 0 0 0 1 0 0 0 1] '
+            '[2 1.000][4 5 6][1 0 0 0 1 0 0 0 1]\n3d 2 [1 1.000][1 x 3] [2 1.000][4.0 5.0 6.0]\n')
+    f = parse_frame(text)
+    assert [b.id for b in f.bodies] == [0, 2]
+    assert [m.id for m in f.markers] == [2]
+    assert len(f.errors) >= 2
+
+
+def test_a_tracked_body_whose_matrix_is_not_a_rotation_gets_no_pose():
+    mirror = '[-1 0 0 0 1 0 0 0 1]'  # det -1
+    sheared = '[1 0.5 0 0 1 0 0 0 1]'
+    f = parse_frame(f'6d 3 [0 1.0][0 0 0]{mirror} [1 1.0][0 0 0]{sheared} [2 1.0][0 0 0][1 0 0 0 1 0 0 0 1]')
+    assert [b.tracked for b in f.bodies] == [False, False, True]
+    assert f.errors
+
+
+def test_canonical_fast_path_equals_the_reference_path():
+    rng = np.random.default_rng(1)
+    bodies = [(i, float(rng.uniform(0, 1)), rng.uniform(-3, 3, 3), rot_z(rng.uniform(-3, 3)) @ rot_x(1.0))
+              for i in range(20)]
+    bodies[5] = (5, -1.0, None, None)
+    markers = [(j + 1, 1.0, rng.uniform(-3, 3, 3)) for j in range(50)]
+    text = format_frame(77, 123.25, bodies=bodies, markers=markers, calibrated_bodies=20)
+    fast = parse_frame(text)
+    assert fast.errors == []
+    assert_same(fast, reference_parse(text))
+    assert format_parsed(fast) == text
+
+
+def test_repeated_ids_and_lines():
+    f = parse_frame('fr 1\nfr 2\n6d 2 [3 1.0][0 0 0][1 0 0 0 1 0 0 0 1] [3 1.0][5 5 5][1 0 0 0 1 0 0 0 1]')
+    assert f.frame_number == 1
+    assert [b.id for b in f.bodies] == [3]
+    np.testing.assert_array_equal(f.bodies[0].position, [0.0, 0.0, 0.0])
+    assert len(f.errors) == 2
+
+
+@pytest.mark.parametrize('data', [None, 12, b'', b'\x00\xff' * 50, '6d', '6d -1', '6d 99999999999 [0 1]',
+                                  '6d 2 [0 1.0][1 2 3][1 0 0 0 1 0 0 0 1', 'fr -3\nts nan\nts2 1 2000000',
+                                  '6d 1 [0 1.0][1e400 0 0][1 0 0 0 1 0 0 0 1]', '6d 1 [nan 1.0][0 0 0][1 0 0 0 1 0 0 0 1]',
+                                  '3d 1 [1 1.0][inf 0 0]', '6d 1 [[0 1.0]][0 0 0][1 0 0 0 1 0 0 0 1]'])
+def test_hostile_examples(data):
+    f = parse_frame(data)
+    assert not f.body_tracked.any()
+    assert len(f.marker_ids) == 0
+
+
+def _sane(frame: dtrack.DTrackFrame) -> None:
+    for body in frame.bodies + frame.hybrid_bodies:
+        if body.tracked:
+            assert np.isfinite(body.position).all() and np.isfinite(body.rotation).all()
+            assert np.abs(body.rotation.T @ body.rotation - np.eye(3)).max() <= dtrack.ORTHO_TOL * 1.01
+            assert np.linalg.det(body.rotation) > 0
+            assert np.isfinite(body.quaternion).all()
+    for body in frame.bodies:
+        assert body.tracked == (body.quality >= 0 and body.tracked)
+        if body.quality < 0:
+            assert not body.tracked
+    assert np.isfinite(frame.marker_positions).all()
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.binary(max_size=600))
+def test_random_bytes_never_raise(data):
+    _sane(parse_frame(data))
+
+
+_BASE = format_frame(
+    5, 10.5,
+    bodies=[(0, 1.0, np.array([0.1, -0.2, 0.3]), rot_z(0.3)), (1, -1.0, None, None),
+            (2, 0.7, np.array([1.0, 2.0, 3.0]), rot_x(2.0))],
+    markers=[(1, 1.0, np.array([0.5, 0.5, 0.5])), (2, 1.0, np.array([-1.0, 0.0, 2.0]))],
+    hybrids=[(0, 2, 0.1, np.array([0.0, 0.0, 1.0]), rot_z(-1.0))])
+_ALPHABET = list('0123456789.-+ e[]\n\r\tx') + ['nan', 'inf', '-1', '6d', '3d', ' [', '] ', '][']
+
+
+@settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(st.integers(0, len(_BASE)), st.integers(0, 3), st.sampled_from(_ALPHABET)),
+                min_size=1, max_size=6))
+def test_mutated_frames_never_raise_and_fast_equals_reference(edits):
+    text = _BASE
+    for pos, cut, insert in edits:
+        pos = min(pos, len(text))
+        text = text[:pos] + insert + text[pos + cut:]
+    fast = parse_frame(text)
+    _sane(fast)
+    assert_same(fast, reference_parse(text))
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.integers(0, 2), st.sampled_from(['-1.000', '-1', '-0.5']))
+def test_quality_set_negative_never_tracked(index, quality):
+    lines = _BASE.split('\r\n')
+    six = [i for i, line in enumerate(lines) if line.startswith('6d ')][0]
+    records = lines[six].split(' [')
+    head, recs = records[0], records[1:]
+    rec = recs[index]  # 'id q][x y z][b0 .. b8]'
+    recs[index] = f'{rec.split(" ")[0]} {quality}' + rec[rec.index(']'):]
+    lines[six] = ' ['.join([head, *recs])
+    f = parse_frame('\r\n'.join(lines))
+    assert not f.body_tracked[f.body_ids == index].any()

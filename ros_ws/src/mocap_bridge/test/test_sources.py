@@ -1,0 +1,189 @@
+"""Sources and timing cores: recorded streams, C3D/TRC/CSV round trips, UDP, clock offset, gaps, twist."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from mocap_bridge.dtrack import parse_frame
+from mocap_bridge.recording import BodyTrack, Recording
+from mocap_bridge.sources import (
+    UdpSource,
+    frames_to_recording,
+    parse_dtrack_log,
+    read_c3d,
+    read_csv,
+    read_dtrack_log,
+    read_recording,
+    read_trc,
+    recording_to_datagrams,
+    write_c3d,
+    write_csv,
+    write_dtrack_log,
+    write_trc,
+)
+from mocap_bridge.timing import ClockOffset, GapCounter, TwistFilter
+
+from conftest import executable
+
+
+def marker_recording(n: int = 120, rate: float = 60.0) -> Recording:
+    t = np.arange(n) / rate
+    markers = {
+        'RSHO': np.stack([0.2 * np.cos(t), 0.1 * np.sin(t), 1.2 + 0.01 * t], axis=1),
+        'RELB': np.stack([0.3 + t * 0.0, -0.25 + 0.05 * t, 0.9 - 0.1 * np.sin(2 * t)], axis=1),
+        'RWRA': np.stack([-1.5 + 0.5 * t, 0.75 * np.ones(n), 0.7 * np.ones(n)], axis=1),
+    }
+    markers['RELB'][10:15] = np.nan  # occluded
+    return Recording(t, {}, markers, np.arange(1, n + 1))
+
+
+def body_recording(n: int = 90) -> Recording:
+    t = np.arange(n) / 60.0
+    yaw = 0.8 * t
+    rot = np.zeros((n, 3, 3))
+    rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1], rot[:, 2, 2] = (
+        np.cos(yaw), -np.sin(yaw), np.sin(yaw), np.cos(yaw), 1.0)
+    pos = np.stack([np.cos(t), np.sin(t), 0.3 + 0 * t], axis=1)
+    tracked = np.ones(n, bool)
+    tracked[20:25] = False
+    quality = np.where(tracked, 1.0, -1.0)
+    bodies = {'chair': BodyTrack(pos, rot, tracked, quality, 18), 'hand_right': BodyTrack(pos + 0.5, rot, np.ones(n, bool), np.ones(n), 9)}
+    return Recording(t, bodies, {}, np.arange(100, 100 + n))
+
+
+def test_dtrack_log_round_trip_with_hostile_bytes(tmp_path):
+    datagrams = [(1000.0 + k / 60, f'fr {k}\nts {k / 60:.6f}\n'.encode()) for k in range(10)]
+    datagrams.append((1001.0, b'\x00\xff\n@ 1 2\n@@@ binary \n'))  # looks like headers inside the data
+    path = tmp_path / 'run.dtrack'
+    write_dtrack_log(path, datagrams)
+    result = read_dtrack_log(path)
+    assert result.errors == []
+    assert result.datagrams == [(pytest.approx(rt, abs=1e-6), d) for rt, d in datagrams]
+
+
+def test_dtrack_log_damage_is_reported_and_skipped():
+    good = b'@ 1.0 5\nfr 1\n\n'
+    content = b'# dtrack-log 1\n' + good + b'@ garbage header\nxx\n' + b'@ 2.0 5\nfr 2\n\n' + b'@ 3.0 500\nfr 3\n'
+    result = parse_dtrack_log(content)
+    assert [d for _, d in result.datagrams] == [b'fr 1\n', b'fr 2\n']
+    assert len(result.errors) == 2  # the damaged header and the truncated last record
+
+
+def test_recording_to_dtrack_and_back(tmp_path):
+    rec = body_recording()
+    datagrams = recording_to_datagrams(rec, {'chair': 18, 'hand_right': 9})
+    write_dtrack_log(tmp_path / 'a.dtrack', [(50.0 + t, d) for t, d in zip(rec.t, datagrams, strict=True)])
+    back = read_recording(tmp_path / 'a.dtrack', names={18: 'chair', 9: 'hand_right'})
+    np.testing.assert_array_equal(back.frame_numbers, rec.frame_numbers)
+    np.testing.assert_allclose(back.t, rec.t, atol=1e-6)
+    for name in ('chair', 'hand_right'):
+        a, b = rec.body(name), back.body(name)
+        np.testing.assert_array_equal(a.tracked, b.tracked)
+        np.testing.assert_allclose(b.position[b.tracked], a.position[a.tracked], atol=1e-6)
+        np.testing.assert_allclose(b.rotation[b.tracked], a.rotation[a.tracked], atol=1e-6)
+        assert b.id == a.id
+
+
+def test_c3d_round_trip(tmp_path):
+    rec = marker_recording()
+    write_c3d(tmp_path / 'm.c3d', rec)
+    back = read_c3d(tmp_path / 'm.c3d')
+    assert list(back.markers) == list(rec.markers)
+    assert back.rate == pytest.approx(60.0)
+    for name, xyz in rec.markers.items():
+        np.testing.assert_array_equal(np.isnan(back.marker(name)), np.isnan(xyz))
+        np.testing.assert_allclose(back.marker(name), xyz, atol=1e-6, equal_nan=True)  # float32 mm
+
+
+@pytest.mark.parametrize('units', ['mm', 'm'])
+def test_trc_round_trip(tmp_path, units):
+    rec = marker_recording()
+    write_trc(tmp_path / 'm.trc', rec, units=units)
+    back = read_trc(tmp_path / 'm.trc')
+    assert list(back.markers) == list(rec.markers)
+    np.testing.assert_allclose(back.t, rec.t, atol=1e-6)
+    np.testing.assert_array_equal(back.frame_numbers, rec.frame_numbers)
+    for name, xyz in rec.markers.items():
+        np.testing.assert_allclose(back.marker(name), xyz, atol=1e-8, equal_nan=True)
+
+
+def test_csv_round_trip(tmp_path):
+    rec = marker_recording()
+    write_csv(tmp_path / 'm.csv', rec)
+    back = read_csv(tmp_path / 'm.csv')
+    for name, xyz in rec.markers.items():
+        np.testing.assert_array_equal(back.marker(name), xyz)
+    np.testing.assert_array_equal(back.t, rec.t)
+
+
+def test_udp_from_the_sender_process_with_gaps():
+    with UdpSource('127.0.0.1', 0) as source:
+        sender = subprocess.Popen([executable('dtrack_sender'), '--port', str(source.port), '--rate', '300',
+                                   '--frames', '60', '--bodies', '20', '--markers', '50', '--skip-every', '20',
+                                   '--delay', '0.3'], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        frames = []
+        while len(frames) < 60:
+            item = source.receive(timeout=20.0)
+            assert item is not None, 'sender went silent'
+            frames.append(parse_frame(item[0]))
+        sender.wait(timeout=20)
+    gaps = GapCounter()
+    for f in frames:
+        assert f.errors == [] and len(f.tracked_bodies) == 20 and len(f.markers) == 50
+        gaps.update(f.frame_number)
+    assert (gaps.frames, gaps.missed, gaps.gap_events) == (60, 2, 2)
+
+
+def test_clock_offset_is_the_least_delayed_sample_and_follows_a_restart():
+    rng = np.random.default_rng(3)
+    offset = ClockOffset(window=2.0)
+    true_offset = 1_700_000_000.0
+    stamps = []
+    for k in range(600):
+        t = 100.0 + k / 60
+        delay = 0.0005 + rng.exponential(0.002)
+        stamps.append(offset.update(t, t + true_offset + delay) - (t + true_offset))
+    assert min(stamps[120:]) >= 0.0 and max(stamps[120:]) < 0.0015  # within the minimum delay's spread
+    # DTrack restarts (its clock jumps back): the estimate restarts instead of staying wrong
+    after = offset.update(5.0, 100.0 + 600 / 60 + true_offset)
+    assert offset.resets == 1
+    assert after == pytest.approx(100.0 + 600 / 60 + true_offset)
+
+
+def test_gap_counter():
+    g = GapCounter()
+    for n in [1, 2, 3, 6, 7, 7, 5, 8]:
+        g.update(n)
+    assert (g.missed, g.gap_events, g.out_of_order, g.last) == (2, 1, 2, 8)
+
+
+def test_twist_filter_recovers_a_constant_body_frame_twist():
+    # circle of radius 1 at 0.5 rad/s, heading tangent: body frame v = (0.5, 0, 0), w = (0, 0, 0.5)
+    f = TwistFilter(cutoff_hz=5.0)
+    for k in range(240):
+        t = k / 120
+        a = 0.5 * t
+        rot = np.array([[-math.sin(a), -math.cos(a), 0], [math.cos(a), -math.sin(a), 0], [0, 0, 1.0]])
+        lin, ang = f.update(t, np.array([math.cos(a), math.sin(a), 0.0]), rot)
+    np.testing.assert_allclose(lin, [0.5, 0.0, 0.0], atol=2e-3)
+    np.testing.assert_allclose(ang, [0.0, 0.0, 0.5], atol=1e-6)
+
+
+def test_frames_to_recording_keeps_untracked_as_nan():
+    frames = [(0.0, parse_frame('fr 1\nts 1.0\n6d 1 [2 1.0][1000 0 0][1 0 0 0 1 0 0 0 1]')),
+              (0.1, parse_frame('fr 2\nts 1.1\n6d 1 [2 -1.0][0 0 0][0 0 0 0 0 0 0 0 0]'))]
+    rec = frames_to_recording(frames, {2: 'x'})
+    assert rec.body('x').tracked.tolist() == [True, False]
+    assert np.isnan(rec.body('x').position[1]).all()
+    np.testing.assert_allclose(rec.body('x').position[0], [1.0, 0.0, 0.0])
+
+
+def test_cli_help_runs():
+    for name in ('mocap_to_bag', 'dtrack_sender'):
+        out = subprocess.run([executable(name), '--help'], capture_output=True, text=True, timeout=60)
+        assert out.returncode == 0, out.stderr
+    assert sys.executable
