@@ -14,9 +14,10 @@ Conventions (Fig. 5.9 terms; the figure itself is not in the text, so this is ou
   of propulsion is taken as the chair-speed minimum inside the contact phase (the chair stops
   decelerating: the hand begins to drive the wheel), and thetaS is that hand position measured from
   the rearward horizontal through the hub: thetaS = 90 deg + theta(start of propulsion).
-- Push frequency = 1 / median time between contacts; chair speed = forward speed of the hub midpoint
-  (or the chair target) from smoothed finite differences; Table 5.3 statistics over the complete
-  push cycles (first to last contact), or the whole run with fewer than two pushes.
+- Push frequency = (pushes - 1) / (last contact - first contact) of a side; chair speed = forward
+  speed of the hub midpoint (or the chair target) from smoothed finite differences; Table 5.3
+  statistics over the complete push cycles (first to last contact), or the whole run with fewer than
+  two pushes.
 - Left/right synchronisation: the lag that maximises the normalised cross-correlation of the left
   and right hand angles (positive: the right hand is behind the left), also as a phase in degrees.
 - Stroke pattern (heuristic, after the literature's classes cited in sec. 5.2.9, MASON [79]): the
@@ -34,7 +35,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import savgol_filter
 
-from mocap_bridge.joints import SIDES, ArmKinematics, arm_kinematics, body_filled, chair_frame, motion_span
+from mocap_bridge.joints import (
+    SIDES,
+    ArmKinematics,
+    arm_kinematics,
+    chair_frame,
+    motion_span,
+    position_filled,
+    uniform,
+)
 from mocap_bridge.recording import Recording
 
 
@@ -120,11 +129,8 @@ def derivative(x: np.ndarray, rate: float, seconds: float) -> np.ndarray:
 def chair_speed(rec: Recording, cfg: AnalysisConfig) -> np.ndarray:
     """Forward speed (m/s) of the hub midpoint (or the chair target) along the chair's x axis."""
     frame = chair_frame(rec, max_gap=0.5)
-    wheels = [body_filled(rec, f'wheel_{s}', 0.5) for s in SIDES]
-    if all(w is not None for w in wheels):
-        p = 0.5 * (wheels[0].position + wheels[1].position)
-    else:
-        p = frame.origin
+    wheels = [position_filled(rec, f'wheel_{s}', 0.5) for s in SIDES]
+    p = 0.5 * (wheels[0] + wheels[1]) if all(w is not None for w in wheels) else frame.origin
     p = _nan_interp(p, rec.t)
     v = derivative(p, rec.rate, cfg.smooth_window * 2)
     x_axis = frame.rotation[:, :, 0]
@@ -255,6 +261,7 @@ def lag_by_xcorr(a: np.ndarray, b: np.ndarray, rate: float, max_lag: float) -> f
 def analyze(rec: Recording, cfg: AnalysisConfig | None = None) -> PropulsionResult:
     """The whole ch. 5 analysis of one run."""
     cfg = cfg or AnalysisConfig()
+    rec = uniform(rec)
     if len(rec) < 10:
         raise ValueError('the recording is too short to analyse')
     frame = chair_frame(rec)
@@ -262,7 +269,7 @@ def analyze(rec: Recording, cfg: AnalysisConfig | None = None) -> PropulsionResu
     rate = rec.rate
     sides: dict[str, SideResult] = {}
     for side in SIDES:
-        if f'hand_{side}' not in rec.bodies:
+        if position_filled(rec, f'hand_{side}', cfg.max_gap) is None:
             continue
         arm = arm_kinematics(rec, frame, side, cfg.max_gap)
         if arm.wheel_angle is not None:
@@ -275,7 +282,8 @@ def analyze(rec: Recording, cfg: AnalysisConfig | None = None) -> PropulsionResu
             seg = (rec.t > p.t_release) & (rec.t < nxt.t_contact)
             p.pattern = classify_recovery(rho[seg], p.radius, cfg.arc_tol)
         contacts = np.array([p.t_contact for p in pushes])
-        freq = 1.0 / float(np.median(np.diff(contacts))) if len(contacts) >= 2 else float('nan')
+        # mean period over the run (first to last contact): not quantised to frames like single cycles
+        freq = (len(contacts) - 1) / float(contacts[-1] - contacts[0]) if len(contacts) >= 2 else float('nan')
         ms, pts = motion_span(arm.hand_xz)
         sms, _ = motion_span(arm.shoulder_xz)
         votes = Counter(p.pattern for p in pushes if p.pattern)
@@ -291,7 +299,8 @@ def analyze(rec: Recording, cfg: AnalysisConfig | None = None) -> PropulsionResu
                        t0, t1)
     result = PropulsionResult(rec.t, speed, stats, sides)
     if len(sides) == 2:
-        f = np.nanmean([s.push_frequency for s in sides.values()])
+        freqs = [s.push_frequency for s in sides.values() if np.isfinite(s.push_frequency)]
+        f = float(np.mean(freqs)) if freqs else float('nan')
         max_lag = 0.5 / f if np.isfinite(f) and f > 0 else 1.0
         left, right = sides['left'].theta_deg[span], sides['right'].theta_deg[span]
         result.lag = lag_by_xcorr(left - _trend(left), right - _trend(right), rate, max_lag)

@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+import csv
+import warnings
+
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from mocap_bridge.analyze_cli import main as analyze_main
 from mocap_bridge.joints import fill_gaps, motion_span
 from mocap_bridge.npz_recording import load_npz, save_npz
 from mocap_bridge.propulsion import analyze, classify_recovery, lag_by_xcorr
+from mocap_bridge.recording import BodyTrack, Recording
 from mocap_bridge.synthetic import PATTERNS, SyntheticConfig, generate
 
 ANGLE_TOL = 2.0  # deg, thetaC/thetaR at 60 Hz for a slow run (one frame of rim rotation is ~2.6 deg)
@@ -162,3 +168,173 @@ def test_npz_round_trip_and_cli(tmp_path, capsys):
     assert all((out / p).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' for p in pngs)
     assert (tmp_path / 'p.csv').read_text().startswith('side,n,')
     assert analyze_main([str(tmp_path / 'missing.npz'), '--no-plots']) == 2
+
+
+def _rot(axis: np.ndarray, angle: float) -> np.ndarray:
+    k = np.asarray(axis, float) / np.linalg.norm(axis)
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(angle) * kx + (1 - np.cos(angle)) * kx @ kx
+
+
+def test_wheel_target_off_the_axle_in_any_mounting_gives_the_same_result(slow):
+    rec, _, res = slow
+    mount = _rot([0.3, -1.0, 0.5], 1.1)  # target axes fixed on the wheel, arbitrary
+    offset = np.array([0.12, 0.0, -0.05])  # target 13 cm from the hub, on the wheel
+    bodies = dict(rec.bodies)
+    for side in ('left', 'right'):
+        w = rec.bodies[f'wheel_{side}']
+        pos = w.position + np.einsum('nij,j->ni', w.rotation, offset)
+        bodies[f'wheel_{side}'] = BodyTrack(pos, w.rotation @ mount, w.tracked, w.quality)
+    moved = analyze(Recording(rec.t, bodies))
+    for side in ('left', 'right'):
+        np.testing.assert_allclose(moved.sides[side].arm.hub, res.sides[side].arm.hub, atol=1e-6)
+        a = [(p.contact_deg, p.release_deg) for p in moved.sides[side].pushes]
+        b = [(p.contact_deg, p.release_deg) for p in res.sides[side].pushes]
+        np.testing.assert_allclose(a, b, atol=1e-6)
+
+
+def test_marker_only_capture_without_chair_body(slow):
+    """TRC/C3D-style data: positions only; chair frame from the hubs, wheel rate from the speed."""
+    rec, truth, _ = slow
+    keep = [n for n in rec.bodies if n != 'chair']
+    markers = {n: rec.bodies[n].position for n in keep}
+    res = analyze(Recording(rec.t, {}, markers))
+    c = truth.config
+    for side in ('left', 'right'):
+        s = res.sides[side]
+        assert s.arm.wheel_angle is None
+        assert len(s.pushes) >= len(truth.contact_times[side]) - 1
+        for p in s.pushes:
+            assert p.contact_deg == pytest.approx(c.contact_angle_deg, abs=ANGLE_TOL)
+            assert p.release_deg == pytest.approx(c.release_angle_deg, abs=ANGLE_TOL)
+        np.testing.assert_allclose(s.arm.elbow_deg, truth.elbow_deg[side], atol=1e-9)
+    assert res.speed_stats.mean == pytest.approx(c.mean_speed, abs=SPEED_TOL)
+
+
+def test_missing_targets_are_clean_errors_or_skipped_sides(tmp_path, capsys):
+    rec, _ = generate(SyntheticConfig(duration=3.0))
+    no_frame = Recording(rec.t, {n: b for n, b in rec.bodies.items() if n not in ('chair', 'wheel_left')})
+    with pytest.raises(ValueError, match='chair frame'):
+        analyze(no_frame)
+    one_side = Recording(rec.t, {n: b for n, b in rec.bodies.items() if not n.endswith('_right')})
+    res = analyze(one_side)
+    assert list(res.sides) == ['left'] and np.isnan(res.lag)
+    with pytest.raises(ValueError):
+        analyze(rec.take(slice(0, 5)))
+    # a hand never tracked: that side is skipped
+    hidden = dict(rec.bodies)
+    hidden['hand_right'] = BodyTrack.empty(len(rec))
+    assert list(analyze(Recording(rec.t, hidden)).sides) == ['left']
+    bad = tmp_path / 'bad.npz'
+    np.savez(bad, x=np.zeros(3))
+    assert analyze_main([str(bad), '--no-plots']) == 2
+    assert 'not a recording' in capsys.readouterr().err
+
+
+def test_dropped_frames_and_shuffled_stamps(slow):
+    """5 % of the frames lost (gaps in t) and the rest delivered out of order: same pushes."""
+    rec, truth, _ = slow
+    rng = np.random.default_rng(5)
+    keep = np.sort(rng.choice(len(rec), size=int(0.95 * len(rec)), replace=False))
+    keep = keep[(keep > 0) & (keep < len(rec) - 1)]
+    lossy = rec.take(np.concatenate([[0], rng.permutation(keep), [len(rec) - 1]]))
+    out = analyze(lossy)
+    np.testing.assert_allclose(out.t, rec.t, atol=1e-12)
+    c = truth.config
+    for side in ('left', 'right'):
+        s = out.sides[side]
+        assert len(s.pushes) >= len(truth.contact_times[side]) - 1
+        _matched(s.pushes, truth.contact_times[side])
+        for attr, want in (('contact_deg', c.contact_angle_deg), ('release_deg', c.release_angle_deg)):
+            assert np.median([getattr(p, attr) for p in s.pushes]) == pytest.approx(want, abs=ANGLE_TOL)
+    assert out.speed_stats.mean == pytest.approx(c.mean_speed, abs=SPEED_TOL)
+
+
+def test_cli_on_a_recorded_dtrack_stream(tmp_path, capsys):
+    """Synthetic run -> DTrack2 datagrams (mm, column-wise rotations) -> log file -> mocap_analyze."""
+    sources = pytest.importorskip('mocap_bridge.sources')
+    if not hasattr(sources, 'recording_to_datagrams'):
+        pytest.skip('mocap_bridge.sources has no DTrack writer yet')
+    rec, truth = generate(SyntheticConfig(duration=4.0))
+    ids = {name: k for k, name in enumerate(sorted(rec.bodies))}
+    log = tmp_path / 'run.dtrack'
+    datagrams = sources.recording_to_datagrams(rec, ids)
+    sources.write_dtrack_log(log, [(float(t), d) for t, d in zip(rec.t, datagrams, strict=True)])
+    renames = [f'--rename=body{k}={name}' for name, k in ids.items()]
+    assert analyze_main([str(log), '--no-plots', '--csv', str(tmp_path / 'p.csv'), *renames]) == 0
+    out = capsys.readouterr().out
+    assert 'stroke pattern (heuristic): single_looping' in out
+    rows = list(csv.DictReader((tmp_path / 'p.csv').open()))
+    assert rows
+    for r in rows:
+        assert float(r['theta_C']) == pytest.approx(truth.config.contact_angle_deg, abs=ANGLE_TOL)
+        assert float(r['theta_R']) == pytest.approx(truth.config.release_angle_deg, abs=ANGLE_TOL)
+
+
+def test_ramp_gives_the_same_chair_frame_result(slow):
+    """Sec. 5.2.7: on a 9 deg ramp the analysis, done in the chair frame, sees the flat-ground run."""
+    _, _, flat = slow
+    ramp = analyze(generate(SyntheticConfig(incline_deg=9.0))[0])
+    for side in ('left', 'right'):
+        np.testing.assert_allclose(ramp.sides[side].arm.elbow_deg, flat.sides[side].arm.elbow_deg, atol=1e-9)
+        np.testing.assert_allclose([p.contact_deg for p in ramp.sides[side].pushes],
+                                   [p.contact_deg for p in flat.sides[side].pushes], atol=1e-6)
+    assert ramp.speed_stats.mean == pytest.approx(flat.speed_stats.mean, abs=1e-9)
+
+
+_NAMES = ['chair', 'wheel_left', 'wheel_right', 'hand_left', 'shoulder_left', 'upper_arm_left',
+          'forearm_left', 'waist']
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(0, 80), nan_fraction=st.floats(0.0, 1.0),
+       scale=st.sampled_from([1e-6, 1.0, 1e3, 1e12]))
+def test_random_recordings_give_a_result_or_a_value_error(seed, n, nan_fraction, scale):
+    """Random positions/rotations, NaNs, untracked frames, jittery stamps: never an unexpected crash."""
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.uniform(0, 2, n)) if rng.random() < 0.5 else np.arange(n) / 60.0
+    bodies = {}
+    for name in _NAMES[:rng.integers(0, len(_NAMES) + 1)]:
+        pos = rng.normal(0, scale, (n, 3))
+        pos[rng.random(n) < nan_fraction] = np.nan
+        bodies[name] = BodyTrack(pos, rng.normal(0, 1, (n, 3, 3)), rng.random(n) > nan_fraction / 2,
+                                 rng.random(n))
+    try:
+        res = analyze(Recording(t, bodies))
+    except ValueError:
+        return
+    for s in res.sides.values():
+        assert all(p.t_contact <= p.t_release for p in s.pushes)
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1))
+def test_damaged_real_runs_never_crash_and_never_warn(seed):
+    """A run with long occlusions of every target and 2 % of 1 m position spikes."""
+    rng = np.random.default_rng(seed)
+    base, _ = _short_run()
+    bodies = {}
+    for name, b in base.bodies.items():
+        pos, tracked = b.position.copy(), b.tracked.copy()
+        a = rng.integers(0, len(pos))
+        tracked[a:a + rng.integers(0, 200)] = False
+        spikes = rng.random(len(pos)) < 0.02
+        pos[spikes] += rng.normal(0, 1.0, (int(spikes.sum()), 3))
+        bodies[name] = BodyTrack(pos, b.rotation, tracked, b.quality)
+    with warnings.catch_warnings():
+        warnings.simplefilter('error', RuntimeWarning)
+        try:
+            res = analyze(Recording(base.t, bodies))
+        except ValueError:
+            return
+    for s in res.sides.values():
+        assert all(p.t_contact <= p.t_release for p in s.pushes)
+
+
+_SHORT: list = []
+
+
+def _short_run():
+    if not _SHORT:
+        _SHORT.append(generate(SyntheticConfig(duration=3.0)))
+    return _SHORT[0]
