@@ -32,6 +32,11 @@ from mecanum_bringup.pathplot import path_from_messages
 from mecanum_bringup.teleop_script import THESIS_SIMPLE_TRAJECTORIES, ideal_poses
 
 TOPICS = ['cmd_vel', 'odom', 'ground_truth', 'wheel_commands', 'joint_states']
+# On a loaded machine the sim_stack process stalls for a few hundred ms at times; sim_node's own
+# wheel-command timeout (0.5 s, judged on wall time before the queued commands are taken) then
+# zeroes the wheels for the catch-up. The bag streams commands at 20 Hz and ends with a zero
+# command, so a longer timeout changes nothing else (it applies to both nodes of the process).
+SIM_ARGS = ('--ros-args', '-p', 'cmd_timeout:=2.0')
 
 
 def angle_diff(a: float, b: float) -> float:
@@ -42,7 +47,7 @@ def angle_diff(a: float, b: float) -> float:
 def recorded(tmp_path_factory):
     """One session for all the judgements below (the run is the expensive part)."""
     with session(tmp_path_factory.mktemp('sim')) as (processes, probe, tmp):
-        processes.start('sim_stack')
+        processes.start('sim_stack', *SIM_ARGS)
         return play_and_record(processes, probe, tmp / 'bag', 'teleop_thesis', TOPICS,
                                ready_publishers=['/odom', '/ground_truth', '/wheel_commands'],
                                cmd_subscribers={'/cmd_vel': 2})

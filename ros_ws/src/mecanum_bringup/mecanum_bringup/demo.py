@@ -185,10 +185,11 @@ def run_demo(out_dir: Path, *, storage: str = 'mcap', namespace: str = '', start
         node.destroy_node()
         if stack is not None:
             stack.stop()
-    recorded = deserialize_all(bag, [f'{ns}/ground_truth', f'{ns}/odom'])
+    recorded = deserialize_all(bag, [f'{ns}/ground_truth', f'{ns}/odom', f'{ns}/cmd_vel'])
     truth = path_from_messages(recorded.get(f'{ns}/ground_truth', []))
     odom = path_from_messages(recorded.get(f'{ns}/odom', []))
-    marks, t = [], 0.0
+    moving = [s for s, m in recorded.get(f'{ns}/cmd_vel', []) if m.linear.x or m.linear.y or m.angular.z]
+    marks, t = [], (moving[0] * 1e-9 - truth.t[0]) if moving and len(truth) else 0.0
     for segment in segments if not manual else ():
         marks.append((segment.name, t))
         t += segment.duration

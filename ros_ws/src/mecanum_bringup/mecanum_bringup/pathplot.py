@@ -73,7 +73,9 @@ def path_from_messages(stamped: Iterable[tuple[int, object]], use_header_stamp: 
 
 def plot_paths(paths: Sequence[tuple[str, Path2D]], png: Path | str, title: str,
                marks: Sequence[tuple[str, float]] = ()) -> Path:
-    """PNG of the paths in the x-y plane (equal axes) with heading arrows and the marked times."""
+    """PNG of the paths in the x-y plane (equal axes) with heading arrows, and yaw over time.
+
+    ``marks``: (label, t) with t in s since the first sample of the first path."""
     import matplotlib
 
     matplotlib.use('Agg')
