@@ -9,6 +9,7 @@
    and how to drive the vehicle yourself.
 
     drive_demo [--out DIR] [--storage mcap|sqlite3] [--namespace NS] [--no-stack] [--manual]
+               [--stack-args "--ros-args -p cmd_timeout:=2.0"]
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import argparse
 import contextlib
 import math
 import os
+import shlex
 import shutil
 import signal
 import subprocess
@@ -149,7 +151,7 @@ def run_demo(out_dir: Path, *, storage: str = 'mcap', namespace: str = '', start
     if start_stack:
         argv = [find_executable('mecanum_dynamics_sim', 'sim_stack'), *stack_args]
         if ns:
-            argv += ['--ros-args', '-r', f'__ns:={ns}']
+            argv += [*([] if '--ros-args' in stack_args else ['--ros-args']), '-r', f'__ns:={ns}']
         stack = Stack(argv, run_dir / 'sim_stack.log')
     node = rclpy.create_node('drive_demo', namespace=ns or None)
     writer = BagWriter(bag, storage)
@@ -249,6 +251,8 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     parser.add_argument('--manual', action='store_true',
                         help='no script: record while you drive, Ctrl-C ends')
     parser.add_argument('--startup-timeout', type=float, default=90.0)
+    parser.add_argument('--stack-args', default='',
+                        help='arguments for sim_stack, e.g. "--ros-args -p cmd_timeout:=2.0"')
     return parser.parse_args(argv)
 
 
@@ -262,7 +266,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         result = run_demo(out, storage=args.storage, namespace=args.namespace,
                           start_stack=not args.no_stack, manual=args.manual,
-                          startup_timeout=args.startup_timeout)
+                          startup_timeout=args.startup_timeout, stack_args=shlex.split(args.stack_args))
     except (TimeoutError, RuntimeError, FileNotFoundError) as error:
         print(f'drive_demo: {error}', file=sys.stderr, flush=True)
         return 1
