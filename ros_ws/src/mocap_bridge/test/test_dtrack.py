@@ -104,7 +104,8 @@ def test_quality_minus_one_is_never_a_pose():
 
 def test_3d_markers_and_6di_hybrid_bodies():
     f = parse_frame('fr 2\n3d 2 [1 1.000][1000.0 -2000.0 500.5] [7 0.800][1.000 2.000 3.000]\n'
-                    '6di 2 [0 2 0.120][1000.0 0.0 0.0][1 0 0 0 1 0 0 0 1] [1 0 0.000][0 0 0][1 0 0 0 1 0 0 0 1]\n')
+                    '6di 2 [0 2 0.120][1000.0 0.0 0.0][1 0 0 0 1 0 0 0 1] '
+                    '[1 0 0.000][0 0 0][1 0 0 0 1 0 0 0 1]\n')
     assert f.errors == []
     assert [m.id for m in f.markers] == [1, 7]
     np.testing.assert_allclose(f.markers[0].position, [1.0, -2.0, 0.5005])
@@ -166,7 +167,8 @@ def test_repeated_ids_and_lines():
 
 @pytest.mark.parametrize('data', [None, 12, b'', b'\x00\xff' * 50, '6d', '6d -1', '6d 99999999999 [0 1]',
                                   '6d 2 [0 1.0][1 2 3][1 0 0 0 1 0 0 0 1', 'fr -3\nts nan\nts2 1 2000000',
-                                  '6d 1 [0 1.0][1e400 0 0][1 0 0 0 1 0 0 0 1]', '6d 1 [nan 1.0][0 0 0][1 0 0 0 1 0 0 0 1]',
+                                  '6d 1 [0 1.0][1e400 0 0][1 0 0 0 1 0 0 0 1]',
+                                  '6d 1 [nan 1.0][0 0 0][1 0 0 0 1 0 0 0 1]',
                                   '3d 1 [1 1.0][inf 0 0]', '6d 1 [[0 1.0]][0 0 0][1 0 0 0 1 0 0 0 1]'])
 def test_hostile_examples(data):
     f = parse_frame(data)
@@ -200,7 +202,7 @@ _BASE = format_frame(
             (2, 0.7, np.array([1.0, 2.0, 3.0]), rot_x(2.0))],
     markers=[(1, 1.0, np.array([0.5, 0.5, 0.5])), (2, 1.0, np.array([-1.0, 0.0, 2.0]))],
     hybrids=[(0, 2, 0.1, np.array([0.0, 0.0, 1.0]), rot_z(-1.0))])
-_ALPHABET = list('0123456789.-+ e[]\n\r\tx') + ['nan', 'inf', '-1', '6d', '3d', ' [', '] ', '][']
+_ALPHABET = [*list('0123456789.-+ e[]\n\r\tx'), 'nan', 'inf', '-1', '6d', '3d', ' [', '] ', '][']
 
 
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -220,7 +222,7 @@ def test_mutated_frames_never_raise_and_fast_equals_reference(edits):
 @given(st.integers(0, 2), st.sampled_from(['-1.000', '-1', '-0.5']))
 def test_quality_set_negative_never_tracked(index, quality):
     lines = _BASE.split('\r\n')
-    six = [i for i, line in enumerate(lines) if line.startswith('6d ')][0]
+    six = next(i for i, line in enumerate(lines) if line.startswith('6d '))
     records = lines[six].split(' [')
     head, recs = records[0], records[1:]
     rec = recs[index]  # 'id q][x y z][b0 .. b8]'

@@ -51,7 +51,8 @@ def body_recording(n: int = 90) -> Recording:
     tracked = np.ones(n, bool)
     tracked[20:25] = False
     quality = np.where(tracked, 1.0, -1.0)
-    bodies = {'chair': BodyTrack(pos, rot, tracked, quality, 18), 'hand_right': BodyTrack(pos + 0.5, rot, np.ones(n, bool), np.ones(n), 9)}
+    bodies = {'chair': BodyTrack(pos, rot, tracked, quality, 18),
+              'hand_right': BodyTrack(pos + 0.5, rot, np.ones(n, bool), np.ones(n), 9)}
     return Recording(t, bodies, {}, np.arange(100, 100 + n))
 
 
@@ -67,7 +68,8 @@ def test_dtrack_log_round_trip_with_hostile_bytes(tmp_path):
 
 def test_dtrack_log_damage_is_reported_and_skipped():
     good = b'@ 1.0 5\nfr 1\n\n'
-    content = b'# dtrack-log 1\n' + good + b'@ garbage header\nxx\n' + b'@ 2.0 5\nfr 2\n\n' + b'@ 3.0 500\nfr 3\n'
+    content = (b'# dtrack-log 1\n' + good + b'@ garbage header\nxx\n' + b'@ 2.0 5\nfr 2\n\n'
+               + b'@ 3.0 500\nfr 3\n')
     result = parse_dtrack_log(content)
     assert [d for _, d in result.datagrams] == [b'fr 1\n', b'fr 2\n']
     assert len(result.errors) == 2  # the damaged header and the truncated last record
@@ -123,8 +125,9 @@ def test_csv_round_trip(tmp_path):
 def test_udp_from_the_sender_process_with_gaps():
     with UdpSource('127.0.0.1', 0) as source:
         sender = subprocess.Popen([executable('dtrack_sender'), '--port', str(source.port), '--rate', '300',
-                                   '--frames', '60', '--bodies', '20', '--markers', '50', '--skip-every', '20',
-                                   '--delay', '0.3'], stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+                                   '--frames', '60', '--bodies', '20', '--markers', '50',
+                                   '--skip-every', '20', '--delay', '0.3'],
+                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         frames = []
         while len(frames) < 60:
             item = source.receive(timeout=20.0)
