@@ -2,20 +2,20 @@
 
     mocap_analyze RUN.npz --out DIR            # a Recording archive (npz_recording)
     mocap_analyze --synthetic single_looping --out DIR [--save-synthetic run.npz]
-    mocap_analyze RUN.dtrack --rename body3=hand_left --rename body4=hand_right
+    mocap_analyze RUN.dtrack --names config/thesis_targets.yaml --out DIR
+    mocap_analyze RUN.trc --rename RHAND=hand_right --rename LHAND=hand_left
 
 Prints the per-push table (thetaC, thetaR, thetaP, thetaS, cycle and push times, stroke pattern),
 push frequency, motion span, chair speed max/min/mean (Table 5.3), left/right lag and the run's
 stroke pattern; writes <prefix>_paths.png, <prefix>_joint_angles.png, <prefix>_push_angles.png and,
 with --csv, the push table. Other formats (recorded DTrack streams, C3D, TRC, CSV) are read with
-``mocap_bridge.sources.read_recording``; DTrack bodies without names are ``body<id>``: --rename them.
+``mocap_bridge.sources.read_recording``; DTrack bodies are named by --names (else ``body<id>``).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
-import importlib
 import sys
 from pathlib import Path
 
@@ -25,21 +25,22 @@ from mocap_bridge.recording import Recording
 from mocap_bridge.synthetic import PATTERNS, SyntheticConfig, generate
 
 
-def load_recording(path: Path, fmt: str = 'auto') -> Recording:
-    """A recorded run: an .npz archive here, any other format through ``mocap_bridge.sources``
-    (recorded DTrack streams, C3D, TRC, CSV)."""
+def load_recording(path: Path, fmt: str = 'auto', names: str = '') -> Recording:
+    """A recorded run: an .npz archive here, any other format (recorded DTrack streams, C3D, TRC,
+    CSV) through ``mocap_bridge.sources``; ``names`` as mocap_to_bag's --names (a params YAML with
+    body_names, e.g. config/thesis_targets.yaml, or a comma list; index = DTrack id)."""
     if fmt == 'npz' or (fmt == 'auto' and path.suffix == '.npz'):
         return load_npz(path)
     if not path.exists():
         raise OSError(f'no file {path}')
-    try:
-        sources = importlib.import_module('mocap_bridge.sources')
-    except ImportError:
-        sources = None
-    reader = getattr(sources, 'read_recording', None)
-    if reader is None:
-        raise ValueError(f'{path}: only .npz recordings can be read here (no mocap_bridge.sources reader)')
-    return reader(path, fmt)
+    from mocap_bridge.sources import read_recording
+
+    ids: dict[int, str] = {}
+    if names:
+        from mocap_bridge.to_bag import load_names
+
+        ids = load_names(names)
+    return read_recording(path, fmt, ids or None)
 
 
 def format_report(result: PropulsionResult) -> str:
@@ -81,6 +82,8 @@ def main(argv: list[str] | None = None) -> int:
                     help='input format (auto: by suffix; DTrack logs otherwise)')
     ap.add_argument('--synthetic', choices=PATTERNS, help='analyse a synthetic run with this stroke pattern')
     ap.add_argument('--save-synthetic', type=Path, help='also write the synthetic run as .npz')
+    ap.add_argument('--names', default='', help='DTrack body names: a params YAML with body_names '
+                    '(config/thesis_targets.yaml) or a comma list, index = DTrack id')
     ap.add_argument('--rename', action='append', default=[], metavar='OLD=NEW', help='rename a body')
     ap.add_argument('--out', type=Path, default=Path('.'), help='directory for the PNGs (default: .)')
     ap.add_argument('--prefix', default='propulsion')
@@ -97,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
             if args.save_synthetic:
                 save_npz(rec, args.save_synthetic)
         elif args.run is not None:
-            rec = load_recording(args.run, args.format)
+            rec = load_recording(args.run, args.format, args.names)
         else:
             ap.error('give a recorded run or --synthetic PATTERN')
         names = dict(r.split('=', 1) for r in args.rename)

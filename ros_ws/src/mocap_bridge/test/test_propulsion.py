@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import csv
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mocap_bridge.analyze_cli import main as analyze_main
@@ -251,24 +253,29 @@ def test_dropped_frames_and_shuffled_stamps(slow):
 
 
 def test_cli_on_a_recorded_dtrack_stream(tmp_path, capsys):
-    """Synthetic run -> DTrack2 datagrams (mm, column-wise rotations) -> log file -> mocap_analyze."""
-    sources = pytest.importorskip('mocap_bridge.sources')
-    if not hasattr(sources, 'recording_to_datagrams'):
-        pytest.skip('mocap_bridge.sources has no DTrack writer yet')
+    """Synthetic run -> DTrack2 datagrams (mm, column-wise rotations) with the ids of the shipped
+    config/thesis_targets.yaml -> recorded log -> mocap_analyze --names that file."""
+    from mocap_bridge.sources import recording_to_datagrams, write_dtrack_log
+
+    params = Path(__file__).resolve().parents[1] / 'config' / 'thesis_targets.yaml'
+    order = yaml.safe_load(params.read_text())['/**']['ros__parameters']['body_names']
     rec, truth = generate(SyntheticConfig(duration=4.0))
-    ids = {name: k for k, name in enumerate(sorted(rec.bodies))}
+    assert set(rec.bodies) <= set(order)  # the synthetic run uses the shipped target names
+    ids = {name: order.index(name) for name in rec.bodies}
     log = tmp_path / 'run.dtrack'
-    datagrams = sources.recording_to_datagrams(rec, ids)
-    sources.write_dtrack_log(log, [(float(t), d) for t, d in zip(rec.t, datagrams, strict=True)])
-    renames = [f'--rename=body{k}={name}' for name, k in ids.items()]
-    assert analyze_main([str(log), '--no-plots', '--csv', str(tmp_path / 'p.csv'), *renames]) == 0
+    datagrams = recording_to_datagrams(rec, ids)
+    write_dtrack_log(log, [(float(t), d) for t, d in zip(rec.t, datagrams, strict=True)])
+    csv_path = tmp_path / 'p.csv'
+    assert analyze_main([str(log), '--no-plots', '--csv', str(csv_path), '--names', str(params)]) == 0
     out = capsys.readouterr().out
     assert 'stroke pattern (heuristic): single_looping' in out
-    rows = list(csv.DictReader((tmp_path / 'p.csv').open()))
-    assert rows
+    rows = list(csv.DictReader(csv_path.open()))
+    assert len(rows) >= 6
     for r in rows:
         assert float(r['theta_C']) == pytest.approx(truth.config.contact_angle_deg, abs=ANGLE_TOL)
         assert float(r['theta_R']) == pytest.approx(truth.config.release_angle_deg, abs=ANGLE_TOL)
+    # without names the bodies are body<id>: nothing to analyse is a clean error
+    assert analyze_main([str(log), '--no-plots']) == 2
 
 
 def test_ramp_gives_the_same_chair_frame_result(slow):
