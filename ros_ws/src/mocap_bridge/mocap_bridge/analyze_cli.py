@@ -7,20 +7,22 @@
 
 Prints the per-push table (thetaC, thetaR, thetaP, thetaS, cycle and push times, stroke pattern),
 push frequency, motion span, chair speed max/min/mean (Table 5.3), left/right lag and the run's
-stroke pattern; writes <prefix>_paths.png, <prefix>_joint_angles.png, <prefix>_push_angles.png and,
-with --csv, the push table. Other formats (recorded DTrack streams, C3D, TRC, CSV) are read with
-``mocap_bridge.sources.read_recording``; DTrack bodies are named by --names (else ``body<id>``).
+stroke pattern (--json: the same as JSON); writes <prefix>_paths.png, <prefix>_joint_angles.png,
+<prefix>_push_angles.png and, with --csv, the push table. Other formats (recorded DTrack streams,
+C3D, TRC, CSV) are read with ``mocap_bridge.sources.read_recording``; DTrack bodies are named by
+--names (else ``body<id>``).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import json
 import sys
 from pathlib import Path
 
 from mocap_bridge.npz_recording import load_npz, save_npz
-from mocap_bridge.propulsion import AnalysisConfig, PropulsionResult, analyze, push_table
+from mocap_bridge.propulsion import AnalysisConfig, PropulsionResult, analyze, push_table, summary
 from mocap_bridge.recording import Recording
 from mocap_bridge.synthetic import PATTERNS, SyntheticConfig, generate
 
@@ -88,6 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--out', type=Path, default=Path('.'), help='directory for the PNGs (default: .)')
     ap.add_argument('--prefix', default='propulsion')
     ap.add_argument('--csv', type=Path, help='write the per-push table as CSV')
+    ap.add_argument('--json', type=Path, help='write the results (speeds, lag, pattern, pushes) as JSON')
     ap.add_argument('--no-plots', action='store_true')
     ap.add_argument('--start', type=float, help='analyse from this time (s)')
     ap.add_argument('--end', type=float, help='analyse up to this time (s)')
@@ -120,6 +123,8 @@ def main(argv: list[str] | None = None) -> int:
             w = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else ['side'])
             w.writeheader()
             w.writerows(rows)
+    if args.json:
+        args.json.write_text(json.dumps(summary(result), indent=1) + '\n')
     if not args.no_plots:
         from mocap_bridge.propulsion_plots import plot_all
         title = str(args.run.name) if args.run else f'synthetic {args.synthetic}'

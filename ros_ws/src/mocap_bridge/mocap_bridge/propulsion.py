@@ -335,3 +335,22 @@ def push_table(result: PropulsionResult) -> list[dict]:
                          'theta_S': p.start_deg, 'cycle_s': nxt - p.t_contact,
                          'push_s': p.t_release - p.t_contact, 'pattern': p.pattern or '-'})
     return rows
+
+
+def summary(result: PropulsionResult) -> dict:
+    """The run's numbers as plain JSON-able values (NaN becomes None)."""
+
+    def num(x: float) -> float | None:
+        return float(x) if np.isfinite(x) else None
+
+    st = result.speed_stats
+    return {
+        'speed': {'max': num(st.max), 'min': num(st.min), 'mean': num(st.mean), 't0': st.t0, 't1': st.t1},
+        'lag_s': num(result.lag), 'lag_phase_deg': num(result.lag_phase_deg),
+        'contact_lag_s': num(result.contact_lag), 'pattern': result.pattern,
+        'sides': {name: {'rd': s.rd, 'pushes': len(s.pushes), 'push_frequency_hz': num(s.push_frequency),
+                         'motion_span_m': num(s.motion_span), 'shoulder_span_m': num(s.shoulder_span),
+                         'pattern': s.pattern} for name, s in result.sides.items()},
+        'push_table': [{k: (num(v) if isinstance(v, float) else v) for k, v in row.items()}
+                       for row in push_table(result)],
+    }

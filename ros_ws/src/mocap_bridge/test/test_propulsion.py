@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import warnings
 from pathlib import Path
 
@@ -169,6 +170,12 @@ def test_npz_round_trip_and_cli(tmp_path, capsys):
     assert pngs == ['propulsion_joint_angles.png', 'propulsion_paths.png', 'propulsion_push_angles.png']
     assert all((out / p).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' for p in pngs)
     assert (tmp_path / 'p.csv').read_text().startswith('side,n,')
+    assert analyze_main([str(path), '--no-plots', '--json', str(tmp_path / 'r.json')]) == 0
+    summary = json.loads((tmp_path / 'r.json').read_text())
+    assert summary['pattern'] == 'single_looping'
+    assert summary['speed']['mean'] == pytest.approx(0.81, abs=0.01)
+    assert summary['sides']['left']['push_frequency_hz'] == pytest.approx(1.0, rel=0.02)
+    assert summary['push_table'][0]['theta_C'] == pytest.approx(-55.0, abs=ANGLE_TOL)
     assert analyze_main([str(tmp_path / 'missing.npz'), '--no-plots']) == 2
 
 
