@@ -206,14 +206,17 @@ def _fast_values(kind: bytes, n: int, body: bytes) -> np.ndarray | None:
     by 10**(digits after the dot): the correctly rounded value, the same as float() gives.
     """
     # a '-' must start a token: drop those, any other '-' ('1-2') then breaks the skeleton
-    skeleton = body.translate(None, _SKELETON_DELETE).replace(b' -', b' ').replace(b'[-', b'[')
+    skeleton = body.replace(b' -', b' ').replace(b'[-', b'[').translate(None, _SKELETON_DELETE)
     for variant, (_, width, columns) in enumerate(_FAST[kind]):
         accepted, flat_dotted = _canonical(kind, n, variant)
         if skeleton not in accepted:
             continue
-        if _LONG in body.translate(_DIGITS_TO_0):
+        if _LONG in body.translate(_DIGITS_TO_0) or b'-[' in body:
+            return None  # 16+ digit numbers, or a stray '-' before a block (the SDK skips it)
+        try:
+            ints = np.fromstring(body.translate(_TO_INTS, b'.'), dtype=np.int64, sep=' ')
+        except ValueError:  # numpy 2 raises where older numpy stopped with a warning
             return None
-        ints = np.fromstring(body.translate(_TO_INTS, b'.'), dtype=np.int64, sep=' ')
         if ints.size != n * width:
             return None  # a digitless token ('-', '.') stopped the conversion
         chars = np.frombuffer(body + _PAD, np.uint8)
@@ -320,7 +323,11 @@ def _poses(values: np.ndarray, tracked: np.ndarray, kind: str, errors: list[str]
         return np.zeros((0, 3)), np.zeros((0, 3, 3)), np.zeros(0, bool)
     # b0..b8 column-wise: the rows of the row-major reshape are the columns of R
     columns = values[:, -9:].reshape(n, 3, 3)
-    gram = np.matmul(columns, columns.transpose(0, 2, 1))
+    if np.abs(values).max() < 1e100:
+        gram = np.matmul(columns, columns.transpose(0, 2, 1))
+    else:  # hostile magnitudes: overflow to inf/nan is fine (invalid), just not the warnings
+        with np.errstate(over='ignore', invalid='ignore'):
+            gram = np.matmul(columns, columns.transpose(0, 2, 1))
     gram -= _EYE
     position = values[:, -12:-9]
     valid = ((np.abs(gram, out=gram).reshape(n, 9).max(axis=1) <= ORTHO_TOL)
