@@ -1,0 +1,193 @@
+"""mocap_node as a real process fed by the dtrack_sender process over UDP; mocap_to_bag read back."""
+
+from __future__ import annotations
+
+import socket
+import subprocess
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseArray, PoseStamped
+from mocap_bridge.messages import cloud_points
+from mocap_bridge.recording import BodyTrack, Recording
+from mocap_bridge.sources import recording_to_datagrams, write_c3d, write_dtrack_log
+from mocap_bridge.transforms import matrix_to_quaternion
+from nav_msgs.msg import Odometry
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import PointCloud2
+
+from conftest import executable
+
+BEST_EFFORT = QoSProfile(depth=2000, reliability=ReliabilityPolicy.BEST_EFFORT)
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(('127.0.0.1', 0))
+        return s.getsockname()[1]
+
+
+def diagnostics_values(messages: list) -> dict[str, str]:
+    for array in reversed(messages):
+        for status in array.status:
+            if 'DTrack2' in status.name:
+                return {kv.key: kv.value for kv in status.values}
+    return {}
+
+
+def send(processes, port: int, *args: str) -> None:
+    sender = processes.start('dtrack_sender', '--port', str(port), *args)
+    assert sender.wait(timeout=60) == 0
+
+
+@pytest.mark.ros
+def test_udp_60_and_300_hz_every_frame_published_gaps_and_hostile_datagrams(processes, ros_probe):
+    port = free_udp_port()
+    names = ','.join(f'b{i}' for i in range(20))
+    processes.start('mocap_node', '--ros-args', '-p', f'port:={port}', '-p', 'bind_address:=127.0.0.1',
+                    '-p', f'body_names:=[{names}]', '-p', 'vehicle_body:=b3', '-p', 'diagnostics_period:=0.2')
+    bodies = ros_probe.collect(PoseArray, 'mocap/bodies', BEST_EFFORT)
+    markers = ros_probe.collect(PointCloud2, 'mocap/markers', BEST_EFFORT)
+    b7 = ros_probe.collect(PoseStamped, 'mocap/b7/pose', BEST_EFFORT)
+    odom = ros_probe.collect(Odometry, 'mocap/vehicle/odom', BEST_EFFORT)
+    diags = ros_probe.collect(DiagnosticArray, '/diagnostics')
+    ros_probe.wait_for_publishers('mocap/bodies', timeout=30)
+    ros_probe.wait_for(lambda: len(diags) > 0, 30, 'diagnostics')
+    ros_probe.wait_for(lambda: ros_probe.node.count_subscribers('mocap/bodies') >= 1, 10, 'discovery')
+
+    send(processes, port, '--rate', '60', '--frames', '300', '--bodies', '20', '--markers', '50',
+         '--start-frame', '1', '--untracked-every', '10')
+    ros_probe.wait_for(lambda: len(bodies) >= 300 and len(markers) >= 300, 30, '300 frames at 60 Hz')
+    send(processes, port, '--rate', '300', '--frames', '300', '--bodies', '20', '--markers', '50',
+         '--start-frame', '301')
+    ros_probe.wait_for(lambda: len(bodies) >= 600 and len(markers) >= 600, 30, '300 more frames at 300 Hz')
+    # hostile datagrams: counted and skipped, the node keeps going
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        for junk in (b'\x00\xff' * 300, b'6d 1 [0 1.0][1e999 0 0][1 0 0 0 1 0 0 0 1]', b'hello', b''):
+            s.sendto(junk, ('127.0.0.1', port))
+    send(processes, port, '--rate', '300', '--frames', '100', '--bodies', '20', '--markers', '50',
+         '--start-frame', '601', '--skip-every', '25')
+    ros_probe.wait_for(lambda: len(bodies) >= 700, 30, '100 frames with skips')
+    ros_probe.wait_for(lambda: diagnostics_values(diags).get('frames') == '700', 15, 'diagnostics after all')
+    values = diagnostics_values(diags)
+
+    assert len(bodies) == 700 and len(markers) == 700  # bounded: no duplicates either
+    assert values['missed_frames'] == '3' and values['gap_events'] == '3'
+    assert int(values['hostile_datagrams']) >= 3
+    assert float(values['latency_ms_p99']) > 0.0
+    # content: body 0 untracked every 10th frame of the first run -> 19 poses there, never a zero pose
+    counts = [len(a.poses) for a in bodies]
+    assert counts[:300].count(19) == 30 and set(counts) == {19, 20}
+    assert all(len(cloud_points(m)[0]) == 50 for m in markers)
+    assert len(b7) == 700 and len(odom) == 700
+    assert all(m.header.frame_id == 'mocap' for m in b7[:10])
+    stamps = [p.header.stamp.sec + p.header.stamp.nanosec * 1e-9 for p in b7[:300]]
+    assert np.all(np.diff(stamps) > 0)
+    # vehicle ground truth: bodies of the sender move on a unit circle at 0.5 rad/s with their heading
+    # turning at 0.5 rad/s: body-frame speed 0.5 m/s sideways (+y), yaw rate 0.5 rad/s
+    twist = odom[200].twist.twist
+    assert twist.angular.z == pytest.approx(0.5, abs=0.02)
+    assert np.hypot(twist.linear.x, twist.linear.y) == pytest.approx(0.5, abs=0.02)
+
+
+def thesis_like_recording(n: int = 60) -> Recording:
+    t = np.arange(n) / 60.0
+    yaw = 0.4 * t
+    rot = np.zeros((n, 3, 3))
+    rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1], rot[:, 2, 2] = (
+        np.cos(yaw), -np.sin(yaw), np.sin(yaw), np.cos(yaw), 1.0)
+    chair = np.stack([0.8 * t, 0.1 * t, 0.25 + 0 * t], axis=1)
+    tracked = np.ones(n, bool)
+    tracked[30:33] = False
+    hand = chair + np.array([0.3, -0.2, 0.6])
+    bodies = {'hand_right': BodyTrack(hand, rot, np.ones(n, bool), np.ones(n), 9),
+              'chair': BodyTrack(chair, rot, tracked, np.where(tracked, 1.0, -1.0), 18)}
+    markers = {'m1': chair + np.array([0.0, 0.0, 1.0])}
+    return Recording(t + 1000.0, bodies, markers, np.arange(1, n + 1))
+
+
+def read_bag(path) -> dict[str, list]:
+    from rclpy.serialization import deserialize_message
+    from rosbags.rosbag2 import Reader
+
+    types = {'geometry_msgs/msg/PoseStamped': PoseStamped, 'geometry_msgs/msg/PoseArray': PoseArray,
+             'sensor_msgs/msg/PointCloud2': PointCloud2, 'nav_msgs/msg/Odometry': Odometry}
+    out: dict[str, list] = {}
+    with Reader(path) as reader:
+        for conn in reader.connections:
+            out.setdefault(conn.topic, [])
+        for conn, t_ns, raw in reader.messages():
+            msg = deserialize_message(bytes(raw), types[conn.msgtype])
+            out[conn.topic].append((t_ns, msg))
+    return out
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_mocap_to_bag_from_a_dtrack_log_equals_the_source(tmp_path, storage):
+    rec = thesis_like_recording()
+    ids = {'hand_right': 9, 'chair': 18}
+    datagrams = recording_to_datagrams(rec, ids)
+    log = tmp_path / 'run.dtrack'
+    write_dtrack_log(log, [(1_700_000_000.0 + k / 60 + 0.003, d) for k, d in enumerate(datagrams)])
+    names = ','.join('chair' if i == 18 else 'hand_right' if i == 9 else '' for i in range(19))
+    bag = tmp_path / 'bag'
+    out = subprocess.run([executable('mocap_to_bag'), str(log), '-o', str(bag), '--names', names,
+                          '--vehicle', 'chair', '--storage', storage],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    topics = read_bag(bag)
+    assert set(topics) == {'mocap/hand_right/pose', 'mocap/chair/pose', 'mocap/bodies', 'mocap/markers',
+                           'mocap/vehicle/odom'}
+    chair = rec.body('chair')
+    poses = topics['mocap/chair/pose']
+    assert len(poses) == int(chair.tracked.sum()) == 57
+    got = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for _, m in poses])
+    np.testing.assert_allclose(got, chair.position[chair.tracked], atol=1e-6)
+    q = np.array([[m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w]
+                  for _, m in poses])
+    np.testing.assert_allclose(q, matrix_to_quaternion(chair.rotation[chair.tracked]), atol=1e-6)
+    # stamps: DTrack time + the least-delayed offset; bag time = header stamp
+    t_ns, first = poses[0]
+    assert t_ns == first.header.stamp.sec * 10**9 + first.header.stamp.nanosec
+    assert len(topics['mocap/bodies']) == 60 and len(topics['mocap/vehicle/odom']) == 57
+    _, xyz = cloud_points(topics['mocap/markers'][5][1])
+    np.testing.assert_allclose(xyz[0], rec.marker('m1')[5], atol=1e-6)
+
+
+def test_mocap_to_bag_from_c3d(tmp_path):
+    rec = thesis_like_recording()
+    markers = {'RSHO': rec.marker('m1'), 'RWRA': rec.marker('m1') * 2}
+    rec = Recording(rec.t - rec.t[0], {}, markers, rec.frame_numbers)
+    write_c3d(tmp_path / 'm.c3d', rec)
+    bag = tmp_path / 'bag'
+    out = subprocess.run([executable('mocap_to_bag'), str(tmp_path / 'm.c3d'), '-o', str(bag),
+                          '--start-time', '100'], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    topics = read_bag(bag)
+    assert set(topics) == {'mocap/bodies', 'mocap/markers'}
+    clouds = topics['mocap/markers']
+    assert len(clouds) == 60
+    ids_, xyz = cloud_points(clouds[10][1])
+    np.testing.assert_array_equal(ids_, [1, 2])
+    np.testing.assert_allclose(xyz, [rec.marker('RSHO')[10], rec.marker('RWRA')[10]], atol=1e-5)
+    assert clouds[0][0] == 100 * 10**9
+
+
+@pytest.mark.ros
+def test_file_source_plays_a_recording(processes, ros_probe, tmp_path):
+    rec = thesis_like_recording()
+    log = tmp_path / 'run.dtrack'
+    write_dtrack_log(log, [(5000.0 + k / 60, d) for k, d in enumerate(recording_to_datagrams(
+        rec, {'hand_right': 9, 'chair': 18}))])
+    listed = ['chair' if i == 18 else 'hand_right' if i == 9 else '' for i in range(19)]
+    names = ','.join(f"'{n}'" for n in listed)
+    chair = ros_probe.collect(PoseStamped, 'mocap/chair/pose', BEST_EFFORT)
+    bodies = ros_probe.collect(PoseArray, 'mocap/bodies', BEST_EFFORT)
+    # wait for the probe's subscriptions to be discovered before the node starts playing
+    processes.start('mocap_node', '--ros-args', '-p', 'source:=file', '-p', f'file:={log}',
+                    '-p', 'rate:=0.25', '-p', f'body_names:=[{names}]', '-p', 'stamp_source:=receive')
+    ros_probe.wait_for(lambda: len(bodies) >= 30, 30, 'playback')
+    assert all(len(a.poses) in (1, 2) for a in bodies)
+    positions = np.array([[m.pose.position.x, m.pose.position.y] for m in chair])
+    assert np.all(np.diff(positions[:, 0]) > 0)  # the chair drives forward, frames in order
