@@ -3,7 +3,7 @@
 Processes: sim_stack (kinematics_node + sim_node), bag_record, bag_play of the golden
 tests/fixtures/teleop_thesis bag (the thesis's simple trajectories: forward 0.3 m/s 3 s, left strafe
 0.3 m/s 3 s, diagonal (0.2, 0.2) m/s 3 s, rotation 0.6 rad/s 4 s, stop 2 s). Stated tolerances:
-- the body twist of ground_truth, averaged over each segment after its ramp (1 s in), is the
+- the body twist of ground_truth, its median over each segment after its ramp (1 s in), is the
   commanded one within 0.03 m/s and 0.05 rad/s;
 - the final pose is the ideal (1.5 m, 1.5 m, 2.4 rad) within 0.08 m and 0.08 rad (acceleration
   ramps of 1 m/s^2 and 3 rad/s^2 and the speed loops shift the path a little);
@@ -68,7 +68,7 @@ def test_ground_truth_follows_each_commanded_segment(recorded):
         window = [(s, m) for s, m in recorded['/ground_truth']
                   if start + 1.0 <= (s - t0) * 1e-9 <= start + segment.duration - 0.2]
         assert window, segment.name
-        twist = np.mean([(m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z)
+        twist = np.median([(m.twist.twist.linear.x, m.twist.twist.linear.y, m.twist.twist.angular.z)
                          for _, m in window], axis=0)
         np.testing.assert_allclose(twist[:2], (segment.vx, segment.vy), atol=0.03, err_msg=segment.name)
         assert twist[2] == pytest.approx(segment.wz, abs=0.05), segment.name

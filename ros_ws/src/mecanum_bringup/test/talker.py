@@ -12,6 +12,8 @@ from rclpy.qos import qos_profile_sensor_data
 
 def main() -> None:
     count = int(sys.argv[1]) if len(sys.argv) > 1 else 50
+    # Subscribers to wait for per topic (e.g. the recorder, plus a test probe on cmd_vel).
+    wanted = {'cmd_vel': int(sys.argv[2]) if len(sys.argv) > 2 else 1, 'odom': 1, 'diag': 1}
     rclpy.init()
     node = rclpy.create_node('talker')
     twist = node.create_publisher(Twist, 'cmd_vel', 10)
@@ -24,7 +26,8 @@ def main() -> None:
         if k >= count:
             return
         # Start only once someone listens on every topic, so the recording sees message 0.
-        if k == 0 and min(p.get_subscription_count() for p in (twist, odom, diag)) == 0:
+        publishers = {'cmd_vel': twist, 'odom': odom, 'diag': diag}
+        if k == 0 and any(publishers[t].get_subscription_count() < n for t, n in wanted.items()):
             return
         msg = Twist()
         msg.linear.x = float(k)

@@ -72,10 +72,11 @@ def test_record_then_play_back_across_processes(tmp_path, processes, ros_probe, 
     from diagnostic_msgs.msg import DiagnosticArray
 
     bag = tmp_path / 'recorded'
-    recorder = processes.start('bag_record', 'cmd_vel', 'odom', 'diag', '-o', str(bag), '-s', storage)
-    talker = processes.start(TALKER, '40')
-    # The recorder subscribes once it sees the talker's topics; the talker starts sending then.
     seen = ros_probe.collect(Twist, '/cmd_vel')
+    recorder = processes.start('bag_record', 'cmd_vel', 'odom', 'diag', '-o', str(bag), '-s', storage)
+    # The recorder subscribes once it sees the talker's topics; the talker starts sending once the
+    # recorder and this probe (on cmd_vel) are matched.
+    talker = processes.start(TALKER, '40', '2')
     ros_probe.wait_for(lambda: any(m.linear.x == 39.0 for m in seen), 40, 'the talker to finish')
     time.sleep(0.5)
     assert processes.stop(recorder) == 0
