@@ -67,20 +67,28 @@ def test_schedule_keeps_timing_rate_offset_and_remaps():
 
 
 @pytest.mark.ros
-@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_record_then_play_back_across_processes(tmp_path, processes, ros_probe, storage):
+@pytest.mark.parametrize(('storage', 'select', 'stop'),
+                         [('mcap', 'named', 'SIGINT'), ('sqlite3', 'all', 'SIGTERM')])
+def test_record_then_play_back_across_processes(tmp_path, processes, ros_probe, storage, select, stop):
     from diagnostic_msgs.msg import DiagnosticArray
 
     bag = tmp_path / 'recorded'
     seen = ros_probe.collect(Twist, '/cmd_vel')
-    recorder = processes.start('bag_record', 'cmd_vel', 'odom', 'diag', '-o', str(bag), '-s', storage)
+    topics = ['cmd_vel', 'odom', 'diag'] if select == 'named' else ['--all']
+    recorder = processes.start('bag_record', *topics, '-o', str(bag), '-s', storage)
     # The recorder subscribes once it sees the talker's topics; the talker starts sending once the
     # recorder and this probe (on cmd_vel) are matched.
     talker = processes.start(TALKER, '40', '2')
     ros_probe.wait_for(lambda: any(m.linear.x == 39.0 for m in seen), 40, 'the talker to finish')
     time.sleep(0.5)
-    assert processes.stop(recorder) == 0
+    if stop == 'SIGTERM':
+        recorder.terminate()
+        recorder.wait(20)
+    assert processes.stop(recorder) == 0  # SIGINT (or already ended by SIGTERM), exit code 0
     processes.stop(talker)
+    recorded_topics = set(bag_topics(bag))
+    assert {'/cmd_vel', '/odom', '/diag'} <= recorded_topics
+    assert '/rosout' not in recorded_topics and '/parameter_events' not in recorded_topics
 
     recorded = deserialize_all(bag)
     assert [m.linear.x for _, m in recorded['/cmd_vel']] == [float(k) for k in range(40)]
