@@ -1,19 +1,19 @@
 """System test of the hardware stack: kinematics + driver (hardware_stack) + the board emulator on a pty.
 
-The golden teleop bag (tests/fixtures/teleop_thesis: forward, left strafe, diagonal, rotation, stop)
-is played twice. During the first pass the emulator process is killed and restarted (same --link
-path: a new pty behind the same name) at the start of the left strafe; the second pass starts once
-joint_states flow again. Stated tolerances, from the recorded odom:
-- first pass, before the fault: the forward segment runs along +x at 0.3 m/s within 0.03 m/s, y
+Two golden teleop bags are played one after the other: tests/fixtures/teleop_forward_left (forward,
+left strafe, stop), during which the emulator process is killed and restarted (same --link path: a
+new pty behind the same name) at the start of the left strafe; then, once joint_states flow again,
+tests/fixtures/teleop_thesis (forward, left strafe, diagonal, rotation, stop). Stated tolerances, from the recorded odom:
+- first bag, before the fault: the forward segment runs along +x at 0.3 m/s within 0.03 m/s, y
   within 0.02 m;
 - over the fault: odom never jumps (consecutive poses less than 0.05 m apart), keeps its pose
   through the outage, and the driver process ends cleanly;
-- second pass, after the recovery: every segment moves as commanded: odom's body twist (median
+- second bag, after the recovery: every segment moves as commanded: odom's body twist (median
   over the segment after its ramp) is the commanded one within 0.03 (m/s, rad/s); the displacement
   (forward 0.9 m, strafe 0.9 m, diagonal (0.6, 0.6) m) within 0.1 m + 20 % and the rotation's 2.4 rad
   within 0.15 rad + 20 % (a loaded host can miss the board's 250 ms command watchdog for a moment).
 (How long the outage lasts depends on the machine's load: the restarted emulator must import the
-vehicle model; so the judgement after the fault uses a whole second pass, not the first's tail.)
+vehicle model; so the judgement after the fault uses a whole second bag, not the first one's tail.)
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ def recorded(tmp_path_factory):
             count = len(joints)
             wait_until(lambda: len(joints) >= count + 25, 40, 'joint_states after the emulator restart')
 
-        bag = play_and_record(processes, probe, tmp / 'bag', ['teleop_thesis', 'teleop_thesis'], TOPICS,
+        bag = play_and_record(processes, probe, tmp / 'bag', ['teleop_forward_left', 'teleop_thesis'], TOPICS,
                               ready_publishers=['/odom', '/joint_states', '/wheel_commands'],
                               cmd_subscribers={'/cmd_vel': 3}, during=restart_emulator,
                               between=recovered, settle=2.0)
