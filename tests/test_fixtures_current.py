@@ -23,3 +23,9 @@ def test_mocap_stream_matches_its_generator(tmp_path):
     fresh = tmp_path / 'stream.dtrack'
     make_fixtures.write_mocap_fixture(fresh)
     assert fresh.read_bytes() == (FIXTURES / 'mocap_two_bodies.dtrack').read_bytes()
+
+
+def test_c3d_matches_its_generator(tmp_path):
+    fresh = tmp_path / 'markers.c3d'
+    make_fixtures.write_c3d_fixture(fresh)
+    assert fresh.read_bytes() == (FIXTURES / 'mocap_markers.c3d').read_bytes()

@@ -3,7 +3,8 @@
 Two golden teleop bags are played one after the other: tests/fixtures/teleop_forward_left (forward,
 left strafe, stop), during which the emulator process is killed and restarted (same --link path: a
 new pty behind the same name) at the start of the left strafe; then, once joint_states flow again,
-tests/fixtures/teleop_thesis (forward, left strafe, diagonal, rotation, stop). Stated tolerances, from the recorded odom:
+tests/fixtures/teleop_thesis (forward, left strafe, diagonal, rotation, stop).
+Stated tolerances, from the recorded odom:
 - first bag, before the fault: the forward segment runs along +x at 0.3 m/s within 0.03 m/s, y
   within 0.02 m;
 - over the fault: odom never jumps (consecutive poses less than 0.05 m apart), keeps its pose

@@ -7,6 +7,9 @@ holds mm with 6 decimals — and orientations within 1e-6 in quaternion componen
   with bag_record (its own process);
 - offline: mocap_to_bag converts the same file into a bag.
 The vehicle body's mocap/vehicle/odom carries the same pose as its mocap/vehicle/pose.
+And a C3D file (three markers, 60 frames, written with the c3d library from closed-form positions):
+mocap_to_bag and, live, dtrack_sender --input file.c3d → mocap_node give mocap/markers clouds whose
+points are the file's positions within 2e-6 m (float32 metres), every frame, ids 1..3 in label order.
 """
 
 from __future__ import annotations
@@ -25,9 +28,10 @@ from syslib import FIXTURES, REPO_ROOT, session, wait_until
 from mecanum_bringup.bagio import deserialize_all
 
 sys.path.insert(0, str(FIXTURES))
-from make_fixtures import MOCAP_BODIES, MOCAP_FRAMES, mocap_truth
+from make_fixtures import C3D_FRAMES, MOCAP_BODIES, MOCAP_FRAMES, c3d_truth, mocap_truth
 
 STREAM = FIXTURES / 'mocap_two_bodies.dtrack'
+C3D = FIXTURES / 'mocap_markers.c3d'
 POSE_TOPICS = [f'/mocap/{name}/pose' for name in MOCAP_BODIES]
 NAMES = '[' + ','.join(f"'{n}'" for n in MOCAP_BODIES) + ']'
 
@@ -51,6 +55,24 @@ def assert_poses_equal_the_file(messages: list, body: int) -> None:
         if np.dot(got_q, quaternion) < 0:
             got_q = -got_q
         np.testing.assert_allclose(got_q, quaternion, atol=1e-6, err_msg=f'frame {k}')
+
+
+def cloud_xyz(msg) -> tuple[np.ndarray, np.ndarray]:
+    """(ids, xyz) of a sensor_msgs/PointCloud2 with fields x, y, z (float32) and id (uint32)."""
+    fields = {f.name: f.offset for f in msg.fields}
+    dtype = np.dtype({'names': ['x', 'y', 'z', 'id'], 'formats': ['<f4', '<f4', '<f4', '<u4'],
+                      'offsets': [fields['x'], fields['y'], fields['z'], fields['id']],
+                      'itemsize': msg.point_step})
+    points = np.frombuffer(bytes(msg.data), dtype=dtype, count=msg.width * msg.height)
+    return points['id'].astype(int), np.stack([points['x'], points['y'], points['z']], axis=1).astype(float)
+
+
+def assert_clouds_equal_the_c3d(messages: list) -> None:
+    assert len(messages) == C3D_FRAMES, f'{len(messages)} of {C3D_FRAMES} marker frames'
+    for k, (_, msg) in enumerate(messages):
+        ids, xyz = cloud_xyz(msg)
+        assert list(ids) == [1, 2, 3], f'frame {k}'
+        np.testing.assert_allclose(xyz, np.array(c3d_truth(k)), atol=2e-6, err_msg=f'frame {k}')
 
 
 def free_udp_port() -> int:
@@ -88,14 +110,36 @@ def test_live_vehicle_odom_carries_the_vehicle_pose(live):
     assert_poses_equal_the_file(live['/mocap/vehicle/odom'], 0)
 
 
-def test_offline_conversion_gives_every_pose_of_the_file(tmp_path):
-    bag = tmp_path / 'bag'
-    result = subprocess.run(
-        [str(Path(sys.executable).with_name('mocap_to_bag')), str(STREAM), '-o', str(bag),
-         '--names', ','.join(MOCAP_BODIES), '--vehicle', 'vehicle'],
-        capture_output=True, text=True, timeout=60, cwd=REPO_ROOT)
+def to_bag(source: Path, bag: Path, *args: str) -> dict:
+    result = subprocess.run([str(Path(sys.executable).with_name('mocap_to_bag')), str(source), '-o', str(bag),
+                             *args], capture_output=True, text=True, timeout=60, cwd=REPO_ROOT)
     assert result.returncode == 0, result.stderr
-    recorded = deserialize_all(bag)
+    return deserialize_all(bag)
+
+
+def test_offline_c3d_conversion_gives_every_marker_of_the_file(tmp_path):
+    recorded = to_bag(C3D, tmp_path / 'bag')
+    # (mocap_to_bag names its topics relatively, 'mocap/markers'; bag_record writes '/mocap/markers'.)
+    assert_clouds_equal_the_c3d(recorded.get('/mocap/markers', recorded.get('mocap/markers')))
+
+
+@pytest.mark.ros
+def test_live_c3d_replay_gives_every_marker_of_the_file(tmp_path, processes, ros_probe):
+    port = free_udp_port()
+    processes.start('mocap_node', '--ros-args', '-p', f'port:={port}', '-p', 'bind_address:=127.0.0.1')
+    wait_until(lambda: ros_probe.node.count_publishers('/mocap/markers') >= 1, 40, 'mocap_node')
+    recorder = processes.start('bag_record', 'mocap/markers', '-o', str(tmp_path / 'bag'))
+    wait_until(lambda: ros_probe.node.count_subscribers('/mocap/markers') >= 1, 40, 'the recorder')
+    sender = processes.start('dtrack_sender', '--input', str(C3D), '--port', str(port), '--rate', '60')
+    sender.wait(60)
+    assert sender.returncode == 0
+    time.sleep(1.0)
+    assert processes.stop(recorder) == 0
+    assert_clouds_equal_the_c3d(deserialize_all(tmp_path / 'bag')['/mocap/markers'])
+
+
+def test_offline_conversion_gives_every_pose_of_the_file(tmp_path):
+    recorded = to_bag(STREAM, tmp_path / 'bag', '--names', ','.join(MOCAP_BODIES), '--vehicle', 'vehicle')
     for body, topic in enumerate(POSE_TOPICS):
         key = topic if topic in recorded else topic.lstrip('/')
         assert_poses_equal_the_file(recorded[key], body)
