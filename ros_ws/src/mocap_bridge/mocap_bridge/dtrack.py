@@ -33,7 +33,6 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Iterable
-from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
@@ -86,32 +85,52 @@ def _empty(k: int) -> np.ndarray:
     return np.zeros((0, k))
 
 
-@dataclass
-class DTrackFrame:
-    """One parsed frame. Array fields hold every well-formed record; poses are NaN where not tracked."""
+def _frozen(array: np.ndarray) -> np.ndarray:
+    array.flags.writeable = False
+    return array
 
-    frame_number: int | None = None
-    timestamp: float | None = None  # s (DTrack clock)
-    latency: float | None = None  # s (ts2's third value, if sent)
-    calibrated_bodies: int | None = None
-    body_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    body_quality: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    body_tracked: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
-    body_positions: np.ndarray = field(default_factory=lambda: _empty(3))  # (n, 3) m
-    body_rotations: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))
-    marker_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    marker_quality: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    marker_positions: np.ndarray = field(default_factory=lambda: _empty(3))
-    hybrid_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    hybrid_state: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
-    hybrid_error: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    hybrid_tracked: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
-    hybrid_positions: np.ndarray = field(default_factory=lambda: _empty(3))
-    hybrid_rotations: np.ndarray = field(default_factory=lambda: np.zeros((0, 3, 3)))
-    errors: list[str] = field(default_factory=list)
-    skipped: list[str] = field(default_factory=list)  # unknown line types (not errors)
-    _quat: np.ndarray | None = field(default=None, repr=False)
-    _hquat: np.ndarray | None = field(default=None, repr=False)
+
+# Shared read-only empties: a frame without bodies/markers allocates nothing.
+_NO_INTS = _frozen(np.zeros(0, np.int64))
+_NO_FLOATS = _frozen(np.zeros(0))
+_NO_BOOLS = _frozen(np.zeros(0, bool))
+_NO_POSITIONS = _frozen(np.zeros((0, 3)))
+_NO_ROTATIONS = _frozen(np.zeros((0, 3, 3)))
+
+
+class DTrackFrame:
+    """One parsed frame. Array fields hold every well-formed record; poses are NaN where not tracked.
+
+    frame_number, timestamp (s, DTrack clock), latency (s, ts2's third value), calibrated_bodies;
+    body_ids/quality/tracked/positions (n, 3) m/rotations (n, 3, 3); marker_ids/quality/positions;
+    hybrid_ids/state/error/tracked/positions/rotations; errors (what was malformed) and skipped
+    (unknown line types, not errors).
+    """
+
+    __slots__ = ('_hquat', '_quat', 'body_ids', 'body_positions', 'body_quality', 'body_rotations',
+                 'body_tracked', 'calibrated_bodies', 'errors', 'frame_number', 'hybrid_error',
+                 'hybrid_ids', 'hybrid_positions', 'hybrid_rotations', 'hybrid_state', 'hybrid_tracked',
+                 'latency', 'marker_ids', 'marker_positions', 'marker_quality', 'skipped', 'timestamp')
+
+    def __init__(self) -> None:
+        self.frame_number: int | None = None
+        self.timestamp: float | None = None
+        self.latency: float | None = None
+        self.calibrated_bodies: int | None = None
+        self.body_ids = self.marker_ids = self.hybrid_ids = self.hybrid_state = _NO_INTS
+        self.body_quality = self.marker_quality = self.hybrid_error = _NO_FLOATS
+        self.body_tracked = self.hybrid_tracked = _NO_BOOLS
+        self.body_positions = self.marker_positions = self.hybrid_positions = _NO_POSITIONS
+        self.body_rotations = self.hybrid_rotations = _NO_ROTATIONS
+        self.errors: list[str] = []
+        self.skipped: list[str] = []
+        self._quat: np.ndarray | None = None
+        self._hquat: np.ndarray | None = None
+
+    def __repr__(self) -> str:
+        return (f'DTrackFrame(frame_number={self.frame_number}, timestamp={self.timestamp}, '
+                f'bodies={len(self.body_ids)} ({int(self.body_tracked.sum())} tracked), '
+                f'markers={len(self.marker_ids)}, hybrids={len(self.hybrid_ids)}, errors={self.errors})')
 
     @property
     def ok(self) -> bool:
@@ -169,7 +188,7 @@ _FAST = {
     b'3d': [(b'[ .][. . .]', 5, (0, 1, 2, 3, 4))],
     b'6di': [(b'[  .][. . .][. . . . . . . . .]', 15, tuple(range(15)))],
 }
-_SKELETON_DELETE = b'0123456789'
+_SKELETON_DELETE = b'0-'  # applied after digits -> '0'
 _TO_INTS = bytes.maketrans(b'[]', b'  ')  # with the dots deleted: fixed-point mantissas
 _DIGITS_TO_0 = bytes.maketrans(b'123456789', b'000000000')
 _LONG = b'0' * 16  # a mantissa of 16+ digits could overflow int64: reference path
@@ -197,42 +216,59 @@ def _canonical(kind: bytes, n: int, variant: int) -> tuple[tuple[bytes, bytes], 
     return found
 
 
-def _fast_values(kind: bytes, n: int, body: bytes) -> np.ndarray | None:
-    """(n, sum(layout)) values of a canonical line, or None (then the reference path decides).
+def _canonical_variant(kind: bytes, n: int, body: bytes) -> int | None:
+    """Which canonical layout a record line has (None: not canonical, the reference path decides).
 
-    Canonical: the skeleton (digits and '-' deleted) is exactly n records of the expected blocks, every
-    '-' starts a token, no run of 16+ digits. Then every token is [-]digits[.digits] and the line
-    converts as integers (dots deleted: fixed-point mantissas, ~4x faster than float parsing) divided
-    by 10**(digits after the dot): the correctly rounded value, the same as float() gives.
+    Canonical: the skeleton (digits deleted, a '-' starting a token dropped) is exactly n records of
+    the expected blocks, no run of 16+ digits, no stray '-' before a block. Then every token is
+    [-]digits[.digits], which :func:`_convert` turns into numbers.
     """
-    # a '-' must start a token: drop those, any other '-' ('1-2') then breaks the skeleton
-    skeleton = body.replace(b' -', b' ').replace(b'[-', b'[').translate(None, _SKELETON_DELETE)
-    for variant, (_, width, columns) in enumerate(_FAST[kind]):
-        accepted, flat_dotted = _canonical(kind, n, variant)
-        if skeleton not in accepted:
-            continue
-        if _LONG in body.translate(_DIGITS_TO_0) or b'-[' in body:
-            return None  # 16+ digit numbers, or a stray '-' before a block (the SDK skips it)
-        try:
-            ints = np.fromstring(body.translate(_TO_INTS, b'.'), dtype=np.int64, sep=' ')
-        except ValueError:  # numpy 2 raises where older numpy stopped with a warning
-            return None
-        if ints.size != n * width:
-            return None  # a digitless token ('-', '.') stopped the conversion
-        chars = np.frombuffer(body + _PAD, np.uint8)
-        dots = (chars == 46).nonzero()[0]
-        if dots.size != flat_dotted.size:
-            return None
-        after = (chars[dots[:, None] + _AFTER_DOT] - 48) >= 10  # non-digits in the 8 after each dot
-        after[:, -1] = True
-        nfrac = after.argmax(axis=1)  # digits after the dot (first non-digit)
-        if nfrac.max() > 6:
-            return None  # 7+ decimals: rare, the reference path handles them
-        divisor = np.ones(ints.size)
-        divisor[flat_dotted] = _P10[nfrac]
-        values = (ints / divisor).reshape(n, width)
-        return values if width == len(columns) else values[:, columns]
+    zeros = body.translate(_DIGITS_TO_0)  # every digit -> '0'
+    # a '-' must start a token (after ' ' or '[', before a digit or '.'); no 16+ digit numbers
+    if (b'0-' in zeros or b'.-' in zeros or b']-' in zeros or b'--' in zeros or b'- ' in zeros
+            or b'-]' in zeros or b'-[' in zeros or _LONG in zeros):
+        return None
+    skeleton = zeros.translate(None, _SKELETON_DELETE)
+    for variant in range(len(_FAST[kind])):
+        if skeleton in _canonical(kind, n, variant)[0]:
+            return variant
     return None
+
+
+def _convert(kind: bytes, variant: int, n: int, body: bytes) -> np.ndarray | None:
+    """(n, sum(layout)) values of n canonical records (one line, or several joined by spaces).
+
+    The numbers convert as integers with the dots deleted (fixed-point mantissas, ~4x faster than
+    float parsing), divided by 10**(digits after the dot): the correctly rounded value, as float()
+    gives. None if a digitless token ('-', '.') or 7+ decimals turn up.
+    """
+    _, width, columns = _FAST[kind][variant]
+    flat_dotted = _canonical(kind, n, variant)[1]
+    try:
+        ints = np.fromstring(body.translate(_TO_INTS, b'.'), dtype=np.int64, sep=' ')
+    except ValueError:  # numpy 2 raises where older numpy stopped with a warning
+        return None
+    if ints.size != n * width:
+        return None
+    chars = np.frombuffer(body + _PAD, np.uint8)
+    dots = (chars == 46).nonzero()[0]
+    if dots.size != flat_dotted.size:
+        return None
+    after = (chars[dots[:, None] + _AFTER_DOT] - 48) >= 10  # non-digits in the 8 after each dot
+    after[:, -1] = True
+    nfrac = after.argmax(axis=1)  # digits after the dot (first non-digit)
+    if nfrac.max() > 6:
+        return None  # 7+ decimals: rare, the reference path handles them
+    divisor = np.ones(ints.size)
+    divisor[flat_dotted] = _P10[nfrac]
+    values = (ints / divisor).reshape(n, width)
+    return values if width == len(columns) else values[:, columns]
+
+
+def _fast_values(kind: bytes, n: int, body: bytes) -> np.ndarray | None:
+    """Values of a canonical line, or None (then the reference path decides)."""
+    variant = _canonical_variant(kind, n, body)
+    return None if variant is None else _convert(kind, variant, n, body)
 
 
 def _token_value(token: bytes) -> float:
@@ -283,39 +319,77 @@ def _line_values(kind: bytes, n: int, body: bytes, errors: list[str]) -> tuple[n
     return _reference_values(kind, n, body, errors), False
 
 
-def _first_of_ids(ids: np.ndarray, keep: np.ndarray, kind: str, errors: list[str]) -> np.ndarray:
-    """Drop repeated ids (keep the first)."""
-    listed = ids.tolist()
-    if len(set(listed)) == len(listed):
-        return keep
-    seen: set[float] = set()
-    keep = keep.copy()
-    for i, (value, good) in enumerate(zip(listed, keep.tolist(), strict=True)):
-        if not good:
-            continue
-        if value in seen:
-            keep[i] = False
-            errors.append(f'{kind}: repeated id {int(value)} ignored')
-        seen.add(value)
-    return keep
+class _Rows:
+    """Records of one line type from one frame (``seg`` None) or from many (``seg``: frame index per
+    row, ascending): errors go to the right frame, results are sliced back per frame."""
+
+    def __init__(self, frames: list[DTrackFrame], seg: np.ndarray | None) -> None:
+        self.frames = frames
+        self.seg = seg
+
+    def report(self, bad: np.ndarray, message: str) -> None:
+        if not bad.any():
+            return
+        if self.seg is None:
+            self.frames[0].errors.append(message.format(int(bad.sum())))
+            return
+        counts = np.bincount(self.seg[bad], minlength=len(self.frames))
+        for i in np.flatnonzero(counts).tolist():
+            self.frames[i].errors.append(message.format(int(counts[i])))
+
+    def repeated(self, ids: np.ndarray, keep: np.ndarray) -> np.ndarray:
+        """Rows repeating an earlier id of the same frame."""
+        if self.seg is None:
+            listed = ids[keep].tolist()
+            if len(set(listed)) == len(listed):
+                return np.zeros(len(ids), bool)
+            key = ids
+        else:
+            key = self.seg * float(1 << 32) + ids
+        key = np.where(keep, key, -1.0 - np.arange(len(ids)))  # dropped rows never collide
+        order = np.argsort(key, kind='stable')
+        dup = np.zeros(len(ids), bool)
+        dup[order[1:][key[order][1:] == key[order][:-1]]] = True
+        return dup
+
+    def keep(self, keep: np.ndarray) -> None:
+        if self.seg is not None:
+            self.seg = self.seg[keep]
+
+    def assign(self, **arrays: np.ndarray) -> None:
+        if self.seg is None:
+            for name, value in arrays.items():
+                setattr(self.frames[0], name, value)
+            return
+        bounds = np.searchsorted(self.seg, np.arange(len(self.frames) + 1)).tolist()
+        for i, frame in enumerate(self.frames):
+            lo, hi = bounds[i], bounds[i + 1]
+            if hi > lo:
+                for name, value in arrays.items():
+                    setattr(frame, name, value[lo:hi])
 
 
-def _select(values: np.ndarray, clean: bool, id_limit: int, kind: str, errors: list[str],
+def _select(rows: _Rows, values: np.ndarray, clean: bool, id_limit: int, kind: str,
             extra_keep: np.ndarray | None = None) -> np.ndarray:
-    """Records with a usable id (integral, in range, not repeated) and finite values."""
+    """Records with a usable id (integral, in range, not repeated in the frame) and finite values."""
     ids = values[:, 0]
     keep = (ids >= 0) & (ids < id_limit)
     if not clean:
         keep &= np.isfinite(values).all(axis=1) & (ids == np.floor(ids))
     if extra_keep is not None:
         keep &= extra_keep
-    if not keep.all():
-        errors.append(f'{kind}: {int((~keep).sum())} malformed record(s) ignored')
-    keep = _first_of_ids(ids, keep, kind, errors)
-    return values if keep.all() else values[keep]
+    rows.report(~keep, kind + ': {} malformed record(s) ignored')
+    dup = rows.repeated(ids, keep)
+    if dup.any():
+        rows.report(dup, kind + ': {} repeated id(s) ignored')
+        keep &= ~dup
+    if keep.all():
+        return values
+    rows.keep(keep)
+    return values[keep]
 
 
-def _poses(values: np.ndarray, tracked: np.ndarray, kind: str, errors: list[str]
+def _poses(rows: _Rows, values: np.ndarray, tracked: np.ndarray, kind: str
            ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Positions (m) and body-to-room rotations from mm and column-wise b0..b8; invalid -> untracked."""
     n = len(values)
@@ -334,9 +408,8 @@ def _poses(values: np.ndarray, tracked: np.ndarray, kind: str, errors: list[str]
              & (np.abs(position).max(axis=1) <= MAX_ABS_MM) & (np.linalg.det(columns) > 0))
     if not valid.all():
         bad = tracked & ~valid
-        if bad.any():
-            errors.append(f'{kind}: {int(bad.sum())} tracked record(s) with an invalid pose ignored')
-            tracked = tracked & valid
+        rows.report(bad, kind + ': {} tracked record(s) with an invalid pose ignored')
+        tracked = tracked & valid
     position = position * 1e-3
     rotation = columns.transpose(0, 2, 1).copy()
     if not tracked.all():
@@ -345,38 +418,44 @@ def _poses(values: np.ndarray, tracked: np.ndarray, kind: str, errors: list[str]
     return position, rotation, tracked
 
 
-def _parse_6d(frame: DTrackFrame, n: int, body: bytes) -> None:
-    v, clean = _line_values(b'6d', n, body, frame.errors)
+def _finish_6d(rows: _Rows, v: np.ndarray, clean: bool) -> None:
     q = v[:, 1]
-    v = _select(v, clean, MAX_ID, '6d', frame.errors, (q <= 1.0) & (q >= -1.0))
-    frame.body_positions, frame.body_rotations, frame.body_tracked = _poses(
-        v, v[:, 1] >= 0.0, '6d', frame.errors)
-    frame.body_ids = v[:, 0].astype(np.int64)
-    frame.body_quality = v[:, 1].copy()
+    v = _select(rows, v, clean, MAX_ID, '6d', (q <= 1.0) & (q >= -1.0))
+    position, rotation, tracked = _poses(rows, v, v[:, 1] >= 0.0, '6d')
+    rows.assign(body_positions=position, body_rotations=rotation, body_tracked=tracked,
+                body_ids=v[:, 0].astype(np.int64), body_quality=v[:, 1].copy())
 
 
-def _parse_3d(frame: DTrackFrame, n: int, body: bytes) -> None:
-    v, clean = _line_values(b'3d', n, body, frame.errors)
-    v = _select(v, clean, 1 << 31, '3d', frame.errors, np.abs(v[:, 2:5]).max(axis=1) <= MAX_ABS_MM)
-    if not (v[:, 1] >= 0.0).all():  # quality -1: not a measurement
-        v = v[v[:, 1] >= 0.0]
-    frame.marker_ids = v[:, 0].astype(np.int64)
-    frame.marker_quality = v[:, 1].copy()
-    frame.marker_positions = v[:, 2:5] * 1e-3
+def _finish_3d(rows: _Rows, v: np.ndarray, clean: bool) -> None:
+    v = _select(rows, v, clean, 1 << 31, '3d', np.abs(v[:, 2:5]).max(axis=1) <= MAX_ABS_MM)
+    measured = v[:, 1] >= 0.0  # quality -1: not a measurement
+    if not measured.all():
+        rows.keep(measured)
+        v = v[measured]
+    rows.assign(marker_ids=v[:, 0].astype(np.int64), marker_quality=v[:, 1].copy(),
+                marker_positions=v[:, 2:5] * 1e-3)
 
 
-def _parse_6di(frame: DTrackFrame, n: int, body: bytes) -> None:
-    v, clean = _line_values(b'6di', n, body, frame.errors)
+def _finish_6di(rows: _Rows, v: np.ndarray, clean: bool) -> None:
     st = v[:, 1]
-    v = _select(v, clean, MAX_ID, '6di', frame.errors, (st >= 0) & (st < 1 << 16) & (st == np.floor(st)))
-    frame.hybrid_positions, frame.hybrid_rotations, frame.hybrid_tracked = _poses(
-        v, v[:, 1] > 0, '6di', frame.errors)
-    frame.hybrid_ids = v[:, 0].astype(np.int64)
-    frame.hybrid_state = v[:, 1].astype(np.int64)
-    frame.hybrid_error = v[:, 2].copy()
+    v = _select(rows, v, clean, MAX_ID, '6di', (st >= 0) & (st < 1 << 16) & (st == np.floor(st)))
+    position, rotation, tracked = _poses(rows, v, v[:, 1] > 0, '6di')
+    rows.assign(hybrid_positions=position, hybrid_rotations=rotation, hybrid_tracked=tracked,
+                hybrid_ids=v[:, 0].astype(np.int64), hybrid_state=v[:, 1].astype(np.int64),
+                hybrid_error=v[:, 2].copy())
 
 
-_RECORD_PARSERS = {b'6d': _parse_6d, b'3d': _parse_3d, b'6di': _parse_6di}
+_FINISH = {b'6d': _finish_6d, b'3d': _finish_3d, b'6di': _finish_6di}
+
+
+def _parse_record_line(frame: DTrackFrame, kind: bytes, n: int, body: bytes) -> None:
+    try:
+        v, clean = _line_values(kind, n, body, frame.errors)
+        _FINISH[kind](_Rows([frame], None), v, clean)
+    except Exception as exc:  # defensive: hostile input must never escape as an exception
+        frame.errors.append(f'{kind.decode()}: unparsable ({type(exc).__name__})')
+
+
 
 
 def _count(text: bytes) -> int | None:
@@ -424,43 +503,87 @@ def _scalar(frame: DTrackFrame, kind: bytes, rest: bytes) -> None:
 _SCALARS = frozenset((b'fr', b'ts', b'ts2', b'6dcal'))
 
 
-def parse_frame(data: bytes | bytearray | memoryview | str) -> DTrackFrame:
-    """Parse one DTrack2 datagram (or one recorded frame). Never raises; problems go to ``.errors``."""
-    frame = DTrackFrame()
+def _as_bytes(frame: DTrackFrame, data) -> bytes | None:
     try:
         if isinstance(data, str):
-            data = data.encode('utf-8', errors='replace')
-        elif not isinstance(data, bytes):
-            data = bytes(data)
+            return data.encode('utf-8', errors='replace')
+        return data if isinstance(data, bytes) else bytes(data)
     except (TypeError, ValueError):
         frame.errors.append(f'not text: {type(data).__name__}')
-        return frame
+        return None
+
+
+def _parse_lines(frame: DTrackFrame, data: bytes, on_record) -> None:
     seen: set[bytes] = set()
     for raw in data.split(b'\n'):
         line = raw.strip()
         if not line:
             continue
         kind, _, rest = line.partition(b' ')
-        if kind in _SCALARS or kind in _RECORD_PARSERS:
+        if kind in _SCALARS or kind in _FINISH:
             if kind in seen:
                 frame.errors.append(f'repeated {kind.decode()} line ignored')
                 continue
             seen.add(kind)
-        if kind in _RECORD_PARSERS:
+        if kind in _FINISH:
             count, _, body = rest.lstrip().partition(b' ')
             n = _count(count)
             if n is None or n > MAX_RECORDS:
                 frame.errors.append(f'{kind.decode()}: malformed record count')
                 continue
-            try:
-                _RECORD_PARSERS[kind](frame, n, body.strip())
-            except Exception as exc:  # defensive: hostile input must never escape as an exception
-                frame.errors.append(f'{kind.decode()}: unparsable ({type(exc).__name__})')
+            on_record(frame, kind, n, body.strip())
         elif kind in _SCALARS:
             _scalar(frame, kind, rest)
         else:
             frame.skipped.append(kind[:16].decode('ascii', errors='replace'))
+
+
+def parse_frame(data: bytes | bytearray | memoryview | str) -> DTrackFrame:
+    """Parse one DTrack2 datagram (or one recorded frame). Never raises; problems go to ``.errors``."""
+    frame = DTrackFrame()
+    raw = _as_bytes(frame, data)
+    if raw is not None:
+        _parse_lines(frame, raw, _parse_record_line)
     return frame
+
+
+def parse_frames(datagrams: Iterable[bytes | bytearray | memoryview | str]) -> list[DTrackFrame]:
+    """Parse many datagrams (a recorded stream): the same results as parse_frame on each, faster.
+
+    Canonical record lines of all frames are converted and validated together (one numpy pass per
+    line type instead of one per frame); anything else takes the per-frame path.
+    """
+    frames: list[DTrackFrame] = []
+    groups: dict[tuple[bytes, int], tuple[list[int], list[int], list[bytes]]] = {}
+
+    def defer(frame: DTrackFrame, kind: bytes, n: int, body: bytes) -> None:
+        variant = _canonical_variant(kind, n, body) if n else None
+        if variant is None:
+            _parse_record_line(frame, kind, n, body)
+            return
+        index, counts, bodies = groups.setdefault((kind, variant), ([], [], []))
+        index.append(len(frames) - 1)
+        counts.append(n)
+        bodies.append(body)
+
+    for data in datagrams:
+        frame = DTrackFrame()
+        frames.append(frame)
+        raw = _as_bytes(frame, data)
+        if raw is not None:
+            _parse_lines(frame, raw, defer)
+    for (kind, variant), (index, counts, bodies) in groups.items():
+        total = sum(counts)
+        values = _convert(kind, variant, total, b' '.join(bodies)) if total <= 1 << 22 else None
+        if values is not None:
+            try:
+                _FINISH[kind](_Rows(frames, np.repeat(np.array(index), counts)), values, True)
+                continue
+            except Exception:  # defensive: redo these lines one by one
+                pass
+        for i, n, body in zip(index, counts, bodies, strict=True):
+            _parse_record_line(frames[i], kind, n, body)
+    return frames
 
 
 # ----------------------------------------------------------------------------------------------

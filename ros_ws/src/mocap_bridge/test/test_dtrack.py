@@ -202,7 +202,8 @@ _BASE = format_frame(
             (2, 0.7, np.array([1.0, 2.0, 3.0]), rot_x(2.0))],
     markers=[(1, 1.0, np.array([0.5, 0.5, 0.5])), (2, 1.0, np.array([-1.0, 0.0, 2.0]))],
     hybrids=[(0, 2, 0.1, np.array([0.0, 0.0, 1.0]), rot_z(-1.0))])
-_ALPHABET = [*list('0123456789.-+ e[]\n\r\tx'), 'nan', 'inf', '-1', '6d', '3d', ' [', '] ', '][']
+_ALPHABET = [*list('0123456789.-+ e[]\n\r\tx'), 'nan', 'inf', '-1', '6d', '3d', ' [', '] ', '][',
+             '- ', ']-', '-]']
 
 
 @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -230,3 +231,23 @@ def test_quality_set_negative_never_tracked(index, quality):
     lines[six] = ' ['.join([head, *recs])
     f = parse_frame('\r\n'.join(lines))
     assert not f.body_tracked[f.body_ids == index].any()
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.lists(st.tuples(st.integers(0, len(_BASE)), st.integers(0, 3), st.sampled_from(_ALPHABET)),
+                         max_size=3), min_size=1, max_size=8))
+def test_batch_parse_equals_frame_by_frame(frames_edits):
+    texts = []
+    for edits in frames_edits:
+        text = _BASE
+        for pos, cut, insert in edits:
+            pos = min(pos, len(text))
+            text = text[:pos] + insert + text[pos + cut:]
+        texts.append(text)
+    texts.append(_BASE.replace('[2 0.700]', '[0 0.700]'))  # a repeated id inside one frame
+    batch = dtrack.parse_frames(texts)
+    assert len(batch) == len(texts)
+    for text, got in zip(texts, batch, strict=True):
+        one = parse_frame(text)
+        assert_same(got, one)
+        assert bool(got.errors) == bool(one.errors)
