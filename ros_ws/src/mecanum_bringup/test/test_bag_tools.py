@@ -112,3 +112,20 @@ def test_record_then_play_back_across_processes(tmp_path, processes, ros_probe, 
     assert [d.status[0].name for d in replayed_diag] == [f'status {k}' for k in range(40)]
     player.wait(30)
     assert player.returncode == 0
+
+
+def test_a_type_missing_from_the_rosbags_store_comes_from_the_installed_msg_file(tmp_path):
+    """nav_msgs/msg/Goals is newer than rosbags' Jazzy type store: definition from share/nav_msgs/msg,
+    hash from the installed .json; rosbags' own RIHS01 of the registered definition must agree."""
+    from rosbags.typesys import Stores, get_typestore
+
+    from mecanum_bringup import msgtypes
+
+    assert 'nav_msgs/msg/Goals' not in get_typestore(Stores.ROS2_JAZZY).fielddefs
+    info = message_type('nav_msgs/msg/Goals')
+    assert info.definition.startswith('std_msgs/Header header\ngeometry_msgs/PoseStamped[] goals')
+    assert 'MSG: geometry_msgs/PoseStamped' in info.definition
+    assert info.rihs01 == msgtypes._typestore().hash_rihs01('nav_msgs/msg/Goals')
+    bag = write_bag(tmp_path / 'goals',
+                    [BagMessage('/goals', info.name, 1, serialize_message(import_message(info.name)()))])
+    assert bag_topics(bag) == {'/goals': 'nav_msgs/msg/Goals'}
