@@ -6,6 +6,13 @@ cmd_vel -> kinematics_node -> wheel_commands -> sim_node -> odom, ground_truth, 
 Both nodes share the process's arguments (namespace, remappings, parameters: vehicle geometry
 parameters reach both nodes, so they agree). The kinematics node's own odometry is switched off
 (``publish_odom:=false``): the simulator publishes ``odom`` from its encoders.
+
+Executor: one SingleThreadedExecutor for both nodes. rclpy 7.1's MultiThreadedExecutor busy-loops
+while a callback is queued (ros2/rclpy#1452, fixed by ros2/rclpy#1547, not in the Jazzy wheels):
+here it starved kinematics_node's 50 Hz wheel_commands timer down to about 16 Hz while a recorder
+was subscribed, so the simulator's command timeout stopped the vehicle between commands. Every
+callback of the two nodes is short (the simulator advances one publish period per tick), so one
+thread keeps both at their rates.
 """
 
 from __future__ import annotations
@@ -13,7 +20,7 @@ from __future__ import annotations
 import time
 
 import rclpy
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
@@ -22,7 +29,7 @@ from mecanum_kinematics.node import KinematicsNode, run_until_shutdown
 from .node import SimNode, interruptible
 
 
-def wait_for_callbacks(executor: MultiThreadedExecutor, timeout: float) -> None:
+def wait_for_callbacks(executor: Executor, timeout: float) -> None:
     """Wait (bounded) until the callbacks handed to the worker threads have finished.
 
     rclpy 7.1's Executor.shutdown skips its own wait for callbacks in flight, and a callback that
@@ -37,7 +44,7 @@ def main(args: list[str] | None = None) -> None:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     kinematics = KinematicsNode(parameter_overrides=[Parameter('publish_odom', value=False)])
     sim = SimNode()
-    executor = MultiThreadedExecutor(num_threads=2)
+    executor = SingleThreadedExecutor()
     executor.add_node(kinematics)
     executor.add_node(sim)
 
