@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 from mocap_bridge import dtrack
-from mocap_bridge.dtrack import format_frame, parse_frame
+from mocap_bridge.dtrack import format_frame, parse_frame, parse_frames
 
 
 def datagrams(bodies: int, markers: int, count: int = 64) -> list[bytes]:
@@ -63,6 +63,19 @@ def rate(fn, data: list[bytes], seconds: float = 0.6) -> float:
     return best
 
 
+def batch_rate(data: list[bytes], seconds: float = 0.6) -> float:
+    """frames/s of parse_frames over the whole list (a recorded stream), best of 3."""
+    best = 0.0
+    for _ in range(3):
+        n = 0
+        start = time.perf_counter()
+        while time.perf_counter() - start < seconds / 3:
+            parse_frames(data)
+            n += len(data)
+        best = max(best, n / (time.perf_counter() - start))
+    return best
+
+
 def reference_parse(d: bytes):
     original = dtrack._fast_values
     dtrack._fast_values = lambda *a: None
@@ -74,19 +87,21 @@ def reference_parse(d: bytes):
 
 def bench_parse() -> None:
     print('parse throughput (frames/s; best of 3)')
-    print(f'{"bodies":>6} {"markers":>7} {"bytes":>6} {"parse_frame":>12} {"bytes.split":>12} '
-          f'{"reference":>10} {"split/parse":>11} {"speedup":>8}')
+    print(f'{"bodies":>6} {"markers":>7} {"bytes":>6} {"parse_frame":>12} {"parse_frames":>13} '
+          f'{"bytes.split":>12} {"reference":>10} {"split/parse":>11} {"split/batch":>11}')
     for bodies, markers in [(1, 0), (5, 10), (20, 0), (0, 50), (20, 50), (50, 100)]:
-        data = datagrams(bodies, markers)
+        data = datagrams(bodies, markers, 256)
         fast = rate(parse_frame, data)
+        batch = batch_rate(data)
         split = rate(bytes.split, data)
         ref = rate(reference_parse, data, 0.3)
-        print(f'{bodies:6d} {markers:7d} {len(data[0]):6d} {fast:12.0f} {split:12.0f} {ref:10.0f} '
-              f'{split / fast:11.2f} {fast / ref:8.1f}')
+        print(f'{bodies:6d} {markers:7d} {len(data[0]):6d} {fast:12.0f} {batch:13.0f} {split:12.0f} '
+              f'{ref:10.0f} {split / fast:11.2f} {split / batch:11.2f}')
         if (bodies, markers) == (20, 50):
-            verdict = 'meets' if fast >= 20_000 else 'BELOW'
-            print(f'  -> 20 bodies + 50 markers: {fast:.0f} frames/s ({verdict} the 20 000 target); '
-                  f'{split / fast:.2f} x the time of bytes.split() alone on this machine')
+            for what, value in (('parse_frame (one datagram)', fast), ('parse_frames (recorded)', batch)):
+                verdict = 'meets' if value >= 20_000 else 'BELOW'
+                print(f'  -> 20 bodies + 50 markers, {what}: {value:.0f} frames/s ({verdict} the 20 000 '
+                      f'target), {split / value:.2f} x the time of bytes.split() alone')
 
 
 def executable(name: str) -> str:

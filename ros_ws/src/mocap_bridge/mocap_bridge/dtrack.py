@@ -188,10 +188,9 @@ _FAST = {
     b'3d': [(b'[ .][. . .]', 5, (0, 1, 2, 3, 4))],
     b'6di': [(b'[  .][. . .][. . . . . . . . .]', 15, tuple(range(15)))],
 }
-_SKELETON_DELETE = b'0-'  # applied after digits -> '0'
+_SKELETON_DELETE = b'0123456789-'
 _TO_INTS = bytes.maketrans(b'[]', b'  ')  # with the dots deleted: fixed-point mantissas
-_DIGITS_TO_0 = bytes.maketrans(b'123456789', b'000000000')
-_LONG = b'0' * 16  # a mantissa of 16+ digits could overflow int64: reference path
+_EXACT = 1 << 53  # larger mantissas would not convert exactly: reference path
 _TOKEN_OK = frozenset(b'0123456789.-+eE')
 _P10 = 10.0 ** np.arange(20)
 _AFTER_DOT = np.arange(1, 9)
@@ -219,16 +218,11 @@ def _canonical(kind: bytes, n: int, variant: int) -> tuple[tuple[bytes, bytes], 
 def _canonical_variant(kind: bytes, n: int, body: bytes) -> int | None:
     """Which canonical layout a record line has (None: not canonical, the reference path decides).
 
-    Canonical: the skeleton (digits deleted, a '-' starting a token dropped) is exactly n records of
-    the expected blocks, no run of 16+ digits, no stray '-' before a block. Then every token is
-    [-]digits[.digits], which :func:`_convert` turns into numbers.
+    Canonical: with digits and '-' deleted, the line is exactly n records of the expected blocks
+    (dots kept: a dotted column has exactly one '.', an integer column none). :func:`_convert`
+    checks the rest (where the '-' signs are, digitless tokens) on the numbers themselves.
     """
-    zeros = body.translate(_DIGITS_TO_0)  # every digit -> '0'
-    # a '-' must start a token (after ' ' or '[', before a digit or '.'); no 16+ digit numbers
-    if (b'0-' in zeros or b'.-' in zeros or b']-' in zeros or b'--' in zeros or b'- ' in zeros
-            or b'-]' in zeros or b'-[' in zeros or _LONG in zeros):
-        return None
-    skeleton = zeros.translate(None, _SKELETON_DELETE)
+    skeleton = body.translate(None, _SKELETON_DELETE)
     for variant in range(len(_FAST[kind])):
         if skeleton in _canonical(kind, n, variant)[0]:
             return variant
@@ -240,20 +234,28 @@ def _convert(kind: bytes, variant: int, n: int, body: bytes) -> np.ndarray | Non
 
     The numbers convert as integers with the dots deleted (fixed-point mantissas, ~4x faster than
     float parsing), divided by 10**(digits after the dot): the correctly rounded value, as float()
-    gives. None if a digitless token ('-', '.') or 7+ decimals turn up.
+    gives. Every token must then be one number: a '-' followed by a space ('- 5' would merge two
+    tokens), a digitless token ('.', '-'), a sign inside a token ('1-2' splits it, caught by the
+    count), 16+ digit mantissas or 7+ decimals all give None (the reference path decides).
     """
     _, width, columns = _FAST[kind][variant]
     flat_dotted = _canonical(kind, n, variant)[1]
+    text = body.translate(_TO_INTS, b'.')
+    if b'- ' in text or text.endswith(b'-'):
+        return None
     try:
-        ints = np.fromstring(body.translate(_TO_INTS, b'.'), dtype=np.int64, sep=' ')
+        ints = np.fromstring(text, dtype=np.int64, sep=' ')
     except ValueError:  # numpy 2 raises where older numpy stopped with a warning
         return None
-    if ints.size != n * width:
+    if ints.size != n * width or ints.size == 0 or max(ints.max(), -ints.min()) >= _EXACT:
         return None
-    chars = np.frombuffer(body + _PAD, np.uint8)
+    chars = np.frombuffer(b' ' + body + _PAD, np.uint8)
     dots = (chars == 46).nonzero()[0]
     if dots.size != flat_dotted.size:
         return None
+    before = chars[dots - 1]
+    if not ((before - 48 < 10) | (before == 45)).all():
+        return None  # a '.' that does not follow a digit or a sign: a digitless token
     after = (chars[dots[:, None] + _AFTER_DOT] - 48) >= 10  # non-digits in the 8 after each dot
     after[:, -1] = True
     nfrac = after.argmax(axis=1)  # digits after the dot (first non-digit)

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mocap_bridge.dtrack import DTrackFrame, format_frame, parse_frame
+from mocap_bridge.dtrack import DTrackFrame, format_frame, parse_frames
 from mocap_bridge.recording import BodyTrack, Recording
 
 LOG_MAGIC = b'# dtrack-log 1'
@@ -216,7 +216,8 @@ def frames_to_recording(frames: Iterable[tuple[float, DTrackFrame]], names: Mapp
 
 def recording_from_dtrack_log(path: str | Path, names: Mapping[int, str] | None = None) -> Recording:
     log = read_dtrack_log(path)
-    rec = frames_to_recording([(rt, parse_frame(d)) for rt, d in log.datagrams], names)
+    parsed = parse_frames([d for _, d in log.datagrams])
+    rec = frames_to_recording([(rt, f) for (rt, _), f in zip(log.datagrams, parsed, strict=True)], names)
     rec.meta.update(path=str(path), log_errors=log.errors)
     return rec
 

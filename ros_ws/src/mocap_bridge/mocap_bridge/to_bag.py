@@ -19,7 +19,7 @@ from pathlib import Path
 import yaml
 from rclpy.serialization import serialize_message
 
-from mocap_bridge.dtrack import parse_frame
+from mocap_bridge.dtrack import parse_frames
 from mocap_bridge.messages import MessageBuilder, stamp_ns
 from mocap_bridge.sources import detect_format, read_dtrack_log, read_recording
 from mocap_bridge.timing import ClockOffset
@@ -57,8 +57,8 @@ def message_stream(path: str, fmt: str, builder: MessageBuilder, stamp_source: s
         for err in log.errors:
             print(f'mocap_to_bag: {path}: {err}', file=sys.stderr)
         offset = ClockOffset(window=offset_window)
-        for receive_time, data in log.datagrams:
-            frame = parse_frame(data)
+        frames = parse_frames([data for _, data in log.datagrams])
+        for (receive_time, _), frame in zip(log.datagrams, frames, strict=True):
             if frame.frame_number is None and not (len(frame.body_ids) or len(frame.marker_ids)):
                 continue  # the node skips these too
             use_dtrack = stamp_source == 'dtrack' and frame.timestamp is not None
