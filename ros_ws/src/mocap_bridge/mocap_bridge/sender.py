@@ -42,6 +42,7 @@ def main(argv: list[str] | None = None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('--host', default='127.0.0.1')
     ap.add_argument('--port', type=int, default=5000)
+    ap.add_argument('--interface', default='', help='outgoing interface address for a multicast --host')
     ap.add_argument('--rate', type=float, default=60.0, help='frames per second (0: as fast as possible)')
     ap.add_argument('--frames', type=int, default=600, help='frames to send (synthetic motion)')
     ap.add_argument('--bodies', type=int, default=20)
@@ -54,7 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--delay', type=float, default=0.0, help='seconds to wait before sending')
     args = ap.parse_args(argv)
 
-    sock = UdpSender(args.host, args.port)
+    sock = UdpSender(args.host, args.port, interface=args.interface)
     if args.delay > 0:
         time.sleep(args.delay)
     if args.input.endswith('.dtrack'):

@@ -82,10 +82,13 @@ class UdpSource:
 class UdpSender:
     """Unconnected UDP sender (no ICMP 'connection refused' errors while nobody listens yet)."""
 
-    def __init__(self, host: str = '127.0.0.1', port: int = 5000, multicast_ttl: int = 1) -> None:
+    def __init__(self, host: str = '127.0.0.1', port: int = 5000, multicast_ttl: int = 1,
+                 interface: str = '') -> None:
         self.address = (host, port)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, multicast_ttl)
+        if interface:  # outgoing interface for multicast groups (e.g. 127.0.0.1)
+            self.sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton(interface))
 
     def send(self, data: bytes) -> None:
         self.sock.sendto(data, self.address)

@@ -141,6 +141,21 @@ def test_udp_from_the_sender_process_with_gaps():
     assert (gaps.frames, gaps.missed, gaps.gap_events) == (60, 2, 2)
 
 
+def test_udp_multicast_group_on_loopback():
+    try:
+        source = UdpSource('127.0.0.1', 0, multicast_group='239.255.42.98')
+    except OSError as exc:  # no multicast route in this sandbox
+        pytest.skip(f'multicast unavailable: {exc}')
+    with source:
+        sender = subprocess.run([executable('dtrack_sender'), '--host', '239.255.42.98',
+                                 '--interface', '127.0.0.1', '--port', str(source.port), '--rate', '0',
+                                 '--frames', '5', '--bodies', '1', '--markers', '0'],
+                                capture_output=True, timeout=60)
+        assert sender.returncode == 0
+        item = source.receive(timeout=10.0)
+    assert item is not None and parse_frame(item[0]).frame_number == 1
+
+
 def test_clock_offset_is_the_least_delayed_sample_and_follows_a_restart():
     rng = np.random.default_rng(3)
     offset = ClockOffset(window=2.0)
