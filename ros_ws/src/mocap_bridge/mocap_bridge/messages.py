@@ -5,7 +5,9 @@ Topics (relative, so namespaces work):
 - ``mocap/bodies``        geometry_msgs/PoseArray of the tracked bodies (named or not), ascending id;
 - ``mocap/markers``       sensor_msgs/PointCloud2, fields x, y, z (float32, m) and id (uint32, DTrack id);
 - ``mocap/vehicle/odom``  nav_msgs/Odometry of the body named as the vehicle: pose in ``frame_id``,
-                          twist in ``child_frame_id`` (REP-105) from filtered finite differences.
+                          twist in ``child_frame_id`` (REP-105) from filtered finite differences;
+- ``/tf``                 tf2_msgs/TFMessage ``frame_id`` -> ``<frame_id>/<name>`` per tracked named
+                          body, only where tf2_msgs imports (it is not among the PyPI ROS wheels).
 """
 
 from __future__ import annotations
@@ -19,11 +21,19 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import PointCloud2, PointField
 
 from mocap_bridge.timing import TwistFilter
+
+try:  # feature-detect: tf2_msgs is not available everywhere (e.g. the PyPI wheels)
+    from geometry_msgs.msg import TransformStamped
+    from tf2_msgs.msg import TFMessage
+except ImportError:  # pragma: no cover - depends on the installation
+    TFMessage = None
 from mocap_bridge.transforms import matrix_to_quaternion
 
 BODIES_TOPIC = 'mocap/bodies'
 MARKERS_TOPIC = 'mocap/markers'
 VEHICLE_TOPIC = 'mocap/vehicle/odom'
+TF_TOPIC = '/tf'
+TF_AVAILABLE = TFMessage is not None
 _CLOUD_DTYPE = np.dtype([('x', '<f4'), ('y', '<f4'), ('z', '<f4'), ('id', '<u4')])
 _CLOUD_FIELDS = [PointField(name='x', offset=0, datatype=PointField.FLOAT32, count=1),
                  PointField(name='y', offset=4, datatype=PointField.FLOAT32, count=1),
@@ -78,8 +88,9 @@ class MessageBuilder:
 
     def __init__(self, names: Mapping[int, str], frame_id: str = 'mocap', vehicle: str = '',
                  vehicle_child_frame: str = 'base_link', twist_cutoff_hz: float = 10.0,
-                 publish_markers: bool = True) -> None:
+                 publish_markers: bool = True, publish_tf: bool = True) -> None:
         self.names = {int(k): v for k, v in names.items() if v}
+        self.publish_tf = publish_tf and TF_AVAILABLE and bool(self.names)
         self.frame_id = frame_id
         self.vehicle = vehicle
         self.vehicle_child_frame = vehicle_child_frame
@@ -94,6 +105,8 @@ class MessageBuilder:
             out[MARKERS_TOPIC] = PointCloud2
         if self.vehicle:
             out[VEHICLE_TOPIC] = Odometry
+        if self.publish_tf:
+            out[TF_TOPIC] = TFMessage
         return out
 
     def build(self, stamp_s: float, body_ids: np.ndarray, tracked: np.ndarray, positions: np.ndarray,
@@ -109,6 +122,7 @@ class MessageBuilder:
         array.header.frame_id = self.frame_id
         array.header.stamp = stamp
         vehicle_seen = False
+        transforms = []
         for j, k in enumerate(sel.tolist()):
             pose = _pose(positions[k], quats[j])
             array.poses.append(pose)
@@ -119,15 +133,28 @@ class MessageBuilder:
             msg.header.frame_id = self.frame_id
             msg.header.stamp = stamp
             out.append((body_topic(name), msg))
+            if self.publish_tf:
+                transforms.append(self._transform(stamp, name, pose))
             if name == self.vehicle:
                 vehicle_seen = True
                 out.append((VEHICLE_TOPIC, self._odometry(stamp, stamp_s, pose, positions[k], rotations[k])))
         if self.vehicle and not vehicle_seen:
             self.twist.reset()  # not tracked: no ground truth this frame, and no stale velocity later
         out.append((BODIES_TOPIC, array))
+        if transforms:
+            out.append((TF_TOPIC, TFMessage(transforms=transforms)))
         if self.publish_markers:
             out.append((MARKERS_TOPIC, markers_cloud(self.frame_id, stamp, marker_ids, marker_positions)))
         return out
+
+    def _transform(self, stamp: Time, name: str, pose: Pose):
+        tf = TransformStamped(child_frame_id=f'{self.frame_id}/{name}')
+        tf.header.frame_id = self.frame_id
+        tf.header.stamp = stamp
+        t = tf.transform.translation
+        t.x, t.y, t.z = pose.position.x, pose.position.y, pose.position.z
+        tf.transform.rotation = pose.orientation
+        return tf
 
     def _odometry(self, stamp: Time, t: float, pose: Pose, position: np.ndarray,
                   rotation: np.ndarray) -> Odometry:

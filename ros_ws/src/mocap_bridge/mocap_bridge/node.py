@@ -17,7 +17,7 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 
 from mocap_bridge.dtrack import parse_frame
-from mocap_bridge.messages import MessageBuilder
+from mocap_bridge.messages import TF_AVAILABLE, MessageBuilder
 from mocap_bridge.sources import DTrackLogWriter, UdpSource, iter_log_playback, read_dtrack_log
 from mocap_bridge.timing import ClockOffset, GapCounter, RunningStats
 
@@ -66,6 +66,7 @@ class MocapNode(Node):
         p('offset_window', 2.0, _describe('window (s) of the running-minimum clock offset estimate'))
         p('twist_cutoff_hz', 10.0, _describe('low-pass cutoff of the vehicle twist (0: no filter)'))
         p('publish_markers', True, _describe('publish 3d markers on mocap/markers'))
+        p('publish_tf', True, _describe('publish frame_id -> <frame_id>/<name> on /tf (needs tf2_msgs)'))
         p('diagnostics_period', 1.0, _describe('period (s) of /diagnostics'))
         p('record', '', _describe('append every received datagram to this .dtrack file'))
         for name in ('source', 'port', 'rate', 'stamp_source', 'offset_window', 'twist_cutoff_hz',
@@ -76,7 +77,9 @@ class MocapNode(Node):
         g = lambda name: self.get_parameter(name).value  # noqa: E731
         names = {i: n for i, n in enumerate(g('body_names')) if n}
         self.builder = MessageBuilder(names, g('frame_id'), g('vehicle_body'), g('vehicle_child_frame'),
-                                      g('twist_cutoff_hz'), g('publish_markers'))
+                                      g('twist_cutoff_hz'), g('publish_markers'), g('publish_tf'))
+        if g('publish_tf') and not TF_AVAILABLE:
+            self.get_logger().info('tf2_msgs is not installed: no /tf (poses are on mocap/<name>/pose)')
         self.stamp_source = g('stamp_source')
         self.publishers_ = {topic: self.create_publisher(msg_type, topic, qos_profile_sensor_data)
                             for topic, msg_type in self.builder.topics().items()}

@@ -108,6 +108,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--stamp-source', default='dtrack', choices=['dtrack', 'receive'])
     ap.add_argument('--start-time', type=float, default=0.0, help='stamp of t = 0 for c3d/trc/csv (s)')
     ap.add_argument('--no-markers', action='store_true')
+    ap.add_argument('--no-tf', action='store_true',
+                    help='leave out /tf (written only where tf2_msgs imports, as the node does)')
     args = ap.parse_args(argv)
 
     fmt = detect_format(args.input) if args.format == 'auto' else args.format
@@ -117,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
         names = {(t.id if t.id is not None else k): n for k, (n, t) in enumerate(rec.bodies.items())} | names
     vehicle = args.vehicle if args.vehicle is not None else vehicle_from(args.names)
     builder = MessageBuilder(names, args.frame_id, vehicle, args.vehicle_child_frame,
-                             publish_markers=not args.no_markers)
+                             publish_markers=not args.no_markers, publish_tf=not args.no_tf)
     topics = builder.topics()
     try:
         count = write_bag(args.output, message_stream(args.input, fmt, builder, args.stamp_source,
