@@ -193,8 +193,8 @@ _TO_INTS = bytes.maketrans(b'[]', b'  ')  # with the dots deleted: fixed-point m
 _EXACT = 1 << 53  # larger mantissas would not convert exactly: reference path
 _TOKEN_OK = frozenset(b'0123456789.-+eE')
 _P10 = 10.0 ** np.arange(20)
-_AFTER_DOT = np.arange(1, 9)
-_PAD = b' ' * 9
+_AFTER_DOT = np.arange(1, 17)
+_PAD = b' ' * 17
 _skeleton_cache: dict[tuple[bytes, int, int], tuple[tuple[bytes, bytes], np.ndarray]] = {}
 
 
@@ -256,11 +256,11 @@ def _convert(kind: bytes, variant: int, n: int, body: bytes) -> np.ndarray | Non
     before = chars[dots - 1]
     if not ((before - 48 < 10) | (before == 45)).all():
         return None  # a '.' that does not follow a digit or a sign: a digitless token
-    after = (chars[dots[:, None] + _AFTER_DOT] - 48) >= 10  # non-digits in the 8 after each dot
+    after = (chars[dots[:, None] + _AFTER_DOT] - 48) >= 10  # non-digits in the 16 after each dot
     after[:, -1] = True
     nfrac = after.argmax(axis=1)  # digits after the dot (first non-digit)
-    if nfrac.max() > 6:
-        return None  # 7+ decimals: rare, the reference path handles them
+    if nfrac.max() >= 15:
+        return None  # 15+ decimals: the reference path handles them
     divisor = np.ones(ints.size)
     divisor[flat_dotted] = _P10[nfrac]
     values = (ints / divisor).reshape(n, width)
