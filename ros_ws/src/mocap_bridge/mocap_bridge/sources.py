@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mocap_bridge.dtrack import DTrackFrame, format_frame, parse_frame
+from mocap_bridge.dtrack import DTrackFrame, format_frame, parse_frames
 from mocap_bridge.recording import BodyTrack, Recording
 
 LOG_MAGIC = b'# dtrack-log 1'
@@ -82,10 +82,13 @@ class UdpSource:
 class UdpSender:
     """Unconnected UDP sender (no ICMP 'connection refused' errors while nobody listens yet)."""
 
-    def __init__(self, host: str = '127.0.0.1', port: int = 5000, multicast_ttl: int = 1) -> None:
+    def __init__(self, host: str = '127.0.0.1', port: int = 5000, multicast_ttl: int = 1,
+                 interface: str = '') -> None:
         self.address = (host, port)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_TTL, multicast_ttl)
+        if interface:  # outgoing interface for multicast groups (e.g. 127.0.0.1)
+            self.sock.setsockopt(socket.IPPROTO_IP, socket.IP_MULTICAST_IF, socket.inet_aton(interface))
 
     def send(self, data: bytes) -> None:
         self.sock.sendto(data, self.address)
@@ -216,7 +219,8 @@ def frames_to_recording(frames: Iterable[tuple[float, DTrackFrame]], names: Mapp
 
 def recording_from_dtrack_log(path: str | Path, names: Mapping[int, str] | None = None) -> Recording:
     log = read_dtrack_log(path)
-    rec = frames_to_recording([(rt, parse_frame(d)) for rt, d in log.datagrams], names)
+    parsed = parse_frames([d for _, d in log.datagrams])
+    rec = frames_to_recording([(rt, f) for (rt, _), f in zip(log.datagrams, parsed, strict=True)], names)
     rec.meta.update(path=str(path), log_errors=log.errors)
     return rec
 
