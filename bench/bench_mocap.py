@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+
 from mocap_bridge import dtrack
 from mocap_bridge.dtrack import format_frame, parse_frame, parse_frames
 

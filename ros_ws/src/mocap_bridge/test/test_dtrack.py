@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
 from mocap_bridge import dtrack
 from mocap_bridge.dtrack import format_frame, format_parsed, parse_frame
 from mocap_bridge.transforms import matrix_to_quaternion, quaternion_to_matrix

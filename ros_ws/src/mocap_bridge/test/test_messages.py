@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+
 from mocap_bridge import messages
 from mocap_bridge.dtrack import format_frame, parse_frame
 from mocap_bridge.messages import MessageBuilder, cloud_points

@@ -9,15 +9,15 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseArray, PoseStamped
-from mocap_bridge.messages import cloud_points
-from mocap_bridge.recording import BodyTrack, Recording
-from mocap_bridge.sources import recording_to_datagrams, write_c3d, write_dtrack_log
-from mocap_bridge.transforms import matrix_to_quaternion
 from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
 
 from conftest import executable
+from mocap_bridge.messages import cloud_points
+from mocap_bridge.recording import BodyTrack, Recording
+from mocap_bridge.sources import recording_to_datagrams, write_c3d, write_dtrack_log
+from mocap_bridge.transforms import matrix_to_quaternion
 
 BEST_EFFORT = QoSProfile(depth=2000, reliability=ReliabilityPolicy.BEST_EFFORT)
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
 from mocap_bridge.odom_eval import main as odom_eval_main
 from mocap_bridge.trajectory_eval import Trajectory, align_se2, associate, ate, evaluate, rot2, rpe, transform
 

@@ -12,6 +12,7 @@ import pytest
 import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+
 from mocap_bridge.analyze_cli import main as analyze_main
 from mocap_bridge.joints import fill_gaps, motion_span
 from mocap_bridge.npz_recording import load_npz, save_npz

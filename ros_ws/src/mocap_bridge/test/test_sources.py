@@ -8,6 +8,8 @@ import sys
 
 import numpy as np
 import pytest
+
+from conftest import executable
 from mocap_bridge.dtrack import parse_frame
 from mocap_bridge.recording import BodyTrack, Recording
 from mocap_bridge.sources import (
@@ -26,8 +28,6 @@ from mocap_bridge.sources import (
     write_trc,
 )
 from mocap_bridge.timing import ClockOffset, GapCounter, TwistFilter
-
-from conftest import executable
 
 
 def marker_recording(n: int = 120, rate: float = 60.0) -> Recording:
