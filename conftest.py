@@ -38,6 +38,12 @@ def executable(name: str) -> str:
     return found
 
 
+@pytest.fixture
+def console_script() -> Callable[[str], str]:
+    """``console_script(name)``: the path of a console script of the project's environment."""
+    return executable
+
+
 class Processes:
     """Starts real processes (entry points) and stops them at the end of the test.
 

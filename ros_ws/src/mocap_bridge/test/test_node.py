@@ -13,7 +13,6 @@ from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
 
-from conftest import executable
 from mocap_bridge.messages import cloud_points
 from mocap_bridge.recording import BodyTrack, Recording
 from mocap_bridge.sources import recording_to_datagrams, write_c3d, write_dtrack_log
@@ -124,7 +123,7 @@ def read_bag(path) -> dict[str, list]:
 
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_mocap_to_bag_from_a_dtrack_log_equals_the_source(tmp_path, storage):
+def test_mocap_to_bag_from_a_dtrack_log_equals_the_source(tmp_path, storage, console_script):
     rec = thesis_like_recording()
     ids = {'hand_right': 9, 'chair': 18}
     datagrams = recording_to_datagrams(rec, ids)
@@ -132,7 +131,7 @@ def test_mocap_to_bag_from_a_dtrack_log_equals_the_source(tmp_path, storage):
     write_dtrack_log(log, [(1_700_000_000.0 + k / 60 + 0.003, d) for k, d in enumerate(datagrams)])
     names = ','.join('chair' if i == 18 else 'hand_right' if i == 9 else '' for i in range(19))
     bag = tmp_path / 'bag'
-    out = subprocess.run([executable('mocap_to_bag'), str(log), '-o', str(bag), '--names', names,
+    out = subprocess.run([console_script('mocap_to_bag'), str(log), '-o', str(bag), '--names', names,
                           '--vehicle', 'chair', '--storage', storage],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
@@ -155,13 +154,13 @@ def test_mocap_to_bag_from_a_dtrack_log_equals_the_source(tmp_path, storage):
     np.testing.assert_allclose(xyz[0], rec.marker('m1')[5], atol=1e-6)
 
 
-def test_mocap_to_bag_from_c3d(tmp_path):
+def test_mocap_to_bag_from_c3d(tmp_path, console_script):
     rec = thesis_like_recording()
     markers = {'RSHO': rec.marker('m1'), 'RWRA': rec.marker('m1') * 2}
     rec = Recording(rec.t - rec.t[0], {}, markers, rec.frame_numbers)
     write_c3d(tmp_path / 'm.c3d', rec)
     bag = tmp_path / 'bag'
-    out = subprocess.run([executable('mocap_to_bag'), str(tmp_path / 'm.c3d'), '-o', str(bag),
+    out = subprocess.run([console_script('mocap_to_bag'), str(tmp_path / 'm.c3d'), '-o', str(bag),
                           '--start-time', '100'], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     topics = read_bag(bag)

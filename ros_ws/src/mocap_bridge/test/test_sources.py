@@ -9,7 +9,6 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import executable
 from mocap_bridge.dtrack import parse_frame
 from mocap_bridge.recording import BodyTrack, Recording
 from mocap_bridge.sources import (
@@ -122,10 +121,10 @@ def test_csv_round_trip(tmp_path):
     np.testing.assert_array_equal(back.t, rec.t)
 
 
-def test_udp_from_the_sender_process_with_gaps():
+def test_udp_from_the_sender_process_with_gaps(console_script):
     with UdpSource('127.0.0.1', 0) as source:
-        sender = subprocess.Popen([executable('dtrack_sender'), '--port', str(source.port), '--rate', '300',
-                                   '--frames', '60', '--bodies', '20', '--markers', '50',
+        sender = subprocess.Popen([console_script('dtrack_sender'), '--port', str(source.port),
+                                   '--rate', '300', '--frames', '60', '--bodies', '20', '--markers', '50',
                                    '--skip-every', '20', '--delay', '0.3'],
                                   stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
         frames = []
@@ -141,13 +140,13 @@ def test_udp_from_the_sender_process_with_gaps():
     assert (gaps.frames, gaps.missed, gaps.gap_events) == (60, 2, 2)
 
 
-def test_udp_multicast_group_on_loopback():
+def test_udp_multicast_group_on_loopback(console_script):
     try:
         source = UdpSource('127.0.0.1', 0, multicast_group='239.255.42.98')
     except OSError as exc:  # no multicast route in this sandbox
         pytest.skip(f'multicast unavailable: {exc}')
     with source:
-        sender = subprocess.run([executable('dtrack_sender'), '--host', '239.255.42.98',
+        sender = subprocess.run([console_script('dtrack_sender'), '--host', '239.255.42.98',
                                  '--interface', '127.0.0.1', '--port', str(source.port), '--rate', '0',
                                  '--frames', '5', '--bodies', '1', '--markers', '0'],
                                 capture_output=True, timeout=60)
@@ -200,8 +199,8 @@ def test_frames_to_recording_keeps_untracked_as_nan():
     np.testing.assert_allclose(rec.body('x').position[0], [1.0, 0.0, 0.0])
 
 
-def test_cli_help_runs():
+def test_cli_help_runs(console_script):
     for name in ('mocap_to_bag', 'dtrack_sender'):
-        out = subprocess.run([executable(name), '--help'], capture_output=True, text=True, timeout=60)
+        out = subprocess.run([console_script(name), '--help'], capture_output=True, text=True, timeout=60)
         assert out.returncode == 0, out.stderr
     assert sys.executable
