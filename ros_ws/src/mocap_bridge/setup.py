@@ -13,7 +13,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
-    # c3d and rosbags are pip-only (no rosdep keys): see package.xml and docs/README-mocap_bridge.md.
+    # c3d and rosbags are pip-only (no rosdep keys): see package.xml and the README (mocap_bridge).
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='Mecanum developers',

@@ -88,7 +88,7 @@ def pick_joints(msg: JointState, field: str, names: list[str], limit: float) -> 
 
 
 class SimNode(Node):
-    """The simulated Mecanum vehicle; see the module docstring and docs/README-mecanum_dynamics_sim.md."""
+    """The simulated Mecanum vehicle; see the module docstring and the README (mecanum_dynamics_sim)."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__('sim_node', **kwargs)
