@@ -119,8 +119,7 @@ def to_bag(source: Path, bag: Path, *args: str) -> dict:
 
 def test_offline_c3d_conversion_gives_every_marker_of_the_file(tmp_path):
     recorded = to_bag(C3D, tmp_path / 'bag')
-    # (mocap_to_bag names its topics relatively, 'mocap/markers'; bag_record writes '/mocap/markers'.)
-    assert_clouds_equal_the_c3d(recorded.get('/mocap/markers', recorded.get('mocap/markers')))
+    assert_clouds_equal_the_c3d(recorded['/mocap/markers'])  # named as bag_record names it
 
 
 @pytest.mark.ros
@@ -141,5 +140,4 @@ def test_live_c3d_replay_gives_every_marker_of_the_file(tmp_path, processes, ros
 def test_offline_conversion_gives_every_pose_of_the_file(tmp_path):
     recorded = to_bag(STREAM, tmp_path / 'bag', '--names', ','.join(MOCAP_BODIES), '--vehicle', 'vehicle')
     for body, topic in enumerate(POSE_TOPICS):
-        key = topic if topic in recorded else topic.lstrip('/')
-        assert_poses_equal_the_file(recorded[key], body)
+        assert_poses_equal_the_file(recorded[topic], body)

@@ -74,7 +74,10 @@ def message_stream(path: str, fmt: str, builder: MessageBuilder, stamp_source: s
             yield stamp_ns(msg.header.stamp), topic, msg
 
 
-def write_bag(output: str, stream, topics: dict[str, type], storage: str = 'mcap') -> int:
+def write_bag(output: str, stream, topics: dict[str, type], storage: str = 'mcap',
+              namespace: str = '/') -> int:
+    """Write the stream into a rosbag2 bag; relative topics get ``namespace`` in front, so the bag
+    names them as a recording of the live node in that namespace would (``/mocap/markers``)."""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -83,9 +86,11 @@ def write_bag(output: str, stream, topics: dict[str, type], storage: str = 'mcap
     count = 0
     with Writer(output, version=9, storage_plugin=plugin) as writer:
         connections = {}
+        prefix = '/' + namespace.strip('/') + '/' if namespace.strip('/') else '/'
         for topic, msg_type in topics.items():
             module = msg_type.__module__.split('.')[0]
-            connections[topic] = writer.add_connection(topic, f'{module}/msg/{msg_type.__name__}',
+            name = topic if topic.startswith('/') else prefix + topic
+            connections[topic] = writer.add_connection(name, f'{module}/msg/{msg_type.__name__}',
                                                        typestore=typestore)
         for t_ns, topic, msg in stream:
             writer.write(connections[topic], t_ns, serialize_message(msg))
@@ -107,6 +112,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--frame-id', default='mocap')
     ap.add_argument('--stamp-source', default='dtrack', choices=['dtrack', 'receive'])
     ap.add_argument('--start-time', type=float, default=0.0, help='stamp of t = 0 for c3d/trc/csv (s)')
+    ap.add_argument('--namespace', default='/',
+                    help="namespace of the node the bag stands for (topics become /<ns>/mocap/...)")
     ap.add_argument('--no-markers', action='store_true')
     ap.add_argument('--no-tf', action='store_true',
                     help='leave out /tf (written only where tf2_msgs imports, as the node does)')
@@ -123,7 +130,8 @@ def main(argv: list[str] | None = None) -> int:
     topics = builder.topics()
     try:
         count = write_bag(args.output, message_stream(args.input, fmt, builder, args.stamp_source,
-                                                      args.start_time), topics, args.storage)
+                                                      args.start_time), topics, args.storage,
+                          args.namespace)
     except FileExistsError:
         print(f'mocap_to_bag: {args.output} exists', file=sys.stderr)
         return 1

@@ -136,10 +136,10 @@ def test_mocap_to_bag_from_a_dtrack_log_equals_the_source(tmp_path, storage, con
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     topics = read_bag(bag)
-    assert set(topics) == {'mocap/hand_right/pose', 'mocap/chair/pose', 'mocap/bodies', 'mocap/markers',
-                           'mocap/vehicle/odom'}
+    assert set(topics) == {'/mocap/hand_right/pose', '/mocap/chair/pose', '/mocap/bodies', '/mocap/markers',
+                           '/mocap/vehicle/odom'}
     chair = rec.body('chair')
-    poses = topics['mocap/chair/pose']
+    poses = topics['/mocap/chair/pose']
     assert len(poses) == int(chair.tracked.sum()) == 57
     got = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for _, m in poses])
     np.testing.assert_allclose(got, chair.position[chair.tracked], atol=1e-6)
@@ -149,8 +149,8 @@ def test_mocap_to_bag_from_a_dtrack_log_equals_the_source(tmp_path, storage, con
     # stamps: DTrack time + the least-delayed offset; bag time = header stamp
     t_ns, first = poses[0]
     assert t_ns == first.header.stamp.sec * 10**9 + first.header.stamp.nanosec
-    assert len(topics['mocap/bodies']) == 60 and len(topics['mocap/vehicle/odom']) == 57
-    _, xyz = cloud_points(topics['mocap/markers'][5][1])
+    assert len(topics['/mocap/bodies']) == 60 and len(topics['/mocap/vehicle/odom']) == 57
+    _, xyz = cloud_points(topics['/mocap/markers'][5][1])
     np.testing.assert_allclose(xyz[0], rec.marker('m1')[5], atol=1e-6)
 
 
@@ -164,8 +164,8 @@ def test_mocap_to_bag_from_c3d(tmp_path, console_script):
                           '--start-time', '100'], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     topics = read_bag(bag)
-    assert set(topics) == {'mocap/bodies', 'mocap/markers'}
-    clouds = topics['mocap/markers']
+    assert set(topics) == {'/mocap/bodies', '/mocap/markers'}
+    clouds = topics['/mocap/markers']
     assert len(clouds) == 60
     ids_, xyz = cloud_points(clouds[10][1])
     np.testing.assert_array_equal(ids_, [1, 2])
