@@ -33,8 +33,9 @@ from mecanum_kinematics import WheelOdometry
 
 # Shared with the kinematics node: parameter descriptors, the shutdown path, odom and TF messages.
 from mecanum_kinematics.node import JOINT_NAMES, run_until_shutdown
-from mecanum_kinematics.node import parameter_descriptor as describe
 from mecanum_kinematics.ros_odometry import OdometryPublisher, odometry_message
+from mecanum_kinematics.ros_parameters import check_positive
+from mecanum_kinematics.ros_parameters import parameter_descriptor as describe
 
 from .control import PidGains
 from .drive import DrivenVehicle
@@ -189,10 +190,8 @@ class SimNode(Node):
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         updates = {p.name: p.value for p in parameters}
         try:
-            for name in ('publish_rate', 'cmd_timeout', 'max_command_speed', 'max_command_effort'):
-                if name in updates and not (isinstance(updates[name], float)
-                                            and math.isfinite(updates[name]) and updates[name] > 0):
-                    raise ValueError(f'{name} must be a finite number > 0, got {updates[name]!r}')
+            check_positive(updates, ('publish_rate', 'cmd_timeout', 'max_command_speed',
+                                     'max_command_effort'))
             if 'real_time_factor' in updates and not (
                     isinstance(updates['real_time_factor'], float)
                     and 0.0 <= updates['real_time_factor'] <= 1000.0):

@@ -14,7 +14,7 @@ import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -25,6 +25,12 @@ from .geometry import MecanumGeometry
 from .limits import limit_body_acceleration, limit_wheel_speeds
 from .odometry import OdometryState, WheelOdometry
 from .ros_odometry import OdometryPublisher, odometry_message
+from .ros_parameters import (
+    check_non_negative,
+    check_positive,
+    check_wheel_and_odometry_parameters,
+    parameter_descriptor,
+)
 
 JOINT_NAMES = [
     'front_left_wheel_joint',
@@ -34,14 +40,6 @@ JOINT_NAMES = [
 ]
 GEOMETRY_PARAMETERS = ('wheel_radius', 'half_track', 'rho_front', 'rho_rear', 'roller_angles')
 THROTTLE_S = 5.0
-
-
-def parameter_descriptor(text: str, low: float | None = None, high: float | None = None,
-                read_only: bool = False) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(description=text, read_only=read_only)
-    if low is not None and high is not None:
-        descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high)]
-    return descriptor
 
 
 @dataclass
@@ -134,22 +132,10 @@ class KinematicsNode(Node):
         updates = {p.name: p.value for p in parameters}
         try:
             geometry = self._geometry_from(updates)
-            for name in ('max_wheel_speed', 'publish_rate', 'cmd_timeout', 'max_command_linear',
-                         'max_command_angular'):
-                if name in updates and not (isinstance(updates[name], float)
-                                            and math.isfinite(updates[name]) and updates[name] > 0):
-                    raise ValueError(f'{name} must be a finite number > 0, got {updates[name]!r}')
-            for name in ('max_linear_accel', 'max_angular_accel'):
-                if name in updates and not (isinstance(updates[name], float)
-                                            and math.isfinite(updates[name]) and updates[name] >= 0):
-                    raise ValueError(f'{name} must be a finite number >= 0, got {updates[name]!r}')
-            if 'wheel_joint_names' in updates and (len(updates['wheel_joint_names']) != 4
-                                                   or len(set(updates['wheel_joint_names'])) != 4):
-                raise ValueError('wheel_joint_names must be 4 distinct names (FL, FR, RL, RR)')
-            for name in ('pose_covariance_diagonal', 'twist_covariance_diagonal'):
-                if name in updates and (len(updates[name]) != 6
-                                        or not all(math.isfinite(v) and v >= 0 for v in updates[name])):
-                    raise ValueError(f'{name} must hold 6 finite variances >= 0')
+            check_positive(updates, ('max_wheel_speed', 'publish_rate', 'cmd_timeout',
+                                     'max_command_linear', 'max_command_angular'))
+            check_non_negative(updates, ('max_linear_accel', 'max_angular_accel'))
+            check_wheel_and_odometry_parameters(updates)
         except (ValueError, TypeError) as error:
             self.get_logger().warning(f'parameter update refused: {error}')
             return SetParametersResult(successful=False, reason=str(error))

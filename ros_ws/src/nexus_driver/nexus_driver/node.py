@@ -28,8 +28,9 @@ from sensor_msgs.msg import JointState
 
 from mecanum_kinematics import MecanumGeometry, WheelOdometry, limit_wheel_speeds
 from mecanum_kinematics.node import GEOMETRY_PARAMETERS, JOINT_NAMES, run_until_shutdown
-from mecanum_kinematics.node import parameter_descriptor as describe
 from mecanum_kinematics.ros_odometry import OdometryPublisher, odometry_message
+from mecanum_kinematics.ros_parameters import check_positive, check_wheel_and_odometry_parameters
+from mecanum_kinematics.ros_parameters import parameter_descriptor as describe
 
 from .link import Link, LinkConfig, LinkState, WheelFeedback
 from .protocol import StatusFlag
@@ -137,20 +138,11 @@ class DriverNode(Node):
         updates = {p.name: p.value for p in parameters}
         try:
             geometry = self._geometry_from(updates)
-            for name in ('max_wheel_speed', 'cmd_timeout'):
-                if name in updates and not (isinstance(updates[name], float)
-                                            and math.isfinite(updates[name]) and updates[name] > 0):
-                    raise ValueError(f'{name} must be a finite number > 0, got {updates[name]!r}')
+            check_positive(updates, ('max_wheel_speed', 'cmd_timeout'))
             for name in ('wheel_signs', 'encoder_signs'):
                 if name in updates:
                     self._check_signs(updates[name], name)
-            if 'wheel_joint_names' in updates and (len(updates['wheel_joint_names']) != 4
-                                                   or len(set(updates['wheel_joint_names'])) != 4):
-                raise ValueError('wheel_joint_names must be 4 distinct names (FL, FR, RL, RR)')
-            for name in ('pose_covariance_diagonal', 'twist_covariance_diagonal'):
-                if name in updates and (len(updates[name]) != 6
-                                        or not all(math.isfinite(v) and v >= 0 for v in updates[name])):
-                    raise ValueError(f'{name} must hold 6 finite variances >= 0')
+            check_wheel_and_odometry_parameters(updates)
         except (ValueError, TypeError) as error:
             self.get_logger().warning(f'parameter update refused: {error}')
             return SetParametersResult(successful=False, reason=str(error))

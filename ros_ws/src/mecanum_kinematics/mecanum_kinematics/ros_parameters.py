@@ -1,0 +1,47 @@
+"""Parameter descriptors and the checks of parameter updates that the nodes share.
+
+Each check raises ValueError naming the parameter, so an on-set-parameters callback can refuse the
+update with that reason.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+
+
+def parameter_descriptor(text: str, low: float | None = None, high: float | None = None,
+                         read_only: bool = False) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(description=text, read_only=read_only)
+    if low is not None and high is not None:
+        descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high)]
+    return descriptor
+
+
+def _finite_number(value: object) -> bool:
+    return isinstance(value, float) and math.isfinite(value)
+
+
+def check_positive(updates: Mapping[str, object], names: Iterable[str]) -> None:
+    for name in names:
+        if name in updates and not (_finite_number(updates[name]) and updates[name] > 0):
+            raise ValueError(f'{name} must be a finite number > 0, got {updates[name]!r}')
+
+
+def check_non_negative(updates: Mapping[str, object], names: Iterable[str]) -> None:
+    for name in names:
+        if name in updates and not (_finite_number(updates[name]) and updates[name] >= 0):
+            raise ValueError(f'{name} must be a finite number >= 0, got {updates[name]!r}')
+
+
+def check_wheel_and_odometry_parameters(updates: Mapping[str, object]) -> None:
+    """wheel_joint_names (4 distinct) and the two odom covariance diagonals (6 variances >= 0)."""
+    names = updates.get('wheel_joint_names')
+    if names is not None and (len(names) != 4 or len(set(names)) != 4):
+        raise ValueError('wheel_joint_names must be 4 distinct names (FL, FR, RL, RR)')
+    for name in ('pose_covariance_diagonal', 'twist_covariance_diagonal'):
+        values = updates.get(name)
+        if values is not None and (len(values) != 6 or not all(math.isfinite(v) and v >= 0 for v in values)):
+            raise ValueError(f'{name} must hold 6 finite variances >= 0')
