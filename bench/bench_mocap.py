@@ -1,8 +1,9 @@
 """Benchmark of the mocap bridge (not a test): DTrack2 parse throughput and UDP-in -> publish latency.
 
 1. parse_frame frames/s against bodies and markers per frame, with two baselines measured in the same
-   run on the same datagrams: bytes.split() alone (tokenising, no numbers) and the reference
-   (per-block, float()) path of the parser itself. Target: >= 20 000 frames/s at 20 bodies + 50 markers.
+   run on the same datagrams: bytes.split() alone (tokenising, no numbers), the parser's Python path
+   (what runs without numba) and its reference (per-block, float()) path. The numba compile (or cache
+   load) is done before timing. Target: >= 20 000 frames/s at 20 bodies + 50 markers.
 2. Latency: mocap_node (a real process, stamp_source=receive) fed by dtrack_sender at 300 Hz with
    20 bodies + 50 markers; a subscriber in this process measures arrival - header.stamp (host receive
    time) of mocap/bodies, and the node reports its own receive -> published percentiles in
@@ -78,26 +79,40 @@ def batch_rate(data: list[bytes], seconds: float = 0.6) -> float:
 
 
 def reference_parse(d: bytes):
-    original = dtrack._fast_values
-    dtrack._fast_values = lambda *a: None
+    original, compiled = dtrack._fast_values, dtrack.USE_COMPILED
+    dtrack._fast_values, dtrack.USE_COMPILED = (lambda *a: None), False
     try:
         return parse_frame(d)
     finally:
-        dtrack._fast_values = original
+        dtrack._fast_values, dtrack.USE_COMPILED = original, compiled
+
+
+def python_parse(d: bytes):
+    """The Python path alone (what parse_frame does without numba)."""
+    compiled = dtrack.USE_COMPILED
+    dtrack.USE_COMPILED = False
+    try:
+        return parse_frame(d)
+    finally:
+        dtrack.USE_COMPILED = compiled
 
 
 def bench_parse() -> None:
-    print('parse throughput (frames/s; best of 3)')
+    start = time.perf_counter()
+    dtrack.warm_up()  # numba compile or cache load: kept out of the per-frame numbers
+    state = 'numba-compiled scanner' if dtrack.USE_COMPILED else 'NO numba: Python path only'
+    print(f'parse throughput (frames/s; best of 3; {state}, warm-up {time.perf_counter() - start:.2f} s)')
     print(f'{"bodies":>6} {"markers":>7} {"bytes":>6} {"parse_frame":>12} {"parse_frames":>13} '
-          f'{"bytes.split":>12} {"reference":>10} {"split/parse":>11} {"split/batch":>11}')
+          f'{"bytes.split":>12} {"python":>8} {"reference":>10} {"split/parse":>11} {"split/batch":>11}')
     for bodies, markers in [(1, 0), (5, 10), (20, 0), (0, 50), (20, 50), (50, 100)]:
         data = datagrams(bodies, markers, 256)
         fast = rate(parse_frame, data)
         batch = batch_rate(data)
         split = rate(bytes.split, data)
+        python = rate(python_parse, data, 0.3)
         ref = rate(reference_parse, data, 0.3)
         print(f'{bodies:6d} {markers:7d} {len(data[0]):6d} {fast:12.0f} {batch:13.0f} {split:12.0f} '
-              f'{ref:10.0f} {split / fast:11.2f} {split / batch:11.2f}')
+              f'{python:8.0f} {ref:10.0f} {split / fast:11.2f} {split / batch:11.2f}')
         if (bodies, markers) == (20, 50):
             for what, value in (('parse_frame (one datagram)', fast), ('parse_frames (recorded)', batch)):
                 verdict = 'meets' if value >= 20_000 else 'BELOW'

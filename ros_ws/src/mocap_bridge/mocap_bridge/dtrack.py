@@ -37,6 +37,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from mocap_bridge import _scan
 from mocap_bridge.transforms import matrix_to_quaternion
 
 MAX_RECORDS = 10_000  # per line; more is hostile
@@ -540,11 +541,59 @@ def _parse_lines(frame: DTrackFrame, data: bytes, on_record) -> None:
             frame.skipped.append(kind[:16].decode('ascii', errors='replace'))
 
 
+def _compiled_into(frame: DTrackFrame, raw: bytes) -> bool:
+    """Parse raw with the one-pass scanner (:mod:`mocap_bridge._scan`) into an empty frame.
+
+    False (frame untouched) when the datagram is not canonical and clean: the Python path decides.
+    """
+    try:
+        buf = np.frombuffer(raw, np.uint8)
+        status, ints, floats, skipped, six, three, hybrid = _scan.scan(buf, _scan.P10)
+    except Exception:  # defensive: the Python path decides
+        return False
+    if status:
+        return False
+    seen = int(ints[0])
+    if seen & 1:
+        frame.frame_number = int(ints[1])
+    if seen & 6:
+        frame.timestamp = float(floats[0])
+        if ints[3]:
+            frame.latency = float(floats[1])
+    if seen & 8:
+        frame.calibrated_bodies = int(ints[2])
+    if seen & 16:
+        (frame.body_ids, frame.body_quality, frame.body_tracked, frame.body_positions,
+         frame.body_rotations) = six
+    if seen & 32:
+        frame.marker_ids, frame.marker_quality, frame.marker_positions = three
+    if seen & 64:
+        (frame.hybrid_ids, frame.hybrid_state, frame.hybrid_error, frame.hybrid_tracked,
+         frame.hybrid_positions, frame.hybrid_rotations) = hybrid
+    if len(skipped):
+        frame.skipped = [raw[a:b].decode('ascii', errors='replace') for a, b in skipped.tolist()]
+    return True
+
+
+# The compiled scanner is used where numba compiles it; as plain Python it would be slower than
+# the Python path (tests still run it against the reference).
+USE_COMPILED = _scan.ACCELERATED
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the scanner now instead of on the first datagram."""
+    if USE_COMPILED:
+        _compiled_into(DTrackFrame(), b'fr 1\nts 0.5\nts2 1 2 3\n6dcal 1\nx\n'
+                       b'6d 1 [0 1.000][1.0 2.0 3.0][1.0 0.0 0.0 0.0 1.0 0.0 0.0 0.0 1.0]\n'
+                       b'3d 1 [1 1.000][1.0 2.0 3.0]\n'
+                       b'6di 1 [0 2 0.100][1.0 2.0 3.0][1.0 0.0 0.0 0.0 1.0 0.0 0.0 0.0 1.0]\n')
+
+
 def parse_frame(data: bytes | bytearray | memoryview | str) -> DTrackFrame:
     """Parse one DTrack2 datagram (or one recorded frame). Never raises; problems go to ``.errors``."""
     frame = DTrackFrame()
     raw = _as_bytes(frame, data)
-    if raw is not None:
+    if raw is not None and not (USE_COMPILED and _compiled_into(frame, raw)):
         _parse_lines(frame, raw, _parse_record_line)
     return frame
 
@@ -572,7 +621,7 @@ def parse_frames(datagrams: Iterable[bytes | bytearray | memoryview | str]) -> l
         frame = DTrackFrame()
         frames.append(frame)
         raw = _as_bytes(frame, data)
-        if raw is not None:
+        if raw is not None and not (USE_COMPILED and _compiled_into(frame, raw)):
             _parse_lines(frame, raw, defer)
     for (kind, variant), (index, counts, bodies) in groups.items():
         total = sum(counts)

@@ -16,7 +16,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 
-from mocap_bridge.dtrack import parse_frame
+from mocap_bridge.dtrack import parse_frame, warm_up
 from mocap_bridge.messages import TF_AVAILABLE, MessageBuilder
 from mocap_bridge.sources import DTrackLogWriter, UdpSource, iter_log_playback, read_dtrack_log
 from mocap_bridge.timing import ClockOffset, GapCounter, RunningStats
@@ -108,6 +108,7 @@ class MocapNode(Node):
             self.udp = None
             target = self._run_file
             where = f'file {g("file")} at rate {g("rate")}'
+        warm_up()  # the parser's numba compile (or cache load) before the first datagram, not on it
         self._thread = threading.Thread(target=target, daemon=True, name='mocap_source')
         self._thread.start()
         self.get_logger().info(f'mocap_node: {where}, {len(names)} named bodies, '

@@ -29,13 +29,30 @@ def rot_x(angle: float) -> np.ndarray:
 
 
 def reference_parse(data) -> dtrack.DTrackFrame:
-    """The same parse with the canonical fast path switched off."""
-    original = dtrack._fast_values
-    dtrack._fast_values = lambda *a: None
+    """The same parse with the compiled scanner and the canonical fast path switched off."""
+    original, compiled = dtrack._fast_values, dtrack.USE_COMPILED
+    dtrack._fast_values, dtrack.USE_COMPILED = (lambda *a: None), False
     try:
         return parse_frame(data)
     finally:
-        dtrack._fast_values = original
+        dtrack._fast_values, dtrack.USE_COMPILED = original, compiled
+
+
+def python_parse(data) -> dtrack.DTrackFrame:
+    """Today's Python path (canonical fast path + reference), without the compiled scanner."""
+    compiled = dtrack.USE_COMPILED
+    dtrack.USE_COMPILED = False
+    try:
+        return parse_frame(data)
+    finally:
+        dtrack.USE_COMPILED = compiled
+
+
+def compiled_parse(data) -> dtrack.DTrackFrame | None:
+    """The one-pass scanner alone (numba-compiled, or plain Python without numba); None: declined."""
+    frame = dtrack.DTrackFrame()
+    raw = dtrack._as_bytes(frame, data)
+    return frame if raw is not None and dtrack._compiled_into(frame, raw) else None
 
 
 def assert_same(a: dtrack.DTrackFrame, b: dtrack.DTrackFrame) -> None:
@@ -44,6 +61,32 @@ def assert_same(a: dtrack.DTrackFrame, b: dtrack.DTrackFrame) -> None:
                  'marker_ids', 'marker_quality', 'marker_positions', 'hybrid_ids', 'hybrid_state',
                  'hybrid_tracked', 'hybrid_positions', 'hybrid_rotations'):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+def assert_identical(a: dtrack.DTrackFrame, b: dtrack.DTrackFrame) -> None:
+    """Every field: scalars, lists, array dtypes, shapes, values bit for bit (NaN, signed zeros)."""
+    for name in ('frame_number', 'timestamp', 'latency', 'calibrated_bodies', 'errors', 'skipped'):
+        x, y = getattr(a, name), getattr(b, name)
+        assert x == y and type(x) is type(y), (name, x, y)
+    for name in dtrack.DTrackFrame.__slots__:
+        x = getattr(a, name)
+        if isinstance(x, np.ndarray):
+            y = getattr(b, name)
+            assert (x.dtype, x.shape, x.flags.c_contiguous) == (y.dtype, y.shape, y.flags.c_contiguous), name
+            assert x.tobytes() == y.tobytes(), name
+    assert_same(a, b)
+    assert [b.quaternion is None for b in a.bodies] == [q.quaternion is None for q in b.bodies]
+
+
+def check_compiled(data) -> dtrack.DTrackFrame | None:
+    """When the scanner takes data, its frame is identical to the Python path's (which then has no
+    errors) and equals the reference; parse_frame gives the same."""
+    got = compiled_parse(data)
+    if got is not None:
+        assert_identical(got, python_parse(data))
+        assert_same(got, reference_parse(data))
+        assert_identical(parse_frame(data), got)
+    return got
 
 
 def test_scalar_lines():
@@ -156,6 +199,39 @@ def test_canonical_fast_path_equals_the_reference_path():
     assert fast.errors == []
     assert_same(fast, reference_parse(text))
     assert format_parsed(fast) == text
+    assert check_compiled(text) is not None
+
+
+@pytest.mark.parametrize('text', [
+    _CANONICAL := 'fr 12\r\nts 39599.960938\r\n6dcal 2\r\n'
+    '6d 2 [0 1.000][326.848 -187.216 109.503][-0.940508 -0.339238 0.019025 0.333599 -0.932599 -0.137735 '
+    '0.064467 -0.122158 0.990414] [1 -1.000][0.000 0.000 0.000][0.000000 0.000000 0.000000 0.000000 '
+    '0.000000 0.000000 0.000000 0.000000 0.000000]\r\n3d 3 [1 1.000][-0.000 2.5 3.] [2 -1.000][1.0 2.0 3.0] '
+    '[5 0.500][-.5 0.0 1e0.0]\r\n'.replace(' 1e0.0', ' 10.0'),
+    'fr 1\nts2 39599 960938 1250\ngl 0\n6df2 1 1 [0]\n' + MANUAL_6D + '\n',
+    'fr 1\nts2 5 7\n6di 2 [0 2 0.120][1000.0 0.0 0.0][1. 0. 0. 0. 1. 0. 0. 0. 1.]'
+    '[1 0 0.000][0.0 0.0 0.0][0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0 0.0]\n6d 0\n3d 0 junk\n',
+    '  fr 3 extra\t\n\x0bts 7\n\n',
+    '',
+])
+def test_compiled_scanner_takes_canonical_frames(text):
+    got = check_compiled(text)
+    assert got is not None and got.errors == []
+
+
+@pytest.mark.parametrize('text', [
+    'fr 1\nfr 2\n', 'ts 1e3\n', 'ts -1.0\n', 'ts2 1\n', '6dcal x\n',
+    '6d 1 [0 1.000][1 2 3][1 0 0 0 1 0 0 0 1]',  # integers where DTrack writes decimals
+    '6d 2 [0 1.0][1.0 2.0 3.0][1.0 0.0 0.0 0.0 1.0 0.0 0.0 0.0 1.0]'
+    '[0 1.0][1.0 2.0 3.0][1.0 0.0 0.0 0.0 1.0 0.0 0.0 0.0 1.0]',  # repeated id
+    '3d 1 [1 1.0][1.0  2.0 3.0]', '3d 1 [1 2.0][1.000000000000000 2.0 3.0]', '3d 1 [-1 1.0][1.0 2.0 3.0]',
+    '6d 1 [0 1.0][1.0 2.0 3.0][1.0 0.5 0.0 0.0 1.0 0.0 0.0 0.0 1.0]',  # tracked, not a rotation
+    '6d 1 [0 1.0][1.0 2.0 3.0][-1.0 0.0 0.0 0.0 1.0 0.0 0.0 0.0 1.0]',  # mirrored
+    '6d 1 [0 1.0][1.0 2.0 3.0][1.0005 0.0 0.0 0.0 1.0 0.0 0.0 0.0 1.0]',  # at the tolerance
+])
+def test_compiled_scanner_declines_what_the_python_path_reports_or_decides(text):
+    assert compiled_parse(text) is None
+    assert_identical(parse_frame(text), python_parse(text))
 
 
 def test_repeated_ids_and_lines():
@@ -195,6 +271,7 @@ def _sane(frame: dtrack.DTrackFrame) -> None:
 @given(st.binary(max_size=600))
 def test_random_bytes_never_raise(data):
     _sane(parse_frame(data))
+    check_compiled(data)
 
 
 _BASE = format_frame(
@@ -218,6 +295,7 @@ def test_mutated_frames_never_raise_and_fast_equals_reference(edits):
     fast = parse_frame(text)
     _sane(fast)
     assert_same(fast, reference_parse(text))
+    check_compiled(text)
 
 
 @settings(max_examples=100, deadline=None)
@@ -252,3 +330,29 @@ def test_batch_parse_equals_frame_by_frame(frames_edits):
         one = parse_frame(text)
         assert_same(got, one)
         assert bool(got.errors) == bool(one.errors)
+        assert got.errors == python_parse(text).errors or got.errors
+
+
+_NUMBER = st.one_of(st.floats(-5e3, 5e3), st.sampled_from([0.0, -0.0, -1e-7, 1e-7, 0.5, -0.5]))
+
+
+_XYZ = st.lists(_NUMBER, min_size=3, max_size=3)
+_BODIES = st.lists(st.tuples(st.integers(0, 40), st.sampled_from([1.0, 0.25, 0.0, -1.0]), _XYZ,
+                             st.floats(-4, 4), st.floats(-4, 4)), max_size=6)
+_MARKERS = st.lists(st.tuples(st.integers(1, 99), st.sampled_from([1.0, 0.5, -1.0]), _XYZ), max_size=8)
+_HYBRIDS = st.lists(st.tuples(st.integers(0, 9), st.integers(0, 2), st.floats(0, 9), _XYZ), max_size=3)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(_BODIES, _MARKERS, _HYBRIDS, st.booleans(), st.integers(0, 3))
+def test_random_canonical_frames_compiled_equals_python(bodies, markers, hybrids, ts2, decimals):
+    text = format_frame(
+        3, 123.456789, use_ts2=ts2, latency=0.002 if ts2 else None, calibrated_bodies=len(bodies),
+        bodies=[(i, q, np.array(p) * 1e-3, rot_z(a) @ rot_x(b)) for i, q, p, a, b in bodies],
+        markers=[(i, q, np.array(p) * 1e-3) for i, q, p in markers],
+        hybrids=[(i, s, e, np.array(p) * 1e-3, rot_x(e)) for i, s, e, p in hybrids])
+    if decimals:  # other numbers of decimals than format_frame's
+        text = text.replace('.000 ', '.' + '0' * (3 + decimals) + ' ')
+    unique = all(len({r[0] for r in group}) == len(group) for group in (bodies, markers, hybrids))
+    got = check_compiled(text)
+    assert (got is not None) == unique
