@@ -13,7 +13,6 @@ from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
 
-from conftest import executable
 from mocap_bridge.messages import cloud_points
 from mocap_bridge.recording import BodyTrack, Recording
 from mocap_bridge.sources import recording_to_datagrams, write_c3d, write_dtrack_log
@@ -124,7 +123,7 @@ def read_bag(path) -> dict[str, list]:
 
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
-def test_mocap_to_bag_from_a_dtrack_log_equals_the_source(tmp_path, storage):
+def test_mocap_to_bag_from_a_dtrack_log_equals_the_source(tmp_path, storage, console_script):
     rec = thesis_like_recording()
     ids = {'hand_right': 9, 'chair': 18}
     datagrams = recording_to_datagrams(rec, ids)
@@ -132,15 +131,15 @@ def test_mocap_to_bag_from_a_dtrack_log_equals_the_source(tmp_path, storage):
     write_dtrack_log(log, [(1_700_000_000.0 + k / 60 + 0.003, d) for k, d in enumerate(datagrams)])
     names = ','.join('chair' if i == 18 else 'hand_right' if i == 9 else '' for i in range(19))
     bag = tmp_path / 'bag'
-    out = subprocess.run([executable('mocap_to_bag'), str(log), '-o', str(bag), '--names', names,
+    out = subprocess.run([console_script('mocap_to_bag'), str(log), '-o', str(bag), '--names', names,
                           '--vehicle', 'chair', '--storage', storage],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     topics = read_bag(bag)
-    assert set(topics) == {'mocap/hand_right/pose', 'mocap/chair/pose', 'mocap/bodies', 'mocap/markers',
-                           'mocap/vehicle/odom'}
+    assert set(topics) == {'/mocap/hand_right/pose', '/mocap/chair/pose', '/mocap/bodies', '/mocap/markers',
+                           '/mocap/vehicle/odom'}
     chair = rec.body('chair')
-    poses = topics['mocap/chair/pose']
+    poses = topics['/mocap/chair/pose']
     assert len(poses) == int(chair.tracked.sum()) == 57
     got = np.array([[m.pose.position.x, m.pose.position.y, m.pose.position.z] for _, m in poses])
     np.testing.assert_allclose(got, chair.position[chair.tracked], atol=1e-6)
@@ -150,23 +149,23 @@ def test_mocap_to_bag_from_a_dtrack_log_equals_the_source(tmp_path, storage):
     # stamps: DTrack time + the least-delayed offset; bag time = header stamp
     t_ns, first = poses[0]
     assert t_ns == first.header.stamp.sec * 10**9 + first.header.stamp.nanosec
-    assert len(topics['mocap/bodies']) == 60 and len(topics['mocap/vehicle/odom']) == 57
-    _, xyz = cloud_points(topics['mocap/markers'][5][1])
+    assert len(topics['/mocap/bodies']) == 60 and len(topics['/mocap/vehicle/odom']) == 57
+    _, xyz = cloud_points(topics['/mocap/markers'][5][1])
     np.testing.assert_allclose(xyz[0], rec.marker('m1')[5], atol=1e-6)
 
 
-def test_mocap_to_bag_from_c3d(tmp_path):
+def test_mocap_to_bag_from_c3d(tmp_path, console_script):
     rec = thesis_like_recording()
     markers = {'RSHO': rec.marker('m1'), 'RWRA': rec.marker('m1') * 2}
     rec = Recording(rec.t - rec.t[0], {}, markers, rec.frame_numbers)
     write_c3d(tmp_path / 'm.c3d', rec)
     bag = tmp_path / 'bag'
-    out = subprocess.run([executable('mocap_to_bag'), str(tmp_path / 'm.c3d'), '-o', str(bag),
+    out = subprocess.run([console_script('mocap_to_bag'), str(tmp_path / 'm.c3d'), '-o', str(bag),
                           '--start-time', '100'], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     topics = read_bag(bag)
-    assert set(topics) == {'mocap/bodies', 'mocap/markers'}
-    clouds = topics['mocap/markers']
+    assert set(topics) == {'/mocap/bodies', '/mocap/markers'}
+    clouds = topics['/mocap/markers']
     assert len(clouds) == 60
     ids_, xyz = cloud_points(clouds[10][1])
     np.testing.assert_array_equal(ids_, [1, 2])
