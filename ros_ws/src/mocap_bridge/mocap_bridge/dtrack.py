@@ -23,9 +23,12 @@ skipped while the rest of the frame is kept (the SDK drops the whole frame); a t
 rotation is not a rotation (not orthonormal within 1e-3, or det < 0) or whose values are not finite
 is reported and treated as not tracked. Nothing here ever raises on input.
 
-Speed: the canonical layout (what DTrack and :func:`format_frame` send) is recognised with a byte
-"skeleton" comparison and converted with one ``numpy.fromstring`` call per line; anything else goes
-through a per-block reference path. Both give identical results (tests compare them).
+Speed: where numba is installed, :mod:`mocap_bridge._scan` parses a whole datagram in one compiled
+pass when it is canonical (the layout DTrack and :func:`format_frame` send) and clean (nothing to
+report); it declines everything else. Then, and without numba, the Python path runs: canonical record
+lines are recognised with a byte "skeleton" comparison and converted with one ``numpy.fromstring``
+call per line; anything else goes through a per-block reference path. All give identical results
+(tests compare them).
 """
 
 from __future__ import annotations
