@@ -87,16 +87,6 @@ def reference_parse(d: bytes):
         dtrack._fast_values, dtrack.USE_COMPILED = original, compiled
 
 
-def python_parse(d: bytes):
-    """The Python path alone (what parse_frame does without numba)."""
-    compiled = dtrack.USE_COMPILED
-    dtrack.USE_COMPILED = False
-    try:
-        return parse_frame(d)
-    finally:
-        dtrack.USE_COMPILED = compiled
-
-
 def bench_parse() -> None:
     start = time.perf_counter()
     dtrack.warm_up()  # numba compile or cache load: kept out of the per-frame numbers
@@ -109,7 +99,7 @@ def bench_parse() -> None:
         fast = rate(parse_frame, data)
         batch = batch_rate(data)
         split = rate(bytes.split, data)
-        python = rate(python_parse, data, 0.3)
+        python = rate(dtrack.parse_frame_python, data, 0.3)
         ref = rate(reference_parse, data, 0.3)
         print(f'{bodies:6d} {markers:7d} {len(data[0]):6d} {fast:12.0f} {batch:13.0f} {split:12.0f} '
               f'{python:8.0f} {ref:10.0f} {split / fast:11.2f} {split / batch:11.2f}')

@@ -601,6 +601,15 @@ def parse_frame(data: bytes | bytearray | memoryview | str) -> DTrackFrame:
     return frame
 
 
+def parse_frame_python(data: bytes | bytearray | memoryview | str) -> DTrackFrame:
+    """:func:`parse_frame` without the compiled scanner: the Python path (what runs without numba)."""
+    frame = DTrackFrame()
+    raw = _as_bytes(frame, data)
+    if raw is not None:
+        _parse_lines(frame, raw, _parse_record_line)
+    return frame
+
+
 def parse_frames(datagrams: Iterable[bytes | bytearray | memoryview | str]) -> list[DTrackFrame]:
     """Parse many datagrams (a recorded stream): the same results as parse_frame on each, faster.
 

@@ -50,6 +50,9 @@ def validate_parameter(name: str, value) -> str | None:
 class MocapNode(Node):
     def __init__(self) -> None:
         super().__init__('mocap_node')
+        # the parser's numba compile (or cache load) now, before any publisher or the socket exists,
+        # instead of on the first datagram
+        warm_up()
         p = self.declare_parameter
         p('source', 'udp', _describe('udp (live DTrack2) or file (a recorded .dtrack stream)'))
         p('bind_address', '0.0.0.0', _describe('address the UDP socket binds to'))
@@ -108,7 +111,6 @@ class MocapNode(Node):
             self.udp = None
             target = self._run_file
             where = f'file {g("file")} at rate {g("rate")}'
-        warm_up()  # the parser's numba compile (or cache load) before the first datagram, not on it
         self._thread = threading.Thread(target=target, daemon=True, name='mocap_source')
         self._thread.start()
         self.get_logger().info(f'mocap_node: {where}, {len(names)} named bodies, '

@@ -38,16 +38,6 @@ def reference_parse(data) -> dtrack.DTrackFrame:
         dtrack._fast_values, dtrack.USE_COMPILED = original, compiled
 
 
-def python_parse(data) -> dtrack.DTrackFrame:
-    """Today's Python path (canonical fast path + reference), without the compiled scanner."""
-    compiled = dtrack.USE_COMPILED
-    dtrack.USE_COMPILED = False
-    try:
-        return parse_frame(data)
-    finally:
-        dtrack.USE_COMPILED = compiled
-
-
 def compiled_parse(data) -> dtrack.DTrackFrame | None:
     """The one-pass scanner alone (numba-compiled, or plain Python without numba); None: declined."""
     frame = dtrack.DTrackFrame()
@@ -83,7 +73,7 @@ def check_compiled(data) -> dtrack.DTrackFrame | None:
     errors) and equals the reference; parse_frame gives the same."""
     got = compiled_parse(data)
     if got is not None:
-        assert_identical(got, python_parse(data))
+        assert_identical(got, dtrack.parse_frame_python(data))
         assert_same(got, reference_parse(data))
         assert_identical(parse_frame(data), got)
     return got
@@ -231,7 +221,7 @@ def test_compiled_scanner_takes_canonical_frames(text):
 ])
 def test_compiled_scanner_declines_what_the_python_path_reports_or_decides(text):
     assert compiled_parse(text) is None
-    assert_identical(parse_frame(text), python_parse(text))
+    assert_identical(parse_frame(text), dtrack.parse_frame_python(text))
 
 
 def test_repeated_ids_and_lines():
@@ -330,7 +320,7 @@ def test_batch_parse_equals_frame_by_frame(frames_edits):
         one = parse_frame(text)
         assert_same(got, one)
         assert bool(got.errors) == bool(one.errors)
-        assert got.errors == python_parse(text).errors or got.errors
+        assert got.errors == dtrack.parse_frame_python(text).errors or got.errors
 
 
 _NUMBER = st.one_of(st.floats(-5e3, 5e3), st.sampled_from([0.0, -0.0, -1e-7, 1e-7, 0.5, -0.5]))
