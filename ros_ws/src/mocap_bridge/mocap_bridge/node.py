@@ -16,7 +16,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 
-from mocap_bridge.dtrack import parse_frame
+from mocap_bridge.dtrack import parse_frame, warm_up
 from mocap_bridge.messages import TF_AVAILABLE, MessageBuilder
 from mocap_bridge.sources import DTrackLogWriter, UdpSource, iter_log_playback, read_dtrack_log
 from mocap_bridge.timing import ClockOffset, GapCounter, RunningStats
@@ -50,6 +50,9 @@ def validate_parameter(name: str, value) -> str | None:
 class MocapNode(Node):
     def __init__(self) -> None:
         super().__init__('mocap_node')
+        # the parser's numba compile (or cache load) now, before any publisher or the socket exists,
+        # instead of on the first datagram
+        warm_up()
         p = self.declare_parameter
         p('source', 'udp', _describe('udp (live DTrack2) or file (a recorded .dtrack stream)'))
         p('bind_address', '0.0.0.0', _describe('address the UDP socket binds to'))
