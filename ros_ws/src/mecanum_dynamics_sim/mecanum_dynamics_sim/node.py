@@ -259,7 +259,10 @@ class SimNode(Node):
     def _on_tick(self) -> None:
         now = time.monotonic()
         elapsed, self._last_wall = now - self._last_wall, now
-        self._check_timeout(now)
+        # After a stall of this process the tick runs before the commands queued meanwhile: judge
+        # the timeout on the next, punctual tick, once those commands have been taken.
+        if elapsed <= max(3.0 * self._tick_period(), 0.1):
+            self._check_timeout(now)
         period = 1.0 / self._cached['publish_rate']
         factor = self._cached['real_time_factor']
         if factor > 0.0:
