@@ -151,22 +151,31 @@ def first_motion_ns(cmds: list, after_ns: int = 0) -> int:
     raise AssertionError('no motion command was recorded')
 
 
-def offline_vehicle_from_wheel_commands(wheel_commands: list, t0_ns: int, until_s: float):
-    """Replay the recorded wheel_commands (what sim_node received) through DrivenVehicle offline."""
+def offline_vehicle_from_wheel_commands(wheel_commands: list, ground_truth: list):
+    """Replay the recorded wheel_commands (what sim_node received) through DrivenVehicle offline.
+
+    The bag stamps are receive (wall) times, while sim_node integrates in simulated time, which a
+    loaded machine lets fall behind the wall clock; the recorded ground_truth pairs both clocks
+    (bag stamp, header stamp), so every command is applied at the simulated time it arrived at.
+    Returns the offline state at the simulated time of the last ground_truth message."""
+    import numpy as np
+
     from mecanum_dynamics_sim.drive import DrivenVehicle
 
+    wall = np.array([stamp for stamp, _ in ground_truth], dtype=float)
+    sim = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in ground_truth])
     vehicle = DrivenVehicle()
-    t = 0.0
+    period = vehicle.control_period
+
+    def advance_to(t: float) -> None:
+        steps = round((t - vehicle.state.t) / period)
+        if steps > 0:
+            vehicle.advance(steps * period)
+
     for stamp, msg in wheel_commands:
-        at = (stamp - t0_ns) * 1e-9
-        if at < 0:
-            continue
-        if at > t:
-            vehicle.advance(round((at - t) / vehicle.control_period) * vehicle.control_period)
-            t = at
+        advance_to(float(np.interp(stamp, wall, sim)))
         vehicle.set_speed_targets(list(msg.velocity))
-    if until_s > t:
-        vehicle.advance(round((until_s - t) / vehicle.control_period) * vehicle.control_period)
+    advance_to(float(sim[-1]))
     return vehicle.state
 
 

@@ -9,9 +9,10 @@ tests/fixtures/teleop_thesis bag (the thesis's simple trajectories: forward 0.3 
   ramps of 1 m/s^2 and 3 rad/s^2 and the speed loops shift the path a little);
 - wheel odometry follows ground truth within 0.05 m and 0.05 rad along the whole path (the
   suggested model has no slip, so only encoder quantisation and timing separate them);
-- an offline DrivenVehicle fed the recorded wheel_commands ends within 0.03 m / 0.03 rad of the
-  recorded ground truth, and one fed the recorded cmd_vel through kinematics_node's defaults
-  (ramps, timeout, 120 rpm) within 0.08 m / 0.08 rad.
+- an offline DrivenVehicle fed the recorded wheel_commands, each at the simulated time it arrived
+  at (the recorded ground_truth pairs wall and simulated time), ends within 0.01 m / 0.01 rad of the
+  recorded ground truth (measured: 0.03-0.5 mm), and one fed the recorded cmd_vel through
+  kinematics_node's defaults (ramps, timeout, 120 rpm) within 0.08 m / 0.08 rad.
 """
 
 from __future__ import annotations
@@ -102,9 +103,9 @@ def test_matches_offline_simulation_of_the_same_commands(recorded):
     t0 = first_motion_ns(recorded['/cmd_vel'])
     until = (recorded['/cmd_vel'][-1][0] - t0) * 1e-9 + 1.0
     x, y, yaw = truth.final
-    from_wheels = offline_vehicle_from_wheel_commands(recorded['/wheel_commands'], t0, until)
-    assert math.hypot(from_wheels.x - x, from_wheels.y - y) < 0.03
-    assert abs(angle_diff(from_wheels.psi, yaw)) < 0.03
+    from_wheels = offline_vehicle_from_wheel_commands(recorded['/wheel_commands'], recorded['/ground_truth'])
+    assert math.hypot(from_wheels.x - x, from_wheels.y - y) < 0.01
+    assert abs(angle_diff(from_wheels.psi, yaw)) < 0.01
     from_cmd_vel = offline_vehicle_from_cmd_vel(recorded['/cmd_vel'], t0, until)
     assert math.hypot(from_cmd_vel.x - x, from_cmd_vel.y - y) < 0.08
     assert abs(angle_diff(from_cmd_vel.psi, yaw)) < 0.08
