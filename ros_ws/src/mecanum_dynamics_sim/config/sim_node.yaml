@@ -29,4 +29,5 @@
     odom_frame_id: odom
     base_frame_id: base_link
     publish_tf: true
+    publish_clock: true      # false for all but one of several simulated vehicles
     path_length: 2000

@@ -130,6 +130,9 @@ class SimNode(Node):
         declare('odom_frame_id', 'odom', describe('parent frame of odom, ground_truth, path, marker'))
         declare('base_frame_id', 'base_link', describe('child frame (at the centre of mass C)'))
         declare('publish_tf', True, describe('odom -> base_link on /tf (where tf2_msgs exists)'))
+        declare('publish_clock', True, describe(
+            'publish the simulated time on /clock (off for all but one of several simulated vehicles)',
+            read_only=True))
         declare('path_length', 2000, describe('poses kept in the path (0: no path)'))
 
         get = lambda name: self.get_parameter(name).value  # noqa: E731
@@ -168,7 +171,9 @@ class SimNode(Node):
         self.odom = OdometryPublisher(self)
         self.truth_pub = self.create_publisher(Odometry, 'ground_truth', 10)
         self.joint_pub = self.create_publisher(JointState, 'joint_states', 10)
-        self.clock_pub = self.create_publisher(Clock, '/clock', 10)
+        self.clock_pub = None
+        if self.get_parameter('publish_clock').value:
+            self.clock_pub = self.create_publisher(Clock, '/clock', 10)
         self.path_pub = self.create_publisher(Path, 'path', 1)
         self.marker_pub = self.create_publisher(Marker, 'vehicle_marker', 1)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -287,7 +292,8 @@ class SimNode(Node):
     def _publish_outputs(self) -> None:
         state = self.drive.state
         stamp = stamp_of(state.t)
-        self.clock_pub.publish(Clock(clock=stamp))
+        if self.clock_pub is not None:
+            self.clock_pub.publish(Clock(clock=stamp))
         encoders = self._encoder(state.wheel_angles)
         joints = JointState()
         joints.header.stamp = stamp

@@ -160,7 +160,9 @@ def test_bad_commands_do_nothing_and_are_counted(processes, ros_probe):
 
 
 def test_silence_stops_the_wheels_and_efforts_drive_the_moments(processes, ros_probe):
-    truth, _, joints, diagnostics, _ = start_sim(processes, ros_probe, 'quiet', '-p', 'cmd_timeout:=0.3')
+    truth, _, joints, diagnostics, _ = start_sim(processes, ros_probe, 'quiet', '-p', 'cmd_timeout:=0.3',
+                                                 '-p', 'publish_clock:=false')
+    assert ros_probe.node.count_publishers('/clock') == 0  # a second vehicle leaves /clock alone
     marker = ros_probe.collect(Marker, '/quiet/vehicle_marker')
     path = ros_probe.collect(Path, '/quiet/path')
     efforts = ros_probe.node.create_publisher(JointState, '/quiet/wheel_efforts', 10)
