@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import signal
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -96,6 +97,7 @@ class KinematicsNode(Node):
         self._current = np.zeros(3)  # body twist of the last wheel command sent
         self._last_command_time = None
         self._last_publish_time = None
+        self._last_timer_wall = time.monotonic()
         self._timed_out = True
         self._cached = {}
         self._cache_parameters()
@@ -174,13 +176,17 @@ class KinematicsNode(Node):
             return
         self._target = np.array([vx, vy, wz])
         self._last_command_time = self.get_clock().now()
-        if self._timed_out:
-            self._timed_out = False
+        self._timed_out = False
         self._publish_wheels()
 
     def _on_timer(self) -> None:
         now = self.get_clock().now()
-        if self._last_command_time is not None and not self._timed_out:
+        wall = time.monotonic()
+        late = wall - self._last_timer_wall > max(3.0 / self._cached['publish_rate'], 0.1)
+        self._last_timer_wall = wall
+        # After a stall of this process the timer runs before the cmd_vel queued meanwhile:
+        # judge the timeout on the next punctual tick, once those commands have been taken.
+        if self._last_command_time is not None and not self._timed_out and not late:
             age = (now - self._last_command_time).nanoseconds * 1e-9
             if age > self._cached['cmd_timeout']:
                 self._timed_out = True
