@@ -21,11 +21,12 @@ from .state import VehicleState
 __all__ = ['VehicleSimulator', 'VehicleState']
 
 
-def _check_moments(torques: ArrayLike) -> list[float]:
-    values = np.asarray(torques, dtype=float).reshape(-1)
-    if values.shape != (4,) or not np.all(np.isfinite(values)):
+def _check_moments(torques: ArrayLike) -> np.ndarray:
+    """The 4 moments as a fresh float array (a copy: the caller may change its own afterwards)."""
+    values = np.array(torques, dtype=float).reshape(-1)
+    if values.shape != (4,) or not np.isfinite(values).all():
         raise ValueError(f'torques must be 4 finite wheel moments (N m, FL FR RL RR), got {torques!r}')
-    return values.tolist()
+    return values
 
 
 class VehicleSimulator:
@@ -50,7 +51,7 @@ class VehicleSimulator:
     @property
     def lambdas(self) -> np.ndarray | None:
         """Constraint multipliers at the current state and the last moments (suggested_kkt only)."""
-        return self.model.multipliers(self._y, np.asarray(self._last)) if self.model.has_multipliers else None
+        return self.model.multipliers(self._y, self._last) if self.model.has_multipliers else None
 
     def reset(self, state: VehicleState | None = None) -> VehicleState:
         """Start again from ``state`` (default: the initial state given at construction, else rest)."""
@@ -60,13 +61,13 @@ class VehicleSimulator:
         self._t0 = self._t = start.t
         self._y = self.model.pack(start)
         self._steps = 0
-        self._last = [0.0] * 4
+        self._last = np.zeros(4)
         return self.state
 
     def step(self, torques: ArrayLike) -> VehicleState:
         """Advance one RK4 step of dt with the 4 wheel moments (N m) held; return the new state."""
         moments = _check_moments(torques)
-        self._y = self.model.rk4_step(self._y, np.asarray(moments), self.dt)
+        self._y = self.model.rk4_step(self._y, moments, self.dt)
         self._steps += 1
         self._t = self._t0 + self._steps * self.dt  # no drift from summing dt
         self._last = moments
