@@ -34,7 +34,7 @@ from mecanum_kinematics import WheelOdometry
 # Shared with the kinematics node: parameter descriptors, the shutdown path, odom and TF messages.
 from mecanum_kinematics.node import JOINT_NAMES, run_until_shutdown
 from mecanum_kinematics.ros_odometry import OdometryPublisher, odometry_message
-from mecanum_kinematics.ros_parameters import check_positive
+from mecanum_kinematics.ros_parameters import check_positive, check_wheel_and_odometry_parameters
 from mecanum_kinematics.ros_parameters import parameter_descriptor as describe
 
 from .control import PidGains
@@ -150,8 +150,7 @@ class SimNode(Node):
             gains=PidGains(get('pid_kp'), get('pid_ki'), get('pid_kd')),
             initial_state=VehicleState(x=get('initial_x'), y=get('initial_y'), psi=get('initial_yaw')))
         self.joint_names = list(get('wheel_joint_names'))
-        if len(self.joint_names) != 4 or len(set(self.joint_names)) != 4:
-            raise ValueError('wheel_joint_names must be 4 distinct names (FL, FR, RL, RR)')
+        check_wheel_and_odometry_parameters({'wheel_joint_names': self.joint_names})
         counts = int(get('encoder_counts_per_rev'))
         self._encoder_step = 2.0 * math.pi / counts if counts > 0 else 0.0
         self.odometry = WheelOdometry(self.vehicle.geometry)

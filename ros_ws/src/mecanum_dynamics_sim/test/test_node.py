@@ -215,7 +215,8 @@ def test_sim_stack_cmd_vel_drives_the_simulated_vehicle(processes, ros_probe):
     assert 'Traceback' not in log and 'never retrieved' not in log
 
 
-@pytest.mark.parametrize('bad', ['model:=foo', 'rho_front:=-1.0', 'control_rate:=300.0'])
+@pytest.mark.parametrize('bad', ['model:=foo', 'rho_front:=-1.0', 'control_rate:=300.0',
+                                 'wheel_joint_names:=[a,a,b,c]'])
 def test_bad_start_up_parameters_end_with_a_message_not_a_traceback(processes, bad):
     process = processes.start('sim_node', '--ros-args', '-p', bad)
     assert process.wait(timeout=60) == 2
