@@ -150,15 +150,13 @@ class DrivenVehicle:
     def step(self) -> VehicleState:
         """One physics step (the PID runs first when a control period starts)."""
         wheel_speeds = self._state.wheel_speeds
-        if self._mode == 'speed':
-            if self._step_count % self._steps_per_control == 0:
-                self._duty = self.pid.update(self._targets, wheel_speeds)
-            torques = self.motor.torque_floats(self._duty.tolist(), wheel_speeds.tolist())
-        elif self._mode == 'duty':
-            torques = self.motor.torque_floats(self._duty.tolist(), wheel_speeds.tolist())
+        if self._mode == 'torque':
+            self._motor_torques = self._torques.copy()
         else:
-            torques = self._torques.copy()
-        self._motor_torques = np.asarray(torques, dtype=float)
+            if self._mode == 'speed' and self._step_count % self._steps_per_control == 0:
+                self._duty = self.pid.update(self._targets, wheel_speeds)
+            self._motor_torques = np.array(self.motor.torque_floats(self._duty.tolist(),
+                                                                    wheel_speeds.tolist()))
         self._step_count += 1
         self._state = self.simulator.step(self._motor_torques)
         return self._state
