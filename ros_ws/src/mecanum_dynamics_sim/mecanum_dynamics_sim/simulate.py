@@ -148,9 +148,8 @@ def stage_moments(torques: TorqueInput, t0: float, dt: float, steps: int) -> tup
                          f'{steps} steps, got {array.shape}')
     array = _checked(array, array.shape, 'torques')
     held = array[:steps]
-    samples = np.vstack([held, array[-1:]]) if array.shape[0] == steps + 1 else np.vstack([held, held[-1:]])
-    if steps == 0:
-        samples = array[:1]
+    # samples: the N + 1 moments given, or the N held ones with the last repeated at the end
+    samples = array.copy() if array.shape[0] == steps + 1 else np.vstack([array, array[-1:]])
     return np.repeat(held[:, None, :], 3, axis=1), samples
 
 
