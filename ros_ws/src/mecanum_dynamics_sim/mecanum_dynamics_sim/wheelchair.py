@@ -125,18 +125,12 @@ def simulate_wheelchair(params: WheelchairParams, torques: Callable[[float], Arr
         out[0] = z
         for n in range(steps):
             t = times[n]
-            if callable(torques):
-                k1 = rhs(t, z)
-                k2 = rhs(t + 0.5 * dt, z + 0.5 * dt * k1)
-                k3 = rhs(t + 0.5 * dt, z + 0.5 * dt * k2)
-                k4 = rhs(t + dt, z + dt * k3)
-            else:  # held over the step
-                def held(_t: float, zz: Array, t=t) -> Array:
-                    return rhs(t, zz)
-                k1 = held(t, z)
-                k2 = held(t, z + 0.5 * dt * k1)
-                k3 = held(t, z + 0.5 * dt * k2)
-                k4 = held(t, z + dt * k3)
+            # a callable is sampled at the stage times; a table's moment is held over the step
+            t_half, t_end = (t + 0.5 * dt, t + dt) if callable(torques) else (t, t)
+            k1 = rhs(t, z)
+            k2 = rhs(t_half, z + 0.5 * dt * k1)
+            k3 = rhs(t_half, z + 0.5 * dt * k2)
+            k4 = rhs(t_end, z + dt * k3)
             z = z + dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
             out[n + 1] = z
     else:
