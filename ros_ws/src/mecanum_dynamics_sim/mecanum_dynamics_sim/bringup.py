@@ -17,27 +17,14 @@ thread keeps both at their rates.
 
 from __future__ import annotations
 
-import time
-
 import rclpy
-from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from mecanum_kinematics.node import KinematicsNode, run_until_shutdown
 
 from .node import SimNode, interruptible
-
-
-def wait_for_callbacks(executor: Executor, timeout: float) -> None:
-    """Wait (bounded) until the callbacks handed to the worker threads have finished.
-
-    rclpy 7.1's Executor.shutdown skips its own wait for callbacks in flight, and a callback that
-    publishes after the context is shut down logs an error: wait for them before shutting down."""
-    deadline = time.monotonic() + timeout
-    tasks = list(getattr(executor, '_futures', []))
-    while time.monotonic() < deadline and not all(task.done() for task in tasks):
-        time.sleep(0.01)
 
 
 def main(args: list[str] | None = None) -> None:
@@ -49,7 +36,7 @@ def main(args: list[str] | None = None) -> None:
     executor.add_node(sim)
 
     def on_shutdown() -> None:
-        wait_for_callbacks(executor, timeout=2.0)
+        # Single-threaded: no callback is in flight once spin has returned.
         kinematics.publish_zero()
         executor.shutdown(timeout_sec=2.0)
 
