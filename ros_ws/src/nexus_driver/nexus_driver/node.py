@@ -33,10 +33,9 @@ from mecanum_kinematics.ros_parameters import check_positive, check_wheel_and_od
 from mecanum_kinematics.ros_parameters import parameter_descriptor as describe
 
 from .link import Link, LinkConfig, LinkState, WheelFeedback
-from .protocol import StatusFlag
+from .protocol import MAX_WHEEL_SPEED, StatusFlag
 
 THROTTLE_S = 5.0
-PROTOCOL_MAX_SPEED = 15.0  # rad/s, the range SET_WHEEL_SPEEDS carries (docs/protocol.md)
 
 
 class SerialPort:
@@ -174,7 +173,7 @@ class DriverNode(Node):
             with self._lock:
                 self.link.set_command([math.nan] * 4, time.monotonic())  # counted; zero is sent
             return
-        limit = min(float(self._cached['max_wheel_speed']), PROTOCOL_MAX_SPEED)
+        limit = min(float(self._cached['max_wheel_speed']), MAX_WHEEL_SPEED)
         board = limit_wheel_speeds(speeds, limit) * np.asarray(self._cached['wheel_signs'], dtype=float)
         with self._lock:
             self.link.set_command(board, time.monotonic())
