@@ -165,6 +165,9 @@ class Link:
 
     def connect_failed(self, now: float) -> None:
         """An attempt to open the port failed: wait longer (doubling, capped) before the next."""
+        self._schedule_reconnect(now)
+
+    def _schedule_reconnect(self, now: float) -> None:
         self._next_connect = now + self._backoff
         self._backoff = min(self._backoff * 2.0, self.config.backoff_max)
 
@@ -185,8 +188,7 @@ class Link:
         self.state = LinkState.DISCONNECTED
         self.board_version = None
         self._force_zero = True
-        self._next_connect = now + self._backoff
-        self._backoff = min(self._backoff * 2.0, self.config.backoff_max)
+        self._schedule_reconnect(now)
 
     def _start_handshake(self, now: float) -> list[bytes]:
         if self.state is not LinkState.VERSION_MISMATCH:
@@ -216,12 +218,6 @@ class Link:
         self._command = values  # type: ignore[assignment]
         self._command_stamp = now
         return True
-
-    def current_command(self, now: float) -> tuple[float, float, float, float]:
-        """What the next SET_WHEEL_SPEEDS carries: the latest command, or zero when stale."""
-        if now - self._command_stamp > self.config.cmd_timeout:
-            return (0.0, 0.0, 0.0, 0.0)
-        return self._command
 
     # ---------------------------------------------------------------- periodic work
     def poll(self, now: float) -> list[bytes]:
