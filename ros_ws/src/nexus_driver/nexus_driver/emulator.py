@@ -252,10 +252,9 @@ class Board:
 
     def _feedback(self) -> bytes:
         self.stats.feedback_frames += 1
-        counts = self.counts()
-        wrapped = tuple(int((c + 2**31) % 2**32 - 2**31) for c in counts)
+        counts = tuple(int(c) for c in self.counts())  # encode_payload wraps them to int32
         speeds = tuple(float(s) for s in self.measured_speeds())
-        message = Feedback(board_time_ms=math.floor(self.t * 1000.0 + 1e-6), counts=wrapped,
+        message = Feedback(board_time_ms=math.floor(self.t * 1000.0 + 1e-6), counts=counts,
                            speeds=speeds, battery_mv=self.battery_mv, status=self.status())
         return self._frame(message)
 
