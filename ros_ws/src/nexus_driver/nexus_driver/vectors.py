@@ -91,7 +91,6 @@ def describe(frame: Frame) -> str:
     if isinstance(m, Invalid):
         return f'invalid {head} type={m.msg_type} error={int(m.error)}'
     text = f'frame {head} type={MESSAGE_TYPES[type(m)].name}'
-    payload = encode_payload(m)
     if isinstance(m, Version):
         text += f' fw={".".join(str(x) for x in m.firmware_version)} proto={m.protocol_version}'
         text += f' cpt={m.counts_per_turn}'
@@ -106,7 +105,7 @@ def describe(frame: Frame) -> str:
     elif isinstance(m, Feedback):
         text += f' time={m.board_time_ms} counts={_ints(m.counts)}'
         text += f' cspeed={_ints(round(v * 100) for v in m.speeds)} status={int(m.status)}'
-        text += f' battery={payload[25]}'
+        text += f' battery={encode_payload(m)[25]}'  # the wire byte, 100 mV units
     elif isinstance(m, Ack):
         text += f' ack={m.seq}'
     elif isinstance(m, Nak):

@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from nexus_driver.protocol import (
+    MAX_FRAME_BYTES,
     PROTOCOL_VERSION,
     Ack,
     Clear,
@@ -66,8 +67,8 @@ def line(name: str, data: bytes, events: list[str]) -> str:
     got = decode_events(data)
     if got != events:
         raise SystemExit(f'{name}: the Python decoder says {got}, the vector says {events}')
-    if len(data) > 0 and name.startswith('ok_') and len(data) > 32:
-        raise SystemExit(f'{name}: {len(data)} bytes, over 32')
+    if name.startswith('ok_') and len(data) > MAX_FRAME_BYTES:
+        raise SystemExit(f'{name}: {len(data)} bytes, over {MAX_FRAME_BYTES}')
     return f'{name} | {data.hex(" ")} | {" ; ".join(events)}'
 
 
@@ -77,15 +78,13 @@ def main() -> None:
         '# Written by generate_vectors.py; format: see nexus_driver/vectors.py and docs/protocol.md.',
         '# name | wire bytes (hex) | expected decoder events in order, ";"-separated',
     ]
-    frames = {}
+    frames, texts = {}, {}
     for name, message, seq in GOOD:
-        data = encode_frame(message, seq)
-        frames[name] = data
-        lines.append(line(name, data, [frame_text(message, seq)]))
+        frames[name], texts[name] = encode_frame(message, seq), frame_text(message, seq)
+        lines.append(line(name, frames[name], [texts[name]]))
 
     speeds = frames['ok_set_wheel_speeds']
-    hello_text = frame_text(Hello(), 0)
-    speeds_text = frame_text(SetWheelSpeeds((1.0, -1.0, 0.0, 15.0)), 2)
+    hello_text, speeds_text = texts['ok_hello'], texts['ok_set_wheel_speeds']
     flipped = bytearray(speeds)
     flipped[5] ^= 0x01  # a payload byte: COBS stays valid, the CRC does not
     lines.append(line('bad_crc_payload_bit', bytes(flipped), ['crc_error']))
