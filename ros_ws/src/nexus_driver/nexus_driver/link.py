@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import Enum
 
 from .protocol import (
@@ -129,7 +129,6 @@ class WheelFeedback:
     speeds: tuple[float, ...]  # rad/s as measured by the board
     battery_mv: int
     status: int
-    message: Feedback = field(repr=False)
 
 
 class Link:
@@ -367,7 +366,6 @@ class Link:
             speeds=tuple(float(s) for s in message.speeds),
             battery_mv=int(message.battery_mv),
             status=status,
-            message=message,
         )
         self.last_feedback = sample
         self.feedback.append(sample)
