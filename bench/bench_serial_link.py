@@ -18,7 +18,6 @@ import os
 import select
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -124,23 +123,22 @@ def main() -> int:
     args = parser.parse_args()
     bindir = Path(sys.executable).parent
     emulator_exe = bindir / 'nexus_emulator'
-    with tempfile.TemporaryDirectory():
-        echo_proc, echo_path = start([sys.executable, '-c', ECHO])
-        emu_proc, emu_path = start([str(emulator_exe)])
-        try:
-            results = {}
-            for rate in (100.0, 200.0):
-                with serial.Serial(echo_path, BAUD, timeout=0.05) as port:
-                    base = control_loop(port, rate, args.seconds, echo=True)
-                with serial.Serial(emu_path, BAUD, timeout=0.05) as port:
-                    handshake(port, stream_ms=max(10, round(1000.0 / min(rate, 100.0))))
-                    board = control_loop(port, rate, args.seconds, echo=False)
-                    port.write(encode_frame(SetStream(0), 252))
-                results[rate] = (base, board)
-        finally:
-            for process in (emu_proc, echo_proc):
-                process.terminate()
-                process.wait(5)
+    echo_proc, echo_path = start([sys.executable, '-c', ECHO])
+    emu_proc, emu_path = start([str(emulator_exe)])
+    try:
+        results = {}
+        for rate in (100.0, 200.0):
+            with serial.Serial(echo_path, BAUD, timeout=0.05) as port:
+                base = control_loop(port, rate, args.seconds, echo=True)
+            with serial.Serial(emu_path, BAUD, timeout=0.05) as port:
+                handshake(port, stream_ms=max(10, round(1000.0 / min(rate, 100.0))))
+                board = control_loop(port, rate, args.seconds, echo=False)
+                port.write(encode_frame(SetStream(0), 252))
+            results[rate] = (base, board)
+    finally:
+        for process in (emu_proc, echo_proc):
+            process.terminate()
+            process.wait(5)
     wire_ms = (14 + 7) * 10.0 / BAUD * 1000.0  # SET_WHEEL_SPEEDS out + ACK back on a real wire
     load = os.getloadavg()[0]
     print(f'serial link over a pty, {args.seconds:.0f} s per loop; baseline = raw pty echo, same loop; '
