@@ -14,6 +14,7 @@ import math
 import select
 import threading
 import time
+from collections import deque
 from dataclasses import asdict
 
 import numpy as np
@@ -218,10 +219,8 @@ class DriverNode(Node):
             with self._lock:
                 out = self.link.receive(data, time.monotonic()) if data else []
                 out += self.link.poll(time.monotonic())
-                samples = list(self.link.feedback)
-                self.link.feedback.clear()
-                events = list(self.link.events)
-                self.link.events.clear()
+                samples = _drain(self.link.feedback)
+                events = _drain(self.link.events)
             self._write(out)
             for level, text in events:
                 self._log(level, text)
@@ -248,8 +247,7 @@ class DriverNode(Node):
             self._port = None
         with self._lock:
             self.link.disconnected(time.monotonic(), reason)
-            events = list(self.link.events)
-            self.link.events.clear()
+            events = _drain(self.link.events)
         for level, text in events:
             self._log(level, text)
 
@@ -337,6 +335,13 @@ class DriverNode(Node):
         """Stop the I/O thread; it sends a last zero command if the board is ours."""
         self._stop.set()
         self._io.join(timeout=2.0)
+
+
+def _drain(queue: deque) -> list:
+    """Take everything queued (call with the node's lock held)."""
+    items = list(queue)
+    queue.clear()
+    return items
 
 
 def main(args: list[str] | None = None) -> None:
