@@ -325,10 +325,9 @@ class Link:
         assert message is not None
         if self.state in (LinkState.READY, LinkState.VERSION_MISMATCH):
             return []  # a duplicate answer to a retried HELLO; a mismatch stays latched
-        if int(message.counts_per_turn) <= 0:
-            if self.state is not LinkState.VERSION_MISMATCH:
-                self.counters.version_mismatches += 1
-                self._event('error', f'board reports {message.counts_per_turn} counts per turn: NOT driving')
+        if int(message.counts_per_turn) <= 0:  # (the state is not VERSION_MISMATCH here: see above)
+            self.counters.version_mismatches += 1
+            self._event('error', f'board reports {message.counts_per_turn} counts per turn: NOT driving')
             self.state = LinkState.VERSION_MISMATCH
             return []
         self.state = LinkState.READY

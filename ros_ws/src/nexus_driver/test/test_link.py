@@ -95,6 +95,22 @@ def test_version_field_mismatch_inside_a_frame_of_our_version_is_refused_too():
     assert link.state is LinkState.VERSION_MISMATCH
 
 
+def test_a_board_without_counts_per_turn_is_latched_counted_once_and_never_driven():
+    link = Link()
+    link.connected(0.0)
+    link.set_command([5.0] * 4, 0.0)
+    sent = decode(link.receive(encode_frame(Version((1, 0, 0), PROTOCOL_VERSION, 0), 0), 0.01))
+    assert link.state is LinkState.VERSION_MISMATCH
+    for k in range(2, 300):
+        now = k * 0.01
+        link.set_command([5.0] * 4, now)
+        sent += decode(link.poll(now))
+        sent += decode(link.receive(encode_frame(Version((1, 0, 0), PROTOCOL_VERSION, 0), k % 256), now))
+    assert all(isinstance(m, Hello) for m in sent)
+    assert link.counters.version_mismatches == 1 and link.counters.commands_sent == 0
+    assert any(level == 'error' and 'counts per turn' in text for level, text in link.events)
+
+
 def test_stale_nan_and_shutdown_commands_go_out_as_zero():
     link, _ = ready_link(cmd_timeout=0.1, command_period=0.02, feedback_timeout=10.0)
     t = 0.02
