@@ -442,6 +442,7 @@ class Emulator:
     def run(self) -> None:
         os.set_blocking(self.master, False)
         last_top, last_timeout = self.clock(), 0.0
+        readers = [self.master] + ([self.control] if self.control is not None else [])
         while self.running:
             # A real board never stalls; this process can (descheduled on a loaded machine). Board time
             # skips such stalls, so bytes the host sent in time are not read "late" by the watchdog.
@@ -468,7 +469,6 @@ class Emulator:
                 wake = min(wake, self.pending[0][0] - self.clock())
             timeout = min(max(wake, 0.0), 0.05)
             last_timeout = timeout
-            readers = [self.master] + ([self.control] if self.control is not None else [])
             try:
                 ready, _, _ = select.select(readers, [], [], timeout)
             except InterruptedError:
