@@ -252,10 +252,9 @@ class Board:
 
     def _feedback(self) -> bytes:
         self.stats.feedback_frames += 1
-        counts = self.counts()
-        wrapped = tuple(int((c + 2**31) % 2**32 - 2**31) for c in counts)
+        counts = tuple(int(c) for c in self.counts())  # encode_payload wraps them to int32
         speeds = tuple(float(s) for s in self.measured_speeds())
-        message = Feedback(board_time_ms=math.floor(self.t * 1000.0 + 1e-6), counts=wrapped,
+        message = Feedback(board_time_ms=math.floor(self.t * 1000.0 + 1e-6), counts=counts,
                            speeds=speeds, battery_mv=self.battery_mv, status=self.status())
         return self._frame(message)
 
@@ -443,6 +442,7 @@ class Emulator:
     def run(self) -> None:
         os.set_blocking(self.master, False)
         last_top, last_timeout = self.clock(), 0.0
+        readers = [self.master] + ([self.control] if self.control is not None else [])
         while self.running:
             # A real board never stalls; this process can (descheduled on a loaded machine). Board time
             # skips such stalls, so bytes the host sent in time are not read "late" by the watchdog.
@@ -469,7 +469,6 @@ class Emulator:
                 wake = min(wake, self.pending[0][0] - self.clock())
             timeout = min(max(wake, 0.0), 0.05)
             last_timeout = timeout
-            readers = [self.master] + ([self.control] if self.control is not None else [])
             try:
                 ready, _, _ = select.select(readers, [], [], timeout)
             except InterruptedError:

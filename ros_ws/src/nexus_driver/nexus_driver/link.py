@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import Enum
 
 from .protocol import (
@@ -129,7 +129,6 @@ class WheelFeedback:
     speeds: tuple[float, ...]  # rad/s as measured by the board
     battery_mv: int
     status: int
-    message: Feedback = field(repr=False)
 
 
 class Link:
@@ -165,6 +164,9 @@ class Link:
 
     def connect_failed(self, now: float) -> None:
         """An attempt to open the port failed: wait longer (doubling, capped) before the next."""
+        self._schedule_reconnect(now)
+
+    def _schedule_reconnect(self, now: float) -> None:
         self._next_connect = now + self._backoff
         self._backoff = min(self._backoff * 2.0, self.config.backoff_max)
 
@@ -185,8 +187,7 @@ class Link:
         self.state = LinkState.DISCONNECTED
         self.board_version = None
         self._force_zero = True
-        self._next_connect = now + self._backoff
-        self._backoff = min(self._backoff * 2.0, self.config.backoff_max)
+        self._schedule_reconnect(now)
 
     def _start_handshake(self, now: float) -> list[bytes]:
         if self.state is not LinkState.VERSION_MISMATCH:
@@ -216,12 +217,6 @@ class Link:
         self._command = values  # type: ignore[assignment]
         self._command_stamp = now
         return True
-
-    def current_command(self, now: float) -> tuple[float, float, float, float]:
-        """What the next SET_WHEEL_SPEEDS carries: the latest command, or zero when stale."""
-        if now - self._command_stamp > self.config.cmd_timeout:
-            return (0.0, 0.0, 0.0, 0.0)
-        return self._command
 
     # ---------------------------------------------------------------- periodic work
     def poll(self, now: float) -> list[bytes]:
@@ -330,10 +325,9 @@ class Link:
         assert message is not None
         if self.state in (LinkState.READY, LinkState.VERSION_MISMATCH):
             return []  # a duplicate answer to a retried HELLO; a mismatch stays latched
-        if int(message.counts_per_turn) <= 0:
-            if self.state is not LinkState.VERSION_MISMATCH:
-                self.counters.version_mismatches += 1
-                self._event('error', f'board reports {message.counts_per_turn} counts per turn: NOT driving')
+        if int(message.counts_per_turn) <= 0:  # (the state is not VERSION_MISMATCH here: see above)
+            self.counters.version_mismatches += 1
+            self._event('error', f'board reports {message.counts_per_turn} counts per turn: NOT driving')
             self.state = LinkState.VERSION_MISMATCH
             return []
         self.state = LinkState.READY
@@ -371,7 +365,6 @@ class Link:
             speeds=tuple(float(s) for s in message.speeds),
             battery_mv=int(message.battery_mv),
             status=status,
-            message=message,
         )
         self.last_feedback = sample
         self.feedback.append(sample)
