@@ -22,7 +22,6 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
-from .geometry import MecanumGeometry
 from .limits import limit_body_acceleration, limit_wheel_speeds
 from .odometry import OdometryState, WheelOdometry
 from .ros_odometry import OdometryPublisher, odometry_message
@@ -30,6 +29,7 @@ from .ros_parameters import (
     check_non_negative,
     check_positive,
     check_wheel_and_odometry_parameters,
+    geometry_from_parameters,
     parameter_descriptor,
 )
 
@@ -39,7 +39,6 @@ JOINT_NAMES = [
     'rear_left_wheel_joint',
     'rear_right_wheel_joint',
 ]
-GEOMETRY_PARAMETERS = ('wheel_radius', 'half_track', 'rho_front', 'rho_rear', 'roller_angles')
 THROTTLE_S = 5.0
 
 
@@ -91,7 +90,7 @@ class KinematicsNode(Node):
                 parameter_descriptor('vx vy vz wx wy wz variances of odom twist'))
 
         self.counters = Counters()
-        self.geometry = self._geometry_from({})
+        self.geometry = geometry_from_parameters(self, {})
         self.odometry = WheelOdometry(self.geometry)
         self._target = np.zeros(3)  # body twist asked for by the last valid command
         self._current = np.zeros(3)  # body twist of the last wheel command sent
@@ -118,11 +117,6 @@ class KinematicsNode(Node):
         self.get_logger().info(f'ready: {self.geometry}')
 
     # --- parameters -------------------------------------------------------------------------
-    def _geometry_from(self, updates: dict) -> MecanumGeometry:
-        values = {name: updates.get(name, self.get_parameter(name).value) for name in GEOMETRY_PARAMETERS}
-        values['roller_angles'] = tuple(values['roller_angles'])
-        return MecanumGeometry(**values)
-
     def _cache_parameters(self) -> None:
         for name in ('max_wheel_speed', 'max_linear_accel', 'max_angular_accel', 'max_command_linear',
                      'max_command_angular', 'cmd_timeout', 'publish_rate', 'cmd_vel_stamped',
@@ -133,7 +127,7 @@ class KinematicsNode(Node):
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         updates = {p.name: p.value for p in parameters}
         try:
-            geometry = self._geometry_from(updates)
+            geometry = geometry_from_parameters(self, updates)
             check_positive(updates, ('max_wheel_speed', 'publish_rate', 'cmd_timeout',
                                      'max_command_linear', 'max_command_angular'))
             check_non_negative(updates, ('max_linear_accel', 'max_angular_accel'))

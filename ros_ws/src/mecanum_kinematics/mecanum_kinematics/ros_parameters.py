@@ -10,6 +10,11 @@ import math
 from collections.abc import Iterable, Mapping
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rclpy.node import Node
+
+from .geometry import MecanumGeometry
+
+GEOMETRY_PARAMETERS = ('wheel_radius', 'half_track', 'rho_front', 'rho_rear', 'roller_angles')
 
 
 def parameter_descriptor(text: str, low: float | None = None, high: float | None = None,
@@ -45,3 +50,10 @@ def check_wheel_and_odometry_parameters(updates: Mapping[str, object]) -> None:
         values = updates.get(name)
         if values is not None and (len(values) != 6 or not all(math.isfinite(v) and v >= 0 for v in values)):
             raise ValueError(f'{name} must hold 6 finite variances >= 0')
+
+
+def geometry_from_parameters(node: Node, updates: Mapping[str, object]) -> MecanumGeometry:
+    """The geometry of the node's parameters with ``updates`` applied; ValueError if invalid."""
+    values = {name: updates.get(name, node.get_parameter(name).value) for name in GEOMETRY_PARAMETERS}
+    values['roller_angles'] = tuple(values['roller_angles'])
+    return MecanumGeometry(**values)

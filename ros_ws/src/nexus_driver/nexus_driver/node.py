@@ -27,10 +27,14 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
-from mecanum_kinematics import MecanumGeometry, WheelOdometry, limit_wheel_speeds
-from mecanum_kinematics.node import GEOMETRY_PARAMETERS, JOINT_NAMES, run_until_shutdown
+from mecanum_kinematics import WheelOdometry, limit_wheel_speeds
+from mecanum_kinematics.node import JOINT_NAMES, run_until_shutdown
 from mecanum_kinematics.ros_odometry import OdometryPublisher, odometry_message
-from mecanum_kinematics.ros_parameters import check_positive, check_wheel_and_odometry_parameters
+from mecanum_kinematics.ros_parameters import (
+    check_positive,
+    check_wheel_and_odometry_parameters,
+    geometry_from_parameters,
+)
 from mecanum_kinematics.ros_parameters import parameter_descriptor as describe
 
 from .link import Link, LinkConfig, LinkState, WheelFeedback
@@ -100,7 +104,7 @@ class DriverNode(Node):
             self._cached[name] = self.get_parameter(name).value
         self._check_signs(self._cached['wheel_signs'], 'wheel_signs')
         self._check_signs(self._cached['encoder_signs'], 'encoder_signs')
-        self.geometry = self._geometry_from({})
+        self.geometry = geometry_from_parameters(self, {})
         self.odometry = WheelOdometry(self.geometry)
         self.rejected_messages = 0
         self.link = Link(LinkConfig(
@@ -124,11 +128,6 @@ class DriverNode(Node):
         self.get_logger().info(f'driving the board on {self.port_path} at {self.baud} baud')
 
     # --- parameters -------------------------------------------------------------------------
-    def _geometry_from(self, updates: dict) -> MecanumGeometry:
-        values = {name: updates.get(name, self.get_parameter(name).value) for name in GEOMETRY_PARAMETERS}
-        values['roller_angles'] = tuple(values['roller_angles'])
-        return MecanumGeometry(**values)
-
     @staticmethod
     def _check_signs(values, name: str) -> None:
         if len(values) != 4 or any(v not in (-1, 1) for v in values):
@@ -137,7 +136,7 @@ class DriverNode(Node):
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         updates = {p.name: p.value for p in parameters}
         try:
-            geometry = self._geometry_from(updates)
+            geometry = geometry_from_parameters(self, updates)
             check_positive(updates, ('max_wheel_speed', 'cmd_timeout'))
             for name in ('wheel_signs', 'encoder_signs'):
                 if name in updates:
