@@ -25,26 +25,25 @@ from mocap_bridge.sources import detect_format, read_dtrack_log, read_recording
 from mocap_bridge.timing import ClockOffset
 
 
+def _yaml_params(path: Path) -> dict:
+    """The parameters of a params YAML (``node: ros__parameters: {...}``) or a flat mapping."""
+    data = yaml.safe_load(path.read_text())
+    return next(iter(data.values()))['ros__parameters'] if 'body_names' not in data else data
+
+
 def load_names(spec: str) -> dict[int, str]:
     """Body names from a params YAML (body_names list, as the node takes it) or 'name0,name1,...'."""
     if not spec:
         return {}
     path = Path(spec)
-    if path.exists():
-        data = yaml.safe_load(path.read_text())
-        params = next(iter(data.values()))['ros__parameters'] if 'body_names' not in data else data
-        names = params.get('body_names', [])
-    else:
-        names = spec.split(',')
+    names = _yaml_params(path).get('body_names', []) if path.exists() else spec.split(',')
     return {i: n.strip() for i, n in enumerate(names) if n and n.strip()}
 
 
 def vehicle_from(spec: str) -> str:
     path = Path(spec) if spec else None
     if path and path.exists():
-        data = yaml.safe_load(path.read_text())
-        params = next(iter(data.values()))['ros__parameters'] if 'body_names' not in data else data
-        return params.get('vehicle_body', '') or ''
+        return _yaml_params(path).get('vehicle_body', '') or ''
     return ''
 
 
