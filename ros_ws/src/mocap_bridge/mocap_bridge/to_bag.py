@@ -21,6 +21,7 @@ from rclpy.serialization import serialize_message
 
 from mocap_bridge.dtrack import parse_frames
 from mocap_bridge.messages import MessageBuilder, stamp_ns
+from mocap_bridge.recording import Recording
 from mocap_bridge.sources import detect_format, read_dtrack_log, read_recording
 from mocap_bridge.timing import ClockOffset
 
@@ -48,8 +49,9 @@ def vehicle_from(spec: str) -> str:
 
 
 def message_stream(path: str, fmt: str, builder: MessageBuilder, stamp_source: str = 'dtrack',
-                   start_time: float = 0.0, offset_window: float = 2.0):
-    """(stamp_ns, topic, msg) for every message the node would publish for this input."""
+                   start_time: float = 0.0, offset_window: float = 2.0, rec: Recording | None = None):
+    """(stamp_ns, topic, msg) for every message the node would publish for this input
+    (``rec``: the C3D/TRC/CSV file already read, so it is not read again)."""
     fmt = detect_format(path) if fmt == 'auto' else fmt
     if fmt == 'dtrack':
         log = read_dtrack_log(path)
@@ -65,7 +67,7 @@ def message_stream(path: str, fmt: str, builder: MessageBuilder, stamp_source: s
             for topic, msg in builder.build_frame(stamp, frame):
                 yield stamp_ns(msg.header.stamp), topic, msg
         return
-    rec = read_recording(path, fmt)
+    rec = read_recording(path, fmt) if rec is None else rec
     ids = {name: (track.id if track.id is not None else k)
            for k, (name, track) in enumerate(rec.bodies.items())}
     for i in range(len(rec)):
@@ -120,6 +122,7 @@ def main(argv: list[str] | None = None) -> int:
 
     fmt = detect_format(args.input) if args.format == 'auto' else args.format
     names = load_names(args.names)
+    rec = None
     if fmt != 'dtrack':
         rec = read_recording(args.input, fmt)
         names = {(t.id if t.id is not None else k): n for k, (n, t) in enumerate(rec.bodies.items())} | names
@@ -129,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     topics = builder.topics()
     try:
         count = write_bag(args.output, message_stream(args.input, fmt, builder, args.stamp_source,
-                                                      args.start_time), topics, args.storage,
+                                                      args.start_time, rec=rec), topics, args.storage,
                           args.namespace)
     except FileExistsError:
         print(f'mocap_to_bag: {args.output} exists', file=sys.stderr)
