@@ -141,6 +141,11 @@ class DTrackFrame:
         return not self.errors
 
     @property
+    def empty(self) -> bool:
+        """Not a DTrack frame at all: no frame number, no body and no marker (published by nobody)."""
+        return self.frame_number is None and not (len(self.body_ids) or len(self.marker_ids))
+
+    @property
     def body_quaternions(self) -> np.ndarray:
         """(n, 4) x, y, z, w (NaN where not tracked), computed once."""
         if self._quat is None:

@@ -172,7 +172,7 @@ class MocapNode(Node):
             self._reject('oversized datagram')
             return
         frame = parse_frame(data)
-        if frame.frame_number is None and not (len(frame.body_ids) or len(frame.marker_ids)):
+        if frame.empty:
             self._reject('datagram without a DTrack frame: ' + '; '.join(frame.errors[:3]))
             return
         if frame.errors:

@@ -60,7 +60,7 @@ def message_stream(path: str, fmt: str, builder: MessageBuilder, stamp_source: s
         offset = ClockOffset(window=offset_window)
         frames = parse_frames([data for _, data in log.datagrams])
         for (receive_time, _), frame in zip(log.datagrams, frames, strict=True):
-            if frame.frame_number is None and not (len(frame.body_ids) or len(frame.marker_ids)):
+            if frame.empty:
                 continue  # the node skips these too
             use_dtrack = stamp_source == 'dtrack' and frame.timestamp is not None
             stamp = offset.update(frame.timestamp, receive_time) if use_dtrack else receive_time

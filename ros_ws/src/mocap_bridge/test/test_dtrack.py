@@ -346,3 +346,18 @@ def test_random_canonical_frames_compiled_equals_python(bodies, markers, hybrids
     unique = all(len({r[0] for r in group}) == len(group) for group in (bodies, markers, hybrids))
     got = check_compiled(text)
     assert (got is not None) == unique
+
+
+def test_empty_means_no_frame_number_no_body_and_no_marker():
+    """The node and mocap_to_bag skip exactly these datagrams."""
+    text = format_frame(7, 1.0, bodies=[(0, 1.0, np.array([0.1, 0.2, 0.3]), np.eye(3))],
+                        markers=[(1, 1.0, np.array([0.0, 0.0, 1.0]))])
+    lines = text.strip().splitlines()
+    assert parse_frame(b'garbage\r\n').empty
+    assert parse_frame(b'').empty
+    assert not parse_frame(text).empty
+    assert not parse_frame(lines[0]).empty  # a frame number alone
+    without_fr = '\r\n'.join(line for line in lines if not line.startswith('fr '))
+    assert not parse_frame(without_fr).empty  # bodies and markers without a frame number
+    markers_only = next(line for line in lines if line.startswith('3d '))
+    assert not parse_frame(markers_only).empty
