@@ -182,8 +182,7 @@ class MocapNode(Node):
                                       throttle_duration_sec=5.0)
         with self._lock:
             missed = self.gaps.update(frame.frame_number)
-            use_dtrack = self.stamp_source == 'dtrack' and frame.timestamp is not None
-            stamp = self.offset.update(frame.timestamp, receive_time) if use_dtrack else receive_time
+            stamp = self.offset.stamp(frame.timestamp, receive_time, self.stamp_source == 'dtrack')
             messages = self.builder.build_frame(stamp, frame)
         if missed:
             self.get_logger().warning(f'{missed} DTrack frame(s) missed before {frame.frame_number}',

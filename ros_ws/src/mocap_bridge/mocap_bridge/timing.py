@@ -50,6 +50,13 @@ class ClockOffset:
             self._samples.popleft()
         return dtrack_time + self._samples[0][1]
 
+    def stamp(self, dtrack_time: float | None, receive_time: float, use_dtrack: bool = True) -> float:
+        """A frame's stamp: its DTrack time on the host clock (``update``) when ``use_dtrack`` and the
+        frame carries a DTrack time, else the receive time (no sample added)."""
+        if use_dtrack and dtrack_time is not None:
+            return self.update(dtrack_time, receive_time)
+        return receive_time
+
 
 @dataclass
 class GapCounter:

@@ -62,8 +62,7 @@ def message_stream(path: str, fmt: str, builder: MessageBuilder, stamp_source: s
         for (receive_time, _), frame in zip(log.datagrams, frames, strict=True):
             if frame.empty:
                 continue  # the node skips these too
-            use_dtrack = stamp_source == 'dtrack' and frame.timestamp is not None
-            stamp = offset.update(frame.timestamp, receive_time) if use_dtrack else receive_time
+            stamp = offset.stamp(frame.timestamp, receive_time, stamp_source == 'dtrack')
             for topic, msg in builder.build_frame(stamp, frame):
                 yield stamp_ns(msg.header.stamp), topic, msg
         return

@@ -171,6 +171,14 @@ def test_clock_offset_is_the_least_delayed_sample_and_follows_a_restart():
     assert after == pytest.approx(100.0 + 600 / 60 + true_offset)
 
 
+def test_clock_offset_stamp_uses_the_receive_time_without_a_dtrack_time_or_when_told_to():
+    offset = ClockOffset(window=2.0)
+    assert offset.stamp(None, 50.0) == 50.0 and offset.offset is None  # no sample from a frame without ts
+    assert offset.stamp(10.0, 50.0, use_dtrack=False) == 50.0 and offset.offset is None
+    assert offset.stamp(10.0, 50.0) == 50.0 and offset.offset == 40.0
+    assert offset.stamp(11.0, 51.5) == 51.0  # the least-delayed offset, not this frame's
+
+
 def test_gap_counter():
     g = GapCounter()
     for n in [1, 2, 3, 6, 7, 7, 5, 8]:
