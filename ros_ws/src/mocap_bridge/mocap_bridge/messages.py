@@ -110,13 +110,12 @@ class MessageBuilder:
         return out
 
     def build(self, stamp_s: float, body_ids: np.ndarray, tracked: np.ndarray, positions: np.ndarray,
-              rotations: np.ndarray, marker_ids: np.ndarray, marker_positions: np.ndarray,
-              quaternions: np.ndarray | None = None) -> list[tuple[str, object]]:
+              rotations: np.ndarray, marker_ids: np.ndarray, marker_positions: np.ndarray
+              ) -> list[tuple[str, object]]:
         stamp = stamp_msg(stamp_s)
         order = np.argsort(body_ids, kind='stable')
         sel = order[tracked[order]]
-        quats = (quaternions[sel] if quaternions is not None
-                 else matrix_to_quaternion(rotations[sel]) if len(sel) else np.zeros((0, 4)))
+        quats = matrix_to_quaternion(rotations[sel]) if len(sel) else np.zeros((0, 4))
         out: list[tuple[str, object]] = []
         array = PoseArray()
         array.header.frame_id = self.frame_id
