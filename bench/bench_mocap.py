@@ -78,15 +78,6 @@ def batch_rate(data: list[bytes], seconds: float = 0.6) -> float:
     return best
 
 
-def reference_parse(d: bytes):
-    original, compiled = dtrack._fast_values, dtrack.USE_COMPILED
-    dtrack._fast_values, dtrack.USE_COMPILED = (lambda *a: None), False
-    try:
-        return parse_frame(d)
-    finally:
-        dtrack._fast_values, dtrack.USE_COMPILED = original, compiled
-
-
 def bench_parse() -> None:
     start = time.perf_counter()
     dtrack.warm_up()  # numba compile or cache load: kept out of the per-frame numbers
@@ -100,7 +91,7 @@ def bench_parse() -> None:
         batch = batch_rate(data)
         split = rate(bytes.split, data)
         python = rate(dtrack.parse_frame_python, data, 0.3)
-        ref = rate(reference_parse, data, 0.3)
+        ref = rate(dtrack.parse_frame_reference, data, 0.3)
         print(f'{bodies:6d} {markers:7d} {len(data[0]):6d} {fast:12.0f} {batch:13.0f} {split:12.0f} '
               f'{python:8.0f} {ref:10.0f} {split / fast:11.2f} {split / batch:11.2f}')
         if (bodies, markers) == (20, 50):

@@ -320,11 +320,13 @@ def _reference_values(kind: bytes, n: int, body: bytes, errors: list[str]) -> np
     return rows
 
 
-def _line_values(kind: bytes, n: int, body: bytes, errors: list[str]) -> tuple[np.ndarray, bool]:
-    """Values of a record line and whether they came from the canonical (all finite, integral ids) path."""
+def _line_values(kind: bytes, n: int, body: bytes, errors: list[str],
+                 fast: bool = True) -> tuple[np.ndarray, bool]:
+    """Values of a record line and whether they came from the canonical (all finite, integral ids) path
+    (``fast=False``: always the reference path)."""
     if n == 0:
         return np.zeros((0, sum(_LAYOUT[kind]))), True
-    values = _fast_values(kind, n, body)
+    values = _fast_values(kind, n, body) if fast else None
     if values is not None:
         return values, True
     return _reference_values(kind, n, body, errors), False
@@ -459,9 +461,9 @@ def _finish_6di(rows: _Rows, v: np.ndarray, clean: bool) -> None:
 _FINISH = {b'6d': _finish_6d, b'3d': _finish_3d, b'6di': _finish_6di}
 
 
-def _parse_record_line(frame: DTrackFrame, kind: bytes, n: int, body: bytes) -> None:
+def _parse_record_line(frame: DTrackFrame, kind: bytes, n: int, body: bytes, fast: bool = True) -> None:
     try:
-        v, clean = _line_values(kind, n, body, frame.errors)
+        v, clean = _line_values(kind, n, body, frame.errors, fast)
         _FINISH[kind](_Rows([frame], None), v, clean)
     except Exception as exc:  # defensive: hostile input must never escape as an exception
         frame.errors.append(f'{kind.decode()}: unparsable ({type(exc).__name__})')
@@ -612,6 +614,16 @@ def parse_frame_python(data: bytes | bytearray | memoryview | str) -> DTrackFram
     raw = _as_bytes(frame, data)
     if raw is not None:
         _parse_lines(frame, raw, _parse_record_line)
+    return frame
+
+
+def parse_frame_reference(data: bytes | bytearray | memoryview | str) -> DTrackFrame:
+    """:func:`parse_frame` by the reference (per-block, float()) path alone: neither the compiled
+    scanner nor the canonical fast path (the oracle of the tests, a baseline of the benchmark)."""
+    frame = DTrackFrame()
+    raw = _as_bytes(frame, data)
+    if raw is not None:
+        _parse_lines(frame, raw, lambda f, kind, n, body: _parse_record_line(f, kind, n, body, fast=False))
     return frame
 
 

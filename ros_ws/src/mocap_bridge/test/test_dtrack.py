@@ -28,14 +28,7 @@ def rot_x(angle: float) -> np.ndarray:
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
-def reference_parse(data) -> dtrack.DTrackFrame:
-    """The same parse with the compiled scanner and the canonical fast path switched off."""
-    original, compiled = dtrack._fast_values, dtrack.USE_COMPILED
-    dtrack._fast_values, dtrack.USE_COMPILED = (lambda *a: None), False
-    try:
-        return parse_frame(data)
-    finally:
-        dtrack._fast_values, dtrack.USE_COMPILED = original, compiled
+reference_parse = dtrack.parse_frame_reference  # the compiled scanner and the fast path switched off
 
 
 def compiled_parse(data) -> dtrack.DTrackFrame | None:
