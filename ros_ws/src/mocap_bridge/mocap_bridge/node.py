@@ -172,7 +172,7 @@ class MocapNode(Node):
             self._reject('oversized datagram')
             return
         frame = parse_frame(data)
-        if frame.frame_number is None and not (len(frame.body_ids) or len(frame.marker_ids)):
+        if frame.empty:
             self._reject('datagram without a DTrack frame: ' + '; '.join(frame.errors[:3]))
             return
         if frame.errors:
@@ -182,8 +182,7 @@ class MocapNode(Node):
                                       throttle_duration_sec=5.0)
         with self._lock:
             missed = self.gaps.update(frame.frame_number)
-            use_dtrack = self.stamp_source == 'dtrack' and frame.timestamp is not None
-            stamp = self.offset.update(frame.timestamp, receive_time) if use_dtrack else receive_time
+            stamp = self.offset.stamp(frame.timestamp, receive_time, self.stamp_source == 'dtrack')
             messages = self.builder.build_frame(stamp, frame)
         if missed:
             self.get_logger().warning(f'{missed} DTrack frame(s) missed before {frame.frame_number}',

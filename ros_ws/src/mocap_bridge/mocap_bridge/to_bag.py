@@ -21,8 +21,15 @@ from rclpy.serialization import serialize_message
 
 from mocap_bridge.dtrack import parse_frames
 from mocap_bridge.messages import MessageBuilder, stamp_ns
+from mocap_bridge.recording import Recording
 from mocap_bridge.sources import detect_format, read_dtrack_log, read_recording
 from mocap_bridge.timing import ClockOffset
+
+
+def _yaml_params(path: Path) -> dict:
+    """The parameters of a params YAML (``node: ros__parameters: {...}``) or a flat mapping."""
+    data = yaml.safe_load(path.read_text())
+    return next(iter(data.values()))['ros__parameters'] if 'body_names' not in data else data
 
 
 def load_names(spec: str) -> dict[int, str]:
@@ -30,27 +37,21 @@ def load_names(spec: str) -> dict[int, str]:
     if not spec:
         return {}
     path = Path(spec)
-    if path.exists():
-        data = yaml.safe_load(path.read_text())
-        params = next(iter(data.values()))['ros__parameters'] if 'body_names' not in data else data
-        names = params.get('body_names', [])
-    else:
-        names = spec.split(',')
+    names = _yaml_params(path).get('body_names', []) if path.exists() else spec.split(',')
     return {i: n.strip() for i, n in enumerate(names) if n and n.strip()}
 
 
 def vehicle_from(spec: str) -> str:
     path = Path(spec) if spec else None
     if path and path.exists():
-        data = yaml.safe_load(path.read_text())
-        params = next(iter(data.values()))['ros__parameters'] if 'body_names' not in data else data
-        return params.get('vehicle_body', '') or ''
+        return _yaml_params(path).get('vehicle_body', '') or ''
     return ''
 
 
 def message_stream(path: str, fmt: str, builder: MessageBuilder, stamp_source: str = 'dtrack',
-                   start_time: float = 0.0, offset_window: float = 2.0):
-    """(stamp_ns, topic, msg) for every message the node would publish for this input."""
+                   start_time: float = 0.0, offset_window: float = 2.0, rec: Recording | None = None):
+    """(stamp_ns, topic, msg) for every message the node would publish for this input
+    (``rec``: the C3D/TRC/CSV file already read, so it is not read again)."""
     fmt = detect_format(path) if fmt == 'auto' else fmt
     if fmt == 'dtrack':
         log = read_dtrack_log(path)
@@ -59,14 +60,13 @@ def message_stream(path: str, fmt: str, builder: MessageBuilder, stamp_source: s
         offset = ClockOffset(window=offset_window)
         frames = parse_frames([data for _, data in log.datagrams])
         for (receive_time, _), frame in zip(log.datagrams, frames, strict=True):
-            if frame.frame_number is None and not (len(frame.body_ids) or len(frame.marker_ids)):
+            if frame.empty:
                 continue  # the node skips these too
-            use_dtrack = stamp_source == 'dtrack' and frame.timestamp is not None
-            stamp = offset.update(frame.timestamp, receive_time) if use_dtrack else receive_time
+            stamp = offset.stamp(frame.timestamp, receive_time, stamp_source == 'dtrack')
             for topic, msg in builder.build_frame(stamp, frame):
                 yield stamp_ns(msg.header.stamp), topic, msg
         return
-    rec = read_recording(path, fmt)
+    rec = read_recording(path, fmt) if rec is None else rec
     ids = {name: (track.id if track.id is not None else k)
            for k, (name, track) in enumerate(rec.bodies.items())}
     for i in range(len(rec)):
@@ -121,6 +121,7 @@ def main(argv: list[str] | None = None) -> int:
 
     fmt = detect_format(args.input) if args.format == 'auto' else args.format
     names = load_names(args.names)
+    rec = None
     if fmt != 'dtrack':
         rec = read_recording(args.input, fmt)
         names = {(t.id if t.id is not None else k): n for k, (n, t) in enumerate(rec.bodies.items())} | names
@@ -130,7 +131,7 @@ def main(argv: list[str] | None = None) -> int:
     topics = builder.topics()
     try:
         count = write_bag(args.output, message_stream(args.input, fmt, builder, args.stamp_source,
-                                                      args.start_time), topics, args.storage,
+                                                      args.start_time, rec=rec), topics, args.storage,
                           args.namespace)
     except FileExistsError:
         print(f'mocap_to_bag: {args.output} exists', file=sys.stderr)
