@@ -183,10 +183,15 @@ def test_file_source_plays_a_recording(processes, ros_probe, tmp_path):
     names = ','.join(f"'{n}'" for n in listed)
     chair = ros_probe.collect(PoseStamped, 'mocap/chair/pose', BEST_EFFORT)
     bodies = ros_probe.collect(PoseArray, 'mocap/bodies', BEST_EFFORT)
-    # wait for the probe's subscriptions to be discovered before the node starts playing
+    # The node plays as soon as it starts, maybe before discovery has matched the probe on a loaded
+    # machine: loop the 60-frame recording, so 30 frames arrive whenever the match happens.
     processes.start('mocap_node', '--ros-args', '-p', 'source:=file', '-p', f'file:={log}',
-                    '-p', 'rate:=0.25', '-p', f'body_names:=[{names}]', '-p', 'stamp_source:=receive')
+                    '-p', 'rate:=0.25', '-p', 'loop:=true', '-p', f'body_names:=[{names}]',
+                    '-p', 'stamp_source:=receive')
     ros_probe.wait_for(lambda: len(bodies) >= 30, 30, 'playback')
     assert all(len(a.poses) in (1, 2) for a in bodies)
     positions = np.array([[m.pose.position.x, m.pose.position.y] for m in chair])
-    assert np.all(np.diff(positions[:, 0]) > 0)  # the chair drives forward, frames in order
+    # the chair drives forward, frames in order: x falls back only where a pass starts again
+    steps = np.diff(positions[:, 0])
+    assert np.count_nonzero(steps <= 0) <= len(positions) // 60 + 1
+    assert np.count_nonzero(steps > 0) >= 25
