@@ -24,7 +24,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from mecanum_kinematics.node import KinematicsNode, run_until_shutdown
 
-from .node import SimNode, interruptible
+from .node import SimNode
 
 
 def main(args: list[str] | None = None) -> None:
@@ -40,7 +40,7 @@ def main(args: list[str] | None = None) -> None:
         kinematics.publish_zero()
         executor.shutdown(timeout_sec=2.0)
 
-    run_until_shutdown(interruptible(executor.spin), on_shutdown)
+    run_until_shutdown(executor, on_shutdown)
 
 
 if __name__ == '__main__':

@@ -22,6 +22,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -369,20 +370,6 @@ class SimNode(Node):
         self.diag_pub.publish(array)
 
 
-def interruptible(spin: Callable[[], None]) -> Callable[[], None]:
-    """``spin`` with a Ctrl-C that lands inside compiled code (numba, numpy) seen as what it is.
-
-    Such code re-raises the KeyboardInterrupt as a SystemError whose cause is the interrupt."""
-    def run() -> None:
-        try:
-            spin()
-        except SystemError as error:
-            if isinstance(error.__cause__ or error.__context__, KeyboardInterrupt):
-                raise KeyboardInterrupt from None
-            raise
-    return run
-
-
 def main(args: list[str] | None = None) -> None:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     try:
@@ -391,7 +378,9 @@ def main(args: list[str] | None = None) -> None:
         rclpy.logging.get_logger('sim_node').fatal(f'cannot start: {error}')
         rclpy.try_shutdown()
         raise SystemExit(2) from None
-    run_until_shutdown(interruptible(lambda: rclpy.spin(node)), lambda: None)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    run_until_shutdown(executor, lambda: None)
 
 
 if __name__ == '__main__':

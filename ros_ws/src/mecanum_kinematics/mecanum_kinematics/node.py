@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import signal
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -16,7 +17,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -263,23 +264,29 @@ class KinematicsNode(Node):
         self.diag_pub.publish(array)
 
 
-def _raise_keyboard_interrupt(signum, frame) -> None:
-    raise KeyboardInterrupt
+def run_until_shutdown(executor: Executor, on_shutdown: Callable[[], None]) -> None:
+    """Spin ``executor`` until Ctrl-C or SIGTERM, then run ``on_shutdown`` while the context works.
 
-
-def run_until_shutdown(spin: Callable[[], None], on_shutdown: Callable[[], None]) -> None:
-    """Spin until Ctrl-C or SIGTERM, then run ``on_shutdown`` while the context still works.
-
-    rclpy's own signal handler would shut the context down first and make a last zero command
-    impossible, so callers init rclpy with SignalHandlerOptions.NO and use this.
+    The signals only set a flag the spin loop checks, so an interrupt never lands inside a callback,
+    compiled code (numba) or rclpy's own bookkeeping (a KeyboardInterrupt there left half-built
+    rclpy Tasks behind). rclpy's own handler would shut the context down first and make a last zero
+    command impossible, so callers init rclpy with SignalHandlerOptions.NO.
     """
-    signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    stop = threading.Event()
+
+    def request_stop(signum, frame) -> None:
+        stop.set()
+
+    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
+        while not stop.is_set() and executor.context.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except ExternalShutdownException:
         pass
     finally:
-        if rclpy.ok():
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if executor.context.ok():
             on_shutdown()
         rclpy.try_shutdown()
 
@@ -287,7 +294,9 @@ def run_until_shutdown(spin: Callable[[], None], on_shutdown: Callable[[], None]
 def main(args: list[str] | None = None) -> None:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = KinematicsNode()
-    run_until_shutdown(lambda: rclpy.spin(node), node.publish_zero)
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    run_until_shutdown(executor, node.publish_zero)
 
 
 if __name__ == '__main__':

@@ -38,7 +38,7 @@ def main(args: list[str] | None = None) -> None:
         kinematics.publish_zero()
         driver.close()  # the I/O thread sends the board a last zero command
 
-    run_until_shutdown(executor.spin, shutdown)
+    run_until_shutdown(executor, shutdown)
     driver.close()
 
 

@@ -22,6 +22,7 @@ import rclpy
 import serial
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -346,8 +347,10 @@ def _drain(queue: deque) -> list:
 def main(args: list[str] | None = None) -> None:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = DriverNode()
-    run_until_shutdown(lambda: rclpy.spin(node), node.close)
-    node.close()
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    run_until_shutdown(executor, node.close)
+    node.close()  # also when the context was gone before the shutdown callback could run
 
 
 if __name__ == '__main__':
