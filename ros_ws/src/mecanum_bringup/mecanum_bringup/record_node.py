@@ -87,11 +87,6 @@ class Recorder:
             self._subscribe(topic, types[0])
 
     def _subscribe(self, topic: str, typename: str) -> None:
-        offered = [p.qos_profile for p in self.node.get_publishers_info_by_topic(topic)]
-        if not offered:
-            # Known only from subscribers so far: nothing to record yet, and no QoS to match or to
-            # store in the bag. The next discovery round tries again.
-            return
         try:
             cls = import_message(typename)
             info = message_type(typename)
@@ -99,6 +94,7 @@ class Recorder:
             self.node.get_logger().warning(f'cannot record {topic} ({typename}): {error}',
                                            throttle_duration_sec=5.0)
             return
+        offered = [p.qos_profile for p in self.node.get_publishers_info_by_topic(topic)]
         self.writer.add_topic(topic, info, [bag_qos(p) for p in offered])
         self.subscriptions[topic] = self.node.create_subscription(
             cls, topic, lambda data, t=topic: self._write(t, data), subscription_qos(offered), raw=True)
