@@ -71,6 +71,9 @@ class Recorder:
         self.wanted = {resolve_topic(node, t) for t in topics}
         self.record_all = record_all
         self.subscriptions: dict[str, object] = {}
+        # Topics seen so far only through subscribers: their bag connection waits for the first
+        # message, when the publishers (and so the QoS profiles to store) are known.
+        self._pending: dict[str, object] = {}
         self.on_message = on_message
         self.closed = False
         self._timer = node.create_timer(discovery_period, self.discover)
@@ -95,7 +98,10 @@ class Recorder:
                                            throttle_duration_sec=5.0)
             return
         offered = [p.qos_profile for p in self.node.get_publishers_info_by_topic(topic)]
-        self.writer.add_topic(topic, info, [bag_qos(p) for p in offered])
+        if offered:
+            self.writer.add_topic(topic, info, [bag_qos(p) for p in offered])
+        else:
+            self._pending[topic] = info
         self.subscriptions[topic] = self.node.create_subscription(
             cls, topic, lambda data, t=topic: self._write(t, data), subscription_qos(offered), raw=True)
         self.node.get_logger().info(f'recording {topic} ({typename})')
@@ -103,15 +109,23 @@ class Recorder:
     def _write(self, topic: str, data: bytes) -> None:
         if self.closed:
             return
+        if topic in self._pending:
+            self._add_pending(topic)
         self.writer.write(topic, self.node.get_clock().now().nanoseconds, data)
         if self.on_message is not None:
             self.on_message(topic)
+
+    def _add_pending(self, topic: str) -> None:
+        offered = [p.qos_profile for p in self.node.get_publishers_info_by_topic(topic)]
+        self.writer.add_topic(topic, self._pending.pop(topic), [bag_qos(p) for p in offered])
 
     def close(self) -> None:
         """Stop recording and finish the bag (metadata.yaml); safe to call twice."""
         if self.closed:
             return
         self.closed = True
+        for topic in list(self._pending):  # never published: in the bag all the same, no messages
+            self._add_pending(topic)
         self.node.destroy_timer(self._timer)
         for subscription in self.subscriptions.values():
             self.node.destroy_subscription(subscription)
