@@ -55,7 +55,7 @@ class Processes:
         self.started: list[tuple[subprocess.Popen, Path]] = []
 
     def start(self, name: str, *args: str, env: dict[str, str] | None = None) -> subprocess.Popen:
-        log = self.log_dir / f'{name}-{len(self.started)}.log'
+        log = self.log_dir / f'{Path(name).name}-{len(self.started)}.log'  # a script path: its name
         argv = [executable(name), *args] if not name.endswith('.py') else [sys.executable, name, *args]
         handle = log.open('wb')
         process = subprocess.Popen(

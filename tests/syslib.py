@@ -181,9 +181,13 @@ def offline_vehicle_from_wheel_commands(wheel_commands: list, ground_truth: list
 
 def offline_vehicle_from_cmd_vel(cmd_vel: list, t0_ns: int, until_s: float, rate: float = 50.0,
                                  max_linear_accel: float = 1.0, max_angular_accel: float = 3.0,
-                                 cmd_timeout: float = 0.5):
+                                 cmd_timeout: float = 0.5, ground_truth: list | None = None):
     """The whole chain offline: kinematics_node's defaults (acceleration ramp, timeout, 120 rpm
-    limit) at ``rate`` Hz → wheel speed targets → DrivenVehicle."""
+    limit) at ``rate`` Hz → wheel speed targets → DrivenVehicle.
+
+    With ``ground_truth`` (the recorded one of the same run) every command is taken at the
+    simulated time it arrived at, as in offline_vehicle_from_wheel_commands: kinematics_node runs
+    in the simulator's process, so a stall of that process holds both back alike."""
     import numpy as np
 
     from mecanum_dynamics_sim.drive import DrivenVehicle
@@ -192,6 +196,12 @@ def offline_vehicle_from_cmd_vel(cmd_vel: list, t0_ns: int, until_s: float, rate
     geometry = MecanumGeometry()
     vehicle = DrivenVehicle()
     cmds = command_times(cmd_vel, t0_ns)
+    if ground_truth is not None:
+        wall = np.array([stamp for stamp, _ in ground_truth], dtype=float)
+        sim = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in ground_truth])
+        sim_t0 = float(np.interp(t0_ns, wall, sim))
+        cmds = [(float(np.interp(stamp, wall, sim)) - sim_t0, twist) for (_, twist), (stamp, _)
+                in zip(cmds, cmd_vel, strict=True)]
     current = np.zeros(3)
     dt = 1.0 / rate
     k, target, last = 0, np.zeros(3), -1e9

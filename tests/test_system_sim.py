@@ -12,7 +12,8 @@ tests/fixtures/teleop_thesis bag (the thesis's simple trajectories: forward 0.3 
 - an offline DrivenVehicle fed the recorded wheel_commands, each at the simulated time it arrived
   at (the recorded ground_truth pairs wall and simulated time), ends within 0.01 m / 0.01 rad of the
   recorded ground truth (measured: 0.03-0.5 mm), and one fed the recorded cmd_vel through
-  kinematics_node's defaults (ramps, timeout, 120 rpm) within 0.08 m / 0.08 rad.
+  kinematics_node's defaults (ramps, 120 rpm) and this run's timeout, each command also at the
+  simulated time it arrived at, within 0.08 m / 0.08 rad.
 """
 
 from __future__ import annotations
@@ -37,7 +38,8 @@ TOPICS = ['cmd_vel', 'odom', 'ground_truth', 'wheel_commands', 'joint_states']
 # wheel-command timeout (0.5 s, judged on wall time before the queued commands are taken) then
 # zeroes the wheels for the catch-up. The bag streams commands at 20 Hz and ends with a zero
 # command, so a longer timeout changes nothing else (it applies to both nodes of the process).
-SIM_ARGS = ('--ros-args', '-p', 'cmd_timeout:=2.0')
+CMD_TIMEOUT = 2.0
+SIM_ARGS = ('--ros-args', '-p', f'cmd_timeout:={CMD_TIMEOUT}')
 
 
 def angle_diff(a: float, b: float) -> float:
@@ -106,6 +108,7 @@ def test_matches_offline_simulation_of_the_same_commands(recorded):
     from_wheels = offline_vehicle_from_wheel_commands(recorded['/wheel_commands'], recorded['/ground_truth'])
     assert math.hypot(from_wheels.x - x, from_wheels.y - y) < 0.01
     assert abs(angle_diff(from_wheels.psi, yaw)) < 0.01
-    from_cmd_vel = offline_vehicle_from_cmd_vel(recorded['/cmd_vel'], t0, until)
+    from_cmd_vel = offline_vehicle_from_cmd_vel(recorded['/cmd_vel'], t0, until, cmd_timeout=CMD_TIMEOUT,
+                                                ground_truth=recorded['/ground_truth'])
     assert math.hypot(from_cmd_vel.x - x, from_cmd_vel.y - y) < 0.08
     assert abs(angle_diff(from_cmd_vel.psi, yaw)) < 0.08

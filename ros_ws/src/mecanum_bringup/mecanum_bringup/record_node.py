@@ -4,7 +4,9 @@ Each wanted topic's type is taken from the graph (node.get_topic_names_and_types
 imported by name, and a raw subscription (raw=True) hands the serialized CDR bytes to the rosbags
 writer unchanged. Topics that appear later are picked up by a periodic discovery; the QoS of the
 subscription follows the publishers' offered QoS (best effort if any publisher is best effort,
-transient local if all are), and those offered profiles are stored in the bag.
+transient local if all are), and those offered profiles are stored in the bag. Each message is
+stamped with the middleware's reception time (as rosbag2 since Jazzy), not with the time the
+callback ran: a recorder that falls behind for a moment keeps the true arrival times.
 
     bag_record cmd_vel odom -o out/run1 [-s mcap|sqlite3] [--duration 10] [--all] [--ros-args ...]
 """
@@ -60,6 +62,13 @@ def resolve_topic(node: Node, topic: str) -> str:
         return f'{namespace}/{topic}'
 
 
+def reception_stamp(info: dict | None, now_ns: int) -> int:
+    """The bag stamp of a message: the middleware's reception time (system clock, ns), or ``now_ns``
+    where the middleware gives none (0) or one from the future of ``now_ns``."""
+    received = int((info or {}).get('received_timestamp') or 0)
+    return received if 0 < received <= now_ns else now_ns
+
+
 class Recorder:
     """Subscribes (raw) to the wanted topics as they appear and writes every message to a bag."""
 
@@ -103,15 +112,20 @@ class Recorder:
         else:
             self._pending[topic] = info
         self.subscriptions[topic] = self.node.create_subscription(
-            cls, topic, lambda data, t=topic: self._write(t, data), subscription_qos(offered), raw=True)
+            cls, topic, lambda data, info, t=topic: self._write(t, data, info), subscription_qos(offered),
+            raw=True)
         self.node.get_logger().info(f'recording {topic} ({typename})')
 
-    def _write(self, topic: str, data: bytes) -> None:
+    def _write(self, topic: str, data: bytes, info: dict | None = None) -> None:
         if self.closed:
             return
         if topic in self._pending:
             self._add_pending(topic)
-        self.writer.write(topic, self.node.get_clock().now().nanoseconds, data)
+        clock = self.node.get_clock()
+        now = clock.now().nanoseconds
+        # with use_sim_time the bag is stamped in simulated time, which the middleware does not know
+        stamp = now if getattr(clock, 'ros_time_is_active', False) else reception_stamp(info, now)
+        self.writer.write(topic, stamp, data)
         if self.on_message is not None:
             self.on_message(topic)
 

@@ -14,6 +14,7 @@ from rclpy.serialization import serialize_message
 from mecanum_bringup.bagio import BagMessage, bag_topics, deserialize_all, read_bag, write_bag
 from mecanum_bringup.msgtypes import import_message, message_type, split_type
 from mecanum_bringup.playback import parse_remaps, schedule
+from mecanum_bringup.record_node import reception_stamp
 
 TALKER = str(Path(__file__).with_name('talker.py'))
 
@@ -66,6 +67,14 @@ def test_schedule_keeps_timing_rate_offset_and_remaps():
         parse_remaps(['nonsense'])
 
 
+def test_messages_are_stamped_with_their_reception_time():
+    now = 2_000_000_000
+    assert reception_stamp({'received_timestamp': 1_999_000_000, 'source_timestamp': 1}, now) == 1_999_000_000
+    # no reception time from the middleware, or one later than the recorder's clock: the clock
+    for info in (None, {}, {'received_timestamp': 0}, {'received_timestamp': now + 1}):
+        assert reception_stamp(info, now) == now
+
+
 @pytest.mark.ros
 @pytest.mark.parametrize(('storage', 'select', 'stop'),
                          [('mcap', 'named', 'SIGINT'), ('sqlite3', 'all', 'SIGTERM')])
@@ -92,6 +101,10 @@ def test_record_then_play_back_across_processes(tmp_path, processes, ros_probe, 
 
     recorded = deserialize_all(bag)
     assert [m.linear.x for _, m in recorded['/cmd_vel']] == [float(k) for k in range(40)]
+    # wall-clock reception stamps in order, spread over the talker's 40 periods of 20 ms
+    stamps = [s for s, _ in recorded['/cmd_vel']]
+    assert stamps == sorted(stamps) and 0.5e9 <= stamps[-1] - stamps[0] < 30e9
+    assert abs(stamps[-1] - time.time_ns()) < 120e9
     assert [m.pose.pose.position.y for _, m in recorded['/odom']] == [0.01 * k for k in range(40)]
     assert recorded['/diag'][7][1].status[0].name == 'status 7'
     assert recorded['/diag'][7][1].status[0].message == 'ünïcode ok'
