@@ -79,6 +79,9 @@ SPEED_WINDOW_S = 0.04  # measured speed: counts over the last 4 control periods 
 LOW_BATTERY_MV = 10500
 PHYSICS_SLICE_S = 0.002  # board time simulated between two looks at the pty
 STALL_S = 0.02  # a loop iteration this much longer than planned is a stall of the emulator process
+# Bytes held for a host that reads too slowly (a USB-serial adapter plus the host's tty buffers,
+# Linux keeps up to 64 KiB); frames beyond that are lost, as on a wire.
+TX_BUFFER_BYTES = 64 * 1024
 
 
 @dataclass
@@ -116,6 +119,7 @@ class BoardStats:
     watchdog_trips: int = 0
     reboots: int = 0
     feedback_frames: int = 0
+    tx_lost_bytes: int = 0  # written while the host had TX_BUFFER_BYTES unread
     decoder: dict[str, int] = field(default_factory=dict)
 
 
@@ -408,6 +412,9 @@ class Emulator:
         self.boot_time = clock()
         self.stalls = 0  # times the board clock was held because this process was not running
         self.pending: list[tuple[float, int, bytes]] = []  # delayed writes (due, order, bytes)
+        self.outgoing = bytearray()  # due, not yet taken by the pty (a slow reader)
+        self._master_poll = select.poll()
+        self._master_poll.register(self.master, select.POLLHUP)
         self._order = 0
         self.running = True
         self.reboot_requested = False
@@ -420,6 +427,7 @@ class Emulator:
         self.board.reboot()
         self.boot_time = self.clock()
         self.pending.clear()
+        self.outgoing.clear()
 
     def send(self, frames: list[bytes]) -> None:
         if not frames or self.faults.silent:
@@ -430,14 +438,31 @@ class Emulator:
         heapq.heappush(self.pending, (due, self._order, data))
         self._flush()
 
+    def _hung_up(self) -> bool:
+        return any(events & select.POLLHUP for _, events in self._master_poll.poll(0))
+
     def _flush(self) -> None:
         now = self.clock()
         while self.pending and self.pending[0][0] <= now:
             _, _, data = heapq.heappop(self.pending)
             self.board.stats.tx_bytes += len(data)
-            # Nobody reads the pty and its buffer is full: the bytes are lost, as on a wire.
-            with contextlib.suppress(BlockingIOError):
-                os.write(self.master, data)
+            # whole frames or nothing, as the firmware's uart_send (a cut frame would spoil the next)
+            if len(self.outgoing) + len(data) <= TX_BUFFER_BYTES:
+                self.outgoing += data
+            else:
+                self.board.stats.tx_lost_bytes += len(data)
+        if self.outgoing and self._hung_up():
+            # no host has the port open: its bytes go nowhere (a pty, like a closed tty, drops them)
+            self.outgoing.clear()
+        while self.outgoing:
+            try:
+                written = os.write(self.master, self.outgoing)
+            except (BlockingIOError, InterruptedError):
+                return  # the pty is full: the rest waits for the host to read
+            except OSError:  # EIO: nobody has the slave open; nothing to deliver to
+                self.outgoing.clear()
+                return
+            del self.outgoing[:written]
 
     def run(self) -> None:
         os.set_blocking(self.master, False)
@@ -470,7 +495,7 @@ class Emulator:
             timeout = min(max(wake, 0.0), 0.05)
             last_timeout = timeout
             try:
-                ready, _, _ = select.select(readers, [], [], timeout)
+                ready, _, _ = select.select(readers, [self.master] if self.outgoing else [], [], timeout)
             except InterruptedError:
                 continue
             if self.master in ready:

@@ -122,15 +122,17 @@ def test_wheel_and_encoder_signs_map_a_mirrored_kit(processes, ros_probe, emulat
 
 def test_cmd_vel_through_hardware_stack_moves_odometry_as_commanded(processes, ros_probe, emulator):
     board = emulator()
+    # cmd_timeout 2 s: a stall of this (test) process between two commands must not stop the wheels
     _, diagnostics = start_driver(processes, ros_probe, board, 'hw', '-p', 'max_linear_accel:=0.0',
-                                  executable='hardware_stack')
+                                  '-p', 'cmd_timeout:=2.0', executable='hardware_stack')
     odom = ros_probe.collect(Odometry, '/hw/odom')
     ros_probe.wait_for(lambda: len(odom) > 3, timeout=30.0, what='odom from the hardware stack')
     pub = ros_probe.node.create_publisher(Twist, '/hw/cmd_vel', 10)
     ros_probe.wait_for_subscribers(pub)
     command = Twist()
     command.linear.x, command.linear.y, command.angular.z = 0.15, 0.1, 0.0
-    for _ in range(40):  # 2 s at 20 Hz
+    end = time.monotonic() + 2.0
+    while time.monotonic() < end:  # 2 s at 20 Hz, then the stop
         pub.publish(command)
         time.sleep(0.05)
     pub.publish(Twist())

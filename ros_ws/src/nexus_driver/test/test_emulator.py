@@ -6,6 +6,7 @@ import math
 import os
 import random
 import signal
+import time
 
 import numpy as np
 import pytest
@@ -138,6 +139,37 @@ def test_one_mib_of_garbage_executes_exactly_the_valid_commands(emulator, host_o
     assert decoder['frames_ok'] == len(sent) + 1  # + the HELLO
     acks = [f.message.seq for f in host.frames if isinstance(f.message, Ack)]
     assert acks == [s for s, _ in sent]
+    assert stats['tx_lost_bytes'] == 0  # the host read late, but within the board side's buffer
+
+
+def test_a_host_that_stops_reading_loses_whole_frames_and_is_answered_again(emulator, host_on):
+    from nexus_driver.emulator import TX_BUFFER_BYTES
+
+    board = emulator()
+    host = host_on(board.link)
+    handshake(host)
+    # About 7 bytes of ACK per command: far more than the pty and the board side's buffer hold.
+    commands = 3 * TX_BUFFER_BYTES // 7
+    frames = b''.join(encode_frame(SetWheelSpeeds((0.5, 0.5, 0.5, 0.5)), k % 256) for k in range(commands))
+    host.write(frames)
+    host.port.flush()
+    wait_for_stats = time.monotonic() + 60.0
+    while board.control('stats')['commands'] < commands and time.monotonic() < wait_for_stats:
+        time.sleep(0.05)
+    stats = board.control('stats')
+    assert stats['commands'] == commands  # every command obeyed, though its answer had no room
+    assert stats['tx_lost_bytes'] > 0
+    host.pump(1.0)
+    acks = [f.message.seq for f in host.frames if isinstance(f.message, Ack)]
+    # what arrives are whole frames in order (the oldest answers, then whatever found room): no
+    # frame is cut, so every byte that arrived decodes
+    assert len(acks) >= TX_BUFFER_BYTES // 7
+    assert acks[:TX_BUFFER_BYTES // 7] == [k % 256 for k in range(TX_BUFFER_BYTES // 7)]
+    expected = iter(k % 256 for k in range(commands))
+    assert all(any(seq == k for k in expected) for seq in acks)  # a subsequence of the answers
+    assert host.decoder.crc_errors == 0 and host.decoder.framing_errors == 0
+    host.send(SetWheelSpeeds((0.0, 0.0, 0.0, 0.0)), seq=200)
+    host.wait_for(lambda f: f.message == Ack(200), what='the answer once the host reads again')
 
 
 def test_truncated_frames_are_dropped_and_the_next_frame_is_obeyed(emulator, host_on):
