@@ -168,7 +168,9 @@ def test_silence_stops_the_wheels_and_efforts_drive_the_moments(processes, ros_p
     efforts = ros_probe.node.create_publisher(JointState, '/quiet/wheel_efforts', 10)
     ros_probe.wait_for_subscribers(efforts)
     efforts.publish(wheel_msg([0.2] * 4, SHUFFLED, field='effort'))
-    ros_probe.wait_for(lambda: truth[-1].twist.twist.linear.x > 0.05, what='moment mode accelerates')
+    # any message, not the newest: a late look may find it braking after the 0.3 s timeout already
+    ros_probe.wait_for(lambda: any(t.twist.twist.linear.x > 0.05 for t in list(truth)),
+                       what='moment mode accelerates')
     assert any(np.allclose(j.effort, 0.2) for j in joints)
     ros_probe.wait_for(lambda: counter(diagnostics, 'quiet', 'timeouts') == 1, timeout=20, what='timeout')
     ros_probe.wait_for(lambda: abs(truth[-1].twist.twist.linear.x) < 1e-3

@@ -21,6 +21,12 @@ pytestmark = pytest.mark.ros
 NO_RAMP = ['-p', 'max_linear_accel:=0.0', '-p', 'max_angular_accel:=0.0']
 
 
+def seen(messages, velocity) -> bool:
+    """Some message so far had these wheel speeds (a late look at the newest one alone could
+    find the timeout's zeros already, on a loaded machine)."""
+    return any(np.allclose(m.velocity, velocity) for m in list(messages))
+
+
 def twist(vx=0.0, vy=0.0, wz=0.0):
     msg = Twist()
     msg.linear.x, msg.linear.y, msg.angular.z = vx, vy, wz
@@ -47,9 +53,10 @@ def test_cmd_vel_gives_the_constraint_wheel_speeds(processes, ros_probe):
     ros_probe.wait_for_subscribers(pub)
     expected = MecanumGeometry().inverse(0.2, 0.1, 0.3)
     pub.publish(twist(0.2, 0.1, 0.3))
-    ros_probe.wait_for(lambda: np.allclose(wheels[-1].velocity, expected), what='commanded wheels')
-    assert list(wheels[-1].name) == JOINT_NAMES
-    np.testing.assert_allclose(wheels[-1].velocity, [-0.28, 8.28, 3.72, 4.28], atol=1e-12)
+    ros_probe.wait_for(lambda: seen(wheels, expected), what='commanded wheels')
+    moving = next(m for m in list(wheels) if np.allclose(m.velocity, expected))
+    assert list(moving.name) == JOINT_NAMES
+    np.testing.assert_allclose(moving.velocity, [-0.28, 8.28, 3.72, 4.28], atol=1e-12)
 
 
 def test_speed_limit_scales_all_wheels_and_timeout_stops(processes, ros_probe):
@@ -58,7 +65,7 @@ def test_speed_limit_scales_all_wheels_and_timeout_stops(processes, ros_probe):
     pub = ros_probe.node.create_publisher(Twist, '/timeout/cmd_vel', 10)
     ros_probe.wait_for_subscribers(pub)
     pub.publish(twist(1.0, 0.0, 0.0))  # 20 rad/s on every wheel before the limit
-    ros_probe.wait_for(lambda: np.allclose(wheels[-1].velocity, 10.0), what='limited wheels')
+    ros_probe.wait_for(lambda: seen(wheels, [10.0] * 4), what='limited wheels')
     ros_probe.wait_for(lambda: np.allclose(wheels[-1].velocity, 0.0), what='zeros after the timeout')
     ros_probe.wait_for(lambda: counter(diagnostics, 'timeout', 'timeouts') >= 1, what='timeout count')
 
@@ -70,7 +77,7 @@ def test_bad_commands_give_zero_and_are_counted(processes, ros_probe, bad):
     pub = ros_probe.node.create_publisher(Twist, '/bad/cmd_vel', 10)
     ros_probe.wait_for_subscribers(pub)
     pub.publish(twist(0.3, 0.0, 0.0))
-    ros_probe.wait_for(lambda: np.allclose(wheels[-1].velocity, 6.0), what='moving')
+    ros_probe.wait_for(lambda: seen(wheels, [6.0] * 4), what='moving')
     pub.publish(bad)
     ros_probe.wait_for(lambda: counter(diagnostics, 'bad', 'rejected_commands') >= 1, what='reject count')
     ros_probe.wait_for(lambda: np.allclose(wheels[-1].velocity, 0.0), what='zeros')
@@ -85,7 +92,7 @@ def test_twist_stamped_mode(processes, ros_probe):
     msg = TwistStamped()
     msg.twist = twist(0.0, 0.25, 0.0)
     pub.publish(msg)
-    ros_probe.wait_for(lambda: np.allclose(wheels[-1].velocity, [-5, 5, 5, -5]), what='strafe wheels')
+    ros_probe.wait_for(lambda: seen(wheels, [-5, 5, 5, -5]), what='strafe wheels')
 
 
 def test_acceleration_limit_ramps_the_wheels(processes, ros_probe):

@@ -46,6 +46,18 @@ def executed(board) -> list[tuple[int, list[float], float]]:
     return board.control('executed')['executed']
 
 
+def drive_until(pub, command, condition, what: str, timeout: float = 20.0) -> None:
+    """Publish ``command`` at 20 Hz until ``condition()`` holds (bounded): the command stays fresh
+    while it is judged, however late this process runs on a loaded machine."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        pub.publish(command)
+        if condition():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f'{what}: not within {timeout} s')
+
+
 def test_driver_drives_by_joint_name_zeroes_stale_and_nan_and_stops_on_shutdown(
         processes, ros_probe, emulator):
     board = emulator('--counts-per-turn', '768')  # a board counting one edge: the driver adapts
@@ -58,12 +70,12 @@ def test_driver_drives_by_joint_name_zeroes_stale_and_nan_and_stops_on_shutdown(
     # Wheel speeds the rigid vehicle can follow (a consistent set: forward, left, turning left).
     target = [round(float(w), 3) for w in MecanumGeometry().inverse(0.1, 0.05, 0.3)]
     shuffled = [JOINT_NAMES[i] for i in (2, 0, 3, 1)]
-    for _ in range(30):  # 1.5 s at 20 Hz, names in another order
-        pub.publish(wheel_command([target[i] for i in (2, 0, 3, 1)], shuffled))
-        time.sleep(0.05)
-    ros_probe.wait_for(lambda: executed(board)[-1][1] == target, what='the target on the board')
-    ros_probe.wait_for(lambda: np.allclose(joints[-1].velocity, target, atol=0.4), what='measured speeds')
+    drive_until(pub, wheel_command([target[i] for i in (2, 0, 3, 1)], shuffled),  # names reordered
+                lambda: executed(board)[-1][1] == target
+                and np.allclose(joints[-1].velocity, target, atol=0.4),
+                'the target on the board and its measured speeds')
     assert list(joints[-1].name) == JOINT_NAMES
+    ros_probe.wait_for(lambda: 'link_state' in link_values(diagnostics, 'drv'), what='driver diagnostics')
     values = link_values(diagnostics, 'drv')
     assert values['link_state'] == 'ready' and values['_level'] == DiagnosticStatus.OK
     assert int(values['battery_mv']) == 12300 and int(values['decoder_crc_errors']) == 0
@@ -81,10 +93,7 @@ def test_driver_drives_by_joint_name_zeroes_stale_and_nan_and_stops_on_shutdown(
         what='positions from counts')
 
     # NaN: never reaches the board; zero is sent instead.
-    for _ in range(5):
-        pub.publish(wheel_command(target))
-        time.sleep(0.05)
-    ros_probe.wait_for(lambda: executed(board)[-1][1] == target, what='driving again')
+    drive_until(pub, wheel_command(target), lambda: executed(board)[-1][1] == target, 'driving again')
     pub.publish(wheel_command([1.0, math.nan, 1.0, 1.0]))
     ros_probe.wait_for(lambda: executed(board)[-1][1] == [0.0] * 4, what='zero after a NaN command')
     assert all(all(math.isfinite(v) for v in speeds) for _, speeds, _ in executed(board))
@@ -92,10 +101,8 @@ def test_driver_drives_by_joint_name_zeroes_stale_and_nan_and_stops_on_shutdown(
                        what='the NaN command counted')
 
     # Shutdown (SIGINT) while driving: the last command the board obeyed is zero.
-    for _ in range(5):
-        pub.publish(wheel_command(target))
-        time.sleep(0.05)
-    ros_probe.wait_for(lambda: executed(board)[-1][1] == target, what='driving before the shutdown')
+    drive_until(pub, wheel_command(target), lambda: executed(board)[-1][1] == target,
+                'driving before the shutdown')
     driver = processes.started[-1][0]
     assert processes.stop(driver) == 0
     ros_probe.wait_for(lambda: executed(board)[-1][1] == [0.0] * 4, timeout=5.0, what='zero at shutdown')
@@ -108,15 +115,14 @@ def test_wheel_and_encoder_signs_map_a_mirrored_kit(processes, ros_probe, emulat
     ros_probe.wait_for(lambda: len(joints) > 3, timeout=30.0, what='joint_states')
     pub = ros_probe.node.create_publisher(JointState, '/signs/wheel_commands', 10)
     ros_probe.wait_for_subscribers(pub)
-    for _ in range(20):
-        pub.publish(wheel_command([3.0] * 4))
-        time.sleep(0.05)
-    # On the wire: the board's directions.
-    ros_probe.wait_for(lambda: executed(board)[-1][1] == [3.0, -3.0, 3.0, -3.0], what='signed command')
-    state = board.control('state')
-    assert all(w > 2.0 for w in state['wheel_speeds'])  # ... which turn every wheel forward
-    assert state['pose'][0] > 0.05 and abs(state['pose'][1]) < 0.01
-    ros_probe.wait_for(lambda: np.allclose(joints[-1].velocity, 3.0, atol=0.4), what='forward speeds')
+    # On the wire: the board's directions, which turn every wheel forward; the driver's joint
+    # states are forward too.
+    drive_until(pub, wheel_command([3.0] * 4),
+                lambda: executed(board)[-1][1] == [3.0, -3.0, 3.0, -3.0]
+                and all(w > 2.0 for w in board.control('state')['wheel_speeds'])
+                and np.allclose(joints[-1].velocity, 3.0, atol=0.4)
+                and board.control('state')['pose'][0] > 0.05, 'signed command, forward wheels')
+    assert abs(board.control('state')['pose'][1]) < 0.01
     assert all(p > 0.0 for p in joints[-1].position)
 
 
@@ -169,10 +175,7 @@ def test_emulator_killed_and_restarted_driver_reconnects_and_resumes(processes, 
     history = executed(board)
     assert history, 'the driver did not reconnect within 2 s of the board coming back'
     assert history[0][1] == [0.0] * 4  # the first command after a reconnect is zero
-    for _ in range(10):
-        pub.publish(wheel_command([2.0] * 4))
-        time.sleep(0.05)
-    ros_probe.wait_for(lambda: executed(board)[-1][1] == [2.0] * 4, what='resumed driving')
+    drive_until(pub, wheel_command([2.0] * 4), lambda: executed(board)[-1][1] == [2.0] * 4, 'resumed driving')
     ros_probe.wait_for(lambda: int(link_values(diagnostics, 'plug').get('disconnects', 0)) >= 1
                        and link_values(diagnostics, 'plug')['link_state'] == 'ready', what='diagnostics')
 
