@@ -89,8 +89,8 @@ def _token(buf, i, e):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _count(buf, s, e):  # pragma: no cover - compiled
-    """dtrack._count: 1..9 ASCII digits -> value, else -1."""
-    if e <= s or e - s > 9:
+    """dtrack._count: a 32-bit unsigned decimal of 1..10 ASCII digits -> value, else -1."""
+    if e <= s or e - s > 10:
         return -1
     v = 0
     for k in range(s, e):
@@ -98,7 +98,7 @@ def _count(buf, s, e):  # pragma: no cover - compiled
         if c < 48 or c > 57:
             return -1
         v = v * 10 + (c - 48)
-    return v
+    return v if v <= 0xFFFFFFFF else -1
 
 
 @njit(cache=True)

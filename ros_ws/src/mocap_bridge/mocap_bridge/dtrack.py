@@ -471,10 +471,15 @@ def _parse_record_line(frame: DTrackFrame, kind: bytes, n: int, body: bytes, fas
 
 
 
+UINT32_MAX = 0xFFFFFFFF  # DTrack's counters and ids are 32-bit unsigned (the frame counter wraps)
+
+
 def _count(text: bytes) -> int | None:
-    if not text.isdigit() or len(text) > 9:
+    """A 32-bit unsigned decimal (1..10 ASCII digits), else None."""
+    if not text.isdigit() or len(text) > 10:
         return None
-    return int(text)
+    value = int(text)
+    return value if value <= UINT32_MAX else None
 
 
 def _scalar(frame: DTrackFrame, kind: bytes, rest: bytes) -> None:

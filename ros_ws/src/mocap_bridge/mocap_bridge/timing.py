@@ -76,6 +76,8 @@ class GapCounter:
         missed = 0
         if self.last is not None:
             step = frame_number - self.last
+            if step < 0 and frame_number + (1 << 32) - self.last <= 100_000:
+                step += 1 << 32  # DTrack's 32-bit frame counter wrapped
             if step > 1:
                 missed = step - 1
                 if missed > 100_000:  # a counter restart, not a gap

@@ -75,6 +75,10 @@ def check_compiled(data) -> dtrack.DTrackFrame | None:
 def test_scalar_lines():
     f = parse_frame('fr 123456\nts 39599.960938\n6dcal 4\n')
     assert (f.frame_number, f.timestamp, f.calibrated_bodies, f.errors) == (123456, 39599.960938, 4, [])
+    # the frame counter is 32-bit unsigned (10 digits); beyond that it is malformed
+    assert parse_frame('fr 4294967295\n').frame_number == 4294967295
+    big = parse_frame('fr 4294967296\n')
+    assert big.frame_number is None and big.errors == ['fr: malformed frame counter']
     g = parse_frame(b'fr 7\r\nts2 39599 960938 1250\r\n')
     assert g.timestamp == pytest.approx(39599.960938, abs=1e-9)
     assert g.latency == pytest.approx(1.25e-3)
@@ -253,7 +257,9 @@ def _sane(frame: dtrack.DTrackFrame) -> None:
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.binary(max_size=600))
 def test_random_bytes_never_raise(data):
-    _sane(parse_frame(data))
+    frame = parse_frame(data)
+    _sane(frame)
+    assert not frame.body_tracked.any() and not frame.hybrid_tracked.any()  # noise is never a pose
     check_compiled(data)
 
 
@@ -313,7 +319,7 @@ def test_batch_parse_equals_frame_by_frame(frames_edits):
         one = parse_frame(text)
         assert_same(got, one)
         assert bool(got.errors) == bool(one.errors)
-        assert got.errors == dtrack.parse_frame_python(text).errors or got.errors
+        assert got.errors == one.errors
 
 
 _NUMBER = st.one_of(st.floats(-5e3, 5e3), st.sampled_from([0.0, -0.0, -1e-7, 1e-7, 0.5, -0.5]))

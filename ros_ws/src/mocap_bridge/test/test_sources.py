@@ -184,6 +184,10 @@ def test_gap_counter():
     for n in [1, 2, 3, 6, 7, 7, 5, 8]:
         g.update(n)
     assert (g.missed, g.gap_events, g.out_of_order, g.last) == (2, 1, 2, 8)
+    wrapped = GapCounter()
+    for n in [4294967294, 4294967295, 1, 2]:  # the 32-bit counter wraps, skipping frame 0
+        wrapped.update(n)
+    assert (wrapped.missed, wrapped.gap_events, wrapped.out_of_order, wrapped.last) == (1, 1, 0, 2)
 
 
 def test_twist_filter_recovers_a_constant_body_frame_twist():
