@@ -294,6 +294,7 @@ class Link:
             return self._on_version(message, version, now)
         if self.state is not LinkState.READY:
             return []  # a board still streaming or answering from an earlier session: wait for VERSION
+        self._track_board_seq(seq)
         if isinstance(message, Feedback):
             return self._on_feedback(seq, message, now)
         if isinstance(message, Ack):
@@ -342,6 +343,14 @@ class Link:
         self._next_command = now + self.config.command_period
         return out
 
+    def _track_board_seq(self, seq: int) -> None:
+        """The board numbers every frame it sends (FEEDBACK, ACK, NAK): a gap is frames lost."""
+        if self._board_seq is not None:
+            gap = (seq - self._board_seq - 1) % SEQ_MODULO
+            if gap < SEQ_MODULO // 2:
+                self.counters.dropped_frames += gap
+        self._board_seq = seq
+
     def _on_feedback(self, seq: int, message: Feedback, now: float) -> list[bytes]:
         status = int(message.status)
         if status & int(StatusFlag.BOOTED):
@@ -349,11 +358,6 @@ class Link:
             self.counters.board_reboots += 1
             self._event('warn', 'the board rebooted (BOOTED flag); handshaking again')
             return self._start_handshake(now)
-        if self._board_seq is not None:
-            gap = (seq - self._board_seq - 1) % SEQ_MODULO
-            if gap < SEQ_MODULO // 2:
-                self.counters.dropped_frames += gap
-        self._board_seq = seq
         watchdog = bool(status & int(StatusFlag.WATCHDOG))
         if watchdog and not self._watchdog_flag:
             self.counters.watchdog_trips += 1

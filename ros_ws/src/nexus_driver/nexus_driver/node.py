@@ -39,7 +39,7 @@ from mecanum_kinematics.ros_parameters import (
 from mecanum_kinematics.ros_parameters import parameter_descriptor as describe
 
 from .link import Link, LinkConfig, LinkState, WheelFeedback
-from .protocol import MAX_WHEEL_SPEED, StatusFlag
+from .protocol import MAX_WHEEL_SPEED, MIN_STREAM_PERIOD_MS, StatusFlag
 
 THROTTLE_S = 5.0
 
@@ -81,8 +81,9 @@ class DriverNode(Node):
         declare('max_wheel_speed', 4.0 * math.pi,
                 describe('wheel speed limit (rad/s), all wheels scaled by one factor; 120 rpm'))
         declare('command_rate', 50.0, describe('SET_WHEEL_SPEEDS rate (Hz)', 5.0, 500.0, read_only=True))
-        declare('feedback_rate', 50.0, describe('FEEDBACK rate asked of the board (Hz)', 1.0, 500.0,
-                                                   read_only=True))
+        # the board streams at most every MIN_STREAM_PERIOD_MS (10 ms) and refuses faster
+        declare('feedback_rate', 50.0, describe('FEEDBACK rate asked of the board (Hz)', 1.0,
+                                                   1000.0 / MIN_STREAM_PERIOD_MS, read_only=True))
         declare('cmd_timeout', 0.5, describe('a wheel command older than this (s) is sent as zero'))
         declare('wheel_signs', [1, 1, 1, 1],
                 describe('+1/-1 per wheel FL FR RL RR: board motor direction of a forward wheel'))
@@ -319,6 +320,9 @@ class DriverNode(Node):
         elif state != LinkState.READY.value:
             status.level = DiagnosticStatus.WARN
             status.message = f'link {state}: not driving'
+        elif flags & int(StatusFlag.ESTOP):
+            status.level = DiagnosticStatus.ERROR
+            status.message = 'board e-stopped: wheels held, commands refused until CLEAR'
         elif flags & int(StatusFlag.WATCHDOG):
             status.level = DiagnosticStatus.WARN
             status.message = 'board watchdog tripped: wheels stopped'

@@ -191,6 +191,22 @@ def test_counters_for_acks_naks_watchdog_trips_and_dropped_frames():
     assert (c.acks, c.naks, c.dropped_frames, c.watchdog_trips) == (1, 1, 3, 2)
 
 
+def test_against_the_emulated_board_no_frame_counts_as_dropped():
+    """ACKs and FEEDBACKs share the board's sequence numbers: a clean link drops nothing."""
+    from nexus_driver.emulator import Board, make_vehicle
+
+    board, link = Board(make_vehicle()), Link(LinkConfig())
+    out = link.connected(0.0)
+    for k in range(2000):  # 2 s of board time, 1 ms steps
+        t = k * 0.001
+        link.set_command([1.0] * 4, t)
+        replies = (board.receive(b''.join(out), t) if out else []) + board.advance(t)
+        out = [frame for reply in replies for frame in link.receive(reply, t)] + link.poll(t)
+    assert link.state is LinkState.READY
+    assert link.counters.acks > 50 and len(link.feedback) > 50
+    assert link.counters.dropped_frames == 0
+
+
 def test_reconnect_backoff_doubles_up_to_its_cap_and_resets_on_success():
     link = Link(LinkConfig(backoff_initial=0.1, backoff_max=0.5))
     now, waits = 0.0, []
