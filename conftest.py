@@ -18,8 +18,14 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
+from hypothesis import settings
 
 REPO_ROOT = Path(__file__).resolve().parent
+
+# Property tests judge values, never time: no per-example deadline (a loaded CI machine would
+# turn a slow example into a failure), and a fixed database-free run.
+settings.register_profile('project', deadline=None, database=None, derandomize=True)
+settings.load_profile('project')
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 os.environ.setdefault('ROS_DOMAIN_ID', str(random.randint(1, 100)))
