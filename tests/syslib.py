@@ -210,8 +210,10 @@ def offline_vehicle_from_cmd_vel(cmd_vel: list, t0_ns: int, until_s: float, rate
         while k < len(cmds) and cmds[k][0] <= now:
             target, last = np.array(cmds[k][1]), cmds[k][0]
             k += 1
-        goal = target if now - last <= cmd_timeout else np.zeros(3)
-        current = limit_body_acceleration(goal, current, dt, max_linear_accel, max_angular_accel)
+        if now - last <= cmd_timeout:
+            current = limit_body_acceleration(target, current, dt, max_linear_accel, max_angular_accel)
+        else:
+            current = np.zeros(3)  # kinematics_node's timeout: zeros at once
         vehicle.set_speed_targets(limit_wheel_speeds(geometry.inverse(*current), 120 * 2 * np.pi / 60))
         vehicle.advance(dt)
     return vehicle.state

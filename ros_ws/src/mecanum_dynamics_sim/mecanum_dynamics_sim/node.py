@@ -33,9 +33,13 @@ from visualization_msgs.msg import Marker
 from mecanum_kinematics import WheelOdometry
 
 # Shared with the kinematics node: parameter descriptors, the shutdown path, odom and TF messages.
-from mecanum_kinematics.node import JOINT_NAMES, run_until_shutdown
+from mecanum_kinematics.node import JOINT_NAMES, construct_or_exit, run_until_shutdown
 from mecanum_kinematics.ros_odometry import OdometryPublisher, odometry_message
-from mecanum_kinematics.ros_parameters import check_positive, check_wheel_and_odometry_parameters
+from mecanum_kinematics.ros_parameters import (
+    check_positive,
+    check_wheel_and_odometry_parameters,
+    start_values,
+)
 from mecanum_kinematics.ros_parameters import parameter_descriptor as describe
 
 from .control import PidGains
@@ -158,6 +162,7 @@ class SimNode(Node):
         self.odometry.reset(get('initial_x'), get('initial_y'), get('initial_yaw'))
         self.counters = Counters()
         self._cached = {name: get(name) for name in RUNTIME_PARAMETERS}
+        self._check_updates(start_values(self))
         self.add_on_set_parameters_callback(self._validate_parameters)
 
         self._last_command_wall: float | None = None
@@ -192,24 +197,28 @@ class SimNode(Node):
         factor = self._cached['real_time_factor']
         return period / factor if factor > 0.0 else 1e-4
 
+    def _check_updates(self, updates: dict[str, object]) -> PidGains | None:
+        """The new PID gains if any change; ValueError naming the first invalid value."""
+        check_positive(updates, ('publish_rate', 'cmd_timeout', 'max_command_speed', 'max_command_effort'))
+        if 'real_time_factor' in updates and not (
+                isinstance(updates['real_time_factor'], float)
+                and 0.0 <= updates['real_time_factor'] <= 1000.0):
+            raise ValueError('real_time_factor must lie in [0, 1000] (0: as fast as possible)')
+        gains = None
+        if any(name in updates for name in ('pid_kp', 'pid_ki', 'pid_kd')):
+            values = [updates.get(name, self._cached[name]) for name in ('pid_kp', 'pid_ki', 'pid_kd')]
+            if not all(isinstance(v, float) for v in values):
+                raise ValueError('PID gains must be floats')
+            gains = PidGains(*values)
+        if 'path_length' in updates and not (isinstance(updates['path_length'], int)
+                                             and updates['path_length'] >= 0):
+            raise ValueError('path_length must be an integer >= 0')
+        return gains
+
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         updates = {p.name: p.value for p in parameters}
         try:
-            check_positive(updates, ('publish_rate', 'cmd_timeout', 'max_command_speed',
-                                     'max_command_effort'))
-            if 'real_time_factor' in updates and not (
-                    isinstance(updates['real_time_factor'], float)
-                    and 0.0 <= updates['real_time_factor'] <= 1000.0):
-                raise ValueError('real_time_factor must lie in [0, 1000] (0: as fast as possible)')
-            gains = None
-            if any(name in updates for name in ('pid_kp', 'pid_ki', 'pid_kd')):
-                values = [updates.get(name, self._cached[name]) for name in ('pid_kp', 'pid_ki', 'pid_kd')]
-                if not all(isinstance(v, float) for v in values):
-                    raise ValueError('PID gains must be floats')
-                gains = PidGains(*values)
-            if 'path_length' in updates and not (isinstance(updates['path_length'], int)
-                                                 and updates['path_length'] >= 0):
-                raise ValueError('path_length must be an integer >= 0')
+            gains = self._check_updates(updates)
         except (ValueError, TypeError) as error:
             self.get_logger().warning(f'parameter update refused: {error}')
             return SetParametersResult(successful=False, reason=str(error))
@@ -372,12 +381,7 @@ class SimNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = SimNode()
-    except (ValueError, TypeError) as error:  # a bad vehicle/model/rate parameter at start-up
-        rclpy.logging.get_logger('sim_node').fatal(f'cannot start: {error}')
-        rclpy.try_shutdown()
-        raise SystemExit(2) from None
+    node = construct_or_exit(SimNode, 'sim_node')
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     run_until_shutdown(executor, lambda: None)

@@ -11,6 +11,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 import rclpy
@@ -23,6 +24,7 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
+from .geometry import MecanumGeometry
 from .limits import limit_body_acceleration, limit_wheel_speeds
 from .odometry import OdometryState, WheelOdometry
 from .ros_odometry import OdometryPublisher, odometry_message
@@ -32,6 +34,7 @@ from .ros_parameters import (
     check_wheel_and_odometry_parameters,
     geometry_from_parameters,
     parameter_descriptor,
+    start_values,
 )
 
 JOINT_NAMES = [
@@ -41,6 +44,7 @@ JOINT_NAMES = [
     'rear_right_wheel_joint',
 ]
 THROTTLE_S = 5.0
+NodeT = TypeVar('NodeT', bound=Node)
 
 
 @dataclass
@@ -99,6 +103,7 @@ class KinematicsNode(Node):
         self._last_publish_time = None
         self._last_timer_wall = time.monotonic()
         self._timed_out = True
+        self._check_updates(start_values(self))
         self._cached = {}
         self._cache_parameters()
         self.add_on_set_parameters_callback(self._validate_parameters)
@@ -125,14 +130,19 @@ class KinematicsNode(Node):
                      'pose_covariance_diagonal', 'twist_covariance_diagonal'):
             self._cached[name] = self.get_parameter(name).value
 
+    def _check_updates(self, updates: dict[str, object]) -> MecanumGeometry:
+        """The geometry with ``updates`` applied; ValueError naming the first invalid value."""
+        geometry = geometry_from_parameters(self, updates)
+        check_positive(updates, ('max_wheel_speed', 'publish_rate', 'cmd_timeout',
+                                 'max_command_linear', 'max_command_angular'))
+        check_non_negative(updates, ('max_linear_accel', 'max_angular_accel'))
+        check_wheel_and_odometry_parameters(updates)
+        return geometry
+
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         updates = {p.name: p.value for p in parameters}
         try:
-            geometry = geometry_from_parameters(self, updates)
-            check_positive(updates, ('max_wheel_speed', 'publish_rate', 'cmd_timeout',
-                                     'max_command_linear', 'max_command_angular'))
-            check_non_negative(updates, ('max_linear_accel', 'max_angular_accel'))
-            check_wheel_and_odometry_parameters(updates)
+            geometry = self._check_updates(updates)
         except (ValueError, TypeError) as error:
             self.get_logger().warning(f'parameter update refused: {error}')
             return SetParametersResult(successful=False, reason=str(error))
@@ -186,8 +196,10 @@ class KinematicsNode(Node):
             if age > self._cached['cmd_timeout']:
                 self._timed_out = True
                 self.counters.timeouts += 1
+                # zeros at once, no ramp: a lost command stream is a fault, not a command to follow
                 self._target = np.zeros(3)
-                self.get_logger().info(f'no cmd_vel for {age:.2f} s: stopping the wheels')
+                self._current = np.zeros(3)
+                self.get_logger().info(f'no cmd_vel for {age:.2f} s: wheels to zero')
         self._publish_wheels()
 
     def _publish_wheels(self) -> None:
@@ -264,6 +276,17 @@ class KinematicsNode(Node):
         self.diag_pub.publish(array)
 
 
+def construct_or_exit(factory: Callable[[], NodeT], name: str) -> NodeT:
+    """``factory()``, or, for a parameter the node refuses at start (ValueError/TypeError), one
+    clear fatal log line and exit status 2, never a traceback or a node running on a bad value."""
+    try:
+        return factory()
+    except (ValueError, TypeError) as error:
+        rclpy.logging.get_logger(name).fatal(f'cannot start: {error}')
+        rclpy.try_shutdown()
+        raise SystemExit(2) from None
+
+
 def run_until_shutdown(executor: Executor, on_shutdown: Callable[[], None]) -> None:
     """Spin ``executor`` until Ctrl-C or SIGTERM, then run ``on_shutdown`` while the context works.
 
@@ -293,7 +316,7 @@ def run_until_shutdown(executor: Executor, on_shutdown: Callable[[], None]) -> N
 
 def main(args: list[str] | None = None) -> None:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = KinematicsNode()
+    node = construct_or_exit(KinematicsNode, 'kinematics_node')
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     run_until_shutdown(executor, node.publish_zero)

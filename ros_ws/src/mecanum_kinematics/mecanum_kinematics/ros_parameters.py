@@ -52,6 +52,12 @@ def check_wheel_and_odometry_parameters(updates: Mapping[str, object]) -> None:
             raise ValueError(f'{name} must hold 6 finite variances >= 0')
 
 
+def start_values(node: Node) -> dict[str, object]:
+    """Every parameter's value at start (default, params file or command line), by name: the node
+    checks them as it checks updates, so it never starts on a value it would refuse later."""
+    return {name: parameter.value for name, parameter in node.get_parameters_by_prefix('').items()}
+
+
 def geometry_from_parameters(node: Node, updates: Mapping[str, object]) -> MecanumGeometry:
     """The geometry of the node's parameters with ``updates`` applied; ValueError if invalid."""
     values = {name: updates.get(name, node.get_parameter(name).value) for name in GEOMETRY_PARAMETERS}

@@ -70,6 +70,35 @@ def test_speed_limit_scales_all_wheels_and_timeout_stops(processes, ros_probe):
     ros_probe.wait_for(lambda: counter(diagnostics, 'timeout', 'timeouts') >= 1, what='timeout count')
 
 
+def test_timeout_gives_zeros_at_once_even_with_the_acceleration_ramp(processes, ros_probe):
+    wheels, _ = start_node(processes, ros_probe, 'cut', '-p', 'cmd_timeout:=0.3')  # default ramps
+    pub = ros_probe.node.create_publisher(Twist, '/cut/cmd_vel', 10)
+    ros_probe.wait_for_subscribers(pub)
+    pub.publish(twist(0.3, 0.0, 0.0))  # 6 rad/s, reached by the 1 m/s^2 ramp in 0.3 s
+    ros_probe.wait_for(lambda: seen(wheels, [6.0] * 4), what='full speed')
+    ros_probe.wait_for(lambda: seen(wheels, [0.0] * 4) and not np.allclose(wheels[-1].velocity, 6.0),
+                       what='zeros after the timeout')
+    speeds = [m.velocity[0] for m in list(wheels)]
+    last_full = max(i for i, v in enumerate(speeds) if v == pytest.approx(6.0))
+    assert speeds[last_full + 1] == 0.0  # no ramp down from full speed
+
+
+@pytest.mark.parametrize(('executable', 'parameter', 'named'), [
+    ('kinematics_node', 'publish_rate:=0.0', 'publish_rate'),
+    ('kinematics_node', 'cmd_timeout:=-1.0', 'cmd_timeout'),
+    ('kinematics_node', 'wheel_radius:=-0.05', 'wheel_radius'),
+    ('sim_node', 'publish_rate:=0.0', 'publish_rate'),
+    ('driver_node', 'cmd_timeout:=-1.0', 'cmd_timeout'),
+    ('sim_stack', 'max_command_linear:=-1.0', 'max_command_linear'),
+])
+def test_a_bad_start_parameter_is_refused_with_a_clear_message(processes, executable, parameter, named):
+    process = processes.start(executable, '--ros-args', '-p', parameter, '-p', 'port:=/nonexistent')
+    assert process.wait(60) == 2
+    log = processes.started[-1][1].read_text()
+    assert 'cannot start' in log and named in log
+    assert 'Traceback' not in log
+
+
 @pytest.mark.parametrize('bad', [
     twist(math.nan, 0.0, 0.0), twist(0.0, math.inf, 0.0), twist(50.0, 0.0, 0.0), twist(0.0, 0.0, -1e9)])
 def test_bad_commands_give_zero_and_are_counted(processes, ros_probe, bad):

@@ -21,15 +21,17 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
-from mecanum_kinematics.node import KinematicsNode, run_until_shutdown
+from mecanum_kinematics.node import KinematicsNode, construct_or_exit, run_until_shutdown
 
 from .node import DriverNode
 
 
 def main(args: list[str] | None = None) -> None:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    kinematics = KinematicsNode(parameter_overrides=[Parameter('publish_odom', value=False)])
-    driver = DriverNode()
+    kinematics = construct_or_exit(
+        lambda: KinematicsNode(parameter_overrides=[Parameter('publish_odom', value=False)]),
+        'kinematics_node')
+    driver = construct_or_exit(DriverNode, 'driver_node')
     executor = SingleThreadedExecutor()
     executor.add_node(kinematics)
     executor.add_node(driver)

@@ -28,13 +28,14 @@ from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
-from mecanum_kinematics import WheelOdometry, limit_wheel_speeds
-from mecanum_kinematics.node import JOINT_NAMES, run_until_shutdown
+from mecanum_kinematics import MecanumGeometry, WheelOdometry, limit_wheel_speeds
+from mecanum_kinematics.node import JOINT_NAMES, construct_or_exit, run_until_shutdown
 from mecanum_kinematics.ros_odometry import OdometryPublisher, odometry_message
 from mecanum_kinematics.ros_parameters import (
     check_positive,
     check_wheel_and_odometry_parameters,
     geometry_from_parameters,
+    start_values,
 )
 from mecanum_kinematics.ros_parameters import parameter_descriptor as describe
 
@@ -104,9 +105,7 @@ class DriverNode(Node):
                      'odom_frame_id', 'base_frame_id', 'publish_tf', 'pose_covariance_diagonal',
                      'twist_covariance_diagonal'):
             self._cached[name] = self.get_parameter(name).value
-        self._check_signs(self._cached['wheel_signs'], 'wheel_signs')
-        self._check_signs(self._cached['encoder_signs'], 'encoder_signs')
-        self.geometry = geometry_from_parameters(self, {})
+        self.geometry = self._check_updates(start_values(self))
         self.odometry = WheelOdometry(self.geometry)
         self.rejected_messages = 0
         self.link = Link(LinkConfig(
@@ -135,15 +134,20 @@ class DriverNode(Node):
         if len(values) != 4 or any(v not in (-1, 1) for v in values):
             raise ValueError(f'{name} must be four values of +1 or -1 (FL FR RL RR), got {list(values)}')
 
+    def _check_updates(self, updates: dict[str, object]) -> MecanumGeometry:
+        """The geometry with ``updates`` applied; ValueError naming the first invalid value."""
+        geometry = geometry_from_parameters(self, updates)
+        check_positive(updates, ('max_wheel_speed', 'cmd_timeout'))
+        for name in ('wheel_signs', 'encoder_signs'):
+            if name in updates:
+                self._check_signs(updates[name], name)
+        check_wheel_and_odometry_parameters(updates)
+        return geometry
+
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         updates = {p.name: p.value for p in parameters}
         try:
-            geometry = geometry_from_parameters(self, updates)
-            check_positive(updates, ('max_wheel_speed', 'cmd_timeout'))
-            for name in ('wheel_signs', 'encoder_signs'):
-                if name in updates:
-                    self._check_signs(updates[name], name)
-            check_wheel_and_odometry_parameters(updates)
+            geometry = self._check_updates(updates)
         except (ValueError, TypeError) as error:
             self.get_logger().warning(f'parameter update refused: {error}')
             return SetParametersResult(successful=False, reason=str(error))
@@ -350,7 +354,7 @@ def _drain(queue: deque) -> list:
 
 def main(args: list[str] | None = None) -> None:
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = DriverNode()
+    node = construct_or_exit(DriverNode, 'driver_node')
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     run_until_shutdown(executor, node.close)
