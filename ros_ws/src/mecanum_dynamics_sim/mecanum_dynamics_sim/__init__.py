@@ -4,8 +4,15 @@ Models: ``suggested`` (Maggi form, fast), ``suggested_kkt`` (Lagrange multiplier
 ``approximation`` / ``approximation_rotated`` (sec. 3.4) and the two-wheeled ``wheelchair``.
 """
 
+from .control import PidGains, SpeedPID
+from .drive import DrivenVehicle
+from .inverse_dynamics import inverse_dynamics
+from .motor import MotorParams
 from .params import VehicleParams, WheelchairParams
+from .simulate import Trajectory, simulate, simulate_batch, thesis_ramp
 from .state import VehicleState
 from .stepper import VehicleSimulator
 
-__all__ = ['VehicleParams', 'VehicleSimulator', 'VehicleState', 'WheelchairParams']
+__all__ = ['DrivenVehicle', 'MotorParams', 'PidGains', 'SpeedPID', 'Trajectory', 'VehicleParams',
+           'VehicleSimulator', 'VehicleState', 'WheelchairParams', 'inverse_dynamics', 'simulate',
+           'simulate_batch', 'thesis_ramp']

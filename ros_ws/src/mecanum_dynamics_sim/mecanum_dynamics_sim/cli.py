@@ -131,7 +131,8 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument('--model', choices=('suggested', 'approximation', 'both'), default='both')
     run.add_argument('--rho-front', type=float, default=None, help='rho2: C to the front axle (m)')
     run.add_argument('--rho-rear', type=float, default=None, help='rho1: C to the rear axle (m)')
-    run.add_argument('--duration', type=float, default=None, help='simulated time (s), default 8')
+    run.add_argument('--duration', type=float, default=None,
+                     help="simulated time (s); default the scenario's own: 8 s, 5.5 s for complex")
     run.add_argument('--dt', type=float, default=1e-3, help='RK4 step (s)')
     run.add_argument('--plot', type=Path, default=None, help='write a PNG plot here')
     run.add_argument('--csv', type=Path, default=None, help='write the trajectories as CSV here')
@@ -155,6 +156,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError(f'--duration must be positive, got {args.duration}')
         if not (math.isfinite(args.dt) and 0.0 < args.dt <= 0.1):
             raise ValueError(f'--dt must lie in (0, 0.1] s, got {args.dt}')
+        duration = args.duration if args.duration is not None else scenario.duration
+        if abs(round(duration / args.dt) * args.dt - duration) > 1e-9 * max(duration, args.dt):
+            raise ValueError(f'--duration {duration} s is not a whole number of --dt {args.dt} s steps')
     except (KeyError, ValueError, TypeError) as error:
         print(f'mecanum_sim: {error.args[0] if error.args else error}', file=sys.stderr)
         return 2

@@ -100,7 +100,8 @@ def test_one_model_and_shifted_mass(capsys):
 
 @pytest.mark.parametrize('argv', [['scenario', 'sideways'], ['scenario', 'left', '--duration', '-1'],
                                   ['scenario', 'left', '--rho-front', '-0.1'],
-                                  ['scenario', 'left', '--dt', '0']])
+                                  ['scenario', 'left', '--dt', '0'],
+                                  ['scenario', 'left', '--duration', '0.0105']])
 def test_bad_arguments_exit_with_2(argv, capsys):
     assert main(argv) == 2
     assert 'mecanum_sim:' in capsys.readouterr().err
