@@ -6,6 +6,7 @@ Thin glue: parameters and messages only. Parsing (dtrack), timing (timing) and m
 
 from __future__ import annotations
 
+import re
 import threading
 import time
 
@@ -47,9 +48,23 @@ def validate_parameter(name: str, value) -> str | None:
     return None
 
 
+_NAME_TOKEN = re.compile(r'[A-Za-z][A-Za-z0-9_]*\Z')  # one ROS topic name token: mocap/<name>/pose
+
+
+def check_body_names(names: list[str]) -> None:
+    """body_names (index = DTrack id, '' = unnamed): each a topic token, none twice; ValueError."""
+    named = [n for n in names if n]
+    bad = [n for n in named if not _NAME_TOKEN.match(n)]
+    if bad:
+        raise ValueError(f'body_names must be letters, digits and _ (a topic name token), got {bad!r}')
+    twice = sorted({n for n in named if named.count(n) > 1})
+    if twice:
+        raise ValueError(f'body_names gives {twice!r} to more than one DTrack id')
+
+
 class MocapNode(Node):
-    def __init__(self) -> None:
-        super().__init__('mocap_node')
+    def __init__(self, **node_options) -> None:
+        super().__init__('mocap_node', **node_options)
         # the parser's numba compile (or cache load) now, before any publisher or the socket exists,
         # instead of on the first datagram
         warm_up()
@@ -78,7 +93,11 @@ class MocapNode(Node):
             if problem:
                 raise ValueError(problem)
         g = lambda name: self.get_parameter(name).value  # noqa: E731
+        check_body_names(list(g('body_names')))
         names = {i: n for i, n in enumerate(g('body_names')) if n}
+        if g('vehicle_body') and g('vehicle_body') not in names.values():
+            self.get_logger().warning(f'vehicle_body {g("vehicle_body")!r} is not in body_names: '
+                                      'no mocap/vehicle/odom')
         self.builder = MessageBuilder(names, g('frame_id'), g('vehicle_body'), g('vehicle_child_frame'),
                                       g('twist_cutoff_hz'), g('publish_markers'), g('publish_tf'))
         if g('publish_tf') and not TF_AVAILABLE:
@@ -93,6 +112,7 @@ class MocapNode(Node):
         self.transport = RunningStats()  # receive - stamp (s): delay above the least-delayed frame
         self.parse_errors = 0
         self.hostile = 0
+        self.record_errors = 0  # datagrams the recording could not take (the node keeps publishing)
         self.published_frames = 0
         self._window_frames = 0
         self._window_start = time.monotonic()
@@ -167,7 +187,14 @@ class MocapNode(Node):
     # ------------------------------------------------------------------ one datagram
     def on_datagram(self, data: bytes, receive_time: float) -> None:
         if self.recorder is not None:
-            self.recorder.write(receive_time, data)
+            try:
+                self.recorder.write(receive_time, data)
+            except (OSError, ValueError) as exc:  # disk full, file gone, closed: keep publishing
+                with self._lock:
+                    self.record_errors += 1
+                self.get_logger().error(f'cannot write the recording: {exc} '
+                                        f'[{self.record_errors} datagrams not recorded]',
+                                        throttle_duration_sec=5.0)
         if len(data) > MAX_DATAGRAM:
             self._reject('oversized datagram')
             return
@@ -215,6 +242,7 @@ class MocapNode(Node):
                 'gap_events': self.gaps.gap_events,
                 'out_of_order_frames': self.gaps.out_of_order,
                 'parse_errors': self.parse_errors,
+                'record_errors': self.record_errors,
                 'hostile_datagrams': self.hostile,
                 'latency_ms_p50': f'{self.latency.percentile(50) * 1e3:.3f}',
                 'latency_ms_p99': f'{self.latency.percentile(99) * 1e3:.3f}',
@@ -245,7 +273,11 @@ def main(args=None) -> None:
     rclpy.init(args=args)
     node = None
     try:
-        node = MocapNode()
+        try:
+            node = MocapNode()
+        except (ValueError, OSError) as error:  # a bad parameter, a port taken, a recording not writable
+            rclpy.logging.get_logger('mocap_node').fatal(f'cannot start: {error}')
+            raise SystemExit(2) from None
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

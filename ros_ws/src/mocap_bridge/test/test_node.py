@@ -195,3 +195,49 @@ def test_file_source_plays_a_recording(processes, ros_probe, tmp_path):
     steps = np.diff(positions[:, 0])
     assert np.count_nonzero(steps <= 0) <= len(positions) // 60 + 1
     assert np.count_nonzero(steps > 0) >= 25
+
+
+@pytest.mark.ros
+def test_a_recording_that_fails_is_counted_and_publishing_goes_on():
+    import time
+
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from mocap_bridge.dtrack import format_frame
+    from mocap_bridge.node import MocapNode
+
+    class FullDisk:
+        def write(self, receive_time: float, datagram: bytes) -> None:
+            raise OSError(28, 'No space left on device')
+
+        def close(self) -> None:
+            pass
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = MocapNode(context=context, parameter_overrides=[
+        Parameter('port', value=free_udp_port()), Parameter('bind_address', value='127.0.0.1'),
+        Parameter('body_names', value=['chair'])])
+    try:
+        node.recorder = FullDisk()
+        frame = format_frame(1, 10.0, bodies=[(0, 1.0, np.array([0.1, 0.2, 0.3]), np.eye(3))])
+        node.on_datagram(frame.encode(), time.time())
+        node.on_datagram(frame.replace('fr 1', 'fr 2').encode(), time.time())
+        assert node.record_errors == 2 and node.published_frames == 2
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize(('parameter', 'named'), [
+    ('body_names:=[chair, chair]', 'more than one'), ('body_names:=["left hand"]', 'topic name token'),
+    ('record:=/nonexistent/dir/run.dtrack', 'run.dtrack'), ('rate:=-1.0', 'rate')])
+def test_a_bad_start_parameter_is_refused_with_a_clear_message(processes, parameter, named):
+    process = processes.start('mocap_node', '--ros-args', '-p', f'port:={free_udp_port()}',
+                              '-p', 'bind_address:=127.0.0.1', '-p', parameter)
+    assert process.wait(60) == 2
+    log = processes.started[-1][1].read_text()
+    assert 'cannot start' in log and named in log and 'Traceback' not in log
