@@ -23,7 +23,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import QosDurability, QosReliability
-from rosbags.rosbag2 import Reader
+from rosbags.rosbag2 import Reader, ReaderError
 
 from .bagio import read_bag
 from .msgtypes import import_message
@@ -107,12 +107,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv if argv is None else argv)
     args = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
     topics = None if args.topics is None else ['/' + t.lstrip('/') for t in args.topics]
-    plan = schedule(read_bag(args.bag, topics), rate=args.rate, start_offset=args.start_offset,
-                    remaps=args.remaps)
+    try:  # a missing or damaged bag, or a type not importable here: one line, exit 2
+        plan = schedule(read_bag(args.bag, topics), rate=args.rate, start_offset=args.start_offset,
+                        remaps=args.remaps)
+        qos = recorded_qos(args.bag)
+        for msgtype in {item.message.msgtype for item in plan}:
+            import_message(msgtype)
+    except (OSError, ReaderError, LookupError, ValueError) as error:
+        print(f'bag_play: cannot play {args.bag}: {error}', file=sys.stderr, flush=True)
+        return 2
     rclpy.init(args=argv)
     signal.signal(signal.SIGTERM, interrupt)
     node = rclpy.create_node('bag_play')
-    player = Player(node, plan, recorded_qos(args.bag))
+    player = Player(node, plan, qos)
     try:
         if args.wait_for_subscribers > 0 and not player.wait_for_subscribers(
                 args.wait_for_subscribers, args.min_subscribers):

@@ -142,3 +142,21 @@ def test_a_type_missing_from_the_rosbags_store_comes_from_the_installed_msg_file
     bag = write_bag(tmp_path / 'goals',
                     [BagMessage('/goals', info.name, 1, serialize_message(import_message(info.name)()))])
     assert bag_topics(bag) == {'/goals': 'nav_msgs/msg/Goals'}
+
+
+@pytest.mark.parametrize('damage', ['missing', 'garbage metadata', 'no storage file'])
+def test_bag_play_refuses_a_missing_or_damaged_bag_in_one_line(tmp_path, console_script, damage):
+    import subprocess
+
+    bag = tmp_path / 'bag'
+    if damage != 'missing':
+        write_bag(bag, [BagMessage('/cmd_vel', 'geometry_msgs/msg/Twist', 1_000_000_000, twist(1.0))])
+        if damage == 'garbage metadata':
+            (bag / 'metadata.yaml').write_text('rosbag2_bagfile_information: [this is: not a bag')
+        else:
+            for storage_file in bag.glob('*.mcap'):
+                storage_file.unlink()
+    done = subprocess.run([console_script('bag_play'), str(bag)], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 2
+    assert f'bag_play: cannot play {bag}' in done.stderr and 'Traceback' not in done.stderr
