@@ -6,7 +6,8 @@ left strafe 0.3 m/s for 4 s; then stop), one bag_record of both namespaces. Stat
 robot1's ground truth ends 1.2 m ahead (within 0.1 m) with |y| < 0.03 m; robot2's 1.2 m to the left
 with |x| < 0.03 m; neither turns (|yaw| < 0.03 rad); each vehicle's wheel_commands only ever show its
 own pattern (robot1: four equal wheels, robot2: FL = RR = -FR = -RL); every publisher of a
-vehicle's topic is a node of that vehicle's namespace.
+vehicle's topic is a node of that vehicle's namespace; /clock has one publisher (robot1's sim_node:
+robot2 runs with publish_clock:=false, as the README says for several vehicles).
 """
 
 from __future__ import annotations
@@ -26,7 +27,8 @@ SIM_ARGS = ('-p', 'cmd_timeout:=2.0')  # see test_system_sim.SIM_ARGS
 def recorded(tmp_path_factory):
     with session(tmp_path_factory.mktemp('two')) as (processes, probe, tmp):
         for robot in ROBOTS:
-            processes.start('sim_stack', '--ros-args', '-r', f'__ns:=/{robot}', *SIM_ARGS)
+            clock = () if robot == ROBOTS[0] else ('-p', 'publish_clock:=false')
+            processes.start('sim_stack', '--ros-args', '-r', f'__ns:=/{robot}', *SIM_ARGS, *clock)
         bag = play_and_record(
             processes, probe, tmp / 'bag', 'teleop_two_vehicles', TOPICS,
             ready_publishers=[f'/{r}/{t}' for r in ROBOTS
@@ -34,7 +36,7 @@ def recorded(tmp_path_factory):
             cmd_subscribers={f'/{r}/cmd_vel': 2 for r in ROBOTS})
         bag['_publishers'] = {t: [(p.node_namespace, p.node_name)
                                   for p in probe.node.get_publishers_info_by_topic(t)]
-                              for t in TOPICS if not t.endswith('cmd_vel')}
+                              for t in [*TOPICS, '/clock'] if not t.endswith('cmd_vel')}
         return bag
 
 
@@ -64,6 +66,7 @@ def test_wheel_commands_do_not_mix(recorded):
 
 @pytest.mark.ros
 def test_every_publisher_of_a_vehicle_topic_lives_in_that_vehicle_namespace(recorded):
+    assert recorded['_publishers'].pop('/clock') == [('/robot1', 'sim_node')]
     for topic, publishers in recorded['_publishers'].items():
         namespace = '/' + topic.split('/')[1]
         assert publishers, topic
