@@ -102,7 +102,8 @@ def test_a_bad_start_parameter_is_refused_with_a_clear_message(processes, execut
 @pytest.mark.parametrize('bad', [
     twist(math.nan, 0.0, 0.0), twist(0.0, math.inf, 0.0), twist(50.0, 0.0, 0.0), twist(0.0, 0.0, -1e9)])
 def test_bad_commands_give_zero_and_are_counted(processes, ros_probe, bad):
-    wheels, diagnostics = start_node(processes, ros_probe, 'bad', *NO_RAMP)
+    # a long timeout: the zeros below come from the rejection, not from the timeout
+    wheels, diagnostics = start_node(processes, ros_probe, 'bad', *NO_RAMP, '-p', 'cmd_timeout:=30.0')
     pub = ros_probe.node.create_publisher(Twist, '/bad/cmd_vel', 10)
     ros_probe.wait_for_subscribers(pub)
     pub.publish(twist(0.3, 0.0, 0.0))
@@ -110,6 +111,10 @@ def test_bad_commands_give_zero_and_are_counted(processes, ros_probe, bad):
     pub.publish(bad)
     ros_probe.wait_for(lambda: counter(diagnostics, 'bad', 'rejected_commands') >= 1, what='reject count')
     ros_probe.wait_for(lambda: np.allclose(wheels[-1].velocity, 0.0), what='zeros')
+    speeds = [np.array(m.velocity) for m in list(wheels)]
+    full = [np.allclose(v, 6.0) for v in speeds]
+    after = speeds[max(i for i, f in enumerate(full) if f) + 1]
+    np.testing.assert_array_equal(after, 0.0)  # straight from full speed to zero, never the bad value
     assert all(np.all(np.isfinite(m.velocity)) and np.max(np.abs(m.velocity)) <= 4 * math.pi + 1e-9
                for m in list(wheels))
 
