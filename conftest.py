@@ -44,6 +44,22 @@ def executable(name: str) -> str:
     return found
 
 
+_SUMMARY: list[str] = []
+
+
+@pytest.fixture
+def summary_line() -> Callable[[str], None]:
+    """``summary_line(text)``: a line printed at the end of the run (CI shows e.g. the firmware's size)."""
+    return _SUMMARY.append
+
+
+def pytest_terminal_summary(terminalreporter) -> None:
+    if _SUMMARY:
+        terminalreporter.section('measured by the tests')
+        for line in _SUMMARY:
+            terminalreporter.write_line(line)
+
+
 @pytest.fixture
 def console_script() -> Callable[[str], str]:
     """``console_script(name)``: the path of a console script of the project's environment."""

@@ -39,14 +39,15 @@ def test_c_codec_host_test_gcc_and_gxx(tmp_path: Path) -> None:
     assert re.search(r'host_test \(C\+\+\): \d+ vectors, 0 failures', result.stdout), result.stdout
 
 
-def test_firmware_builds_within_flash_and_ram_budget(tmp_path: Path) -> None:
+def test_firmware_builds_within_flash_and_ram_budget(tmp_path: Path, summary_line) -> None:
     _need_avr()
     result = _make(tmp_path)
     assert result.returncode == 0, result.stdout + result.stderr
     match = re.search(r'firmware size: flash (\d+) bytes .*static RAM (\d+) bytes', result.stdout)
     assert match, result.stdout
     flash, ram = int(match[1]), int(match[2])
-    print(f'firmware: flash {flash} B of {FLASH_LIMIT}, static RAM {ram} B of {RAM_LIMIT}')
+    summary_line(f'firmware (ATmega328P): flash {flash} B of {FLASH_LIMIT}, '
+                 f'static RAM {ram} B of {RAM_LIMIT}')
     assert 1000 < flash <= FLASH_LIMIT
     assert 100 < ram <= RAM_LIMIT
     assert (tmp_path / 'nexus_firmware.hex').read_text().startswith(':')
