@@ -41,11 +41,17 @@ def load_names(spec: str) -> dict[int, str]:
     return {i: n.strip() for i, n in enumerate(names) if n and n.strip()}
 
 
-def vehicle_from(spec: str) -> str:
+# The node's parameters that shape its messages, with the node's defaults.
+NODE_DEFAULTS = {'vehicle_body': '', 'vehicle_child_frame': 'base_link', 'frame_id': 'mocap',
+                 'stamp_source': 'dtrack', 'offset_window': 2.0, 'twist_cutoff_hz': 10.0,
+                 'publish_markers': True, 'publish_tf': True}
+
+
+def node_parameters(spec: str) -> dict:
+    """NODE_DEFAULTS with the values of a params YAML (``spec`` a path; a name list gives none)."""
     path = Path(spec) if spec else None
-    if path and path.exists():
-        return _yaml_params(path).get('vehicle_body', '') or ''
-    return ''
+    given = _yaml_params(path) if path and path.exists() else {}
+    return {name: given.get(name, default) for name, default in NODE_DEFAULTS.items()}
 
 
 def message_stream(path: str, fmt: str, builder: MessageBuilder, stamp_source: str = 'dtrack',
@@ -105,12 +111,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('-o', '--output', required=True, help='bag directory to create')
     ap.add_argument('--format', default='auto', choices=['auto', 'dtrack', 'c3d', 'trc', 'csv'])
     ap.add_argument('--storage', default='mcap', choices=['mcap', 'sqlite3'])
-    ap.add_argument('--names', default='', help='params YAML with body_names (e.g. thesis_targets.yaml) '
-                    'or a comma list; index = DTrack id. Recordings with named bodies keep their names')
+    ap.add_argument('--names', default='', help='the node\'s params YAML (e.g. thesis_targets.yaml: '
+                    'body_names, vehicle_body, frame ids, stamp source, ... as the node takes them) or a '
+                    'comma list of names; index = DTrack id. Recordings with named bodies keep their names. '
+                    'The options below override the YAML')
     ap.add_argument('--vehicle', default=None, help='body published as mocap/vehicle/odom')
-    ap.add_argument('--vehicle-child-frame', default='base_link')
-    ap.add_argument('--frame-id', default='mocap')
-    ap.add_argument('--stamp-source', default='dtrack', choices=['dtrack', 'receive'])
+    ap.add_argument('--vehicle-child-frame', default=None, help='default base_link')
+    ap.add_argument('--frame-id', default=None, help='default mocap')
+    ap.add_argument('--stamp-source', default=None, choices=['dtrack', 'receive'], help='default dtrack')
     ap.add_argument('--start-time', type=float, default=0.0, help='stamp of t = 0 for c3d/trc/csv (s)')
     ap.add_argument('--namespace', default='/',
                     help="namespace of the node the bag stands for (topics become /<ns>/mocap/...)")
@@ -125,14 +133,20 @@ def main(argv: list[str] | None = None) -> int:
     if fmt != 'dtrack':
         rec = read_recording(args.input, fmt)
         names = {(t.id if t.id is not None else k): n for k, (n, t) in enumerate(rec.bodies.items())} | names
-    vehicle = args.vehicle if args.vehicle is not None else vehicle_from(args.names)
-    builder = MessageBuilder(names, args.frame_id, vehicle, args.vehicle_child_frame,
-                             publish_markers=not args.no_markers, publish_tf=not args.no_tf)
+    given = node_parameters(args.names)
+    for option, name in (('vehicle', 'vehicle_body'), ('vehicle_child_frame', 'vehicle_child_frame'),
+                         ('frame_id', 'frame_id'), ('stamp_source', 'stamp_source')):
+        if getattr(args, option) is not None:
+            given[name] = getattr(args, option)
+    builder = MessageBuilder(names, given['frame_id'], given['vehicle_body'], given['vehicle_child_frame'],
+                             float(given['twist_cutoff_hz']),
+                             publish_markers=given['publish_markers'] and not args.no_markers,
+                             publish_tf=given['publish_tf'] and not args.no_tf)
     topics = builder.topics()
     try:
-        count = write_bag(args.output, message_stream(args.input, fmt, builder, args.stamp_source,
-                                                      args.start_time, rec=rec), topics, args.storage,
-                          args.namespace)
+        messages = message_stream(args.input, fmt, builder, given['stamp_source'], args.start_time,
+                                  float(given['offset_window']), rec=rec)
+        count = write_bag(args.output, messages, topics, args.storage, args.namespace)
     except FileExistsError:
         print(f'mocap_to_bag: {args.output} exists', file=sys.stderr)
         return 1

@@ -154,6 +154,25 @@ def test_mocap_to_bag_from_a_dtrack_log_equals_the_source(tmp_path, storage, con
     np.testing.assert_allclose(xyz[0], rec.marker('m1')[5], atol=1e-6)
 
 
+def test_mocap_to_bag_takes_the_node_params_file(tmp_path, console_script):
+    """--names thesis_targets.yaml: names, vehicle body and its child frame as the node would use them."""
+    from pathlib import Path
+
+    rec = thesis_like_recording()
+    log = tmp_path / 'run.dtrack'
+    datagrams = recording_to_datagrams(rec, {'hand_right': 9, 'chair': 18})
+    write_dtrack_log(log, [(1_700_000_000.0 + k / 60, d) for k, d in enumerate(datagrams)])
+    params = Path(__file__).resolve().parents[1] / 'config' / 'thesis_targets.yaml'
+    bag = tmp_path / 'bag'
+    out = subprocess.run([console_script('mocap_to_bag'), str(log), '-o', str(bag), '--names', str(params)],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    topics = read_bag(bag)
+    assert {'/mocap/hand_right/pose', '/mocap/chair/pose', '/mocap/vehicle/odom'} <= set(topics)
+    _, odom = topics['/mocap/vehicle/odom'][0]
+    assert (odom.header.frame_id, odom.child_frame_id) == ('mocap', 'chair')  # the YAML's, not base_link
+
+
 def test_mocap_to_bag_from_c3d(tmp_path, console_script):
     rec = thesis_like_recording()
     markers = {'RSHO': rec.marker('m1'), 'RWRA': rec.marker('m1') * 2}
