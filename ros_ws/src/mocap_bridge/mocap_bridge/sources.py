@@ -7,8 +7,11 @@ Recorded DTrack stream (``.dtrack``), the format this package defines for "what 
     <length bytes of the datagram>      the datagram's exact bytes (any bytes), then one '\\n'
 
 A reader resynchronises on the next line starting with '@' after a damaged record and counts it;
-a truncated last record is reported, never guessed. Receive times keep the host's clock so a replay
-can reproduce the timing and the node's DTrack-time-to-ROS-time offset estimate.
+a truncated last record is reported, never guessed. A file without the header that starts with an
+``fr`` line is read as a plain capture of DTrack's ASCII output (e.g. ``nc -ul 5000 > run.txt``):
+one frame per ``fr`` line, timed by its ``ts``/``ts2`` (1/60 s apart where a frame has none).
+Receive times keep the host's clock so a replay can reproduce the timing and the node's
+DTrack-time-to-ROS-time offset estimate.
 
 C3D (the ``c3d`` library), TRC (OpenSim's tab-separated marker format) and CSV (``time`` then
 ``<marker>_x, <marker>_y, <marker>_z`` columns, metres, empty or NaN where missing) carry markers only.
@@ -17,6 +20,7 @@ C3D (the ``c3d`` library), TRC (OpenSim's tab-separated marker format) and CSV (
 from __future__ import annotations
 
 import math
+import re
 import socket
 import struct
 import time
@@ -138,11 +142,36 @@ def write_dtrack_log(path: str | Path, datagrams: Iterable[tuple[float, bytes | 
             writer.write(receive_time, data.encode() if isinstance(data, str) else data)
 
 
+_FRAME_START = re.compile(rb'(?m)^(?=fr[ \t])')
+_FRAME_TIME = re.compile(rb'(?m)^ts[ \t]+(\d+(?:\.\d*)?)|^ts2[ \t]+(\d+)[ \t]+(\d+)')
+
+
+def parse_dtrack_capture(content: bytes) -> LogReadResult:
+    """A plain capture of DTrack's ASCII output: one datagram per ``fr`` line, stamped with the
+    frame's own ts/ts2 (the previous stamp + 1/60 s where a frame has none)."""
+    result = LogReadResult()
+    stamp = 0.0
+    for chunk in _FRAME_START.split(content):
+        if not chunk.strip():
+            continue
+        found = _FRAME_TIME.search(chunk)
+        if found and found[1] is not None:
+            stamp = float(found[1])
+        elif found:
+            stamp = int(found[2]) + int(found[3]) * 1e-6
+        elif result.datagrams:
+            stamp = result.datagrams[-1][0] + 1.0 / 60.0
+        result.datagrams.append((stamp, chunk[:MAX_DATAGRAM]))
+    return result
+
+
 def parse_dtrack_log(content: bytes) -> LogReadResult:
     """Datagrams of a recorded stream (see the module docstring). Never raises on content."""
-    result = LogReadResult()
     pos = 0
     n = len(content)
+    if not content.startswith(b'# dtrack-log') and content.lstrip().startswith(b'fr'):
+        return parse_dtrack_capture(content.lstrip())
+    result = LogReadResult()
     if not content.startswith(b'# dtrack-log'):
         result.errors.append('no "# dtrack-log" header line (read anyway)')
     while pos < n:

@@ -74,6 +74,22 @@ def test_dtrack_log_damage_is_reported_and_skipped():
     assert len(result.errors) == 2  # the damaged header and the truncated last record
 
 
+def test_a_plain_capture_of_dtrack_output_is_read_frame_by_frame(tmp_path):
+    rec = body_recording()
+    datagrams = recording_to_datagrams(rec, {'chair': 18, 'hand_right': 9})
+    capture = tmp_path / 'nc_capture.txt'  # what `nc -ul 5000 > nc_capture.txt` keeps: the bytes only
+    capture.write_text(''.join(d if d.endswith('\n') else d + '\n' for d in datagrams))
+    log = read_dtrack_log(capture)
+    assert log.errors == [] and len(log.datagrams) == len(datagrams)
+    stamps = [t for t, _ in log.datagrams]
+    assert np.all(np.diff(stamps) > 0)  # from each frame's own ts
+    again = read_recording(capture, 'dtrack', {18: 'chair', 9: 'hand_right'})
+    np.testing.assert_allclose(again.body('chair').position, rec.body('chair').position, atol=1e-6)
+    bare = parse_dtrack_log(b'fr 1\n6d 0\nfr 2\nts 10.5\nfr 3\n')  # ts missing: 1/60 s on
+    assert [d for _, d in bare.datagrams] == [b'fr 1\n6d 0\n', b'fr 2\nts 10.5\n', b'fr 3\n']
+    assert [t for t, _ in bare.datagrams] == [0.0, 10.5, pytest.approx(10.5 + 1 / 60)]
+
+
 def test_recording_to_dtrack_and_back(tmp_path):
     rec = body_recording()
     datagrams = recording_to_datagrams(rec, {'chair': 18, 'hand_right': 9})
