@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -16,6 +18,9 @@ from mecanum_dynamics_sim.suggested_kkt import SuggestedKKTModel
 
 FIELDS = ('x', 'y', 'psi', 'vx', 'vy', 'wz', 'wheel_angles', 'wheel_speeds')
 SHIFTED = VehicleParams(rho_front=0.14, rho_rear=0.26)
+# any roller angles (general-delta constraints): four different ones and a shifted mass centre
+SKEWED = VehicleParams(rho_front=0.25, rho_rear=0.15,
+                       roller_angles=tuple(math.radians(a) for a in (40.0, 50.0, 35.0, 55.0)))
 
 
 GROUPS = {'x': ('x', 'y'), 'y': ('x', 'y'), 'vx': ('vx', 'vy'), 'vy': ('vx', 'vy')}
@@ -55,16 +60,32 @@ def energy_gap(traj) -> float:
     return float(np.max(np.abs(change - traj.work)) / max(np.max(np.abs(traj.work)), 1e-12))
 
 
+@pytest.mark.parametrize('params', [SHIFTED, SKEWED], ids=['shifted', 'skewed_rollers'])
 @pytest.mark.parametrize('name', list(SCENARIOS))
-def test_maggi_form_agrees_with_multiplier_form(name):
+def test_maggi_form_agrees_with_multiplier_form(name, params):
+    """RK4 at 1 ms, the first 3 s of every scenario."""
     scenario = SCENARIOS[name]
     torques = thesis_ramp(scenario.moments, scenario.ramp_time)
-    fast = simulate(SHIFTED, torques, 3.0, model='suggested')
-    kkt = simulate(SHIFTED, torques, 3.0, model='suggested_kkt')
+    fast = simulate(params, torques, 3.0, model='suggested')
+    kkt = simulate(params, torques, 3.0, model='suggested_kkt')
     gaps = agreement(fast, kkt)
     assert max(gaps.values()) <= 1e-9, gaps
-    # the multipliers reproduce the wheel equations (3.145)-(3.151)
+    # one multiplier per constraint and step (checked against (3.145)-(3.151) in test_models_oracles)
     assert kkt.lambdas is not None and kkt.lambdas.shape == (fast.t.size, 4)
+
+
+@pytest.mark.parametrize('name', list(SCENARIOS))
+def test_maggi_form_agrees_with_multiplier_form_over_the_whole_scenario(name):
+    """The whole run (8 s; 5.5 s complex), skewed rollers and a shifted mass centre, integrated with
+    tight tolerances. RK4 at 1 ms is not enough here: the two forms integrate different coordinates,
+    and their truncation errors part by up to 5e-7 in the wheel angles of the spinning scenarios over
+    8 s (16 times less per halved step: integration error, not a model difference)."""
+    scenario = SCENARIOS[name]
+    torques = thesis_ramp(scenario.moments, scenario.ramp_time)
+    fast = simulate(SKEWED, torques, scenario.duration, model='suggested', method='adaptive')
+    kkt = simulate(SKEWED, torques, scenario.duration, model='suggested_kkt', method='adaptive')
+    gaps = agreement(fast, kkt)
+    assert max(gaps.values()) <= 1e-9, gaps
 
 
 @pytest.mark.parametrize('name', list(SCENARIOS))
