@@ -23,6 +23,7 @@ from enum import Enum
 
 from .protocol import (
     DELIMITER,
+    MAX_WHEEL_SPEED,
     PROTOCOL_VERSION,
     Ack,
     BoardTimeUnwrapper,
@@ -107,6 +108,13 @@ class CountUnwrapper:
         """The next raw value continues ``total`` instead of jumping (after a board reboot)."""
         self._last = None
 
+    def step(self, raw: int) -> int:
+        """The signed count change ``raw`` would add (0 before the first or after a rebase)."""
+        if self._last is None:
+            return 0
+        delta = (int(raw) - self._last) % self.modulo
+        return delta - self.modulo if delta >= self.modulo // 2 else delta
+
     def update(self, raw: int) -> int:
         raw = int(raw) % self.modulo
         if self.total is None:
@@ -151,6 +159,8 @@ class Link:
         self._next_hello = 0.0
         self._last_rx = 0.0
         self._board_seq: int | None = None
+        # after a silence (no reboot seen) the counts may continue: since when, to judge them by
+        self._silent_since: float | None = None
         self._board_time = BoardTimeUnwrapper()
         self._counts = [CountUnwrapper() for _ in range(4)]
         self._watchdog_flag = False
@@ -189,15 +199,19 @@ class Link:
         self._force_zero = True
         self._schedule_reconnect(now)
 
-    def _start_handshake(self, now: float) -> list[bytes]:
+    def _start_handshake(self, now: float, silent_since: float | None = None) -> list[bytes]:
+        """HELLO again. ``silent_since``: the board only went quiet (no reboot seen), so its counts
+        may go on where they were; the first FEEDBACK decides (_continue_counts)."""
         if self.state is not LinkState.VERSION_MISMATCH:
             self.state = LinkState.HANDSHAKE
         self.board_version = None
         self._force_zero = True
         self._board_seq = None
-        self._board_time.reset()
-        for counter in self._counts:
-            counter.rebase()
+        self._silent_since = silent_since
+        if silent_since is None:  # a (possible) reboot: the board's clock and counts start again
+            self._board_time.reset()
+            for counter in self._counts:
+                counter.rebase()
         self._last_rx = now
         self._next_hello = now + self.config.hello_interval
         return [self._frame(Hello())]
@@ -233,7 +247,7 @@ class Link:
                 self.counters.feedback_timeouts += 1
                 self._event('warn', f'no frame from the board for {self.config.feedback_timeout} s; '
                                     'handshaking again')
-                return self._start_handshake(now)
+                return self._start_handshake(now, silent_since=self._last_rx)
             if now >= self._next_command:
                 # Fixed rate without drift; after a stall skip the missed ticks instead of bursting.
                 self._next_command = max(self._next_command + self.config.command_period,
@@ -363,6 +377,8 @@ class Link:
             self.counters.watchdog_trips += 1
             self._event('warn', 'board watchdog tripped (no valid command for 250 ms): wheels stopped')
         self._watchdog_flag = watchdog
+        if self._silent_since is not None:
+            self._continue_counts(message.counts, now)
         sample = WheelFeedback(
             board_time=self._board_time.update(int(message.board_time_ms)) / 1000.0,
             counts=tuple(c.update(int(raw)) for c, raw in zip(self._counts, message.counts, strict=True)),
@@ -373,6 +389,22 @@ class Link:
         self.last_feedback = sample
         self.feedback.append(sample)
         return []
+
+    def _continue_counts(self, raw_counts: Sequence[int], now: float) -> None:
+        """First FEEDBACK after a silence: the counts go on where they were (the wheels' turns during
+        the silence kept) when every change is one the wheels could have made in that time, at
+        most MAX_WHEEL_SPEED; otherwise the board restarted its counts (a reboot nobody saw)."""
+        turns_per_rad = 1.0 / (2.0 * math.pi)
+        counts_per_turn = self.board_version.counts_per_turn if self.board_version else 0
+        reach = 1.5 * MAX_WHEEL_SPEED * turns_per_rad * counts_per_turn * (now - self._silent_since) + 8
+        self._silent_since = None
+        if all(abs(c.step(raw)) <= reach for c, raw in zip(self._counts, raw_counts, strict=True)):
+            return
+        self.counters.board_reboots += 1
+        self._event('warn', 'the board restarted its counts during the silence; odometry goes on from here')
+        self._board_time.reset()
+        for counter in self._counts:
+            counter.rebase()
 
     # ---------------------------------------------------------------- helpers
     def _frame(self, message: object) -> bytes:

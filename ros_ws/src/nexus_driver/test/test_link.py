@@ -207,6 +207,27 @@ def test_against_the_emulated_board_no_frame_counts_as_dropped():
     assert link.counters.dropped_frames == 0
 
 
+def test_after_a_silence_the_counts_go_on_unless_the_board_restarted_them():
+    link, _ = ready_link()  # 768 counts per turn: at most ~2750 counts/s at 15 rad/s
+    link.receive(encode_frame(feedback(10, counts=(5000, -5000, 5000, 2**32 - 5)), 1), 0.1)
+    assert link.last_feedback.counts == (5000, -5000, 5000, -5)
+    link.poll(0.5)  # 0.4 s without a frame (> feedback_timeout): HELLO again
+    assert link.state is LinkState.HANDSHAKE
+    link.receive(encode_frame(VERSION, 2), 0.55)
+    link.receive(encode_frame(feedback(20, counts=(5400, -5400, 5000, 20)), 3), 0.6)
+    assert link.last_feedback.counts == (5400, -5400, 5000, 20)  # turns made while silent are kept
+    assert link.last_feedback.board_time == 0.02  # the board clock goes on too
+    assert link.counters.board_reboots == 0
+    # a second silence after which the board counts from zero: a reboot nobody saw, no jump
+    link.poll(1.0)
+    link.receive(encode_frame(VERSION, 0), 1.05)
+    link.receive(encode_frame(feedback(5, counts=(3, 0, 0, 0)), 1), 1.1)
+    assert link.last_feedback.counts == (5400, -5400, 5000, 20)
+    link.receive(encode_frame(feedback(15, counts=(13, -10, 0, 0)), 2), 1.12)
+    assert link.last_feedback.counts == (5410, -5410, 5000, 20)
+    assert link.counters.board_reboots == 1
+
+
 def test_reconnect_backoff_doubles_up_to_its_cap_and_resets_on_success():
     link = Link(LinkConfig(backoff_initial=0.1, backoff_max=0.5))
     now, waits = 0.0, []
