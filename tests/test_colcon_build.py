@@ -36,6 +36,8 @@ def test_every_package_is_built(colcon_install):
         assert (share / 'package.xml').is_file(), package.name
         marker = colcon_install / package.name / 'share' / 'ament_index' / 'resource_index' / 'packages'
         assert (marker / package.name).is_file(), f'{package.name}: no ament index marker'
+        for config in sorted((package.path / 'config').glob('*.yaml')):  # params files, for --params-file
+            assert (share / 'config' / config.name).is_file(), f'{package.name}: {config.name} not installed'
 
 
 @pytest.mark.slow

@@ -95,6 +95,8 @@ class MecanumGeometry:
         set_field = object.__setattr__
         set_field(self, 'wheel_radius', _validated_length('wheel_radius', self.wheel_radius))
         set_field(self, 'half_track', _validated_length('half_track', self.half_track))
+        # rho may be 0: the centre of mass right above an axle is a real load case (sec. 3.5's shifted
+        # masses); the controllability check still refuses contact points on one line
         set_field(self, 'rho_front', _validated_length('rho_front', self.rho_front, allow_zero=True))
         set_field(self, 'rho_rear', _validated_length('rho_rear', self.rho_rear, allow_zero=True))
         angles = tuple(float(a) for a in np.asarray(self.roller_angles, dtype=float).ravel())
