@@ -180,6 +180,25 @@ def test_emulator_killed_and_restarted_driver_reconnects_and_resumes(processes, 
                        and link_values(diagnostics, 'plug')['link_state'] == 'ready', what='diagnostics')
 
 
+def test_a_noisy_line_is_survived_counted_and_never_moves_a_wheel_wrongly(processes, ros_probe, emulator):
+    # 1 % of the board's bytes get a flipped bit: about a quarter of the 32-byte FEEDBACKs are hit
+    board = emulator('--corrupt', '0.01', '--direction', 'tx')
+    joints, diagnostics = start_driver(processes, ros_probe, board, 'noisy')
+    ros_probe.wait_for(lambda: len(joints) > 3, timeout=30.0, what='joint_states through the noise')
+    pub = ros_probe.node.create_publisher(JointState, '/noisy/wheel_commands', 10)
+    ros_probe.wait_for_subscribers(pub)
+    drive_until(pub, wheel_command([2.0] * 4),
+                lambda: executed(board)[-1][1] == [2.0] * 4
+                and np.allclose(joints[-1].velocity, 2.0, atol=0.4), 'driving through the noise')
+    ros_probe.wait_for(lambda: int(link_values(diagnostics, 'noisy').get('decoder_crc_errors', 0))
+                       + int(link_values(diagnostics, 'noisy').get('decoder_framing_errors', 0)) > 0,
+                       what='the damaged frames counted')
+    assert link_values(diagnostics, 'noisy')['link_state'] == 'ready'
+    # the board only ever obeyed what was sent: zero or the commanded speeds
+    assert all(speeds in ([0.0] * 4, [2.0] * 4) for _, speeds, _ in executed(board))
+    assert all(np.all(np.isfinite(j.velocity)) and np.all(np.isfinite(j.position)) for j in list(joints))
+
+
 def test_wrong_protocol_version_is_an_error_and_nothing_moves(processes, ros_probe, emulator):
     board = emulator('--protocol-version', '2')
     _, diagnostics = start_driver(processes, ros_probe, board, 'wrong')

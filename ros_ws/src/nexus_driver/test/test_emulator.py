@@ -252,4 +252,10 @@ def test_fault_switches_drop_corrupt_and_silence(emulator, host_on):
     assert not host.pump(0.3)
     assert board.control('drop 0')['ok'] and board.control('delay 200')['ok']
     assert host.pump(0.5)
+    # delay 200: an answer never comes sooner than 200 ms after its command (a lower bound, which a
+    # loaded machine can only lengthen)
+    host.send(SetStream(period_ms=0), seq=77)
+    sent_at = time.monotonic()
+    host.wait_for(lambda f: f.message == Ack(77), what='the delayed ACK')
+    assert time.monotonic() - sent_at >= 0.2
     assert not board.control('bogus')['ok']
