@@ -200,7 +200,9 @@ def test_sim_stack_cmd_vel_drives_the_simulated_vehicle(processes, ros_probe):
                            timeout=30, what='moving left')
     finally:
         repeater.stop()
-    last = truth[-1]
+    # the first sample past 0.2 m, taken while the commands still came (not one from the braking
+    # after the timeout, which a late look could find)
+    last = next(t for t in list(truth) if t.pose.pose.position.y > 0.2)
     assert last.twist.twist.linear.y == pytest.approx(0.15, abs=0.01)
     assert last.twist.twist.angular.z == pytest.approx(0.3, abs=0.01)
     assert last.twist.twist.linear.x == pytest.approx(0.0, abs=0.01)
@@ -224,3 +226,26 @@ def test_bad_start_up_parameters_end_with_a_message_not_a_traceback(processes, b
     assert process.wait(timeout=60) == 2
     log = processes.started[-1][1].read_text()
     assert 'cannot start' in log and 'Traceback' not in log
+
+
+def test_sim_stack_cmd_vel_beyond_the_motors_gives_the_motors_speed(processes, ros_probe):
+    """cmd_vel 1 m/s forward with the kinematics limit lifted (20 rad/s per wheel asked): the motors
+    of Table 4.2 top out at their no-load speed, so ground truth moves at R * omega_0, not 1 m/s."""
+    processes.start('sim_stack', '--ros-args', '-r', '__ns:=/fast', '-p', 'max_wheel_speed:=30.0',
+                    '-p', 'real_time_factor:=2.0')
+    truth = ros_probe.collect(Odometry, '/fast/ground_truth')
+    pub = ros_probe.node.create_publisher(Twist, '/fast/cmd_vel', 10)
+    ros_probe.wait_for_subscribers(pub)
+    msg = Twist()
+    msg.linear.x = 1.0
+    repeater = Repeater(pub, msg)
+    try:
+        ros_probe.wait_for(lambda: len(truth) > 0 and truth[-1].pose.pose.position.x > 1.5,
+                           timeout=30, what='driving flat out')
+    finally:
+        repeater.stop()
+    cruising = next(t for t in list(truth) if t.pose.pose.position.x > 1.5)
+    top = GEOMETRY.wheel_radius * MotorParams().no_load_speed
+    assert top < 0.9  # the command is beyond what the motors can do
+    assert cruising.twist.twist.linear.x == pytest.approx(top, rel=0.03)
+    assert abs(cruising.twist.twist.linear.y) < 0.01 and abs(cruising.twist.twist.angular.z) < 0.01
