@@ -5,9 +5,11 @@
    (what runs without numba) and its reference (per-block, float()) path. The numba compile (or cache
    load) is done before timing. Target: >= 20 000 frames/s at 20 bodies + 50 markers.
 2. Latency: mocap_node (a real process, stamp_source=receive) fed by dtrack_sender at 300 Hz with
-   20 bodies + 50 markers; a subscriber in this process measures arrival - header.stamp (host receive
-   time) of mocap/bodies, and the node reports its own receive -> published percentiles in
-   /diagnostics. Target: p99 <= 2 ms.
+   20 bodies + 50 markers. UDP in -> published, the target's measure, is the node's own
+   /diagnostics percentile from the kernel's arrival stamp of each datagram (SO_TIMESTAMPNS, so the
+   wait in the socket buffer counts) to the last publish of its frame. Target: p99 <= 2 ms. A
+   subscriber in this process also measures arrival - header.stamp (the same kernel stamp) of
+   mocap/bodies: that adds DDS delivery to another process and is printed for information.
 
 Run: ./dev bench   (or .venv/bin/python bench/bench_mocap.py [--no-latency])
 """
@@ -155,16 +157,17 @@ def bench_latency(seconds: float = 4.0) -> None:
                        check=True, stdout=subprocess.DEVNULL)
         time.sleep(1.5)
         lat = np.array(arrivals[50:]) * 1e3  # skip the warm-up
-        print(f'UDP in -> subscriber (300 Hz, 20 bodies + 50 markers, '
+        print(f'UDP in -> published (300 Hz, 20 bodies + 50 markers, '
               f'{len(arrivals)}/{frames} frames received)')
+        if diag:
+            p99 = float(diag.get('latency_ms_p99', 'nan'))
+            verdict = 'meets' if p99 <= 2.0 else 'ABOVE'
+            print(f'  kernel arrival -> published, in mocap_node: p50 {diag.get("latency_ms_p50")} ms, '
+                  f'p99 {p99:.3f} ms (last 1000 frames; {verdict} the 2 ms p99 target)')
         if len(lat):
             p50, p99 = np.percentile(lat, [50, 99])
-            verdict = 'meets' if p99 <= 2.0 else 'ABOVE'
-            print(f'  host receive -> subscriber callback: p50 {p50:.3f} ms, p99 {p99:.3f} ms, '
-                  f'max {lat.max():.3f} ms ({verdict} the 2 ms p99 target)')
-        if diag:
-            print(f'  inside the node, receive -> published: p50 {diag.get("latency_ms_p50")} ms, '
-                  f'p99 {diag.get("latency_ms_p99")} ms (last 1000 frames)')
+            print(f'  kernel arrival -> subscriber callback in another process (+ DDS): p50 {p50:.3f} ms, '
+                  f'p99 {p99:.3f} ms, max {lat.max():.3f} ms')
     finally:
         executor.shutdown()
         os.killpg(node_proc.pid, signal.SIGINT)

@@ -23,6 +23,7 @@ import math
 import re
 import socket
 import struct
+import sys
 import time
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
@@ -39,6 +40,10 @@ MAX_DATAGRAM = 65_535
 
 # ----------------------------------------------------------------------------------------------
 # UDP
+
+# Linux's SO_TIMESTAMPNS (= its SCM_TIMESTAMPNS control message); Python's socket module has no name.
+_SO_TIMESTAMPNS = 35 if sys.platform.startswith('linux') else None
+_TIMESPEC = struct.Struct('@qq')  # struct timespec on 64-bit Linux: tv_sec, tv_nsec
 
 class UdpSource:
     """A UDP socket receiving DTrack2 datagrams (unicast, or a multicast group joined on any interface)."""
@@ -61,17 +66,34 @@ class UdpSource:
             self.sock.close()
             raise
         self.port = self.sock.getsockname()[1]
+        # The kernel stamps each datagram as it arrives (wall clock, ns): the receive time then
+        # includes any wait in the socket buffer, and a busy receiver does not shift it.
+        self.kernel_stamps = False
+        if _SO_TIMESTAMPNS is not None:
+            try:
+                self.sock.setsockopt(socket.SOL_SOCKET, _SO_TIMESTAMPNS, 1)
+                self.kernel_stamps = True
+            except OSError:
+                pass
 
     def receive(self, timeout: float | None = 0.1) -> tuple[bytes, float] | None:
-        """One datagram and its receive time (time.time()), or None after ``timeout`` seconds."""
+        """One datagram and its receive time (s, wall clock: the kernel's arrival stamp where it
+        gives one, else time.time() on return), or None after ``timeout`` seconds."""
         self.sock.settimeout(timeout)
         try:
-            data = self.sock.recv(MAX_DATAGRAM)
+            data, ancillary, _, _ = self.sock.recvmsg(MAX_DATAGRAM, 64)
         except (TimeoutError, BlockingIOError):
             return None
         except OSError:
             return None  # closed while waiting
-        return data, time.time()
+        now = time.time()
+        for level, kind, payload in ancillary:
+            if level == socket.SOL_SOCKET and kind == _SO_TIMESTAMPNS and len(payload) >= _TIMESPEC.size:
+                sec, nsec = _TIMESPEC.unpack_from(payload)
+                stamp = sec + nsec * 1e-9
+                # never later than now (a clock step between arrival and return)
+                return data, min(stamp, now)
+        return data, now
 
     def close(self) -> None:
         self.sock.close()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import socket
 import subprocess
 import sys
 
@@ -154,6 +155,20 @@ def test_udp_from_the_sender_process_with_gaps(console_script):
         assert f.errors == [] and len(f.tracked_bodies) == 20 and len(f.markers) == 50
         gaps.update(f.frame_number)
     assert (gaps.frames, gaps.missed, gaps.gap_events) == (60, 2, 2)
+
+
+def test_udp_receive_time_is_the_arrival_not_the_read():
+    import time
+
+    with UdpSource('127.0.0.1', 0) as source, socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as out:
+        assert source.kernel_stamps  # Linux
+        before = time.time()
+        out.sendto(b'fr 1\n', ('127.0.0.1', source.port))  # loopback: queued inside sendto
+        after = time.time()
+        time.sleep(0.3)  # the datagram waits in the socket buffer
+        data, stamp = source.receive(timeout=5.0)
+    assert data == b'fr 1\n'
+    assert before <= stamp <= after  # the kernel's arrival time, not the later read
 
 
 def test_udp_multicast_group_on_loopback(console_script):
