@@ -88,9 +88,13 @@ class MessageBuilder:
 
     def __init__(self, names: Mapping[int, str], frame_id: str = 'mocap', vehicle: str = '',
                  vehicle_child_frame: str = 'base_link', twist_cutoff_hz: float = 10.0,
-                 publish_markers: bool = True, publish_tf: bool = True) -> None:
+                 publish_markers: bool = True, publish_tf: bool = True,
+                 hybrid_names: Mapping[int, str] | None = None) -> None:
         self.names = {int(k): v for k, v in names.items() if v}
-        self.publish_tf = publish_tf and TF_AVAILABLE and bool(self.names)
+        # 6di (inertial hybrid) bodies have ids of their own: named separately, published like bodies
+        # on mocap/<name>/pose (and as the vehicle), not in mocap/bodies (whose index is the 6d id)
+        self.hybrid_names = {int(k): v for k, v in (hybrid_names or {}).items() if v}
+        self.publish_tf = publish_tf and TF_AVAILABLE and bool(self.names or self.hybrid_names)
         self.frame_id = frame_id
         self.vehicle = vehicle
         self.vehicle_child_frame = vehicle_child_frame
@@ -99,7 +103,8 @@ class MessageBuilder:
 
     def topics(self) -> dict[str, type]:
         """Every topic this builder can produce, with its message type."""
-        out: dict[str, type] = {body_topic(name): PoseStamped for name in self.names.values()}
+        out: dict[str, type] = {body_topic(name): PoseStamped
+                                for name in [*self.names.values(), *self.hybrid_names.values()]}
         out[BODIES_TOPIC] = PoseArray
         if self.publish_markers:
             out[MARKERS_TOPIC] = PointCloud2
@@ -110,8 +115,10 @@ class MessageBuilder:
         return out
 
     def build(self, stamp_s: float, body_ids: np.ndarray, tracked: np.ndarray, positions: np.ndarray,
-              rotations: np.ndarray, marker_ids: np.ndarray, marker_positions: np.ndarray
+              rotations: np.ndarray, marker_ids: np.ndarray, marker_positions: np.ndarray,
+              hybrids: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
               ) -> list[tuple[str, object]]:
+        """``hybrids``: (ids, tracked, positions, rotations) of the frame's 6di bodies."""
         stamp = stamp_msg(stamp_s)
         order = np.argsort(body_ids, kind='stable')
         sel = order[tracked[order]]
@@ -137,6 +144,23 @@ class MessageBuilder:
             if name == self.vehicle:
                 vehicle_seen = True
                 out.append((VEHICLE_TOPIC, self._odometry(stamp, stamp_s, pose, positions[k], rotations[k])))
+        if hybrids is not None and self.hybrid_names:
+            h_ids, h_tracked, h_positions, h_rotations = hybrids
+            for k in np.argsort(h_ids, kind='stable').tolist():
+                name = self.hybrid_names.get(int(h_ids[k]))
+                if name is None or not h_tracked[k]:
+                    continue
+                pose = _pose(h_positions[k], matrix_to_quaternion(h_rotations[k:k + 1])[0])
+                msg = PoseStamped(pose=pose)
+                msg.header.frame_id = self.frame_id
+                msg.header.stamp = stamp
+                out.append((body_topic(name), msg))
+                if self.publish_tf:
+                    transforms.append(self._transform(stamp, name, pose))
+                if name == self.vehicle and not vehicle_seen:
+                    vehicle_seen = True
+                    out.append((VEHICLE_TOPIC, self._odometry(stamp, stamp_s, pose, h_positions[k],
+                                                              h_rotations[k])))
         if self.vehicle and not vehicle_seen:
             self.twist.reset()  # not tracked: no ground truth this frame, and no stale velocity later
         out.append((BODIES_TOPIC, array))
@@ -172,7 +196,9 @@ class MessageBuilder:
     def build_frame(self, stamp_s: float, frame) -> list[tuple[str, object]]:
         """Messages of a parsed :class:`~mocap_bridge.dtrack.DTrackFrame`."""
         return self.build(stamp_s, frame.body_ids, frame.body_tracked, frame.body_positions,
-                          frame.body_rotations, frame.marker_ids, frame.marker_positions)
+                          frame.body_rotations, frame.marker_ids, frame.marker_positions,
+                          (frame.hybrid_ids, frame.hybrid_tracked, frame.hybrid_positions,
+                           frame.hybrid_rotations))
 
     def build_recording_frame(self, stamp_s: float, recording, i: int, ids: Mapping[str, int]
                               ) -> list[tuple[str, object]]:

@@ -78,6 +78,8 @@ class MocapNode(Node):
         p('loop', False, _describe('replay the file forever'))
         p('frame_id', 'mocap', _describe('frame of every pose (the DTrack room frame)'))
         p('body_names', [''], _describe('body name per DTrack 6d id (index = id; empty = unnamed)'))
+        p('hybrid_body_names', [''], _describe('name per DTrack 6di (inertial hybrid) id, published '
+                                               'as bodies are (index = id; empty = unnamed)'))
         p('vehicle_body', '', _describe('name of the body published as mocap/vehicle/odom'))
         p('vehicle_child_frame', 'base_link', _describe('child_frame_id of mocap/vehicle/odom'))
         p('stamp_source', 'dtrack', _describe('dtrack: DTrack time + estimated offset; receive: host clock'))
@@ -93,13 +95,15 @@ class MocapNode(Node):
             if problem:
                 raise ValueError(problem)
         g = lambda name: self.get_parameter(name).value  # noqa: E731
-        check_body_names(list(g('body_names')))
+        check_body_names(list(g('body_names')) + list(g('hybrid_body_names')))
         names = {i: n for i, n in enumerate(g('body_names')) if n}
-        if g('vehicle_body') and g('vehicle_body') not in names.values():
+        hybrid_names = {i: n for i, n in enumerate(g('hybrid_body_names')) if n}
+        if g('vehicle_body') and g('vehicle_body') not in [*names.values(), *hybrid_names.values()]:
             self.get_logger().warning(f'vehicle_body {g("vehicle_body")!r} is not in body_names: '
                                       'no mocap/vehicle/odom')
         self.builder = MessageBuilder(names, g('frame_id'), g('vehicle_body'), g('vehicle_child_frame'),
-                                      g('twist_cutoff_hz'), g('publish_markers'), g('publish_tf'))
+                                      g('twist_cutoff_hz'), g('publish_markers'), g('publish_tf'),
+                                      hybrid_names)
         if g('publish_tf') and not TF_AVAILABLE:
             self.get_logger().info('tf2_msgs is not installed: no /tf (poses are on mocap/<name>/pose)')
         self.stamp_source = g('stamp_source')

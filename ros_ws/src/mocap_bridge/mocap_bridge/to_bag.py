@@ -42,7 +42,8 @@ def load_names(spec: str) -> dict[int, str]:
 
 
 # The node's parameters that shape its messages, with the node's defaults.
-NODE_DEFAULTS = {'vehicle_body': '', 'vehicle_child_frame': 'base_link', 'frame_id': 'mocap',
+NODE_DEFAULTS = {'hybrid_body_names': [], 'vehicle_body': '', 'vehicle_child_frame': 'base_link',
+                 'frame_id': 'mocap',
                  'stamp_source': 'dtrack', 'offset_window': 2.0, 'twist_cutoff_hz': 10.0,
                  'publish_markers': True, 'publish_tf': True}
 
@@ -141,7 +142,8 @@ def main(argv: list[str] | None = None) -> int:
     builder = MessageBuilder(names, given['frame_id'], given['vehicle_body'], given['vehicle_child_frame'],
                              float(given['twist_cutoff_hz']),
                              publish_markers=given['publish_markers'] and not args.no_markers,
-                             publish_tf=given['publish_tf'] and not args.no_tf)
+                             publish_tf=given['publish_tf'] and not args.no_tf,
+                             hybrid_names={i: n for i, n in enumerate(given['hybrid_body_names']) if n})
     topics = builder.topics()
     try:
         messages = message_stream(args.input, fmt, builder, given['stamp_source'], args.start_time,
