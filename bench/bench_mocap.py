@@ -1,7 +1,7 @@
 """Benchmark of the mocap bridge (not a test): DTrack2 parse throughput and UDP-in -> publish latency.
 
-1. parse_frame frames/s against bodies and markers per frame, with two baselines measured in the same
-   run on the same datagrams: bytes.split() alone (tokenising, no numbers), the parser's Python path
+1. parse_frame frames/s against bodies and markers per frame, with three baselines measured in the
+   same run on the same datagrams: bytes.split() alone (tokenising, no numbers), the parser's Python path
    (what runs without numba) and its reference (per-block, float()) path. The numba compile (or cache
    load) is done before timing. Target: >= 20 000 frames/s at 20 bodies + 50 markers.
 2. Latency: mocap_node (a real process, stamp_source=receive) fed by dtrack_sender at 300 Hz with

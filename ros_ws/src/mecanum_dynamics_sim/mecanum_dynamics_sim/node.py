@@ -50,7 +50,6 @@ from .params import VehicleParams
 from .state import VehicleState
 
 THROTTLE_S = 5.0
-VEHICLE_PARAMETERS = ('wheel_radius', 'half_track', 'rho_front', 'rho_rear', 'roller_angles', 'm0', 'm1')
 RUNTIME_PARAMETERS = ('publish_rate', 'real_time_factor', 'cmd_timeout', 'max_command_speed',
                       'max_command_effort', 'publish_tf', 'pid_kp', 'pid_ki', 'pid_kd',
                       'path_length', 'odom_frame_id', 'base_frame_id')

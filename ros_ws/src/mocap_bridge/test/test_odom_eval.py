@@ -123,7 +123,7 @@ def _write_bag(path, topics: dict[str, Trajectory], stamp_offset: float = 100.0,
 
 def test_odom_eval_cli_on_a_bag(tmp_path, capsys):
     ref = _path(200, 10.0)
-    # odometry at other stamps, in its own frame (rotated and shifted), plus a known 5 cm lateral offset
+    # odometry at other stamps (13 ms later), in its own frame (rotated 0.4 rad and shifted)
     t_odom = ref.t[:-1] + 0.013
     gt_at = associate(Trajectory(t_odom, np.zeros((len(t_odom), 2)), np.zeros(len(t_odom))), ref)[1]
     odom = transform(gt_at, 0.4, np.array([-2.0, 1.0]))

@@ -74,7 +74,9 @@ from .protocol import (
 # the firmware decodes both channels on both edges (x4), as does the emulator by default.
 COUNTS_PER_TURN = 4 * 12 * 64
 WATCHDOG_S = COMMAND_TIMEOUT_MS / 1000.0  # no valid motion command for 250 ms -> motors stop
-FIRMWARE_VERSION = (0, 1, 0)  # the emulator's own "firmware" version
+# the emulator's own "firmware" version, apart from the real firmware's 1.0.0 (config.h), so the
+# driver's 'board ready: firmware ...' line tells an emulated board from a flashed one
+FIRMWARE_VERSION = (0, 1, 0)
 SPEED_WINDOW_S = 0.04  # measured speed: counts over the last 4 control periods (firmware config.h)
 LOW_BATTERY_MV = 10500
 PHYSICS_SLICE_S = 0.002  # board time simulated between two looks at the pty
