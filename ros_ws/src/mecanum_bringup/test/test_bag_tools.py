@@ -160,3 +160,25 @@ def test_bag_play_refuses_a_missing_or_damaged_bag_in_one_line(tmp_path, console
                           timeout=60)
     assert done.returncode == 2
     assert f'bag_play: cannot play {bag}' in done.stderr and 'Traceback' not in done.stderr
+
+
+@pytest.mark.ros
+def test_bag_play_start_offset_and_loop_across_processes(tmp_path, processes, ros_probe):
+    bag = write_bag(tmp_path / 'bag', [BagMessage('/cmd_vel', 'geometry_msgs/msg/Twist',
+                                                  1_000_000_000 + k * 20_000_000, twist(float(k)))
+                                       for k in range(10)])
+    # --start-offset 0.09 s: the first five messages (0 .. 80 ms) are skipped
+    seen = ros_probe.collect(Twist, '/offset/cmd_vel')
+    player = processes.start('bag_play', str(bag), '--start-offset', '0.09', '--wait-for-subscribers', '30',
+                             '--remap', 'cmd_vel:=/offset/cmd_vel')
+    assert player.wait(60) == 0
+    ros_probe.wait_for(lambda: len(seen) >= 5, what='the messages after the offset')
+    assert [m.linear.x for m in seen] == [5.0, 6.0, 7.0, 8.0, 9.0]
+    # --loop: the bag again and again, in order, until stopped
+    looped = ros_probe.collect(Twist, '/loop/cmd_vel')
+    player = processes.start('bag_play', str(bag), '--loop', '--wait-for-subscribers', '30',
+                             '--remap', 'cmd_vel:=/loop/cmd_vel')
+    ros_probe.wait_for(lambda: len(looped) >= 25, what='three passes of the bag')
+    assert processes.stop(player) == 0
+    values = [m.linear.x for m in looped]
+    assert values[:25] == [float(k % 10) for k in range(25)]
