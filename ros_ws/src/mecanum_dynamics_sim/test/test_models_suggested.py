@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -116,6 +117,31 @@ def test_energy_balance_multiplier_form_and_constraint_residual():
             scale = np.max(np.abs(traj.raw[:, 7:]))
             limit = 1e-13 if method == 'rk4' else 1e-9  # RK4 steps are projected; adaptive drifts by tol
             assert np.max(residual) <= limit * scale * SHIFTED.wheel_radius
+
+
+def test_multiplier_dynamics_keep_the_constraints_without_the_projection():
+    """The constraint residual stays at round-off in the RK4 runs because every step is projected;
+    this checks the dynamics themselves: along the KKT accelerations d/dt (A(q) qd) = 0, and a raw
+    RK4 step (no projection) leaves a constraint drift of fifth order in dt."""
+    model = SuggestedKKTModel(SKEWED)
+    traj = simulate(SKEWED, thesis_ramp(SCENARIOS['complex'].moments), 3.0, model='suggested_kkt')
+    y, moments = traj.raw[-1], np.asarray(traj.torques[-1])
+    f = model.derivative(y, moments)
+    h = 1e-6
+    rate = (model.constraint_residual(y + h * f) - model.constraint_residual(y - h * f)) / (2 * h)
+    assert np.max(np.abs(rate)) <= 1e-11 * np.max(np.abs(f[7:]))  # m/s^2 against the accelerations
+
+    def raw_rk4(dt: float) -> np.ndarray:
+        k1 = model.derivative(y, moments)
+        k2 = model.derivative(y + dt / 2 * k1, moments)
+        k3 = model.derivative(y + dt / 2 * k2, moments)
+        k4 = model.derivative(y + dt * k3, moments)
+        return y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    drift = [np.max(np.abs(model.constraint_residual(raw_rk4(dt)))) for dt in (4e-3, 2e-3, 1e-3)]
+    assert drift[0] > 1e-12  # a real drift to measure, above round-off
+    for coarse, fine in itertools.pairwise(drift):
+        assert 20.0 < coarse / fine < 50.0  # 2^5 = 32: fifth order
 
 
 moment_histories = st.lists(st.tuples(*[st.floats(-1.0, 1.0)] * 4), min_size=2, max_size=6)
