@@ -1,8 +1,10 @@
 """Serial link benchmark: a control loop at 100 Hz and 200 Hz against the board emulator on a pty.
 
 Measures, per rate: command -> reply latency (SET_WHEEL_SPEEDS written until its ACK is decoded,
-p50/p99) and the link use each way at 115200 baud computed from the bytes on the wire (8N1: 10 bit
-times per byte), with FEEDBACK streamed at min(rate, 100 Hz) as the driver asks for it. Baseline
+p50/p99; the target's measure), command -> next FEEDBACK (until the board's next streamed state
+arrives: bounded by the stream period by design, printed for information) and the link use each
+way at 115200 baud computed from the bytes on the wire (8N1: 10 bit times per byte), with
+FEEDBACK streamed at min(rate, 100 Hz) as the driver asks for it. Baseline
 measured in the same run: a raw pty echo (a process that writes back every byte it reads) driven by
 the same loop with frames of the same size, so the ratio is the cost of the emulator's firmware
 behaviour and physics on top of the pty itself. A pty has no baud rate: the time the bytes would
@@ -64,6 +66,8 @@ def control_loop(port: serial.Serial, rate: float, seconds: float, echo: bool) -
     fd = port.fileno()
     sent_at: dict[int, float] = {}
     latencies: list[float] = []
+    to_feedback: list[float] = []
+    waiting_feedback: list[float] = []  # send times of commands not yet followed by a FEEDBACK
     tx = rx = feedback = 0
     period = 1.0 / rate
     speeds = (1.0, 1.0, 1.0, 1.0)
@@ -78,6 +82,7 @@ def control_loop(port: serial.Serial, rate: float, seconds: float, echo: bool) -
             frame = encode_frame(SetWheelSpeeds(speeds), seq)
             port.write(frame)
             sent_at[seq] = time.perf_counter()
+            waiting_feedback.append(sent_at[seq])
             tx += len(frame)
             seq = (seq + 1) % 256
             next_tick += period
@@ -91,7 +96,10 @@ def control_loop(port: serial.Serial, rate: float, seconds: float, echo: bool) -
             # The echo returns our own SET_WHEEL_SPEEDS; the board answers it with ACK(seq).
             answered = frame.seq if echo and isinstance(frame.message, SetWheelSpeeds) else (
                 frame.message.seq if isinstance(frame.message, Ack) else None)
-            feedback += isinstance(frame.message, Feedback)
+            if isinstance(frame.message, Feedback):
+                feedback += 1
+                to_feedback.extend((t_rx - t) * 1000.0 for t in waiting_feedback)
+                waiting_feedback.clear()
             if answered is not None and answered in sent_at:
                 latencies.append((t_rx - sent_at.pop(answered)) * 1000.0)
     elapsed = time.perf_counter() - start
@@ -101,6 +109,8 @@ def control_loop(port: serial.Serial, rate: float, seconds: float, echo: bool) -
         'max_ms': float(lat.max()), 'answered': len(lat), 'sent': round(elapsed * rate),
         'tx_use': tx / elapsed / BYTES_PER_S, 'rx_use': rx / elapsed / BYTES_PER_S,
         'feedback_hz': feedback / elapsed,
+        'fb_p50_ms': float(np.percentile(to_feedback, 50)) if to_feedback else float('nan'),
+        'fb_p99_ms': float(np.percentile(to_feedback, 99)) if to_feedback else float('nan'),
     }
 
 
@@ -146,6 +156,10 @@ def main() -> int:
     for rate, (base, board) in results.items():
         print(f'  {rate:5.0f} Hz  command->ACK p50 {board["p50_ms"]:.3f} ms  p99 {board["p99_ms"]:.3f} ms  '
               f'max {board["max_ms"]:.2f} ms  ({board["answered"]}/{board["sent"]} answered)')
+        if not np.isnan(board['fb_p50_ms']):
+            print(f'           command->next FEEDBACK p50 {board["fb_p50_ms"]:.3f} ms  '
+                  f'p99 {board["fb_p99_ms"]:.3f} ms (bounded by the {1000.0 / board["feedback_hz"]:.0f} ms '
+                  'stream period; information)')
         print(f'           echo baseline p50 {base["p50_ms"]:.3f} ms  p99 {base["p99_ms"]:.3f} ms  ->  '
               f'ratio p50 {board["p50_ms"] / base["p50_ms"]:.1f}x  '
               f'p99 {board["p99_ms"] / base["p99_ms"]:.1f}x')
