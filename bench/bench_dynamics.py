@@ -89,6 +89,19 @@ def main() -> None:
         print(f'{n:8d} {steps:6d} {rate:16.3g} {rate / single:8.1f}')
     verdict = 'MET' if rate >= 2e6 else 'MISSED'
     print(f'target: >= 2e6 vehicle-steps/s at N = 10 000 -> {verdict} ({rate:.3g})')
+    # the general case: moments that change over time (a callable sampled at every RK4 stage), on
+    # the same N = 10 000 vehicles, against the held moments just measured
+    n, steps = 10000, 200
+    base = rng.uniform(-0.9, 0.9, (n, 4))
+    phase = rng.uniform(0.0, 2.0 * np.pi, (n, 1))
+
+    def varying(t: float) -> np.ndarray:
+        return base * np.cos(2.0 * np.pi * 0.5 * t + phase)
+
+    elapsed = timed(lambda: simulate_batch(PARAMS, varying, steps * 1e-3), repeat=2)
+    varying_rate = n * steps / elapsed
+    print(f'time-varying moments (callable), N = 10 000: {varying_rate:.3g} vehicle-steps/s, '
+          f'{varying_rate / rate:.2f} x the held moments')
 
 
 if __name__ == '__main__':
