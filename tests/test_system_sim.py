@@ -9,8 +9,8 @@ tests/fixtures/teleop_thesis bag (the thesis's simple trajectories: forward 0.3 
   ramps of 1 m/s^2 and 3 rad/s^2 and the speed loops shift the path a little);
 - wheel odometry follows ground truth within 0.05 m and 0.05 rad along the whole path (the
   suggested model has no slip, so only encoder quantisation and timing separate them);
-- the offline reference is mecanum_dynamics_sim.drive.DrivenVehicle: simulate(...) of the suggested
-  model (the same RK4 kernel) driven by the motors and speed PIDs that turn wheel-speed commands into
+- the offline reference is mecanum_dynamics_sim.drive.DrivenVehicle: the suggested model of
+  simulate(...), stepped at 1 kHz RK4 with the motors and speed PIDs that turn wheel-speed commands into
   the wheel moments simulate() takes, exactly what sim_node runs, but without ROS or a clock;
 - an offline DrivenVehicle fed the recorded wheel_commands, each at the simulated time it arrived
   at (the recorded ground_truth pairs wall and simulated time), ends within 0.01 m / 0.01 rad of the
