@@ -127,40 +127,35 @@ class MessageBuilder:
         array = PoseArray()
         array.header.frame_id = self.frame_id
         array.header.stamp = stamp
+        transforms: list = []
         vehicle_seen = False
-        transforms = []
-        for j, k in enumerate(sel.tolist()):
-            pose = _pose(positions[k], quats[j])
-            array.poses.append(pose)
-            name = self.names.get(int(body_ids[k]))
-            if name is None:
-                continue
+
+        def named(name: str, pose: Pose, position: np.ndarray, rotation: np.ndarray) -> None:
+            """mocap/<name>/pose, its /tf entry and, for the vehicle body, the ground-truth odometry."""
+            nonlocal vehicle_seen
             msg = PoseStamped(pose=pose)
             msg.header.frame_id = self.frame_id
             msg.header.stamp = stamp
             out.append((body_topic(name), msg))
             if self.publish_tf:
                 transforms.append(self._transform(stamp, name, pose))
-            if name == self.vehicle:
+            if name == self.vehicle and not vehicle_seen:
                 vehicle_seen = True
-                out.append((VEHICLE_TOPIC, self._odometry(stamp, stamp_s, pose, positions[k], rotations[k])))
+                out.append((VEHICLE_TOPIC, self._odometry(stamp, stamp_s, pose, position, rotation)))
+
+        for j, k in enumerate(sel.tolist()):
+            pose = _pose(positions[k], quats[j])
+            array.poses.append(pose)
+            name = self.names.get(int(body_ids[k]))
+            if name is not None:
+                named(name, pose, positions[k], rotations[k])
         if hybrids is not None and self.hybrid_names:
             h_ids, h_tracked, h_positions, h_rotations = hybrids
             for k in np.argsort(h_ids, kind='stable').tolist():
                 name = self.hybrid_names.get(int(h_ids[k]))
-                if name is None or not h_tracked[k]:
-                    continue
-                pose = _pose(h_positions[k], matrix_to_quaternion(h_rotations[k:k + 1])[0])
-                msg = PoseStamped(pose=pose)
-                msg.header.frame_id = self.frame_id
-                msg.header.stamp = stamp
-                out.append((body_topic(name), msg))
-                if self.publish_tf:
-                    transforms.append(self._transform(stamp, name, pose))
-                if name == self.vehicle and not vehicle_seen:
-                    vehicle_seen = True
-                    out.append((VEHICLE_TOPIC, self._odometry(stamp, stamp_s, pose, h_positions[k],
-                                                              h_rotations[k])))
+                if name is not None and h_tracked[k]:
+                    pose = _pose(h_positions[k], matrix_to_quaternion(h_rotations[k:k + 1])[0])
+                    named(name, pose, h_positions[k], h_rotations[k])
         if self.vehicle and not vehicle_seen:
             self.twist.reset()  # not tracked: no ground truth this frame, and no stale velocity later
         out.append((BODIES_TOPIC, array))
