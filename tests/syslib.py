@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ast
 import contextlib
+import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -217,3 +218,30 @@ def offline_vehicle_from_cmd_vel(cmd_vel: list, t0_ns: int, until_s: float, rate
         vehicle.set_speed_targets(limit_wheel_speeds(geometry.inverse(*current), 120 * 2 * np.pi / 60))
         vehicle.advance(dt)
     return vehicle.state
+
+
+def assert_ends_at_the_ideal_pose(ground_truth: list, tolerance: float = 0.08) -> None:
+    """The recorded ground truth ends at the ideal end pose of the thesis's simple trajectories."""
+    from mecanum_bringup.pathplot import path_from_messages
+    from mecanum_bringup.teleop_script import THESIS_SIMPLE_TRAJECTORIES, ideal_poses
+
+    truth = path_from_messages(ground_truth)
+    x, y, yaw = ideal_poses(THESIS_SIMPLE_TRAJECTORIES)[-1]
+    assert abs(truth.final[0] - x) < tolerance and abs(truth.final[1] - y) < tolerance, truth.final
+    assert abs(math.remainder(truth.final[2] - yaw, 2 * math.pi)) < tolerance, truth.final
+
+
+def assert_odometry_follows(ground_truth: list, odom: list, distance: float = 0.05,
+                            angle: float = 0.05) -> None:
+    """Odometry within ``distance`` (m) and ``angle`` (rad) of ground truth along the whole path."""
+    import numpy as np
+
+    from mecanum_bringup.pathplot import path_from_messages
+
+    truth, path = path_from_messages(ground_truth), path_from_messages(odom)
+    times = path.t[(path.t >= truth.t[0]) & (path.t <= truth.t[-1])]
+    assert len(times) > 100
+    gx, gy, gyaw = (np.interp(times, truth.t, a) for a in (truth.x, truth.y, truth.yaw))
+    ox, oy, oyaw = (np.interp(times, path.t, a) for a in (path.x, path.y, path.yaw))
+    assert np.max(np.hypot(ox - gx, oy - gy)) < distance
+    assert np.max(np.abs(oyaw - gyaw)) < angle

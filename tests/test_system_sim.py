@@ -26,6 +26,8 @@ import math
 import numpy as np
 import pytest
 from syslib import (
+    assert_ends_at_the_ideal_pose,
+    assert_odometry_follows,
     first_motion_ns,
     offline_vehicle_from_cmd_vel,
     offline_vehicle_from_wheel_commands,
@@ -34,7 +36,7 @@ from syslib import (
 )
 
 from mecanum_bringup.pathplot import path_from_messages
-from mecanum_bringup.teleop_script import THESIS_SIMPLE_TRAJECTORIES, ideal_poses
+from mecanum_bringup.teleop_script import THESIS_SIMPLE_TRAJECTORIES
 
 TOPICS = ['cmd_vel', 'odom', 'ground_truth', 'wheel_commands', 'joint_states']
 # On a loaded machine the sim_stack process stalls for a few hundred ms at times; sim_node's own
@@ -83,23 +85,12 @@ def test_ground_truth_follows_each_commanded_segment(recorded):
 
 @pytest.mark.ros
 def test_final_pose_is_the_ideal_one(recorded):
-    truth = path_from_messages(recorded['/ground_truth'])
-    x, y, yaw = ideal_poses(THESIS_SIMPLE_TRAJECTORIES)[-1]
-    assert truth.final[0] == pytest.approx(x, abs=0.08)
-    assert truth.final[1] == pytest.approx(y, abs=0.08)
-    assert angle_diff(truth.final[2], yaw) == pytest.approx(0.0, abs=0.08)
+    assert_ends_at_the_ideal_pose(recorded['/ground_truth'])
 
 
 @pytest.mark.ros
 def test_odometry_follows_ground_truth(recorded):
-    truth = path_from_messages(recorded['/ground_truth'])
-    odom = path_from_messages(recorded['/odom'])
-    times = odom.t[(odom.t >= truth.t[0]) & (odom.t <= truth.t[-1])]
-    assert len(times) > 100
-    gx, gy, gyaw = (np.interp(times, truth.t, a) for a in (truth.x, truth.y, truth.yaw))
-    ox, oy, oyaw = (np.interp(times, odom.t, a) for a in (odom.x, odom.y, odom.yaw))
-    assert np.max(np.hypot(ox - gx, oy - gy)) < 0.05
-    assert np.max(np.abs(oyaw - gyaw)) < 0.05
+    assert_odometry_follows(recorded['/ground_truth'], recorded['/odom'])
 
 
 @pytest.mark.ros

@@ -81,6 +81,12 @@ class Repeater:
         self._stop.set()
         self._thread.join()
 
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.stop()
+
 
 def start_sim(processes, ros_probe, namespace, *params):
     process = processes.start('sim_node', '--ros-args', '-r', f'__ns:=/{namespace}', *params)
@@ -100,11 +106,8 @@ def test_wheel_commands_move_the_vehicle_as_the_motors_allow(processes, ros_prob
     # Forward-left at 4 and 16 rad/s (names out of order): 16 is beyond the motors' 120 rpm.
     wanted = GEOMETRY.inverse(0.2, 0.2, 0.0)  # (0, 8, 8, 0)
     command = np.where(wanted > 0, 16.0, 0.0)
-    repeater = Repeater(pub, wheel_msg([command[JOINT_NAMES.index(n)] for n in SHUFFLED], SHUFFLED))
-    try:
+    with Repeater(pub, wheel_msg([command[JOINT_NAMES.index(n)] for n in SHUFFLED], SHUFFLED)):
         ros_probe.wait_for(lambda: truth[-1].pose.pose.position.x > 0.4, timeout=30, what='moving')
-    finally:
-        repeater.stop()
     last_truth, last_joints = truth[-1], joints[-1]
     no_load = MotorParams().no_load_speed
     assert list(last_joints.name) == JOINT_NAMES
@@ -194,12 +197,9 @@ def test_sim_stack_cmd_vel_drives_the_simulated_vehicle(processes, ros_probe):
     ros_probe.wait_for_subscribers(pub)
     msg = Twist()
     msg.linear.y, msg.angular.z = 0.15, 0.3
-    repeater = Repeater(pub, msg)
-    try:
+    with Repeater(pub, msg):
         ros_probe.wait_for(lambda: len(truth) > 0 and truth[-1].pose.pose.position.y > 0.2,
                            timeout=30, what='moving left')
-    finally:
-        repeater.stop()
     # the first sample past 0.2 m, taken while the commands still came (not one from the braking
     # after the timeout, which a late look could find)
     last = next(t for t in list(truth) if t.pose.pose.position.y > 0.2)
@@ -238,12 +238,9 @@ def test_sim_stack_cmd_vel_beyond_the_motors_gives_the_motors_speed(processes, r
     ros_probe.wait_for_subscribers(pub)
     msg = Twist()
     msg.linear.x = 1.0
-    repeater = Repeater(pub, msg)
-    try:
+    with Repeater(pub, msg):
         ros_probe.wait_for(lambda: len(truth) > 0 and truth[-1].pose.pose.position.x > 1.5,
                            timeout=30, what='driving flat out')
-    finally:
-        repeater.stop()
     cruising = next(t for t in list(truth) if t.pose.pose.position.x > 1.5)
     top = GEOMETRY.wheel_radius * MotorParams().no_load_speed
     assert top < 0.9  # the command is beyond what the motors can do
