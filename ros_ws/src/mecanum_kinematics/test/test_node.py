@@ -74,8 +74,11 @@ def test_timeout_gives_zeros_at_once_even_with_the_acceleration_ramp(processes, 
     wheels, _ = start_node(processes, ros_probe, 'cut', '-p', 'cmd_timeout:=0.3')  # default ramps
     pub = ros_probe.node.create_publisher(Twist, '/cut/cmd_vel', 10)
     ros_probe.wait_for_subscribers(pub)
-    pub.publish(twist(0.3, 0.0, 0.0))  # 6 rad/s, reached by the 1 m/s^2 ramp in 0.3 s
-    ros_probe.wait_for(lambda: seen(wheels, [6.0] * 4), what='full speed')
+    deadline = time.monotonic() + 15.0
+    while not seen(wheels, [6.0] * 4):  # 6 rad/s, reached by the 1 m/s^2 ramp in 0.3 s
+        assert time.monotonic() < deadline, 'full speed not reached'
+        pub.publish(twist(0.3, 0.0, 0.0))  # commanding on: the ramp must not race the timeout
+        time.sleep(0.05)
     ros_probe.wait_for(lambda: seen(wheels, [0.0] * 4) and not np.allclose(wheels[-1].velocity, 6.0),
                        what='zeros after the timeout')
     speeds = [m.velocity[0] for m in list(wheels)]
