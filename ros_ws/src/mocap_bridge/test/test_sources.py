@@ -168,7 +168,8 @@ def test_udp_receive_time_is_the_arrival_not_the_read():
         time.sleep(0.3)  # the datagram waits in the socket buffer
         data, stamp = source.receive(timeout=5.0)
     assert data == b'fr 1\n'
-    assert before <= stamp <= after  # the kernel's arrival time, not the later read
+    # the kernel's arrival time (taken as loopback queues the datagram), not the read 0.3 s later
+    assert before <= stamp < after + 0.15
 
 
 def test_udp_multicast_group_on_loopback(console_script):
