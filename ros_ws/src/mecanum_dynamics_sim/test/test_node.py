@@ -190,7 +190,9 @@ def test_silence_stops_the_wheels_and_efforts_drive_the_moments(processes, ros_p
 
 
 def test_sim_stack_cmd_vel_drives_the_simulated_vehicle(processes, ros_probe):
-    stack = processes.start('sim_stack', '--ros-args', '-r', '__ns:=/stack', '-p', 'real_time_factor:=2.0')
+    # cmd_timeout 5 s: a stall of this test process between two commands must not brake the vehicle
+    stack = processes.start('sim_stack', '--ros-args', '-r', '__ns:=/stack', '-p', 'real_time_factor:=2.0',
+                            '-p', 'cmd_timeout:=5.0')
     odom = ros_probe.collect(Odometry, '/stack/odom')
     truth = ros_probe.collect(Odometry, '/stack/ground_truth')
     pub = ros_probe.node.create_publisher(Twist, '/stack/cmd_vel', 10)
@@ -232,7 +234,7 @@ def test_sim_stack_cmd_vel_beyond_the_motors_gives_the_motors_speed(processes, r
     """cmd_vel 1 m/s forward with the kinematics limit lifted (20 rad/s per wheel asked): the motors
     of Table 4.2 top out at their no-load speed, so ground truth moves at R * omega_0, not 1 m/s."""
     processes.start('sim_stack', '--ros-args', '-r', '__ns:=/fast', '-p', 'max_wheel_speed:=30.0',
-                    '-p', 'real_time_factor:=2.0')
+                    '-p', 'real_time_factor:=2.0', '-p', 'cmd_timeout:=5.0')
     truth = ros_probe.collect(Odometry, '/fast/ground_truth')
     pub = ros_probe.node.create_publisher(Twist, '/fast/cmd_vel', 10)
     ros_probe.wait_for_subscribers(pub)
