@@ -54,11 +54,12 @@ def stamp_ns(stamp: Time) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
-def _pose(position: np.ndarray, quaternion: np.ndarray) -> Pose:
-    pose = Pose()
-    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in position)
-    o = pose.orientation
-    o.x, o.y, o.z, o.w = (float(v) for v in quaternion)
+def _pose(position: list[float], quaternion: list[float], pose: Pose | None = None) -> Pose:
+    """``pose`` (a new one if None) set to a position (3 floats) and quaternion (x, y, z, w)."""
+    pose = Pose() if pose is None else pose
+    p, o = pose.position, pose.orientation
+    p.x, p.y, p.z = position
+    o.x, o.y, o.z, o.w = quaternion
     return pose
 
 
@@ -130,10 +131,13 @@ class MessageBuilder:
         transforms: list = []
         vehicle_seen = False
 
-        def named(name: str, pose: Pose, position: np.ndarray, rotation: np.ndarray) -> None:
-            """mocap/<name>/pose, its /tf entry and, for the vehicle body, the ground-truth odometry."""
+        def named(name: str, position: list[float], quaternion: list[float], k: int,
+                  where: tuple[np.ndarray, np.ndarray]) -> Pose:
+            """mocap/<name>/pose, its /tf entry and, for the vehicle body, the ground-truth odometry;
+            returns the pose (one Pose object per body: PoseArray shares it, publish copies)."""
             nonlocal vehicle_seen
-            msg = PoseStamped(pose=pose)
+            msg = PoseStamped()
+            pose = _pose(position, quaternion, msg.pose)
             msg.header.frame_id = self.frame_id
             msg.header.stamp = stamp
             out.append((body_topic(name), msg))
@@ -141,21 +145,23 @@ class MessageBuilder:
                 transforms.append(self._transform(stamp, name, pose))
             if name == self.vehicle and not vehicle_seen:
                 vehicle_seen = True
-                out.append((VEHICLE_TOPIC, self._odometry(stamp, stamp_s, pose, position, rotation)))
+                out.append((VEHICLE_TOPIC, self._odometry(stamp, stamp_s, pose, where[0][k], where[1][k])))
+            return pose
 
-        for j, k in enumerate(sel.tolist()):
-            pose = _pose(positions[k], quats[j])
-            array.poses.append(pose)
+        for k, position, quaternion in zip(sel.tolist(), positions[sel].tolist(), quats.tolist(),
+                                           strict=True):
             name = self.names.get(int(body_ids[k]))
-            if name is not None:
-                named(name, pose, positions[k], rotations[k])
+            if name is None:
+                array.poses.append(_pose(position, quaternion))
+            else:
+                array.poses.append(named(name, position, quaternion, k, (positions, rotations)))
         if hybrids is not None and self.hybrid_names:
             h_ids, h_tracked, h_positions, h_rotations = hybrids
             for k in np.argsort(h_ids, kind='stable').tolist():
                 name = self.hybrid_names.get(int(h_ids[k]))
                 if name is not None and h_tracked[k]:
-                    pose = _pose(h_positions[k], matrix_to_quaternion(h_rotations[k:k + 1])[0])
-                    named(name, pose, h_positions[k], h_rotations[k])
+                    quaternion = matrix_to_quaternion(h_rotations[k:k + 1])[0].tolist()
+                    named(name, h_positions[k].tolist(), quaternion, k, (h_positions, h_rotations))
         if self.vehicle and not vehicle_seen:
             self.twist.reset()  # not tracked: no ground truth this frame, and no stale velocity later
         out.append((BODIES_TOPIC, array))
