@@ -182,13 +182,18 @@ def offline_vehicle_from_wheel_commands(wheel_commands: list, ground_truth: list
 
 def offline_vehicle_from_cmd_vel(cmd_vel: list, t0_ns: int, until_s: float, rate: float = 50.0,
                                  max_linear_accel: float = 1.0, max_angular_accel: float = 3.0,
-                                 cmd_timeout: float = 0.5, ground_truth: list | None = None):
+                                 cmd_timeout: float = 0.5, ground_truth: list | None = None,
+                                 wheel_commands: list | None = None):
     """The whole chain offline: kinematics_node's defaults (acceleration ramp, timeout, 120 rpm
     limit) at ``rate`` Hz → wheel speed targets → DrivenVehicle.
 
     With ``ground_truth`` (the recorded one of the same run) every command is taken at the
-    simulated time it arrived at, as in offline_vehicle_from_wheel_commands: kinematics_node runs
-    in the simulator's process, so a stall of that process holds both back alike."""
+    simulated time it arrived at, as in offline_vehicle_from_wheel_commands. With
+    ``wheel_commands`` too, at the simulated time kinematics_node acted on it: the node answers
+    every cmd_vel at once with a wheel command, so the first one recorded after a cmd_vel is when
+    it was taken; a stall of the simulator's process delays that, and the simulator then catches
+    up its time with the old command (measured: a 0.34 s stall at the first command made the plain
+    arrival times 0.11 m off)."""
     import numpy as np
 
     from mecanum_dynamics_sim.drive import DrivenVehicle
@@ -200,9 +205,15 @@ def offline_vehicle_from_cmd_vel(cmd_vel: list, t0_ns: int, until_s: float, rate
     if ground_truth is not None:
         wall = np.array([stamp for stamp, _ in ground_truth], dtype=float)
         sim = np.array([m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, m in ground_truth])
+        stamps = np.array([stamp for stamp, _ in cmd_vel], dtype=np.int64)
+        if wheel_commands is not None:
+            answers = np.array([stamp for stamp, _ in wheel_commands], dtype=np.int64)
+            index = np.minimum(np.searchsorted(answers, stamps), len(answers) - 1)
+            stamps = np.maximum(answers[index], stamps)
+            t0_ns = int(stamps[np.searchsorted([s for s, _ in cmd_vel], t0_ns)])
         sim_t0 = float(np.interp(t0_ns, wall, sim))
-        cmds = [(float(np.interp(stamp, wall, sim)) - sim_t0, twist) for (_, twist), (stamp, _)
-                in zip(cmds, cmd_vel, strict=True)]
+        cmds = [(float(np.interp(stamp, wall, sim)) - sim_t0, twist) for (_, twist), stamp
+                in zip(cmds, stamps.tolist(), strict=True)]
     current = np.zeros(3)
     dt = 1.0 / rate
     k, target, last = 0, np.zeros(3), -1e9

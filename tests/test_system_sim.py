@@ -15,8 +15,10 @@ tests/fixtures/teleop_thesis bag (the thesis's simple trajectories: forward 0.3 
 - an offline DrivenVehicle fed the recorded wheel_commands, each at the simulated time it arrived
   at (the recorded ground_truth pairs wall and simulated time), ends within 0.01 m / 0.01 rad of the
   recorded ground truth (measured: 0.03-0.5 mm), and one fed the recorded cmd_vel through
-  kinematics_node's defaults (ramps, 120 rpm) and this run's timeout, each command also at the
-  simulated time it arrived at, within 0.08 m / 0.08 rad.
+  kinematics_node's defaults (ramps, 120 rpm) and this run's timeout, each command at the
+  simulated time kinematics_node answered it, within 0.08 m / 0.08 rad plus, for each stall of the
+  stack's process (a gap in its 50 Hz wheel_commands), the stall's length at 0.3 m/s / 0.6 rad/s
+  (measured: 0.4 mm in a quiet run; 0.10 m after one 0.34 s stall at the first command).
 """
 
 from __future__ import annotations
@@ -103,6 +105,13 @@ def test_matches_offline_simulation_of_the_same_commands(recorded):
     assert math.hypot(from_wheels.x - x, from_wheels.y - y) < 0.01
     assert abs(angle_diff(from_wheels.psi, yaw)) < 0.01
     from_cmd_vel = offline_vehicle_from_cmd_vel(recorded['/cmd_vel'], t0, until, cmd_timeout=CMD_TIMEOUT,
-                                                ground_truth=recorded['/ground_truth'])
-    assert math.hypot(from_cmd_vel.x - x, from_cmd_vel.y - y) < 0.08
-    assert abs(angle_diff(from_cmd_vel.psi, yaw)) < 0.08
+                                                ground_truth=recorded['/ground_truth'],
+                                                wheel_commands=recorded['/wheel_commands'])
+    # A stall of the simulator's process starves its kinematics node while the simulated world
+    # catches up its time (as a real vehicle's would go on while its controller hangs); the offline
+    # chain models no stall, so each stall may cost up to its length at the fastest commanded speed
+    # (0.3 m/s, 0.6 rad/s). Stalls show as gaps in the 50 Hz wheel_commands (measured: 0.34 s once).
+    answers = np.array([s for s, _ in recorded['/wheel_commands'] if s >= t0 - 10**9], dtype=float) * 1e-9
+    stalled = float(np.sum(np.clip(np.diff(answers) - 0.05, 0.0, None)))
+    assert math.hypot(from_cmd_vel.x - x, from_cmd_vel.y - y) < 0.08 + 0.3 * stalled
+    assert abs(angle_diff(from_cmd_vel.psi, yaw)) < 0.08 + 0.6 * stalled
