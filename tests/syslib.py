@@ -231,6 +231,17 @@ def offline_vehicle_from_cmd_vel(cmd_vel: list, t0_ns: int, until_s: float, rate
     return vehicle.state
 
 
+def stalled_seconds(wheel_commands: list, t0_ns: int) -> float:
+    """How long the process publishing the 50 Hz wheel_commands stood still from 1 s before ``t0_ns``
+    on: the sum of its gaps beyond one missed period. In sim_stack a stall starves the kinematics
+    node while the simulated world catches up its time (as a real vehicle goes on while its
+    controller hangs): the vehicle can fall behind a stall-free schedule by that long."""
+    import numpy as np
+
+    stamps = np.array([s for s, _ in wheel_commands if s >= t0_ns - 10**9], dtype=float) * 1e-9
+    return float(np.sum(np.clip(np.diff(stamps) - 0.05, 0.0, None)))
+
+
 def assert_ends_at_the_ideal_pose(ground_truth: list, tolerance: float = 0.08) -> None:
     """The recorded ground truth ends at the ideal end pose of the thesis's simple trajectories."""
     from mecanum_bringup.pathplot import path_from_messages

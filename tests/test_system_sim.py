@@ -6,7 +6,8 @@ tests/fixtures/teleop_thesis bag (the thesis's simple trajectories: forward 0.3 
 - the body twist of ground_truth, its median over each segment after its ramp (1 s in), is the
   commanded one within 0.03 m/s and 0.05 rad/s;
 - the final pose is the ideal (1.5 m, 1.5 m, 2.4 rad) within 0.08 m and 0.08 rad (acceleration
-  ramps of 1 m/s^2 and 3 rad/s^2 and the speed loops shift the path a little);
+  ramps of 1 m/s^2 and 3 rad/s^2 and the speed loops shift the path a little), plus 0.3 m/s for
+  each second the stack's process stalled (syslib.stalled_seconds);
 - wheel odometry follows ground truth within 0.05 m and 0.05 rad along the whole path (the
   suggested model has no slip, so only encoder quantisation and timing separate them);
 - the offline reference is mecanum_dynamics_sim.drive.DrivenVehicle: the suggested model of
@@ -35,6 +36,7 @@ from syslib import (
     offline_vehicle_from_wheel_commands,
     play_and_record,
     session,
+    stalled_seconds,
 )
 
 from mecanum_bringup.pathplot import path_from_messages
@@ -87,7 +89,8 @@ def test_ground_truth_follows_each_commanded_segment(recorded):
 
 @pytest.mark.ros
 def test_final_pose_is_the_ideal_one(recorded):
-    assert_ends_at_the_ideal_pose(recorded['/ground_truth'])
+    stalled = stalled_seconds(recorded['/wheel_commands'], first_motion_ns(recorded['/cmd_vel']))
+    assert_ends_at_the_ideal_pose(recorded['/ground_truth'], 0.08 + 0.3 * stalled)
 
 
 @pytest.mark.ros
@@ -111,7 +114,6 @@ def test_matches_offline_simulation_of_the_same_commands(recorded):
     # catches up its time (as a real vehicle's would go on while its controller hangs); the offline
     # chain models no stall, so each stall may cost up to its length at the fastest commanded speed
     # (0.3 m/s, 0.6 rad/s). Stalls show as gaps in the 50 Hz wheel_commands (measured: 0.34 s once).
-    answers = np.array([s for s, _ in recorded['/wheel_commands'] if s >= t0 - 10**9], dtype=float) * 1e-9
-    stalled = float(np.sum(np.clip(np.diff(answers) - 0.05, 0.0, None)))
+    stalled = stalled_seconds(recorded['/wheel_commands'], t0)
     assert math.hypot(from_cmd_vel.x - x, from_cmd_vel.y - y) < 0.08 + 0.3 * stalled
     assert abs(angle_diff(from_cmd_vel.psi, yaw)) < 0.08 + 0.6 * stalled
