@@ -17,32 +17,13 @@ thread keeps both at their rates.
 
 from __future__ import annotations
 
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
-
-from mecanum_kinematics.node import KinematicsNode, construct_or_exit, run_until_shutdown
+from mecanum_kinematics.node import run_beside_kinematics
 
 from .node import SimNode
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    kinematics = construct_or_exit(
-        lambda: KinematicsNode(parameter_overrides=[Parameter('publish_odom', value=False)]),
-        'kinematics_node')
-    sim = construct_or_exit(SimNode, 'sim_node')
-    executor = SingleThreadedExecutor()
-    executor.add_node(kinematics)
-    executor.add_node(sim)
-
-    def on_shutdown() -> None:
-        # Single-threaded: no callback is in flight once spin has returned.
-        kinematics.publish_zero()
-        executor.shutdown(timeout_sec=2.0)
-
-    run_until_shutdown(executor, on_shutdown)
+    run_beside_kinematics(SimNode, 'sim_node', args=args)
 
 
 if __name__ == '__main__':

@@ -16,31 +16,15 @@ single-threaded one.
 
 from __future__ import annotations
 
-import rclpy
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
-
-from mecanum_kinematics.node import KinematicsNode, construct_or_exit, run_until_shutdown
+from mecanum_kinematics.node import run_beside_kinematics
 
 from .node import DriverNode
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    kinematics = construct_or_exit(
-        lambda: KinematicsNode(parameter_overrides=[Parameter('publish_odom', value=False)]),
-        'kinematics_node')
-    driver = construct_or_exit(DriverNode, 'driver_node')
-    executor = SingleThreadedExecutor()
-    executor.add_node(kinematics)
-    executor.add_node(driver)
-
-    def shutdown() -> None:
-        kinematics.publish_zero()
-        driver.close()  # the I/O thread sends the board a last zero command
-
-    run_until_shutdown(executor, shutdown)
+    # on shutdown the I/O thread sends the board a last zero command; close() again afterwards in
+    # case the context was gone before the shutdown hook could run (it is idempotent)
+    driver = run_beside_kinematics(DriverNode, 'driver_node', on_shutdown=DriverNode.close, args=args)
     driver.close()
 
 
