@@ -6,8 +6,8 @@
   <description>
     A.R.T. DTrack2 motion capture into ROS 2: a fast parser of the DTrack2 ASCII UDP stream, sources
     (UDP, recorded DTrack streams, C3D, TRC, CSV), a node publishing body poses, markers and the
-    vehicle's ground-truth odometry, a bag converter, and the wheelchair-propulsion analysis of the
-    thesis's chapter 5.
+    vehicle's ground-truth odometry, a DTrack2 sender, and a bag converter. The propulsion analysis
+    on its recordings is the wheelchair_propulsion package.
   </description>
   <maintainer email="dev@mecanum.local">Mecanum developers</maintainer>
   <license>Apache-2.0</license>
@@ -22,8 +22,6 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
-  <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- pip-only (no rosdep key on Jazzy): c3d (C3D reader/writer) and rosbags (bag writer of the
        mocap_to_bag CLI). Install them with `pip install c3d rosbags` (requirements.txt pins them). -->

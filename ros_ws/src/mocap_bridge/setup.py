@@ -18,15 +18,13 @@ setup(
     zip_safe=True,
     maintainer='Mecanum developers',
     maintainer_email='dev@mecanum.local',
-    description='A.R.T. DTrack2 motion capture into ROS 2 and the wheelchair-propulsion analysis',
+    description='A.R.T. DTrack2 motion capture into ROS 2: parser, sources, node, sender, bag converter',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'mocap_node = mocap_bridge.node:main',
             'mocap_to_bag = mocap_bridge.to_bag:main',
             'dtrack_sender = mocap_bridge.sender:main',
-            'mocap_analyze = mocap_bridge.analyze_cli:main',
-            'odom_eval = mocap_bridge.odom_eval:main',
         ],
     },
 )

@@ -1,1 +1,1 @@
-"""A.R.T. DTrack2 motion capture into ROS 2 (parser, sources, node) and propulsion analysis."""
+"""A.R.T. DTrack2 motion capture into ROS 2 (parser, sources, node, sender, bag converter)."""

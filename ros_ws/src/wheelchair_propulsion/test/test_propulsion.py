@@ -13,12 +13,12 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mocap_bridge.analyze_cli import main as analyze_main
-from mocap_bridge.joints import fill_gaps, motion_span
-from mocap_bridge.npz_recording import load_npz, save_npz
-from mocap_bridge.propulsion import analyze, classify_recovery, lag_by_xcorr
 from mocap_bridge.recording import BodyTrack, Recording
-from mocap_bridge.synthetic import PATTERNS, SyntheticConfig, generate
+from wheelchair_propulsion.analyze_cli import main as analyze_main
+from wheelchair_propulsion.joints import fill_gaps, motion_span
+from wheelchair_propulsion.npz_recording import load_npz, save_npz
+from wheelchair_propulsion.propulsion import analyze, classify_recovery, lag_by_xcorr
+from wheelchair_propulsion.synthetic import PATTERNS, SyntheticConfig, generate
 
 ANGLE_TOL = 2.0  # deg, thetaC/thetaR at 60 Hz for a slow run (one frame of rim rotation is ~2.6 deg)
 START_TOL = 2.0  # deg, thetaS (the speed minimum is found to a frame)
@@ -263,9 +263,11 @@ def test_dropped_frames_and_shuffled_stamps(slow):
 def test_cli_on_a_recorded_dtrack_stream(tmp_path, capsys):
     """Synthetic run -> DTrack2 datagrams (mm, column-wise rotations) with the ids of the shipped
     config/thesis_targets.yaml -> recorded log -> mocap_analyze --names that file."""
+    from ament_index_python.packages import get_package_share_directory
+
     from mocap_bridge.sources import recording_to_datagrams, write_dtrack_log
 
-    params = Path(__file__).resolve().parents[1] / 'config' / 'thesis_targets.yaml'
+    params = Path(get_package_share_directory('mocap_bridge')) / 'config' / 'thesis_targets.yaml'
     order = yaml.safe_load(params.read_text())['/**']['ros__parameters']['body_names']
     rec, truth = generate(SyntheticConfig(duration=4.0))
     assert set(rec.bodies) <= set(order)  # the synthetic run uses the shipped target names

@@ -21,10 +21,10 @@ import json
 import sys
 from pathlib import Path
 
-from mocap_bridge.npz_recording import load_npz, save_npz
-from mocap_bridge.propulsion import AnalysisConfig, PropulsionResult, analyze, push_table, summary
 from mocap_bridge.recording import Recording
-from mocap_bridge.synthetic import PATTERNS, SyntheticConfig, generate
+from wheelchair_propulsion.npz_recording import load_npz, save_npz
+from wheelchair_propulsion.propulsion import AnalysisConfig, PropulsionResult, analyze, push_table, summary
+from wheelchair_propulsion.synthetic import PATTERNS, SyntheticConfig, generate
 
 
 def load_recording(path: Path, fmt: str = 'auto', names: str = '') -> Recording:
@@ -126,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         args.json.write_text(json.dumps(summary(result), indent=1) + '\n')
     if not args.no_plots:
-        from mocap_bridge.propulsion_plots import plot_all
+        from wheelchair_propulsion.propulsion_plots import plot_all
         title = str(args.run.name) if args.run else f'synthetic {args.synthetic}'
         for p in plot_all(result, args.out, args.prefix, title):
             print(f'wrote {p}')

@@ -35,7 +35,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.signal import savgol_filter
 
-from mocap_bridge.joints import (
+from mocap_bridge.recording import Recording
+from wheelchair_propulsion.joints import (
     SIDES,
     ArmKinematics,
     arm_kinematics,
@@ -44,7 +45,6 @@ from mocap_bridge.joints import (
     position_filled,
     uniform,
 )
-from mocap_bridge.recording import Recording
 
 
 @dataclass

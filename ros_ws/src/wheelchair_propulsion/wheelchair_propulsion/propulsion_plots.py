@@ -10,7 +10,7 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt
 import numpy as np
 
-from mocap_bridge.propulsion import PropulsionResult
+from wheelchair_propulsion.propulsion import PropulsionResult
 
 COLOURS = {'left': 'tab:blue', 'right': 'tab:red'}
 
