@@ -6,7 +6,8 @@
   <description>
     rosbag2 bag_record / bag_play for any importable message type (rclpy raw subscriptions and
     the rosbags container, metadata version 9), and drive_demo: the simulator stack driven through
-    the thesis's simple trajectories, recorded to a bag and plotted.
+    the thesis's simple trajectories, recorded to a bag and plotted; odom_eval: odometry against a
+    ground truth (motion capture or the simulator) from a bag, SE(2) alignment, ATE and RPE.
   </description>
   <maintainer email="dev@mecanum.local">Mecanum developers</maintainer>
   <license>Apache-2.0</license>
@@ -26,6 +27,7 @@
   <test_depend>python3-yaml</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>diagnostic_msgs</test_depend>
+  <test_depend>builtin_interfaces</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -14,13 +14,14 @@ setup(
     zip_safe=True,
     maintainer='Mecanum developers',
     maintainer_email='dev@mecanum.local',
-    description='rosbag2 record/play with rclpy + rosbags, and the scripted simulator drive demo',
+    description='rosbag2 record/play with rclpy + rosbags, the scripted simulator drive demo, odom_eval',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'bag_record = mecanum_bringup.record_node:main',
             'bag_play = mecanum_bringup.play_node:main',
             'drive_demo = mecanum_bringup.demo:main',
+            'odom_eval = mecanum_bringup.odom_eval:main',
         ],
     },
 )

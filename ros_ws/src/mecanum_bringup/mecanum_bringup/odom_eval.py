@@ -3,10 +3,10 @@
     odom_eval BAG [--odom odom] [--gt auto|mocap/vehicle/odom|ground_truth|TOPIC]
               [--align se2|first|none] [--delta 1.0 --unit m|s] [--max-gap 0.1] [--plot paths.png]
 
-Reads nav_msgs/Odometry on both topics (rosbags container, rclpy deserialisation), stamps from the
+Reads nav_msgs/Odometry on both topics (mecanum_bringup.bagio, rclpy deserialisation), stamps from the
 message headers (the bag's receive time where a header stamp is zero), interpolates the truth at the
 odometry stamps, aligns the odometry to the truth in SE(2) and prints ATE and RPE
-(see mocap_bridge.trajectory_eval). Topic names match with or without a leading slash, and a
+(see mecanum_bringup.trajectory_eval). Topic names match with or without a leading slash, and a
 namespaced topic (``/robot1/odom``) matches ``odom`` when it is the only one that does.
 Exit status: 0 ok, 2 bad input (missing bag or topic, no overlap).
 """
@@ -19,13 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from mocap_bridge.trajectory_eval import Evaluation, Trajectory, evaluate
+from .bagio import bag_topics, read_bag
+from .pathplot import Path2D, plot_paths, pose_of, stamp_of, yaw_of
+from .trajectory_eval import Evaluation, Trajectory, evaluate
 
 GT_CANDIDATES = ('mocap/vehicle/odom', 'ground_truth')
-
-
-def _yaw(q) -> float:
-    return float(np.arctan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z)))
 
 
 def _match(topics: list[str], name: str) -> str | None:
@@ -41,35 +39,31 @@ def read_odometry(bag: Path, topics: list[str]) -> dict[str, Trajectory]:
     """Trajectories of the named Odometry topics (names as given; KeyError if one is missing)."""
     from nav_msgs.msg import Odometry
     from rclpy.serialization import deserialize_message
-    from rosbags.rosbag2 import Reader
 
+    types = bag_topics(bag)
+    present = sorted(types)
+    resolved = {}
+    for name in topics:
+        topic = _match(present, name)
+        if topic is None:
+            raise KeyError(f'topic {name!r} not in the bag (topics: {present})')
+        resolved[topic] = name
+    for topic in resolved:
+        if types[topic] != 'nav_msgs/msg/Odometry':
+            raise ValueError(f'{topic} carries {types[topic]}, not nav_msgs/msg/Odometry')
     out: dict[str, list[tuple[float, float, float, float]]] = {}
-    with Reader(bag) as reader:
-        present = sorted({c.topic for c in reader.connections})
-        resolved = {}
-        for name in topics:
-            topic = _match(present, name)
-            if topic is None:
-                raise KeyError(f'topic {name!r} not in the bag (topics: {present})')
-            resolved[topic] = name
-        conns = [c for c in reader.connections if c.topic in resolved]
-        for c in conns:
-            if c.msgtype != 'nav_msgs/msg/Odometry':
-                raise ValueError(f'{c.topic} carries {c.msgtype}, not nav_msgs/msg/Odometry')
-        bad = 0
-        for conn, stamp_ns, raw in reader.messages(connections=conns):
-            try:
-                msg = deserialize_message(bytes(raw), Odometry)
-            except Exception:  # a corrupt record: count it, keep the rest
-                bad += 1
-                continue
-            st = msg.header.stamp
-            t = st.sec + 1e-9 * st.nanosec if (st.sec or st.nanosec) else stamp_ns * 1e-9
-            p = msg.pose.pose
-            row = (t, p.position.x, p.position.y, _yaw(p.orientation))
-            out.setdefault(resolved[conn.topic], []).append(row)
-        if bad:
-            print(f'odom_eval: skipped {bad} undecodable messages', file=sys.stderr)
+    bad = 0
+    for message in read_bag(bag, resolved):
+        try:
+            msg = deserialize_message(message.data, Odometry)
+        except Exception:  # a corrupt record: count it, keep the rest
+            bad += 1
+            continue
+        p = pose_of(msg)
+        row = (stamp_of(msg, message.stamp_ns), p.position.x, p.position.y, yaw_of(p.orientation))
+        out.setdefault(resolved[message.topic], []).append(row)
+    if bad:
+        print(f'odom_eval: skipped {bad} undecodable messages', file=sys.stderr)
     result = {}
     for name in topics:
         rows = np.array(out.get(name, []), float).reshape(-1, 4)
@@ -80,10 +74,7 @@ def read_odometry(bag: Path, topics: list[str]) -> dict[str, Trajectory]:
 def resolve_gt(bag: Path, gt: str) -> str:
     if gt != 'auto':
         return gt
-    from rosbags.rosbag2 import Reader
-
-    with Reader(bag) as reader:
-        present = sorted({c.topic for c in reader.connections})
+    present = sorted(bag_topics(bag))
     for cand in GT_CANDIDATES:
         if _match(present, cand):
             return cand
@@ -105,19 +96,12 @@ def format_report(ev: Evaluation, odom: str, gt: str) -> str:
 
 
 def plot(ev: Evaluation, path: Path, odom: str, gt: str) -> Path:
-    from mocap_bridge.propulsion_plots import plt, save_figure  # pyplot on the Agg backend
+    def path2d(tr: Trajectory) -> Path2D:
+        return Path2D(tr.t, tr.xy[:, 0], tr.xy[:, 1], np.unwrap(tr.yaw))
 
-    fig, ax = plt.subplots(figsize=(7, 6))
-    ax.plot(ev.ref.xy[:, 0], ev.ref.xy[:, 1], 'k-', lw=1.2, label=f'{gt} (ground truth)')
-    ax.plot(ev.est.xy[:, 0], ev.est.xy[:, 1], '-', color='tab:red', lw=1.0, label=f'{odom} (aligned)')
-    ax.plot(*ev.ref.xy[0], 'go', label='start')
-    ax.set_aspect('equal')
-    ax.set_xlabel('x (m)')
-    ax.set_ylabel('y (m)')
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(f'ATE rmse {ev.ate.rmse:.3f} m, RPE/{ev.rpe.delta:g}{ev.rpe.unit} {ev.rpe.trans_rmse:.3f} m')
-    return save_figure(fig, path)
+    paths = [(f'{gt} (ground truth)', path2d(ev.ref)), (f'{odom} (aligned)', path2d(ev.est))]
+    title = f'ATE rmse {ev.ate.rmse:.3f} m, RPE/{ev.rpe.delta:g}{ev.rpe.unit} {ev.rpe.trans_rmse:.3f} m'
+    return plot_paths(paths, path, title, marks=[('start', 0.0)])
 
 
 def main(argv: list[str] | None = None) -> int:

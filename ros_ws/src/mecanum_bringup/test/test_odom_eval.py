@@ -9,8 +9,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mocap_bridge.odom_eval import main as odom_eval_main
-from mocap_bridge.trajectory_eval import Trajectory, align_se2, associate, ate, evaluate, rot2, rpe, transform
+from mecanum_bringup.bagio import BagMessage, write_bag
+from mecanum_bringup.odom_eval import main as odom_eval_main
+from mecanum_bringup.trajectory_eval import (
+    Trajectory,
+    align_se2,
+    associate,
+    ate,
+    evaluate,
+    rot2,
+    rpe,
+    transform,
+)
 
 
 def _path(n: int = 400, duration: float = 20.0) -> Trajectory:
@@ -98,27 +108,25 @@ def _write_bag(path, topics: dict[str, Trajectory], stamp_offset: float = 100.0,
     from builtin_interfaces.msg import Time
     from nav_msgs.msg import Odometry
     from rclpy.serialization import serialize_message
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import Stores, get_typestore
 
-    store = get_typestore(Stores.ROS2_JAZZY)
-    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
-        conns = {name: w.add_connection(name, 'nav_msgs/msg/Odometry', typestore=store) for name in topics}
-        events = sorted((float(tr.t[k]), name, k) for name, tr in topics.items() for k in range(len(tr)))
-        for t, name, k in events:
-            tr = topics[name]
-            msg = Odometry()
-            stamp = t + stamp_offset
-            msg.header.stamp = Time(sec=int(stamp), nanosec=round((stamp % 1) * 1e9) % 1_000_000_000)
-            msg.header.frame_id = 'odom'
-            msg.child_frame_id = 'base_link'
-            msg.pose.pose.position.x, msg.pose.pose.position.y = map(float, tr.xy[k])
-            msg.pose.pose.orientation.z = math.sin(tr.yaw[k] / 2)
-            msg.pose.pose.orientation.w = math.cos(tr.yaw[k] / 2)
-            # the bag's receive time lags the stamp by 5 ms: the CLI must use the header stamps
-            w.write(conns[name], int((stamp + 0.005) * 1e9), serialize_message(msg))
-            if garbage and garbage.get(name) == k:  # a record that is not CDR Odometry at all
-                w.write(conns[name], int((stamp + 0.006) * 1e9), b'\x00\x01garbage')
+    kind = 'nav_msgs/msg/Odometry'
+    records = []
+    events = sorted((float(tr.t[k]), name, k) for name, tr in topics.items() for k in range(len(tr)))
+    for t, name, k in events:
+        tr = topics[name]
+        msg = Odometry()
+        stamp = t + stamp_offset
+        msg.header.stamp = Time(sec=int(stamp), nanosec=round((stamp % 1) * 1e9) % 1_000_000_000)
+        msg.header.frame_id = 'odom'
+        msg.child_frame_id = 'base_link'
+        msg.pose.pose.position.x, msg.pose.pose.position.y = map(float, tr.xy[k])
+        msg.pose.pose.orientation.z = math.sin(tr.yaw[k] / 2)
+        msg.pose.pose.orientation.w = math.cos(tr.yaw[k] / 2)
+        # the bag's receive time lags the stamp by 5 ms: the CLI must use the header stamps
+        records.append(BagMessage(name, kind, int((stamp + 0.005) * 1e9), serialize_message(msg)))
+        if garbage and garbage.get(name) == k:  # a record that is not CDR Odometry at all
+            records.append(BagMessage(name, kind, int((stamp + 0.006) * 1e9), b'\x00\x01garbage'))
+    write_bag(path, records)
 
 
 def test_odom_eval_cli_on_a_bag(tmp_path, capsys):
