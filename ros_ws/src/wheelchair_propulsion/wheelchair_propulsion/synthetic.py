@@ -10,7 +10,7 @@ and a :class:`SyntheticTruth` the analysis is tested against.
 Frames (REP-103): room z up; chair frame x forward, y left, z up, origin on the floor below the
 midpoint of the rear axle. All angles in the chair's x-z (sagittal) plane are measured about the
 lateral axis, positive forward. Hand angles about the hub: from top dead centre, positive in the
-wheel's forward rotation direction (see the README, mocap_bridge: propulsion analysis).
+wheel's forward rotation direction (see the README, wheelchair_propulsion).
 """
 
 from __future__ import annotations
