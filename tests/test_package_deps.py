@@ -146,3 +146,22 @@ def test_pip_only_libraries_are_installed_by_the_dockerfile():
     requirements = (REPO_ROOT / 'requirements.txt').read_text()
     for library in used:
         assert f'{library}==' in requirements, f'requirements.txt does not pin {library}'
+
+
+def test_the_propulsion_analysis_sits_on_the_bridge_and_needs_no_other_ros_package():
+    """wheelchair_propulsion imports ROS only as mocap_bridge (its recording readers); the bridge and
+    the bag tools (mecanum_bringup, home of odom_eval) import nothing of the analysis, and no module
+    of the analysis has a namesake left in the bridge."""
+    by_name = {p.name: p for p in PACKAGES}
+    analysis, bridge = by_name['wheelchair_propulsion'], by_name['mocap_bridge']
+    ros = ros_packages()
+    used = {k for k in required_keys(analysis, source_files(analysis)) if k in ros}
+    assert used == {'mocap_bridge'}, f'wheelchair_propulsion imports ROS packages {sorted(used)}'
+    assert 'rclpy' not in analysis.dependencies()
+    for name in ('mocap_bridge', 'mecanum_bringup'):
+        package = by_name[name]
+        keys = required_keys(package, source_files(package) + files_of_tests(package))
+        assert 'wheelchair_propulsion' not in keys, f'{name} imports the propulsion analysis'
+    modules = {p.stem for p in source_files(analysis)} - {'__init__'}
+    left = modules & {p.stem for p in source_files(bridge)}
+    assert not left, f'propulsion modules still in mocap_bridge: {sorted(left)}'
