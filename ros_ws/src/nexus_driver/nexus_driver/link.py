@@ -8,6 +8,16 @@ scheduling, counters and reconnect backoff testable without a device and without
 Safety rules enforced here, not in the node:
 - no motion command leaves before the handshake succeeded (VERSION with our protocol version);
 - a protocol-version mismatch is a latched error: nothing but HELLO is ever sent to that board;
+- a board whose VERSION changes after the first handshake (protocol, firmware, counts per turn:
+  it was rebooted into other firmware) is latched the same way, until the driver restarts;
+- only frames a board of our version sends to a ready host (FEEDBACK, ACK, NAK) are signs of
+  life; any other frame (another protocol version, an unknown type, a host command echoed) means
+  the board is not the one we checked: handshake again, and a ``fault`` (ERROR) until a motion
+  command is ACKed again;
+- re-handshakes and reconnects back off, doubling up to ``backoff_max``, until a motion command is
+  ACKed (a board that refuses everything is not hammered with handshakes);
+- FEEDBACK counts that moved more than the wheels can turn in the elapsed board time are dropped
+  and counted (``count_jumps``); the wheel goes on from its next count without the jump;
 - the first command after every (re)connection or board reboot is zero;
 - NaN/inf commands and commands older than ``cmd_timeout`` are replaced by zero;
 - ``shutdown`` yields a final zero command.
@@ -60,7 +70,7 @@ class LinkConfig:
     hello_interval: float = 0.25  # s between HELLO retries while waiting for VERSION
     mismatch_hello_interval: float = 2.0  # s between HELLOs to a board of the wrong version
     feedback_timeout: float = 0.3  # s without any frame from a READY board: handshake again
-    backoff_initial: float = 0.1  # s before the first reconnect attempt
+    backoff_initial: float = 0.1  # s before the first reconnect attempt or repeated re-handshake
     backoff_max: float = 0.5  # s, cap of the doubling backoff
 
     def __post_init__(self) -> None:
@@ -94,6 +104,7 @@ class LinkCounters:
     feedback_timeouts: int = 0
     version_mismatches: int = 0
     board_reboots: int = 0  # BOOTED flag or NAK NOT_READY while the link was ready
+    count_jumps: int = 0  # FEEDBACKs dropped: counts moved further than the wheels can turn
 
 
 class CountUnwrapper:
@@ -166,6 +177,11 @@ class Link:
         self._watchdog_flag = False
         self._backoff = self.config.backoff_initial
         self._next_connect = 0.0
+        self._retry_at = -math.inf  # earliest time of the next re-handshake (backoff)
+        self.fault = ''  # why the link does not drive, for an ERROR in diagnostics; '' when none
+        self._first_version: Version | None = None  # what the board said at this run's first handshake
+        self._command_seqs: deque[int] = deque(maxlen=16)  # recent motion commands, to match ACKs
+        self._session_acked = False  # the board ACKed a motion command since the last HELLO
 
     # ---------------------------------------------------------------- connection management
     def connect_due(self, now: float) -> bool:
@@ -183,8 +199,7 @@ class Link:
     def connected(self, now: float) -> list[bytes]:
         """The port is open: flush the board's receiver (a lone 0x00), forget partial frames, HELLO."""
         self.counters.connects += 1
-        self._decoder.reset()
-        self._backoff = self.config.backoff_initial
+        self._decoder.reset()  # (the backoff is reset by an ACKed command, not by an open port)
         self.state = LinkState.HANDSHAKE
         self.counters.tx_bytes += len(DELIMITER)
         return [DELIMITER, *self._start_handshake(now)]
@@ -199,22 +214,37 @@ class Link:
         self._force_zero = True
         self._schedule_reconnect(now)
 
-    def _start_handshake(self, now: float, silent_since: float | None = None) -> list[bytes]:
-        """HELLO again. ``silent_since``: the board only went quiet (no reboot seen), so its counts
-        may go on where they were; the first FEEDBACK decides (_continue_counts)."""
+    def _start_handshake(self, now: float, silent_since: float | None = None,
+                         hello_at: float | None = None) -> list[bytes]:
+        """HELLO again (at ``hello_at`` if later than now). ``silent_since``: the board only went
+        quiet (no reboot seen), so its counts may go on where they were; the first FEEDBACK decides
+        (_continue_counts)."""
         if self.state is not LinkState.VERSION_MISMATCH:
             self.state = LinkState.HANDSHAKE
         self.board_version = None
         self._force_zero = True
         self._board_seq = None
+        self._command_seqs.clear()
+        self._session_acked = False
         self._silent_since = silent_since
         if silent_since is None:  # a (possible) reboot: the board's clock and counts start again
             self._board_time.reset()
             for counter in self._counts:
                 counter.rebase()
         self._last_rx = now
+        if hello_at is not None and hello_at > now:
+            self._next_hello = hello_at
+            return []
         self._next_hello = now + self.config.hello_interval
         return [self._frame(Hello())]
+
+    def _handshake_again(self, now: float, silent_since: float | None = None) -> list[bytes]:
+        """The link left READY: HELLO at once the first time after a working session, each further
+        time only after the backoff (doubling up to its cap) until a motion command is ACKed."""
+        hello_at = max(now, self._retry_at)
+        self._retry_at = hello_at + self._backoff
+        self._backoff = min(self._backoff * 2.0, self.config.backoff_max)
+        return self._start_handshake(now, silent_since, hello_at)
 
     # ---------------------------------------------------------------- commands
     def set_command(self, speeds: Sequence[float], now: float) -> bool:
@@ -224,13 +254,17 @@ class Link:
         except (TypeError, ValueError):
             values = ()
         if len(values) != 4 or not all(math.isfinite(v) for v in values):
-            self.counters.rejected_commands += 1
-            self._command = (0.0, 0.0, 0.0, 0.0)
-            self._command_stamp = now
+            self.reject_command(now)
             return False
         self._command = values  # type: ignore[assignment]
         self._command_stamp = now
         return True
+
+    def reject_command(self, now: float) -> None:
+        """A bad command arrived: counted, and the wheels get zero (never the previous command)."""
+        self.counters.rejected_commands += 1
+        self._command = (0.0, 0.0, 0.0, 0.0)
+        self._command_stamp = now
 
     # ---------------------------------------------------------------- periodic work
     def poll(self, now: float) -> list[bytes]:
@@ -247,7 +281,7 @@ class Link:
                 self.counters.feedback_timeouts += 1
                 self._event('warn', f'no frame from the board for {self.config.feedback_timeout} s; '
                                     'handshaking again')
-                return self._start_handshake(now, silent_since=self._last_rx)
+                return self._handshake_again(now, silent_since=self._last_rx)
             if now >= self._next_command:
                 # Fixed rate without drift; after a stall skip the missed ticks instead of bursting.
                 self._next_command = max(self._next_command + self.config.command_period,
@@ -282,6 +316,7 @@ class Link:
             self._force_zero = False
         self.counters.commands_sent += 1
         self.counters.zero_commands_sent += int(not any(speeds))
+        self._command_seqs.append(self._seq)
         return self._frame(SetWheelSpeeds(speeds=speeds))
 
     # ---------------------------------------------------------------- receiving
@@ -291,7 +326,6 @@ class Link:
         out: list[bytes] = []
         for frame in self._decoder.feed(data):
             self.counters.rx_frames += 1
-            self._last_rx = now
             out.extend(self._handle(frame.seq, frame.message, frame.version, now))
         return out
 
@@ -302,49 +336,75 @@ class Link:
                 # their layout across versions, so read it to say what the board is.
                 other = decode_payload(MsgType.VERSION, message.payload)
                 return self._on_version(other if isinstance(other, Version) else None, version, now)
-            self.counters.unexpected_frames += 1
-            return []
+            what = (f'a frame of protocol version {version}' if version != PROTOCOL_VERSION
+                    else f'a frame of type 0x{message.msg_type:02x} ({message.error.name})')
+            return self._unexpected(now, what)
         if isinstance(message, Version):
             return self._on_version(message, version, now)
         if self.state is not LinkState.READY:
             return []  # a board still streaming or answering from an earlier session: wait for VERSION
+        if not isinstance(message, (Feedback, Ack, Nak)):
+            return self._unexpected(now, f'a {type(message).__name__} frame')
+        self._last_rx = now  # a sign of life: only frames the session expects count
         self._track_board_seq(seq)
         if isinstance(message, Feedback):
             return self._on_feedback(seq, message, now)
         if isinstance(message, Ack):
             self.counters.acks += 1
-        elif isinstance(message, Nak):
-            self.counters.naks += 1
-            self._event('warn', f'board refused frame {message.seq}: {_nak_name(message.error)}')
-            if message.error == NakError.NOT_READY:
-                # The board was reset since our HELLO and refuses to move until we check it again.
-                self.counters.board_reboots += 1
-                return self._start_handshake(now)
-        else:
-            self.counters.unexpected_frames += 1
+            if message.seq in self._command_seqs:
+                self._command_acked()
+            return []
+        self.counters.naks += 1
+        self._event('warn', f'board refused frame {message.seq}: {_nak_name(message.error)}')
+        if message.error == NakError.NOT_READY:
+            # The board was reset since our HELLO and refuses to move until we check it again.
+            self.counters.board_reboots += 1
+            if not self._session_acked:  # ... or it refuses us whatever we do: a broken board
+                self.fault = 'the board refuses to move right after the handshake (NAK NOT_READY)'
+                self._event('error', f'{self.fault}; handshaking again with a backoff')
+            return self._handshake_again(now)
         return []
+
+    def _unexpected(self, now: float, what: str) -> list[bytes]:
+        """A frame no board of our version sends to a host. To a READY host it means the board is
+        not the one we checked (rebooted into other firmware, a loop-back, another device): stop
+        driving and handshake again; the VERSION it answers decides."""
+        self.counters.unexpected_frames += 1
+        if self.state is not LinkState.READY:
+            return []
+        self.fault = f'the board sent {what}, which a board of protocol {PROTOCOL_VERSION} never sends'
+        self._event('error', f'{self.fault}: NOT driving; handshaking again')
+        return self._handshake_again(now)
+
+    def _command_acked(self) -> None:
+        """The board obeys us: the link works, so the backoff and any fault are over."""
+        self._session_acked = True
+        self.fault = ''
+        self._backoff = self.config.backoff_initial
+        self._retry_at = -math.inf
 
     def _on_version(self, message: Version | None, frame_version: int, now: float) -> list[bytes]:
         claimed = message.protocol_version if message is not None else frame_version
         if frame_version != PROTOCOL_VERSION or claimed != PROTOCOL_VERSION:
-            if self.state is not LinkState.VERSION_MISMATCH:
-                self.counters.version_mismatches += 1
-                firmware = '.'.join(map(str, message.firmware_version)) if message else 'unknown'
-                self._event('error', f'board speaks protocol version {claimed}, this driver speaks '
-                                     f'{PROTOCOL_VERSION} (firmware {firmware}): NOT driving. Flash '
-                                     'matching firmware (firmware/README.md).')
-            self.state = LinkState.VERSION_MISMATCH
+            firmware = '.'.join(map(str, message.firmware_version)) if message else 'unknown'
+            self._latch(now, f'board speaks protocol version {claimed}, this driver speaks '
+                             f'{PROTOCOL_VERSION} (firmware {firmware}): NOT driving. Flash '
+                             'matching firmware (firmware/README.md).')
             self.board_version = message
-            self._next_hello = now + self.config.mismatch_hello_interval
             return []
         assert message is not None
         if self.state in (LinkState.READY, LinkState.VERSION_MISMATCH):
             return []  # a duplicate answer to a retried HELLO; a mismatch stays latched
         if int(message.counts_per_turn) <= 0:  # (the state is not VERSION_MISMATCH here: see above)
-            self.counters.version_mismatches += 1
-            self._event('error', f'board reports {message.counts_per_turn} counts per turn: NOT driving')
-            self.state = LinkState.VERSION_MISMATCH
+            self._latch(now, f'board reports {message.counts_per_turn} counts per turn: NOT driving')
             return []
+        if self._first_version is not None and message != self._first_version:
+            # Rebooted into other firmware: odometry and every checked assumption belong to the old.
+            self._latch(now, f'the board changed from {_describe(self._first_version)} to '
+                             f'{_describe(message)} since the driver started: NOT driving; restart '
+                             'the driver to accept the new board')
+            return []
+        self._first_version = message
         self.state = LinkState.READY
         self.board_version = message
         self.counters.handshakes += 1
@@ -356,6 +416,15 @@ class Link:
         out.append(self._command_frame(now))  # zero, the first command of every session
         self._next_command = now + self.config.command_period
         return out
+
+    def _latch(self, now: float, text: str) -> None:
+        """A board this driver must not drive: counted and logged once, then slow HELLOs only."""
+        if self.state is not LinkState.VERSION_MISMATCH:
+            self.counters.version_mismatches += 1
+            self._event('error', text)
+            self.fault = text
+        self.state = LinkState.VERSION_MISMATCH
+        self._next_hello = now + self.config.mismatch_hello_interval
 
     def _track_board_seq(self, seq: int) -> None:
         """The board numbers every frame it sends (FEEDBACK, ACK, NAK): a gap is frames lost."""
@@ -371,14 +440,16 @@ class Link:
             # The board was reset since our HELLO (power dip, hardware watchdog, reflash).
             self.counters.board_reboots += 1
             self._event('warn', 'the board rebooted (BOOTED flag); handshaking again')
-            return self._start_handshake(now)
+            return self._handshake_again(now)
+        if self._silent_since is not None:
+            self._continue_counts(message.counts, now)
+        elif not self._plausible(message):
+            return []
         watchdog = bool(status & int(StatusFlag.WATCHDOG))
         if watchdog and not self._watchdog_flag:
             self.counters.watchdog_trips += 1
             self._event('warn', 'board watchdog tripped (no valid command for 250 ms): wheels stopped')
         self._watchdog_flag = watchdog
-        if self._silent_since is not None:
-            self._continue_counts(message.counts, now)
         sample = WheelFeedback(
             board_time=self._board_time.update(int(message.board_time_ms)) / 1000.0,
             counts=tuple(c.update(int(raw)) for c, raw in zip(self._counts, message.counts, strict=True)),
@@ -394,9 +465,7 @@ class Link:
         """First FEEDBACK after a silence: the counts go on where they were (the wheels' turns during
         the silence kept) when every change is one the wheels could have made in that time, at
         most MAX_WHEEL_SPEED; otherwise the board restarted its counts (a reboot nobody saw)."""
-        turns_per_rad = 1.0 / (2.0 * math.pi)
-        counts_per_turn = self.board_version.counts_per_turn if self.board_version else 0
-        reach = 1.5 * MAX_WHEEL_SPEED * turns_per_rad * counts_per_turn * (now - self._silent_since) + 8
+        reach = self._reach(now - self._silent_since)
         self._silent_since = None
         if all(abs(c.step(raw)) <= reach for c, raw in zip(self._counts, raw_counts, strict=True)):
             return
@@ -405,6 +474,29 @@ class Link:
         self._board_time.reset()
         for counter in self._counts:
             counter.rebase()
+
+    def _plausible(self, message: Feedback) -> bool:
+        """Counts that moved further than the wheels can turn in the board time since the previous
+        FEEDBACK are a corrupted frame or counter, not motion: the frame is dropped and counted, and
+        a wheel that jumped goes on from its next count without the jump (whether it jumps back or
+        stays)."""
+        elapsed = self._board_time.step(int(message.board_time_ms)) / 1000.0
+        reach = self._reach(elapsed)
+        jumped = [c for c, raw in zip(self._counts, message.counts, strict=True) if abs(c.step(raw)) > reach]
+        if not jumped:
+            return True
+        self.counters.count_jumps += 1
+        self._event('warn', f'FEEDBACK counts jumped further than the wheels can turn in {elapsed:.3f} s '
+                            'of board time: frame dropped, odometry goes on without the jump')
+        for counter in jumped:
+            counter.rebase()
+        return False
+
+    def _reach(self, elapsed: float) -> float:
+        """Counts a wheel can turn in ``elapsed`` s: 1.5 x the board's speed limit (a pushed or
+        coasting wheel may outrun its motor), the ms rounding of the board time and quantisation."""
+        counts_per_turn = self.board_version.counts_per_turn if self.board_version else 0
+        return 1.5 * MAX_WHEEL_SPEED / (2.0 * math.pi) * counts_per_turn * (max(elapsed, 0.0) + 0.002) + 8
 
     # ---------------------------------------------------------------- helpers
     def _frame(self, message: object) -> bytes:
@@ -420,6 +512,11 @@ class Link:
     def decoder_counters(self) -> dict[str, int]:
         """CRC errors, framing errors, resynchronisations, ... over every connection of this link."""
         return self._decoder.counters()
+
+
+def _describe(version: Version) -> str:
+    return (f'firmware {".".join(map(str, version.firmware_version))}, protocol '
+            f'{version.protocol_version}, {version.counts_per_turn} counts per turn')
 
 
 def _nak_name(error: object) -> str:

@@ -542,6 +542,12 @@ class BoardTimeUnwrapper:
         self._last = None
         self._total = 0
 
+    def step(self, board_time_ms: int) -> int:
+        """The ms a new 16-bit sample would add (0 before the first), without taking it."""
+        if self._last is None:
+            return 0
+        return (int(board_time_ms) - self._last) % BOARD_TIME_MODULO
+
     def update(self, board_time_ms: int) -> int:
         """Return the unwrapped board time in ms for a new 16-bit sample."""
         raw = int(board_time_ms) % BOARD_TIME_MODULO

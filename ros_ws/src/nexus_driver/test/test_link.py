@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import random
 
@@ -240,7 +241,8 @@ def test_reconnect_backoff_doubles_up_to_its_cap_and_resets_on_success():
         now = due
     assert waits == [0.1, 0.2, 0.4, 0.5, 0.5, 0.5]
     link.connected(now)
-    link.receive(encode_frame(VERSION, 0), now)
+    link.receive(encode_frame(VERSION, 0), now)  # a handshake alone is no success yet ...
+    link.receive(encode_frame(Ack(2), 1), now)  # ... the board ACKing a motion command is (seq 2)
     link.disconnected(now + 1.0, 'unplugged')
     assert link.state is LinkState.DISCONNECTED and link.next_deadline(now + 1.0) == pytest.approx(now + 1.1)
     assert link.counters.disconnects == 1
@@ -283,3 +285,188 @@ def test_one_mib_of_garbage_into_the_driver_decoder():
     assert errors['crc_errors'] + errors['framing_errors'] + errors['oversize'] > 1000
     assert errors['resyncs'] == good
     assert link.counters.dropped_frames == 0
+
+
+# ---------------------------------------------------------------- a board that changes under us
+def driving_link(now: float = 0.0, **config) -> Link:
+    """A READY link whose board has ACKed its first (zero) motion command: a working session."""
+    link, _ = ready_link(now, **config)
+    link.receive(encode_frame(Ack(2), 1), now)  # HELLO 0, SET_STREAM 1, the zero command 2
+    assert link.fault == '' and link._session_acked
+    return link
+
+
+BOARD_REPLIES = st.sampled_from([Ack(5), Nak(5, NakError.BAD_VERSION), Nak(5, NakError.NOT_READY),
+                                 feedback(40, (9, 9, 9, 9))])
+
+
+@given(st.sampled_from([v for v in range(8) if v != PROTOCOL_VERSION]), BOARD_REPLIES)
+def test_any_frame_of_another_protocol_version_stops_a_ready_link_and_it_never_drives_again(
+        other, reply):
+    """A board rebooted into another protocol version answers our commands in its own framing:
+    that is no sign of life but the end of the session; its VERSION then latches the mismatch."""
+    link = driving_link(feedback_timeout=10.0)
+    link.set_command([3.0] * 4, 0.01)
+    sent = decode(link.receive(encode_frame(reply, 2, version=other), 0.02))
+    assert sent == [Hello()] and link.state is LinkState.HANDSHAKE
+    assert link.fault and link.counters.unexpected_frames == 1
+    sent = decode(link.receive(encode_frame(Version((2, 0, 0), other, 768), 3, version=other), 0.03))
+    assert link.state is LinkState.VERSION_MISMATCH and link.fault
+    for k in range(4, 400):
+        now = k * 0.01
+        link.set_command([3.0] * 4, now)
+        sent += decode(link.poll(now))
+        sent += decode(link.receive(encode_frame(reply, k % 256, version=other), now))
+    assert all(isinstance(m, Hello) for m in sent)
+
+
+@given(st.sampled_from([Hello(), SetWheelSpeeds((1.0, 1.0, 1.0, 1.0)), SetStream(20)]))
+def test_host_frames_from_the_board_side_end_the_session(echo):
+    """A loop-back or another host on the line: no board of our version sends these."""
+    link = driving_link(feedback_timeout=10.0)
+    sent = decode(link.receive(encode_frame(echo, 9), 0.02))
+    assert sent == [Hello()] and link.state is LinkState.HANDSHAKE and link.fault
+
+
+def test_unknown_types_and_bad_lengths_of_our_version_end_the_session_too():
+    from nexus_driver.protocol import encode_raw
+
+    for raw in (encode_raw(PROTOCOL_VERSION, 0x1F, 3, b''), encode_raw(PROTOCOL_VERSION, 0x12, 3, b'\x01')):
+        link = driving_link(feedback_timeout=10.0)
+        assert decode(link.receive(raw, 0.02)) == [Hello()] and link.state is LinkState.HANDSHAKE
+
+
+def test_only_frames_the_session_expects_keep_a_ready_link_alive():
+    """The silence timer: FEEDBACK, ACK and NAK of our version reset it; a duplicate VERSION (the
+    answer to a retried HELLO) does not."""
+    for frame, times_out in ((VERSION, True), (Ack(0), False), (feedback(50), False)):
+        link = driving_link(feedback_timeout=0.3)
+        for k in range(1, 4):
+            link.receive(encode_frame(frame, k), k * 0.1)
+        link.poll(0.35)
+        assert link.counters.feedback_timeouts == int(times_out), frame
+
+
+@given(st.tuples(st.integers(0, 255), st.integers(0, 255), st.integers(0, 255)),
+       st.integers(1, 65535))
+def test_a_board_whose_version_changed_after_a_reboot_is_latched_and_never_driven(firmware, counts):
+    """Rebooted into other firmware (or counts per turn): odometry and every checked assumption
+    belong to the old board; refuse until the driver is restarted."""
+    new = Version(firmware, PROTOCOL_VERSION, counts)
+    link = driving_link(feedback_timeout=10.0)
+    link.receive(encode_frame(Nak(9, NakError.NOT_READY), 2), 0.1)  # the reboot
+    sent = decode(link.receive(encode_frame(new, 3), 0.11))
+    if new == VERSION:
+        assert link.state is LinkState.READY
+        return
+    assert link.state is LinkState.VERSION_MISMATCH and 'changed' in link.fault
+    for k in range(12, 300):
+        now = k * 0.01
+        link.set_command([3.0] * 4, now)
+        sent += decode(link.poll(now))
+        sent += decode(link.receive(encode_frame(new, k % 256), now))
+    assert all(isinstance(m, Hello) for m in sent)
+    assert link.counters.version_mismatches == 1
+
+
+def refusing_board(frames: list[bytes], seq: int) -> tuple[list[bytes], int]:
+    """A board that answers HELLO with VERSION and NAKs NOT_READY to everything else."""
+    out = []
+    for frame in FrameDecoder().feed(b''.join(frames)):
+        reply = VERSION if isinstance(frame.message, Hello) else Nak(frame.seq, NakError.NOT_READY)
+        out.append(encode_frame(reply, seq))
+        seq = (seq + 1) % 256
+    return out, seq
+
+
+def test_a_board_that_refuses_everything_gets_backed_off_handshakes_and_a_fault():
+    link = Link(LinkConfig(backoff_initial=0.1, backoff_max=0.5))
+    out, board_seq, hellos = link.connected(0.0), 0, []
+    for k in range(10000):  # 10 s, 1 ms steps, every reply at once
+        now = k * 0.001
+        link.set_command([2.0] * 4, now)
+        hellos += [now for m in decode(out) if isinstance(m, Hello)]
+        replies, board_seq = refusing_board(out, board_seq)
+        out = [f for r in replies for f in link.receive(r, now)] + link.poll(now)
+    gaps = [b - a for a, b in itertools.pairwise(hellos)]
+    assert len(hellos) <= 1 + 10.0 / 0.5 + 3  # was one per round trip: thousands
+    assert gaps[-5:] == pytest.approx([0.5] * 5, abs=0.002)  # the cap
+    assert link.fault and 'NOT_READY' in link.fault
+    assert sum(level == 'error' for level, _ in link.events) >= 1
+
+
+def test_the_backoff_ends_when_the_board_obeys_again():
+    link = driving_link()
+    # two refusals right after each other: the first re-handshake at once, the second backed off
+    assert decode(link.receive(encode_frame(Nak(2, NakError.NOT_READY), 2), 0.1)) == [Hello()]
+    link.receive(encode_frame(VERSION, 3), 0.101)
+    assert decode(link.receive(encode_frame(Nak(6, NakError.NOT_READY), 4), 0.102)) == []
+    assert Hello() in decode(link.poll(0.2 + 1e-6)) and link.fault
+    link.receive(encode_frame(VERSION, 5), 0.21)
+    link.receive(encode_frame(Ack(8), 6), 0.211)  # the session's zero command (seq 8) obeyed
+    assert link.fault == ''
+    assert decode(link.receive(encode_frame(Nak(9, NakError.NOT_READY), 7), 0.3)) == [Hello()]
+
+
+# ---------------------------------------------------------------- impossible encoder motion
+def streaming_link(counts=(1000, -1000, 0, 5)) -> Link:
+    link, _ = ready_link(feedback_timeout=1e9)  # 768 counts per turn
+    link.receive(encode_frame(feedback(100, counts), 1), 0.1)
+    return link
+
+
+def reach_counts(elapsed_s: float) -> float:
+    return 1.5 * 15.0 / (2 * math.pi) * 768 * (elapsed_s + 0.002) + 8
+
+
+@given(st.integers(10, 10000), st.integers(0, 3), st.integers(1, 2**31 - 1), st.booleans(),
+       st.booleans())
+def test_a_count_jump_beyond_what_the_wheels_can_turn_is_dropped_counted_and_leaves_no_jump(
+        elapsed_ms, wheel, size, negative, jumps_back):
+    start = (1000, -1000, 0, 5)
+    jump = max(size, math.floor(reach_counts(elapsed_ms / 1000.0)) + 1) * (-1 if negative else 1)
+    link = streaming_link(start)
+    counts = list(start)
+    counts[wheel] += jump
+    t_ms = 100 + elapsed_ms
+    link.receive(encode_frame(feedback(t_ms % 65536, [c % 2**32 for c in counts]), 2), 0.2)
+    assert link.counters.count_jumps == 1
+    assert link.last_feedback.counts == start and len(link.feedback) == 1  # the frame dropped
+    # the wheel goes on from its next count, whether it jumped back or stayed jumped: no jump
+    after = list(start if jumps_back else counts)
+    after[wheel] += 7
+    link.receive(encode_frame(feedback((t_ms + 20) % 65536, [c % 2**32 for c in after]), 3), 0.3)
+    expected = list(start)
+    if jumps_back:
+        expected[wheel] += 0  # rebased at the jump: 7 counts of one step are not known, not a jump
+    assert link.last_feedback.counts == tuple(expected)
+    link.receive(encode_frame(feedback((t_ms + 40) % 65536, [c % 2**32 for c in after]), 4), 0.4)
+    assert link.counters.count_jumps == 1
+
+
+@given(st.integers(10, 10000), st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4))
+def test_any_motion_the_wheels_can_make_is_kept(elapsed_ms, fractions):
+    """Up to 15 rad/s (the board's limit) over the elapsed board time: every count arrives."""
+    start = (1000, -1000, 0, 5)
+    link = streaming_link(start)
+    steps = [math.floor(f * 15.0 / (2 * math.pi) * 768 * elapsed_ms / 1000.0) for f in fractions]
+    counts = [c + s for c, s in zip(start, steps, strict=True)]
+    link.receive(encode_frame(feedback((100 + elapsed_ms) % 65536, [c % 2**32 for c in counts]), 2), 0.2)
+    assert link.counters.count_jumps == 0 and link.last_feedback.counts == tuple(counts)
+
+
+def test_random_counts_never_move_the_wheels_by_more_than_they_can_turn():
+    rng = random.Random(7)
+    link = streaming_link()
+    previous = link.last_feedback
+    for k in range(1, 500):
+        counts = [rng.randrange(2**32) for _ in range(4)]
+        link.receive(encode_frame(feedback((100 + 20 * k) % 65536, counts), (k + 1) % 256), 0.1 + 0.02 * k)
+        sample = link.last_feedback
+        if sample is not previous:
+            elapsed = sample.board_time - previous.board_time
+            assert all(abs(a - b) <= reach_counts(elapsed)
+                       for a, b in zip(sample.counts, previous.counts, strict=True))
+            previous = sample
+    # a jumped wheel takes its next count as where it is (no check, no jump): every other frame
+    assert link.counters.count_jumps >= 240
