@@ -31,6 +31,7 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker
 
 from mecanum_kinematics import WheelOdometry
+from mecanum_kinematics.joint_commands import pick_joints
 
 # Shared with the kinematics node: parameter descriptors, the shutdown path, odom and TF messages.
 from mecanum_kinematics.node import JOINT_NAMES, construct_or_exit, run_until_shutdown
@@ -69,27 +70,6 @@ class Counters:
     wheel_efforts: int = 0
     rejected_wheel_efforts: int = 0
     timeouts: int = 0
-
-
-def pick_joints(msg: JointState, field: str, names: list[str], limit: float) -> np.ndarray | str:
-    """The four values of ``field`` for ``names`` (by name, any order), or the reason to reject."""
-    values = list(getattr(msg, field))
-    if len(values) != len(msg.name):
-        return f'{len(msg.name)} names but {len(values)} {field} values'
-    index: dict[str, int] = {}
-    for i, name in enumerate(msg.name):
-        if name in index:
-            return f'joint {name!r} appears twice'
-        index[name] = i
-    missing = [name for name in names if name not in index]
-    if missing:
-        return f'missing joints {missing}'
-    picked = np.array([values[index[name]] for name in names], dtype=float)
-    if not np.all(np.isfinite(picked)):
-        return f'non-finite {field}'
-    if np.any(np.abs(picked) > limit):
-        return f'{field} beyond {limit:g}'
-    return picked
 
 
 class SimNode(Node):

@@ -29,6 +29,7 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
 from mecanum_kinematics import MecanumGeometry, WheelOdometry, limit_wheel_speeds
+from mecanum_kinematics.joint_commands import MAX_COMMAND_SPEED, checked_values, pick_joints
 from mecanum_kinematics.node import JOINT_NAMES, construct_or_exit, run_until_shutdown
 from mecanum_kinematics.ros_odometry import OdometryPublisher, odometry_message
 from mecanum_kinematics.ros_parameters import (
@@ -85,6 +86,8 @@ class DriverNode(Node):
         # the board streams at most every MIN_STREAM_PERIOD_MS (10 ms) and refuses faster
         declare('feedback_rate', 50.0, describe('FEEDBACK rate asked of the board (Hz)', 1.0,
                                                    1000.0 / MIN_STREAM_PERIOD_MS, read_only=True))
+        declare('max_command_speed', MAX_COMMAND_SPEED,
+                describe('wheel_commands beyond this (rad/s) are rejected (zero sent), as sim_node does'))
         declare('cmd_timeout', 0.5, describe('a wheel command older than this (s) is sent as zero'))
         declare('wheel_signs', [1, 1, 1, 1],
                 describe('+1/-1 per wheel FL FR RL RR: board motor direction of a forward wheel'))
@@ -101,9 +104,9 @@ class DriverNode(Node):
 
         self._lock = threading.Lock()
         self._cached: dict = {}
-        for name in ('max_wheel_speed', 'cmd_timeout', 'wheel_signs', 'encoder_signs', 'wheel_joint_names',
-                     'odom_frame_id', 'base_frame_id', 'publish_tf', 'pose_covariance_diagonal',
-                     'twist_covariance_diagonal'):
+        for name in ('max_wheel_speed', 'max_command_speed', 'cmd_timeout', 'wheel_signs', 'encoder_signs',
+                     'wheel_joint_names', 'odom_frame_id', 'base_frame_id', 'publish_tf',
+                     'pose_covariance_diagonal', 'twist_covariance_diagonal'):
             self._cached[name] = self.get_parameter(name).value
         self.geometry = self._check_updates(start_values(self))
         self.odometry = WheelOdometry(self.geometry)
@@ -137,7 +140,7 @@ class DriverNode(Node):
     def _check_updates(self, updates: dict[str, object]) -> MecanumGeometry:
         """The geometry with ``updates`` applied; ValueError naming the first invalid value."""
         geometry = geometry_from_parameters(self, updates)
-        check_positive(updates, ('max_wheel_speed', 'cmd_timeout'))
+        check_positive(updates, ('max_wheel_speed', 'max_command_speed', 'cmd_timeout'))
         for name in ('wheel_signs', 'encoder_signs'):
             if name in updates:
                 self._check_signs(updates[name], name)
@@ -162,31 +165,29 @@ class DriverNode(Node):
 
     # --- commands ---------------------------------------------------------------------------
     def _on_wheel_commands(self, msg: JointState) -> None:
-        names = self._cached['wheel_joint_names']
+        limit = float(self._cached['max_command_speed'])
         if msg.name:
-            index = {name: i for i, name in enumerate(msg.name)}
-            if not all(name in index and index[name] < len(msg.velocity) for name in names):
-                self._reject('wheel_commands without a velocity for every wheel joint')
-                return
-            speeds = np.array([msg.velocity[index[name]] for name in names], dtype=float)
+            speeds = pick_joints(msg, 'velocity', self._cached['wheel_joint_names'], limit)
         elif len(msg.velocity) == 4:  # unnamed: FL, FR, RL, RR
-            speeds = np.array(msg.velocity, dtype=float)
+            speeds = checked_values(msg.velocity, 'velocity', limit)
         else:
-            self._reject('wheel_commands without joint names and not 4 velocities')
+            speeds = 'no joint names and not 4 velocities'
+        if isinstance(speeds, str):
+            self._reject(speeds)
             return
-        if not np.all(np.isfinite(speeds)):
-            self._reject('non-finite wheel speed: sending zero')
-            with self._lock:
-                self.link.set_command([math.nan] * 4, time.monotonic())  # counted; zero is sent
-            return
-        limit = min(float(self._cached['max_wheel_speed']), MAX_WHEEL_SPEED)
-        board = limit_wheel_speeds(speeds, limit) * np.asarray(self._cached['wheel_signs'], dtype=float)
+        # within the command limit: scaled by one factor to what the wheels (and the board) can do
+        drive_limit = min(float(self._cached['max_wheel_speed']), MAX_WHEEL_SPEED)
+        board = limit_wheel_speeds(speeds, drive_limit) * np.asarray(self._cached['wheel_signs'], dtype=float)
         with self._lock:
             self.link.set_command(board, time.monotonic())
 
     def _reject(self, reason: str) -> None:
+        """A bad wheel command: the wheels get zero (never the previous command), counted, logged."""
+        with self._lock:
+            self.link.reject_command(time.monotonic())
         self.rejected_messages += 1
-        self.get_logger().warning(f'{reason} [{self.rejected_messages} rejected so far]',
+        self.get_logger().warning(f'wheel_commands rejected ({reason}): sending zero '
+                                  f'[{self.rejected_messages} rejected so far]',
                                   throttle_duration_sec=THROTTLE_S)
 
     # --- the port ---------------------------------------------------------------------------

@@ -100,6 +100,17 @@ def test_driver_drives_by_joint_name_zeroes_stale_and_nan_and_stops_on_shutdown(
     ros_probe.wait_for(lambda: int(link_values(diagnostics, 'drv').get('rejected_commands', 0)) >= 1,
                        what='the NaN command counted')
 
+    # Beyond max_command_speed (50 rad/s, as sim_node) or a joint named twice: rejected, counted and
+    # zero sent, never clamped to a full-speed command (kept fresh while judged).
+    hostile = [wheel_command([1e308] * 4), wheel_command([1e6, -1e6, 1e6, -1e6]),
+               wheel_command([2.0, 2.0, 2.0, 2.0, -2.0], [*JOINT_NAMES, JOINT_NAMES[0]])]
+    for bad in hostile:
+        drive_until(pub, wheel_command(target), lambda: executed(board)[-1][1] == target, 'driving again')
+        drive_until(pub, bad, lambda: executed(board)[-1][1] == [0.0] * 4, f'zero for {list(bad.velocity)}')
+    assert all(speeds in ([0.0] * 4, target) for _, speeds, _ in executed(board))
+    ros_probe.wait_for(lambda: int(link_values(diagnostics, 'drv').get('rejected_commands', 0)) >= 4,
+                       what='the hostile commands counted')
+
     # Shutdown (SIGINT) while driving: the last command the board obeyed is zero.
     drive_until(pub, wheel_command(target), lambda: executed(board)[-1][1] == target,
                 'driving before the shutdown')
