@@ -14,7 +14,8 @@ from mecanum_kinematics.joint_commands import MAX_COMMAND_SPEED, checked_values,
 NAMES = ['fl', 'fr', 'rl', 'rr']
 LIMIT = MAX_COMMAND_SPEED
 within = st.floats(-LIMIT, LIMIT, allow_nan=False)
-beyond = st.one_of(st.floats(min_value=LIMIT, exclude_min=True), st.floats(max_value=-LIMIT, exclude_max=True))
+beyond = st.one_of(st.floats(min_value=LIMIT, exclude_min=True),
+                   st.floats(max_value=-LIMIT, exclude_max=True))
 non_finite = st.sampled_from([math.nan, math.inf, -math.inf])
 
 
