@@ -26,6 +26,7 @@ Safety rules enforced here, not in the node:
 from __future__ import annotations
 
 import math
+import re
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -213,6 +214,13 @@ class Link:
         self.board_version = None
         self._force_zero = True
         self._schedule_reconnect(now)
+
+    def io_failed(self, now: float, reason: str) -> None:
+        """The caller's I/O failed in a way no unplugged port explains (an exception in its serial
+        thread): handled as a disconnect (reconnect after the backoff), and a fault until the board
+        ACKs a motion command again."""
+        self.disconnected(now, reason)
+        self.fault = f'serial I/O failed: {reason}'
 
     def _start_handshake(self, now: float, silent_since: float | None = None,
                          hello_at: float | None = None) -> list[bytes]:
@@ -512,6 +520,33 @@ class Link:
     def decoder_counters(self) -> dict[str, int]:
         """CRC errors, framing errors, resynchronisations, ... over every connection of this link."""
         return self._decoder.counters()
+
+
+_NUMBERS = re.compile(r'\d+(\.\d+)?')
+
+
+class EventThrottle:
+    """Lets each kind of log line through at most once per ``period`` s and says how many like it
+    were held back meanwhile. A kind is the level and the text with its numbers masked, so a flood
+    of one kind (a handshake per round trip) never hides a different line."""
+
+    MAX_KINDS = 256  # texts carrying arbitrary error strings must not grow the table without end
+
+    def __init__(self, period: float) -> None:
+        self.period = period
+        self._kinds: dict[tuple[str, str], tuple[float, int]] = {}
+
+    def admit(self, level: str, text: str, now: float) -> str | None:
+        """The line to log now (``text``, with the count held back since its last time), or None."""
+        kind = (level, _NUMBERS.sub('#', text))
+        last, held = self._kinds.get(kind, (-math.inf, 0))
+        if now - last < self.period:
+            self._kinds[kind] = (last, held + 1)
+            return None
+        if len(self._kinds) >= self.MAX_KINDS and kind not in self._kinds:
+            self._kinds.clear()
+        self._kinds[kind] = (now, 0)
+        return f'{text} [{held} more like it in {now - last:.0f} s]' if held else text
 
 
 def _describe(version: Version) -> str:

@@ -40,10 +40,19 @@ from mecanum_kinematics.ros_parameters import (
 )
 from mecanum_kinematics.ros_parameters import parameter_descriptor as describe
 
-from .link import Link, LinkConfig, LinkState, WheelFeedback
+from .link import EventThrottle, Link, LinkConfig, LinkState, WheelFeedback
 from .protocol import MAX_WHEEL_SPEED, MIN_STREAM_PERIOD_MS, StatusFlag
 
 THROTTLE_S = 5.0
+STANDARD_BAUD_RATES = tuple(serial.Serial.BAUDRATES)  # what termios sets on every Linux port
+
+
+def check_baud(value: object) -> int:
+    """``value`` if it is one of the standard baud rates, else ValueError (a start error)."""
+    if isinstance(value, bool) or not isinstance(value, int) or value not in STANDARD_BAUD_RATES:
+        raise ValueError(f'baud must be a standard rate ({", ".join(map(str, STANDARD_BAUD_RATES))}; '
+                         f'the firmware uses 115200), got {value!r}')
+    return value
 
 
 class SerialPort:
@@ -73,7 +82,8 @@ class DriverNode(Node):
         super().__init__('driver_node', **kwargs)
         declare = self.declare_parameter
         declare('port', '/dev/ttyUSB0', describe('serial device of the board', read_only=True))
-        declare('baud', 115200, describe('baud rate (the firmware uses 115200)', read_only=True))
+        declare('baud', 115200, describe('baud rate, a standard one (the firmware uses 115200)',
+                                         read_only=True))
         declare('wheel_radius', 0.05, describe('wheel radius R (m), Table 4.2'))
         declare('half_track', 0.18, describe('l: centre of mass to each wheel plane (m)'))
         declare('rho_front', 0.2, describe('rho2: centre of mass to the front axle (m)'))
@@ -124,8 +134,10 @@ class DriverNode(Node):
         self.create_timer(1.0, self._publish_diagnostics)
 
         self.port_path = self.get_parameter('port').value
-        self.baud = int(self.get_parameter('baud').value)
+        self.baud = check_baud(self.get_parameter('baud').value)
         self._port: SerialPort | None = None
+        self._throttle = EventThrottle(THROTTLE_S)
+        self.io_errors = 0  # exceptions in the serial thread (each reported, the port reopened)
         self._stop = threading.Event()
         self._io = threading.Thread(target=self._io_loop, name='nexus_io', daemon=True)
         self._io.start()
@@ -193,51 +205,73 @@ class DriverNode(Node):
     # --- the port ---------------------------------------------------------------------------
     def _io_loop(self) -> None:
         while not self._stop.is_set():
-            now = time.monotonic()
-            if self._port is None:
-                with self._lock:
-                    due = self.link.connect_due(now)
-                    wait = max(0.0, self.link.next_deadline(now) - now)
-                if not due:
-                    self._stop.wait(min(wait, 0.05))
-                    continue
-                try:
-                    self._port = SerialPort(self.port_path, self.baud)
-                except (OSError, serial.SerialException) as error:
-                    with self._lock:
-                        self.link.connect_failed(now)
-                    self.get_logger().warning(f'cannot open {self.port_path}: {error}; retrying',
-                                              throttle_duration_sec=THROTTLE_S)
-                    continue
-                with self._lock:
-                    out = self.link.connected(time.monotonic())
-                self.get_logger().info(f'opened {self.port_path}; handshaking')
-                self._write(out)
-                continue
-            with self._lock:
-                timeout = min(max(0.0, self.link.next_deadline(now) - now), 0.05)
             try:
-                readable, _, _ = select.select([self._port.fd], [], [], timeout)
-                data = self._port.read() if readable else b''
-            except (OSError, ValueError, serial.SerialException) as error:
-                self._lost(str(error))
-                continue
-            with self._lock:
-                out = self.link.receive(data, time.monotonic()) if data else []
-                out += self.link.poll(time.monotonic())
-                samples = _drain(self.link.feedback)
-                events = _drain(self.link.events)
-            self._write(out)
-            for level, text in events:
-                self._log(level, text)
-            for sample in samples:
-                self._publish_feedback(sample)
+                self._io_step()
+            except Exception as error:  # whatever it is: reported, the port reopened
+                self._io_failed(error)
         if self._port is not None:
             with self._lock:
                 out = self.link.shutdown(time.monotonic())
             self._write(out)
             self._port.close()
             self._port = None
+
+    def _io_failed(self, error: Exception) -> None:
+        """An exception in the serial thread: its reason in the log (throttled) and diagnostics,
+        the port closed and reopened after the link's backoff; the thread goes on."""
+        if self._stop.is_set():
+            return  # shutting down: the context may be gone under a publish
+        reason = f'{type(error).__name__}: {error}'
+        self.io_errors += 1
+        if self._port is not None:
+            self._port.close()
+            self._port = None
+        with self._lock:
+            self.link.io_failed(time.monotonic(), reason)
+            _drain(self.link.events)  # the disconnect's own warning: the error below says it all
+        self._log('error', f'serial thread error ({reason}); reopening {self.port_path} after a backoff '
+                           f'[{self.io_errors} so far]')
+
+    def _io_step(self) -> None:
+        """One turn of the serial thread: open the port when due, or read, answer and publish."""
+        now = time.monotonic()
+        if self._port is None:
+            with self._lock:
+                due = self.link.connect_due(now)
+                wait = max(0.0, self.link.next_deadline(now) - now)
+            if not due:
+                self._stop.wait(min(wait, 0.05))
+                return
+            try:
+                self._port = SerialPort(self.port_path, self.baud)
+            except (OSError, serial.SerialException) as error:
+                with self._lock:
+                    self.link.connect_failed(now)
+                self._log('warn', f'cannot open {self.port_path}: {error}; retrying')
+                return
+            with self._lock:
+                out = self.link.connected(time.monotonic())
+            self._log('info', f'opened {self.port_path}; handshaking')
+            self._write(out)
+            return
+        with self._lock:
+            timeout = min(max(0.0, self.link.next_deadline(now) - now), 0.05)
+        try:
+            readable, _, _ = select.select([self._port.fd], [], [], timeout)
+            data = self._port.read() if readable else b''
+        except (OSError, ValueError, serial.SerialException) as error:
+            self._lost(str(error))
+            return
+        with self._lock:
+            out = self.link.receive(data, time.monotonic()) if data else []
+            out += self.link.poll(time.monotonic())
+            samples = _drain(self.link.feedback)
+            events = _drain(self.link.events)
+        self._write(out)
+        for level, text in events:
+            self._log(level, text)
+        for sample in samples:
+            self._publish_feedback(sample)
 
     def _write(self, frames: list[bytes]) -> None:
         if not frames or self._port is None:
@@ -258,13 +292,17 @@ class DriverNode(Node):
             self._log(level, text)
 
     def _log(self, level: str, text: str) -> None:
+        """Serial thread only. Each kind of line at most every THROTTLE_S (EventThrottle)."""
+        line = self._throttle.admit(level, text, time.monotonic())
+        if line is None:
+            return
         logger = self.get_logger()
         if level == 'error':
-            logger.error(text, throttle_duration_sec=THROTTLE_S)
+            logger.error(line)
         elif level == 'warn':
-            logger.warning(text, throttle_duration_sec=1.0)
+            logger.warning(line)
         else:
-            logger.info(text)
+            logger.info(line)
 
     # --- feedback ---------------------------------------------------------------------------
     def _publish_feedback(self, sample: WheelFeedback) -> None:
@@ -298,9 +336,13 @@ class DriverNode(Node):
             values.update({f'decoder_{k}': str(v) for k, v in self.link.decoder_counters().items()})
             last = self.link.last_feedback
             values['link_state'] = self.link.state.value
+            values['fault'] = self.link.fault
             version = self.link.board_version
+            jumps = self.link.counters.count_jumps
         values['rejected_messages'] = str(self.rejected_messages)
-        values['odometry_rejected_samples'] = str(self.odometry.rejected)
+        values['io_errors'] = str(self.io_errors)
+        # FEEDBACKs the link dropped for impossible count jumps never reached the odometry: its rejects
+        values['odometry_rejected_samples'] = str(self.odometry.rejected + jumps)
         values['port'] = self.port_path
         if version is not None:
             values['firmware_version'] = str(version.firmware_version)
@@ -321,7 +363,11 @@ class DriverNode(Node):
         flags = int(values.get('status_flags', '0'))
         if state == LinkState.VERSION_MISMATCH.value:
             status.level = DiagnosticStatus.ERROR
-            status.message = 'protocol version mismatch: not driving (flash matching firmware)'
+            status.message = (values['fault']
+                              or 'protocol version mismatch: not driving (flash matching firmware)')
+        elif values['fault']:  # until the board ACKs a motion command again
+            status.level = DiagnosticStatus.ERROR
+            status.message = f'{values["fault"]} (link {state}: not driving until the board obeys again)'
         elif state != LinkState.READY.value:
             status.level = DiagnosticStatus.WARN
             status.message = f'link {state}: not driving'
