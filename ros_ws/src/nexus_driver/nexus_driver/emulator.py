@@ -131,6 +131,8 @@ class Board:
     Pure (no I/O): ``receive(bytes, t)`` and ``advance(t)`` return the frames the board writes.
     """
 
+    never_ready = False  # fault: answers HELLO, then NAKs NOT_READY to everything (a broken board)
+
     def __init__(self, vehicle: Any, *, protocol_version: int = PROTOCOL_VERSION,
                  counts_per_turn: int = COUNTS_PER_TURN, motor_signs=(1, 1, 1, 1),
                  encoder_signs=(1, 1, 1, 1), battery_mv: int = 12300) -> None:
@@ -285,10 +287,12 @@ class Board:
                                           and message.error is NakError.BAD_VERSION
                                           and not message.payload):
             self.booted = False  # HELLO of any version is answered with VERSION
-            self.ready = True
+            self.ready = not self.never_ready
             return [self._frame(Version(firmware_version=FIRMWARE_VERSION,
                                         protocol_version=self.protocol_version,
                                         counts_per_turn=self.counts_per_turn))]
+        if self.never_ready:
+            return [self._nak(seq, NakError.NOT_READY)]
         if frame.version != self.protocol_version:
             return [self._nak(seq, NakError.BAD_VERSION)]
         if isinstance(message, Invalid):
@@ -617,6 +621,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument('--protocol-version', type=int, default=PROTOCOL_VERSION,
                         help='protocol version the board claims (a wrong one tests the driver)')
     parser.add_argument('--counts-per-turn', type=int, default=COUNTS_PER_TURN)
+    parser.add_argument('--never-ready', action='store_true',
+                        help='fault: answer HELLO, then NAK NOT_READY to every other frame')
     parser.add_argument('--motor-signs', type=_signs, default=(1, 1, 1, 1),
                         help='motor direction per wheel FL,FR,RL,RR as wired (a mirrored motor is -1)')
     parser.add_argument('--encoder-signs', type=_signs, default=(1, 1, 1, 1),
@@ -639,6 +645,7 @@ def main(argv: list[str] | None = None) -> int:
     board = Board(vehicle, protocol_version=args.protocol_version, counts_per_turn=args.counts_per_turn,
                   motor_signs=args.motor_signs, encoder_signs=args.encoder_signs,
                   battery_mv=args.battery_mv)
+    board.never_ready = args.never_ready
     faults = Faults(drop=args.drop, corrupt=args.corrupt, delay_ms=args.delay_ms,
                     direction=args.direction, silent=args.silent, rng=random.Random(args.seed))
     emulator = Emulator(board, faults, link=args.link, control=args.control)

@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
+from hypothesis import given
+from hypothesis import strategies as st
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 
@@ -225,3 +227,123 @@ def test_wrong_protocol_version_is_an_error_and_nothing_moves(processes, ros_pro
     assert values['commands_sent'] == '0' and values['protocol_version'] == '2'
     assert board.control('stats')['commands'] == 0
     assert board.control('state')['wheel_speeds'] == [0.0] * 4
+
+
+def diagnostic_samples(diagnostics, namespace) -> list[tuple[float, dict[str, str]]]:
+    """(stamp in s, key/values) of every driver status of ``namespace`` so far."""
+    out = []
+    for array in list(diagnostics):
+        for status in array.status:
+            if status.name.startswith(f'/{namespace}/driver_node'):
+                stamp = array.header.stamp.sec + 1e-9 * array.header.stamp.nanosec
+                out.append((stamp, {kv.key: kv.value for kv in status.values} | {'_level': status.level}))
+    return out
+
+
+def test_a_board_rebooted_into_another_protocol_version_stops_the_driver_with_an_error(
+        processes, ros_probe, emulator):
+    board = emulator()
+    joints, diagnostics = start_driver(processes, ros_probe, board, 'reflash')
+    ros_probe.wait_for(lambda: len(joints) > 3, timeout=30.0, what='joint_states')
+    pub = ros_probe.node.create_publisher(JointState, '/reflash/wheel_commands', 10)
+    ros_probe.wait_for_subscribers(pub)
+    drive_until(pub, wheel_command([2.0] * 4), lambda: executed(board)[-1][1] == [2.0] * 4, 'driving')
+    board.control('version 2')  # from here the board NAKs our frames BAD_VERSION, in its own framing
+    board.control('reboot')
+    obeyed = board.control('stats')['commands']
+    # commanding on: the driver must notice the other board at once, not go on "driving"
+    drive_until(pub, wheel_command([2.0] * 4),
+                lambda: link_values(diagnostics, 'reflash').get('link_state') == 'version_mismatch'
+                and link_values(diagnostics, 'reflash')['_level'] == DiagnosticStatus.ERROR,
+                'the version mismatch at ERROR in diagnostics')
+    values = link_values(diagnostics, 'reflash')
+    assert values['protocol_version'] == '2' and int(values['unexpected_frames']) >= 1
+    assert board.control('stats')['commands'] == obeyed  # the new board never obeyed a command
+    ros_probe.wait_for(lambda: max(map(abs, board.control('state')['wheel_speeds'])) < 1e-3,
+                       what='the wheels at rest')
+
+
+def test_a_board_that_refuses_everything_gets_backed_off_handshakes_and_few_log_lines(
+        processes, ros_probe, emulator):
+    board = emulator('--never-ready')
+    _, diagnostics = start_driver(processes, ros_probe, board, 'refuse')
+    pub = ros_probe.node.create_publisher(JointState, '/refuse/wheel_commands', 10)
+    ros_probe.wait_for_subscribers(pub)
+    started = time.monotonic()
+    drive_until(pub, wheel_command([2.0] * 4),
+                lambda: len(diagnostic_samples(diagnostics, 'refuse')) >= 5
+                and int(diagnostic_samples(diagnostics, 'refuse')[-1][1]['handshakes']) >= 3,
+                'four seconds of handshakes with the refusing board', timeout=60.0)
+    samples = diagnostic_samples(diagnostics, 'refuse')
+    (t0, first), (t1, last) = samples[0], samples[-1]
+    # the backoff is capped at 0.5 s: at most two handshakes a second (was one per round trip)
+    assert int(last['handshakes']) - int(first['handshakes']) <= 2.0 * (t1 - t0) + 3
+    assert last['_level'] == DiagnosticStatus.ERROR and 'NOT_READY' in last['fault']
+    assert board.control('stats')['commands'] == 0
+    lines = processes.started[-1][1].read_text().splitlines()
+    assert len(lines) <= 10 + 2.0 * (time.monotonic() - started)  # each kind of line every 5 s
+
+
+@pytest.mark.parametrize(('executable', 'baud'), [
+    ('driver_node', '-1'), ('driver_node', '99999999999'), ('driver_node', '12345'),
+    ('hardware_stack', '0')])
+def test_a_baud_rate_that_is_not_a_standard_one_is_refused_at_start(processes, executable, baud):
+    process = processes.start(executable, '--ros-args', '-p', f'baud:={baud}', '-p', 'port:=/nonexistent')
+    assert process.wait(60) == 2
+    log = processes.started[-1][1].read_text()
+    assert sum('cannot start:' in line for line in log.splitlines()) == 1 and 'baud' in log
+    assert 'Traceback' not in log
+
+
+@given(st.integers(-(2**63), 2**63 - 1))
+def test_only_standard_baud_rates_are_accepted(baud):
+    from nexus_driver.node import STANDARD_BAUD_RATES, check_baud
+
+    if baud in STANDARD_BAUD_RATES:
+        assert check_baud(baud) == baud
+    else:
+        with pytest.raises(ValueError, match='baud'):
+            check_baud(baud)
+
+
+def test_an_exception_in_the_serial_thread_is_reported_retried_with_a_backoff_and_survived(
+        ros_probe, emulator, monkeypatch):
+    """The real DriverNode in this process (its serial thread is the thing under test), the
+    emulator on a real pty; the port's read raises something no handler expects, for a while."""
+    from rclpy.parameter import Parameter
+
+    from nexus_driver import node as driver_module
+
+    failing = {'on': True}
+
+    class FailingPort(driver_module.SerialPort):
+        def read(self) -> bytes:
+            if failing['on']:
+                raise RuntimeError('boom in the serial thread')
+            return super().read()
+
+    monkeypatch.setattr(driver_module, 'SerialPort', FailingPort)
+    board = emulator()
+    diagnostics = ros_probe.collect(DiagnosticArray, '/diagnostics')
+    driver = driver_module.DriverNode(context=ros_probe.context, namespace='boom',
+                                      parameter_overrides=[Parameter('port', value=str(board.link))])
+    try:
+        ros_probe.executor.add_node(driver)
+        ros_probe.wait_for(lambda: int(link_values(diagnostics, 'boom').get('io_errors', 0)) >= 3,
+                           timeout=30.0, what='the serial thread errors in diagnostics')
+        values = link_values(diagnostics, 'boom')
+        assert values['_level'] == DiagnosticStatus.ERROR and 'boom in the serial thread' in values['fault']
+        assert driver._io.is_alive()
+        # backed off: reopened about every 0.5 s at most, never in a tight loop
+        ros_probe.wait_for(lambda: len(diagnostic_samples(diagnostics, 'boom')) >= 4, what='more diagnostics')
+        samples = diagnostic_samples(diagnostics, 'boom')
+        (t0, first), (t1, last) = samples[0], samples[-1]
+        assert int(last['connects']) - int(first['connects']) <= 2.0 * (t1 - t0) + 3
+        failing['on'] = False  # the trouble is over: the same thread drives again
+        ros_probe.wait_for(lambda: link_values(diagnostics, 'boom').get('link_state') == 'ready'
+                           and link_values(diagnostics, 'boom')['_level'] == DiagnosticStatus.OK,
+                           timeout=30.0, what='the driver back to ready and OK')
+    finally:
+        driver.close()
+        ros_probe.executor.remove_node(driver)
+        driver.destroy_node()
