@@ -470,3 +470,48 @@ def test_random_counts_never_move_the_wheels_by_more_than_they_can_turn():
             previous = sample
     # a jumped wheel takes its next count as where it is (no check, no jump): every other frame
     assert link.counters.count_jumps >= 240
+
+
+# ---------------------------------------------------------------- what the node logs
+@given(st.lists(st.tuples(st.sampled_from(['warn', 'error']), st.integers(0, 3), st.integers(0, 10**6),
+                          st.floats(0.0, 0.05)), min_size=1, max_size=300))
+def test_each_kind_of_log_line_passes_at_most_once_per_period_and_none_is_lost_silently(events):
+    """A flood of one kind (numbers in it vary) never logs more than once per period, never hides
+    another kind, and the held-back count says how many were not shown."""
+    from nexus_driver.link import EventThrottle
+
+    throttle, now, shown = EventThrottle(5.0), 0.0, {}
+    offered = {}
+    for level, kind, number, step in events:
+        now += step
+        key = (level, kind)
+        offered[key] = offered.get(key, 0) + 1
+        line = throttle.admit(level, f'kind {"abcd"[kind]}: frame {number} refused', now)
+        if line is not None:
+            shown.setdefault(key, []).append((now, line))
+    for key, lines in shown.items():
+        times = [t for t, _ in lines]
+        assert all(b - a >= 5.0 for a, b in itertools.pairwise(times))
+        held = sum(int(line.split('[')[1].split()[0]) for _, line in lines if '[' in line)
+        assert len(lines) + held <= offered[key]
+    assert set(shown) == set(offered)  # the first of every kind always shows
+
+
+def test_an_io_failure_is_a_fault_until_a_command_is_acked_and_reconnects_back_off():
+    link = driving_link()
+    link.io_failed(1.0, 'RuntimeError: boom')
+    assert link.state is LinkState.DISCONNECTED and 'boom' in link.fault
+    now = 1.0
+    waits = []
+    for _ in range(5):  # the failure repeats right after every open
+        due = link.next_deadline(now)
+        waits.append(round(due - now, 9))
+        now = due
+        link.connected(now)
+        link.io_failed(now, 'RuntimeError: boom')
+    assert waits == [0.1, 0.2, 0.4, 0.5, 0.5]
+    link.connected(now)
+    link.receive(encode_frame(VERSION, 0), now)
+    assert link.fault  # READY again, but not proven until the board obeys
+    link.receive(encode_frame(Ack(link._command_seqs[-1]), 1), now)
+    assert link.fault == ''
