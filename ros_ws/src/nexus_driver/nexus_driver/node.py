@@ -231,6 +231,8 @@ class DriverNode(Node):
             _drain(self.link.events)  # the disconnect's own warning: the error below says it all
         self._log('error', f'serial thread error ({reason}); reopening {self.port_path} after a backoff '
                            f'[{self.io_errors} so far]')
+        # the link's backoff paces the reopening; this pause also paces a failure outside that path
+        self._stop.wait(self.link.config.backoff_initial)
 
     def _io_step(self) -> None:
         """One turn of the serial thread: open the port when due, or read, answer and publish."""
