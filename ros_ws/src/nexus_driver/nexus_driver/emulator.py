@@ -17,6 +17,7 @@ connection, answered with one JSON line): ``drop P``, ``corrupt P`` (per byte, b
 and streams nothing, but keeps running), ``reboot`` (counts and board time reset, HELLO required
 again), ``version N`` (claim protocol version N), ``stats``, ``executed`` (the commands the board
 actually obeyed), ``state`` (board time, wheel speeds, counts). SIGUSR1 reboots, SIGUSR2 toggles silence.
+``--never-ready`` (start only): a broken board that answers HELLO, then NAKs NOT_READY to everything.
 """
 
 from __future__ import annotations
