@@ -183,6 +183,7 @@ class Link:
         self._first_version: Version | None = None  # what the board said at this run's first handshake
         self._command_seqs: deque[int] = deque(maxlen=16)  # recent motion commands, to match ACKs
         self._session_acked = False  # the board ACKed a motion command since the last HELLO
+        self._hello_waiting = False  # a re-handshake waits for its backoff: no HELLO of it sent yet
 
     # ---------------------------------------------------------------- connection management
     def connect_due(self, now: float) -> bool:
@@ -240,7 +241,8 @@ class Link:
             for counter in self._counts:
                 counter.rebase()
         self._last_rx = now
-        if hello_at is not None and hello_at > now:
+        self._hello_waiting = hello_at is not None and hello_at > now
+        if self._hello_waiting:
             self._next_hello = hello_at
             return []
         self._next_hello = now + self.config.hello_interval
@@ -280,6 +282,7 @@ class Link:
         out: list[bytes] = []
         if self.state is LinkState.HANDSHAKE and now >= self._next_hello:
             self._next_hello = now + self.config.hello_interval
+            self._hello_waiting = False
             out.append(self._frame(Hello()))
         elif self.state is LinkState.VERSION_MISMATCH and now >= self._next_hello:
             self._next_hello = now + self.config.mismatch_hello_interval
@@ -401,8 +404,8 @@ class Link:
             self.board_version = message
             return []
         assert message is not None
-        if self.state in (LinkState.READY, LinkState.VERSION_MISMATCH):
-            return []  # a duplicate answer to a retried HELLO; a mismatch stays latched
+        if self.state in (LinkState.READY, LinkState.VERSION_MISMATCH) or self._hello_waiting:
+            return []  # a duplicate answer to a retried (or earlier) HELLO; a mismatch stays latched
         if int(message.counts_per_turn) <= 0:  # (the state is not VERSION_MISMATCH here: see above)
             self._latch(now, f'board reports {message.counts_per_turn} counts per turn: NOT driving')
             return []

@@ -401,11 +401,13 @@ def test_the_backoff_ends_when_the_board_obeys_again():
     assert decode(link.receive(encode_frame(Nak(2, NakError.NOT_READY), 2), 0.1)) == [Hello()]
     link.receive(encode_frame(VERSION, 3), 0.101)
     assert decode(link.receive(encode_frame(Nak(6, NakError.NOT_READY), 4), 0.102)) == []
+    # a late VERSION (the answer to an earlier HELLO) while the next HELLO waits: no session from it
+    assert decode(link.receive(encode_frame(VERSION, 5), 0.15)) == [] and link.state is LinkState.HANDSHAKE
     assert Hello() in decode(link.poll(0.2 + 1e-6)) and link.fault
-    link.receive(encode_frame(VERSION, 5), 0.21)
-    link.receive(encode_frame(Ack(8), 6), 0.211)  # the session's zero command (seq 8) obeyed
+    link.receive(encode_frame(VERSION, 6), 0.21)
+    link.receive(encode_frame(Ack(8), 7), 0.211)  # the session's zero command (seq 8) obeyed
     assert link.fault == ''
-    assert decode(link.receive(encode_frame(Nak(9, NakError.NOT_READY), 7), 0.3)) == [Hello()]
+    assert decode(link.receive(encode_frame(Nak(9, NakError.NOT_READY), 8), 0.3)) == [Hello()]
 
 
 # ---------------------------------------------------------------- impossible encoder motion
