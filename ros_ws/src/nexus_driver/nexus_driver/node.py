@@ -29,6 +29,7 @@ from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
 from mecanum_kinematics import MecanumGeometry, WheelOdometry, limit_wheel_speeds
+from mecanum_kinematics.joint_commands import MAX_COMMAND_SPEED, checked_values, pick_joints
 from mecanum_kinematics.node import JOINT_NAMES, construct_or_exit, run_until_shutdown
 from mecanum_kinematics.ros_odometry import OdometryPublisher, odometry_message
 from mecanum_kinematics.ros_parameters import (
@@ -39,10 +40,19 @@ from mecanum_kinematics.ros_parameters import (
 )
 from mecanum_kinematics.ros_parameters import parameter_descriptor as describe
 
-from .link import Link, LinkConfig, LinkState, WheelFeedback
+from .link import EventThrottle, Link, LinkConfig, LinkState, WheelFeedback
 from .protocol import MAX_WHEEL_SPEED, MIN_STREAM_PERIOD_MS, StatusFlag
 
 THROTTLE_S = 5.0
+STANDARD_BAUD_RATES = tuple(serial.Serial.BAUDRATES)  # what termios sets on every Linux port
+
+
+def check_baud(value: object) -> int:
+    """``value`` if it is one of the standard baud rates, else ValueError (a start error)."""
+    if isinstance(value, bool) or not isinstance(value, int) or value not in STANDARD_BAUD_RATES:
+        raise ValueError(f'baud must be a standard rate ({", ".join(map(str, STANDARD_BAUD_RATES))}; '
+                         f'the firmware uses 115200), got {value!r}')
+    return value
 
 
 class SerialPort:
@@ -72,7 +82,8 @@ class DriverNode(Node):
         super().__init__('driver_node', **kwargs)
         declare = self.declare_parameter
         declare('port', '/dev/ttyUSB0', describe('serial device of the board', read_only=True))
-        declare('baud', 115200, describe('baud rate (the firmware uses 115200)', read_only=True))
+        declare('baud', 115200, describe('baud rate, a standard one (the firmware uses 115200)',
+                                         read_only=True))
         declare('wheel_radius', 0.05, describe('wheel radius R (m), Table 4.2'))
         declare('half_track', 0.18, describe('l: centre of mass to each wheel plane (m)'))
         declare('rho_front', 0.2, describe('rho2: centre of mass to the front axle (m)'))
@@ -85,6 +96,8 @@ class DriverNode(Node):
         # the board streams at most every MIN_STREAM_PERIOD_MS (10 ms) and refuses faster
         declare('feedback_rate', 50.0, describe('FEEDBACK rate asked of the board (Hz)', 1.0,
                                                    1000.0 / MIN_STREAM_PERIOD_MS, read_only=True))
+        declare('max_command_speed', MAX_COMMAND_SPEED,
+                describe('wheel_commands beyond this (rad/s) are rejected (zero sent), as sim_node does'))
         declare('cmd_timeout', 0.5, describe('a wheel command older than this (s) is sent as zero'))
         declare('wheel_signs', [1, 1, 1, 1],
                 describe('+1/-1 per wheel FL FR RL RR: board motor direction of a forward wheel'))
@@ -101,9 +114,9 @@ class DriverNode(Node):
 
         self._lock = threading.Lock()
         self._cached: dict = {}
-        for name in ('max_wheel_speed', 'cmd_timeout', 'wheel_signs', 'encoder_signs', 'wheel_joint_names',
-                     'odom_frame_id', 'base_frame_id', 'publish_tf', 'pose_covariance_diagonal',
-                     'twist_covariance_diagonal'):
+        for name in ('max_wheel_speed', 'max_command_speed', 'cmd_timeout', 'wheel_signs', 'encoder_signs',
+                     'wheel_joint_names', 'odom_frame_id', 'base_frame_id', 'publish_tf',
+                     'pose_covariance_diagonal', 'twist_covariance_diagonal'):
             self._cached[name] = self.get_parameter(name).value
         self.geometry = self._check_updates(start_values(self))
         self.odometry = WheelOdometry(self.geometry)
@@ -121,8 +134,10 @@ class DriverNode(Node):
         self.create_timer(1.0, self._publish_diagnostics)
 
         self.port_path = self.get_parameter('port').value
-        self.baud = int(self.get_parameter('baud').value)
+        self.baud = check_baud(self.get_parameter('baud').value)
         self._port: SerialPort | None = None
+        self._throttle = EventThrottle(THROTTLE_S)
+        self.io_errors = 0  # exceptions in the serial thread (each reported, the port reopened)
         self._stop = threading.Event()
         self._io = threading.Thread(target=self._io_loop, name='nexus_io', daemon=True)
         self._io.start()
@@ -137,7 +152,7 @@ class DriverNode(Node):
     def _check_updates(self, updates: dict[str, object]) -> MecanumGeometry:
         """The geometry with ``updates`` applied; ValueError naming the first invalid value."""
         geometry = geometry_from_parameters(self, updates)
-        check_positive(updates, ('max_wheel_speed', 'cmd_timeout'))
+        check_positive(updates, ('max_wheel_speed', 'max_command_speed', 'cmd_timeout'))
         for name in ('wheel_signs', 'encoder_signs'):
             if name in updates:
                 self._check_signs(updates[name], name)
@@ -162,81 +177,103 @@ class DriverNode(Node):
 
     # --- commands ---------------------------------------------------------------------------
     def _on_wheel_commands(self, msg: JointState) -> None:
-        names = self._cached['wheel_joint_names']
+        limit = float(self._cached['max_command_speed'])
         if msg.name:
-            index = {name: i for i, name in enumerate(msg.name)}
-            if not all(name in index and index[name] < len(msg.velocity) for name in names):
-                self._reject('wheel_commands without a velocity for every wheel joint')
-                return
-            speeds = np.array([msg.velocity[index[name]] for name in names], dtype=float)
+            speeds = pick_joints(msg, 'velocity', self._cached['wheel_joint_names'], limit)
         elif len(msg.velocity) == 4:  # unnamed: FL, FR, RL, RR
-            speeds = np.array(msg.velocity, dtype=float)
+            speeds = checked_values(msg.velocity, 'velocity', limit)
         else:
-            self._reject('wheel_commands without joint names and not 4 velocities')
+            speeds = 'no joint names and not 4 velocities'
+        if isinstance(speeds, str):
+            self._reject(speeds)
             return
-        if not np.all(np.isfinite(speeds)):
-            self._reject('non-finite wheel speed: sending zero')
-            with self._lock:
-                self.link.set_command([math.nan] * 4, time.monotonic())  # counted; zero is sent
-            return
-        limit = min(float(self._cached['max_wheel_speed']), MAX_WHEEL_SPEED)
-        board = limit_wheel_speeds(speeds, limit) * np.asarray(self._cached['wheel_signs'], dtype=float)
+        # within the command limit: scaled by one factor to what the wheels (and the board) can do
+        drive_limit = min(float(self._cached['max_wheel_speed']), MAX_WHEEL_SPEED)
+        board = limit_wheel_speeds(speeds, drive_limit) * np.asarray(self._cached['wheel_signs'], dtype=float)
         with self._lock:
             self.link.set_command(board, time.monotonic())
 
     def _reject(self, reason: str) -> None:
+        """A bad wheel command: the wheels get zero (never the previous command), counted, logged."""
+        with self._lock:
+            self.link.reject_command(time.monotonic())
         self.rejected_messages += 1
-        self.get_logger().warning(f'{reason} [{self.rejected_messages} rejected so far]',
+        self.get_logger().warning(f'wheel_commands rejected ({reason}): sending zero '
+                                  f'[{self.rejected_messages} rejected so far]',
                                   throttle_duration_sec=THROTTLE_S)
 
     # --- the port ---------------------------------------------------------------------------
     def _io_loop(self) -> None:
         while not self._stop.is_set():
-            now = time.monotonic()
-            if self._port is None:
-                with self._lock:
-                    due = self.link.connect_due(now)
-                    wait = max(0.0, self.link.next_deadline(now) - now)
-                if not due:
-                    self._stop.wait(min(wait, 0.05))
-                    continue
-                try:
-                    self._port = SerialPort(self.port_path, self.baud)
-                except (OSError, serial.SerialException) as error:
-                    with self._lock:
-                        self.link.connect_failed(now)
-                    self.get_logger().warning(f'cannot open {self.port_path}: {error}; retrying',
-                                              throttle_duration_sec=THROTTLE_S)
-                    continue
-                with self._lock:
-                    out = self.link.connected(time.monotonic())
-                self.get_logger().info(f'opened {self.port_path}; handshaking')
-                self._write(out)
-                continue
-            with self._lock:
-                timeout = min(max(0.0, self.link.next_deadline(now) - now), 0.05)
             try:
-                readable, _, _ = select.select([self._port.fd], [], [], timeout)
-                data = self._port.read() if readable else b''
-            except (OSError, ValueError, serial.SerialException) as error:
-                self._lost(str(error))
-                continue
-            with self._lock:
-                out = self.link.receive(data, time.monotonic()) if data else []
-                out += self.link.poll(time.monotonic())
-                samples = _drain(self.link.feedback)
-                events = _drain(self.link.events)
-            self._write(out)
-            for level, text in events:
-                self._log(level, text)
-            for sample in samples:
-                self._publish_feedback(sample)
+                self._io_step()
+            except Exception as error:  # whatever it is: reported, the port reopened
+                self._io_failed(error)
         if self._port is not None:
             with self._lock:
                 out = self.link.shutdown(time.monotonic())
             self._write(out)
             self._port.close()
             self._port = None
+
+    def _io_failed(self, error: Exception) -> None:
+        """An exception in the serial thread: its reason in the log (throttled) and diagnostics,
+        the port closed and reopened after the link's backoff; the thread goes on."""
+        if self._stop.is_set():
+            return  # shutting down: the context may be gone under a publish
+        reason = f'{type(error).__name__}: {error}'
+        self.io_errors += 1
+        if self._port is not None:
+            self._port.close()
+            self._port = None
+        with self._lock:
+            self.link.io_failed(time.monotonic(), reason)
+            _drain(self.link.events)  # the disconnect's own warning: the error below says it all
+        self._log('error', f'serial thread error ({reason}); reopening {self.port_path} after a backoff '
+                           f'[{self.io_errors} so far]')
+        # the link's backoff paces the reopening; this pause also paces a failure outside that path
+        self._stop.wait(self.link.config.backoff_initial)
+
+    def _io_step(self) -> None:
+        """One turn of the serial thread: open the port when due, or read, answer and publish."""
+        now = time.monotonic()
+        if self._port is None:
+            with self._lock:
+                due = self.link.connect_due(now)
+                wait = max(0.0, self.link.next_deadline(now) - now)
+            if not due:
+                self._stop.wait(min(wait, 0.05))
+                return
+            try:
+                self._port = SerialPort(self.port_path, self.baud)
+            except (OSError, serial.SerialException) as error:
+                with self._lock:
+                    self.link.connect_failed(now)
+                self._log('warn', f'cannot open {self.port_path}: {error}; retrying')
+                return
+            with self._lock:
+                out = self.link.connected(time.monotonic())
+            self._log('info', f'opened {self.port_path}; handshaking')
+            self._write(out)
+            return
+        with self._lock:
+            timeout = min(max(0.0, self.link.next_deadline(now) - now), 0.05)
+        try:
+            readable, _, _ = select.select([self._port.fd], [], [], timeout)
+            data = self._port.read() if readable else b''
+        except (OSError, ValueError, serial.SerialException) as error:
+            self._lost(str(error))
+            return
+        with self._lock:
+            out = self.link.receive(data, time.monotonic()) if data else []
+            out += self.link.poll(time.monotonic())
+            samples = _drain(self.link.feedback)
+            events = _drain(self.link.events)
+        self._write(out)
+        for level, text in events:
+            self._log(level, text)
+        for sample in samples:
+            self._publish_feedback(sample)
 
     def _write(self, frames: list[bytes]) -> None:
         if not frames or self._port is None:
@@ -257,13 +294,17 @@ class DriverNode(Node):
             self._log(level, text)
 
     def _log(self, level: str, text: str) -> None:
+        """Serial thread only. Each kind of line at most every THROTTLE_S (EventThrottle)."""
+        line = self._throttle.admit(level, text, time.monotonic())
+        if line is None:
+            return
         logger = self.get_logger()
         if level == 'error':
-            logger.error(text, throttle_duration_sec=THROTTLE_S)
+            logger.error(line)
         elif level == 'warn':
-            logger.warning(text, throttle_duration_sec=1.0)
+            logger.warning(line)
         else:
-            logger.info(text)
+            logger.info(line)
 
     # --- feedback ---------------------------------------------------------------------------
     def _publish_feedback(self, sample: WheelFeedback) -> None:
@@ -297,9 +338,13 @@ class DriverNode(Node):
             values.update({f'decoder_{k}': str(v) for k, v in self.link.decoder_counters().items()})
             last = self.link.last_feedback
             values['link_state'] = self.link.state.value
+            values['fault'] = self.link.fault
             version = self.link.board_version
+            jumps = self.link.counters.count_jumps
         values['rejected_messages'] = str(self.rejected_messages)
-        values['odometry_rejected_samples'] = str(self.odometry.rejected)
+        values['io_errors'] = str(self.io_errors)
+        # FEEDBACKs the link dropped for impossible count jumps never reached the odometry: its rejects
+        values['odometry_rejected_samples'] = str(self.odometry.rejected + jumps)
         values['port'] = self.port_path
         if version is not None:
             values['firmware_version'] = str(version.firmware_version)
@@ -320,7 +365,11 @@ class DriverNode(Node):
         flags = int(values.get('status_flags', '0'))
         if state == LinkState.VERSION_MISMATCH.value:
             status.level = DiagnosticStatus.ERROR
-            status.message = 'protocol version mismatch: not driving (flash matching firmware)'
+            status.message = (values['fault']
+                              or 'protocol version mismatch: not driving (flash matching firmware)')
+        elif values['fault']:  # until the board ACKs a motion command again
+            status.level = DiagnosticStatus.ERROR
+            status.message = f'{values["fault"]} (link {state}: not driving until the board obeys again)'
         elif state != LinkState.READY.value:
             status.level = DiagnosticStatus.WARN
             status.message = f'link {state}: not driving'
