@@ -13,8 +13,8 @@ relies on, checked against A.R.T.'s public DTrackSDK (``DTrackParser.cpp``, ``DT
 - ``6di <n> [id st err][sx sy sz][b0 .. b8]`` x n: hybrid (optical-inertial) bodies; ``st`` 0 means not
   tracked, 1 inertial only, 2 optical and inertial (DTrackSDK ``DTrack_Inertial_Type_d::st``);
 - ``ts2 <sec> <usec> [<latency_usec>]`` (newer DTrack): timestamp as seconds and microseconds; the
-  third value (latency) is taken as documented in docs/design.md#dtrack2-output but could NOT be confirmed in the SDK
-  sources searched, so it is optional here;
+  third value (latency) is taken as documented in docs/design.md#dtrack2-output but could NOT be
+  confirmed in the SDK sources searched, so it is optional here;
 - unknown line types are skipped (DTrackParser::parseLine returns true for them), extra values inside
   a block are ignored (``string_get_block``: "ignore additional data inside the block").
 

@@ -6,8 +6,8 @@ handshake before anything else is accepted, ACK/NAK, FEEDBACK streaming at the p
 SET_STREAM, the 250 ms command watchdog (motors stop, status flag), ESTOP/CLEAR, SET_PWM, SET_PID.
 The four motors, their speed loop and the vehicle are ``mecanum_dynamics_sim.drive.DrivenVehicle``;
 the encoders are quantised from the simulated wheel angles (3072 counts per turn as the firmware's x4
-decoding of the 12 CPR encoders behind the 64:1 gearbox, docs/design.md#nexus-10011-kit; ``--counts-per-turn 768`` for
-single-edge counting), so counts, speeds and motion agree physically.
+decoding of the 12 CPR encoders behind the 64:1 gearbox, docs/design.md#nexus-10011-kit;
+``--counts-per-turn 768`` for single-edge counting), so counts, speeds and motion agree physically.
 
 Only protocol bytes (``protocol.encode_frame``) are ever written to the pty; logs go to stderr.
 
@@ -71,7 +71,8 @@ from .protocol import (
     encode_frame,
 )
 
-# 12 CPR encoders before the 64:1 gearbox (docs/design.md#nexus-10011-kit) are 768 edges of one channel per wheel turn;
+# 12 CPR encoders before the 64:1 gearbox (docs/design.md#nexus-10011-kit) are 768 edges of one
+# channel per wheel turn;
 # the firmware decodes both channels on both edges (x4), as does the emulator by default.
 COUNTS_PER_TURN = 4 * 12 * 64
 WATCHDOG_S = COMMAND_TIMEOUT_MS / 1000.0  # no valid motion command for 250 ms -> motors stop
