@@ -20,10 +20,10 @@
   <exec_depend>mecanum_dynamics_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <!-- rosbags has no rosdep key: pip install rosbags (docker/Dockerfile does it) -->
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>python3-yaml</test_depend>
   <test_depend>python3-hypothesis</test_depend>
   <test_depend>diagnostic_msgs</test_depend>
 

@@ -4,21 +4,37 @@ Pure core (no rclpy). The bytes are CDR exactly as rclpy/DDS produced them (raw 
 module never encodes or decodes a message. Bags are rosbag2 metadata version 9 with sqlite3 or mcap
 storage, each topic registered with its type, 'ros2msg' definition, RIHS01 type hash and the offered
 QoS profiles, which is what `ros2 bag info/play` of a stock Jazzy install read.
+
+Written bags are synced to disk every flush interval and their metadata.yaml rewritten each time
+(bagstore), so a killed recording stays a readable bag; reading first mends what a kill during a
+sync can leave (``recover_bag``).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator, Sequence
+import math
+import os
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
+from io import BytesIO
 from pathlib import Path
+from typing import ClassVar
 
+import yaml
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import Reader, Writer
 from rosbags.rosbag2.enums import StoragePlugin
+from rosbags.rosbag2.metadata import dump_qos_v9
+from rosbags.rosbag2.storage_mcap import read_string
 
+from .bagstore import ROS_DISTRO, McapStorage, Sqlite3Storage, repair_mcap, repair_sqlite3, storage_kind
 from .msgtypes import MessageType, message_type
 
 STORAGES = {'sqlite3': StoragePlugin.SQLITE3, 'mcap': StoragePlugin.MCAP}
+FLUSH_INTERVAL_S = 1.0  # a killed recording loses at most about this much
 _INFINITE_NS = 2**62  # rmw reports "infinite" durations as huge values; the bag stores "default"
 
 
@@ -48,38 +64,149 @@ def make_qos(*, history: int = 1, depth: int = 10, reliability: int = 1, durabil
         avoid_ros_namespace_conventions=bool(avoid_ros_namespace_conventions))
 
 
-class BagWriter:
-    """A rosbag2 bag being written; topics are added once, messages appended in any order."""
+class BagError(Exception):
+    """A bag that cannot be read as asked: missing, damaged, or without the wanted topics."""
 
-    def __init__(self, path: Path | str, storage: str = 'mcap') -> None:
+
+class _Writer(Writer):
+    """rosbags' Writer with the storages of bagstore (synced to disk, Jazzy's metadata)."""
+
+    STORAGE_PLUGINS: ClassVar = {StoragePlugin.SQLITE3: Sqlite3Storage, StoragePlugin.MCAP: McapStorage}
+
+
+@dataclass(frozen=True)
+class TopicRecord:
+    """One topic of a bag as metadata.yaml lists it."""
+
+    name: str
+    msgtype: str
+    offered_qos: tuple[Qos, ...]
+    type_hash: str
+    message_count: int
+
+
+def bag_info(storage: str, file_name: str, topics: Sequence[TopicRecord], first_ns: int,
+             last_ns: int) -> dict:
+    """The ``rosbag2_bagfile_information`` of a version 9 bag with one storage file."""
+    count = sum(t.message_count for t in topics)
+    start = first_ns if count else 2**63 - 1
+    duration = max(0, last_ns - first_ns) if count else 0
+    return {
+        'version': 9,
+        'storage_identifier': storage,
+        'relative_file_paths': [file_name],
+        'duration': {'nanoseconds': duration},
+        'starting_time': {'nanoseconds_since_epoch': start},
+        'message_count': count,
+        'topics_with_message_count': [
+            {'topic_metadata': {'name': t.name, 'type': t.msgtype, 'serialization_format': 'cdr',
+                                'offered_qos_profiles': dump_qos_v9(list(t.offered_qos)),
+                                'type_description_hash': t.type_hash},
+             'message_count': t.message_count}
+            for t in topics],
+        'compression_format': '',
+        'compression_mode': '',
+        'files': [{'path': file_name, 'starting_time': {'nanoseconds_since_epoch': start},
+                   'duration': {'nanoseconds': duration}, 'message_count': count}],
+        'custom_data': None,
+        'ros_distro': ROS_DISTRO,
+    }
+
+
+def write_metadata(path: Path, info: dict) -> None:
+    """metadata.yaml, replaced atomically (a reader or a kill never sees half a file)."""
+    text = yaml.safe_dump({'rosbag2_bagfile_information': info}, sort_keys=False)
+    temporary = path / 'metadata.yaml.tmp'
+    with temporary.open('w', encoding='utf8') as handle:
+        handle.write(text)
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(temporary, path / 'metadata.yaml')
+
+
+class BagWriter:
+    """A rosbag2 bag being written; topics are added once, messages appended in any order.
+
+    Every ``flush_interval`` seconds (checked on each write and by ``flush_if_due``) the storage
+    file is synced and metadata.yaml rewritten, so a recording killed at any moment is a readable
+    bag holding all but the last interval. Thread-safe (one lock around the storage)."""
+
+    def __init__(self, path: Path | str, storage: str = 'mcap', *,
+                 flush_interval: float = FLUSH_INTERVAL_S,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         if storage not in STORAGES:
             raise ValueError(f'storage must be one of {sorted(STORAGES)}, not {storage!r}')
+        if not (math.isfinite(flush_interval) and flush_interval > 0.0):
+            raise ValueError(f'the flush interval must be a positive number of seconds, '
+                             f'not {flush_interval!r}')
         self.path = Path(path)
-        self._writer = Writer(self.path, version=9, storage_plugin=STORAGES[storage])
+        self.storage = storage
+        self.flush_interval = float(flush_interval)
+        self._clock = clock
+        self._lock = threading.Lock()
+        self._writer = _Writer(self.path, version=9, storage_plugin=STORAGES[storage])
         self._writer.open()
         self._connections: dict[str, object] = {}
         self.counts: dict[str, int] = {}
+        self._flush()  # metadata.yaml from the start: readable even if killed in the first interval
 
     def add_topic(self, topic: str, msgtype: str | MessageType, qos: Sequence[Qos] = ()) -> None:
-        if topic in self._connections:
-            return
-        info = msgtype if isinstance(msgtype, MessageType) else message_type(msgtype)
-        self._connections[topic] = self._writer.add_connection(
-            topic, info.name, msgdef=info.definition, rihs01=info.rihs01,
-            serialization_format='cdr', offered_qos_profiles=list(qos))
-        self.counts[topic] = 0
+        with self._lock:
+            if topic in self._connections:
+                return
+            info = msgtype if isinstance(msgtype, MessageType) else message_type(msgtype)
+            self._connections[topic] = self._writer.add_connection(
+                topic, info.name, msgdef=info.definition, rihs01=info.rihs01,
+                serialization_format='cdr', offered_qos_profiles=list(qos))
+            self.counts[topic] = 0
 
     def has_topic(self, topic: str) -> bool:
         return topic in self._connections
 
     def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
-        self._writer.write(self._connections[topic], int(stamp_ns), bytes(data))
-        self.counts[topic] += 1
+        with self._lock:
+            self._writer.write(self._connections[topic], int(stamp_ns), bytes(data))
+            self.counts[topic] += 1
+            self._flush_if_due()
+
+    def flush_if_due(self) -> None:
+        with self._lock:
+            if self._writer is not None:
+                self._flush_if_due()
+
+    def flush(self) -> None:
+        with self._lock:
+            if self._writer is not None:
+                self._flush()
+
+    def _flush_if_due(self) -> None:
+        if self._clock() - self._flushed_at >= self.flush_interval:
+            self._flush()
+
+    def _info(self) -> dict:
+        writer = self._writer
+        topics = [TopicRecord(c.topic, c.msgtype, tuple(c.ext.offered_qos_profiles), c.digest,
+                              writer.counts[c.id]) for c in writer.connections]
+        return bag_info(self.storage, writer.storage.path.name, topics, writer.min_timestamp,
+                        writer.max_timestamp)
+
+    def _flush(self, *, last: bool = False) -> None:
+        info = self._info()
+        serialized = yaml.safe_dump(info, sort_keys=False)  # the copy inside the storage file
+        if last:
+            self._writer.storage.close(9, serialized)
+        else:
+            self._writer.storage.sync(serialized)
+        write_metadata(self.path, info)
+        self._flushed_at = self._clock()
 
     def close(self) -> None:
-        if self._writer is not None:
-            self._writer.close()
-            self._writer = None
+        """Finish the bag; safe to call twice."""
+        with self._lock:
+            if self._writer is not None:
+                self._flush(last=True)
+                self._writer.storage = None
+                self._writer = None
 
     def __enter__(self) -> BagWriter:
         return self
@@ -97,19 +224,109 @@ def write_bag(path: Path | str, messages: Iterable[BagMessage], storage: str = '
     return Path(path)
 
 
+def _storage_files(path: Path) -> list[Path]:
+    return sorted(p for p in path.iterdir() if p.suffix in ('.mcap', '.db3') and p.is_file())
+
+
+def reindex(path: Path | str, storage_file: Path | str) -> dict:
+    """Rebuild metadata.yaml from the storage file alone (what ``ros2 bag reindex`` does)."""
+    path, storage_file = Path(path), Path(storage_file)
+    kind = storage_kind(storage_file)
+    with Reader(storage_file) as reader:
+        channels = getattr(reader.storage, 'channels', {})  # MCAP: the channel metadata holds the hash
+        topics = [TopicRecord(c.topic, c.msgtype, tuple(c.ext.offered_qos_profiles),
+                              c.digest or _channel_hash(channels.get(c.id)), c.msgcount)
+                  for c in reader.connections]
+        first, last = reader.start_time, reader.end_time - 1
+    info = bag_info(kind or '', storage_file.name, topics, first, last)
+    write_metadata(path, info)
+    return info
+
+
+def _channel_hash(channel: object) -> str:
+    metadata = getattr(channel, 'metadata', b'') or b''
+    stream = BytesIO(metadata)
+    while stream.tell() < len(metadata):
+        key, value = read_string(stream), read_string(stream)
+        if key == 'topic_type_hash':
+            return value
+    return ''
+
+
+def recover_bag(path: Path | str) -> list[str]:
+    """Mend a bag that a killed recorder left behind; what was done (nothing for a finished bag).
+
+    A torn MCAP tail is cut at the last whole record and closed with a footer, an unfinished SQLite
+    transaction rolled back, and metadata.yaml rebuilt from the storage file when it is missing or
+    the storage needed mending (as ``ros2 bag reindex``)."""
+    path = Path(path)
+    if not path.is_dir():
+        return []
+    files = _storage_files(path)
+    done = []
+    for storage_file in files:
+        kind = storage_kind(storage_file)
+        if kind == 'mcap' and repair_mcap(storage_file):
+            done.append(f'{storage_file.name}: torn end cut off, footer written')
+        elif kind == 'sqlite3' and repair_sqlite3(storage_file):
+            done.append(f'{storage_file.name}: unfinished transaction rolled back')
+    if len(files) == 1 and (done or not (path / 'metadata.yaml').exists()):
+        reindex(path, files[0])
+        done.append('metadata.yaml rebuilt from the storage file')
+    return done
+
+
+def _check_storage(path: Path) -> None:
+    """The storage files are what metadata.yaml says they are (a mismatch would read as empty)."""
+    try:
+        info = yaml.safe_load((path / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+        declared, names = str(info['storage_identifier']), [str(n) for n in info['relative_file_paths']]
+    except (OSError, yaml.YAMLError, KeyError, TypeError, IndexError):
+        return  # the Reader says what is wrong with the metadata
+    for name in names:
+        storage_file = path / Path(name).name
+        kind = storage_kind(storage_file)
+        if storage_file.exists() and kind != declared:
+            raise BagError(f'metadata.yaml says storage {declared!r}, but {storage_file.name} is '
+                           f'{"an " + kind + " file" if kind else "neither an MCAP nor an SQLite file"}')
+
+
+@contextmanager
+def open_bag(path: Path | str) -> Iterator[Reader]:
+    """An open rosbags Reader of a bag, mended first if a recording was killed; BagError for
+    anything wrong with the bag (missing, damaged, not what its metadata says)."""
+    path = Path(path)
+    try:
+        recover_bag(path)
+        if path.is_dir():
+            _check_storage(path)
+        with Reader(path) as reader:
+            yield reader
+    except (BagError, GeneratorExit):
+        raise
+    except Exception as error:  # a damaged file can make the parsers raise anything
+        raise BagError(f'{type(error).__name__}: {error}') from error
+
+
 def bag_topics(path: Path | str) -> dict[str, str]:
     """topic → message type of a bag."""
-    with Reader(Path(path)) as reader:
+    with open_bag(path) as reader:
         return {c.topic: c.msgtype for c in reader.connections}
 
 
 def read_bag(path: Path | str, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
-    """The messages of a bag in time order (optionally only some topics)."""
+    """The messages of a bag in time order; with ``topics`` only those (BagError when none of them
+    is in the bag: an empty selection never means "everything")."""
     wanted = None if topics is None else set(topics)
-    with Reader(Path(path)) as reader:
+    with open_bag(path) as reader:
         connections = [c for c in reader.connections if wanted is None or c.topic in wanted]
-        for connection, stamp, data in reader.messages(connections=connections):
-            yield BagMessage(connection.topic, connection.msgtype, int(stamp), bytes(data))
+        if wanted is not None and not connections:
+            present = ', '.join(sorted({c.topic for c in reader.connections})) or 'no topics'
+            asked = ', '.join(sorted(wanted)) or 'no topics'
+            raise BagError(f'none of the topics asked for ({asked}) is in the bag; it has {present}')
+        if connections:
+            for connection, stamp, data in reader.messages(connections=connections):
+                yield BagMessage(connection.topic, connection.msgtype, int(stamp), bytes(data))
 
 
 def deserialize_all(path: Path | str,

@@ -23,9 +23,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import QosDurability, QosReliability
-from rosbags.rosbag2 import Reader, ReaderError
 
-from .bagio import read_bag
+from .bagio import BagError, open_bag, read_bag, recover_bag
 from .msgtypes import import_message
 from .playback import Scheduled, check_rate, parse_remaps, passes, schedule
 from .record_node import interrupt
@@ -34,7 +33,7 @@ from .record_node import interrupt
 def recorded_qos(path: str) -> dict[str, QoSProfile]:
     """topic → the QoS to publish it with, from the bag's offered_qos_profiles."""
     out: dict[str, QoSProfile] = {}
-    with Reader(path) as reader:
+    with open_bag(path) as reader:
         for connection in reader.connections:
             offered = list(getattr(connection.ext, 'offered_qos_profiles', []) or [])
             best_effort = any(q.reliability == QosReliability.BEST_EFFORT for q in offered)
@@ -103,17 +102,29 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     return args
 
 
+def load_plan(args: argparse.Namespace) -> tuple[list[Scheduled], dict[str, QoSProfile]]:
+    """The playback plan and QoS; BagError/LookupError/ValueError say why there is nothing to play."""
+    for note in recover_bag(args.bag):
+        print(f'bag_play: {args.bag} was not closed (killed recording): {note}', file=sys.stderr, flush=True)
+    topics = None if args.topics is None else ['/' + t.lstrip('/') for t in args.topics]
+    plan = schedule(read_bag(args.bag, topics), rate=args.rate, start_offset=args.start_offset,
+                    remaps=args.remaps)
+    if not plan:
+        raise BagError('nothing to play: the bag has no messages')
+    missing = sorted(set(topics or ()) - {item.message.topic for item in plan})
+    if missing:
+        print(f'bag_play: not in the bag (not played): {", ".join(missing)}', file=sys.stderr, flush=True)
+    for msgtype in {item.message.msgtype for item in plan}:
+        import_message(msgtype)
+    return plan, recorded_qos(args.bag)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv if argv is None else argv)
     args = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    topics = None if args.topics is None else ['/' + t.lstrip('/') for t in args.topics]
     try:  # a missing or damaged bag, or a type not importable here: one line, exit 2
-        plan = schedule(read_bag(args.bag, topics), rate=args.rate, start_offset=args.start_offset,
-                        remaps=args.remaps)
-        qos = recorded_qos(args.bag)
-        for msgtype in {item.message.msgtype for item in plan}:
-            import_message(msgtype)
-    except (OSError, ReaderError, LookupError, ValueError) as error:
+        plan, qos = load_plan(args)
+    except (OSError, BagError, LookupError, ValueError) as error:
         print(f'bag_play: cannot play {args.bag}: {error}', file=sys.stderr, flush=True)
         return 2
     rclpy.init(args=argv)

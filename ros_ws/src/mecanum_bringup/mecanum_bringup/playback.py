@@ -36,9 +36,12 @@ def _absolute(topic: str) -> str:
     return topic if topic.startswith('/') else '/' + topic
 
 
+MIN_RATE, MAX_RATE = 1e-3, 1e3  # beyond these a pass takes years (sleep overflows) or is instant
+
+
 def check_rate(rate: float) -> float:
-    if not (math.isfinite(rate) and rate > 0.0):
-        raise ValueError(f'rate must be a positive finite number, not {rate!r}')
+    if not (math.isfinite(rate) and MIN_RATE <= rate <= MAX_RATE):
+        raise ValueError(f'rate must be a number from {MIN_RATE:g} to {MAX_RATE:g}, not {rate!r}')
     return float(rate)
 
 
@@ -52,6 +55,10 @@ def schedule(messages: Iterable[BagMessage], *, rate: float = 1.0, start_offset:
     ordered = sorted(messages, key=lambda m: m.stamp_ns)
     if not ordered:
         return []
+    length_s = (ordered[-1].stamp_ns - ordered[0].stamp_ns) / 1e9
+    if start_offset > length_s:  # compared in seconds: 1e300 s has no integer nanoseconds
+        raise ValueError(f'start offset {start_offset:g} s is past the end of the bag '
+                         f'({length_s:.3f} s long)')
     first = ordered[0].stamp_ns + round(start_offset * 1e9)
     return [
         Scheduled((m.stamp_ns - first) / 1e9 / rate, remaps.get(_absolute(m.topic), _absolute(m.topic)), m)
