@@ -35,7 +35,7 @@ from geometry_msgs.msg import Twist
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-from .bagio import BagWriter, deserialize_all
+from .bagio import BagError, BagWriter, deserialize_all
 from .pathplot import Path2D, path_from_messages, plot_paths
 from .record_node import Recorder, interrupt
 from .teleop_script import THESIS_SIMPLE_TRAJECTORIES, Segment, ideal_poses, samples
@@ -106,9 +106,31 @@ class Stack:
         self._handle.close()
 
 
-def _wait(condition, timeout: float, what: str, stack: Stack | None) -> None:
+class Spinner(threading.Thread):
+    """Spins the demo's node (recorder callbacks, discovery, flushes) and keeps what ended it."""
+
+    def __init__(self, executor: SingleThreadedExecutor) -> None:
+        super().__init__(daemon=True)
+        self.executor = executor
+        self.error: BaseException | None = None
+
+    def run(self) -> None:
+        try:
+            with contextlib.suppress(ExternalShutdownException, KeyboardInterrupt):
+                self.executor.spin()
+        except Exception as error:  # the recorder failed: say so, not "timed out waiting"
+            self.error = error
+
+    def check(self) -> None:
+        if self.error is not None:
+            raise RuntimeError(f'the recorder failed: {type(self.error).__name__}: {self.error}')
+
+
+def _wait(condition, timeout: float, what: str, stack: Stack | None, spinner: Spinner | None = None) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
+        if spinner is not None:
+            spinner.check()
         if condition():
             return
         if stack is not None and not stack.alive():
@@ -116,11 +138,6 @@ def _wait(condition, timeout: float, what: str, stack: Stack | None) -> None:
             raise RuntimeError(f'the simulator stack exited (see {stack.log}):\n{tail}')
         time.sleep(0.05)
     raise TimeoutError(f'timed out after {timeout:.0f} s waiting for {what}')
-
-
-def _spin(executor: SingleThreadedExecutor) -> None:
-    with contextlib.suppress(ExternalShutdownException, KeyboardInterrupt):
-        executor.spin()
 
 
 def drive(publisher, segments: Sequence[Segment], rate: float, stop: threading.Event) -> None:
@@ -159,15 +176,16 @@ def run_demo(out_dir: Path, *, storage: str = 'mcap', namespace: str = '', start
     cmd_vel = node.create_publisher(Twist, 'cmd_vel', 10)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    spinner = threading.Thread(target=_spin, args=(executor,), daemon=True)
+    spinner = Spinner(executor)
     spinner.start()
     stop = threading.Event()
     try:
         wanted = [f'{ns}/{t}' for t in ('odom', 'ground_truth', 'cmd_vel')]
         _wait(lambda: cmd_vel.get_subscription_count() > 0
               and all(t in recorder.subscriptions for t in wanted), startup_timeout,
-              f'the simulator stack ({", ".join(wanted)}; a cmd_vel subscriber)', stack)
-        _wait(lambda: writer.counts.get(f'{ns}/odom', 0) > 0, startup_timeout, 'the first odom', stack)
+              f'the simulator stack ({", ".join(wanted)}; a cmd_vel subscriber)', stack, spinner)
+        _wait(lambda: writer.counts.get(f'{ns}/odom', 0) > 0, startup_timeout, 'the first odom', stack,
+              spinner)
         if manual:
             print(f'drive_demo: recording {", ".join(wanted)}; drive on {ns}/cmd_vel, Ctrl-C to finish',
                   flush=True)
@@ -178,6 +196,7 @@ def run_demo(out_dir: Path, *, storage: str = 'mcap', namespace: str = '', start
             print(f'drive_demo: driving {" -> ".join(s.name for s in segments)} on {ns}/cmd_vel', flush=True)
             drive(cmd_vel, segments, COMMAND_RATE, stop)
             time.sleep(settle)
+        spinner.check()  # a recorder that died mid-drive: the bag is incomplete
     except KeyboardInterrupt:
         cmd_vel.publish(Twist())
     finally:
@@ -267,7 +286,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         result = run_demo(out, storage=args.storage, namespace=args.namespace,
                           start_stack=not args.no_stack, manual=args.manual,
                           startup_timeout=args.startup_timeout, stack_args=shlex.split(args.stack_args))
-    except (TimeoutError, RuntimeError, FileNotFoundError) as error:
+    except (TimeoutError, RuntimeError, FileNotFoundError, BagError) as error:
         print(f'drive_demo: {error}', file=sys.stderr, flush=True)
         return 1
     except ExternalShutdownException:

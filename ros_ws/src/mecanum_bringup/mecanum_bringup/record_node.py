@@ -8,12 +8,18 @@ transient local if all are), and those offered profiles are stored in the bag. E
 stamped with the middleware's reception time (as rosbag2 since Jazzy), not with the time the
 callback ran: a recorder that falls behind for a moment keeps the true arrival times.
 
-    bag_record cmd_vel odom -o out/run1 [-s mcap|sqlite3] [--duration 10] [--all] [--ros-args ...]
+The bag is synced to disk every --flush-interval seconds (default 1 s) with its metadata.yaml
+rewritten, so a recorder killed outright (SIGKILL, power loss) leaves a readable bag with all but the
+last interval.
+
+    bag_record cmd_vel odom -o out/run1 [-s mcap|sqlite3] [--duration 10] [--all]
+               [--flush-interval 1.0] [--ros-args ...]
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 import time
@@ -24,8 +30,9 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.rosbag2 import WriterError
 
-from .bagio import STORAGES, BagWriter, make_qos
+from .bagio import FLUSH_INTERVAL_S, STORAGES, BagWriter, make_qos
 from .msgtypes import import_message, message_type
 
 IGNORED_TOPICS = frozenset({'/rosout', '/parameter_events'})
@@ -86,6 +93,8 @@ class Recorder:
         self.on_message = on_message
         self.closed = False
         self._timer = node.create_timer(discovery_period, self.discover)
+        # writes flush when due too; the timer covers a stream that stops (its tail reaches the disk)
+        self._flush_timer = node.create_timer(writer.flush_interval / 4, writer.flush_if_due)
         self.discover()
 
     def discover(self) -> None:
@@ -141,6 +150,7 @@ class Recorder:
         for topic in list(self._pending):  # never published: in the bag all the same, no messages
             self._add_pending(topic)
         self.node.destroy_timer(self._timer)
+        self.node.destroy_timer(self._flush_timer)
         for subscription in self.subscriptions.values():
             self.node.destroy_subscription(subscription)
         self.writer.close()
@@ -160,7 +170,11 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
                         help='record every topic (but rosout and parameter_events)')
     parser.add_argument('-d', '--duration', type=float, default=0.0,
                         help='stop after this many seconds (0: until Ctrl-C)')
+    parser.add_argument('--flush-interval', type=float, default=FLUSH_INTERVAL_S, metavar='SECONDS',
+                        help='sync the bag to disk this often: a killed recording loses at most this much')
     args = parser.parse_args(argv)
+    if not (math.isfinite(args.flush_interval) and args.flush_interval > 0):
+        parser.error(f'--flush-interval must be a positive number of seconds, not {args.flush_interval}')
     if not args.topics and not args.all:
         parser.error('name topics to record or pass --all')
     if Path(args.output).exists():
@@ -171,10 +185,14 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv if argv is None else argv)
     args = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    try:
+        writer = BagWriter(args.output, args.storage, flush_interval=args.flush_interval)
+    except (OSError, ValueError, WriterError) as error:
+        print(f'bag_record: cannot start: {error}', file=sys.stderr, flush=True)
+        return 2
     rclpy.init(args=argv)
     signal.signal(signal.SIGTERM, interrupt)
     node = rclpy.create_node('bag_record')
-    writer = BagWriter(args.output, args.storage)
     recorder = Recorder(node, writer, args.topics, record_all=args.all)
     executor = SingleThreadedExecutor()
     executor.add_node(node)

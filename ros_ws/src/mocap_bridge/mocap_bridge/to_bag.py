@@ -85,22 +85,16 @@ def write_bag(output: str, stream, topics: dict[str, type], storage: str = 'mcap
               namespace: str = '/') -> int:
     """Write the stream into a rosbag2 bag; relative topics get ``namespace`` in front, so the bag
     names them as a recording of the live node in that namespace would (``/mocap/markers``)."""
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import Stores, get_typestore
+    from mecanum_bringup.bagio import BagWriter  # Jazzy's bag layout, as bag_record writes it
 
-    typestore = get_typestore(Stores.ROS2_JAZZY)
-    plugin = StoragePlugin.MCAP if storage == 'mcap' else StoragePlugin.SQLITE3
     count = 0
-    with Writer(output, version=9, storage_plugin=plugin) as writer:
-        connections = {}
-        prefix = '/' + namespace.strip('/') + '/' if namespace.strip('/') else '/'
+    prefix = '/' + namespace.strip('/') + '/' if namespace.strip('/') else '/'
+    names = {topic: topic if topic.startswith('/') else prefix + topic for topic in topics}
+    with BagWriter(output, storage) as writer:
         for topic, msg_type in topics.items():
-            module = msg_type.__module__.split('.')[0]
-            name = topic if topic.startswith('/') else prefix + topic
-            connections[topic] = writer.add_connection(name, f'{module}/msg/{msg_type.__name__}',
-                                                       typestore=typestore)
+            writer.add_topic(names[topic], f'{msg_type.__module__.split(".")[0]}/msg/{msg_type.__name__}')
         for t_ns, topic, msg in stream:
-            writer.write(connections[topic], t_ns, serialize_message(msg))
+            writer.write(names[topic], t_ns, serialize_message(msg))
             count += 1
     return count
 
