@@ -18,8 +18,10 @@ from mecanum_bringup.teleop_script import THESIS_SIMPLE_TRAJECTORIES, ideal_pose
 
 
 @pytest.mark.ros
-def test_drive_demo_writes_bag_and_plot_and_tells_how_to_drive(tmp_path, processes):
-    demo = processes.start('drive_demo', '--out', str(tmp_path / 'out'))
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_drive_demo_writes_bag_and_plot_and_tells_how_to_drive(tmp_path, processes, storage):
+    """Both storages the README offers (sqlite3: the recorder writes from the spin thread)."""
+    demo = processes.start('drive_demo', '--out', str(tmp_path / 'out'), '--storage', storage)
     demo.wait(120)
     log = processes.logs()
     assert demo.returncode == 0, log
@@ -28,6 +30,7 @@ def test_drive_demo_writes_bag_and_plot_and_tells_how_to_drive(tmp_path, process
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     assert str(bag) in log and str(png) in log
     assert 'teleop_twist_keyboard' in log and 'Shift' in log and 'geometry_msgs/msg/Twist' in log
+    assert any(bag.glob('*.db3' if storage == 'sqlite3' else '*.mcap'))
     assert set(bag_topics(bag)) == {'/cmd_vel', '/odom', '/ground_truth', '/wheel_commands', '/joint_states'}
     recorded = deserialize_all(bag, ['/cmd_vel', '/ground_truth'])
     twists = {(m.linear.x, m.linear.y, m.angular.z) for _, m in recorded['/cmd_vel']}

@@ -159,6 +159,7 @@ class BagWriter:
                 topic, info.name, msgdef=info.definition, rihs01=info.rihs01,
                 serialization_format='cdr', offered_qos_profiles=list(qos))
             self.counts[topic] = 0
+            self._dirty = True
 
     def has_topic(self, topic: str) -> bool:
         return topic in self._connections
@@ -167,6 +168,7 @@ class BagWriter:
         with self._lock:
             self._writer.write(self._connections[topic], int(stamp_ns), bytes(data))
             self.counts[topic] += 1
+            self._dirty = True
             self._flush_if_due()
 
     def flush_if_due(self) -> None:
@@ -180,7 +182,8 @@ class BagWriter:
                 self._flush()
 
     def _flush_if_due(self) -> None:
-        if self._clock() - self._flushed_at >= self.flush_interval:
+        if self._writer.storage.tail_missing or (
+                self._dirty and self._clock() - self._flushed_at >= self.flush_interval):
             self._flush()
 
     def _info(self) -> dict:
@@ -199,6 +202,7 @@ class BagWriter:
             self._writer.storage.sync(serialized)
         write_metadata(self.path, info)
         self._flushed_at = self._clock()
+        self._dirty = False  # an idle recording is not rewritten every interval
 
     def close(self) -> None:
         """Finish the bag; safe to call twice."""

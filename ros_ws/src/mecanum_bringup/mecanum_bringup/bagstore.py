@@ -63,6 +63,15 @@ class McapStorage(McapWriter):
     def __init__(self, path: Path, compression: CompressionMode) -> None:
         super().__init__(path, compression)
         self._data_end = self.bio.tell()  # end of the last chunk on disk; the tail follows it
+        self.tail_missing = False  # a full chunk went over the tail between syncs: sync now
+
+    def close_chunk(self) -> None:
+        """The chunk goes where the last one ended (rosbags also calls this when a chunk is full)."""
+        self.bio.truncate(self._data_end)
+        self.bio.seek(self._data_end)
+        super().close_chunk()
+        self._data_end = self.bio.tell()
+        self.tail_missing = True
 
     def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
         """The channel with the metadata Jazzy's rosbag2 writes: QoS profiles and the type hash."""
@@ -82,13 +91,13 @@ class McapStorage(McapWriter):
         self.bio.seek(self._data_end)
         if self.chunk.bio.tell():
             self.close_chunk()
-        self._data_end = self.bio.tell()
         raw, self.bio = self.bio, _KeepOpen(self.bio)
         try:
             super().close(9, metadata)
         finally:
             self.bio = raw
         _sync_to_disk(self.bio)
+        self.tail_missing = False
 
     def close(self, version: int, metadata: str) -> None:
         self.sync(metadata)
@@ -99,6 +108,7 @@ class Sqlite3Storage(Sqlite3Writer):
     """rosbags' SQLite writer, committed at every sync(), usable from the thread that holds the lock."""
 
     SQLITE_SCHEMA = Sqlite3Writer.SQLITE_SCHEMA.replace("'rosbags'", f"'{ROS_DISTRO}'")
+    tail_missing = False
 
     def __init__(self, path: Path, compression: CompressionMode) -> None:
         if compression != CompressionMode.NONE:

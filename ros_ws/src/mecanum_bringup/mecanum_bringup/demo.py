@@ -190,6 +190,7 @@ def run_demo(out_dir: Path, *, storage: str = 'mcap', namespace: str = '', start
             print(f'drive_demo: recording {", ".join(wanted)}; drive on {ns}/cmd_vel, Ctrl-C to finish',
                   flush=True)
             while not stop.wait(0.2):
+                spinner.check()
                 if stack is not None and not stack.alive():
                     break
         else:

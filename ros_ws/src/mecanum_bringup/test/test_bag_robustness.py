@@ -103,6 +103,22 @@ def test_the_flush_timer_syncs_a_stream_that_stopped(tmp_path):
     writer.close()
 
 
+def test_a_chunk_that_fills_up_between_syncs_leaves_a_complete_file(tmp_path):
+    """rosbags writes a chunk by itself once it holds 1 MiB: the file stays complete (footer at the
+    end, not a chunk after it), with no time-based sync at all (the clock stands still)."""
+    from std_msgs.msg import String
+
+    writer = BagWriter(tmp_path / 'bag', 'mcap', clock=FakeClock())
+    writer.add_topic('/big', 'std_msgs/msg/String')
+    for k in range(10):
+        writer.write('/big', 1_000 + k, serialize_message(String(data=str(k) * 400_000)))
+        with AnyReader([tmp_path / 'bag']) as reader:
+            on_disk = [deserialize_message(data, String).data[0] for _, _, data in reader.messages()]
+        assert on_disk == [str(i) for i in range(len(on_disk))]
+    assert len(on_disk) >= 8  # all but the chunk still filling
+    writer.close()
+
+
 @pytest.mark.parametrize('interval', [0.0, -1.0, float('nan'), float('inf')])
 def test_a_flush_interval_must_be_a_positive_number(tmp_path, interval):
     with pytest.raises(ValueError, match='flush interval'):
