@@ -266,17 +266,21 @@ def recover_bag(path: Path | str) -> list[str]:
     path = Path(path)
     if not path.is_dir():
         return []
-    files = _storage_files(path)
     done = []
-    for storage_file in files:
-        kind = storage_kind(storage_file)
-        if kind == 'mcap' and repair_mcap(storage_file):
-            done.append(f'{storage_file.name}: torn end cut off, footer written')
-        elif kind == 'sqlite3' and repair_sqlite3(storage_file):
-            done.append(f'{storage_file.name}: unfinished transaction rolled back')
-    if len(files) == 1 and (done or not (path / 'metadata.yaml').exists()):
-        reindex(path, files[0])
-        done.append('metadata.yaml rebuilt from the storage file')
+    try:
+        files = _storage_files(path)
+        for storage_file in files:
+            kind = storage_kind(storage_file)
+            if kind == 'mcap' and repair_mcap(storage_file):
+                done.append(f'{storage_file.name}: torn end cut off, footer written')
+            elif kind == 'sqlite3' and repair_sqlite3(storage_file):
+                done.append(f'{storage_file.name}: unfinished transaction rolled back')
+        if len(files) == 1 and (done or not (path / 'metadata.yaml').exists()):
+            reindex(path, files[0])
+            done.append('metadata.yaml rebuilt from the storage file')
+    except Exception as error:  # unwritable, or a storage file too damaged to index
+        raise BagError(f'cannot mend the unfinished bag ({", ".join(done) or "nothing done"}): '
+                       f'{type(error).__name__}: {error}') from error
     return done
 
 

@@ -333,7 +333,13 @@ def _storage_mismatch(bag: Path, declared: str) -> None:
     path.write_text(text.replace(f'storage_identifier: {actual}', f'storage_identifier: {declared}'))
 
 
+def _garbage_without_metadata(bag: Path) -> None:
+    (bag / 'metadata.yaml').unlink()
+    next(bag.glob('*.mcap')).write_bytes(bytes(range(256)) * 20)
+
+
 CASES = {
+    'unreadable storage file, no metadata.yaml': ('mcap', _garbage_without_metadata, []),
     'corrupted sqlite3': ('sqlite3', _corrupt_sqlite, []),
     'metadata says sqlite3, file is mcap': ('mcap', lambda bag: _storage_mismatch(bag, 'sqlite3'), []),
     'metadata says mcap, file is sqlite3': ('sqlite3', lambda bag: _storage_mismatch(bag, 'mcap'), []),
