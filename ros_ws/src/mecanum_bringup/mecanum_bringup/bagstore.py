@@ -178,9 +178,10 @@ def _record(body: bytes) -> BytesIO:
 
 def repair_mcap(path: Path) -> bool:
     """Give an MCAP file without a valid footer (a killed recording) one; True when it was mended."""
-    with path.open('r+b') as handle:
+    with path.open('rb') as handle:  # a finished bag may be read-only: only look at it
         if handle.read(len(MCAP_MAGIC)) != MCAP_MAGIC or _has_footer(handle):
             return False
+    with path.open('r+b') as handle:
         end = _end_of_whole_records(handle)
         tail = BytesIO()
         write_record(tail, _DATA_END, _record(struct.pack('<I', 0)))  # no data section CRC

@@ -179,6 +179,25 @@ def test_a_bag_without_metadata_yaml_is_reindexed_from_its_storage_file(tmp_path
     assert independent_values(bag) == [float(k) for k in range(7)]
 
 
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_a_finished_bag_is_read_without_opening_anything_for_writing(tmp_path, monkeypatch, storage):
+    """A read-only bag (a mount, another user's files) reads: only a torn one needs writing."""
+    bag = write_bag(tmp_path / 'bag', [BagMessage('/cmd_vel', TWIST, 1_000, twist(2.0))], storage)
+    before = {f: f.read_bytes() for f in bag.iterdir()}
+    real_open = Path.open
+
+    def read_only(self, mode='r', *args, **kwargs):
+        if set(mode) & set('wax+'):
+            raise PermissionError(13, 'Read-only file system', str(self))
+        return real_open(self, mode, *args, **kwargs)
+
+    monkeypatch.setattr(Path, 'open', read_only)
+    assert recover_bag(bag) == []
+    assert product_values(bag) == [2.0]
+    monkeypatch.undo()
+    assert {f: f.read_bytes() for f in bag.iterdir()} == before
+
+
 def _wait(condition, timeout: float, what: str) -> None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
