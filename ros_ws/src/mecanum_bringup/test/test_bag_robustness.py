@@ -198,15 +198,6 @@ def test_a_finished_bag_is_read_without_opening_anything_for_writing(tmp_path, m
     assert {f: f.read_bytes() for f in bag.iterdir()} == before
 
 
-def _wait(condition, timeout: float, what: str) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f'timed out after {timeout} s waiting for {what}')
-
-
 def _metadata_count(bag: Path, topic: str) -> int:
     try:
         info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
@@ -226,7 +217,8 @@ def test_bag_record_killed_outright_leaves_a_readable_bag(tmp_path, processes, r
     recorder = processes.start('bag_record', 'cmd_vel', 'odom', 'diag', '-o', str(bag), '-s', storage)
     talker = processes.start(TALKER, '1000000', '2')
     ros_probe.wait_for(lambda: len(seen) >= 100, 60, '100 messages from the talker')
-    _wait(lambda: _metadata_count(bag, '/cmd_vel') >= 100, 60, 'a sync of the recording with 100 messages')
+    ros_probe.wait_for(lambda: _metadata_count(bag, '/cmd_vel') >= 100, 60,
+                       'a sync of the recording with 100 messages')
     os.kill(recorder.pid, signal.SIGKILL)
     recorder.wait(30)
     processes.stop(talker)
