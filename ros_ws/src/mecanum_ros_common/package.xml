@@ -1,0 +1,21 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>mecanum_ros_common</name>
+  <version>0.1.0</version>
+  <description>
+    The ROS layer every node and tool of the suite shares and nothing vehicle-specific: rosbag2
+    reading and writing.
+  </description>
+  <maintainer email="dev@mecanum.local">Mecanum developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,19 @@
+from setuptools import find_packages, setup
+
+package_name = 'mecanum_ros_common'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='Mecanum developers',
+    maintainer_email='dev@mecanum.local',
+    description='The ROS layer every node and tool of the suite shares (nothing vehicle-specific)',
+    license='Apache-2.0',
+)
