@@ -17,30 +17,36 @@ class ClockOffset:
     The offset estimate is the running minimum of (receive time - DTrack time) over the last
     ``window`` seconds of DTrack time: network and scheduling delays only ever add to the difference,
     so the minimum is the least-delayed sample, robust to jitter and bursts, and it follows slow drift
-    of the two clocks. A jump of more than ``reset_after`` s (DTrack restarted, midnight wrap of the
-    seconds-since-midnight ``ts``) restarts the estimate.
+    of the two clocks. A sample that jumps against the estimate (its offset ``jump`` s below the
+    minimum, or far above it, or a DTrack time ``reset_after`` s back or far ahead: DTrack restarted,
+    the midnight wrap of the seconds-since-midnight ``ts``, or one hostile datagram) moves nothing:
+    it is held, and only ``confirm`` consecutive such samples that agree with each other restart the
+    estimate. Held frames are stamped with their receive time, and no stamp is ever later than its
+    frame's receive time (a frame cannot be measured after it arrived).
     """
 
-    def __init__(self, window: float = 2.0, reset_after: float = 1.0) -> None:
+    def __init__(self, window: float = 2.0, reset_after: float = 1.0, jump: float = 0.05,
+                 confirm: int = 3) -> None:
         self.window = window
         self.reset_after = reset_after
+        self.jump = jump
+        self.confirm = confirm
         self._samples: deque[tuple[float, float]] = deque()  # (dtrack time, offset), offsets increasing
+        self._held: list[tuple[float, float]] = []  # jumped samples awaiting confirmation
         self._last_t: float | None = None
         self.resets = 0
+        self.held = 0  # samples held so far (jumps not, or not yet, confirmed)
 
     @property
     def offset(self) -> float | None:
         return self._samples[0][1] if self._samples else None
 
-    def update(self, dtrack_time: float, receive_time: float) -> float:
-        """Add a sample and return the stamp (host clock, s) for this frame."""
-        off = receive_time - dtrack_time
-        current = self.offset
-        jumped = self._last_t is not None and (dtrack_time < self._last_t - self.reset_after
-                                               or dtrack_time > self._last_t + 10 * self.window)
-        if current is not None and (jumped or abs(off - current) > max(self.reset_after, 10 * self.window)):
-            self._samples.clear()
-            self.resets += 1
+    def _jumped(self, dtrack_time: float, off: float, reference: float, last_t: float) -> bool:
+        """Whether (dtrack_time, off) disagrees with an estimate ``reference`` last fed at ``last_t``."""
+        return (dtrack_time < last_t - self.reset_after or dtrack_time > last_t + 10 * self.window
+                or off < reference - self.jump or off > reference + max(self.reset_after, 10 * self.window))
+
+    def _add(self, dtrack_time: float, off: float) -> None:
         self._last_t = dtrack_time
         # monotonic deque: drop samples with a larger offset (they can never be the minimum again)
         while self._samples and self._samples[-1][1] >= off:
@@ -48,7 +54,35 @@ class ClockOffset:
         self._samples.append((dtrack_time, off))
         while self._samples[0][0] < dtrack_time - self.window:
             self._samples.popleft()
-        return dtrack_time + self._samples[0][1]
+
+    def _hold(self, dtrack_time: float, off: float) -> bool:
+        """Hold a jumped sample; True when it confirms the held ones (then the estimate restarts)."""
+        if self._held:
+            last_t = self._held[-1][0]
+            if self._jumped(dtrack_time, off, min(o for _, o in self._held), last_t) or dtrack_time < last_t:
+                self._held.clear()  # disagrees with the held ones too: start over from this one
+        self._held.append((dtrack_time, off))
+        self.held += 1
+        if len(self._held) < self.confirm:
+            return False
+        self._samples.clear()
+        self.resets += 1
+        for sample in self._held:
+            self._add(*sample)
+        self._held.clear()
+        return True
+
+    def update(self, dtrack_time: float, receive_time: float) -> float:
+        """Add a sample and return the stamp (host clock, s) for this frame."""
+        off = receive_time - dtrack_time
+        current = self.offset
+        if current is not None and self._jumped(dtrack_time, off, current, self._last_t):
+            if not self._hold(dtrack_time, off):
+                return receive_time
+        else:
+            self._held.clear()  # a frame that agrees with the estimate: the held jump was a stray
+            self._add(dtrack_time, off)
+        return min(dtrack_time + self._samples[0][1], receive_time)
 
     def stamp(self, dtrack_time: float | None, receive_time: float, use_dtrack: bool = True) -> float:
         """A frame's stamp: its DTrack time on the host clock (``update``) when ``use_dtrack`` and the

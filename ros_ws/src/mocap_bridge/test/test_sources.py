@@ -9,6 +9,8 @@ import sys
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mocap_bridge.dtrack import parse_frame
 from mocap_bridge.recording import BodyTrack, Recording
@@ -197,10 +199,33 @@ def test_clock_offset_is_the_least_delayed_sample_and_follows_a_restart():
         delay = 0.0005 + rng.exponential(0.002)
         stamps.append(offset.update(t, t + true_offset + delay) - (t + true_offset))
     assert min(stamps[120:]) >= 0.0 and max(stamps[120:]) < 0.0015  # within the minimum delay's spread
-    # DTrack restarts (its clock jumps back): the estimate restarts instead of staying wrong
-    after = offset.update(5.0, 100.0 + 600 / 60 + true_offset)
-    assert offset.resets == 1
-    assert after == pytest.approx(100.0 + 600 / 60 + true_offset)
+    # DTrack restarts (its clock jumps back): the jumped frames are stamped with their receive
+    # time until the following frames confirm the jump, then the estimate restarts from them
+    now = 100.0 + 600 / 60 + true_offset
+    held = [offset.update(5.0 + k / 60, now + k / 60) for k in range(3)]
+    assert held[:2] == [now, now + 1 / 60] and offset.resets == 1
+    assert offset.update(5.0 + 3 / 60, now + 3 / 60) == pytest.approx(now + 3 / 60)
+
+
+@given(jump=st.one_of(st.floats(-1e5, -0.06), st.floats(0.06, 1e5)), at=st.integers(130, 400),
+       seed=st.integers(0, 2**16))
+@settings(max_examples=80)
+def test_clock_offset_is_not_moved_by_one_datagram_whose_ts_jumps(jump, at, seed):
+    """One hostile datagram (``fr N`` + ``ts <true + jump>``) in a steady 60 Hz stream: no valid
+    frame after it is stamped off by more than the network delay (the bug: 0.9 s early for ~3 s)."""
+    rng = np.random.default_rng(seed)
+    offset = ClockOffset(window=2.0)
+    true_offset = 1_700_000_000.0
+    for k in range(600):
+        t = 100.0 + k / 60
+        receive = t + true_offset + 0.0005 + rng.exponential(0.002)
+        if k == at:
+            assert offset.update(t + jump, receive) <= receive  # never a stamp after its arrival
+            continue
+        error = offset.update(t, receive) - (t + true_offset)
+        if k > 120:
+            assert -0.001 <= error < 0.02, f'frame {k}: {error:+.4f} s'
+    assert offset.resets == 0 and offset.held == 1
 
 
 def test_clock_offset_stamp_uses_the_receive_time_without_a_dtrack_time_or_when_told_to():
