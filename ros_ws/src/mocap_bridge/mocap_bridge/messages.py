@@ -4,6 +4,9 @@ Topics (relative, so namespaces work):
 - ``mocap/<name>/pose``   geometry_msgs/PoseStamped, one per NAMED body, only while tracked;
 - ``mocap/bodies``        geometry_msgs/PoseArray of the tracked bodies (named or not), ascending id;
 - ``mocap/markers``       sensor_msgs/PointCloud2, fields x, y, z (float32, m) and id (uint32, DTrack id);
+- ``mocap/marker_names``  std_msgs/String, latched (transient_local), once per source: the marker
+                          labels (C3D/TRC/CSV, or the node's marker_names), one per line in id order
+                          (line k is the label of id k), so a consumer tells LHAND from RHAND;
 - ``mocap/vehicle/odom``  nav_msgs/Odometry of the body named as the vehicle: pose in ``frame_id``,
                           twist in ``child_frame_id`` (REP-105) from filtered finite differences;
 - ``/tf``                 tf2_msgs/TFMessage ``frame_id`` -> ``<frame_id>/<name>`` per tracked named
@@ -12,13 +15,14 @@ Topics (relative, so namespaces work):
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Pose, PoseArray, PoseStamped
 from nav_msgs.msg import Odometry
 from sensor_msgs.msg import PointCloud2, PointField
+from std_msgs.msg import String
 
 from mocap_bridge.timing import TwistFilter
 
@@ -31,6 +35,7 @@ from mocap_bridge.transforms import matrix_to_quaternion
 
 BODIES_TOPIC = 'mocap/bodies'
 MARKERS_TOPIC = 'mocap/markers'
+MARKER_NAMES_TOPIC = 'mocap/marker_names'
 VEHICLE_TOPIC = 'mocap/vehicle/odom'
 TF_TOPIC = '/tf'
 TF_AVAILABLE = TFMessage is not None
@@ -90,7 +95,8 @@ class MessageBuilder:
     def __init__(self, names: Mapping[int, str], frame_id: str = 'mocap', vehicle: str = '',
                  vehicle_child_frame: str = 'base_link', twist_cutoff_hz: float = 10.0,
                  publish_markers: bool = True, publish_tf: bool = True,
-                 hybrid_names: Mapping[int, str] | None = None) -> None:
+                 hybrid_names: Mapping[int, str] | None = None, marker_names: Sequence[str] = ()) -> None:
+        """``marker_names``: the label of marker id k + 1 at index k (empty: not known)."""
         self.names = {int(k): v for k, v in names.items() if v}
         # 6di (inertial hybrid) bodies have ids of their own: named separately, published like bodies
         # on mocap/<name>/pose (and as the vehicle), not in mocap/bodies (whose index is the 6d id)
@@ -100,6 +106,7 @@ class MessageBuilder:
         self.vehicle = vehicle
         self.vehicle_child_frame = vehicle_child_frame
         self.publish_markers = publish_markers
+        self.marker_names = [str(n) for n in marker_names] if publish_markers else []
         self.twist = TwistFilter(twist_cutoff_hz)
 
     def topics(self) -> dict[str, type]:
@@ -109,6 +116,8 @@ class MessageBuilder:
         out[BODIES_TOPIC] = PoseArray
         if self.publish_markers:
             out[MARKERS_TOPIC] = PointCloud2
+        if self.marker_names:
+            out[MARKER_NAMES_TOPIC] = String
         if self.vehicle:
             out[VEHICLE_TOPIC] = Odometry
         if self.publish_tf:
@@ -170,6 +179,10 @@ class MessageBuilder:
         if self.publish_markers:
             out.append((MARKERS_TOPIC, markers_cloud(self.frame_id, stamp, marker_ids, marker_positions)))
         return out
+
+    def marker_names_message(self) -> String | None:
+        """The latched mocap/marker_names message (None when no marker label is known)."""
+        return String(data='\n'.join(self.marker_names)) if self.marker_names else None
 
     def _transform(self, stamp: Time, name: str, pose: Pose):
         tf = TransformStamped(child_frame_id=f'{self.frame_id}/{name}')

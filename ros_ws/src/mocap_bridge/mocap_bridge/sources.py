@@ -25,6 +25,7 @@ import socket
 import struct
 import sys
 import time
+import warnings
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +37,11 @@ from mocap_bridge.recording import BodyTrack, Recording
 
 LOG_MAGIC = b'# dtrack-log 1'
 MAX_DATAGRAM = 65_535
+MAX_STAMP = float(2**31 - 1)  # s: a ROS Time's sec is an int32; a later receive time is garbage
+
+
+class MocapFileError(ValueError):
+    """A file no reader can take; the message names the file and what is wrong with it."""
 
 
 # ----------------------------------------------------------------------------------------------
@@ -209,7 +215,7 @@ def parse_dtrack_log(content: bytes) -> LogReadResult:
             try:
                 stamp = float(parts[1])
                 length = int(parts[2])
-                ok = math.isfinite(stamp) and 0 <= length <= MAX_DATAGRAM
+                ok = 0.0 <= stamp <= MAX_STAMP and 0 <= length <= MAX_DATAGRAM
             except ValueError:
                 ok = False
         if not ok:
@@ -233,14 +239,28 @@ def read_dtrack_log(path: str | Path) -> LogReadResult:
     return parse_dtrack_log(Path(path).read_bytes())
 
 
+def _frame_times(frames: list[tuple[float, DTrackFrame]], use_dtrack_time: bool) -> np.ndarray:
+    """One time axis for the frames: DTrack time where every frame, or a frame without one, can be
+    put on it; a frame without a DTrack time gets its receive time minus the median (receive - DTrack)
+    offset of the others (the receive and DTrack clocks differ by hours: mixing them would stretch
+    the recording over the whole difference). Receive times where no frame carries a DTrack time."""
+    receive = np.array([rt for rt, _ in frames], float)
+    dtrack = np.array([np.nan if f.timestamp is None else f.timestamp for _, f in frames], float)
+    has = np.isfinite(dtrack)
+    if not use_dtrack_time or not has.any():
+        return receive
+    if has.all():
+        return dtrack
+    return np.where(has, dtrack, receive - float(np.median(receive[has] - dtrack[has])))
+
+
 def frames_to_recording(frames: Iterable[tuple[float, DTrackFrame]], names: Mapping[int, str] | None = None,
                         use_dtrack_time: bool = True) -> Recording:
     """A Recording from parsed frames (times: DTrack timestamps, else receive times)."""
     frames = list(frames)
     names = dict(names or {})
     n = len(frames)
-    t = np.array([f.timestamp if use_dtrack_time and f.timestamp is not None else rt for rt, f in frames],
-                 float)
+    t = _frame_times(frames, use_dtrack_time)
     frame_numbers = np.array([f.frame_number if f.frame_number is not None else i
                               for i, (_, f) in enumerate(frames)], np.int64)
     body_ids = sorted({int(i) for _, f in frames for i in f.body_ids} | set(names))
@@ -297,33 +317,88 @@ def recording_to_datagrams(recording: Recording, ids: Mapping[str, int] | None =
 # ----------------------------------------------------------------------------------------------
 # C3D
 
-_UNIT_SCALE = {'mm': 1e-3, 'cm': 1e-2, 'm': 1.0, 'meters': 1.0, 'millimeters': 1e-3}
+_UNIT_SCALE = {'mm': 1e-3, 'cm': 1e-2, 'm': 1.0, 'meters': 1.0, 'millimeters': 1e-3,
+               'centimeters': 1e-2, 'metres': 1.0, 'millimetres': 1e-3, 'centimetres': 1e-2}
+
+
+def unit_scale(units: str, where: str) -> float:
+    """Metres per unit of a length unit name; MocapFileError for a unit it does not know (guessing
+    mm would silently scale a file in cm or m by 10 or 1000)."""
+    scale = _UNIT_SCALE.get(units.strip().lower())
+    if scale is None:
+        raise MocapFileError(f'{where}: unknown length unit {units.strip()!r} '
+                             f'(known: {", ".join(sorted(_UNIT_SCALE))})')
+    return scale
+
+
+def _c3d_units(reader, count: int, where: str) -> np.ndarray:
+    """Metres per unit of each of the ``count`` points: POINT:UNITS is one string, or an array of
+    strings, one per point (Optotrak writes 'mm' per marker); absent: mm, as the C3D spec's default."""
+    param = reader.get('POINT:UNITS')
+    if param is None:
+        return np.full(count, 1e-3)
+    names = [str(u) for u in np.ravel(param.string_array)] if len(param.dimensions) == 2 \
+        else [param.string_value]
+    scales = np.array([unit_scale(u, where) for u in names])
+    if len(set(scales.tolist())) <= 1:
+        return np.full(count, scales[0] if len(scales) else 1e-3)
+    if len(scales) < count:
+        raise MocapFileError(f'{where}: POINT:UNITS gives {len(scales)} different units for {count} points')
+    return scales[:count]
+
+
+def _c3d_reader(handle):
+    """A c3d.Reader that also takes float files whose header scale and POINT:SCALE differ in size
+    but not in sign (ezc3d writes the header's -1.0 beside a POINT:SCALE of -0.01): for float data
+    only the sign matters, the library's consistency check asserts equality."""
+    import c3d
+
+    class Reader(c3d.Reader):
+        def _check_metadata(self) -> None:
+            header_scale, scale = float(self._header.scale_factor), float(self.point_scale)
+            if header_scale < 0 and scale < 0:
+                self._header.scale_factor = self.point_scale
+            super()._check_metadata()
+
+    return Reader(handle)
+
+
+def _c3d_labels(reader) -> list[str]:
+    """One unique label per stored point (POINT:LABELS; ``marker<i>`` where missing or blank)."""
+    param = reader.get('POINT:LABELS')
+    given = [str(label).strip() for label in np.ravel(param.string_array)] if param is not None else []
+    labels: list[str] = []
+    for i in range(reader.point_used):
+        label = (given[i] if i < len(given) else '') or f'marker{i + 1}'
+        labels.append(label if label not in labels else f'{label}_{i + 1}')
+    return labels
 
 
 def read_c3d(path: str | Path) -> Recording:
-    """Markers of a C3D file in metres (POINT:UNITS honoured; residual < 0 means missing)."""
-    import c3d
+    """Markers of a C3D file in metres (POINT:UNITS honoured; residual < 0 means missing).
 
-    with Path(path).open('rb') as handle:
-        reader = c3d.Reader(handle)
-        labels = [label.strip() or f'marker{i + 1}' for i, label in enumerate(reader.point_labels)]
-        try:
-            units = reader.get('POINT:UNITS').string_value.strip().lower()
-        except (AttributeError, KeyError, UnicodeDecodeError):
-            units = 'mm'
-        scale = _UNIT_SCALE.get(units, 1e-3)
+    A file whose data ends early gives the frames up to there (meta ``log_errors`` says so)."""
+    with Path(path).open('rb') as handle, warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter('always')
+        reader = _c3d_reader(handle)
+        caught.clear()  # the library's notes on the header ('No analog data found in file.')
+        labels = _c3d_labels(reader)
+        scale = _c3d_units(reader, len(labels), str(path))[:, None]
         rate = float(reader.point_rate)
+        if not (math.isfinite(rate) and rate > 0):
+            raise MocapFileError(f'{path}: POINT:RATE {rate} is not a frame rate')
         first = int(reader.first_frame)
         frames = []
         for _, points, _ in reader.read_frames(copy=True):
             xyz = points[:, :3].astype(float) * scale
             xyz[points[:, 3] < 0] = np.nan
             frames.append(xyz)
+    errors = [' '.join(str(w.message).split()) for w in caught]
     data = np.stack(frames) if frames else np.zeros((0, len(labels), 3))
     n = len(data)
     markers = {label: data[:, j] for j, label in enumerate(labels)}
     return Recording(np.arange(n) / rate, {}, markers, np.arange(first, first + n),
-                     {'source': 'c3d', 'path': str(path), 'rate': rate})
+                     {'source': 'c3d', 'path': str(path), 'rate': rate, 'log_errors': errors})
 
 
 def write_c3d(path: str | Path, recording: Recording, rate: float | None = None) -> None:
@@ -356,13 +431,19 @@ def read_trc(path: str | Path) -> Recording:
     """An OpenSim .trc marker file (tab separated; units from the header; empty cells = missing)."""
     lines = Path(path).read_text(errors='replace').splitlines()
     if len(lines) < 5:
-        raise ValueError(f'{path}: not a TRC file (too short)')
+        raise MocapFileError(f'{path}: not a TRC file (fewer than 5 lines)')
     keys = lines[1].split('\t')
     values = lines[2].split('\t')
     header = dict(zip([k.strip() for k in keys], [v.strip() for v in values], strict=False))
-    scale = _UNIT_SCALE.get(header.get('Units', 'mm').lower(), 1e-3)
+    scale = unit_scale(header.get('Units', 'mm'), str(path))
     names_row = lines[3].split('\t')
     labels = [name.strip() for name in names_row[2::3] if name.strip()]
+    if not labels:
+        raise MocapFileError(f'{path}: not a TRC file (no marker names in line 4)')
+    try:
+        rate = float(header.get('DataRate', 'nan'))
+    except ValueError:
+        raise MocapFileError(f'{path}: DataRate {header["DataRate"]!r} is not a number') from None
     rows = []
     for line in lines[5:]:
         if not line.strip():
@@ -378,8 +459,7 @@ def read_trc(path: str | Path) -> Recording:
     data = np.array(rows).reshape(-1, 2 + 3 * len(labels))
     markers = {label: data[:, 2 + 3 * j:5 + 3 * j] * scale for j, label in enumerate(labels)}
     frames = np.nan_to_num(data[:, 0], nan=-1).astype(np.int64)
-    return Recording(data[:, 1], {}, markers, frames,
-                     {'source': 'trc', 'path': str(path), 'rate': float(header.get('DataRate', 'nan'))})
+    return Recording(data[:, 1], {}, markers, frames, {'source': 'trc', 'path': str(path), 'rate': rate})
 
 
 def write_trc(path: str | Path, recording: Recording, units: str = 'mm') -> None:
@@ -408,9 +488,11 @@ def write_trc(path: str | Path, recording: Recording, units: str = 'mm') -> None
 def read_csv(path: str | Path) -> Recording:
     """``time,<m>_x,<m>_y,<m>_z,...`` (metres; optional ``frame`` column; empty/NaN = missing)."""
     lines = [line for line in Path(path).read_text(errors='replace').splitlines() if line.strip()]
+    if not lines:
+        raise MocapFileError(f'{path}: empty CSV file (a "time" column header is required)')
     header = [h.strip() for h in lines[0].split(',')]
     if 'time' not in header:
-        raise ValueError(f'{path}: a "time" column is required')
+        raise MocapFileError(f'{path}: a "time" column is required')
     data = np.full((len(lines) - 1, len(header)), np.nan)
     for i, line in enumerate(lines[1:]):
         for j, cell in enumerate(line.split(',')[:len(header)]):
@@ -421,7 +503,10 @@ def read_csv(path: str | Path) -> Recording:
     col = {h: j for j, h in enumerate(header)}
     labels = [h[:-2] for h in header if h.endswith('_x') and f'{h[:-2]}_y' in col and f'{h[:-2]}_z' in col]
     markers = {label: data[:, [col[f'{label}_x'], col[f'{label}_y'], col[f'{label}_z']]] for label in labels}
-    frames = data[:, col['frame']].astype(np.int64) if 'frame' in col else None
+    frames = data[:, col['frame']] if 'frame' in col else None
+    if frames is not None and not np.isfinite(frames).all():
+        raise MocapFileError(f'{path}: line {2 + int(np.flatnonzero(~np.isfinite(frames))[0])}: '
+                             'no frame number')
     return Recording(data[:, col['time']], {}, markers, frames, {'source': 'csv', 'path': str(path)})
 
 
@@ -445,15 +530,43 @@ def detect_format(path: str | Path) -> str:
     return 'dtrack'
 
 
+_READER_ERRORS = (ValueError, IndexError, KeyError, struct.error, AssertionError, UnicodeError,
+                  EOFError, OverflowError, TypeError)
+
+
 def read_recording(path: str | Path, fmt: str = 'auto', names: Mapping[int, str] | None = None) -> Recording:
-    """Any supported file as a Recording (``fmt``: auto, dtrack, c3d, trc, csv)."""
+    """Any supported file as a Recording (``fmt``: auto, dtrack, c3d, trc, csv).
+
+    MocapFileError (naming the file and what is wrong) for a path that is not a readable file, a
+    file its reader cannot take, or frames without a finite time; never another exception."""
     fmt = detect_format(path) if fmt == 'auto' else fmt
-    if fmt == 'dtrack':
-        return recording_from_dtrack_log(path, names)
-    readers = {'c3d': read_c3d, 'trc': read_trc, 'csv': read_csv}
+    readers = {'dtrack': lambda p: recording_from_dtrack_log(p, names), 'c3d': read_c3d, 'trc': read_trc,
+               'csv': read_csv}
     if fmt not in readers:
-        raise ValueError(f'unknown format {fmt!r} (auto, dtrack, c3d, trc, csv)')
-    return readers[fmt](path)
+        raise MocapFileError(f'unknown format {fmt!r} (auto, dtrack, c3d, trc, csv)')
+    check_input_file(path)
+    try:
+        rec = readers[fmt](path)
+    except MocapFileError:
+        raise
+    except OSError as exc:
+        raise MocapFileError(f'{path}: cannot read: {exc.strerror or exc}') from None
+    except _READER_ERRORS as exc:  # the c3d library's, on a corrupt file (struct.error, AssertionError, ...)
+        kind = 'struct.error: truncated or corrupt' if isinstance(exc, struct.error) else type(exc).__name__
+        raise MocapFileError(f'{path}: not a valid {fmt} file ({kind}: {exc})') from None
+    bad = np.flatnonzero(~np.isfinite(rec.t))
+    if bad.size:
+        raise MocapFileError(f'{path}: frame {int(bad[0])} has no finite time')
+    return rec
+
+
+def check_input_file(path: str | Path) -> None:
+    """MocapFileError unless ``path`` is an existing regular file (a directory, a missing path)."""
+    p = Path(path)
+    if p.is_dir():
+        raise MocapFileError(f'{path}: is a directory, not a file')
+    if not p.is_file():
+        raise MocapFileError(f'{path}: no such file')
 
 
 def iter_log_playback(datagrams: list[tuple[float, bytes]], rate: float = 1.0,

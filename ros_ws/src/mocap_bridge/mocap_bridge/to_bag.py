@@ -13,23 +13,54 @@ stamped --start-time + t. The bag's receive timestamps equal the header stamps.
 from __future__ import annotations
 
 import argparse
+import math
+import os
+import shutil
 import sys
+import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import yaml
 from rclpy.serialization import serialize_message
 
 from mocap_bridge.dtrack import parse_frames
-from mocap_bridge.messages import MessageBuilder, stamp_ns
+from mocap_bridge.messages import MARKER_NAMES_TOPIC, MessageBuilder, stamp_ns
+from mocap_bridge.node import validate_parameter
 from mocap_bridge.recording import Recording
-from mocap_bridge.sources import detect_format, read_dtrack_log, read_recording
+from mocap_bridge.sources import (
+    MAX_STAMP,
+    MocapFileError,
+    check_input_file,
+    detect_format,
+    read_dtrack_log,
+    read_recording,
+)
 from mocap_bridge.timing import ClockOffset
 
 
 def _yaml_params(path: Path) -> dict:
-    """The parameters of a params YAML (``node: ros__parameters: {...}``) or a flat mapping."""
-    data = yaml.safe_load(path.read_text())
-    return next(iter(data.values()))['ros__parameters'] if 'body_names' not in data else data
+    """The parameters of a params YAML (``node: ros__parameters: {...}``) or a flat mapping;
+    MocapFileError naming the file for anything else."""
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, UnicodeError, yaml.YAMLError) as exc:
+        raise MocapFileError(f'{path}: not a readable params YAML ({type(exc).__name__})') from None
+    if isinstance(data, dict) and 'body_names' not in data and len(data) == 1:
+        data = next(iter(data.values()))
+        data = data.get('ros__parameters') if isinstance(data, dict) else None
+    if not isinstance(data, dict):
+        raise MocapFileError(f'{path}: not a params YAML (node: ros__parameters: {{...}}, or a mapping)')
+    names = data.get('body_names', [])
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise MocapFileError(f'{path}: body_names must be a list of strings')
+    return data
+
+
+def _is_yaml(path: Path) -> bool:
+    """Whether --names means a file: it exists, or looks like a YAML path (a missing one is an error,
+    not a list of one odd name)."""
+    return path.exists() or path.suffix.lower() in ('.yaml', '.yml')
 
 
 def load_names(spec: str) -> dict[int, str]:
@@ -37,7 +68,7 @@ def load_names(spec: str) -> dict[int, str]:
     if not spec:
         return {}
     path = Path(spec)
-    names = _yaml_params(path).get('body_names', []) if path.exists() else spec.split(',')
+    names = _yaml_params(path).get('body_names', []) if _is_yaml(path) else spec.split(',')
     return {i: n.strip() for i, n in enumerate(names) if n and n.strip()}
 
 
@@ -45,22 +76,43 @@ def load_names(spec: str) -> dict[int, str]:
 NODE_DEFAULTS = {'hybrid_body_names': [], 'vehicle_body': '', 'vehicle_child_frame': 'base_link',
                  'frame_id': 'mocap',
                  'stamp_source': 'dtrack', 'offset_window': 2.0, 'twist_cutoff_hz': 10.0,
-                 'publish_markers': True, 'publish_tf': True}
+                 'publish_markers': True, 'publish_tf': True, 'marker_names': []}
 
 
 def node_parameters(spec: str) -> dict:
     """NODE_DEFAULTS with the values of a params YAML (``spec`` a path; a name list gives none)."""
     path = Path(spec) if spec else None
-    given = _yaml_params(path) if path and path.exists() else {}
-    return {name: given.get(name, default) for name, default in NODE_DEFAULTS.items()}
+    given = _yaml_params(path) if path and _is_yaml(path) else {}
+    out = {name: given.get(name, default) for name, default in NODE_DEFAULTS.items()}
+    for name, value in out.items():
+        # the types the node declares them with (a YAML 5 for a float is refused by the node too)
+        default = NODE_DEFAULTS[name]
+        wrong = type(value) is not type(default) or (
+            isinstance(value, list) and not all(isinstance(v, str) for v in value))
+        problem = f'invalid value {value!r} for {name}' if wrong else validate_parameter(name, value)
+        if problem:
+            raise MocapFileError(f'{spec}: {problem}')
+    return out
 
 
 def message_stream(path: str, fmt: str, builder: MessageBuilder, stamp_source: str = 'dtrack',
                    start_time: float = 0.0, offset_window: float = 2.0, rec: Recording | None = None):
     """(stamp_ns, topic, msg) for every message the node would publish for this input
-    (``rec``: the C3D/TRC/CSV file already read, so it is not read again)."""
+    (``rec``: the C3D/TRC/CSV file already read, so it is not read again); the latched
+    mocap/marker_names, where the builder knows marker labels, first, at the first frame's stamp."""
+    names = builder.marker_names_message()
+    for k, item in enumerate(_frame_messages(path, fmt, builder, stamp_source, start_time, offset_window,
+                                             rec)):
+        if k == 0 and names is not None:
+            yield item[0], MARKER_NAMES_TOPIC, names
+        yield item
+
+
+def _frame_messages(path: str, fmt: str, builder: MessageBuilder, stamp_source: str, start_time: float,
+                    offset_window: float, rec: Recording | None):
     fmt = detect_format(path) if fmt == 'auto' else fmt
     if fmt == 'dtrack':
+        check_input_file(path)
         log = read_dtrack_log(path)
         for err in log.errors:
             print(f'mocap_to_bag: {path}: {err}', file=sys.stderr)
@@ -127,14 +179,34 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--no-tf', action='store_true',
                     help='leave out /tf (written only where tf2_msgs imports, as the node does)')
     args = ap.parse_args(argv)
+    try:
+        return convert(args)
+    except FileExistsError:
+        print(f'mocap_to_bag: {args.output} exists', file=sys.stderr)
+        return 1
+    except MocapFileError as exc:
+        print(f'mocap_to_bag: {exc}', file=sys.stderr)
+        return 2
 
+
+def convert(args: argparse.Namespace) -> int:
+    """The conversion main() asked for; MocapFileError (one line: the file, what is wrong) when the
+    input gives no bag. The bag appears whole or not at all."""
+    if not (math.isfinite(args.start_time) and 0.0 <= args.start_time <= MAX_STAMP):
+        raise MocapFileError(f'--start-time {args.start_time} is not a stamp (0 .. {MAX_STAMP:.0f} s)')
     fmt = detect_format(args.input) if args.format == 'auto' else args.format
     names = load_names(args.names)
+    given = node_parameters(args.names)
     rec = None
     if fmt != 'dtrack':
         rec = read_recording(args.input, fmt)
+        for err in rec.meta.get('log_errors', []):
+            print(f'mocap_to_bag: {args.input}: {err}', file=sys.stderr)
+        if args.start_time + rec.duration > MAX_STAMP:
+            raise MocapFileError(f'{args.input}: --start-time {args.start_time} + the recording '
+                                 f'runs past {MAX_STAMP:.0f} s')
         names = {(t.id if t.id is not None else k): n for k, (n, t) in enumerate(rec.bodies.items())} | names
-    given = node_parameters(args.names)
+        given['marker_names'] = list(rec.markers)
     for option, name in (('vehicle', 'vehicle_body'), ('vehicle_child_frame', 'vehicle_child_frame'),
                          ('frame_id', 'frame_id'), ('stamp_source', 'stamp_source')):
         if getattr(args, option) is not None:
@@ -143,17 +215,40 @@ def main(argv: list[str] | None = None) -> int:
                              float(given['twist_cutoff_hz']),
                              publish_markers=given['publish_markers'] and not args.no_markers,
                              publish_tf=given['publish_tf'] and not args.no_tf,
-                             hybrid_names={i: n for i, n in enumerate(given['hybrid_body_names']) if n})
+                             hybrid_names={i: n for i, n in enumerate(given['hybrid_body_names']) if n},
+                             marker_names=given['marker_names'])
     topics = builder.topics()
-    try:
-        messages = message_stream(args.input, fmt, builder, given['stamp_source'], args.start_time,
-                                  float(given['offset_window']), rec=rec)
-        count = write_bag(args.output, messages, topics, args.storage, args.namespace)
-    except FileExistsError:
-        print(f'mocap_to_bag: {args.output} exists', file=sys.stderr)
-        return 1
+    messages = message_stream(args.input, fmt, builder, given['stamp_source'], args.start_time,
+                              float(given['offset_window']), rec=rec)
+    count = write_whole_bag(args.output,
+                            lambda path: write_bag(path, messages, topics, args.storage, args.namespace))
+    if count == 0:
+        raise MocapFileError(f'{args.input}: no frames to convert (no bag written)')
     print(f'mocap_to_bag: wrote {count} messages on {len(topics)} topics to {args.output}')
     return 0
+
+
+def write_whole_bag(output: str, write: Callable[[str], int]) -> int:
+    """``write(path)`` into a hidden folder beside ``output``, renamed to ``output`` only when it
+    returned a message count > 0: a failing or empty input leaves no half-written bag behind (a bag
+    folder without its metadata.yaml is unreadable). FileExistsError when ``output`` exists."""
+    out = Path(output)
+    if out.exists() or out.is_symlink():
+        raise FileExistsError(output)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=f'.{out.name}.', dir=out.parent))
+    except OSError as exc:
+        raise MocapFileError(f'{output}: cannot create the bag ({exc.strerror or exc})') from None
+    try:
+        count = write(str(staging / out.name))
+        if count > 0:
+            os.rename(staging / out.name, out)
+        return count
+    except OSError as exc:
+        raise MocapFileError(f'{output}: cannot write the bag ({exc.strerror or exc})') from None
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
 
 
 if __name__ == '__main__':
