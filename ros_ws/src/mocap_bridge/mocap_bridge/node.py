@@ -13,13 +13,21 @@ import time
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
 from mocap_bridge.dtrack import parse_frame, warm_up
-from mocap_bridge.messages import TF_AVAILABLE, MessageBuilder
-from mocap_bridge.sources import DTrackLogWriter, UdpSource, iter_log_playback, read_dtrack_log
+from mocap_bridge.messages import MARKER_NAMES_TOPIC, TF_AVAILABLE, MessageBuilder
+from mocap_bridge.sources import (
+    DTrackLogWriter,
+    LogReadResult,
+    UdpSource,
+    check_input_file,
+    iter_log_playback,
+    read_dtrack_log,
+)
 from mocap_bridge.timing import ClockOffset, GapCounter, RunningStats
 
 MAX_DATAGRAM = 65_535
@@ -65,9 +73,6 @@ def check_body_names(names: list[str]) -> None:
 class MocapNode(Node):
     def __init__(self, **node_options) -> None:
         super().__init__('mocap_node', **node_options)
-        # the parser's numba compile (or cache load) now, before any publisher or the socket exists,
-        # instead of on the first datagram
-        warm_up()
         p = self.declare_parameter
         p('source', 'udp', _describe('udp (live DTrack2) or file (a recorded .dtrack stream)'))
         p('bind_address', '0.0.0.0', _describe('address the UDP socket binds to'))
@@ -86,6 +91,8 @@ class MocapNode(Node):
         p('offset_window', 2.0, _describe('window (s) of the running-minimum clock offset estimate'))
         p('twist_cutoff_hz', 10.0, _describe('low-pass cutoff of the vehicle twist (0: no filter)'))
         p('publish_markers', True, _describe('publish 3d markers on mocap/markers'))
+        p('marker_names', [''], _describe('label per DTrack 3d marker id (index = id - 1), published '
+                                          'once on the latched mocap/marker_names (empty: not published)'))
         p('publish_tf', True, _describe('publish frame_id -> <frame_id>/<name> on /tf (needs tf2_msgs)'))
         p('diagnostics_period', 1.0, _describe('period (s) of /diagnostics'))
         p('record', '', _describe('append every received datagram to this .dtrack file'))
@@ -103,12 +110,19 @@ class MocapNode(Node):
                                       'no mocap/vehicle/odom')
         self.builder = MessageBuilder(names, g('frame_id'), g('vehicle_body'), g('vehicle_child_frame'),
                                       g('twist_cutoff_hz'), g('publish_markers'), g('publish_tf'),
-                                      hybrid_names)
+                                      hybrid_names, [n for n in g('marker_names') if n])
         if g('publish_tf') and not TF_AVAILABLE:
             self.get_logger().info('tf2_msgs is not installed: no /tf (poses are on mocap/<name>/pose)')
         self.stamp_source = g('stamp_source')
+        topics = self.builder.topics()
+        names_type = topics.pop(MARKER_NAMES_TOPIC, None)
         self.publishers_ = {topic: self.create_publisher(msg_type, topic, qos_profile_sensor_data)
-                            for topic, msg_type in self.builder.topics().items()}
+                            for topic, msg_type in topics.items()}
+        if names_type is not None:  # latched: a subscriber that comes later still gets the labels
+            latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            self.marker_names_pub = self.create_publisher(names_type, MARKER_NAMES_TOPIC, latched)
+            self.marker_names_pub.publish(self.builder.marker_names_message())
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.offset = ClockOffset(window=g('offset_window'))
         self.gaps = GapCounter()
@@ -126,15 +140,20 @@ class MocapNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(g('diagnostics_period'), self._publish_diagnostics)
         self.source_name = g('source')
+        self.udp = None
+        self.log = None
         if self.source_name == 'udp':
+            # bound before the parser's compile below: the kernel buffers what a sender sends meanwhile
             self.udp = UdpSource(g('bind_address'), g('port'), g('multicast_group'))
             target = self._run_udp
             where = f'udp {g("bind_address")}:{self.udp.port}' + (
                 f' group {g("multicast_group")}' if g('multicast_group') else '')
         else:
-            self.udp = None
+            self.log = self._read_file(g('file'))
             target = self._run_file
             where = f'file {g("file")} at rate {g("rate")}'
+        # the parser's numba compile (or cache load) now instead of on the first datagram
+        warm_up()
         self._thread = threading.Thread(target=target, daemon=True, name='mocap_source')
         self._thread.start()
         self.get_logger().info(f'mocap_node: {where}, {len(names)} named bodies, '
@@ -164,17 +183,23 @@ class MocapNode(Node):
             if item is not None:
                 self.on_datagram(*item)
 
-    def _run_file(self) -> None:
-        path = self.get_parameter('file').value
+    def _read_file(self, path: str) -> LogReadResult:
+        """The recorded stream of source=file, read at start (ValueError: the node cannot start)."""
+        if not path:
+            raise ValueError('source=file needs the file parameter (a recorded .dtrack stream)')
+        check_input_file(path)
         try:
             log = read_dtrack_log(path)
         except OSError as exc:
-            self.get_logger().error(f'cannot read {path!r}: {exc}')
-            return
-        with self._lock:
-            self.hostile += len(log.errors)
+            raise ValueError(f'{path}: cannot read: {exc.strerror or exc}') from None
+        self.hostile += len(log.errors)
         for err in log.errors[:5]:
             self.get_logger().warning(f'{path}: {err}')
+        return log
+
+    def _run_file(self) -> None:
+        path = self.get_parameter('file').value
+        log = self.log
         rate = self.get_parameter('rate').value
         while not self._stop.is_set():
             for data in iter_log_playback(log.datagrams, rate,
@@ -218,8 +243,14 @@ class MocapNode(Node):
         if missed:
             self.get_logger().warning(f'{missed} DTrack frame(s) missed before {frame.frame_number}',
                                       throttle_duration_sec=5.0)
-        for topic, msg in messages:
-            self.publishers_[topic].publish(msg)
+        try:
+            for topic, msg in messages:
+                self.publishers_[topic].publish(msg)
+        except RCLError:
+            if self.context.ok() and not self._stop.is_set():
+                raise
+            self._stop.set()  # Ctrl-C shut the context down while a frame was on its way: stop quietly
+            return
         done = time.time()
         with self._lock:
             self.published_frames += 1

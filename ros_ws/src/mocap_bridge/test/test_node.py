@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import socket
 import subprocess
+import time
 
 import numpy as np
 import pytest
@@ -218,8 +219,6 @@ def test_file_source_plays_a_recording(processes, ros_probe, tmp_path):
 
 @pytest.mark.ros
 def test_a_recording_that_fails_is_counted_and_publishing_goes_on():
-    import time
-
     import rclpy
     from rclpy.parameter import Parameter
 
@@ -260,3 +259,83 @@ def test_a_bad_start_parameter_is_refused_with_a_clear_message(processes, parame
     assert process.wait(60) == 2
     log = processes.started[-1][1].read_text()
     assert 'cannot start' in log and named in log and 'Traceback' not in log
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('file', ['/nonexistent/run.dtrack', '/tmp', ''],
+                         ids=['missing', 'directory', 'none'])
+def test_file_mode_without_a_readable_file_refuses_to_start(processes, file):
+    given = ['-p', f'file:={file}'] if file else []
+    process = processes.start('mocap_node', '--ros-args', '-p', 'source:=file', *given)
+    assert process.wait(60) == 2
+    log = processes.started[-1][1].read_text()
+    lines = [line for line in log.splitlines() if 'cannot start' in line]
+    assert len(lines) == 1 and (file or 'file parameter') in lines[0] and 'Traceback' not in log
+
+
+@pytest.mark.ros
+def test_ctrl_c_while_frames_flow_stops_quietly(processes, ros_probe):
+    """SIGINT shuts the context down while the source thread publishes: it used to print
+    'RCLError: publisher's context is invalid' from that thread (5 of 5 runs)."""
+    for run in range(2):
+        port = free_udp_port()
+        node = processes.start('mocap_node', '--ros-args', '-p', f'port:={port}',
+                               '-p', 'bind_address:=127.0.0.1')
+        bodies = ros_probe.collect(PoseArray, 'mocap/bodies', BEST_EFFORT)
+        ros_probe.wait_for_publishers('mocap/bodies', timeout=30)
+        processes.start('dtrack_sender', '--port', str(port), '--rate', '1000', '--frames', '100000',
+                        '--bodies', '20', '--markers', '20')
+        ros_probe.wait_for(lambda: len(bodies) >= 50, 30, 'frames flowing')  # noqa: B023
+        assert processes.stop(node) == 0
+        log = next(path for process, path in processes.started if process is node).read_text()
+        assert 'RCLError' not in log and 'Traceback' not in log and 'Exception' not in log, (run, log)
+
+
+@pytest.mark.ros
+def test_datagrams_sent_while_the_parser_compiles_are_not_lost(monkeypatch):
+    """The first start compiled the parser for ~15 s before the socket existed: a sender started
+    first lost every datagram. The socket is bound first; the kernel keeps what arrives meanwhile."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from mocap_bridge import node as node_module
+    from mocap_bridge.dtrack import format_frame
+
+    port = free_udp_port()
+    frame = format_frame(1, 10.0, bodies=[(0, 1.0, np.array([0.1, 0.2, 0.3]), np.eye(3))]).encode()
+    compiled = node_module.warm_up
+
+    def compile_while_a_sender_sends() -> None:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.sendto(frame, ('127.0.0.1', port))
+        compiled()
+
+    monkeypatch.setattr(node_module, 'warm_up', compile_while_a_sender_sends)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = node_module.MocapNode(context=context, parameter_overrides=[
+        Parameter('port', value=port), Parameter('bind_address', value='127.0.0.1')])
+    try:
+        deadline = time.monotonic() + 30
+        while node.published_frames == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert node.published_frames == 1
+    finally:
+        node.close()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
+
+
+@pytest.mark.ros
+def test_marker_names_are_latched_for_a_subscriber_that_comes_later(processes, ros_probe):
+    from rclpy.qos import DurabilityPolicy
+    from std_msgs.msg import String
+
+    processes.start('mocap_node', '--ros-args', '-p', f'port:={free_udp_port()}',
+                    '-p', 'bind_address:=127.0.0.1', '-p', "marker_names:=['LHAND', 'RHAND']")
+    ros_probe.wait_for_publishers('mocap/marker_names', timeout=30)
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    names = ros_probe.collect(String, 'mocap/marker_names', latched)
+    ros_probe.wait_for(lambda: len(names) >= 1, 30, 'the latched marker names')
+    assert names[0].data == 'LHAND\nRHAND'
