@@ -31,11 +31,14 @@ def load_recording(path: Path, fmt: str = 'auto', names: str = '') -> Recording:
     """A recorded run: an .npz archive here, any other format (recorded DTrack streams, C3D, TRC,
     CSV) through ``mocap_bridge.sources``; ``names`` as mocap_to_bag's --names (a params YAML with
     body_names, e.g. config/thesis_targets.yaml, or a comma list; index = DTrack id)."""
+    from mocap_bridge.sources import MocapFileError, check_input_file, read_recording
+
     if fmt == 'npz' or (fmt == 'auto' and path.suffix == '.npz'):
-        return load_npz(path)
-    if not path.exists():
-        raise OSError(f'no file {path}')
-    from mocap_bridge.sources import read_recording
+        check_input_file(path)
+        try:
+            return load_npz(path)
+        except Exception as exc:  # numpy's zip reader on a damaged archive: zlib.error, BadZipFile, ...
+            raise MocapFileError(f'{path}: not a recording archive ({type(exc).__name__}: {exc})') from None
 
     ids: dict[int, str] = {}
     if names:

@@ -551,7 +551,11 @@ def read_recording(path: str | Path, fmt: str = 'auto', names: Mapping[int, str]
         raise
     except OSError as exc:
         raise MocapFileError(f'{path}: cannot read: {exc.strerror or exc}') from None
-    except _READER_ERRORS as exc:  # the c3d library's, on a corrupt file (struct.error, AssertionError, ...)
+    except Exception as exc:
+        # the c3d library on a corrupt file raises whatever its code meets (struct.error,
+        # AssertionError, UnboundLocalError, ...): all "not a C3D file"; our own readers' bugs stay bugs
+        if fmt != 'c3d' and not isinstance(exc, _READER_ERRORS):
+            raise
         kind = 'struct.error: truncated or corrupt' if isinstance(exc, struct.error) else type(exc).__name__
         raise MocapFileError(f'{path}: not a valid {fmt} file ({kind}: {exc})') from None
     bad = np.flatnonzero(~np.isfinite(rec.t))

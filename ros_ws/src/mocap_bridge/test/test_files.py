@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from mocap_bridge import analyze_cli, to_bag
 from mocap_bridge.dtrack import format_frame
 from mocap_bridge.messages import MARKER_NAMES_TOPIC
+from mocap_bridge.npz_recording import save_npz
 from mocap_bridge.recording import Recording
 from mocap_bridge.sources import (
     MocapFileError,
@@ -131,7 +132,8 @@ def hostile_inputs(tmp: Path) -> dict[str, list[str]]:
     cases = {'missing': [str(tmp / 'nothing.c3d')], 'directory': [str(tmp), '--format', 'c3d']}
     for name, content in {'truncated.c3d': c3d.read_bytes()[:700], 'empty.csv': b'', 'bad.trc': b'x\ny\n',
                           'empty.dtrack': b'', 'random.dtrack': bytes(range(256)) * 8,
-                          'inf.dtrack': b'# dtrack-log 1\n@ inf 5\nfr 1\n\n'}.items():
+                          'inf.dtrack': b'# dtrack-log 1\n@ inf 5\nfr 1\n\n', 'random.npz': bytes(range(256)),
+                          'not a zip.npz': b'PK\x03\x04junk'}.items():
         (tmp / name).write_bytes(content)
         cases[name] = [str(tmp / name)]
     (tmp / 'bad.yaml').write_text('body_names: {a: 1}\n')
@@ -169,16 +171,17 @@ def valid_files(tmp: Path) -> dict[str, bytes]:
     write_trc(tmp / 'a.trc', rec)
     write_csv(tmp / 'a.csv', rec)
     write_dtrack_log(tmp / 'a.dtrack', [(1000.0 + k / 60, format_frame(k + 1, k / 60)) for k in range(6)])
+    save_npz(rec, tmp / 'a.npz')
     files = {p.suffix[1:]: p.read_bytes() for p in tmp.iterdir()}
     files['ezc3d'] = EZC3D_CM.read_bytes()
     return files
 
 
 @given(data=st.data())
-@settings(max_examples=150)
+@settings(max_examples=200)
 def test_every_reader_on_truncated_or_damaged_bytes_raises_only_its_own_error(tmp_path_factory, data):
-    """Truncated, bit-flipped or random bytes to every reader: a Recording, or MocapFileError naming
-    the file; never a raw exception (struct.error, AssertionError, IndexError, ...)."""
+    """Truncated, bit-flipped or random bytes to every reader (mocap_analyze's, npz too): a Recording,
+    or MocapFileError naming the file; never a raw exception (struct.error, AssertionError, ...)."""
     tmp = tmp_path_factory.mktemp('fuzz')
     files = valid_files(tmp)
     kind = data.draw(st.sampled_from(sorted(files)))
@@ -196,7 +199,7 @@ def test_every_reader_on_truncated_or_damaged_bytes_raises_only_its_own_error(tm
     path = tmp / f'damaged.{fmt}'
     path.write_bytes(bytes(content))
     try:
-        rec = read_recording(path)
+        rec = analyze_cli.load_recording(path)
     except MocapFileError as exc:
         assert str(path) in str(exc)
         return
