@@ -9,7 +9,10 @@ holds mm with 6 decimals — and orientations within 1e-6 in quaternion componen
 The vehicle body's mocap/vehicle/odom carries the same pose as its mocap/vehicle/pose.
 And a C3D file (three markers, 60 frames, written with the c3d library from closed-form positions):
 mocap_to_bag and, live, dtrack_sender --input file.c3d → mocap_node give mocap/markers clouds whose
-points are the file's positions within 2e-6 m (float32 metres), every frame, ids 1..3 in label order.
+points are the file's positions within 2e-6 m (float32 metres), every frame, ids 1..3 in label order,
+and (offline) the file's labels on mocap/marker_names, once, in id order.
+Inputs that give no bag (random bytes as a .dtrack, a truncated C3D): mocap_to_bag exits 2 with one
+line naming the file and leaves no bag folder behind.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from syslib import FIXTURES, REPO_ROOT, session, wait_until
 from mecanum_bringup.bagio import deserialize_all
 
 sys.path.insert(0, str(FIXTURES))
-from make_fixtures import C3D_FRAMES, MOCAP_BODIES, MOCAP_FRAMES, c3d_truth, mocap_truth
+from make_fixtures import C3D_FRAMES, C3D_MARKERS, MOCAP_BODIES, MOCAP_FRAMES, c3d_truth, mocap_truth
 
 STREAM = FIXTURES / 'mocap_two_bodies.dtrack'
 C3D = FIXTURES / 'mocap_markers.c3d'
@@ -120,6 +123,22 @@ def to_bag(source: Path, bag: Path, *args: str) -> dict:
 def test_offline_c3d_conversion_gives_every_marker_of_the_file(tmp_path):
     recorded = to_bag(C3D, tmp_path / 'bag')
     assert_clouds_equal_the_c3d(recorded['/mocap/markers'])  # named as bag_record names it
+    assert [msg.data.split('\n') for _, msg in recorded['/mocap/marker_names']] == [list(C3D_MARKERS)]
+
+
+@pytest.mark.parametrize('damage', ['random', 'truncated'])
+def test_offline_conversion_of_a_file_that_gives_no_bag_says_why_and_leaves_nothing(tmp_path, damage):
+    source = tmp_path / ('run.dtrack' if damage == 'random' else 'cut.c3d')
+    source.write_bytes(np.random.default_rng(7).bytes(4000) if damage == 'random'
+                       else C3D.read_bytes()[:700])
+    result = subprocess.run([str(Path(sys.executable).with_name('mocap_to_bag')), str(source),
+                             '-o', str(tmp_path / 'out' / 'bag')], capture_output=True, text=True,
+                            timeout=60, cwd=REPO_ROOT)
+    assert result.returncode == 2, result.stderr
+    last = result.stderr.strip().splitlines()[-1]
+    assert last.startswith(f'mocap_to_bag: {source}: ') and 'Traceback' not in result.stderr
+    out = tmp_path / 'out'
+    assert not out.exists() or list(out.iterdir()) == []  # no bag, no hidden staging folder
 
 
 @pytest.mark.ros
