@@ -17,7 +17,14 @@ import time
 import numpy as np
 
 from mocap_bridge.dtrack import format_frame
-from mocap_bridge.sources import UdpSender, read_dtrack_log, read_recording, recording_to_datagrams
+from mocap_bridge.sources import (
+    MocapFileError,
+    UdpSender,
+    check_input_file,
+    read_dtrack_log,
+    read_recording,
+    recording_to_datagrams,
+)
 
 
 def synthetic_frame(k: int, rate: float, bodies: int, markers: int, frame_number: int,
@@ -58,16 +65,22 @@ def main(argv: list[str] | None = None) -> int:
     sock = UdpSender(args.host, args.port, interface=args.interface)
     if args.delay > 0:
         time.sleep(args.delay)
-    if args.input.endswith('.dtrack'):
-        log = read_dtrack_log(args.input)
-        times = [rt for rt, _ in log.datagrams]
-        payloads = [d for _, d in log.datagrams]
-        speed = args.rate / 60.0 if args.rate > 0 else 0.0  # --rate 60 replays at recorded speed
-        schedule = [(t - times[0]) / speed if speed else 0.0 for t in times]
-    elif args.input:
-        payloads = [d.encode() for d in recording_to_datagrams(read_recording(args.input))]
-        schedule = [k / args.rate if args.rate > 0 else 0.0 for k in range(len(payloads))]
-    else:
+    try:
+        if args.input:
+            check_input_file(args.input)
+        if args.input.endswith('.dtrack'):
+            log = read_dtrack_log(args.input)
+            times = [rt for rt, _ in log.datagrams]
+            payloads = [d for _, d in log.datagrams]
+            speed = args.rate / 60.0 if args.rate > 0 else 0.0  # --rate 60 replays at recorded speed
+            schedule = [(t - times[0]) / speed if speed else 0.0 for t in times]
+        elif args.input:
+            payloads = [d.encode() for d in recording_to_datagrams(read_recording(args.input))]
+            schedule = [k / args.rate if args.rate > 0 else 0.0 for k in range(len(payloads))]
+    except (MocapFileError, OSError) as exc:
+        print(f'dtrack_sender: {exc}', file=sys.stderr)
+        return 2
+    if not args.input:
         payloads, schedule = None, [k / args.rate if args.rate > 0 else 0.0 for k in range(args.frames)]
 
     sent = 0

@@ -204,3 +204,14 @@ def test_every_reader_on_truncated_or_damaged_bytes_raises_only_its_own_error(tm
         assert str(path) in str(exc)
         return
     assert np.isfinite(rec.t).all()
+
+
+def test_sender_on_a_file_it_cannot_read_says_why_in_one_line(tmp_path, capsys):
+    from mocap_bridge import sender
+
+    cases = hostile_inputs(tmp_path)
+    for case in ('missing', 'directory', 'truncated.c3d', 'empty.csv', 'bad.trc'):
+        path = cases[case][0]
+        assert sender.main(['--input', path, '--port', '9', '--rate', '0']) == 2, case
+        err = capsys.readouterr().err
+        assert err.startswith(f'dtrack_sender: {path}: ') and len(err.strip().splitlines()) == 1, (case, err)
