@@ -284,6 +284,7 @@ class MocapNode(Node):
                 'transport_latency_ms_p50': f'{self.transport.percentile(50) * 1e3:.3f}',
                 'clock_offset_s': f'{self.offset.offset:.6f}' if self.offset.offset is not None else 'nan',
                 'clock_offset_resets': self.offset.resets,
+                'clock_jumps_held': self.offset.held,  # frames whose DTrack time jumped (stamped on receipt)
             }
         status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: DTrack2', hardware_id='dtrack2')
         if rate == 0.0:
