@@ -13,6 +13,7 @@ from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
 
 from mocap_bridge.messages import cloud_points
 from mocap_bridge.recording import BodyTrack, Recording
@@ -112,7 +113,8 @@ def read_bag(path) -> dict[str, list]:
     from rosbags.rosbag2 import Reader
 
     types = {'geometry_msgs/msg/PoseStamped': PoseStamped, 'geometry_msgs/msg/PoseArray': PoseArray,
-             'sensor_msgs/msg/PointCloud2': PointCloud2, 'nav_msgs/msg/Odometry': Odometry}
+             'sensor_msgs/msg/PointCloud2': PointCloud2, 'nav_msgs/msg/Odometry': Odometry,
+             'std_msgs/msg/String': String}
     out: dict[str, list] = {}
     with Reader(path) as reader:
         for conn in reader.connections:
@@ -184,7 +186,8 @@ def test_mocap_to_bag_from_c3d(tmp_path, console_script):
                           '--start-time', '100'], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     topics = read_bag(bag)
-    assert set(topics) == {'/mocap/bodies', '/mocap/markers'}
+    assert set(topics) == {'/mocap/bodies', '/mocap/markers', '/mocap/marker_names'}
+    assert [m.data for _, m in topics['/mocap/marker_names']] == ['RSHO\nRWRA']  # the labels, once
     clouds = topics['/mocap/markers']
     assert len(clouds) == 60
     ids_, xyz = cloud_points(clouds[10][1])
@@ -329,7 +332,6 @@ def test_datagrams_sent_while_the_parser_compiles_are_not_lost(monkeypatch):
 @pytest.mark.ros
 def test_marker_names_are_latched_for_a_subscriber_that_comes_later(processes, ros_probe):
     from rclpy.qos import DurabilityPolicy
-    from std_msgs.msg import String
 
     processes.start('mocap_node', '--ros-args', '-p', f'port:={free_udp_port()}',
                     '-p', 'bind_address:=127.0.0.1', '-p', "marker_names:=['LHAND', 'RHAND']")
