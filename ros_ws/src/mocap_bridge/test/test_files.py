@@ -117,12 +117,19 @@ def test_to_bag_publishes_the_marker_labels_once_in_id_order(tmp_path, capsys):
     src = tmp_path / 'two.csv'
     write_csv(src, marker_recording())
     assert run_to_bag(capsys, src, '-o', tmp_path / 'bag')[0] == 0
-    from mecanum_bringup.bagio import deserialize_all
+    from rclpy.serialization import deserialize_message
+    from rosbags.rosbag2 import Reader
+    from std_msgs.msg import String
 
-    bag = deserialize_all(tmp_path / 'bag')
-    names = bag['/' + MARKER_NAMES_TOPIC]
-    assert [m.data for _, m in names] == ['LHAND\nRHAND']
-    assert names[0][0] == bag['/mocap/markers'][0][0]  # at the first frame's stamp
+    with Reader(tmp_path / 'bag') as reader:
+        stamps = {conn.topic: [] for conn in reader.connections}
+        names = []
+        for conn, t_ns, raw in reader.messages():
+            stamps[conn.topic].append(t_ns)
+            if conn.topic == '/' + MARKER_NAMES_TOPIC:
+                names.append(deserialize_message(bytes(raw), String).data)
+    assert names == ['LHAND\nRHAND']
+    assert stamps['/' + MARKER_NAMES_TOPIC][0] == stamps['/mocap/markers'][0]  # at the first frame's stamp
 
 
 def hostile_inputs(tmp: Path) -> dict[str, list[str]]:
