@@ -1,5 +1,6 @@
-"""Hostile and foreign files: C3D units and scales, DTrack streams without ts, and mocap_to_bag /
-mocap_analyze on inputs that give no bag (one line naming the file, exit 2, nothing left behind)."""
+"""Hostile and foreign files: C3D units and scales, DTrack streams without ts, and mocap_to_bag on
+inputs that give no bag (one line naming the file, exit 2, nothing left behind). mocap_analyze's
+own readers (.npz) are tested in wheelchair_propulsion."""
 
 from __future__ import annotations
 
@@ -12,10 +13,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mocap_bridge import analyze_cli, to_bag
+from mocap_bridge import to_bag
 from mocap_bridge.dtrack import format_frame
 from mocap_bridge.messages import MARKER_NAMES_TOPIC
-from mocap_bridge.npz_recording import save_npz
 from mocap_bridge.recording import Recording
 from mocap_bridge.sources import (
     MocapFileError,
@@ -139,8 +139,7 @@ def hostile_inputs(tmp: Path) -> dict[str, list[str]]:
     cases = {'missing': [str(tmp / 'nothing.c3d')], 'directory': [str(tmp), '--format', 'c3d']}
     for name, content in {'truncated.c3d': c3d.read_bytes()[:700], 'empty.csv': b'', 'bad.trc': b'x\ny\n',
                           'empty.dtrack': b'', 'random.dtrack': bytes(range(256)) * 8,
-                          'inf.dtrack': b'# dtrack-log 1\n@ inf 5\nfr 1\n\n', 'random.npz': bytes(range(256)),
-                          'not a zip.npz': b'PK\x03\x04junk'}.items():
+                          'inf.dtrack': b'# dtrack-log 1\n@ inf 5\nfr 1\n\n'}.items():
         (tmp / name).write_bytes(content)
         cases[name] = [str(tmp / name)]
     (tmp / 'bad.yaml').write_text('body_names: {a: 1}\n')
@@ -162,23 +161,12 @@ def test_to_bag_on_inputs_that_give_no_bag_says_why_in_one_line_and_leaves_nothi
         assert not out.exists() and list((tmp_path / 'out').iterdir()) == [], case  # no partial bag
 
 
-def test_analyze_on_hostile_inputs_says_why_in_one_line(tmp_path, capsys):
-    for case, argv in hostile_inputs(tmp_path).items():
-        if case == 'start inf':
-            continue
-        rc = analyze_cli.main([*argv, '--no-plots'])
-        err = capsys.readouterr().err
-        assert rc == 2 and err.startswith('mocap_analyze: '), (case, err)
-        assert len(err.strip().splitlines()) == 1, (case, err)
-
-
 def valid_files(tmp: Path) -> dict[str, bytes]:
     rec = marker_recording()
     write_c3d(tmp / 'a.c3d', rec)
     write_trc(tmp / 'a.trc', rec)
     write_csv(tmp / 'a.csv', rec)
     write_dtrack_log(tmp / 'a.dtrack', [(1000.0 + k / 60, format_frame(k + 1, k / 60)) for k in range(6)])
-    save_npz(rec, tmp / 'a.npz')
     files = {p.suffix[1:]: p.read_bytes() for p in tmp.iterdir()}
     files['ezc3d'] = EZC3D_CM.read_bytes()
     return files
@@ -187,8 +175,8 @@ def valid_files(tmp: Path) -> dict[str, bytes]:
 @given(data=st.data())
 @settings(max_examples=200)
 def test_every_reader_on_truncated_or_damaged_bytes_raises_only_its_own_error(tmp_path_factory, data):
-    """Truncated, bit-flipped or random bytes to every reader (mocap_analyze's, npz too): a Recording,
-    or MocapFileError naming the file; never a raw exception (struct.error, AssertionError, ...)."""
+    """Truncated, bit-flipped or random bytes to every reader: a Recording, or MocapFileError naming
+    the file; never a raw exception (struct.error, AssertionError, ...)."""
     tmp = tmp_path_factory.mktemp('fuzz')
     files = valid_files(tmp)
     kind = data.draw(st.sampled_from(sorted(files)))
@@ -206,7 +194,7 @@ def test_every_reader_on_truncated_or_damaged_bytes_raises_only_its_own_error(tm
     path = tmp / f'damaged.{fmt}'
     path.write_bytes(bytes(content))
     try:
-        rec = analyze_cli.load_recording(path)
+        rec = read_recording(path)
     except MocapFileError as exc:
         assert str(path) in str(exc)
         return
