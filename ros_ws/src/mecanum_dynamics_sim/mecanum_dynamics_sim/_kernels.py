@@ -6,7 +6,8 @@ constants as one flat float array ``k``:
     k[0:12]  force gain  Mt^-1 J^T / R  (3x4, row-major)
     k[12:21] Mt^-1 (3x3)
     k[21:33] J / R (4x3): phid = (J / R) xi
-    k[33] m, k[34] d
+    k[33] m, k[34] dx = m cx, k[35] dy = m cy (first moment of the mass about base_link)
+    k[36], k[37] gravity's in-plane force on the centre of mass (odom frame, N), k[38], k[39] cx, cy
 State (10): x, y, psi, xd, yd, wz (world-frame velocity of C and yaw rate), phi1..phi4.
 """
 
@@ -41,9 +42,13 @@ def _rates(k, fx, fy, fw, p, u, v, w):  # pragma: no cover - compiled
     vy = -s * u + c * v
     m = k[33]
     d = k[34]
-    cx = -w * (m * vy + d * w)
-    cy = m * w * vx
-    cw = d * w * vx
+    e = k[35]
+    # Euler-Poincare term minus gravity's generalised force (body axes; moment r_c x F)
+    gx = c * k[36] + s * k[37]
+    gy = c * k[37] - s * k[36]
+    cx = -w * (m * vy + d * w) - gx
+    cy = m * w * vx - e * w * w - gy
+    cw = d * w * vx + e * w * vy - (k[38] * gy - k[39] * gx)
     ax = fx - k[12] * cx - k[13] * cy - k[14] * cw
     ay = fy - k[15] * cx - k[16] * cy - k[17] * cw
     aw = fw - k[18] * cx - k[19] * cy - k[20] * cw

@@ -28,15 +28,17 @@ import numpy as np
 
 from .losses import effective_moments
 from .model_base import Array, Model
-from .params import VehicleParams
+from .params import MassProperties, Slope, VehicleParams
 from .state import VehicleState
 
 
-def approximation_inertia(params: VehicleParams) -> Array:
-    """N of (3.222), generalised to any roller angles and rho1 != rho2 as described above."""
+def approximation_inertia(params: VehicleParams, mass_properties: MassProperties | None = None) -> Array:
+    """N of (3.222), generalised to any roller angles and rho1 != rho2 as described above (the
+    centre of mass's offset from base_link has no kinetic coupling here, as in (3.203))."""
+    mp = params.mass_properties if mass_properties is None else mass_properties
     pinv = np.linalg.pinv(params.geometry.jacobian)
-    body = np.diag([params.mass, params.mass, params.yaw_inertia])
-    return params.wheel_radius**2 * pinv.T @ body @ pinv + params.J1 * np.eye(4)
+    body = np.diag([mp.mass, mp.mass, mp.yaw_inertia_at_origin])
+    return params.wheel_radius**2 * pinv.T @ body @ pinv + mp.wheel_inertia * np.eye(4)
 
 
 class ApproximationModel(Model):
@@ -46,9 +48,10 @@ class ApproximationModel(Model):
     size = 11
     rotate_twist = False
 
-    def __init__(self, params: VehicleParams) -> None:
-        super().__init__(params)
-        self.inertia = approximation_inertia(params)
+    def __init__(self, params: VehicleParams, mass_properties: MassProperties | None = None,
+                 slope: Slope | None = None) -> None:
+        super().__init__(params, mass_properties, slope)
+        self.inertia = approximation_inertia(params, self.mass_properties)
         self.inverse_inertia = np.linalg.inv(self.inertia)
         self.twist_from_wheels = params.wheel_radius * np.linalg.pinv(self.jacobian)  # (3.196)
 
@@ -62,6 +65,8 @@ class ApproximationModel(Model):
     def derivative(self, y: Array, moments: Array) -> Array:
         phid = y[..., 7:11]
         moments = effective_moments(self.params, np.asarray(moments, dtype=float), phid)
+        if self.slope.angle:  # gravity's body force as wheel moments: Q_phi = (R J^+)^T G
+            moments = moments + self.gravity_body_force(y[..., 2]) @ self.twist_from_wheels
         phidd = moments @ self.inverse_inertia.T
         xi = phid @ self.twist_from_wheels.T
         vx, vy, wz = xi[..., 0], xi[..., 1], xi[..., 2]

@@ -1,7 +1,10 @@
 """The suggested model as the thesis states it: Lagrange's equations with multipliers (3.92).
 
-Generalised coordinates q = (x, y, psi, phi1, phi2, phi3, phi4). Kinetic energy (3.102), generalised
-forces Q = (0, 0, 0, M1..M4) (3.124), four nonholonomic constraints A(q) qd = 0: the general-delta
+Generalised coordinates q = (x, y, psi, phi1, phi2, phi3, phi4) of base_link. Kinetic energy (3.102)
+for a centre of mass at (cx, cy) in base_link, r = Rot(psi) (cx, cy) in odom:
+T = 1/2 m |(xd, yd) + psid x r|^2 + 1/2 Jg psid^2 + 1/2 J1 |phid|^2 (the thesis's -2 m1 (rho1 - rho2)
+coupling terms are m r_x, m r_y for cx = d/m, cy = 0); generalised forces Q = (F, r x F, M1..M4),
+(3.124) plus gravity's in-plane force F at the centre of mass on a slope; four nonholonomic constraints A(q) qd = 0: the general-delta
 constraints (3.78), (3.82), (3.85), (3.88) divided by sin(delta_i). Their signs are those of the
 coefficients f_a^b of (3.131)-(3.137), which at 45 deg are (3.125)-(3.127) and MINUS (3.128): (3.137)
 is read off -(3.128) (a sign slip in the thesis, harmless for the motion, it only flips lambda_4).
@@ -22,7 +25,7 @@ import numpy as np
 
 from .losses import effective_moments
 from .model_base import Array, Model
-from .params import VehicleParams
+from .params import MassProperties, Slope, VehicleParams
 from .state import VehicleState
 from .suggested import body_mass_matrix
 
@@ -34,16 +37,18 @@ class SuggestedKKTModel(Model):
     size = 14
     has_multipliers = True
 
-    def __init__(self, params: VehicleParams) -> None:
-        super().__init__(params)
-        self.m = params.mass
-        self.d = params.offset_coupling
-        self.jc = params.yaw_inertia
-        self.j1 = params.J1
+    def __init__(self, params: VehicleParams, mass_properties: MassProperties | None = None,
+                 slope: Slope | None = None) -> None:
+        super().__init__(params, mass_properties, slope)
+        mp = self.mass_properties
+        self.m = mp.mass
+        self.d, self.e = mp.first_moment  # m cx, m cy
+        self.jc = mp.yaw_inertia_at_origin
+        self.j1 = mp.wheel_inertia
         # Row i of the constraints: sigma_i (R phid_i - J_i . Rot(psi)^T (xd, yd, psid)) = 0, with
         # sigma = (+1, -1, -1, -1) reproducing the thesis's f_a^b of (3.131)-(3.137).
         self.sigma = np.array([1.0, -1.0, -1.0, -1.0])
-        self.inverse_body_mass = np.linalg.inv(body_mass_matrix(params))
+        self.inverse_body_mass = np.linalg.inv(body_mass_matrix(params, mp))
         # the psi-independent part of the KKT matrix, for the single-state fast path of _solve
         template = np.zeros((11, 11))
         template[:7, :7] = self.mass_matrix(0.0)
@@ -61,15 +66,26 @@ class SuggestedKKTModel(Model):
         return np.concatenate([[state.x, state.y, state.psi], state.wheel_angles,
                                [xd, yd, state.wz], phid])
 
+    def first_moment(self, psi: Array) -> tuple[Array, Array]:
+        """m r = m Rot(psi) (cx, cy): the centre of mass's offset from base_link in odom, times m."""
+        c, s = np.cos(psi), np.sin(psi)
+        return c * self.d - s * self.e, s * self.d + c * self.e
+
+    def generalized_gravity(self, psi: Array) -> Array:
+        """Q of gravity on (x, y, psi): (Fx, Fy, r x F), shape (..., 3); zero on flat ground."""
+        fx, fy = self.downhill_force
+        mrx, mry = self.first_moment(np.asarray(psi, dtype=float))
+        return np.stack(np.broadcast_arrays(fx, fy, (mrx * fy - mry * fx) / self.m), axis=-1)
+
     def mass_matrix(self, psi: Array) -> Array:
         """M(q) of (3.102): (..., 7, 7)."""
         psi = np.asarray(psi, dtype=float)
-        c, s = np.cos(psi), np.sin(psi)
+        mrx, mry = self.first_moment(psi)
         out = np.zeros((*psi.shape, 7, 7))
         out[..., 0, 0] = out[..., 1, 1] = self.m
         out[..., 2, 2] = self.jc
-        out[..., 0, 2] = out[..., 2, 0] = -self.d * s  # (3.103): 2 m1 (rho1 - rho2) sin(psi)
-        out[..., 1, 2] = out[..., 2, 1] = self.d * c   # (3.106): 2 m1 (rho2 - rho1) cos(psi)
+        out[..., 0, 2] = out[..., 2, 0] = -mry  # (3.103): 2 m1 (rho1 - rho2) sin(psi)
+        out[..., 1, 2] = out[..., 2, 1] = mrx   # (3.106): 2 m1 (rho2 - rho1) cos(psi)
         idx = np.arange(3, 7)
         out[..., idx, idx] = self.j1
         return out
@@ -96,16 +112,18 @@ class SuggestedKKTModel(Model):
         c, s = np.cos(psi), np.sin(psi)
         vx, vy = c * xd + s * yd, c * yd - s * xd
         kkt = self._template.copy()
-        kkt[0, 2] = kkt[2, 0] = -self.d * s
-        kkt[1, 2] = kkt[2, 1] = self.d * c
+        mrx, mry = self.first_moment(psi)
+        kkt[0, 2] = kkt[2, 0] = -mry
+        kkt[1, 2] = kkt[2, 1] = mrx
         rot_t = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
         a_xyz = -self._signed_jacobian @ rot_t
         kkt[7:, :3] = a_xyz
         kkt[:3, 7:] = -a_xyz.T
         rhs = np.empty(11)
-        rhs[0] = self.d * psid**2 * c
-        rhs[1] = self.d * psid**2 * s
-        rhs[2] = 0.0
+        fx, fy = self.downhill_force
+        rhs[0] = mrx * psid**2 + fx
+        rhs[1] = mry * psid**2 + fy
+        rhs[2] = (mrx * fy - mry * fx) / self.m
         rhs[3:7] = effective_moments(self.params, np.asarray(moments, dtype=float), y[10:14])
         rhs[7:] = self._signed_jacobian @ np.array([psid * vy, -psid * vx, 0.0])
         sol = np.linalg.solve(kkt, rhs)
@@ -123,10 +141,12 @@ class SuggestedKKTModel(Model):
         mass = self.mass_matrix(psi)
         a = self.constraint_matrix(psi)
         # h(q, qd) = d/dt(dT/dqd) - dT/dq - M qdd, from (3.104), (3.107), (3.110)-(3.111)
+        mrx, mry = self.first_moment(psi)
         h = np.zeros((*psi.shape, 7))
-        h[..., 0] = -self.d * psid**2 * c
-        h[..., 1] = -self.d * psid**2 * s
+        h[..., 0] = -mrx * psid**2
+        h[..., 1] = -mry * psid**2
         q_force = np.zeros((*psi.shape, 7))
+        q_force[..., :3] = self.generalized_gravity(psi)
         q_force[..., 3:] = effective_moments(self.params, np.asarray(moments, dtype=float), qd[..., 3:])
         # Adot qd = -sigma * J (d/dt Rot^T) (xd, yd, psid) = -sigma * J (psid vy, -psid vx, 0)
         body_rate = np.stack([psid * vy, -psid * vx, np.zeros_like(psid)], axis=-1)
