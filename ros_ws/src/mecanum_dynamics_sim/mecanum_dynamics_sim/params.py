@@ -16,8 +16,9 @@ from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
-from mecanum_kinematics import MecanumGeometry
 from numpy.typing import ArrayLike, NDArray
+
+from mecanum_kinematics import MecanumGeometry
 
 GRAVITY = 9.81  # m/s^2
 
