@@ -4,10 +4,11 @@ Generalised coordinates q = (x, y, psi, phi1, phi2, phi3, phi4) of base_link. Ki
 for a centre of mass at (cx, cy) in base_link, r = Rot(psi) (cx, cy) in odom:
 T = 1/2 m |(xd, yd) + psid x r|^2 + 1/2 Jg psid^2 + 1/2 J1 |phid|^2 (the thesis's -2 m1 (rho1 - rho2)
 coupling terms are m r_x, m r_y for cx = d/m, cy = 0); generalised forces Q = (F, r x F, M1..M4),
-(3.124) plus gravity's in-plane force F at the centre of mass on a slope; four nonholonomic
-constraints A(q) qd = 0: the general-delta constraints (3.78), (3.82), (3.85), (3.88) divided by
-sin(delta_i). Their signs are those of the coefficients f_a^b of (3.131)-(3.137), which at 45 deg are (3.125)-(3.127) and MINUS (3.128): (3.137)
-is read off -(3.128) (a sign slip in the thesis, harmless for the motion, it only flips lambda_4).
+(3.124) plus gravity's in-plane force F at the centre of mass on a slope; four nonholonomic constraints
+A(q) qd = 0: the general-delta constraints (3.78), (3.82), (3.85), (3.88) divided by sin(delta_i). Their
+signs are those of the coefficients f_a^b of (3.131)-(3.137), which at 45 deg are (3.125)-(3.127) and
+MINUS (3.128): (3.137) is read off -(3.128) (a sign slip in the thesis, harmless for the motion, it only
+flips lambda_4).
 Each evaluation solves the KKT system
 
     [ M(q)  -A^T ] [ qdd    ]   [ Q - h(q, qd) ]
