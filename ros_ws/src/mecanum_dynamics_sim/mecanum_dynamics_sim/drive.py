@@ -24,7 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .control import PidGains, SpeedPID
 from .motor import MotorParams
-from .params import VehicleParams
+from .params import Slope, VehicleParams
 from .state import VehicleState
 from .stepper import VehicleSimulator
 
@@ -55,7 +55,8 @@ class DrivenVehicle:
 
     def __init__(self, vehicle: VehicleParams | None = None, motor: MotorParams | None = None,
                  model: str = 'suggested', physics_dt: float = 1e-3, control_period: float = 0.01,
-                 gains: PidGains | None = None, initial_state: VehicleState | None = None) -> None:
+                 gains: PidGains | None = None, initial_state: VehicleState | None = None, *,
+                 slope: Slope | None = None) -> None:
         if not (math.isfinite(physics_dt) and physics_dt > 0.0):
             raise ValueError(f'physics_dt must be finite and positive, got {physics_dt!r}')
         if not (math.isfinite(control_period) and control_period > 0.0):
@@ -71,7 +72,7 @@ class DrivenVehicle:
         self.control_period = float(control_period)
         self._steps_per_control = int(ratio)
         self.simulator = VehicleSimulator(with_rotor_inertia(self.vehicle, self.motor), model=model,
-                                          dt=physics_dt, initial_state=initial_state)
+                                          dt=physics_dt, initial_state=initial_state, slope=slope)
         self.pid = SpeedPID(gains, period=control_period, speed_limit=self.motor.no_load_speed)
         self._mode: DriveMode = 'speed'
         self._targets = np.zeros(4)

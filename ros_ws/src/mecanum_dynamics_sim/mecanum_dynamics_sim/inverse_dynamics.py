@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .params import VehicleParams
+from .params import Slope, VehicleParams
 from .state import VehicleState
 from .suggested import SuggestedModel
 
@@ -34,15 +34,16 @@ def body_acceleration(state: VehicleState, xdd: float, ydd: float, psidd: float)
 class InverseDynamics:
     """Least-norm wheel moments for a wanted acceleration under the suggested model."""
 
-    def __init__(self, params: VehicleParams | None = None) -> None:
+    def __init__(self, params: VehicleParams | None = None, slope: Slope | None = None) -> None:
         self.params = params if params is not None else VehicleParams()
-        self.model = SuggestedModel(self.params)
+        self.model = SuggestedModel(self.params, slope=slope)
         self.gain = self.model.force_gain          # A: xid = A M + b
         self.gain_pinv = np.linalg.pinv(self.gain)  # A^+, least norm
 
     def drift(self, state: VehicleState) -> NDArray[np.float64]:
-        """b(state): the body acceleration with zero moments (Euler-Poincare term, bearing losses)."""
-        return self.model.body_acceleration(state.twist, np.zeros(4))
+        """b(state): the body acceleration with zero moments (Euler-Poincare term, bearing losses,
+        gravity on a slope)."""
+        return self.model.body_acceleration(state.twist, np.zeros(4), state.psi)
 
     def body_moments(self, state: VehicleState, body_accel: ArrayLike) -> NDArray[np.float64]:
         """Least-norm moments (N m, FL FR RL RR) for body-frame rates (vxd, vyd, wzd) at ``state``."""

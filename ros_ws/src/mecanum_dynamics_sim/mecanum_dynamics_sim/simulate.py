@@ -23,7 +23,7 @@ from . import _kernels
 from .losses import effective_moments
 from .model_base import Model
 from .models import make_model
-from .params import VehicleParams, WheelchairParams
+from .params import MassProperties, Slope, VehicleParams, WheelchairParams
 from .state import VehicleState
 from .wheelchair import simulate_wheelchair
 
@@ -82,7 +82,8 @@ class Trajectory(_Samples):
     """Samples every dt: pose of C (psi unwrapped), body twist, wheels, moments and energy bookkeeping.
 
     ``work`` is the integral of sum(M_i phid_i) of the applied moments and ``dissipated`` that of
-    the bearing losses (both from t[0]); without losses kinetic_energy - kinetic_energy[0] == work.
+    the bearing losses (both from t[0]); without losses the change of kinetic_energy +
+    potential_energy (m g h of the centre of mass on a slope, 0 on flat ground) equals work.
     ``lambdas`` are the constraint multipliers (N, 4) of ``suggested_kkt`` (None for other models).
     """
 
@@ -92,6 +93,7 @@ class Trajectory(_Samples):
     dissipated: Array | None = None
     lambdas: Array | None = None
     raw: Array | None = field(default=None, repr=False)
+    potential_energy: Array | None = None
 
     def state_at(self, index: int) -> VehicleState:
         return VehicleState(t=self.t[index], x=self.x[index], y=self.y[index], psi=self.psi[index],
@@ -233,9 +235,11 @@ def _adaptive(model: Model, y0: Array, torques: TorqueInput, t0: float, dt: floa
 
 
 def simulate(params: VehicleParams, torques: TorqueInput, duration: float, model: str = 'suggested',
-             dt: float = 1e-3, method: str = 'rk4',
-             initial_state: VehicleState | None = None) -> Trajectory:
+             dt: float = 1e-3, method: str = 'rk4', initial_state: VehicleState | None = None, *,
+             slope: Slope | None = None, mass_properties: MassProperties | None = None) -> Trajectory:
     """Simulate one vehicle for ``duration`` s; samples every ``dt``.
+
+    ``slope``: the inclined plane (default flat); ``mass_properties``: instead of the parameters'.
 
     ``method``: "rk4" (classical Runge-Kutta, fixed step dt, deterministic) or "adaptive" (scipy
     solve_ivp DOP853 with rtol = atol = 1e-12, output at the same samples).
@@ -245,9 +249,11 @@ def simulate(params: VehicleParams, torques: TorqueInput, duration: float, model
     if model == 'wheelchair' or isinstance(params, WheelchairParams):
         if model != 'wheelchair' or not isinstance(params, WheelchairParams):
             raise ValueError('the wheelchair model needs WheelchairParams and model="wheelchair"')
+        if mass_properties is not None:
+            raise ValueError('the wheelchair model takes its masses from WheelchairParams')
         return simulate_wheelchair(params, torques, duration, dt=dt, method=method,  # type: ignore[return-value]
-                                   initial_state=initial_state)  # type: ignore[arg-type]
-    dynamics = make_model(params, model)
+                                   initial_state=initial_state, slope=slope)  # type: ignore[arg-type]
+    dynamics = make_model(params, model, mass_properties, slope)
     steps = _steps_for(duration, dt)
     start = initial_state if initial_state is not None else VehicleState()
     if not isinstance(start, VehicleState):
@@ -273,7 +279,7 @@ def simulate(params: VehicleParams, torques: TorqueInput, duration: float, model
         wheel_angles=out['wheel_angles'].copy(), wheel_speeds=out['wheel_speeds'], torques=samples,
         kinetic_energy=dynamics.kinetic_energy(states), work=work, dissipated=lost,
         lambdas=dynamics.multipliers(states, samples) if dynamics.has_multipliers else None,
-        raw=states)
+        raw=states, potential_energy=dynamics.potential_energy(states))
 
 
 @dataclass
@@ -328,6 +334,7 @@ class _BatchConstants:
         self.inv = [inverse[..., i, j] for i in range(3) for j in range(3)]
         self.m = stack([np.asarray(m.m) for m in models])
         self.d = stack([np.asarray(m.d) for m in models])
+        self.e = stack([np.asarray(m.e) for m in models])  # m cy: zero unless the mass sits aside
         self.mass_matrix = stack([m.mass_matrix for m in models])
         self.shared = len(models) == 1
 
@@ -385,7 +392,8 @@ def simulate_batch(params: VehicleParams | list[VehicleParams],
         return table if table.ndim == 2 else table[step]
 
     i00, i01, i02, i10, i11, i12, i20, i21, i22 = k.inv
-    m, d = k.m, k.d
+    m, d, e = k.m, k.d, k.e
+    sideways = bool(np.any(e != 0.0))  # skip the m cy terms (a tenth of the work) when all are 0
 
     def rates(c, s, u, v, w, f):
         # c, s: cos and sin of the stage heading; f: force row of Mt^-1 J^T M / R, (3, n)
@@ -394,6 +402,9 @@ def simulate_batch(params: VehicleParams | list[VehicleParams],
         cx = -w * (m * vy + d * w)
         cy = m * w * vx
         cw = d * w * vx
+        if sideways:
+            cy = cy - e * w * w
+            cw = cw + e * w * vy
         ax = f[0] - (i00 * cx + i01 * cy + i02 * cw)
         ay = f[1] - (i10 * cx + i11 * cy + i12 * cw)
         aw = f[2] - (i20 * cx + i21 * cy + i22 * cw)

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .models import make_model
-from .params import VehicleParams
+from .params import MassProperties, Slope, VehicleParams
 from .state import VehicleState
 
 __all__ = ['VehicleSimulator', 'VehicleState']
@@ -33,11 +33,12 @@ class VehicleSimulator:
     """One vehicle advanced by classical RK4 steps of ``dt`` seconds."""
 
     def __init__(self, params: VehicleParams, model: str = 'suggested', dt: float = 1e-3,
-                 initial_state: VehicleState | None = None) -> None:
+                 initial_state: VehicleState | None = None, *,
+                 mass_properties: MassProperties | None = None, slope: Slope | None = None) -> None:
         if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0.0):
             raise ValueError(f'dt must be a positive number of seconds, got {dt!r}')
         self.params = params
-        self.model = make_model(params, model)
+        self.model = make_model(params, model, mass_properties, slope)
         self.model_name = model
         self.dt = float(dt)
         self._initial = initial_state
@@ -47,6 +48,15 @@ class VehicleSimulator:
     def state(self) -> VehicleState:
         """The current state (a fresh object; changing it does not change the simulation)."""
         return self.model.to_state(self._t, self._y)
+
+    @property
+    def mass_properties(self) -> MassProperties:
+        return self.model.mass_properties
+
+    def set_mass_properties(self, mass_properties: MassProperties) -> None:
+        """New mass properties from the next step on (a rider got on or off); the state (base_link's
+        pose and velocity, the wheel angles) stays what it is."""
+        self.model = self.model.with_mass_properties(mass_properties)
 
     @property
     def lambdas(self) -> np.ndarray | None:

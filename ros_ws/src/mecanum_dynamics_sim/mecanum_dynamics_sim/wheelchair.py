@@ -15,6 +15,10 @@ Written in the forward speed v = R phid1 + l psid of O these are (m_t + 2 Jyy/R^
 (M1 + M2)/R and J_bar wd + m0 rho v w = l (M2 - M1)/R, which conserve the kinetic energy
 T = 1/2 (m_t + 2 Jyy/R^2) v^2 + 1/2 J_bar w^2 up to the work of M1, M2 (checked in the tests).
 
+On a slope gravity's in-plane force F acts at the centre of mass of the whole chair, r_g = (m0 rho /
+m_t) ahead of O: its generalised forces are F . e (e the heading) on v and r_g x F on w, i.e. R F . e
+more on M1 + M2 and r_g x F more on l (M2 - M1)/R; the wheels take the lateral part.
+
 State: (x0, y0, psi, phi1, phi2, phid1, psid).
 """
 
@@ -28,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.integrate import solve_ivp
 
-from .params import WheelchairParams
+from .params import FLAT, Slope, WheelchairParams
 
 Array = NDArray[np.float64]
 
@@ -38,11 +42,14 @@ class WheelchairModel:
 
     size = 7
 
-    def __init__(self, params: WheelchairParams) -> None:
+    def __init__(self, params: WheelchairParams, slope: Slope | None = None) -> None:
         if not isinstance(params, WheelchairParams):
             raise TypeError(f'params must be a WheelchairParams, got {type(params).__name__}')
         self.params = params
+        self.slope = FLAT if slope is None else slope
         p = params
+        self.downhill_force = self.slope.downhill_force(p.total_mass)
+        self.com_ahead = p.m0 * p.rho / p.total_mass  # the whole chair's centre of mass, ahead of O
         self.R, self.l, self.rho, self.m0 = p.wheel_radius, p.half_track, p.rho, p.m0
         self.jyy_bar = 2.0 * p.Jyy + p.total_mass * p.wheel_radius**2
         self.j_bar = (p.Jzz + 2.0 * p.Jzz_wheel + p.m0 * p.rho**2 + 2.0 * p.m1 * p.half_track**2
@@ -52,11 +59,14 @@ class WheelchairModel:
         R, l, rho, m0 = self.R, self.l, self.rho, self.m0
         psi, phid1, psid = y[2], y[5], y[6]
         m1, m2 = float(moments[0]), float(moments[1])
-        psidd = (l / R * (m2 - m1) - m0 * rho * psid * (l * psid + R * phid1)) / self.j_bar  # (3.53)
-        phidd1 = (m1 + m2 + m0 * rho * R * psid**2) / self.jyy_bar - l / R * psidd           # (3.52)
+        c, s = math.cos(psi), math.sin(psi)
+        fx, fy = self.downhill_force
+        pull, turn = R * (fx * c + fy * s), self.com_ahead * (c * fy - s * fx)  # gravity, 0 when flat
+        psidd = (l / R * (m2 - m1) + turn - m0 * rho * psid * (l * psid + R * phid1)) / self.j_bar  # (3.53)
+        phidd1 = (m1 + m2 + pull + m0 * rho * R * psid**2) / self.jyy_bar - l / R * psidd     # (3.52)
         speed = l * psid + R * phid1                                                       # (3.16)
         phid2 = phid1 + 2.0 * l / R * psid
-        return np.array([speed * math.cos(psi), speed * math.sin(psi), psid, phid1, phid2, phidd1, psidd])
+        return np.array([speed * c, speed * s, psid, phid1, phid2, phidd1, psidd])
 
     def wheel_speeds(self, y: Array) -> Array:
         return np.stack([y[..., 5], y[..., 5] + 2.0 * self.l / self.R * y[..., 6]], axis=-1)
@@ -64,6 +74,12 @@ class WheelchairModel:
     def kinetic_energy(self, y: Array) -> Array:
         speed = self.l * y[..., 6] + self.R * y[..., 5]
         return 0.5 * self.jyy_bar / self.R**2 * speed**2 + 0.5 * self.j_bar * y[..., 6] ** 2
+
+    def potential_energy(self, y: Array) -> Array:
+        """m_t g h of the chair's centre of mass on the slope (J), zero at the odom origin."""
+        psi = y[..., 2]
+        return self.slope.potential_energy(self.params.total_mass, y[..., 0] + self.com_ahead * np.cos(psi),
+                                           y[..., 1] + self.com_ahead * np.sin(psi))
 
 
 @dataclass
@@ -83,17 +99,20 @@ class WheelchairTrajectory:
     torques: Array
     kinetic_energy: Array
     work: Array
+    potential_energy: Array | None = None
 
 
 def simulate_wheelchair(params: WheelchairParams, torques: Callable[[float], ArrayLike] | ArrayLike,
                         duration: float, dt: float = 1e-3, method: str = 'rk4',
-                        initial_state: ArrayLike | None = None) -> WheelchairTrajectory:
+                        initial_state: ArrayLike | None = None,
+                        slope: Slope | None = None) -> WheelchairTrajectory:
     """Simulate the wheelchair with wheel moments (M1 left, M2 right) in N m.
 
     ``torques``: callable t -> (2,) or an array (N, 2) / (N - 1, 2) held over each step.
     ``initial_state``: (x0, y0, psi, phi1, phi2, phid1, psid), default at rest at the origin.
+    ``slope``: the inclined plane, default flat.
     """
-    model = WheelchairModel(params)
+    model = WheelchairModel(params, slope)
     steps = round(duration / dt) if dt > 0 and math.isfinite(duration) and duration >= 0 else -1
     if steps < 0 or abs(steps * dt - duration) > 1e-9 * max(duration, dt):
         raise ValueError(f'duration ({duration}) must be a non-negative whole number of steps dt ({dt})')
@@ -142,4 +161,4 @@ def simulate_wheelchair(params: WheelchairParams, torques: Callable[[float], Arr
         y0=y[:, 1], psi=y[:, 2], speed=params.half_track * y[:, 6] + params.wheel_radius * y[:, 5],
         wz=y[:, 6], wheel_angles=y[:, 3:5], wheel_speeds=model.wheel_speeds(y),
         torques=np.array([moment(t) for t in times]), kinetic_energy=model.kinetic_energy(y),
-        work=out[:, 7])
+        work=out[:, 7], potential_energy=model.potential_energy(y))
