@@ -3,14 +3,14 @@ plot and export them.
 
     mecanum_sim list
     mecanum_sim scenario NAME [--model suggested|approximation|both] [--rho-front F --rho-rear R]
-                              [--duration S] [--dt DT] [--plot out.png] [--csv out.csv]
+                              [--slope DEG] [--duration S] [--dt DT] [--plot out.png] [--csv out.csv]
+    mecanum_sim ramp [--slope DEG] [--rider-mass KG --rider-x X --rider-y Y]
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
-import dataclasses
 import math
 import sys
 from collections.abc import Sequence
@@ -18,7 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .params import VehicleParams
+from .params import Body, Slope, VehicleParams
+from .ramp import THESIS_RAMP_DEG, THESIS_RIDER, ramp_report
 from .scenarios import SCENARIOS, Scenario, get_scenario
 from .simulate import Trajectory, simulate, thesis_ramp
 
@@ -26,10 +27,12 @@ MODEL_TITLES = {'suggested': 'Suggested Model', 'approximation': 'Approximated M
 
 
 def run_scenario(scenario: Scenario, model: str, params: VehicleParams, duration: float | None = None,
-                 dt: float = 1e-3) -> Trajectory:
-    """Simulate one scenario with one model (RK4 at ``dt``)."""
+                 dt: float = 1e-3, slope_deg: float | None = None) -> Trajectory:
+    """Simulate one scenario with one model (RK4 at ``dt``); ``slope_deg`` instead of the scenario's
+    (the plane rises towards +x of odom)."""
+    slope = Slope.degrees(scenario.slope_deg if slope_deg is None else slope_deg)
     return simulate(params, thesis_ramp(scenario.moments, scenario.ramp_time),
-                    scenario.duration if duration is None else duration, model=model, dt=dt)
+                    scenario.duration if duration is None else duration, model=model, dt=dt, slope=slope)
 
 
 def final_state_box(model: str, trajectory: Trajectory) -> str:
@@ -131,12 +134,35 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument('--model', choices=('suggested', 'approximation', 'both'), default='both')
     run.add_argument('--rho-front', type=float, default=None, help='rho2: C to the front axle (m)')
     run.add_argument('--rho-rear', type=float, default=None, help='rho1: C to the rear axle (m)')
+    run.add_argument('--slope', type=float, default=None, metavar='DEG',
+                     help="ground inclined by DEG degrees, rising towards +x (default: the scenario's)")
     run.add_argument('--duration', type=float, default=None,
                      help="simulated time (s); default the scenario's own: 8 s, 5.5 s for complex")
     run.add_argument('--dt', type=float, default=1e-3, help='RK4 step (s)')
     run.add_argument('--plot', type=Path, default=None, help='write a PNG plot here')
     run.add_argument('--csv', type=Path, default=None, help='write the trajectories as CSV here')
+    ramp = sub.add_parser('ramp', help='the wheel moments that hold the vehicle on a slope; can it climb?')
+    ramp.add_argument('--slope', type=float, default=THESIS_RAMP_DEG, metavar='DEG', help='slope (deg)')
+    ramp.add_argument('--rider-mass', type=float, default=THESIS_RIDER.mass, help='rider (kg); 0: empty')
+    ramp.add_argument('--rider-x', type=float, default=0.0, help="rider's centre of mass in base_link (m)")
+    ramp.add_argument('--rider-y', type=float, default=0.0, help="rider's centre of mass in base_link (m)")
     return parser
+
+
+def _ramp(args: argparse.Namespace) -> int:
+    try:
+        rider = Body(args.rider_mass, args.rider_x, args.rider_y)
+        empty = ramp_report(VehicleParams(), slope_deg=args.slope)
+        loaded = ramp_report(VehicleParams(payload=rider), slope_deg=args.slope) if rider.mass else None
+    except ValueError as error:
+        print(f'mecanum_sim: {error}', file=sys.stderr)
+        return 2
+    print('Table 4.2 vehicle, empty:')
+    print('\n'.join(empty.lines()))
+    if loaded is not None:
+        print(f'with a {rider.mass:g} kg rider at ({rider.x:g}, {rider.y:g}) m:')
+        print('\n'.join(loaded.lines()))
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -147,11 +173,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f'{s.name:15s} {s.title:30s} M = ({moments}) N m  {s.figure}'
                   + (f'  [{s.note}]' if s.note else ''))
         return 0
+    if args.command == 'ramp':
+        return _ramp(args)
     try:
         scenario = get_scenario(args.name)
         overrides = {k: v for k, v in (('rho_front', args.rho_front), ('rho_rear', args.rho_rear))
                      if v is not None}
-        params = dataclasses.replace(VehicleParams(), **overrides) if overrides else VehicleParams()
+        params = VehicleParams(**overrides)
+        if args.slope is not None:
+            Slope.degrees(args.slope)  # ValueError on a bad angle, before any run
         if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0.0):
             raise ValueError(f'--duration must be positive, got {args.duration}')
         if not (math.isfinite(args.dt) and 0.0 < args.dt <= 0.1):
@@ -163,9 +193,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'mecanum_sim: {error.args[0] if error.args else error}', file=sys.stderr)
         return 2
     models = ('suggested', 'approximation') if args.model == 'both' else (args.model,)
-    runs = {m: run_scenario(scenario, m, params, args.duration, args.dt) for m in models}
+    runs = {m: run_scenario(scenario, m, params, args.duration, args.dt, args.slope) for m in models}
+    slope = scenario.slope_deg if args.slope is None else args.slope
     print(f'{scenario.title} ({scenario.figure}), {float(runs[models[0]].t[-1]):.2f} s, '
-          f'rho_front = {params.rho_front:.3f} m, rho_rear = {params.rho_rear:.3f} m')
+          f'rho_front = {params.rho_front:.3f} m, rho_rear = {params.rho_rear:.3f} m'
+          + (f', slope {slope:g} deg rising towards +x' if slope else ''))
     for model, trajectory in runs.items():
         print()
         print(final_state_box(model, trajectory))

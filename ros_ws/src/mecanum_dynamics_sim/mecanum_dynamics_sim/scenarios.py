@@ -13,6 +13,8 @@ times the thesis's 0.9 N m, wheels [1, 2, 3, 4] = [FL, FR, RL, RR]:
 - curve: Fig. 4.17's box, M = (0.90, 0.27, 0.90, 0.27) N m (left side stronger: a right turn).
 - lateral arc: Fig. 4.18's box, M = (0.90, -0.90, 0, 0) N m (front axle only).
 - complex run, sec. 4.3.2 / Fig. 4.19: M = (1, -0.8, -0.5, 1) N m.
+- ramp: the forward pattern on the thesis's 9 deg ramp (sec. 5.2.7, Fig. 5.5), uphill along +x: the
+  empty vehicle climbs; with a 100 kg rider the 0.9 N m drives cannot even hold it (``ramp``).
 
 Every run ramps its moments linearly from 0 in 2 s and holds them (Fig. 4.1); the thesis's
 figures speak of 8 s runs (Fig. 4.15, 4.16), the default duration here (the complex run: 5.5 s,
@@ -23,6 +25,8 @@ see COMPLEX_DURATION). The printed boxes of Figs. 4.17 and 4.18 are met at 6.745
 from __future__ import annotations
 
 from dataclasses import dataclass
+
+from .ramp import THESIS_RAMP_DEG
 
 THESIS_MOMENT = 0.9       # N m, sec. 4.2.2 and Table 4.2
 THESIS_RAMP_TIME = 2.0    # s, Fig. 4.1
@@ -44,6 +48,7 @@ class Scenario:
     note: str = ''
     ramp_time: float = THESIS_RAMP_TIME
     duration: float = THESIS_DURATION
+    slope_deg: float = 0.0        # inclined plane, rising towards +x of odom (the start heading)
 
 
 def _pattern(*signs: float) -> tuple[float, float, float, float]:
@@ -69,6 +74,8 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
     Scenario('rotation', 'Rotation about C', _pattern(-1, 1, -1, 1), 'Fig. 4.11'),
     Scenario('complex', 'Complex run', (1.0, -0.8, -0.5, 1.0), 'Fig. 4.19',
              'thesis: about 5 m towards -x, 3 m towards -y and 6 turns', duration=COMPLEX_DURATION),
+    Scenario('ramp', 'Forward up the 9 deg ramp', _pattern(1, 1, 1, 1), 'Fig. 5.5',
+             'uphill along +x; 0.41 N m per wheel holds the empty vehicle', slope_deg=THESIS_RAMP_DEG),
 )}
 
 
