@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .params import Slope, VehicleParams
+from .params import MassProperties, Slope, VehicleParams
 from .state import VehicleState
 from .suggested import SuggestedModel
 
@@ -34,9 +34,10 @@ def body_acceleration(state: VehicleState, xdd: float, ydd: float, psidd: float)
 class InverseDynamics:
     """Least-norm wheel moments for a wanted acceleration under the suggested model."""
 
-    def __init__(self, params: VehicleParams | None = None, slope: Slope | None = None) -> None:
+    def __init__(self, params: VehicleParams | None = None, slope: Slope | None = None,
+                 mass_properties: MassProperties | None = None) -> None:
         self.params = params if params is not None else VehicleParams()
-        self.model = SuggestedModel(self.params, slope=slope)
+        self.model = SuggestedModel(self.params, mass_properties, slope)
         self.gain = self.model.force_gain          # A: xid = A M + b
         self.gain_pinv = np.linalg.pinv(self.gain)  # A^+, least norm
 

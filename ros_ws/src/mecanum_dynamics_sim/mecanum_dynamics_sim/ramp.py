@@ -19,18 +19,19 @@ from numpy.typing import NDArray
 
 from .inverse_dynamics import InverseDynamics
 from .motor import MotorParams
-from .params import Body, Slope, VehicleParams
+from .params import Body, MassProperties, Slope, VehicleParams
 from .state import VehicleState
 
 THESIS_RAMP_DEG = 9.0       # sec. 5.2.7 and Fig. 5.5: the ramp of the motion-capture tests
 THESIS_RIDER = Body(100.0)  # a 100 kg rider, centre at base_link's origin
 
 
-def holding_moments(params: VehicleParams, slope: Slope, heading: float = 0.0) -> NDArray[np.float64]:
+def holding_moments(params: VehicleParams, slope: Slope, heading: float = 0.0,
+                    mass_properties: MassProperties | None = None) -> NDArray[np.float64]:
     """Least-norm wheel moments (N m, FL FR RL RR) that hold the vehicle at rest on ``slope`` with
     its x axis ``heading`` rad from the uphill direction (0: facing uphill)."""
     state = VehicleState(psi=slope.direction + heading)
-    return InverseDynamics(params, slope).moments(state, 0.0, 0.0, 0.0)
+    return InverseDynamics(params, slope, mass_properties).moments(state, 0.0, 0.0, 0.0)
 
 
 def steepest_holdable_deg(params: VehicleParams, motor: MotorParams, heading: float = 0.0) -> float:
