@@ -31,7 +31,7 @@ def test_list_names_every_scenario(capsys):
     out = capsys.readouterr().out
     for name in SCENARIOS:
         assert re.search(rf'^{name}\s', out, re.MULTILINE)
-    assert len(SCENARIOS) == 12
+    assert len(SCENARIOS) == 13  # Table 4.1, the complex run of Fig. 4.19 and the 9 deg ramp
 
 
 @pytest.mark.parametrize('name', list(SCENARIOS))
@@ -101,10 +101,30 @@ def test_one_model_and_shifted_mass(capsys):
 @pytest.mark.parametrize('argv', [['scenario', 'sideways'], ['scenario', 'left', '--duration', '-1'],
                                   ['scenario', 'left', '--rho-front', '-0.1'],
                                   ['scenario', 'left', '--dt', '0'],
-                                  ['scenario', 'left', '--duration', '0.0105']])
+                                  ['scenario', 'left', '--duration', '0.0105'],
+                                  ['scenario', 'left', '--slope', '90'],
+                                  ['scenario', 'left', '--slope', 'nan'],
+                                  ['ramp', '--slope', '-1'], ['ramp', '--rider-mass', 'inf']])
 def test_bad_arguments_exit_with_2(argv, capsys):
     assert main(argv) == 2
     assert 'mecanum_sim:' in capsys.readouterr().err
+
+
+def test_slope_option_and_the_ramp_scenario(capsys):
+    assert main(['scenario', 'ramp', '--duration', '4.0', '--model', 'suggested']) == 0
+    out = capsys.readouterr().out
+    assert 'slope 9 deg' in out and boxes(out)['Suggested Model']['Xc'] > 0.0   # the empty vehicle climbs
+    assert main(['scenario', 'forward', '--duration', '4.0', '--model', 'suggested', '--slope', '20.5']) == 0
+    out = capsys.readouterr().out
+    assert 'slope 20.5 deg' in out and boxes(out)['Suggested Model']['Xc'] < 0.0  # beyond 20.3 deg: back
+
+
+def test_ramp_command_prints_the_holding_moments(capsys):
+    assert main(['ramp']) == 0
+    out = capsys.readouterr().out
+    assert 'M = (+0.407, +0.407, +0.407, +0.407) N m: holds' in out
+    assert 'M = (+2.325, +2.325, +2.325, +2.325) N m: cannot hold' in out
+    assert 'steepest slope it holds facing uphill: 3.47 deg' in out
 
 
 def test_console_script_is_installed():
