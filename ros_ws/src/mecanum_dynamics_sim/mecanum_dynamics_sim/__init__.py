@@ -8,11 +8,12 @@ from .control import PidGains, SpeedPID
 from .drive import DrivenVehicle
 from .inverse_dynamics import inverse_dynamics
 from .motor import MotorParams
-from .params import VehicleParams, WheelchairParams
+from .params import Body, MassProperties, Slope, VehicleParams, WheelchairParams
+from .ramp import ramp_report
 from .simulate import Trajectory, simulate, simulate_batch, thesis_ramp
 from .state import VehicleState
 from .stepper import VehicleSimulator
 
-__all__ = ['DrivenVehicle', 'MotorParams', 'PidGains', 'SpeedPID', 'Trajectory', 'VehicleParams',
-           'VehicleSimulator', 'VehicleState', 'WheelchairParams', 'inverse_dynamics', 'simulate',
-           'simulate_batch', 'thesis_ramp']
+__all__ = ['Body', 'DrivenVehicle', 'MassProperties', 'MotorParams', 'PidGains', 'Slope', 'SpeedPID',
+           'Trajectory', 'VehicleParams', 'VehicleSimulator', 'VehicleState', 'WheelchairParams',
+           'inverse_dynamics', 'ramp_report', 'simulate', 'simulate_batch', 'thesis_ramp']
