@@ -11,6 +11,7 @@ the slowest wheel sets the pace (its PID holds the others back).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -52,13 +53,17 @@ class HeadingCase:
     held: bool                  # every |moment| within the motor limit
     climb_speed: float | None   # m/s straight uphill at full duty (None: the motors cannot)
     wheel_power: float | None   # W, the largest mechanical power of one wheel while climbing
+    unlimited: HeadingCase | None = None  # the same without the current limit (up to stall)
 
 
 def heading_case(params: VehicleParams, motor: MotorParams, slope: Slope, heading: float) -> HeadingCase:
     moments = holding_moments(params, slope, heading)
     held = bool(np.max(np.abs(moments)) <= motor.max_torque)
     if not held:
-        return HeadingCase(heading, moments, False, None, None)
+        stall = dataclasses.replace(motor, max_torque=motor.stall_torque)
+        lifted = motor.max_torque < stall.max_torque
+        unlimited = heading_case(params, stall, slope, heading) if lifted else None
+        return HeadingCase(heading, moments, False, None, None, unlimited)
     # straight uphill climb: in body axes uphill is (cos h, -sin h); phid = J xi / R (rad/s per m/s)
     uphill = np.array([math.cos(heading), -math.sin(heading), 0.0])
     rates = params.geometry.jacobian @ uphill / params.wheel_radius
@@ -92,6 +97,10 @@ class RampReport:
                        f'{case.wheel_power:.1f} W per wheel' if case.held
                        else f'cannot hold: needs {np.max(np.abs(case.moments)):.3f} N m '
                             f'> {m.max_torque:g} N m')
+            free = case.unlimited
+            if free is not None:
+                verdict += (f' (without the limit: climbs at {free.climb_speed:.3f} m/s, '
+                            f'{free.wheel_power:.1f} W per wheel)' if free.held else ' (nor at stall)')
             out.append(f'  heading {math.degrees(case.heading):+6.1f} deg from uphill: '
                        f'M = ({moments}) N m: {verdict}')
         out.append(f'  steepest slope it holds facing uphill: {self.steepest_deg:.2f} deg')

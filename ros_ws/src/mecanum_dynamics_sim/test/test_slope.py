@@ -99,6 +99,9 @@ def test_the_thesis_ramp_with_a_rider_is_beyond_the_motors():
     assert all(case.held for case in empty.cases) and not any(case.held for case in loaded.cases)
     assert max(abs(m) for m in loaded.cases[0].moments) == pytest.approx(2.325, abs=1e-3)
     assert empty.cases[0].climb_speed == pytest.approx(0.557, abs=1e-3)
+    # without the 0.9 N m current limit the motors (stall 3.6 N m) would climb slowly
+    assert loaded.cases[0].unlimited.climb_speed == pytest.approx(0.223, abs=1e-3)
+    assert loaded.cases[0].unlimited.wheel_power == pytest.approx(10.3, abs=0.05)
     assert loaded.steepest_deg == pytest.approx(3.47, abs=0.01)
     assert empty.steepest_deg == pytest.approx(20.26, abs=0.01)
     # a rider off the centre line needs unequal moments to keep the vehicle from yawing
