@@ -79,7 +79,7 @@ class _Samples:
 
 @dataclass
 class Trajectory(_Samples):
-    """Samples every dt: pose of C (psi unwrapped), body twist, wheels, moments and energy bookkeeping.
+    """Samples every dt: pose of base_link (psi unwrapped), body twist, wheels, moments and energy.
 
     ``work`` is the integral of sum(M_i phid_i) of the applied moments and ``dissipated`` that of
     the bearing losses (both from t[0]); without losses the change of kinetic_energy +

@@ -14,11 +14,12 @@ def _zeros4() -> NDArray[np.float64]:
 
 @dataclass
 class VehicleState:
-    """Pose of the centre of mass C in the world (odom) frame, body twist, wheel angles and speeds.
+    """Pose of base_link in the world (odom) frame, body twist, wheel angles and speeds.
 
-    t (s); x, y (m) and psi (rad, unwrapped) of C; vx, vy (m/s) the velocity of C in the body frame
-    (3.77) and wz (rad/s) the yaw rate; wheel_angles (rad) and wheel_speeds (rad/s) in the order
-    FL, FR, RL, RR (thesis wheels 1..4), positive driving the vehicle forward.
+    t (s); x, y (m) and psi (rad, unwrapped) of base_link (the thesis's C, the chassis's centre of
+    mass, with the default parameters); vx, vy (m/s) its velocity in the body frame (3.77) and wz
+    (rad/s) the yaw rate, whatever the mass properties; wheel_angles (rad) and wheel_speeds (rad/s)
+    in the order FL, FR, RL, RR (thesis wheels 1..4), positive driving the vehicle forward.
     """
 
     t: float = 0.0
