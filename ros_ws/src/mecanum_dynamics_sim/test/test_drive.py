@@ -7,7 +7,8 @@ import pytest
 
 from mecanum_dynamics_sim.drive import DrivenVehicle, with_rotor_inertia
 from mecanum_dynamics_sim.motor import MotorParams
-from mecanum_dynamics_sim.params import VehicleParams
+from mecanum_dynamics_sim.params import Slope, VehicleParams
+from mecanum_dynamics_sim.ramp import THESIS_RIDER
 from mecanum_dynamics_sim.stepper import VehicleSimulator
 from mecanum_kinematics import MecanumGeometry, se2_exp
 
@@ -122,3 +123,17 @@ def test_rotor_inertia_adds_to_the_wheel_inertia():
         drive.set_torques([0.5] * 4)
         drive.advance(0.5)
     assert heavy.state.vx < light.state.vx
+
+
+def test_on_the_9_deg_ramp_the_pids_hold_the_empty_vehicle_but_not_a_rider():
+    """The speed loop at zero targets holds 0.41 N m per wheel; a 100 kg rider needs 2.3 N m, beyond the
+    0.9 N m limit: the vehicle rolls back down (the hazard the ramp report names)."""
+    slope = Slope.degrees(9.0)
+    empty = DrivenVehicle(slope=slope)
+    empty.stop()
+    state = empty.advance(3.0)
+    assert math.hypot(state.x, state.y) < 0.02 and np.all(np.abs(empty.motor_torques) < 0.9)
+    loaded = DrivenVehicle(VehicleParams(payload=THESIS_RIDER), slope=slope)
+    loaded.stop()
+    state = loaded.advance(3.0)
+    assert state.x < -0.5 and np.allclose(np.abs(loaded.motor_torques), 0.9)
