@@ -251,3 +251,28 @@ def test_bad_payloads_are_refused_by_name(field, value):
         return
     with pytest.raises(ValueError, match=field):
         Body(**{'mass': 80.0, field: value})
+
+
+def test_batch_follows_a_centre_of_mass_off_the_centre_line():
+    """simulate_batch's m cy terms: the same as simulate() for riders sitting left and right."""
+    riders = [Body(80.0, 0.05, 0.08, 2.0), Body(60.0, -0.1, -0.05, 1.0)]
+    fleet = [VehicleParams(payload=r) for r in riders]
+    moments = np.array([[0.9, 0.27, 0.9, 0.27], [1.0, -0.8, -0.5, 1.0]])
+    batch = simulate_batch(fleet, moments, 1.0)
+    for j, params in enumerate(fleet):
+        one = simulate(params, np.tile(moments[j], (1001, 1)), 1.0)
+        assert (batch.x[-1][j], batch.y[-1][j], batch.psi[-1][j]) == pytest.approx(
+            (one.x[-1], one.y[-1], one.psi[-1]), rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize('bad', [{'payload': (100.0, 0.0, 0.0)}, {'geometry': 'square'}])
+def test_wrong_kinds_of_payload_and_geometry_are_refused(bad):
+    with pytest.raises(TypeError, match=next(iter(bad))):
+        VehicleParams(**bad)
+
+
+def test_a_model_refuses_something_that_is_not_mass_properties_or_a_slope():
+    with pytest.raises(TypeError, match='mass_properties'):
+        make_model(VehicleParams(), 'suggested', {'mass': 20.0})  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match='slope'):
+        make_model(VehicleParams(), 'suggested_kkt', slope=0.1)  # type: ignore[arg-type]
