@@ -16,31 +16,34 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker
 
-from mecanum_kinematics import WheelOdometry
+from mecanum_kinematics import PARAMETER_RANGES, Range, WheelOdometry, check_ranges
 
-# Shared with the kinematics node: parameter descriptors, the shutdown path, odom and TF messages.
-from mecanum_kinematics.node import JOINT_NAMES, construct_or_exit, run_until_shutdown
+# Shared with the kinematics node: parameter descriptors, the start and shutdown path, odom and TF.
+from mecanum_kinematics.node import JOINT_NAMES
 from mecanum_kinematics.ros_odometry import OdometryPublisher, odometry_message
 from mecanum_kinematics.ros_parameters import (
-    check_positive,
     check_wheel_and_odometry_parameters,
+    ranged_descriptor,
     start_values,
 )
 from mecanum_kinematics.ros_parameters import parameter_descriptor as describe
+from mecanum_kinematics.ros_start import (
+    IntAsFloatNode,
+    construct_or_exit,
+    init_or_exit,
+    run_until_shutdown,
+)
 
 from .control import PidGains
 from .drive import DrivenVehicle
@@ -54,6 +57,27 @@ RUNTIME_PARAMETERS = ('publish_rate', 'real_time_factor', 'cmd_timeout', 'max_co
                       'max_command_effort', 'publish_tf', 'pid_kp', 'pid_ki', 'pid_kd',
                       'path_length', 'odom_frame_id', 'base_frame_id')
 MAX_CHUNKS_PER_TICK = 50  # publish periods simulated per timer call at most (stays responsive)
+TICK_BUDGET_S = 0.1  # wall time one tick may simulate for: signals and commands are served between
+MIN_TICK_S = 1e-4  # the fastest timer (real_time_factor 0 or a large one): the pending time catches up
+# The physics rate the drive loop can run (25 us per step: 10 kHz is 4x slower than real time at most;
+# 1e12 Hz hung the process); the other bounds keep the models and timers finite.
+SIM_RANGES: dict[str, Range] = {
+    **PARAMETER_RANGES,
+    'physics_rate': Range(100.0, 10_000.0, 'Hz'),
+    'control_rate': Range(1.0, 1000.0, 'Hz'),
+    'real_time_factor': Range(0.0, 1000.0, '(0: as fast as possible)'),
+    'm0': Range(0.1, 1000.0, 'kg'),
+    'm1': Range(0.001, 100.0, 'kg'),
+    'max_wheel_torque': Range(0.001, 100.0, 'N m'),
+    'initial_x': Range(-1e6, 1e6, 'm'),
+    'initial_y': Range(-1e6, 1e6, 'm'),
+    'initial_yaw': Range(-1e3, 1e3, 'rad'),
+    'max_command_speed': Range(0.1, 1000.0, 'rad/s'),
+    'max_command_effort': Range(0.001, 1000.0, 'N m'),
+    'pid_kp': Range(0.0, 1000.0, 'duty per rad/s'),
+    'pid_ki': Range(0.0, 1000.0, 'duty per rad'),
+    'pid_kd': Range(0.0, 1000.0, 'duty s per rad'),
+}
 
 
 def stamp_of(seconds: float) -> Time:
@@ -92,41 +116,42 @@ def pick_joints(msg: JointState, field: str, names: list[str], limit: float) -> 
     return picked
 
 
-class SimNode(Node):
+class SimNode(IntAsFloatNode):
     """The simulated Mecanum vehicle; see the module docstring and the README (mecanum_dynamics_sim)."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__('sim_node', **kwargs)
         vendor = PidGains.from_vendor()
         declare = self.declare_parameter
+
+        def ranged(name: str, default: float | list[float], text: str, read_only: bool = False) -> None:
+            declare(name, default, ranged_descriptor(name, text, read_only, SIM_RANGES))
+
         declare('model', 'suggested', describe(f'dynamics model: {", ".join(sorted(MODELS))}',
                                                   read_only=True))
-        declare('physics_rate', 1000.0, describe('RK4 steps per simulated second (Hz)', read_only=True))
-        declare('control_rate', 100.0, describe('speed PID rate (Hz), 10 ms as on the Nexus board; '
-                                                   'physics_rate must be a multiple', read_only=True))
-        declare('publish_rate', 50.0, describe('odom/joint_states/ground_truth/clock rate (Hz of '
-                                                  'simulated time)'))
-        declare('real_time_factor', 1.0, describe('simulated s per wall s; 0: as fast as possible',
-                                                     0.0, 1000.0))
-        declare('wheel_radius', 0.05, describe('wheel radius R (m), Table 4.2', read_only=True))
-        declare('half_track', 0.18, describe('l: centre of mass to each wheel plane (m)', read_only=True))
-        declare('rho_front', 0.2, describe('rho2: centre of mass to the front axle (m)', read_only=True))
-        declare('rho_rear', 0.2, describe('rho1: centre of mass to the rear axle (m)', read_only=True))
-        declare('roller_angles', [math.pi / 4] * 4,
-                describe('delta1..delta4 (rad): roller axis to wheel axle, FL FR RL RR', read_only=True))
-        declare('m0', 20.0, describe('chassis mass (kg), Table 4.2', read_only=True))
-        declare('m1', 0.3, describe('mass of one wheel (kg), Table 4.2', read_only=True))
-        declare('max_wheel_torque', 0.9, describe('motor driver current limit as wheel moment (N m)',
-                                                     read_only=True))
-        declare('initial_x', 0.0, describe('initial x of C (m) in odom', read_only=True))
-        declare('initial_y', 0.0, describe('initial y of C (m) in odom', read_only=True))
-        declare('initial_yaw', 0.0, describe('initial heading (rad)', read_only=True))
-        declare('cmd_timeout', 0.5, describe('no wheel command for this long (s): wheels to zero'))
-        declare('max_command_speed', 50.0, describe('wheel_commands beyond this (rad/s) are rejected'))
-        declare('max_command_effort', 5.0, describe('wheel_efforts beyond this (N m) are rejected'))
-        declare('pid_kp', vendor.kp, describe('speed PID kp (duty per rad/s); vendor Kc 0.31'))
-        declare('pid_ki', vendor.ki, describe('speed PID ki (duty per rad); vendor TauI 0.01 s'))
-        declare('pid_kd', vendor.kd, describe('speed PID kd (duty s per rad); vendor TauD 0'))
+        ranged('physics_rate', 1000.0, 'RK4 steps per simulated second (Hz)', read_only=True)
+        ranged('control_rate', 100.0, 'speed PID rate (Hz), 10 ms as on the Nexus board; '
+               'physics_rate must be a multiple', read_only=True)
+        ranged('publish_rate', 50.0, 'odom/joint_states/ground_truth/clock rate (Hz of simulated time)')
+        ranged('real_time_factor', 1.0, 'simulated s per wall s; 0: as fast as possible')
+        ranged('wheel_radius', 0.05, 'wheel radius R (m), Table 4.2', read_only=True)
+        ranged('half_track', 0.18, 'l: centre of mass to each wheel plane (m)', read_only=True)
+        ranged('rho_front', 0.2, 'rho2: centre of mass to the front axle (m)', read_only=True)
+        ranged('rho_rear', 0.2, 'rho1: centre of mass to the rear axle (m)', read_only=True)
+        ranged('roller_angles', [math.pi / 4] * 4,
+               'delta1..delta4 (rad): roller axis to wheel axle, FL FR RL RR', read_only=True)
+        ranged('m0', 20.0, 'chassis mass (kg), Table 4.2', read_only=True)
+        ranged('m1', 0.3, 'mass of one wheel (kg), Table 4.2', read_only=True)
+        ranged('max_wheel_torque', 0.9, 'motor driver current limit as wheel moment (N m)', read_only=True)
+        ranged('initial_x', 0.0, 'initial x of C (m) in odom', read_only=True)
+        ranged('initial_y', 0.0, 'initial y of C (m) in odom', read_only=True)
+        ranged('initial_yaw', 0.0, 'initial heading (rad)', read_only=True)
+        ranged('cmd_timeout', 0.5, 'no wheel command for this long (s): wheels to zero')
+        ranged('max_command_speed', 50.0, 'wheel_commands beyond this (rad/s) are rejected')
+        ranged('max_command_effort', 5.0, 'wheel_efforts beyond this (N m) are rejected')
+        ranged('pid_kp', vendor.kp, 'speed PID kp (duty per rad/s); vendor Kc 0.31')
+        ranged('pid_ki', vendor.ki, 'speed PID ki (duty per rad); vendor TauI 0.01 s')
+        ranged('pid_kd', vendor.kd, 'speed PID kd (duty s per rad); vendor TauD 0')
         declare('encoder_counts_per_rev', 768, describe(
             'encoder counts per wheel turn for odom and joint_states (12 CPR x 64:1); 0: exact angles',
             read_only=True))
@@ -140,14 +165,14 @@ class SimNode(Node):
         declare('path_length', 2000, describe('poses kept in the path (0: no path)'))
 
         get = lambda name: self.get_parameter(name).value  # noqa: E731
+        check_ranges(start_values(self), SIM_RANGES)  # before any model is built on them
         self.vehicle = VehicleParams(
             m0=get('m0'), m1=get('m1'), rho_front=get('rho_front'), rho_rear=get('rho_rear'),
             half_track=get('half_track'), wheel_radius=get('wheel_radius'),
             roller_angles=tuple(get('roller_angles')))
         physics_rate, control_rate = get('physics_rate'), get('control_rate')
-        if not (math.isfinite(physics_rate) and physics_rate > 0 and math.isfinite(control_rate)
-                and 0 < control_rate <= physics_rate):
-            raise ValueError('physics_rate and control_rate must be positive, control_rate <= physics_rate')
+        if control_rate > physics_rate:
+            raise ValueError('control_rate must not exceed physics_rate')
         self.drive = DrivenVehicle(
             self.vehicle, MotorParams(max_torque=get('max_wheel_torque')), model=get('model'),
             physics_dt=1.0 / physics_rate, control_period=1.0 / control_rate,
@@ -194,15 +219,11 @@ class SimNode(Node):
     def _tick_period(self) -> float:
         period = 1.0 / self._cached['publish_rate']
         factor = self._cached['real_time_factor']
-        return period / factor if factor > 0.0 else 1e-4
+        return max(period / factor, MIN_TICK_S) if factor > 0.0 else MIN_TICK_S
 
     def _check_updates(self, updates: dict[str, object]) -> PidGains | None:
         """The new PID gains if any change; ValueError naming the first invalid value."""
-        check_positive(updates, ('publish_rate', 'cmd_timeout', 'max_command_speed', 'max_command_effort'))
-        if 'real_time_factor' in updates and not (
-                isinstance(updates['real_time_factor'], float)
-                and 0.0 <= updates['real_time_factor'] <= 1000.0):
-            raise ValueError('real_time_factor must lie in [0, 1000] (0: as fast as possible)')
+        check_ranges(updates, SIM_RANGES)
         gains = None
         if any(name in updates for name in ('pid_kp', 'pid_ki', 'pid_kd')):
             values = [updates.get(name, self._cached[name]) for name in ('pid_kp', 'pid_ki', 'pid_kd')]
@@ -284,12 +305,13 @@ class SimNode(Node):
         else:
             self._pending = period
         chunks = 0
-        while self._pending >= period * (1.0 - 1e-9) and chunks < MAX_CHUNKS_PER_TICK:
+        while (self._pending >= period * (1.0 - 1e-9) and chunks < MAX_CHUNKS_PER_TICK
+               and time.monotonic() - now < TICK_BUDGET_S):
             self.drive.advance(period)
             self._pending -= period
             chunks += 1
             self._publish_outputs()
-        if chunks == MAX_CHUNKS_PER_TICK:
+        if self._pending >= period:  # behind what it can simulate: run slower, never queue work up
             self._pending = 0.0
 
     def _encoder(self, angles: np.ndarray) -> np.ndarray:
@@ -379,7 +401,7 @@ class SimNode(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    init_or_exit(args, 'sim_node')
     node = construct_or_exit(SimNode, 'sim_node')
     executor = SingleThreadedExecutor()
     executor.add_node(node)

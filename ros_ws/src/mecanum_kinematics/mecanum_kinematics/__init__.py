@@ -8,19 +8,30 @@ from .geometry import (
     approximation_matrix,
     check_controllability,
 )
-from .limits import limit_body_acceleration, limit_wheel_speeds
+from .limits import (
+    PARAMETER_RANGES,
+    Range,
+    check_ranges,
+    limit_body_acceleration,
+    limit_wheel_speeds,
+    wheel_command,
+)
 from .odometry import OdometryState, WheelOdometry, se2_exp
 
 __all__ = [
+    'PARAMETER_RANGES',
     'ROLLER_SIGNS',
     'WHEEL_NAMES',
     'MecanumGeometry',
     'OdometryState',
+    'Range',
     'UncontrollableGeometryError',
     'WheelOdometry',
     'approximation_matrix',
     'check_controllability',
+    'check_ranges',
     'limit_body_acceleration',
     'limit_wheel_speeds',
     'se2_exp',
+    'wheel_command',
 ]

@@ -1,11 +1,16 @@
-"""Speed and acceleration limits that keep the direction of motion."""
+"""Speed and acceleration limits that keep the direction of motion, and the physical ranges of the
+nodes' parameters."""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from .geometry import MecanumGeometry
 
 
 def limit_wheel_speeds(speeds: ArrayLike, max_speed: float) -> NDArray[np.float64]:
@@ -49,3 +54,58 @@ def limit_body_acceleration(
     if max_angular_accel > 0.0 and angular > max_angular_accel * dt:
         scale = min(scale, max_angular_accel * dt / angular)
     return now + scale * change
+
+
+@dataclass(frozen=True)
+class Range:
+    """The physical range of a parameter, both ends included; a list is checked value by value."""
+
+    low: float
+    high: float
+    unit: str
+    per_element: bool = False
+
+    def check(self, name: str, value: object) -> None:
+        """ValueError naming ``name`` unless ``value`` (each element of a list) is a finite number
+        within the range."""
+        values = list(value) if self.per_element and not isinstance(value, str) else [value]
+        for v in values:
+            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                    and self.low <= v <= self.high):
+                raise ValueError(
+                    f'{name} must lie in [{self.low:g}, {self.high:g}] {self.unit}, got {value!r}')
+
+
+# One rule per parameter, for the start values and run-time updates of every node that has it: each
+# bound keeps the inverse kinematics finite (R >= 5 mm, roller angles 5..175 deg) and the timers sane.
+PARAMETER_RANGES: dict[str, Range] = {
+    'wheel_radius': Range(0.005, 1.0, 'm'),
+    'half_track': Range(0.005, 5.0, 'm'),
+    'rho_front': Range(0.0, 5.0, 'm'),
+    'rho_rear': Range(0.0, 5.0, 'm'),
+    'roller_angles': Range(math.radians(5.0), math.radians(175.0), 'rad', per_element=True),
+    'max_wheel_speed': Range(0.1, 200.0, 'rad/s'),
+    'max_linear_accel': Range(0.0, 50.0, 'm/s^2 (0: no limit)'),
+    'max_angular_accel': Range(0.0, 100.0, 'rad/s^2 (0: no limit)'),
+    'max_command_linear': Range(0.01, 20.0, 'm/s'),
+    'max_command_angular': Range(0.01, 50.0, 'rad/s'),
+    'cmd_timeout': Range(0.02, 600.0, 's'),
+    'publish_rate': Range(1.0, 1000.0, 'Hz'),
+}
+
+
+def check_ranges(updates: Mapping[str, object], ranges: Mapping[str, Range] = PARAMETER_RANGES) -> None:
+    """ValueError naming the first value in ``updates`` outside its parameter's range."""
+    for name, value in updates.items():
+        if name in ranges:
+            ranges[name].check(name, value)
+
+
+def wheel_command(geometry: MecanumGeometry, target: ArrayLike, current: ArrayLike, dt: float,
+                  max_linear_accel: float, max_angular_accel: float, max_wheel_speed: float,
+                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The wheel speeds (rad/s) of one command step and the body twist they give: ``current`` ramps
+    towards ``target`` within the acceleration limits, then all wheels scale under the speed limit."""
+    twist = limit_body_acceleration(target, current, dt, max_linear_accel, max_angular_accel)
+    wheels = limit_wheel_speeds(geometry.inverse(*twist), max_wheel_speed)
+    return wheels, geometry.forward(wheels)

@@ -6,35 +6,38 @@ Thin ROS glue around the pure core (geometry, limits, odometry): parameters and 
 from __future__ import annotations
 
 import math
-import signal
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TypeVar
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
 from .geometry import MecanumGeometry
-from .limits import limit_body_acceleration, limit_wheel_speeds
+from .limits import check_ranges, wheel_command
 from .odometry import OdometryState, WheelOdometry
 from .ros_odometry import OdometryPublisher, odometry_message
 from .ros_parameters import (
-    check_non_negative,
-    check_positive,
     check_wheel_and_odometry_parameters,
     geometry_from_parameters,
     parameter_descriptor,
+    ranged_descriptor,
     start_values,
+)
+
+# The shared start path, also imported from here by the other nodes.
+from .ros_start import (  # noqa: F401
+    IntAsFloatNode,
+    NodeT,
+    construct_or_exit,
+    init_or_exit,
+    run_until_shutdown,
+    warn_unknown_parameters,
 )
 
 JOINT_NAMES = [
@@ -44,7 +47,10 @@ JOINT_NAMES = [
     'rear_right_wheel_joint',
 ]
 THROTTLE_S = 5.0
-NodeT = TypeVar('NodeT', bound=Node)
+# The command timeout is judged this often whatever publish_rate is (at 0.1 Hz it came 7 s late).
+WATCHDOG_PERIOD_S = 0.02
+PUBLISHER_CHECK_PERIOD_S = 1.0  # how often the types of cmd_vel's publishers are looked at
+CMD_VEL_TYPES = {False: 'geometry_msgs/msg/Twist', True: 'geometry_msgs/msg/TwistStamped'}
 
 
 @dataclass
@@ -54,34 +60,39 @@ class Counters:
     timeouts: int = 0
     joint_states: int = 0
     rejected_joint_states: int = 0
+    wrong_type_publishers: int = 0  # publishers on cmd_vel of the other message type, now
 
 
-class KinematicsNode(Node):
+class KinematicsNode(IntAsFloatNode):
     """Mecanum inverse kinematics with limits and a command timeout, plus wheel odometry."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__('kinematics_node', **kwargs)
         declare = self.declare_parameter
-        declare('wheel_radius', 0.05, parameter_descriptor('wheel radius R (m), Table 4.2'))
-        declare('half_track', 0.18, parameter_descriptor('l: centre of mass to each wheel plane (m)'))
-        declare('rho_front', 0.2, parameter_descriptor('rho2: centre of mass to the front axle (m)'))
-        declare('rho_rear', 0.2, parameter_descriptor('rho1: centre of mass to the rear axle (m)'))
+        ranged = ranged_descriptor
+        declare('wheel_radius', 0.05, ranged('wheel_radius', 'wheel radius R (m), Table 4.2'))
+        declare('half_track', 0.18, ranged('half_track', 'l: centre of mass to each wheel plane (m)'))
+        declare('rho_front', 0.2, ranged('rho_front', 'rho2: centre of mass to the front axle (m)'))
+        declare('rho_rear', 0.2, ranged('rho_rear', 'rho1: centre of mass to the rear axle (m)'))
         declare('roller_angles', [math.pi / 4] * 4,
-                parameter_descriptor('delta1..delta4 (rad): roller axis to wheel axle, FL FR RL RR'))
+                ranged('roller_angles', 'delta1..delta4 (rad): roller axis to wheel axle, FL FR RL RR'))
         declare('max_wheel_speed', 4.0 * math.pi,
-                parameter_descriptor('wheel speed limit (rad/s); all wheels are scaled by one factor. '
-                            '120 rpm, Table 4.2'))
-        declare('max_linear_accel', 1.0, parameter_descriptor('body acceleration limit (m/s^2), 0: none'))
-        declare('max_angular_accel', 3.0, parameter_descriptor('yaw acceleration limit (rad/s^2), 0: none'))
+                ranged('max_wheel_speed', 'wheel speed limit (rad/s); all wheels are scaled by one '
+                       'factor. 120 rpm, Table 4.2'))
+        declare('max_linear_accel', 1.0, ranged('max_linear_accel', 'body acceleration limit (m/s^2)'))
+        declare('max_angular_accel', 3.0, ranged('max_angular_accel', 'yaw acceleration limit (rad/s^2)'))
         declare('max_command_linear', 5.0,
-                parameter_descriptor('cmd_vel above this speed (m/s) is rejected as absurd, not followed'))
+                ranged('max_command_linear', 'cmd_vel above this speed (m/s) is rejected as absurd'))
         declare('max_command_angular', 10.0,
-                parameter_descriptor('cmd_vel above this yaw rate (rad/s) is rejected as absurd'))
-        declare('cmd_timeout', 0.5, parameter_descriptor('no cmd_vel for this long (s): wheels to zero'))
+                ranged('max_command_angular', 'cmd_vel above this yaw rate (rad/s) is rejected as absurd'))
+        declare('cmd_timeout', 0.5, ranged('cmd_timeout', 'no cmd_vel for this long (s): wheels to zero'))
         declare('publish_rate', 50.0,
-                parameter_descriptor('wheel_commands rate (Hz), also sent on each cmd_vel'))
+                ranged('publish_rate', 'wheel_commands rate (Hz), also sent on each cmd_vel'))
         declare('cmd_vel_stamped', False,
                 parameter_descriptor('subscribe geometry_msgs/TwistStamped instead of Twist', read_only=True))
+        declare('use_command_stamp', False, parameter_descriptor(
+            'TwistStamped only: a command whose header.stamp is older than cmd_timeout is stale and '
+            'stops the wheels (off: the clocks of two hosts differ; a zero stamp counts as now)'))
         declare('wheel_joint_names', JOINT_NAMES, parameter_descriptor('joint names FL, FR, RL, RR'))
         declare('odom_frame_id', 'odom', parameter_descriptor('parent frame of odom'))
         declare('base_frame_id', 'base_link', parameter_descriptor('child frame of odom; twist is in it'))
@@ -101,7 +112,7 @@ class KinematicsNode(Node):
         self._current = np.zeros(3)  # body twist of the last wheel command sent
         self._last_command_time = None
         self._last_publish_time = None
-        self._last_timer_wall = time.monotonic()
+        self._last_watchdog_wall = time.monotonic()
         self._timed_out = True
         self._check_updates(start_values(self))
         self._cached = {}
@@ -115,10 +126,12 @@ class KinematicsNode(Node):
             self.create_subscription(JointState, 'joint_states', self._on_joint_states, 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         if self._cached['cmd_vel_stamped']:
-            self.create_subscription(TwistStamped, 'cmd_vel', lambda m: self._on_command(m.twist), 10)
+            self._cmd_vel = self.create_subscription(TwistStamped, 'cmd_vel', self._on_stamped_command, 10)
         else:
-            self.create_subscription(Twist, 'cmd_vel', self._on_command, 10)
-        self._timer = self.create_timer(1.0 / self._cached['publish_rate'], self._on_timer)
+            self._cmd_vel = self.create_subscription(Twist, 'cmd_vel', self._on_command, 10)
+        self._timer = self.create_timer(1.0 / self._cached['publish_rate'], self._publish_wheels)
+        self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog)
+        self.create_timer(PUBLISHER_CHECK_PERIOD_S, self._check_cmd_vel_publishers)
         self.create_timer(1.0, self._publish_diagnostics)
         self.get_logger().info(f'ready: {self.geometry}')
 
@@ -126,16 +139,15 @@ class KinematicsNode(Node):
     def _cache_parameters(self) -> None:
         for name in ('max_wheel_speed', 'max_linear_accel', 'max_angular_accel', 'max_command_linear',
                      'max_command_angular', 'cmd_timeout', 'publish_rate', 'cmd_vel_stamped',
-                     'wheel_joint_names', 'odom_frame_id', 'base_frame_id', 'publish_odom', 'publish_tf',
+                     'use_command_stamp', 'wheel_joint_names', 'odom_frame_id', 'base_frame_id',
+                     'publish_odom', 'publish_tf',
                      'pose_covariance_diagonal', 'twist_covariance_diagonal'):
             self._cached[name] = self.get_parameter(name).value
 
     def _check_updates(self, updates: dict[str, object]) -> MecanumGeometry:
         """The geometry with ``updates`` applied; ValueError naming the first invalid value."""
         geometry = geometry_from_parameters(self, updates)
-        check_positive(updates, ('max_wheel_speed', 'publish_rate', 'cmd_timeout',
-                                 'max_command_linear', 'max_command_angular'))
-        check_non_negative(updates, ('max_linear_accel', 'max_angular_accel'))
+        check_ranges(updates)  # bounded rates and limits: no timer of 1e300 s, no NaN wheel command
         check_wheel_and_odometry_parameters(updates)
         return geometry
 
@@ -153,7 +165,7 @@ class KinematicsNode(Node):
             self.odometry.geometry = geometry
         if 'publish_rate' in updates:
             self._timer.cancel()
-            self._timer = self.create_timer(1.0 / updates['publish_rate'], self._on_timer)
+            self._timer = self.create_timer(1.0 / updates['publish_rate'], self._publish_wheels)
         return SetParametersResult(successful=True)
 
     # --- commands ---------------------------------------------------------------------------
@@ -165,6 +177,16 @@ class KinematicsNode(Node):
         self._target = np.zeros(3)
         self._current = np.zeros(3)  # a bad command stops at once, no ramp from the old speed
         self._publish_wheels()
+
+    def _on_stamped_command(self, msg: TwistStamped) -> None:
+        stamp = msg.header.stamp
+        if self._cached['use_command_stamp'] and (stamp.sec or stamp.nanosec):
+            age = (self.get_clock().now().nanoseconds - (stamp.sec * 10**9 + stamp.nanosec)) * 1e-9
+            if age > self._cached['cmd_timeout']:
+                self.counters.commands += 1
+                self._reject(f'stale: stamped {age:.3g} s ago, more than cmd_timeout')
+                return
+        self._on_command(msg.twist)
 
     def _on_command(self, msg: Twist) -> None:
         self.counters.commands += 1
@@ -184,23 +206,39 @@ class KinematicsNode(Node):
         self._timed_out = False
         self._publish_wheels()
 
-    def _on_timer(self) -> None:
+    def _on_watchdog(self) -> None:
         now = self.get_clock().now()
         wall = time.monotonic()
-        late = wall - self._last_timer_wall > max(3.0 / self._cached['publish_rate'], 0.1)
-        self._last_timer_wall = wall
+        late = wall - self._last_watchdog_wall > max(3.0 * WATCHDOG_PERIOD_S, 0.1)
+        self._last_watchdog_wall = wall
         # After a stall of this process the timer runs before the cmd_vel queued meanwhile:
         # judge the timeout on the next punctual tick, once those commands have been taken.
-        if self._last_command_time is not None and not self._timed_out and not late:
-            age = (now - self._last_command_time).nanoseconds * 1e-9
-            if age > self._cached['cmd_timeout']:
-                self._timed_out = True
-                self.counters.timeouts += 1
-                # zeros at once, no ramp: a lost command stream is a fault, not a command to follow
-                self._target = np.zeros(3)
-                self._current = np.zeros(3)
-                self.get_logger().info(f'no cmd_vel for {age:.2f} s: wheels to zero')
-        self._publish_wheels()
+        if self._last_command_time is None or self._timed_out or late:
+            return
+        age = (now - self._last_command_time).nanoseconds * 1e-9
+        if age > self._cached['cmd_timeout']:
+            self._timed_out = True
+            self.counters.timeouts += 1
+            # zeros at once, no ramp: a lost command stream is a fault, not a command to follow
+            self._target = np.zeros(3)
+            self._current = np.zeros(3)
+            self.get_logger().info(f'no cmd_vel for {age:.2f} s: wheels to zero')
+            self._publish_wheels()
+
+    def _check_cmd_vel_publishers(self) -> None:
+        """Warn about publishers of the other message type on cmd_vel: DDS never delivers their
+        commands here, so without a word the vehicle would just not move."""
+        expected = CMD_VEL_TYPES[self._cached['cmd_vel_stamped']]
+        others = [info for info in self.get_publishers_info_by_topic(self._cmd_vel.topic_name)
+                  if info.topic_type != expected]
+        self.counters.wrong_type_publishers = len(others)
+        if others:
+            who = ', '.join(sorted({f'{i.node_namespace.rstrip("/")}/{i.node_name} ({i.topic_type})'
+                                    for i in others}))
+            self.get_logger().warning(
+                f'{self._cmd_vel.topic_name} has publishers of another type: {who}; this node takes '
+                f'{expected} (cmd_vel_stamped:={str(not expected.endswith("Twist")).lower()}), so their '
+                'commands never arrive and move no wheel', throttle_duration_sec=THROTTLE_S)
 
     def _publish_wheels(self) -> None:
         now = self.get_clock().now()
@@ -211,10 +249,10 @@ class KinematicsNode(Node):
             # Cap the step so a long pause never allows one big jump.
             dt = min((now - self._last_publish_time).nanoseconds * 1e-9, 2.0 * period)
         self._last_publish_time = now
-        twist = limit_body_acceleration(self._target, self._current, dt,
-                                        self._cached['max_linear_accel'], self._cached['max_angular_accel'])
-        wheels = limit_wheel_speeds(self.geometry.inverse(*twist), self._cached['max_wheel_speed'])
-        self._current = self.geometry.forward(wheels)
+        c = self._cached
+        wheels, self._current = wheel_command(
+            self.geometry, self._target, self._current, dt,
+            c['max_linear_accel'], c['max_angular_accel'], c['max_wheel_speed'])
         msg = JointState()
         msg.header.stamp = now.to_msg()
         msg.name = list(self._cached['wheel_joint_names'])
@@ -263,55 +301,19 @@ class KinematicsNode(Node):
         status = DiagnosticStatus()
         status.name = f'{self.get_fully_qualified_name()}: cmd_vel to wheels'
         status.hardware_id = 'mecanum_kinematics'
-        status.level = DiagnosticStatus.WARN if c.rejected_commands else DiagnosticStatus.OK
+        warn = c.rejected_commands or c.wrong_type_publishers
+        status.level = DiagnosticStatus.WARN if warn else DiagnosticStatus.OK
         status.message = 'timed out, wheels stopped' if self._timed_out else 'following cmd_vel'
         status.values = [KeyValue(key=k, value=str(v)) for k, v in (
             ('commands', c.commands), ('rejected_commands', c.rejected_commands),
-            ('timeouts', c.timeouts), ('joint_states', c.joint_states),
+            ('timeouts', c.timeouts), ('cmd_vel_wrong_type_publishers', c.wrong_type_publishers),
+            ('joint_states', c.joint_states),
             ('rejected_joint_states', c.rejected_joint_states),
             ('odometry_rejected_samples', self.odometry.rejected))]
         array = DiagnosticArray()
         array.header.stamp = self.get_clock().now().to_msg()
         array.status = [status]
         self.diag_pub.publish(array)
-
-
-def construct_or_exit(factory: Callable[[], NodeT], name: str) -> NodeT:
-    """``factory()``, or, for a parameter the node refuses at start (ValueError/TypeError), one
-    clear fatal log line and exit status 2, never a traceback or a node running on a bad value."""
-    try:
-        return factory()
-    except (ValueError, TypeError) as error:
-        rclpy.logging.get_logger(name).fatal(f'cannot start: {error}')
-        rclpy.try_shutdown()
-        raise SystemExit(2) from None
-
-
-def run_until_shutdown(executor: Executor, on_shutdown: Callable[[], None]) -> None:
-    """Spin ``executor`` until Ctrl-C or SIGTERM, then run ``on_shutdown`` while the context works.
-
-    The signals only set a flag the spin loop checks, so an interrupt never lands inside a callback,
-    compiled code (numba) or rclpy's own bookkeeping (a KeyboardInterrupt there left half-built
-    rclpy Tasks behind). rclpy's own handler would shut the context down first and make a last zero
-    command impossible, so callers init rclpy with SignalHandlerOptions.NO.
-    """
-    stop = threading.Event()
-
-    def request_stop(signum, frame) -> None:
-        stop.set()
-
-    previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        while not stop.is_set() and executor.context.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except ExternalShutdownException:
-        pass
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        if executor.context.ok():
-            on_shutdown()
-        rclpy.try_shutdown()
 
 
 def run_beside_kinematics(factory: Callable[[], NodeT], name: str,
@@ -321,7 +323,7 @@ def run_beside_kinematics(factory: Callable[[], NodeT], name: str,
     node publishes odom), beside the node ``factory`` builds, on one SingleThreadedExecutor (rclpy
     7.1's MultiThreadedExecutor busy-loops, ros2/rclpy#1452). Ctrl-C/SIGTERM: a last zero wheel
     command, then ``on_shutdown(node)``. Returns the node once spinning has ended."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    init_or_exit(args, name)
     kinematics = construct_or_exit(
         lambda: KinematicsNode(parameter_overrides=[Parameter('publish_odom', value=False)]),
         'kinematics_node')
@@ -341,7 +343,7 @@ def run_beside_kinematics(factory: Callable[[], NodeT], name: str,
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    init_or_exit(args, 'kinematics_node')
     node = construct_or_exit(KinematicsNode, 'kinematics_node')
     executor = SingleThreadedExecutor()
     executor.add_node(node)

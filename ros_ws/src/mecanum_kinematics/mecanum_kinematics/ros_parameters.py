@@ -13,6 +13,7 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.node import Node
 
 from .geometry import MecanumGeometry
+from .limits import PARAMETER_RANGES, Range, check_ranges
 
 GEOMETRY_PARAMETERS = ('wheel_radius', 'half_track', 'rho_front', 'rho_rear', 'roller_angles')
 
@@ -23,6 +24,17 @@ def parameter_descriptor(text: str, low: float | None = None, high: float | None
     if low is not None and high is not None:
         descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high)]
     return descriptor
+
+
+def ranged_descriptor(name: str, text: str, read_only: bool = False,
+                      ranges: Mapping[str, Range] = PARAMETER_RANGES) -> ParameterDescriptor:
+    """The descriptor of a parameter with a physical range (``ranges[name]``): rclpy refuses values
+    outside it at start and on update, and ``ros2 param describe`` shows it."""
+    bounds = ranges[name]
+    text = f'{text}; {bounds.low:g}..{bounds.high:g} {bounds.unit}'
+    if bounds.per_element:  # rclpy applies ranges to scalars only: the node's check does the rest
+        return parameter_descriptor(text, read_only=read_only)
+    return parameter_descriptor(text, bounds.low, bounds.high, read_only)
 
 
 def _finite_number(value: object) -> bool:
@@ -59,7 +71,9 @@ def start_values(node: Node) -> dict[str, object]:
 
 
 def geometry_from_parameters(node: Node, updates: Mapping[str, object]) -> MecanumGeometry:
-    """The geometry of the node's parameters with ``updates`` applied; ValueError if invalid."""
+    """The geometry of the node's parameters with ``updates`` applied; ValueError if invalid or
+    outside the physical ranges (a 1e-320 m wheel radius would give infinite wheel speeds)."""
     values = {name: updates.get(name, node.get_parameter(name).value) for name in GEOMETRY_PARAMETERS}
+    check_ranges(values)
     values['roller_angles'] = tuple(values['roller_angles'])
     return MecanumGeometry(**values)

@@ -14,9 +14,15 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.executors import ExternalShutdownException
-from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
+from rclpy.signals import SignalHandlerOptions
 
+from mecanum_kinematics.ros_start import (
+    IntAsFloatNode,
+    construct_or_exit,
+    init_or_exit,
+    warn_unknown_parameters,
+)
 from mocap_bridge.dtrack import parse_frame, warm_up
 from mocap_bridge.messages import TF_AVAILABLE, MessageBuilder
 from mocap_bridge.sources import DTrackLogWriter, UdpSource, iter_log_playback, read_dtrack_log
@@ -62,7 +68,7 @@ def check_body_names(names: list[str]) -> None:
         raise ValueError(f'body_names gives {twice!r} to more than one DTrack id')
 
 
-class MocapNode(Node):
+class MocapNode(IntAsFloatNode):
     def __init__(self, **node_options) -> None:
         super().__init__('mocap_node', **node_options)
         # the parser's numba compile (or cache load) now, before any publisher or the socket exists,
@@ -274,14 +280,12 @@ class MocapNode(Node):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
+    init_or_exit(args, 'mocap_node', SignalHandlerOptions.ALL)
     node = None
     try:
-        try:
-            node = MocapNode()
-        except (ValueError, OSError) as error:  # a bad parameter, a port taken, a recording not writable
-            rclpy.logging.get_logger('mocap_node').fatal(f'cannot start: {error}')
-            raise SystemExit(2) from None
+        # a bad parameter, a port taken, a recording not writable: one line, exit 2
+        node = construct_or_exit(MocapNode, 'mocap_node', also=(OSError,))
+        warn_unknown_parameters([node])
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

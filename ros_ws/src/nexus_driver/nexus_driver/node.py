@@ -18,18 +18,15 @@ from collections import deque
 from dataclasses import asdict
 
 import numpy as np
-import rclpy
 import serial
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 
 from mecanum_kinematics import MecanumGeometry, WheelOdometry, limit_wheel_speeds
-from mecanum_kinematics.node import JOINT_NAMES, construct_or_exit, run_until_shutdown
+from mecanum_kinematics.node import JOINT_NAMES
 from mecanum_kinematics.ros_odometry import OdometryPublisher, odometry_message
 from mecanum_kinematics.ros_parameters import (
     check_positive,
@@ -38,6 +35,12 @@ from mecanum_kinematics.ros_parameters import (
     start_values,
 )
 from mecanum_kinematics.ros_parameters import parameter_descriptor as describe
+from mecanum_kinematics.ros_start import (
+    IntAsFloatNode,
+    construct_or_exit,
+    init_or_exit,
+    run_until_shutdown,
+)
 
 from .link import Link, LinkConfig, LinkState, WheelFeedback
 from .protocol import MAX_WHEEL_SPEED, MIN_STREAM_PERIOD_MS, StatusFlag
@@ -65,7 +68,7 @@ class SerialPort:
             self.port.close()
 
 
-class DriverNode(Node):
+class DriverNode(IntAsFloatNode):
     """Drives the Nexus 10011 board from wheel_commands and publishes its encoders."""
 
     def __init__(self, **kwargs) -> None:
@@ -353,7 +356,7 @@ def _drain(queue: deque) -> list:
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    init_or_exit(args, 'driver_node')
     node = construct_or_exit(DriverNode, 'driver_node')
     executor = SingleThreadedExecutor()
     executor.add_node(node)
