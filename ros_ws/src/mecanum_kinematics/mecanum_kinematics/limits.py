@@ -44,6 +44,8 @@ def limit_body_acceleration(
     goal = np.asarray(target, dtype=float)
     now = np.asarray(current, dtype=float)
     change = goal - now
+    if max_linear_accel <= 0.0 and max_angular_accel <= 0.0:
+        return goal.copy()  # no limit: the step's length does not matter (a clock standing still)
     if dt <= 0.0 or not math.isfinite(dt):
         return now.copy()
     scale = 1.0

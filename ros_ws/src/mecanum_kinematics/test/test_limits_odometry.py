@@ -119,3 +119,9 @@ def test_odometry_reset_puts_the_pose_and_forgets_the_last_sample():
     assert odometry.update(np.full(4, 100.0), 5.0).x == 1.0  # first sample after a reset: no jump
     state = odometry.update(np.full(4, 101.0), 6.0)
     assert (state.x, state.y, state.yaw) == pytest.approx((1.0, 2.05, math.pi / 2))
+
+
+@given(twists, twists, st.sampled_from([0.0, -1.0, math.nan]))
+def test_without_limits_the_target_is_taken_whatever_the_step(target, current, dt):
+    """Two commands in one instant of a clock standing still (sim time) are followed too."""
+    np.testing.assert_array_equal(limit_body_acceleration(target, current, dt, 0.0, 0.0), target)

@@ -1,16 +1,20 @@
 """kinematics_node as a real process, talked to over DDS from the test process."""
 
 import math
+import threading
 import time
 
 import numpy as np
 import pytest
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
+from rclpy.duration import Duration
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from mecanum_kinematics import MecanumGeometry
@@ -159,10 +163,13 @@ def set_parameter(ros_probe, node_name, name, value):
 
 def test_invalid_parameter_updates_are_refused(processes, ros_probe):
     wheels, _ = start_node(processes, ros_probe, 'params', *NO_RAMP, '-p', 'cmd_timeout:=10.0')
+    # 1e-320 m and 1e-320 rad/s gave NaN wheel commands, 1e-300 Hz killed the process (OverflowError)
     for name, value in [('wheel_radius', -0.05), ('half_track', math.nan), ('max_wheel_speed', 0.0),
-                        ('publish_rate', -5.0), ('rho_front', math.inf)]:
+                        ('publish_rate', -5.0), ('rho_front', math.inf), ('wheel_radius', 1e-320),
+                        ('max_wheel_speed', 1e-320), ('publish_rate', 1e-300), ('publish_rate', 0.1),
+                        ('publish_rate', 1e9), ('cmd_timeout', 1e-9), ('max_linear_accel', 1e300)]:
         result = set_parameter(ros_probe, '/params/kinematics_node', name, value)
-        assert not result.successful, name
+        assert not result.successful, (name, value)
         assert name in result.reason
     result = set_parameter(ros_probe, '/params/kinematics_node', 'wheel_radius', 0.1)
     assert result.successful
@@ -170,6 +177,104 @@ def test_invalid_parameter_updates_are_refused(processes, ros_probe):
     ros_probe.wait_for_subscribers(pub)
     pub.publish(twist(0.5, 0.0, 0.0))
     ros_probe.wait_for(lambda: np.allclose(wheels[-1].velocity, 5.0), what='wheels for R = 0.1 m')
+    assert all(np.all(np.isfinite(m.velocity)) for m in list(wheels))
+    assert processes.started[-1][0].poll() is None
+
+
+def sim_time(seconds):
+    return Clock(clock=Time(sec=int(seconds), nanosec=round((seconds % 1.0) * 1e9) % 1_000_000_000))
+
+
+def zeros_after_moving(messages) -> bool:
+    speeds = [m.velocity[0] for m in list(messages)]
+    moving = [i for i, v in enumerate(speeds) if v == pytest.approx(6.0)]
+    return bool(moving) and any(v == 0.0 for v in speeds[moving[0]:])
+
+
+def test_the_timeout_does_not_wait_for_the_publish_rate(processes, ros_probe):
+    """publish_rate 1 Hz, cmd_timeout 0.2 s, on a clock the test drives (use_sim_time): the clock runs
+    from the command's 100.0 s to 100.9 s and stays; the zeros come before the next 1 Hz tick could
+    (at 0.1 Hz they came 7 s after the last cmd_vel: the timeout was only judged on that tick)."""
+    clock = ros_probe.node.create_publisher(Clock, '/clock', 10)
+    now, stop = [100.0], threading.Event()
+
+    def drive_clock():
+        while not stop.wait(0.01):
+            clock.publish(sim_time(now[0]))
+
+    thread = threading.Thread(target=drive_clock, daemon=True)
+    thread.start()
+    try:
+        processes.start('kinematics_node', '--ros-args', '-r', '__ns:=/slow', *NO_RAMP,
+                        '-p', 'use_sim_time:=true', '-p', 'publish_rate:=1.0', '-p', 'cmd_timeout:=0.2')
+        wheels = ros_probe.collect(JointState, '/slow/wheel_commands')
+        pub = ros_probe.node.create_publisher(Twist, '/slow/cmd_vel', 10)
+        ros_probe.wait_for_subscribers(pub)
+        ros_probe.wait_for(lambda: ros_probe.node.count_subscribers('/clock') >= 1, what='node on /clock')
+        deadline = time.monotonic() + 15.0
+        while not seen(wheels, [6.0] * 4):  # until the answer arrives (discovery), clock held at 100 s
+            assert time.monotonic() < deadline, 'no answer to cmd_vel'
+            pub.publish(twist(0.3, 0.0, 0.0))
+            time.sleep(0.1)
+        while now[0] < 100.9:  # simulated time at the wall's pace up to 100.9 s, then held
+            time.sleep(0.01)
+            now[0] = min(now[0] + 0.01, 100.9)
+        ros_probe.wait_for(lambda: zeros_after_moving(wheels), timeout=30,
+                           what='zeros while the clock never reached the next 1 Hz tick')
+    finally:
+        stop.set()
+        thread.join()
+
+
+@pytest.mark.parametrize(('stamped', 'other'), [(False, TwistStamped), (True, Twist)])
+def test_a_cmd_vel_publisher_of_the_other_type_is_warned_about(processes, ros_probe, stamped, other):
+    """DDS never delivers its commands: no motion, so the node says why (throttled) and counts it."""
+    namespace = 'typed' if stamped else 'plain'
+    wheels, diagnostics = start_node(processes, ros_probe, namespace,
+                                     '-p', f'cmd_vel_stamped:={str(stamped).lower()}')
+    ros_probe.node.create_publisher(other, f'/{namespace}/cmd_vel', 10)
+    log = processes.started[-1][1]
+    ros_probe.wait_for(lambda: counter(diagnostics, namespace, 'cmd_vel_wrong_type_publishers') >= 1,
+                       timeout=30, what='the wrong-type publisher counted')
+    ros_probe.wait_for(lambda: 'publishers of another type' in log.read_text(), what='the warning')
+    text = log.read_text()
+    assert f'(geometry_msgs/msg/{other.__name__})' in text
+    assert f'cmd_vel_stamped:={str(stamped).lower()})' in text  # what this node takes
+    assert all(np.allclose(m.velocity, 0.0) for m in list(wheels))
+
+
+def stamped_twist(stamp, vx):
+    msg = TwistStamped()
+    msg.header.stamp = stamp
+    msg.twist = twist(vx, 0.0, 0.0)
+    return msg
+
+
+def test_use_command_stamp_treats_old_commands_as_stale(processes, ros_probe):
+    wheels, diagnostics = start_node(processes, ros_probe, 'stale', *NO_RAMP, '-p', 'cmd_vel_stamped:=true',
+                                     '-p', 'use_command_stamp:=true', '-p', 'cmd_timeout:=0.5')
+    pub = ros_probe.node.create_publisher(TwistStamped, '/stale/cmd_vel', 10)
+    ros_probe.wait_for_subscribers(pub)
+    old = ros_probe.node.get_clock().now() - Duration(seconds=10.0)
+    pub.publish(stamped_twist(old.to_msg(), 0.3))
+    ros_probe.wait_for(lambda: counter(diagnostics, 'stale', 'rejected_commands') >= 1, what='stale counted')
+    assert not seen(wheels, [6.0] * 4)
+    deadline = time.monotonic() + 15.0
+    while not seen(wheels, [6.0] * 4):  # fresh stamps, and a zero stamp (now), are followed
+        assert time.monotonic() < deadline, 'fresh commands not followed'
+        pub.publish(stamped_twist(ros_probe.node.get_clock().now().to_msg(), 0.3))
+        time.sleep(0.05)
+    pub.publish(stamped_twist(Time(), 0.2))
+    ros_probe.wait_for(lambda: seen(wheels, [4.0] * 4), what='a zero stamp taken as now')
+
+
+def test_without_use_command_stamp_the_stamp_is_not_judged(processes, ros_probe):
+    wheels, _ = start_node(processes, ros_probe, 'anystamp', *NO_RAMP, '-p', 'cmd_vel_stamped:=true')
+    pub = ros_probe.node.create_publisher(TwistStamped, '/anystamp/cmd_vel', 10)
+    ros_probe.wait_for_subscribers(pub)
+    old = ros_probe.node.get_clock().now() - Duration(seconds=10.0)  # another host's clock
+    pub.publish(stamped_twist(old.to_msg(), 0.3))
+    ros_probe.wait_for(lambda: seen(wheels, [6.0] * 4), what='followed')
 
 
 def test_joint_states_integrate_into_odom(processes, ros_probe):
