@@ -222,12 +222,39 @@ def test_sim_stack_cmd_vel_drives_the_simulated_vehicle(processes, ros_probe):
 
 
 @pytest.mark.parametrize('bad', ['model:=foo', 'rho_front:=-1.0', 'control_rate:=300.0',
-                                 'wheel_joint_names:=[a,a,b,c]'])
+                                 'wheel_joint_names:=[a,a,b,c]', 'physics_rate:=1e12', 'publish_rate:=1e-300',
+                                 'wheel_radius:=1e-4', 'm0:=0.0', 'max_wheel_torque:=1e300'])
 def test_bad_start_up_parameters_end_with_a_message_not_a_traceback(processes, bad):
     process = processes.start('sim_node', '--ros-args', '-p', bad)
     assert process.wait(timeout=60) == 2
     log = processes.started[-1][1].read_text()
-    assert 'cannot start' in log and 'Traceback' not in log
+    assert log.count('cannot start:') == 1 and 'Traceback' not in log
+    assert bad.split(':=')[0] in log or bad in ('model:=foo', 'control_rate:=300.0')
+
+
+def test_the_heaviest_accepted_settings_still_stop_on_ctrl_c(processes, ros_probe):
+    """The most physics per tick the ranges allow (10 kHz steps, 1 s publish periods, 1000x real
+    time): each tick simulates within its wall budget, so Ctrl-C still ends the process cleanly
+    (physics_rate 1e12 hung at 100 % CPU and ignored SIGINT/SIGTERM)."""
+    truth, _, _, _, process = start_sim(processes, ros_probe, 'heavy', '-p', 'physics_rate:=10000.0',
+                                        '-p', 'publish_rate:=1.0', '-p', 'real_time_factor:=1000.0')
+    count = len(truth)
+    ros_probe.wait_for(lambda: len(truth) > count, timeout=60, what='simulating')
+    assert processes.stop(process, timeout=30.0) == 0
+
+
+def test_sim_stack_survives_absurd_rates_set_at_run_time(processes, ros_probe):
+    """publish_rate 1e-300 (OverflowError in the timer) killed the whole stack; now both nodes
+    refuse it and the stack runs on."""
+    stack = processes.start('sim_stack', '--ros-args', '-r', '__ns:=/absurd')
+    truth = ros_probe.collect(Odometry, '/absurd/ground_truth')
+    ros_probe.wait_for(lambda: len(truth) > 0, what='first ground_truth')
+    for node in ('/absurd/sim_node', '/absurd/kinematics_node'):
+        assert set_doubles(ros_probe, node, publish_rate=1e-300) == [('publish_rate', False)]
+        assert set_doubles(ros_probe, node, cmd_timeout=1e-300) == [('cmd_timeout', False)]
+    count = len(truth)
+    ros_probe.wait_for(lambda: len(truth) > count + 10, what='still simulating')
+    assert stack.poll() is None
 
 
 def test_sim_stack_cmd_vel_beyond_the_motors_gives_the_motors_speed(processes, ros_probe):
