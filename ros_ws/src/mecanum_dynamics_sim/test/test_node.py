@@ -240,7 +240,7 @@ def test_the_heaviest_accepted_settings_still_stop_on_ctrl_c(processes, ros_prob
                                         '-p', 'publish_rate:=1.0', '-p', 'real_time_factor:=1000.0')
     count = len(truth)
     ros_probe.wait_for(lambda: len(truth) > count, timeout=60, what='simulating')
-    assert processes.stop(process, timeout=30.0) == 0
+    assert processes.stop(process) == 0  # SIGINT, SIGKILL after 10 s (a 50-period tick took 12 s)
 
 
 def test_sim_stack_survives_absurd_rates_set_at_run_time(processes, ros_probe):
