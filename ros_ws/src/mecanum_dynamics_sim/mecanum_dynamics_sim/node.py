@@ -57,7 +57,7 @@ RUNTIME_PARAMETERS = ('publish_rate', 'real_time_factor', 'cmd_timeout', 'max_co
                       'max_command_effort', 'publish_tf', 'pid_kp', 'pid_ki', 'pid_kd',
                       'path_length', 'odom_frame_id', 'base_frame_id')
 MAX_CHUNKS_PER_TICK = 50  # publish periods simulated per timer call at most (stays responsive)
-TICK_BUDGET_S = 0.1  # wall time one tick may simulate for: signals and commands are served between
+TICK_BUDGET_S = 0.25  # wall time one tick may simulate for: signals and commands are served between
 MIN_TICK_S = 1e-4  # the fastest timer (real_time_factor 0 or a large one): the pending time catches up
 # The physics rate the drive loop can run (25 us per step: 10 kHz is 4x slower than real time at most;
 # 1e12 Hz hung the process); the other bounds keep the models and timers finite.

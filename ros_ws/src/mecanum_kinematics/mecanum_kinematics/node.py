@@ -228,7 +228,8 @@ class KinematicsNode(IntAsFloatNode):
     def _check_cmd_vel_publishers(self) -> None:
         """Warn about publishers of the other message type on cmd_vel: DDS never delivers their
         commands here, so without a word the vehicle would just not move."""
-        expected = CMD_VEL_TYPES[self._cached['cmd_vel_stamped']]
+        stamped = self._cached['cmd_vel_stamped']
+        expected = CMD_VEL_TYPES[stamped]
         others = [info for info in self.get_publishers_info_by_topic(self._cmd_vel.topic_name)
                   if info.topic_type != expected]
         self.counters.wrong_type_publishers = len(others)
@@ -237,7 +238,7 @@ class KinematicsNode(IntAsFloatNode):
                                     for i in others}))
             self.get_logger().warning(
                 f'{self._cmd_vel.topic_name} has publishers of another type: {who}; this node takes '
-                f'{expected} (cmd_vel_stamped:={str(not expected.endswith("Twist")).lower()}), so their '
+                f'{expected} (cmd_vel_stamped:={str(stamped).lower()}), so their '
                 'commands never arrive and move no wheel', throttle_duration_sec=THROTTLE_S)
 
     def _publish_wheels(self) -> None:

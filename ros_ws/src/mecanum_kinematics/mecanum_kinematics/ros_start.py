@@ -13,7 +13,7 @@ import re
 import signal
 import threading
 from collections.abc import Callable, Iterable
-from typing import TypeVar
+from typing import NoReturn, TypeVar
 
 import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
@@ -22,16 +22,11 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
-try:
-    from rclpy._rclpy_pybind11 import RCLError
-except ImportError:  # pragma: no cover - depends on the rclpy build
-    RCLError = RuntimeError
-
 NodeT = TypeVar('NodeT', bound=Node)
 EXIT_START_ERROR = 2
 
 
-def _fatal_exit(name: str, reason: str) -> None:
+def _fatal_exit(name: str, reason: str) -> NoReturn:
     rclpy.logging.get_logger(name).fatal(f'cannot start: {reason}')
     rclpy.try_shutdown()
     raise SystemExit(EXIT_START_ERROR) from None
@@ -43,7 +38,7 @@ def init_or_exit(args: list[str] | None, name: str,
     end the process with one ``cannot start:`` line (rcl's own message, without its source lines)."""
     try:
         rclpy.init(args=args, signal_handler_options=signal_handler_options)
-    except (RCLError, RuntimeError, ValueError) as error:
+    except (RuntimeError, ValueError) as error:  # rcl's RCLError is a RuntimeError
         _fatal_exit(name, re.sub(r',? at /[^\s,]+', '', str(error)))
 
 
