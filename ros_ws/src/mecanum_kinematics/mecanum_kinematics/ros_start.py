@@ -16,13 +16,19 @@ from collections.abc import Callable, Iterable
 from typing import NoReturn, TypeVar
 
 import rclpy
-from rclpy.exceptions import InvalidParameterTypeException, ParameterException
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterException,
+)
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 NodeT = TypeVar('NodeT', bound=Node)
+# rclpy's InvalidParameterValueException text: 'Invalid parameter value (V) for parameter. Reason: R: NAME'
+_RCLPY_VALUE_ERROR = re.compile(r'Invalid parameter value \((.*)\) for parameter\. Reason: (.*): (\S+)')
 EXIT_START_ERROR = 2
 
 
@@ -44,6 +50,11 @@ def init_or_exit(args: list[str] | None, name: str,
 
 def start_error_text(error: Exception) -> str:
     """One line for a parameter rclpy refuses at declaration; a wrong type says what was read."""
+    if isinstance(error, InvalidParameterValueException):
+        match = _RCLPY_VALUE_ERROR.fullmatch(str(error))
+        if match:
+            value, reason, name = match.groups()
+            return f'{name} = {value} refused: {reason}'
     if isinstance(error, InvalidParameterTypeException):
         text = str(error)
         if "of type 'STRING'" in text:

@@ -125,3 +125,13 @@ def test_each_start_parameter_no_node_declares_is_named(processes, tmp_path, exe
     assert "did you mean 'wheel_radius'" in text or executable == 'mocap_node'
     assert ("'cmd_timeout'" in text) == (executable == 'mocap_node')
     assert ("'m0'" in text) == (executable not in ('sim_node', 'sim_stack'))
+
+
+@pytest.mark.parametrize(('executable', 'parameter'), [
+    ('kinematics_node', 'publish_rate:=0.1'), ('sim_node', 'physics_rate:=1e12'),
+    ('sim_stack', 'wheel_radius:=2.0'), ('hardware_stack', 'cmd_timeout:=1e-9')])
+def test_a_start_value_out_of_its_range_names_the_parameter_and_the_range(processes, executable, parameter):
+    name = parameter.split(':=')[0]
+    process, log = start_log(processes, executable, '-p', parameter, '-p', 'port:=/nonexistent')
+    assert_refused(process, log, name)
+    assert 'Min:' in log.read_text() or 'must lie in' in log.read_text()
