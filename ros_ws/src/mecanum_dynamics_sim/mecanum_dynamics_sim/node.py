@@ -59,6 +59,9 @@ RUNTIME_PARAMETERS = ('publish_rate', 'real_time_factor', 'cmd_timeout', 'max_co
 MAX_CHUNKS_PER_TICK = 50  # publish periods simulated per timer call at most (stays responsive)
 TICK_BUDGET_S = 0.25  # wall time one tick may simulate for: signals and commands are served between
 MIN_TICK_S = 1e-4  # the fastest timer (real_time_factor 0 or a large one): the pending time catches up
+# The slowest timer (a slow real_time_factor or publish_rate): the command timeout is judged on each
+# tick, and real_time_factor 1e-300 asked for a 1e298 s timer (the int64 nanoseconds overflow)
+MAX_TICK_S = 0.02
 # The physics rate the drive loop can run (25 us per step: 10 kHz is 4x slower than real time at most;
 # 1e12 Hz hung the process); the other bounds keep the models and timers finite.
 SIM_RANGES: dict[str, Range] = {
@@ -219,7 +222,7 @@ class SimNode(IntAsFloatNode):
     def _tick_period(self) -> float:
         period = 1.0 / self._cached['publish_rate']
         factor = self._cached['real_time_factor']
-        return max(period / factor, MIN_TICK_S) if factor > 0.0 else MIN_TICK_S
+        return min(max(period / factor, MIN_TICK_S), MAX_TICK_S) if factor > 0.0 else MIN_TICK_S
 
     def _check_updates(self, updates: dict[str, object]) -> PidGains | None:
         """The new PID gains if any change; ValueError naming the first invalid value."""

@@ -252,8 +252,12 @@ def test_sim_stack_survives_absurd_rates_set_at_run_time(processes, ros_probe):
     for node in ('/absurd/sim_node', '/absurd/kinematics_node'):
         assert set_doubles(ros_probe, node, publish_rate=1e-300) == [('publish_rate', False)]
         assert set_doubles(ros_probe, node, cmd_timeout=1e-300) == [('cmd_timeout', False)]
+    # in its range, but 1 / 50 / 1e-300 s was a timer rclpy could not make (the stack died)
+    assert set_doubles(ros_probe, '/absurd/sim_node', real_time_factor=1e-300,
+                       publish_rate=1.0) == [('real_time_factor', True), ('publish_rate', True)]
+    assert set_doubles(ros_probe, '/absurd/sim_node', real_time_factor=1.0) == [('real_time_factor', True)]
     count = len(truth)
-    ros_probe.wait_for(lambda: len(truth) > count + 10, what='still simulating')
+    ros_probe.wait_for(lambda: len(truth) > count + 3, what='still simulating')
     assert stack.poll() is None
 
 
