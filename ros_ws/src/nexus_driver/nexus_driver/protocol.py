@@ -22,7 +22,7 @@ import struct
 from dataclasses import dataclass, field, fields
 from enum import IntEnum, IntFlag
 
-PROTOCOL_VERSION = 1
+PROTOCOL_VERSION = 2  # 2: FEEDBACK carries the runaway latches, NAK RUNAWAY
 
 HEADER_BYTES = 2
 CRC_BYTES = 2
@@ -43,8 +43,9 @@ COMMAND_TIMEOUT_MS = 250  # command watchdog
 
 SPEED_SCALE = 1000.0  # SET_WHEEL_SPEEDS: int16 in mrad/s
 DUTY_SCALE = 1000.0  # SET_PWM: int16 in 1/1000 of full duty
-FEEDBACK_SPEED_SCALE = 100.0  # FEEDBACK: int12 in 0.01 rad/s (+-20.47 rad/s)
-FEEDBACK_SPEED_MAX_RAW = 2047
+FEEDBACK_SPEED_SCALE = 50.0  # FEEDBACK: int11 in 0.02 rad/s (+-20.46 rad/s), bit 11: runaway
+FEEDBACK_SPEED_MAX_RAW = 1023
+FEEDBACK_RUNAWAY_BIT = 0x800
 BATTERY_SCALE_MV = 100  # FEEDBACK: uint8 in 100 mV (0 = not measured)
 BOARD_TIME_MODULO = 1 << 16  # FEEDBACK carries the low 16 bits of the board's ms clock
 
@@ -89,6 +90,7 @@ class NakError(IntEnum):
     ESTOP_ACTIVE = 5
     NOT_A_COMMAND = 6  # a board -> host type sent to the board
     NOT_READY = 7  # a motion command before the first HELLO since reset
+    RUNAWAY = 8  # SET_WHEEL_SPEEDS while a runaway is latched (until CLEAR); SET_PWM stays allowed
 
 
 # ----------------------------------------------------------------------------------------------
@@ -145,8 +147,10 @@ class Feedback:
 
     ``board_time_ms`` is the low 16 bits of the board's ms clock (use ``BoardTimeUnwrapper``);
     ``counts`` are the signed 32-bit quadrature counts, ``speeds`` the measured wheel speeds in rad/s
-    (0.01 rad/s resolution, +-20.47 rad/s), both FL, FR, RL, RR and already sign-corrected so that
-    positive means forward; ``battery_mv`` 0 means not measured.
+    (0.02 rad/s resolution, +-20.46 rad/s), both FL, FR, RL, RR and already sign-corrected so that
+    positive means forward; ``battery_mv`` 0 means not measured. ``runaway`` per wheel: the board's
+    runaway guard stopped the motors because of that wheel (full duty, speed moving away from the
+    set point); latched until CLEAR.
     """
 
     board_time_ms: int
@@ -154,6 +158,7 @@ class Feedback:
     speeds: tuple[float, float, float, float]
     battery_mv: int
     status: StatusFlag
+    runaway: tuple[bool, bool, bool, bool] = (False, False, False, False)
 
 
 @dataclass(frozen=True)
@@ -318,6 +323,16 @@ def _four(values: tuple[float, ...], what: str) -> tuple[float, ...]:
     return values
 
 
+def _speed_field(raw: int, runaway: bool) -> int:
+    """One 12-bit FEEDBACK speed field: the speed as signed 11 bits, the wheel's runaway bit on top."""
+    return (raw & 0x7FF) | (FEEDBACK_RUNAWAY_BIT if runaway else 0)
+
+
+def _field_speed(field: int) -> tuple[int, bool]:
+    raw = field & 0x7FF
+    return (raw - 0x800 if raw & 0x400 else raw), bool(field & FEEDBACK_RUNAWAY_BIT)
+
+
 def _pack12(a: int, b: int) -> bytes:
     word = (a & 0xFFF) | ((b & 0xFFF) << 12)
     return word.to_bytes(3, 'little')
@@ -325,8 +340,7 @@ def _pack12(a: int, b: int) -> bytes:
 
 def _unpack12(data: bytes) -> tuple[int, int]:
     word = int.from_bytes(data, 'little')
-    a, b = word & 0xFFF, (word >> 12) & 0xFFF
-    return (a - 0x1000 if a & 0x800 else a), (b - 0x1000 if b & 0x800 else b)
+    return word & 0xFFF, (word >> 12) & 0xFFF
 
 
 def _wrap_int32(value: int) -> int:
@@ -357,12 +371,14 @@ def encode_payload(message: Message) -> bytes:
                 raise ValueError('feedback speed is NaN')
             r = round(max(-FEEDBACK_SPEED_MAX_RAW, min(FEEDBACK_SPEED_MAX_RAW, v * FEEDBACK_SPEED_SCALE)))
             raw.append(r)
+        runaway = _four(message.runaway, 'runaway')
+        fields = [_speed_field(r, bool(f)) for r, f in zip(raw, runaway, strict=True)]
         counts = [_wrap_int32(c) for c in _four(message.counts, 'counts')]
         battery = max(0, min(255, round(message.battery_mv / BATTERY_SCALE_MV)))
         return (
             struct.pack('<H4i', message.board_time_ms % BOARD_TIME_MODULO, *counts)
-            + _pack12(raw[0], raw[1])
-            + _pack12(raw[2], raw[3])
+            + _pack12(fields[0], fields[1])
+            + _pack12(fields[2], fields[3])
             + struct.pack('<BB', int(message.status) & 0xFF, battery)
         )
     if isinstance(message, Ack):
@@ -399,11 +415,11 @@ def decode_payload(msg_type: int, payload: bytes) -> Message | Invalid:
         return SetStream(struct.unpack('<H', payload)[0])
     if kind is MsgType.FEEDBACK:
         time_ms, *counts = struct.unpack_from('<H4i', payload)
-        s0, s1 = _unpack12(payload[18:21])
-        s2, s3 = _unpack12(payload[21:24])
-        speeds = tuple(s / FEEDBACK_SPEED_SCALE for s in (s0, s1, s2, s3))
+        wheels = [_field_speed(f) for f in (*_unpack12(payload[18:21]), *_unpack12(payload[21:24]))]
+        speeds = tuple(raw / FEEDBACK_SPEED_SCALE for raw, _ in wheels)
         status, battery = payload[24], payload[25]
-        return Feedback(time_ms, tuple(counts), speeds, battery * BATTERY_SCALE_MV, StatusFlag(status))
+        return Feedback(time_ms, tuple(counts), speeds, battery * BATTERY_SCALE_MV, StatusFlag(status),
+                        tuple(runaway for _, runaway in wheels))
     if kind is MsgType.ACK:
         return Ack(payload[0])
     seq, error = payload

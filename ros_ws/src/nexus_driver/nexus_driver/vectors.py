@@ -21,6 +21,7 @@ from pathlib import Path
 
 from .protocol import (
     DELIMITER,
+    FEEDBACK_SPEED_SCALE,
     MESSAGE_TYPES,
     Ack,
     Feedback,
@@ -104,8 +105,9 @@ def describe(frame: Frame) -> str:
         text += f' period={m.period_ms}'
     elif isinstance(m, Feedback):
         text += f' time={m.board_time_ms} counts={_ints(m.counts)}'
-        text += f' cspeed={_ints(round(v * 100) for v in m.speeds)} status={int(m.status)}'
+        text += f' cspeed={_ints(round(v * FEEDBACK_SPEED_SCALE) for v in m.speeds)} status={int(m.status)}'
         text += f' battery={encode_payload(m)[25]}'  # the wire byte, 100 mV units
+        text += f' runaway={sum(1 << w for w, flag in enumerate(m.runaway) if flag)}'  # bit w: wheel w
     elif isinstance(m, Ack):
         text += f' ack={m.seq}'
     elif isinstance(m, Nak):

@@ -56,6 +56,11 @@ GOOD = [
                              StatusFlag.WATCHDOG | StatusFlag.BOOTED), 77),
     ('ok_feedback_extremes', Feedback(65535, (2**31 - 1, -(2**31), 0x00FF00FF, -256),
                                       (20.47, -20.48, 0.0, 0.07), 25500, StatusFlag(0xFF)), 255),
+    ('ok_feedback_runaway', Feedback(100, (5, -6, 7, -8), (-20.46, 20.46, -0.02, 0.0), 12000,
+                                     StatusFlag.SATURATED, (False, True, False, True)), 3),
+    ('ok_feedback_runaway_all', Feedback(200, (0, 0, 0, 0), (-1.0, -0.5, 0.5, 1.0), 0, StatusFlag.NONE,
+                                         (True, True, True, True)), 4),
+    ('ok_nak_runaway', Nak(9, NakError.RUNAWAY), 5),
 ]
 
 
@@ -102,23 +107,25 @@ def main() -> None:
                       ['framing_error', 'framing_error']))
     lines.append(line('bad_oversize', bytes(range(1, 41)) + b'\x00', ['oversize']))
     lines.append(line('bad_oversize_exactly_32', bytes([0x55] * 32) + b'\x00', ['oversize']))
-    lines.append(line('bad_version_2', encode_frame(Hello(), 3, version=2),
-                      [f'invalid v=2 seq=3 type={int(MsgType.HELLO)} error={int(NakError.BAD_VERSION)}']))
+    lines.append(line('bad_version_1', encode_frame(Hello(), 3, version=1),
+                      [f'invalid v=1 seq=3 type={int(MsgType.HELLO)} error={int(NakError.BAD_VERSION)}']))
     lines.append(line('bad_version_0_speeds', encode_frame(SetWheelSpeeds((1, 1, 1, 1)), 9, version=0),
                       [f'invalid v=0 seq=9 type={int(MsgType.SET_WHEEL_SPEEDS)} '
                        f'error={int(NakError.BAD_VERSION)}']))
     lines.append(line('bad_unknown_type', encode_raw(PROTOCOL_VERSION, 0x1F, 4, b'\x01\x02'),
-                      [f'invalid v=1 seq=4 type=31 error={int(NakError.UNKNOWN_TYPE)}']))
+                      [f'invalid v={PROTOCOL_VERSION} seq=4 type=31 error={int(NakError.UNKNOWN_TYPE)}']))
     lines.append(line('bad_unknown_type_zero', encode_raw(PROTOCOL_VERSION, 0x00, 5, b''),
-                      [f'invalid v=1 seq=5 type=0 error={int(NakError.UNKNOWN_TYPE)}']))
+                      [f'invalid v={PROTOCOL_VERSION} seq=5 type=0 error={int(NakError.UNKNOWN_TYPE)}']))
     lines.append(line('bad_length_stream',
                       encode_raw(PROTOCOL_VERSION, MsgType.SET_STREAM, 6, b'\x14\x00\x00'),
-                      [f'invalid v=1 seq=6 type={int(MsgType.SET_STREAM)} error={int(NakError.BAD_LENGTH)}']))
+                      [f'invalid v={PROTOCOL_VERSION} seq=6 type={int(MsgType.SET_STREAM)} '
+                       f'error={int(NakError.BAD_LENGTH)}']))
     lines.append(line('bad_length_hello', encode_raw(PROTOCOL_VERSION, MsgType.HELLO, 7, b'\x00'),
-                      [f'invalid v=1 seq=7 type={int(MsgType.HELLO)} error={int(NakError.BAD_LENGTH)}']))
+                      [f'invalid v={PROTOCOL_VERSION} seq=7 type={int(MsgType.HELLO)} '
+                       f'error={int(NakError.BAD_LENGTH)}']))
     lines.append(line('bad_length_speeds_short',
                       encode_raw(PROTOCOL_VERSION, MsgType.SET_WHEEL_SPEEDS, 8, bytes(6)),
-                      [f'invalid v=1 seq=8 type={int(MsgType.SET_WHEEL_SPEEDS)} '
+                      [f'invalid v={PROTOCOL_VERSION} seq=8 type={int(MsgType.SET_WHEEL_SPEEDS)} '
                        f'error={int(NakError.BAD_LENGTH)}']))
     lines.append(line('stream_two_frames', frames['ok_hello'] + speeds, [hello_text, speeds_text]))
     lines.append(line('stream_extra_delimiters', b'\x00\x00' + frames['ok_hello'] + b'\x00\x00\x00' + speeds,

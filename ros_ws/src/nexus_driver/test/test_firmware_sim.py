@@ -1,7 +1,9 @@
 """The compiled firmware itself, run on simavr's ATmega328P with UART0 on a pseudo-terminal
 (firmware/sim/nexus_sim.c), spoken to with pyserial: handshake, streaming, NAKs, e-stop and the
 250 ms command watchdog, all judged on the board's own clock; and the speed PID closing the loop
-over the harness's simulated motors and quadrature encoders (mirrored right side included).
+over the harness's simulated motors and quadrature encoders (mirrored right side included, encoder
+phase as the vendor's hardware: B leads A with DIR HIGH), the runaway guard on a firmware built with
+wrong signs, the encoder interrupts' cycles and the PWM frequency measured in the simulator.
 Needs simavr, libsimavr-dev, libelf-dev and gcc-avr (system-packages.txt); NEXUS_SKIP_FIRMWARE=1
 skips on a machine without."""
 
@@ -41,12 +43,25 @@ def sim_build(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return build
 
 
+def build_firmware(sim_build: Path, folder: Path, cflags: str) -> Path:
+    """The firmware ELF built with other config.h values (``-DNAME=value ...``), next to sim_build's."""
+    elf = folder / 'nexus_firmware.elf'
+    args = ['make', '-C', str(FIRMWARE), f'BUILD={folder}', f'CFLAGS_EXTRA={cflags}', str(elf)]
+    result = subprocess.run(args, capture_output=True, text=True, timeout=300, check=False)
+    assert result.returncode == 0, result.stdout + result.stderr
+    return elf
+
+
 class SimBoard:
     """The simulated board on its pty: send messages, collect decoded frames."""
 
-    def __init__(self, build: Path, wheels_log: Path, link: Path | None = None) -> None:
+    def __init__(self, build: Path, wheels_log: Path, link: Path | None = None,
+                 elf: Path | None = None) -> None:
         self.wheels_log = wheels_log
-        args = [str(build / 'nexus_sim'), str(build / 'nexus_firmware.elf'), '--wheels', str(wheels_log)]
+        self.stats_path = wheels_log.with_name(wheels_log.stem + '.stats')
+        elf = elf if elf is not None else build / 'nexus_firmware.elf'
+        args = [str(build / 'nexus_sim'), str(elf), '--wheels', str(wheels_log),
+                '--stats', str(self.stats_path)]
         if link is not None:  # someone else (driver_node) talks to the board
             args += ['--link', str(link)]
         self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -98,6 +113,12 @@ class SimBoard:
                 truth[int(fields[0])] = ([float(x) for x in fields[1:5]], [int(x) for x in fields[5:]])
         return truth
 
+    def pump(self) -> list[p.Frame]:
+        """Read what has arrived; returns the new frames (all are kept in ``frames``)."""
+        new = self.decoder.feed(self.port.read(4096))
+        self.frames += new
+        return new
+
     def close(self) -> None:
         if self.port is not None:
             self.port.close()
@@ -107,6 +128,19 @@ class SimBoard:
         except subprocess.TimeoutExpired:
             self.proc.kill()
             self.proc.wait(10)
+
+    def stats(self) -> dict[str, dict[str, float]]:
+        """After close: the harness's --stats (ISR counts/cycles, simulated cycles, PWM frequencies)."""
+        stats: dict[str, dict[str, float]] = {}
+        for line in self.stats_path.read_text().splitlines():
+            words = line.split()
+            if words[0] == 'isr':
+                stats[words[1]] = {k: float(v) for k, v in zip(words[2::2], words[3::2], strict=True)}
+            elif words[0] == 'cycles':
+                stats['cycles'] = {'total': float(words[1])}
+            elif words[0] == 'pwm':
+                stats['pwm'] = {k: float(v) for k, v in zip(words[1::2], words[2::2], strict=True)}
+        return stats
 
 
 @pytest.fixture
@@ -130,7 +164,7 @@ def test_hello_gets_version_and_stream_gets_feedback(board: SimBoard) -> None:
     board.send_raw(b'\x00')
     board.send(p.Hello())
     version = board.wait_for(lambda f: isinstance(f.message, p.Version), 'VERSION').message
-    assert version == p.Version((1, 0, 0), p.PROTOCOL_VERSION, 3072)
+    assert version == p.Version((2, 0, 0), p.PROTOCOL_VERSION, 3072)
     after = board.wait_for(lambda f: _feedback(f) and not f.message.status & p.StatusFlag.BOOTED,
                            'FEEDBACK without BOOTED')
     assert after.message.counts == (0, 0, 0, 0) and after.message.battery_mv == 0
@@ -155,11 +189,11 @@ def test_naks_and_estop(board: SimBoard) -> None:
     for message, error in cases:
         seq = board.send(message)
         assert board.reply_to(seq) == p.Nak(seq, error), message
-    seq = board.send(p.SetStream(20), version=2)
+    seq = board.send(p.SetStream(20), version=p.PROTOCOL_VERSION + 1)
     assert board.reply_to(seq) == p.Nak(seq, p.NakError.BAD_VERSION)
-    board.send_raw(p.encode_raw(1, 0x1D, 77, b''))
+    board.send_raw(p.encode_raw(p.PROTOCOL_VERSION, 0x1D, 77, b''))
     assert board.reply_to(77) == p.Nak(77, p.NakError.UNKNOWN_TYPE)
-    board.send_raw(p.encode_raw(1, p.MsgType.SET_STREAM, 78, b'\x14'))
+    board.send_raw(p.encode_raw(p.PROTOCOL_VERSION, p.MsgType.SET_STREAM, 78, b'\x14'))
     assert board.reply_to(78) == p.Nak(78, p.NakError.BAD_LENGTH)
     bad = bytearray(p.encode_frame(p.SetStream(20), 79))
     bad[3] ^= 0x40
@@ -204,33 +238,49 @@ def test_command_watchdog_stops_after_250_ms_of_board_time(board: SimBoard) -> N
     assert (tripped.board_time_ms - running.board_time_ms) % 65536 <= 250 + 10
 
 
-def test_speed_pid_tracks_set_points_on_simulated_motors(board: SimBoard) -> None:
+def _handshake(board: SimBoard, stream_ms: int = 20) -> None:
     board.send(p.Hello())
     board.wait_for(lambda f: isinstance(f.message, p.Version), 'VERSION')
-    seq = board.send(p.SetStream(20))
+    seq = board.send(p.SetStream(stream_ms))
     assert board.reply_to(seq) == p.Ack(seq)
-    targets = (4.0, -3.0, 2.0, 5.0)  # FL, FR, RL, RR in rad/s, + = forward
-    seq = board.send(p.SetWheelSpeeds(targets))
-    assert board.reply_to(seq) == p.Ack(seq)
-    start = board.wait_for(_feedback, 'FEEDBACK').message.board_time_ms
+
+
+def _settle(board: SimBoard, targets: tuple[float, ...],
+            seen: list[p.Feedback] | None = None) -> list[p.Feedback]:
+    """Command ``targets`` until 5 FEEDBACKs in a row are at them (a busy host may starve the command
+    stream and trip the board's watchdog once; the loop must then settle again). Every FEEDBACK
+    read goes to ``seen``."""
 
     def on_target(fb: p.Feedback) -> bool:
         return not fb.status & (p.StatusFlag.WATCHDOG | p.StatusFlag.SATURATED) and all(
             abs(m - t) <= 0.3 for m, t in zip(fb.speeds, targets, strict=True))
 
-    # 5 FEEDBACKs in a row at the set points (a busy host may starve the command stream and trip the
-    # board's watchdog once; the loop must then settle again)
     settled: list[p.Feedback] = []
     deadline = time.monotonic() + 3 * WAIT_S
     while len(settled) < 5 and time.monotonic() < deadline:
         board.send(p.SetWheelSpeeds(targets))  # keep the command watchdog fed
         time.sleep(0.05)
-        board.frames += board.decoder.feed(board.port.read(4096))
+        board.pump()
         for frame in board.frames[board.cursor:]:
             if _feedback(frame):
                 settled = [*settled, frame.message] if on_target(frame.message) else []
+                if seen is not None:
+                    seen.append(frame.message)
         board.cursor = len(board.frames)
     assert len(settled) >= 5, f'never settled at {targets}: {board.frames[-3:]}'
+    return settled
+
+
+def test_speed_pid_tracks_set_points_on_simulated_motors(board: SimBoard) -> None:
+    """With the vendor's encoder phase on the pins (B leads A for DIR HIGH): a firmware decoding the
+    other phase measures every wheel backwards and runs away instead of settling."""
+    _handshake(board)
+    targets = (4.0, -3.0, 2.0, 5.0)  # FL, FR, RL, RR in rad/s, + = forward
+    seq = board.send(p.SetWheelSpeeds(targets))
+    assert board.reply_to(seq) == p.Ack(seq)
+    start = board.wait_for(_feedback, 'FEEDBACK').message.board_time_ms
+    seen: list[p.Feedback] = []
+    settled = _settle(board, targets, seen)
     settle_ms = (settled[0].board_time_ms - start) % 65536
     print(f'settled within {settle_ms} ms of board time; speeds {settled[-1].speeds}')
     last = settled[-1]
@@ -246,6 +296,80 @@ def test_speed_pid_tracks_set_points_on_simulated_motors(board: SimBoard) -> Non
     # the right-side encoders count backwards on the pins (mirrored motors); the firmware's signs undo it
     assert pin_counts[1] > 0 > last.counts[1] and pin_counts[3] < 0 < last.counts[3]
     assert pin_counts[0] > 0 and pin_counts[2] > 0
+    # a full reversal at full duty is no runaway: the error shrinks all the way
+    _settle(board, tuple(-t for t in targets), seen)
+    assert not any(any(fb.runaway) for fb in seen), [fb for fb in seen if any(fb.runaway)][:2]
+
+
+@pytest.mark.parametrize(('cflags', 'wrong'), [
+    ('-DENCODER_SIGN_RL=-1 -DMOTOR_SIGN_FR=1', (False, True, True, False)),  # one count sign, one motor sign
+    ('-DENCODER_SIGN_FL=-1 -DENCODER_SIGN_FR=1 -DENCODER_SIGN_RL=-1 -DENCODER_SIGN_RR=1', (True,) * 4),
+])
+def test_runaway_guard_stops_a_wheel_measured_with_the_wrong_sign(
+        sim_build: Path, tmp_path: Path, cflags: str, wrong: tuple[bool, ...]) -> None:
+    """A firmware whose sign of a wheel's motor or encoder is wrong measures that wheel moving away from
+    its set point at full duty (positive feedback): the board stops all motors, latches the wheel's
+    RUNAWAY bit in FEEDBACK, NAKs SET_WHEEL_SPEEDS with RUNAWAY until CLEAR, and still obeys SET_PWM."""
+    elf = build_firmware(sim_build, tmp_path / 'fw', cflags)
+    board = SimBoard(sim_build, tmp_path / 'wheels.txt', elf=elf)
+    try:
+        _handshake(board, stream_ms=10)
+        targets = (2.0, 2.0, 2.0, 2.0)
+        tripped = None
+        deadline = time.monotonic() + 3 * WAIT_S
+        while tripped is None and time.monotonic() < deadline:
+            board.send(p.SetWheelSpeeds(targets))  # keep commanding while judging
+            time.sleep(0.05)
+            tripped = next((f.message for f in board.pump()
+                            if _feedback(f) and any(f.message.runaway)), None)
+        assert tripped is not None, f'no runaway flagged: {board.frames[-3:]}'
+        board.cursor = len(board.frames)
+        # all four stop; every wrong wheel is flagged in time (one may trip a period after the other)
+        stopped = board.wait_for(lambda f: _feedback(f) and all(abs(v) < 0.1 for v in f.message.speeds),
+                                 'all wheels stopped').message
+        assert stopped.runaway == wrong
+        seq = board.send(p.SetWheelSpeeds(targets))
+        assert board.reply_to(seq) == p.Nak(seq, p.NakError.RUNAWAY)
+        seq = board.send(p.SetPwm((0.1, 0.1, 0.1, 0.1)))  # open loop stays allowed: how to diagnose it
+        assert board.reply_to(seq) == p.Ack(seq)
+        seq = board.send(p.Clear())
+        assert board.reply_to(seq) == p.Ack(seq)
+        board.wait_for(lambda f: _feedback(f) and not any(f.message.runaway), 'runaway cleared by CLEAR')
+    finally:
+        board.close()
+
+
+def test_encoder_interrupt_cycles_and_pwm_frequency_measured(board: SimBoard, summary_line) -> None:
+    """All wheels at full duty (about 13 rad/s): simavr counts each encoder interrupt's cycles; the
+    README's CPU share is this measurement. Timer1 and Timer2 run the PWM at 31.4 kHz (the vendor's
+    prescaler 1)."""
+    _handshake(board, stream_ms=50)
+    fast: list[p.Feedback] = []
+    deadline = time.monotonic() + 3 * WAIT_S
+    while len(fast) < 20 and time.monotonic() < deadline:  # 1 s of board time at full speed
+        board.send(p.SetPwm((1.0, 1.0, 1.0, 1.0)))
+        time.sleep(0.05)
+        fast += [f.message for f in board.pump() if _feedback(f) and min(f.message.speeds) > 12.0]
+    assert len(fast) >= 20, board.frames[-3:]
+    board.close()
+    stats = board.stats()
+    pc1, pc2 = stats['PCINT1'], stats['PCINT2']
+    assert pc2['count'] > 5000 and pc1['count'] > 5000, stats
+    response = 4  # cycles of the interrupt response before the vector (datasheet)
+    # worst case: every edge its own interrupt (edges of different wheels never coincide), 15 rad/s
+    edges = 15.0 / (2 * 3.141592653589793) * 3072
+    one_wheel = (edges * (pc2['max'] + response) + 3 * edges * (pc1['min'] + response)) / 16e6
+    all_three = (edges * (pc2['max'] + response) + 3 * edges * (pc1['max'] + response)) / 16e6
+    busy = pc1['cycles'] + pc2['cycles'] + response * (pc1['count'] + pc2['count'])
+    measured = busy / stats['cycles']['total']
+    summary_line(f'firmware encoder ISRs (simavr, -Os): PCINT1 {pc1["min"]:.0f}-{pc1["max"]:.0f} cycles '
+                 f'(1-3 wheels), PCINT2 {pc2["max"]:.0f}, +{response} response; CPU at 15 rad/s on all '
+                 f'wheels {100 * one_wheel:.0f} % ({100 * all_three:.0f} % if every PCINT1 served three '
+                 f'wheels); measured over the run {100 * measured:.0f} %')
+    assert pc2['max'] <= 110 and pc1['max'] <= 170, stats  # was 215 and 442 before inlining
+    assert one_wheel < 0.25 and all_three < 0.30
+    pwm_hz = pytest.approx(16e6 / 510, abs=1)  # 8-bit phase correct, prescaler 1
+    assert stats['pwm'] == {'timer1': pwm_hz, 'timer2': pwm_hz}
 
 
 @pytest.mark.ros

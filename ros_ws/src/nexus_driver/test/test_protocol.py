@@ -39,9 +39,10 @@ messages = st.one_of(
         p.Feedback,
         st.integers(0, 65535),
         four(*[st.integers(-(2**31), 2**31 - 1)] * 4),
-        four(*[st.integers(-2047, 2047).map(lambda v: v / 100.0)] * 4),
+        four(*[st.integers(-1023, 1023).map(lambda v: v / 50.0)] * 4),
         st.integers(0, 255).map(lambda v: v * 100),
         st.integers(0, 255).map(p.StatusFlag),
+        four(*[st.booleans()] * 4),
     ),
     st.builds(p.Ack, st.integers(0, 255)),
     st.builds(p.Nak, st.integers(0, 255), st.sampled_from(list(p.NakError))),
@@ -106,7 +107,7 @@ def test_feedback_vector_in_physical_units() -> None:
     fb = frame.message
     assert isinstance(fb, p.Feedback)
     assert fb.counts == (1, -2, 3072, -3073)
-    assert fb.speeds == pytest.approx((1.23, -4.56, 12.0, -0.01))
+    assert fb.speeds == pytest.approx((1.24, -4.56, 12.0, 0.0))  # 0.02 rad/s resolution
     assert fb.battery_mv == 12300
     assert fb.status == p.StatusFlag.WATCHDOG | p.StatusFlag.BOOTED
     assert fb.board_time_ms == 4464
@@ -157,8 +158,21 @@ def test_quantisation_resolution_and_limits() -> None:
     fb = p.quantize(p.Feedback(70000, (2**31, 0, 0, 0), (30.0, -30.0, 0.004, 0.0), 99999, p.StatusFlag.NONE))
     assert fb.board_time_ms == 70000 % 65536
     assert fb.counts[0] == -(2**31)  # wraps like the firmware's int32
-    assert fb.speeds[:2] == (20.47, -20.47)  # saturates
+    assert fb.speeds[:2] == (20.46, -20.46)  # saturates
     assert fb.battery_mv == 25500
+    assert fb.runaway == (False,) * 4
+
+
+@settings(max_examples=300, deadline=None)
+@given(four(*[st.floats(-25.0, 25.0)] * 4), four(*[st.booleans()] * 4))
+def test_feedback_runaway_bits_never_touch_the_speeds(speeds, runaway) -> None:
+    """Each wheel's runaway bit rides on top of its 11-bit speed: any speed, any flags, both survive."""
+    fb = p.quantize(p.Feedback(1, (0, 0, 0, 0), speeds, 0, p.StatusFlag.NONE, runaway))
+    assert fb.runaway == runaway
+    clear = p.quantize(p.Feedback(1, (0, 0, 0, 0), speeds, 0, p.StatusFlag.NONE))
+    assert fb.speeds == clear.speeds
+    for got, sent in zip(fb.speeds, speeds, strict=True):
+        assert abs(got - max(-20.46, min(20.46, sent))) <= 0.01 + 1e-9
 
 
 def test_board_time_unwrapper() -> None:
@@ -245,9 +259,9 @@ def test_fuzz_megabyte_with_frames_interleaved() -> None:
 
 def test_decoder_counters_and_reset() -> None:
     decoder = p.FrameDecoder()
-    decoder.feed(p.encode_raw(2, p.MsgType.HELLO, 0, b''))
-    decoder.feed(p.encode_raw(1, 0x1E, 0, b''))
-    decoder.feed(p.encode_raw(1, p.MsgType.SET_STREAM, 0, b'\x01'))
+    decoder.feed(p.encode_raw(p.PROTOCOL_VERSION + 1, p.MsgType.HELLO, 0, b''))
+    decoder.feed(p.encode_raw(p.PROTOCOL_VERSION, 0x1E, 0, b''))
+    decoder.feed(p.encode_raw(p.PROTOCOL_VERSION, p.MsgType.SET_STREAM, 0, b'\x01'))
     counters = decoder.counters()
     assert counters['bad_version'] == counters['unknown_type'] == counters['bad_length'] == 1
     assert counters['frames_ok'] == 0
@@ -257,5 +271,5 @@ def test_decoder_counters_and_reset() -> None:
 
 
 def test_nak_with_unknown_code_still_decodes() -> None:
-    (frame,) = p.FrameDecoder().feed(p.encode_raw(1, p.MsgType.NAK, 3, bytes([9, 200])))
+    (frame,) = p.FrameDecoder().feed(p.encode_raw(p.PROTOCOL_VERSION, p.MsgType.NAK, 3, bytes([9, 200])))
     assert frame.message == p.Nak(9, 200)

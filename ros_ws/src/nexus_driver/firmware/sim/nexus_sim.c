@@ -7,13 +7,20 @@
  *
  * Four simulated motors close the loop: every 50 us each motor's duty is read from its PWM compare
  * register and its DIR pin (vendor pin-out, config.h), a first-order motor (13 rad/s at the wheel at
- * full duty, 50 ms time constant) turns, and its quadrature encoder (3072 counts per wheel turn, A
- * leads B in the motor's positive sense) drives the encoder pins, so the firmware's pin-change
- * decoding and speed PID run for real. The right-side motors are mounted mirrored, as on the kit:
- * their positive sense drives the wheel backwards. --wheels PATH appends
- * "t_ms fl fr rl rr cfl cfr crl crr" (wheel angles in rad, positive = forward, i.e. the physical truth, then the encoder counts shown on the
- * pins, in each motor's own sense) every 20 ms of simulated time.
- *   usage: nexus_sim firmware.elf [--fast] [--link PATH] [--wheels PATH] */
+ * full duty, 50 ms time constant) turns, and its quadrature encoder (3072 counts per wheel turn)
+ * drives the encoder pins, so the firmware's pin-change decoding and speed PID run for real. The
+ * encoder phase is the vendor's hardware's: a motor driven with DIR HIGH shows B leading A (the
+ * Nexus MotorWheel library's ISR reads B at A's rising edge and calls B high "advance", the sense
+ * its DIR_ADVANCE = HIGH drives), so a firmware that decodes the other phase runs away here as it
+ * would on the kit. The right-side motors are mounted mirrored, as on the kit: their positive sense
+ * drives the wheel backwards. --wheels PATH appends "t_ms fl fr rl rr cfl cfr crl crr" (wheel angles
+ * in rad, positive = forward, i.e. the physical truth, then the encoder counts shown on the pins, in
+ * each motor's own sense) every 20 ms of simulated time.
+ * --stats PATH writes at exit what the firmware cost and set: per encoder interrupt vector the
+ * number of interrupts and their cycles from the vector's first instruction to the end of RETI
+ * (the 4-cycle interrupt response before the vector comes on top), the simulated cycles, and the
+ * PWM frequency of Timer1 and Timer2 from their mode and prescaler registers.
+ *   usage: nexus_sim firmware.elf [--fast] [--link PATH] [--wheels PATH] [--stats PATH] */
 #include <errno.h>
 #include <signal.h>
 #include <stdio.h>
@@ -43,6 +50,12 @@
 #define REG_OCR1BL 0x8A
 #define REG_OCR2A 0xB3
 #define REG_OCR2B 0xB4
+#define REG_TCCR1A 0x80
+#define REG_TCCR1B 0x81
+#define REG_TCCR2A 0xB0
+#define REG_TCCR2B 0xB1
+#define OPCODE_RETI 0x9518u
+#define RETI_CYCLES 4u /* ATmega328P datasheet, instruction set summary */
 
 typedef struct {
     uint8_t ocr, dir_reg, dir_bit;
@@ -74,7 +87,7 @@ static avr_ioport_external_t external[2] = {{'C', 0x3F, 0}, {'D', 0x30, 0}};
 
 static void show_count(avr_t *avr, int w)
 {
-    static const uint8_t a_of[4] = {0, 1, 1, 0}, b_of[4] = {0, 0, 1, 1}; /* A leads B going up */
+    static const uint8_t a_of[4] = {0, 0, 1, 1}, b_of[4] = {0, 1, 1, 0}; /* B leads A going up */
     const motor_wiring_t *wire = &wiring[w];
     avr_ioport_external_t *ext = &external[wire->enc_port == 'D'];
     int phase = (int)(((motors[w].count % 4) + 4) % 4);
@@ -118,6 +131,79 @@ static avr_cycle_count_t motors_step(avr_t *avr, avr_cycle_count_t when, void *p
     return when + avr_usec_to_cycles(avr, STEP_US);
 }
 
+/* ------------------------------------------------------------ encoder interrupt cost */
+typedef struct {
+    const char *name;
+    unsigned vector;            /* vector number: its first instruction is at vector * vector_size */
+    unsigned long count;
+    unsigned long long cycles;  /* sum over the interrupts */
+    unsigned max, min;
+} isr_probe_t;
+
+static isr_probe_t isr_probes[2] = {{"PCINT1", 4, 0, 0, 0, ~0u}, {"PCINT2", 5, 0, 0, 0, ~0u}};
+static isr_probe_t *isr_inside; /* AVR ISRs do not nest here (the firmware never sets I inside) */
+static avr_cycle_count_t isr_start;
+
+/* Called before each instruction (avr_run executes one): an ISR starts when the PC is at its
+ * vector and ends with its RETI. */
+static void isr_probe(const avr_t *avr)
+{
+    unsigned i;
+    if (!isr_inside) {
+        for (i = 0; i < 2; ++i)
+            if (avr->pc == isr_probes[i].vector * avr->vector_size) {
+                isr_inside = &isr_probes[i];
+                isr_start = avr->cycle;
+            }
+        return;
+    }
+    if ((avr->flash[avr->pc] | (avr->flash[avr->pc + 1] << 8)) == OPCODE_RETI) {
+        unsigned cycles = (unsigned)(avr->cycle - isr_start) + RETI_CYCLES;
+        isr_inside->count++;
+        isr_inside->cycles += cycles;
+        if (cycles > isr_inside->max)
+            isr_inside->max = cycles;
+        if (cycles < isr_inside->min)
+            isr_inside->min = cycles;
+        isr_inside = NULL;
+    }
+}
+
+/* 8-bit PWM frequency of a timer from its registers (phase correct: TOP 255 up and down, 510
+ * counts per period; fast: 256), 0 if the timer runs no 8-bit PWM */
+static double pwm_hz(const avr_t *avr, uint8_t tccra, uint8_t tccrb, const unsigned *prescalers)
+{
+    unsigned wgm = (avr->data[tccra] & 3u) | ((avr->data[tccrb] >> 1) & 0x0Cu);
+    unsigned n = prescalers[avr->data[tccrb] & 7u];
+    if (!n)
+        return 0.0;
+    if (wgm == 1u)
+        return (double)F_CPU_HZ / (n * 510.0);
+    if (wgm == 3u || wgm == 5u)
+        return (double)F_CPU_HZ / (n * 256.0);
+    return 0.0;
+}
+
+static void write_stats(const avr_t *avr, const char *path)
+{
+    static const unsigned t1[8] = {0, 1, 8, 64, 256, 1024, 0, 0}, t2[8] = {0, 1, 8, 32, 64, 128, 256, 1024};
+    FILE *f = fopen(path, "w");
+    unsigned i;
+    if (!f) {
+        fprintf(stderr, "nexus_sim: cannot write %s: %s\n", path, strerror(errno));
+        return;
+    }
+    for (i = 0; i < 2; ++i) {
+        const isr_probe_t *p = &isr_probes[i];
+        fprintf(f, "isr %s count %lu cycles %llu max %u min %u\n", p->name, p->count, p->cycles, p->max,
+                p->count ? p->min : 0u);
+    }
+    fprintf(f, "cycles %llu\n", (unsigned long long)avr->cycle);
+    fprintf(f, "pwm timer1 %.1f timer2 %.1f\n", pwm_hz(avr, REG_TCCR1A, REG_TCCR1B, t1),
+            pwm_hz(avr, REG_TCCR2A, REG_TCCR2B, t2));
+    fclose(f);
+}
+
 static volatile sig_atomic_t stop_requested;
 
 static void on_signal(int sig)
@@ -138,7 +224,7 @@ int main(int argc, char **argv)
     elf_firmware_t fw;
     avr_t *avr;
     uart_pty_t pty;
-    const char *elf = NULL, *link = NULL, *wheels = NULL;
+    const char *elf = NULL, *link = NULL, *wheels = NULL, *stats = NULL;
     int fast = 0, i, state = cpu_Running;
     avr_cycle_count_t next_check = 0;
     double t0;
@@ -150,11 +236,13 @@ int main(int argc, char **argv)
             link = argv[++i];
         else if (!strcmp(argv[i], "--wheels") && i + 1 < argc)
             wheels = argv[++i];
+        else if (!strcmp(argv[i], "--stats") && i + 1 < argc)
+            stats = argv[++i];
         else
             elf = argv[i];
     }
     if (!elf) {
-        fprintf(stderr, "usage: %s firmware.elf [--fast] [--link PATH] [--wheels PATH]\n", argv[0]);
+        fprintf(stderr, "usage: %s firmware.elf [--fast] [--link PATH] [--wheels PATH] [--stats PATH]\n", argv[0]);
         return 2;
     }
     memset(&fw, 0, sizeof fw);
@@ -194,6 +282,7 @@ int main(int argc, char **argv)
     signal(SIGTERM, on_signal);
     t0 = now_s();
     while (!stop_requested && state != cpu_Done && state != cpu_Crashed) {
+        isr_probe(avr);
         state = avr_run(avr);
         if (!fast && avr->cycle >= next_check) {
             double sim_s = (double)avr->cycle / F_CPU_HZ, wall_s = now_s() - t0;
@@ -210,6 +299,8 @@ int main(int argc, char **argv)
      * returning from main ends the pty thread with the process. */
     if (wheels_log)
         fclose(wheels_log);
+    if (stats)
+        write_stats(avr, stats);
     if (state == cpu_Crashed) {
         fprintf(stderr, "nexus_sim: the firmware crashed\n");
         return 1;

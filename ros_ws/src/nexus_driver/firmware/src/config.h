@@ -9,13 +9,15 @@
  *   RR = vendor wheel3 "lower-right" (9, 8, 16, 17):   PWM PB1/OC1A, DIR PB0, A PC2 (PCINT10), B PC3 (PCINT11)
  *
  * The right-side motors are mounted mirrored: the same motor rotation drives them backwards, so
- * their motor and encoder signs are -1 (change them here if a wheel runs the wrong way).
+ * their motor and encoder signs are -1. Within one motor the sense is the vendor's: DIR HIGH turns
+ * it the way in which encoder B leads A, and that counts up (main.c, encoders). A wheel that runs
+ * the wrong way, or counts the wrong way, on a kit: `nexus_bringup` tells which sign to change.
  * Every value can be overridden from the make command line, e.g. make CFLAGS_EXTRA=-DMOTOR_SIGN_FR=1
  */
 #ifndef NX_CONFIG_H
 #define NX_CONFIG_H
 
-#define FIRMWARE_VERSION_MAJOR 1
+#define FIRMWARE_VERSION_MAJOR 2
 #define FIRMWARE_VERSION_MINOR 0
 #define FIRMWARE_VERSION_PATCH 0
 
@@ -56,6 +58,14 @@
 #define UART_BAUD 115200ul
 #define CONTROL_PERIOD_MS 10u /* speed PID period, as the vendor's library */
 #define SPEED_WINDOW 4u       /* measured speed = counts over the last 4 control periods (40 ms) */
+/* Runaway guard (main.c runaway_suspect): this many control periods in a row at full duty toward
+ * the set point with the error this much above its least value of that run stop all motors. */
+#ifndef RUNAWAY_PERIODS
+#define RUNAWAY_PERIODS 5u
+#endif
+#ifndef RUNAWAY_RISE_RAD_S
+#define RUNAWAY_RISE_RAD_S 1.0f
+#endif
 
 /* Default speed PID gains (duty fraction per rad/s, per rad, per rad/s^2); SET_PID changes them.
  * The kit's motors reach about 13 rad/s at the wheel at full duty (12 V). */

@@ -54,50 +54,77 @@ static uint32_t millis(void)
 }
 
 /* --------------------------------------------------------------------------------- encoders */
-/* wheel order 0 FL, 1 FR, 2 RL, 3 RR; counts kept unsigned so that they wrap without UB */
-static volatile uint32_t enc_count[4];
-static uint8_t enc_state[4];
+/* The vendor's phase convention (Nexus Robot MotorWheel library, its irqISR macro for the Faulhaber
+ * motors): it counts on encoder A's rising edge only and takes the motor's direction from the level
+ * of B at that edge, B high = "advance" = the sense its runPWM drives with DIR HIGH (DIR_ADVANCE).
+ * So a motor driven in its positive sense (DIR_POSITIVE_LEVEL) shows B leading A, and the x4 decoding
+ * here counts up exactly then: with the two bits read as s = B << 1 | A, the forward sequence is
+ * 0 -> 2 -> 3 -> 1 -> 0, each +1 in quad_step[old << 2 | new].
+ * Wheel order 0 FL, 1 FR, 2 RL, 3 RR.
+ * The interrupts keep 16-bit counts (fewer registers to save, a shorter add); read_counts extends
+ * them to 32 bits every control period, long before they could wrap (5 s at 15 rad/s). */
+static volatile uint16_t enc_raw[4];
+static uint8_t pinc_last, pind_last; /* encoder pin levels at the previous pin-change interrupt */
 static const int8_t quad_step[16] = {0, -1, 1, 0, 1, 0, 0, -1, -1, 0, 0, 1, 0, 1, -1, 0};
 
-static inline uint8_t ab(uint8_t pins, uint8_t bit_a)
+/* The two pins at bit_a, bit_a + 1 of a port as bits 0, 1. avr-gcc -Os turns a shift by 4 into a
+ * 4-pass loop on the int-promoted value; a nibble swap does it in one cycle. */
+static inline __attribute__((always_inline)) uint8_t low_pair(uint8_t port, uint8_t bit_a)
 {
-    return (uint8_t)((((pins >> bit_a) & 1u) << 1) | ((pins >> (bit_a + 1u)) & 1u));
+    if (bit_a == 4u)
+        return __builtin_avr_swap(port) & 3u;
+    return (uint8_t)(port >> bit_a) & 3u;
 }
 
-static inline void enc_step(uint8_t w, uint8_t s)
+/* One wheel's x4 step from its two pins at bit_a (A) and bit_a + 1 (B) of a port's old and new
+ * levels. Always inlined with constant bits (a call and variable shifts cost more than the work)
+ * and only for the wheels whose pins changed: one table lookup and one 16-bit add. */
+static inline __attribute__((always_inline)) void enc_step(uint8_t w, uint8_t old, uint8_t pins, uint8_t bit_a)
 {
-    enc_count[w] += (uint32_t)(int32_t)quad_step[(enc_state[w] << 2) | s];
-    enc_state[w] = s;
+    uint8_t from = low_pair(old, bit_a), to = low_pair(pins, bit_a);
+    enc_raw[w] += (uint16_t)(int16_t)quad_step[(uint8_t)(from << 2) | to];
 }
 
 ISR(PCINT2_vect) /* port D: FL A=PD4, B=PD5 */
 {
-    enc_step(0, ab(PIND, 4));
+    uint8_t pins = PIND, old = pind_last;
+    pind_last = pins;
+    enc_step(0, old, pins, 4);
 }
 
 ISR(PCINT1_vect) /* port C: RL A=PC0 B=PC1, RR A=PC2 B=PC3, FR A=PC4 B=PC5 */
 {
-    uint8_t pins = PINC;
-    enc_step(2, ab(pins, 0));
-    enc_step(3, ab(pins, 2));
-    enc_step(1, ab(pins, 4));
+    uint8_t pins = PINC, old = pinc_last, changed = pins ^ old;
+    pinc_last = pins;
+    if (changed & 0x03u)
+        enc_step(2, old, pins, 0);
+    if (changed & 0x0Cu)
+        enc_step(3, old, pins, 2);
+    if (changed & 0x30u)
+        enc_step(1, old, pins, 4);
 }
 
 static const int8_t encoder_sign[4] = {ENCODER_SIGN_FL, ENCODER_SIGN_FR, ENCODER_SIGN_RL, ENCODER_SIGN_RR};
 static const int8_t motor_sign[4] = {MOTOR_SIGN_FL, MOTOR_SIGN_FR, MOTOR_SIGN_RL, MOTOR_SIGN_RR};
 
-/* counts with the encoder signs applied (positive = the wheel drives forward) */
+/* counts with the encoder signs applied (positive = the wheel drives forward); main loop only.
+ * Kept unsigned so that they wrap without UB. */
 static void read_counts(uint32_t out[4])
 {
+    static uint32_t count[4];
+    static uint16_t raw_seen[4];
+    uint16_t raw[4];
     uint8_t w;
     ATOMIC_BLOCK(ATOMIC_RESTORESTATE)
     {
         for (w = 0; w < 4; ++w)
-            out[w] = enc_count[w];
+            raw[w] = enc_raw[w];
     }
-    for (w = 0; w < 4; ++w)
-        if (encoder_sign[w] < 0)
-            out[w] = 0u - out[w];
+    for (w = 0; w < 4; ++w) {
+        count[w] += (uint32_t)(int32_t)(int16_t)(uint16_t)(raw[w] - raw_seen[w]);
+        raw_seen[w] = raw[w];
+        out[w] = encoder_sign[w] < 0 ? 0u - count[w] : count[w];
+    }
 }
 
 /* ----------------------------------------------------------------------------------- motors */
@@ -215,11 +242,23 @@ static float integ[4], prev_err[4], speed[4];
 static uint32_t history[SPEED_WINDOW][4];
 static uint8_t history_i;
 static uint8_t saturated;
+static uint8_t runaway;          /* bit w: wheel w tripped the runaway guard; latched until CLEAR */
+static uint8_t runaway_periods[4];
+static float runaway_least_err[4]; /* least error toward the set point in this run at full duty */
+
+static void runaway_restart(uint8_t w) /* a new run: no error seen yet */
+{
+    runaway_periods[w] = 0;
+    runaway_least_err[w] = 1e9f;
+}
 
 static void reset_controllers(void)
 {
+    uint8_t w;
     memset(integ, 0, sizeof integ);
     memset(prev_err, 0, sizeof prev_err);
+    for (w = 0; w < 4; ++w)
+        runaway_restart(w);
 }
 
 static void stop_motors(void)
@@ -230,6 +269,21 @@ static void stop_motors(void)
     reset_controllers();
     for (w = 0; w < 4; ++w)
         motor_write(w, 0.0f);
+}
+
+/* Runaway guard, one wheel, one control period: 1 if its output is pegged at full duty toward the
+ * set point while the error has grown more than RUNAWAY_RISE_RAD_S above its least value of this
+ * pegged run, i.e. full drive makes the measured speed move away from the set point (or run the
+ * wrong way): the signature of a motor/encoder sign error (positive feedback) or a lost encoder. A
+ * wheel that accelerates, or holds a speed below the set point (a ramp, a stall), never grows its
+ * error and never trips. */
+static uint8_t runaway_suspect(uint8_t w, float target, float err, float u)
+{
+    float toward = target > 0.0f ? err : -err; /* > 0: slower than the set point in its sense */
+    uint8_t pegged = target > 0.0f ? u >= 1.0f : u <= -1.0f;
+    if (!pegged || toward < runaway_least_err[w])
+        runaway_least_err[w] = toward;
+    return pegged && toward > runaway_least_err[w] + RUNAWAY_RISE_RAD_S;
 }
 
 static void control(void) /* every CONTROL_PERIOD_MS */
@@ -252,9 +306,13 @@ static void control(void) /* every CONTROL_PERIOD_MS */
             if (integ[w] > 1.0f) integ[w] = 1.0f;
             if (integ[w] < -1.0f) integ[w] = -1.0f;
             u = kp * err + integ[w] + kd * deriv;
+            runaway_periods[w] = runaway_suspect(w, target_mrad[w] * 1e-3f, err, u) ? runaway_periods[w] + 1u : 0u;
+            if (runaway_periods[w] >= RUNAWAY_PERIODS)
+                runaway |= (uint8_t)(1u << w);
         } else if (mode == MODE_SPEED) { /* zero set point: let the wheel stop, no hunting */
             integ[w] = 0.0f;
             prev_err[w] = 0.0f;
+            runaway_restart(w);
         } else if (mode == MODE_PWM) {
             u = duty_permille[w] * 1e-3f;
         }
@@ -264,6 +322,8 @@ static void control(void) /* every CONTROL_PERIOD_MS */
     }
     history_i = (uint8_t)((history_i + 1u) % SPEED_WINDOW);
     saturated = sat;
+    if (runaway && mode == MODE_SPEED) /* all four stop: the vehicle must not go on with three */
+        stop_motors();
     battery_poll();
 }
 
@@ -319,13 +379,14 @@ static void send_feedback(uint32_t now)
     read_counts(counts);
     fb.time_ms = (uint16_t)now;
     for (w = 0; w < 4; ++w) {
-        float cs = speed[w] * 100.0f;
+        float cs = speed[w] * NX_FEEDBACK_SPEED_PER_RAD_S;
         fb.counts[w] = (int32_t)counts[w];
-        if (cs > 2047.0f) cs = 2047.0f;
-        if (cs < -2047.0f) cs = -2047.0f;
+        if (cs > NX_FEEDBACK_SPEED_MAX) cs = NX_FEEDBACK_SPEED_MAX;
+        if (cs < -NX_FEEDBACK_SPEED_MAX) cs = -NX_FEEDBACK_SPEED_MAX;
         fb.cspeed[w] = (int16_t)(cs >= 0.0f ? cs + 0.5f : cs - 0.5f);
     }
     fb.status = status_flags();
+    fb.runaway = runaway;
     fb.battery = (uint8_t)(battery_mv / 100u > 255u ? 255u : battery_mv / 100u);
     send(NX_FEEDBACK, p, nx_pack_feedback(&fb, p));
     rx_error = 0;
@@ -373,6 +434,10 @@ static void handle(const nx_frame_t *f, uint32_t now)
         err = motion_refused(&q, f->type == NX_SET_PWM ? NX_MAX_DUTY_PERMILLE : NX_MAX_SPEED_MRAD);
         if (err)
             break;
+        if (f->type == NX_SET_WHEEL_SPEEDS && runaway) {
+            err = NX_NAK_RUNAWAY; /* open-loop SET_PWM stays allowed: it is how to diagnose it */
+            break;
+        }
         if (f->type == NX_SET_PWM) {
             if (mode != MODE_PWM)
                 reset_controllers();
@@ -420,6 +485,7 @@ static void handle(const nx_frame_t *f, uint32_t now)
         break;
     case NX_CLEAR:
         estop = 0;
+        runaway = 0;
         break;
     case NX_HELLO: /* wrong length: nx_check already refused it */
         break;
@@ -441,11 +507,14 @@ static void hardware_init(void)
     /* motor outputs: PWM PD3, PB1, PB2, PB3; DIR PD2, PD7, PB0, PB4 */
     DDRD |= _BV(PD2) | _BV(PD3) | _BV(PD7);
     DDRB |= _BV(PB0) | _BV(PB1) | _BV(PB2) | _BV(PB3) | _BV(PB4);
-    /* Timer1 and Timer2: 8-bit phase-correct PWM, prescaler 8: 16 MHz / 8 / 510 = 3.9 kHz */
+    /* Timer1 and Timer2: 8-bit phase-correct PWM, prescaler 1: 16 MHz / 510 = 31.4 kHz, as the
+     * vendor's demos set both timers for these coreless motors (their low winding inductance lets
+     * the current ripple, and the heating of the winding, grow at a lower PWM frequency; above
+     * 20 kHz the PWM is also inaudible) */
     TCCR1A = _BV(COM1A1) | _BV(COM1B1) | _BV(WGM10);
-    TCCR1B = _BV(CS11);
+    TCCR1B = _BV(CS10);
     TCCR2A = _BV(COM2A1) | _BV(COM2B1) | _BV(WGM20);
-    TCCR2B = _BV(CS21);
+    TCCR2B = _BV(CS20);
     OCR1A = OCR1B = 0;
     OCR2A = OCR2B = 0;
     /* Timer0: 1 kHz tick (CTC, prescaler 64, 250 counts) */
@@ -458,10 +527,8 @@ static void hardware_init(void)
     PORTD |= _BV(PD4) | _BV(PD5);
     DDRC &= (uint8_t)~0x3Fu;
     PORTC |= 0x3Fu;
-    enc_state[0] = ab(PIND, 4);
-    enc_state[2] = ab(PINC, 0);
-    enc_state[3] = ab(PINC, 2);
-    enc_state[1] = ab(PINC, 4);
+    pind_last = PIND;
+    pinc_last = PINC;
     PCMSK2 = _BV(PCINT20) | _BV(PCINT21);
     PCMSK1 = 0x3Fu; /* PCINT8..13 */
     PCICR = _BV(PCIE1) | _BV(PCIE2);

@@ -267,17 +267,19 @@ uint16_t nx_unpack_stream(const uint8_t *p)
     return get16(p);
 }
 
-static uint16_t sat12(int16_t v)
+/* one 12-bit FEEDBACK speed field: the speed as signed 11 bits, the runaway bit on top */
+static uint16_t speed_field(int16_t v, uint8_t runaway_bit)
 {
-    if (v > 2047)
-        v = 2047;
-    if (v < -2047)
-        v = -2047;
-    return (uint16_t)v & 0xFFFu;
+    if (v > NX_FEEDBACK_SPEED_MAX)
+        v = NX_FEEDBACK_SPEED_MAX;
+    if (v < -NX_FEEDBACK_SPEED_MAX)
+        v = -NX_FEEDBACK_SPEED_MAX;
+    return (uint16_t)(((uint16_t)v & 0x7FFu) | (runaway_bit ? 0x800u : 0u));
 }
-static int16_t from12(uint16_t v)
+static int16_t field_speed(uint16_t v)
 {
-    return (v & 0x800u) ? (int16_t)((int16_t)v - 0x1000) : (int16_t)v;
+    v &= 0x7FFu;
+    return (v & 0x400u) ? (int16_t)((int16_t)v - 0x800) : (int16_t)v;
 }
 
 uint8_t nx_pack_feedback(const nx_feedback_t *m, uint8_t *p)
@@ -288,7 +290,8 @@ uint8_t nx_pack_feedback(const nx_feedback_t *m, uint8_t *p)
     for (i = 0; i < 4; ++i)
         put32(p + 2 + 4 * i, (uint32_t)m->counts[i]);
     for (i = 0; i < 2; ++i) {
-        w = (uint32_t)sat12(m->cspeed[2 * i]) | ((uint32_t)sat12(m->cspeed[2 * i + 1]) << 12);
+        w = (uint32_t)speed_field(m->cspeed[2 * i], (uint8_t)((m->runaway >> (2 * i)) & 1u)) |
+            ((uint32_t)speed_field(m->cspeed[2 * i + 1], (uint8_t)((m->runaway >> (2 * i + 1)) & 1u)) << 12);
         p[18 + 3 * i] = (uint8_t)(w & 0xFFu);
         p[19 + 3 * i] = (uint8_t)((w >> 8) & 0xFFu);
         p[20 + 3 * i] = (uint8_t)((w >> 16) & 0xFFu);
@@ -305,10 +308,12 @@ void nx_unpack_feedback(const uint8_t *p, nx_feedback_t *m)
     m->time_ms = get16(p);
     for (i = 0; i < 4; ++i)
         m->counts[i] = as_i32(get32(p + 2 + 4 * i));
+    m->runaway = 0;
     for (i = 0; i < 2; ++i) {
         w = (uint32_t)p[18 + 3 * i] | ((uint32_t)p[19 + 3 * i] << 8) | ((uint32_t)p[20 + 3 * i] << 16);
-        m->cspeed[2 * i] = from12((uint16_t)(w & 0xFFFu));
-        m->cspeed[2 * i + 1] = from12((uint16_t)((w >> 12) & 0xFFFu));
+        m->cspeed[2 * i] = field_speed((uint16_t)(w & 0xFFFu));
+        m->cspeed[2 * i + 1] = field_speed((uint16_t)((w >> 12) & 0xFFFu));
+        m->runaway |= (uint8_t)((((w >> 11) & 1u) | (((w >> 23) & 1u) << 1)) << (2 * i));
     }
     m->status = p[24];
     m->battery = p[25];

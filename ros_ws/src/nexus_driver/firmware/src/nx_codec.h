@@ -1,4 +1,4 @@
-/* Nexus board serial protocol v1: the C codec (portable C99, also valid C++; no allocation, no
+/* Nexus board serial protocol v2: the C codec (portable C99, also valid C++; no allocation, no
  * floats except SET_PID's gains). The same protocol as nexus_driver/protocol.py; both are checked
  * against protocol/test_vectors.txt. Wire format: ../../docs/protocol.md
  *
@@ -13,7 +13,7 @@
 extern "C" {
 #endif
 
-#define NX_PROTOCOL_VERSION 1u
+#define NX_PROTOCOL_VERSION 2u
 #define NX_MAX_FRAME 32u   /* on the wire, delimiter included */
 #define NX_MAX_ENCODED 31u /* COBS block without the delimiter */
 #define NX_MAX_RAW 30u     /* header + payload + CRC */
@@ -42,7 +42,8 @@ enum {
     NX_NAK_VALUE_OUT_OF_RANGE = 4,
     NX_NAK_ESTOP_ACTIVE = 5,
     NX_NAK_NOT_A_COMMAND = 6,
-    NX_NAK_NOT_READY = 7
+    NX_NAK_NOT_READY = 7,
+    NX_NAK_RUNAWAY = 8
 };
 
 /* FEEDBACK status flags */
@@ -64,6 +65,10 @@ enum {
 #define NX_MIN_STREAM_MS 10u
 #define NX_MAX_STREAM_MS 10000u
 #define NX_COMMAND_TIMEOUT_MS 250u
+/* FEEDBACK measured speeds: signed 11 bits in 0.02 rad/s (+-20.46 rad/s), bit 11 of each 12-bit
+ * field is that wheel's RUNAWAY latch */
+#define NX_FEEDBACK_SPEED_PER_RAD_S 50.0f
+#define NX_FEEDBACK_SPEED_MAX 1023
 
 /* payload lengths */
 #define NX_LEN_VERSION 6u
@@ -112,8 +117,9 @@ typedef struct {
 typedef struct {
     uint16_t time_ms;   /* low 16 bits of the ms clock */
     int32_t counts[4];
-    int16_t cspeed[4];  /* 0.01 rad/s, saturated to +-2047 by the packer */
+    int16_t cspeed[4];  /* 0.02 rad/s, saturated to +-1023 by the packer */
     uint8_t status;
+    uint8_t runaway;    /* bit w (0 FL .. 3 RR): wheel w stopped by the runaway guard */
     uint8_t battery;    /* 100 mV units, 0 = not measured */
 } nx_feedback_t;
 

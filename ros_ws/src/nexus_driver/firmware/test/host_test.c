@@ -82,9 +82,9 @@ static void describe(const nx_frame_t *f, char *s, size_t size)
     case NX_FEEDBACK: {
         nx_feedback_t m;
         nx_unpack_feedback(f->payload, &m);
-        snprintf(s, size, " time=%u counts=%ld,%ld,%ld,%ld cspeed=%d,%d,%d,%d status=%u battery=%u",
+        snprintf(s, size, " time=%u counts=%ld,%ld,%ld,%ld cspeed=%d,%d,%d,%d status=%u battery=%u runaway=%u",
                  m.time_ms, (long)m.counts[0], (long)m.counts[1], (long)m.counts[2], (long)m.counts[3],
-                 m.cspeed[0], m.cspeed[1], m.cspeed[2], m.cspeed[3], m.status, m.battery);
+                 m.cspeed[0], m.cspeed[1], m.cspeed[2], m.cspeed[3], m.status, m.battery, m.runaway);
         break;
     }
     case NX_ACK:
@@ -148,7 +148,7 @@ static uint8_t encode_described(const char *e, uint8_t *out)
         len = nx_pack_stream((uint16_t)period, payload);
     } else if (!strcmp(name, "FEEDBACK")) {
         nx_feedback_t m;
-        unsigned t, status, battery;
+        unsigned t, status, battery, runaway;
         long c[4];
         int s[4];
         type = NX_FEEDBACK;
@@ -157,6 +157,7 @@ static uint8_t encode_described(const char *e, uint8_t *out)
         sscanf(field(e, "cspeed="), "%d,%d,%d,%d", &s[0], &s[1], &s[2], &s[3]);
         sscanf(field(e, "status="), "%u", &status);
         sscanf(field(e, "battery="), "%u", &battery);
+        sscanf(field(e, "runaway="), "%u", &runaway);
         m.time_ms = (uint16_t)t;
         for (int i = 0; i < 4; ++i) {
             m.counts[i] = (int32_t)c[i];
@@ -164,6 +165,7 @@ static uint8_t encode_described(const char *e, uint8_t *out)
         }
         m.status = (uint8_t)status;
         m.battery = (uint8_t)battery;
+        m.runaway = (uint8_t)runaway;
         len = nx_pack_feedback(&m, payload);
     } else if (!strcmp(name, "ACK")) {
         unsigned a;
