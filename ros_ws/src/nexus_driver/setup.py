@@ -25,6 +25,7 @@ setup(
             'driver_node = nexus_driver.node:main',
             'nexus_emulator = nexus_driver.emulator:main',
             'hardware_stack = nexus_driver.bringup:main',
+            'nexus_bringup = nexus_driver.signcheck:main',
         ],
     },
 )

@@ -4,10 +4,15 @@
 optionally symlinks it), then behaves like the firmware (docs/protocol.md): HELLO -> VERSION
 handshake before anything else is accepted, ACK/NAK, FEEDBACK streaming at the period set by
 SET_STREAM, the 250 ms command watchdog (motors stop, status flag), ESTOP/CLEAR, SET_PWM, SET_PID.
-The four motors, their speed loop and the vehicle are ``mecanum_dynamics_sim.drive.DrivenVehicle``;
-the encoders are quantised from the simulated wheel angles (3072 counts per turn as the firmware's x4
-decoding of the 12 CPR encoders behind the 64:1 gearbox, DESIGN.md 5a; ``--counts-per-turn 768`` for
-single-edge counting), so counts, speeds and motion agree physically.
+The four motors and the vehicle are ``mecanum_dynamics_sim.drive.DrivenVehicle`` driven by duty;
+the board's side is ``firmware_model``: each wheel's encoder shows the vendor's A/B phase for its
+motor's rotation (B leads A in the DIR-HIGH sense; the right-side motors mounted mirrored, as on the
+kit), the firmware's x4 table decodes it edge by edge (3072 counts per turn, the 12 CPR encoders
+behind the 64:1 gearbox; ``--counts-per-turn 768`` for single-edge counting), config.h's signs turn
+motor sense into wheel sense, and the firmware's own speed PID and runaway guard run every 10 ms on
+the speeds measured from those counts. So a sign error anywhere in that chain runs away here as it
+would on the kit; ``--motor-signs``/``--encoder-signs`` wire a kit's motor leads or encoder channels
+the other way round.
 
 Only protocol bytes (``protocol.encode_frame``) are ever written to the pty; logs go to stderr.
 
@@ -42,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from .firmware_model import CONTROL_PERIOD_S, QuadratureDecoder, SpeedLoop
 from .protocol import (
     COMMAND_TIMEOUT_MS,
     HOST_TO_BOARD,
@@ -76,7 +82,11 @@ COUNTS_PER_TURN = 4 * 12 * 64
 WATCHDOG_S = COMMAND_TIMEOUT_MS / 1000.0  # no valid motion command for 250 ms -> motors stop
 # the emulator's own "firmware" version, apart from the real firmware's 1.0.0 (config.h), so the
 # driver's 'board ready: firmware ...' line tells an emulated board from a flashed one
-FIRMWARE_VERSION = (0, 1, 0)
+FIRMWARE_VERSION = (0, 2, 0)
+# The vendor's kit: the right-side motors are mounted mirrored (their DIR-HIGH sense drives the wheel
+# backwards), and config.h's motor and encoder signs undo exactly that.
+MOUNT_SIGNS = (1, -1, 1, -1)
+CONFIG_SIGNS = (1, -1, 1, -1)
 SPEED_WINDOW_S = 0.04  # measured speed: counts over the last 4 control periods (firmware config.h)
 LOW_BATTERY_MV = 10500
 PHYSICS_SLICE_S = 0.002  # board time simulated between two looks at the pty
@@ -133,12 +143,21 @@ class Board:
 
     def __init__(self, vehicle: Any, *, protocol_version: int = PROTOCOL_VERSION,
                  counts_per_turn: int = COUNTS_PER_TURN, motor_signs=(1, 1, 1, 1),
-                 encoder_signs=(1, 1, 1, 1), battery_mv: int = 12300) -> None:
+                 encoder_signs=(1, 1, 1, 1), battery_mv: int = 12300,
+                 config_motor_signs=CONFIG_SIGNS, config_encoder_signs=CONFIG_SIGNS) -> None:
+        """``motor_signs``/``encoder_signs``: the kit's wiring against the vendor's (-1: that motor's
+        leads, or that encoder's A and B, swapped); ``config_*``: the firmware's config.h signs."""
         self.vehicle = vehicle
         self.protocol_version = int(protocol_version)
         self.counts_per_turn = int(counts_per_turn)
-        self.motor_signs = np.asarray(motor_signs, dtype=float)
-        self.encoder_signs = np.asarray(encoder_signs, dtype=float)
+        mount = np.asarray(MOUNT_SIGNS, dtype=float)
+        # firmware output u (+ = forward) -> the wheel's duty (+ = forward)
+        self._duty_sign = (mount * np.asarray(motor_signs, dtype=float)
+                           * np.asarray(config_motor_signs, dtype=float))
+        # wheel angle -> pin count in the motor's sense; decoded count -> reported count
+        self._pin_sign = mount * np.asarray(encoder_signs, dtype=float)
+        self._count_sign = np.asarray(config_encoder_signs, dtype=np.int64)
+        self.loop = SpeedLoop()
         self.battery_mv = int(battery_mv)
         self.stats = BoardStats()
         self.executed: deque[tuple[int, tuple[float, ...], float]] = deque(maxlen=20000)  # seq, speeds, t
@@ -159,11 +178,15 @@ class Board:
         self.watchdog = True  # set after reset until the first motion command
         self.last_command = -math.inf
         self.mode = 'stopped'  # 'speed', 'pwm' or 'stopped'
+        self.runaway = np.zeros(4, dtype=bool)  # latched until CLEAR
         self._seq = 0
         self._actions: deque[tuple[float, Callable[[], None]]] = deque()
         self._now = 0.0
+        self._targets = np.zeros(4)
+        self._output = np.zeros(4)  # the firmware's last controller output per wheel
+        self.next_control = CONTROL_PERIOD_S
         self._motors_off()
-        self._angle_zero = np.asarray(self.vehicle.state.wheel_angles, dtype=float).copy()
+        self._decoders = [QuadratureDecoder(pins=p) for p in self._pins()]
         self._history: deque[tuple[float, np.ndarray]] = deque()
         self._history.append((0.0, self.counts()))
 
@@ -172,10 +195,15 @@ class Board:
         self._boot(self._t_offset + self.t)
         self._decoder = FrameDecoder()
 
+    def _pins(self) -> list[int]:
+        """Each encoder's pin count (edges in its motor's sense), quantised from the wheel angle."""
+        angles = self._pin_sign * np.asarray(self.vehicle.state.wheel_angles, dtype=float)
+        return [int(c) for c in np.floor(angles * self.counts_per_turn / (2.0 * math.pi))]
+
     def counts(self) -> np.ndarray:
-        """Encoder counts (int), quantised from the wheel angles since boot: floor, as an edge count."""
-        angles = np.asarray(self.vehicle.state.wheel_angles, dtype=float) - self._angle_zero
-        return np.floor(self.encoder_signs * angles * self.counts_per_turn / (2.0 * math.pi)).astype(np.int64)
+        """Encoder counts (int) since boot as the firmware reports them: decoded, config.h's signs."""
+        decoded = np.array([d.count for d in self._decoders], dtype=np.int64)
+        return self._count_sign * decoded
 
     def measured_speeds(self) -> np.ndarray:
         """rad/s from the count difference over the last SPEED_WINDOW_S (what the firmware can know)."""
@@ -196,7 +224,7 @@ class Board:
             flags |= StatusFlag.ESTOP
         if self.mode == 'pwm':
             flags |= StatusFlag.PWM_MODE
-        if self.mode != 'stopped' and np.any(np.abs(self.vehicle.duty) >= MAX_DUTY - 1e-9):
+        if self.mode != 'stopped' and np.any(np.abs(self._output) >= MAX_DUTY - 1e-9):
             flags |= StatusFlag.SATURATED
         if 0 < self.battery_mv < LOW_BATTERY_MV:
             flags |= StatusFlag.LOW_BATTERY
@@ -220,13 +248,16 @@ class Board:
                 self._actions.popleft()[1]()
             if self.t >= t - 1e-9:
                 break
-            target = min(t, self.next_feedback)
+            target = min(t, self.next_feedback, self.next_control)
             if self._actions:
                 target = min(target, self._actions[0][0])
             deadline = self.last_command + WATCHDOG_S
             if self.mode != 'stopped' and deadline < target:
                 target = max(deadline, self.t)
             self._simulate_to(target)
+            if self.t >= self.next_control - 1e-9:
+                self._control()
+                self.next_control += CONTROL_PERIOD_S
             if self.mode != 'stopped' and self.t >= deadline - 1e-9:
                 self.watchdog = True  # motors stop exactly WATCHDOG_S after the last command
                 self.stats.watchdog_trips += 1
@@ -243,14 +274,34 @@ class Board:
         if t > self.t:
             self.vehicle.advance(t - self.t)
             self.t = t
+            for decoder, pins in zip(self._decoders, self._pins(), strict=True):
+                decoder.follow(pins)
             self._history.append((self.t, self.counts()))
             while len(self._history) > 2 and self.t - self._history[1][0] >= SPEED_WINDOW_S:
                 self._history.popleft()
 
     def _motors_off(self) -> None:
         """Targets zero, PWM 0, integrators reset (the H-bridges then brake on the back-EMF)."""
-        self.vehicle.stop()  # zero targets, resets the speed loop
+        self._targets = np.zeros(4)
+        self._output = np.zeros(4)
+        self.loop.reset()
         self.vehicle.set_duty(np.zeros(4))
+
+    def _drive(self, output: np.ndarray) -> None:
+        """The firmware's output per wheel (+ = forward, clamped to +-1) through config.h and the kit."""
+        self._output = np.asarray(output, dtype=float)
+        self.vehicle.set_duty(self._duty_sign * np.clip(self._output, -MAX_DUTY, MAX_DUTY))
+
+    def _control(self) -> None:
+        """The firmware's 10 ms control step: speed PID on the measured speeds, runaway guard."""
+        if self.mode != 'speed':
+            return
+        output, tripped = self.loop.update(self._targets, self.measured_speeds())
+        self._drive(output)
+        if np.any(tripped):  # all four stop: the vehicle must not go on with three wheels
+            self.runaway |= tripped
+            self.mode = 'stopped'
+            self._motors_off()
 
     def _defer(self, action: Callable[[], None]) -> None:
         """Apply a motor input when the physics reaches the board time of the frame being handled."""
@@ -261,7 +312,8 @@ class Board:
         counts = tuple(int(c) for c in self.counts())  # encode_payload wraps them to int32
         speeds = tuple(float(s) for s in self.measured_speeds())
         message = Feedback(board_time_ms=math.floor(self.t * 1000.0 + 1e-6), counts=counts,
-                           speeds=speeds, battery_mv=self.battery_mv, status=self.status())
+                           speeds=speeds, battery_mv=self.battery_mv, status=self.status(),
+                           runaway=tuple(bool(r) for r in self.runaway))
         return self._frame(message)
 
     # ------------------------------------------------------------------ frames
@@ -303,11 +355,14 @@ class Board:
                 return [self._nak(seq, NakError.VALUE_OUT_OF_RANGE)]
             if self.estop:
                 return [self._nak(seq, NakError.ESTOP_ACTIVE)]
+            if np.any(self.runaway):
+                return [self._nak(seq, NakError.RUNAWAY)]  # open-loop SET_PWM stays allowed
             self.stats.commands += 1
             self.executed.append((seq, tuple(float(v) for v in speeds), self._now))
+            if self.mode != 'speed':
+                self._defer(self.loop.reset)
             self._motion_command('speed')
-            targets = self.motor_signs * speeds
-            self._defer(lambda: self.vehicle.set_speed_targets(targets))
+            self._defer(lambda: setattr(self, '_targets', speeds))
             return [self._ack(seq)]
         if isinstance(message, SetPwm):
             duty = np.asarray(message.duty, dtype=float)
@@ -316,14 +371,13 @@ class Board:
             if self.estop:
                 return [self._nak(seq, NakError.ESTOP_ACTIVE)]
             self._motion_command('pwm')
-            duties = self.motor_signs * duty
-            self._defer(lambda: self.vehicle.set_duty(duties))
+            self._defer(lambda: self._drive(duty))
             return [self._ack(seq)]
         if isinstance(message, SetPid):
             gains = (float(message.kp), float(message.ki), float(message.kd))
             if not all(math.isfinite(g) and 0.0 <= g <= MAX_PID_GAIN for g in gains):
                 return [self._nak(seq, NakError.VALUE_OUT_OF_RANGE)]
-            self._defer(lambda: self.vehicle.set_pid_gains(*gains))  # resets the integrators
+            self._defer(lambda: self.loop.set_gains(*gains))  # resets the integrators
             return [self._ack(seq)]
         if isinstance(message, SetStream):
             period = int(message.period_ms)
@@ -339,6 +393,7 @@ class Board:
             return [self._ack(seq)]
         if isinstance(message, Clear):
             self.estop = False  # the motors stay stopped until the next motion command
+            self.runaway[:] = False
             return [self._ack(seq)]
         return [self._nak(seq, NakError.UNKNOWN_TYPE)]
 
@@ -365,7 +420,7 @@ class Board:
         state = self.vehicle.state
         return {
             'board_time': self.t, 'booted': self.booted, 'ready': self.ready, 'watchdog': self.watchdog,
-            'estop': self.estop,
+            'estop': self.estop, 'runaway': [bool(r) for r in self.runaway],
             'mode': self.mode, 'stream_period': self.stream_period,
             'counts': [int(c) for c in self.counts()],
             'wheel_speeds': [float(w) for w in state.wheel_speeds],
@@ -618,9 +673,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                         help='protocol version the board claims (a wrong one tests the driver)')
     parser.add_argument('--counts-per-turn', type=int, default=COUNTS_PER_TURN)
     parser.add_argument('--motor-signs', type=_signs, default=(1, 1, 1, 1),
-                        help='motor direction per wheel FL,FR,RL,RR as wired (a mirrored motor is -1)')
+                        help="motor leads per wheel FL,FR,RL,RR against the vendor's wiring (-1: swapped)")
     parser.add_argument('--encoder-signs', type=_signs, default=(1, 1, 1, 1),
-                        help='encoder direction per wheel FL,FR,RL,RR as wired')
+                        help="encoder channels per wheel FL,FR,RL,RR against the vendor's (-1: A, B swapped)")
     parser.add_argument('--battery-mv', type=int, default=12300)
     parser.add_argument('--physics-dt', type=float, default=1e-3, help='vehicle model step, s')
     parser.add_argument('--model', default='suggested', help='mecanum_dynamics_sim model name')

@@ -128,6 +128,11 @@ class CountUnwrapper:
         return self.total
 
 
+def runaway_names(runaway: Sequence[bool]) -> str:
+    """'FR, RL' for the runaway bits of FEEDBACK (wheel order FL, FR, RL, RR)."""
+    return ', '.join(name for name, flag in zip(('FL', 'FR', 'RL', 'RR'), runaway, strict=True) if flag)
+
+
 @dataclass
 class WheelFeedback:
     """One FEEDBACK frame mapped to continuous values (still in the board's sign convention)."""
@@ -137,6 +142,7 @@ class WheelFeedback:
     speeds: tuple[float, ...]  # rad/s as measured by the board
     battery_mv: int
     status: int
+    runaway: tuple[bool, ...] = (False, False, False, False)  # the board's runaway guard, per wheel
 
 
 class Link:
@@ -385,7 +391,12 @@ class Link:
             speeds=tuple(float(s) for s in message.speeds),
             battery_mv=int(message.battery_mv),
             status=status,
+            runaway=tuple(bool(r) for r in message.runaway),
         )
+        if any(sample.runaway) and not (self.last_feedback and any(self.last_feedback.runaway)):
+            self._event('error', f'board runaway guard stopped all wheels (wheel '
+                                 f'{runaway_names(sample.runaway)} at full duty moved away from its set '
+                                 'point): wrong wheel or encoder sign? run nexus_bringup; CLEAR releases it')
         self.last_feedback = sample
         self.feedback.append(sample)
         return []

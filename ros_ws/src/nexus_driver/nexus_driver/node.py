@@ -39,7 +39,7 @@ from mecanum_kinematics.ros_parameters import (
 )
 from mecanum_kinematics.ros_parameters import parameter_descriptor as describe
 
-from .link import Link, LinkConfig, LinkState, WheelFeedback
+from .link import Link, LinkConfig, LinkState, WheelFeedback, runaway_names
 from .protocol import MAX_WHEEL_SPEED, MIN_STREAM_PERIOD_MS, StatusFlag
 
 THROTTLE_S = 5.0
@@ -308,6 +308,7 @@ class DriverNode(Node):
         if last is not None:
             values['battery_mv'] = str(last.battery_mv)
             values['status_flags'] = str(last.status)
+            values['runaway_wheels'] = runaway_names(last.runaway)
             values['board_time_s'] = f'{last.board_time:.3f}'
         return values
 
@@ -324,6 +325,10 @@ class DriverNode(Node):
         elif state != LinkState.READY.value:
             status.level = DiagnosticStatus.WARN
             status.message = f'link {state}: not driving'
+        elif values.get('runaway_wheels'):
+            status.level = DiagnosticStatus.ERROR
+            status.message = (f'board runaway guard: all wheels stopped (wheel {values["runaway_wheels"]}); '
+                              'check wheel_signs/encoder_signs with nexus_bringup, CLEAR releases')
         elif flags & int(StatusFlag.ESTOP):
             status.level = DiagnosticStatus.ERROR
             status.message = 'board e-stopped: wheels held, commands refused until CLEAR'

@@ -1,0 +1,106 @@
+"""The firmware's wheel-side logic as a pure model (numpy, no I/O): what ``nexus_emulator`` runs.
+
+- **Encoder phase.** The vendor's hardware and library (Nexus Robot MotorWheel, its ``irqISR``
+  macro for the Faulhaber motors) count on encoder A's rising edge and take the direction from the
+  level of B at that edge: B high is "advance", the sense its ``runPWM`` drives with DIR HIGH. So a
+  motor turning in its DIR-HIGH sense shows B leading A. ``encoder_state`` gives the two levels of a
+  pin count in that phase; ``QuadratureDecoder`` is the firmware's x4 table (``main.c``
+  ``quad_step``) stepped edge by edge over them. A decoder or a phase with the wrong sign counts a
+  forward motor backwards, and the speed loop below then runs away, as it would on the kit.
+- **Speed loop and runaway guard** (``main.c`` ``control``/``runaway_suspect``): per wheel every
+  10 ms, u = kp e + integral (clamped to +-1) + kd de/dt, duty 0 at a zero set point; a wheel whose
+  output is pegged toward its set point while its error grows more than ``RUNAWAY_RISE`` above the
+  least error of that pegged run, ``RUNAWAY_PERIODS`` periods in a row, trips the guard.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+# main.c quad_step[old << 2 | new] with a wheel's two pins read as s = B << 1 | A
+QUAD_STEP = (0, -1, 1, 0, 1, 0, 0, -1, -1, 0, 0, 1, 0, 1, -1, 0)
+# (A, B) shown for pin count c mod 4 in the vendor's phase: B rises first going up (B leads A)
+VENDOR_PHASE = ((0, 0), (0, 1), (1, 1), (1, 0))
+
+CONTROL_PERIOD_S = 0.01  # config.h CONTROL_PERIOD_MS
+DEFAULT_GAINS = (0.05, 1.0, 0.0)  # config.h PID_KP, PID_KI, PID_KD
+RUNAWAY_PERIODS = 5  # config.h
+RUNAWAY_RISE = 1.0  # rad/s, config.h RUNAWAY_RISE_RAD_S
+
+
+def encoder_state(pin_count: int) -> int:
+    """s = B << 1 | A of the encoder pins at ``pin_count`` (vendor phase)."""
+    a, b = VENDOR_PHASE[pin_count % 4]
+    return (b << 1) | a
+
+
+def _edge_steps(direction: int) -> tuple[int, ...]:
+    """The decoder's step for the edge leaving pin count c (c mod 4 = 0..3) towards c + direction."""
+    return tuple(QUAD_STEP[(encoder_state(c) << 2) | encoder_state(c + direction)] for c in range(4))
+
+
+@dataclass
+class QuadratureDecoder:
+    """The firmware's x4 decoding of the pins as they move one edge at a time, one wheel."""
+
+    pins: int = 0  # pin count last seen
+    count: int = 0  # what the firmware has counted (its own sense, before config.h's sign)
+    _up: tuple[int, ...] = field(default_factory=lambda: _edge_steps(1), repr=False)
+    _down: tuple[int, ...] = field(default_factory=lambda: _edge_steps(-1), repr=False)
+
+    def follow(self, pins: int) -> int:
+        """Step over every edge from the last pin count to ``pins``; returns the count."""
+        n = pins - self.pins
+        steps, sign = (self._up, 1) if n > 0 else (self._down, -1)
+        whole, rest = divmod(abs(n), 4)
+        self.count += whole * sum(steps) + sum(steps[(self.pins + sign * k) % 4] for k in range(rest))
+        self.pins = pins
+        return self.count
+
+
+@dataclass
+class SpeedLoop:
+    """The firmware's four speed PIDs and runaway guard (main.c ``control``), one call per period."""
+
+    kp: float = DEFAULT_GAINS[0]
+    ki: float = DEFAULT_GAINS[1]
+    kd: float = DEFAULT_GAINS[2]
+    period: float = CONTROL_PERIOD_S
+    integral: NDArray[np.float64] = field(default_factory=lambda: np.zeros(4))
+    previous_error: NDArray[np.float64] = field(default_factory=lambda: np.zeros(4))
+    least_error: NDArray[np.float64] = field(default_factory=lambda: np.full(4, math.inf))
+    suspect_periods: NDArray[np.int64] = field(default_factory=lambda: np.zeros(4, dtype=np.int64))
+
+    def reset(self) -> None:
+        self.integral[:] = 0.0
+        self.previous_error[:] = 0.0
+        self.least_error[:] = math.inf
+        self.suspect_periods[:] = 0
+
+    def set_gains(self, kp: float, ki: float, kd: float) -> None:
+        self.kp, self.ki, self.kd = float(kp), float(ki), float(kd)
+        self.reset()
+
+    def update(self, targets: ArrayLike,
+               measured: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """Duty (unclamped: |u| >= 1 is saturated) and the wheels whose runaway guard trips now."""
+        target = np.asarray(targets, dtype=float)
+        error = target - np.asarray(measured, dtype=float)
+        driven = target != 0.0
+        slope = (error - self.previous_error) / self.period
+        integral = np.clip(self.integral + self.ki * error * self.period, -1.0, 1.0)
+        self.integral = np.where(driven, integral, 0.0)
+        self.previous_error = np.where(driven, error, 0.0)
+        duty = np.where(driven, self.kp * error + self.integral + self.kd * slope, 0.0)
+        # runaway guard: pegged toward the set point while the error grows away from its least value
+        toward = np.where(target > 0.0, error, -error)
+        pegged = driven & np.where(target > 0.0, duty >= 1.0, duty <= -1.0)
+        self.least_error = np.where(~driven, math.inf,
+                                    np.where(pegged, np.minimum(self.least_error, toward), toward))
+        suspect = pegged & (toward > self.least_error + RUNAWAY_RISE)
+        self.suspect_periods = np.where(suspect, self.suspect_periods + 1, 0)
+        return duty, self.suspect_periods >= RUNAWAY_PERIODS
