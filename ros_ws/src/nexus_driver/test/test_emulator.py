@@ -15,11 +15,13 @@ from mecanum_kinematics import MecanumGeometry
 from nexus_driver.protocol import (
     PROTOCOL_VERSION,
     Ack,
+    Clear,
     Feedback,
     FrameDecoder,
     Hello,
     Nak,
     NakError,
+    SetPwm,
     SetStream,
     SetWheelSpeeds,
     StatusFlag,
@@ -259,3 +261,30 @@ def test_fault_switches_drop_corrupt_and_silence(emulator, host_on):
     host.wait_for(lambda f: f.message == Ack(77), what='the delayed ACK')
     assert time.monotonic() - sent_at >= 0.2
     assert not board.control('bogus')['ok']
+
+
+def test_a_lone_wrong_motor_sign_runs_away_and_the_board_stops(emulator, host_on):
+    """Only FR driven (on the ground its three rigidly coupled neighbours would hold it near its set
+    point): the firmware's loop on the decoded counts pushes it the wrong way, the guard trips."""
+    board = emulator('--motor-signs', '1,-1,1,1')  # FR's motor leads swapped, its encoder not
+    host = host_on(board.link)
+    handshake(host)
+    host.send(SetStream(period_ms=10))
+    deadline = time.monotonic() + 20.0
+    tripped = None
+    while tripped is None and time.monotonic() < deadline:  # keep commanding while judging
+        host.send(SetWheelSpeeds((0.0, 2.0, 0.0, 0.0)))
+        tripped = next((f.message for f in host.pump(0.05)
+                        if isinstance(f.message, Feedback) and any(f.message.runaway)), None)
+    assert tripped is not None and tripped.runaway == (False, True, False, False)
+    assert board.control('state')['mode'] == 'stopped'
+    seq = host.send(SetWheelSpeeds((2.0, 2.0, 2.0, 2.0)))
+    host.wait_for(lambda f: f.message == Nak(seq, NakError.RUNAWAY), what='NAK RUNAWAY')
+    host.wait_for(lambda f: isinstance(f.message, Feedback) and max(map(abs, f.message.speeds)) < 0.1,
+                  what='all wheels stopped')
+    seq = host.send(SetPwm((0.1, 0.0, 0.0, 0.0)))  # open loop still allowed (diagnostics)
+    host.wait_for(lambda f: getattr(f.message, 'seq', None) == seq and not isinstance(f.message, Nak),
+                  what='ACK of SET_PWM')
+    host.send(Clear())
+    host.wait_for(lambda f: isinstance(f.message, Feedback) and not any(f.message.runaway),
+                  what='runaway cleared')
