@@ -80,7 +80,7 @@ from .protocol import (
 # the firmware decodes both channels on both edges (x4), as does the emulator by default.
 COUNTS_PER_TURN = 4 * 12 * 64
 WATCHDOG_S = COMMAND_TIMEOUT_MS / 1000.0  # no valid motion command for 250 ms -> motors stop
-# the emulator's own "firmware" version, apart from the real firmware's 1.0.0 (config.h), so the
+# the emulator's own "firmware" version, apart from the real firmware's 2.0.0 (config.h), so the
 # driver's 'board ready: firmware ...' line tells an emulated board from a flashed one
 FIRMWARE_VERSION = (0, 2, 0)
 # The vendor's kit: the right-side motors are mounted mirrored (their DIR-HIGH sense drives the wheel

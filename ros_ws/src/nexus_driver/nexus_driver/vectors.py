@@ -9,8 +9,9 @@ An event is ``crc_error``, ``framing_error``, ``oversize``, ``invalid v=V seq=S 
 (CRC right, content refused; T and E as numbers) or ``frame v=V seq=S type=NAME fields...`` with the
 fields in wire units: VERSION ``fw=1.2.3 proto=P cpt=C``; SET_WHEEL_SPEEDS ``mrad=a,b,c,d``; SET_PWM
 ``permille=a,b,c,d``; SET_PID ``kp=x ki=y kd=z`` (printf %g of the float32); SET_STREAM ``period=P``;
-FEEDBACK ``time=T counts=a,b,c,d cspeed=a,b,c,d status=S battery=B`` (time: low 16 bits of ms,
-cspeed: 0.01 rad/s, status: number, battery: 100 mV units); ACK ``ack=S``; NAK ``nak=S error=E``.
+FEEDBACK ``time=T counts=a,b,c,d cspeed=a,b,c,d status=S battery=B runaway=R`` (time: low 16 bits
+of ms, cspeed: 0.02 rad/s, status: number, battery: 100 mV units, runaway: bit w = wheel w); ACK
+``ack=S``; NAK ``nak=S error=E``.
 Vectors named ``ok_*`` hold exactly one frame, which both codecs must re-encode byte for byte.
 """
 
