@@ -200,7 +200,7 @@ def test_a_noisy_line_is_survived_counted_and_never_moves_a_wheel_wrongly(proces
 
 
 def test_wrong_protocol_version_is_an_error_and_nothing_moves(processes, ros_probe, emulator):
-    board = emulator('--protocol-version', '2')
+    board = emulator('--protocol-version', '3')
     _, diagnostics = start_driver(processes, ros_probe, board, 'wrong')
     pub = ros_probe.node.create_publisher(JointState, '/wrong/wheel_commands', 10)
     ros_probe.wait_for_subscribers(pub)
@@ -211,6 +211,6 @@ def test_wrong_protocol_version_is_an_error_and_nothing_moves(processes, ros_pro
         time.sleep(0.05)
     values = link_values(diagnostics, 'wrong')
     assert values['_level'] == DiagnosticStatus.ERROR
-    assert values['commands_sent'] == '0' and values['protocol_version'] == '2'
+    assert values['commands_sent'] == '0' and values['protocol_version'] == '3'
     assert board.control('stats')['commands'] == 0
     assert board.control('state')['wheel_speeds'] == [0.0] * 4
