@@ -99,8 +99,7 @@ class SpeedLoop:
         # runaway guard: pegged toward the set point while the error grows away from its least value
         toward = np.where(target > 0.0, error, -error)
         pegged = driven & np.where(target > 0.0, duty >= 1.0, duty <= -1.0)
-        self.least_error = np.where(~driven, math.inf,
-                                    np.where(pegged, np.minimum(self.least_error, toward), toward))
+        self.least_error = np.where(pegged, np.minimum(self.least_error, toward), math.inf)  # per run
         suspect = pegged & (toward > self.least_error + RUNAWAY_RISE)
         self.suspect_periods = np.where(suspect, self.suspect_periods + 1, 0)
         return duty, self.suspect_periods >= RUNAWAY_PERIODS

@@ -58,11 +58,11 @@ def test_decoder_counts_every_path_of_the_pins_as_the_motor_turned(start: int, m
         assert decoder.count == pins - start
 
 
-def _run_loop(targets: np.ndarray, sign: np.ndarray, seconds: float, start: np.ndarray | None = None
-              ) -> tuple[np.ndarray, np.ndarray]:
+def _run_loop(targets: np.ndarray, sign: np.ndarray, seconds: float, start: np.ndarray | None = None,
+              gains: tuple[float, float, float] = fm.DEFAULT_GAINS) -> tuple[np.ndarray, np.ndarray]:
     """The loop on four first-order motors (13 rad/s at full duty, 50 ms) measured through ``sign``
     (-1: a wheel measured backwards), speeds quantised as counts over 40 ms: final speeds, tripped."""
-    loop = fm.SpeedLoop()
+    loop = fm.SpeedLoop(*gains)
     speed = np.zeros(4) if start is None else start.copy()
     window: list[np.ndarray] = [np.zeros(4)] * 4
     angle = np.zeros(4)
@@ -85,13 +85,15 @@ speeds = st.floats(-12.0, 12.0).filter(lambda v: abs(v) >= 0.5)
 
 
 @settings(max_examples=40, deadline=None, derandomize=True)
-@given(st.tuples(speeds, speeds, speeds, speeds), st.tuples(speeds, speeds, speeds, speeds))
-def test_runaway_guard_never_trips_a_right_wheel_even_on_full_reversals(first, second) -> None:
-    """Steps from standstill and from any speed to any other (reversals at full duty included)."""
+@given(st.tuples(speeds, speeds, speeds, speeds), st.tuples(speeds, speeds, speeds, speeds),
+       st.sampled_from([fm.DEFAULT_GAINS, (0.3, 2.0, 0.0)]))
+def test_runaway_guard_never_trips_a_right_wheel_even_on_full_reversals(first, second, gains) -> None:
+    """Steps from standstill and from any speed to any other (reversals at full duty included), also
+    with a stiff proportional gain that pegs the output at the step itself."""
     right = np.ones(4)
-    speed, tripped = _run_loop(np.array(first), right, 0.6)
+    speed, tripped = _run_loop(np.array(first), right, 0.6, gains=gains)
     assert not tripped.any()
-    speed, tripped = _run_loop(np.array(second), right, 0.8, start=speed)
+    speed, tripped = _run_loop(np.array(second), right, 0.8, start=speed, gains=gains)
     assert not tripped.any()
     assert np.allclose(speed, second, atol=0.5)
 

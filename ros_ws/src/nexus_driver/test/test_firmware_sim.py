@@ -298,6 +298,17 @@ def test_speed_pid_tracks_set_points_on_simulated_motors(board: SimBoard) -> Non
     assert pin_counts[0] > 0 and pin_counts[2] > 0
     # a full reversal at full duty is no runaway: the error shrinks all the way
     _settle(board, tuple(-t for t in targets), seen)
+    # nor is a step that a stiff gain pegs at once (the pegged run starts at the step's error)
+    seq = board.send(p.SetPid(0.3, 2.0, 0.0))
+    assert board.reply_to(seq) == p.Ack(seq)
+    stiff: list[p.Feedback] = []
+    deadline = time.monotonic() + 3 * WAIT_S
+    while len(stiff) < 50 and time.monotonic() < deadline:  # 1 s of board time
+        board.send(p.SetWheelSpeeds(targets))
+        time.sleep(0.05)
+        stiff += [f.message for f in board.pump() if _feedback(f)]
+    seen += stiff
+    assert len(stiff) >= 50 and any(fb.status & p.StatusFlag.SATURATED for fb in stiff)
     assert not any(any(fb.runaway) for fb in seen), [fb for fb in seen if any(fb.runaway)][:2]
 
 

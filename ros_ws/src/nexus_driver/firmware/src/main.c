@@ -281,9 +281,13 @@ static uint8_t runaway_suspect(uint8_t w, float target, float err, float u)
 {
     float toward = target > 0.0f ? err : -err; /* > 0: slower than the set point in its sense */
     uint8_t pegged = target > 0.0f ? u >= 1.0f : u <= -1.0f;
-    if (!pegged || toward < runaway_least_err[w])
+    if (!pegged) { /* the next pegged run starts afresh (a step that pegs at once is no runaway) */
+        runaway_least_err[w] = 1e9f;
+        return 0;
+    }
+    if (toward < runaway_least_err[w])
         runaway_least_err[w] = toward;
-    return pegged && toward > runaway_least_err[w] + RUNAWAY_RISE_RAD_S;
+    return toward > runaway_least_err[w] + RUNAWAY_RISE_RAD_S;
 }
 
 static void control(void) /* every CONTROL_PERIOD_MS */
