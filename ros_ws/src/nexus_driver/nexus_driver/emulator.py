@@ -429,7 +429,7 @@ class Board:
 
 
 def make_vehicle(physics_dt: float = 1e-3, model: str = 'suggested') -> Any:
-    """The dynamics package's driven vehicle (motors + speed PID every 10 ms + vehicle model)."""
+    """The dynamics package's driven vehicle (motors + vehicle model), driven by the board's duty."""
     from mecanum_dynamics_sim.drive import DrivenVehicle
     from mecanum_dynamics_sim.params import VehicleParams
 

@@ -335,10 +335,10 @@ def test_runaway_guard_stops_a_wheel_measured_with_the_wrong_sign(
                             if _feedback(f) and any(f.message.runaway)), None)
         assert tripped is not None, f'no runaway flagged: {board.frames[-3:]}'
         board.cursor = len(board.frames)
-        # all four stop; every wrong wheel is flagged in time (one may trip a period after the other)
+        # all four stop at the first wheel that trips; only wrong wheels ever trip
         stopped = board.wait_for(lambda f: _feedback(f) and all(abs(v) < 0.1 for v in f.message.speeds),
                                  'all wheels stopped').message
-        assert stopped.runaway == wrong
+        assert any(stopped.runaway) and all(w for r, w in zip(stopped.runaway, wrong, strict=True) if r)
         seq = board.send(p.SetWheelSpeeds(targets))
         assert board.reply_to(seq) == p.Nak(seq, p.NakError.RUNAWAY)
         seq = board.send(p.SetPwm((0.1, 0.1, 0.1, 0.1)))  # open loop stays allowed: how to diagnose it
