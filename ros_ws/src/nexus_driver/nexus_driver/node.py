@@ -43,7 +43,7 @@ from mecanum_kinematics.ros_start import (
     run_until_shutdown,
 )
 
-from .link import EventThrottle, Link, LinkConfig, LinkState, WheelFeedback
+from .link import EventThrottle, Link, LinkConfig, LinkState, WheelFeedback, runaway_names
 from .protocol import MAX_WHEEL_SPEED, MIN_STREAM_PERIOD_MS, StatusFlag
 
 THROTTLE_S = 5.0
@@ -356,6 +356,7 @@ class DriverNode(IntAsFloatNode):
         if last is not None:
             values['battery_mv'] = str(last.battery_mv)
             values['status_flags'] = str(last.status)
+            values['runaway_wheels'] = runaway_names(last.runaway)
             values['board_time_s'] = f'{last.board_time:.3f}'
         return values
 
@@ -376,6 +377,10 @@ class DriverNode(IntAsFloatNode):
         elif state != LinkState.READY.value:
             status.level = DiagnosticStatus.WARN
             status.message = f'link {state}: not driving'
+        elif values.get('runaway_wheels'):
+            status.level = DiagnosticStatus.ERROR
+            status.message = (f'board runaway guard: all wheels stopped (wheel {values["runaway_wheels"]}); '
+                              'check wheel_signs/encoder_signs with nexus_bringup, CLEAR releases')
         elif flags & int(StatusFlag.ESTOP):
             status.level = DiagnosticStatus.ERROR
             status.message = 'board e-stopped: wheels held, commands refused until CLEAR'
