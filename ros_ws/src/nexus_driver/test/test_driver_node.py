@@ -248,7 +248,7 @@ def test_a_board_rebooted_into_another_protocol_version_stops_the_driver_with_an
     pub = ros_probe.node.create_publisher(JointState, '/reflash/wheel_commands', 10)
     ros_probe.wait_for_subscribers(pub)
     drive_until(pub, wheel_command([2.0] * 4), lambda: executed(board)[-1][1] == [2.0] * 4, 'driving')
-    board.control('version 2')  # from here the board NAKs our frames BAD_VERSION, in its own framing
+    board.control('version 3')  # from here the board NAKs our frames BAD_VERSION, in its own framing
     board.control('reboot')
     obeyed = board.control('stats')['commands']
     # commanding on: the driver must notice the other board at once, not go on "driving"
@@ -257,7 +257,7 @@ def test_a_board_rebooted_into_another_protocol_version_stops_the_driver_with_an
                 and link_values(diagnostics, 'reflash')['_level'] == DiagnosticStatus.ERROR,
                 'the version mismatch at ERROR in diagnostics')
     values = link_values(diagnostics, 'reflash')
-    assert values['protocol_version'] == '2' and int(values['unexpected_frames']) >= 1
+    assert values['protocol_version'] == '3' and int(values['unexpected_frames']) >= 1
     assert board.control('stats')['commands'] == obeyed  # the new board never obeyed a command
     ros_probe.wait_for(lambda: max(map(abs, board.control('state')['wheel_speeds'])) < 1e-3,
                        what='the wheels at rest')
