@@ -107,7 +107,7 @@ def play_and_record(processes, ros_probe, bag: Path, fixture: str | list[str], r
     ``between(k)`` after bag k ended and before the next one starts."""
     import time
 
-    from mecanum_bringup.bagio import deserialize_all
+    from mecanum_ros_common.bagio import deserialize_all
 
     node = ros_probe.node
     wait_until(lambda: all(node.count_publishers(t) >= 1 for t in ready_publishers), timeout,

@@ -12,9 +12,9 @@ import math
 
 import pytest
 
-from mecanum_bringup.bagio import bag_topics, deserialize_all
 from mecanum_bringup.pathplot import path_from_messages
 from mecanum_bringup.teleop_script import THESIS_SIMPLE_TRAJECTORIES, ideal_poses
+from mecanum_ros_common.bagio import bag_topics, deserialize_all
 
 
 @pytest.mark.ros

@@ -6,7 +6,7 @@ import sys
 
 from syslib import FIXTURES
 
-from mecanum_bringup.bagio import read_bag
+from mecanum_ros_common.bagio import read_bag
 
 sys.path.insert(0, str(FIXTURES))
 import make_fixtures

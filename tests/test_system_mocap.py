@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 from syslib import FIXTURES, REPO_ROOT, session, wait_until
 
-from mecanum_bringup.bagio import deserialize_all
+from mecanum_ros_common.bagio import deserialize_all
 
 sys.path.insert(0, str(FIXTURES))
 from make_fixtures import C3D_FRAMES, MOCAP_BODIES, MOCAP_FRAMES, c3d_truth, mocap_truth

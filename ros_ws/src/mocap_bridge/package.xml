@@ -13,7 +13,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>mecanum_bringup</exec_depend>
+  <exec_depend>mecanum_ros_common</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
@@ -24,8 +24,9 @@
   <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- pip-only (no rosdep key on Jazzy): c3d (C3D reader/writer) and rosbags (bag writer of the
-       mocap_to_bag CLI). Install them with `pip install c3d rosbags` (requirements.txt pins them). -->
+  <!-- pip-only (no rosdep key on Jazzy): c3d (C3D reader/writer) and rosbags (under
+       mecanum_ros_common's bag writer, which mocap_to_bag uses). Install them with
+       `pip install c3d rosbags` (requirements.txt pins them). -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

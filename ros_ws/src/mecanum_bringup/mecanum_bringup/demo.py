@@ -35,7 +35,8 @@ from geometry_msgs.msg import Twist
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-from .bagio import BagError, BagWriter, deserialize_all
+from mecanum_ros_common.bagio import BagError, BagWriter, deserialize_all
+
 from .pathplot import Path2D, path_from_messages, plot_paths
 from .record_node import Recorder, interrupt
 from .teleop_script import THESIS_SIMPLE_TRAJECTORIES, Segment, ideal_poses, samples

@@ -3,7 +3,7 @@
     odom_eval BAG [--odom odom] [--gt auto|mocap/vehicle/odom|ground_truth|TOPIC]
               [--align se2|first|none] [--delta 1.0 --unit m|s] [--max-gap 0.1] [--plot paths.png]
 
-Reads nav_msgs/Odometry on both topics (mecanum_bringup.bagio, rclpy deserialisation), stamps from the
+Reads nav_msgs/Odometry on both topics (mecanum_ros_common.bagio, rclpy deserialisation), stamps from the
 message headers (the bag's receive time where a header stamp is zero), interpolates the truth at the
 odometry stamps, aligns the odometry to the truth in SE(2) and prints ATE and RPE
 (see mecanum_bringup.trajectory_eval). Topic names match with or without a leading slash, and a
@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .bagio import bag_topics, read_bag
+from mecanum_ros_common.bagio import bag_topics, read_bag
+
 from .pathplot import Path2D, plot_paths, pose_of, stamp_of, yaw_of
 from .trajectory_eval import Evaluation, Trajectory, evaluate
 

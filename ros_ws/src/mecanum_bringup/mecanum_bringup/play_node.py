@@ -24,8 +24,9 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import QosDurability, QosReliability
 
-from .bagio import BagError, open_bag, read_bag, recover_bag
-from .msgtypes import import_message
+from mecanum_ros_common.bagio import BagError, open_bag, read_bag, recover_bag
+from mecanum_ros_common.msgtypes import import_message
+
 from .playback import Scheduled, check_rate, parse_remaps, passes, schedule
 from .record_node import interrupt
 

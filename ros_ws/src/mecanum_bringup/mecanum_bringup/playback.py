@@ -11,7 +11,7 @@ import math
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
-from .bagio import BagMessage
+from mecanum_ros_common.bagio import BagMessage
 
 
 @dataclass(frozen=True)

@@ -32,8 +32,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import WriterError
 
-from .bagio import FLUSH_INTERVAL_S, STORAGES, BagWriter, make_qos
-from .msgtypes import import_message, message_type
+from mecanum_ros_common.bagio import FLUSH_INTERVAL_S, STORAGES, BagWriter, make_qos
+from mecanum_ros_common.msgtypes import import_message, message_type
 
 IGNORED_TOPICS = frozenset({'/rosout', '/parameter_events'})
 

@@ -9,7 +9,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mecanum_bringup.bagio import BagMessage, write_bag
 from mecanum_bringup.odom_eval import main as odom_eval_main
 from mecanum_bringup.trajectory_eval import (
     Trajectory,
@@ -21,6 +20,7 @@ from mecanum_bringup.trajectory_eval import (
     rpe,
     transform,
 )
+from mecanum_ros_common.bagio import BagMessage, write_bag
 
 
 def _path(n: int = 400, duration: float = 20.0) -> Trajectory:

@@ -1,1 +1,6 @@
-"""The ROS layer shared by every node and tool of the suite; nothing in it knows the vehicle."""
+"""The ROS layer shared by every node and tool of the suite; nothing in it knows the vehicle.
+
+Bags: ``bagio`` (writing, reading, mending rosbag2 bags), ``bagstore`` (the storage files as a
+recording that may be killed at any moment), ``msgtypes`` (type name → class, definition, hash),
+``bagcheck`` (an independent reader for tests).
+"""

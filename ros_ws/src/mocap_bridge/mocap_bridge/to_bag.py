@@ -85,7 +85,7 @@ def write_bag(output: str, stream, topics: dict[str, type], storage: str = 'mcap
               namespace: str = '/') -> int:
     """Write the stream into a rosbag2 bag; relative topics get ``namespace`` in front, so the bag
     names them as a recording of the live node in that namespace would (``/mocap/markers``)."""
-    from mecanum_bringup.bagio import BagWriter  # Jazzy's bag layout, as bag_record writes it
+    from mecanum_ros_common.bagio import BagWriter  # Jazzy's bag layout, as bag_record writes it
 
     count = 0
     prefix = '/' + namespace.strip('/') + '/' if namespace.strip('/') else '/'

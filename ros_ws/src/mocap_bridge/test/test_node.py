@@ -107,19 +107,10 @@ def thesis_like_recording(n: int = 60) -> Recording:
 
 
 def read_bag(path) -> dict[str, list]:
-    from rclpy.serialization import deserialize_message
-    from rosbags.rosbag2 import Reader
+    """topic → [(stamp_ns, message)] for every topic of the bag, also those without messages."""
+    from mecanum_ros_common.bagio import bag_topics, deserialize_all
 
-    types = {'geometry_msgs/msg/PoseStamped': PoseStamped, 'geometry_msgs/msg/PoseArray': PoseArray,
-             'sensor_msgs/msg/PointCloud2': PointCloud2, 'nav_msgs/msg/Odometry': Odometry}
-    out: dict[str, list] = {}
-    with Reader(path) as reader:
-        for conn in reader.connections:
-            out.setdefault(conn.topic, [])
-        for conn, t_ns, raw in reader.messages():
-            msg = deserialize_message(bytes(raw), types[conn.msgtype])
-            out[conn.topic].append((t_ns, msg))
-    return out
+    return {topic: [] for topic in bag_topics(path)} | deserialize_all(path)
 
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
