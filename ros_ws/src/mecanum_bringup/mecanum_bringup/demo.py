@@ -37,8 +37,9 @@ from rclpy.signals import SignalHandlerOptions
 
 from mecanum_ros_common.bagio import BagError, BagWriter, deserialize_all
 
+from .bagtool import interrupt
 from .pathplot import Path2D, path_from_messages, plot_paths
-from .record_node import Recorder, interrupt
+from .record_node import Recorder
 from .teleop_script import THESIS_SIMPLE_TRAJECTORIES, Segment, ideal_poses, samples
 
 TOPICS = ('cmd_vel', 'odom', 'ground_truth', 'wheel_commands', 'joint_states')

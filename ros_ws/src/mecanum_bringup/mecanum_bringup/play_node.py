@@ -13,37 +13,24 @@ seconds after the start of a pass.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 from collections.abc import Sequence
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rosbags.interfaces import QosDurability, QosReliability
+from rclpy.qos import QoSProfile
 
-from mecanum_ros_common.bagio import BagError, open_bag, read_bag, recover_bag
+from mecanum_ros_common.bagio import BagError, read_bag, recorded_qos, recover_bag
 from mecanum_ros_common.msgtypes import import_message
 
+from .bagtool import Session, qos_profile, run_bag_tool
 from .playback import Scheduled, check_rate, parse_remaps, passes, schedule
-from .record_node import interrupt
 
 
-def recorded_qos(path: str) -> dict[str, QoSProfile]:
+def publishing_qos(path: str) -> dict[str, QoSProfile]:
     """topic → the QoS to publish it with, from the bag's offered_qos_profiles."""
-    out: dict[str, QoSProfile] = {}
-    with open_bag(path) as reader:
-        for connection in reader.connections:
-            offered = list(getattr(connection.ext, 'offered_qos_profiles', []) or [])
-            best_effort = any(q.reliability == QosReliability.BEST_EFFORT for q in offered)
-            latched = bool(offered) and all(q.durability == QosDurability.TRANSIENT_LOCAL for q in offered)
-            out[connection.topic] = QoSProfile(
-                history=HistoryPolicy.KEEP_LAST, depth=100,
-                reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
-                durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
-    return out
+    return {topic: qos_profile(matching) for topic, matching in recorded_qos(path).items()}
 
 
 class Player:
@@ -117,35 +104,28 @@ def load_plan(args: argparse.Namespace) -> tuple[list[Scheduled], dict[str, QoSP
         print(f'bag_play: not in the bag (not played): {", ".join(missing)}', file=sys.stderr, flush=True)
     for msgtype in {item.message.msgtype for item in plan}:
         import_message(msgtype)
-    return plan, recorded_qos(args.bag)
+    return plan, publishing_qos(args.bag)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    argv = list(sys.argv if argv is None else argv)
-    args = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    try:  # a missing or damaged bag, or a type not importable here: one line, exit 2
-        plan, qos = load_plan(args)
-    except (OSError, BagError, LookupError, ValueError) as error:
-        print(f'bag_play: cannot play {args.bag}: {error}', file=sys.stderr, flush=True)
-        return 2
-    rclpy.init(args=argv)
-    signal.signal(signal.SIGTERM, interrupt)
-    node = rclpy.create_node('bag_play')
-    player = Player(node, plan, qos)
-    try:
+def start_playing(node: Node, args: argparse.Namespace,
+                  loaded: tuple[list[Scheduled], dict[str, QoSProfile]]) -> Session:
+    player = Player(node, *loaded)
+
+    def run() -> None:
         if args.wait_for_subscribers > 0 and not player.wait_for_subscribers(
                 args.wait_for_subscribers, args.min_subscribers):
             node.get_logger().warning('not every topic has a subscriber; playing anyway')
         time.sleep(max(0.0, args.delay))
         player.play(args.loop)
         time.sleep(0.5)  # let reliable transports deliver the last messages
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        print(f'bag_play: published {player.published} messages from {args.bag}', flush=True)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+
+    return Session(run, lambda: f'published {player.published} messages from {args.bag}')
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    # a missing or damaged bag, or a type not importable here: one line, exit 2
+    return run_bag_tool('bag_play', argv, parse_args, load_plan, lambda args: f'cannot play {args.bag}',
+                        start_playing)
 
 
 if __name__ == '__main__':

@@ -20,20 +20,19 @@ from __future__ import annotations
 
 import argparse
 import math
-import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
-from pathlib import Path
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rosbags.rosbag2 import WriterError
+from rclpy.qos import QoSProfile
 
-from mecanum_ros_common.bagio import FLUSH_INTERVAL_S, STORAGES, BagWriter, make_qos
+from mecanum_ros_common.bagio import FLUSH_INTERVAL_S, STORAGES, BagWriter, make_qos, matching_qos
 from mecanum_ros_common.msgtypes import import_message, message_type
+
+from .bagtool import Session, qos_profile, run_bag_tool
 
 IGNORED_TOPICS = frozenset({'/rosout', '/parameter_events'})
 
@@ -50,12 +49,7 @@ def bag_qos(profile: QoSProfile):
 
 def subscription_qos(offered: Sequence[QoSProfile], depth: int = 100) -> QoSProfile:
     """A QoS that matches every offered profile (as ros2 bag record adapts it)."""
-    reliable = all(p.reliability != ReliabilityPolicy.BEST_EFFORT for p in offered)
-    latched = bool(offered) and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered)
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=depth,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+    return qos_profile(matching_qos(offered), depth)
 
 
 def resolve_topic(node: Node, topic: str) -> str:
@@ -156,11 +150,6 @@ class Recorder:
         self.writer.close()
 
 
-def interrupt(*_: object) -> None:
-    """SIGTERM handler: end like Ctrl-C (the bag is closed with its metadata)."""
-    raise KeyboardInterrupt
-
-
 def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog='bag_record', description=__doc__.split('\n\n')[0])
     parser.add_argument('topics', nargs='*', help='topics to record (relative names use the namespace)')
@@ -177,38 +166,35 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
         parser.error(f'--flush-interval must be a positive number of seconds, not {args.flush_interval}')
     if not args.topics and not args.all:
         parser.error('name topics to record or pass --all')
-    if Path(args.output).exists():
-        parser.error(f'{args.output} exists already; rosbag2 bags are never overwritten')
     return args
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    argv = list(sys.argv if argv is None else argv)
-    args = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
-    try:
-        writer = BagWriter(args.output, args.storage, flush_interval=args.flush_interval)
-    except (OSError, ValueError, WriterError) as error:
-        print(f'bag_record: cannot start: {error}', file=sys.stderr, flush=True)
-        return 2
-    rclpy.init(args=argv)
-    signal.signal(signal.SIGTERM, interrupt)
-    node = rclpy.create_node('bag_record')
+def open_writer(args: argparse.Namespace) -> BagWriter:
+    return BagWriter(args.output, args.storage, flush_interval=args.flush_interval)
+
+
+def start_recording(node: Node, args: argparse.Namespace, writer: BagWriter) -> Session:
     recorder = Recorder(node, writer, args.topics, record_all=args.all)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     end = time.monotonic() + args.duration if args.duration > 0 else None
-    try:
+
+    def run() -> None:
         while rclpy.ok() and (end is None or time.monotonic() < end):
             executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
+
+    def finish() -> str:
         recorder.close()
         counts = ', '.join(f'{t}: {n}' for t, n in sorted(writer.counts.items())) or 'no messages'
-        print(f'bag_record: wrote {args.output} ({counts})', flush=True)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+        return f'wrote {args.output} ({counts})'
+
+    return Session(run, finish)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    # an output that cannot be written: one line, exit 2
+    return run_bag_tool('bag_record', argv, parse_args, open_writer, lambda args: 'cannot start',
+                        start_recording)
 
 
 if __name__ == '__main__':

@@ -115,6 +115,30 @@ def test_bag_play_refuses_a_missing_or_damaged_bag_in_one_line(tmp_path, console
     assert f'bag_play: cannot play {bag}' in done.stderr and 'Traceback' not in done.stderr
 
 
+@pytest.mark.parametrize('where', ['under a file', 'a name too long', 'an existing bag'])
+def test_bag_record_that_cannot_write_its_output_refuses_in_one_line(tmp_path, console_script, where):
+    """A name too long made the check for an existing output raise (a traceback)."""
+    import subprocess
+
+    before = None
+    if where == 'under a file':
+        (tmp_path / 'file').write_text('not a directory')
+        output = tmp_path / 'file' / 'bag'
+    elif where == 'a name too long':
+        output = tmp_path / ('b' * 300)  # longer than any file system's name limit
+    else:
+        output = write_bag(tmp_path / 'bag', [BagMessage('/cmd_vel', 'geometry_msgs/msg/Twist', 1,
+                                                         twist(1.0))])
+        before = sorted((p.name, p.read_bytes()) for p in output.iterdir())
+    done = subprocess.run([console_script('bag_record'), 'cmd_vel', '-o', str(output)],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, (done.stdout, done.stderr)
+    assert done.stderr.startswith('bag_record: cannot start: ') and 'Traceback' not in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+    if before is not None:
+        assert sorted((p.name, p.read_bytes()) for p in output.iterdir()) == before
+
+
 @pytest.mark.ros
 def test_bag_play_start_offset_and_loop_across_processes(tmp_path, processes, ros_probe):
     bag = write_bag(tmp_path / 'bag', [BagMessage('/cmd_vel', 'geometry_msgs/msg/Twist',

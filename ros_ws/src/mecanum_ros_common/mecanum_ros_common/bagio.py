@@ -25,7 +25,7 @@ from typing import ClassVar
 
 import yaml
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-from rosbags.rosbag2 import Reader, Writer
+from rosbags.rosbag2 import Reader, Writer, WriterError
 from rosbags.rosbag2.enums import StoragePlugin
 from rosbags.rosbag2.metadata import dump_qos_v9
 from rosbags.rosbag2.storage_mcap import read_string
@@ -65,7 +65,34 @@ def make_qos(*, history: int = 1, depth: int = 10, reliability: int = 1, durabil
 
 
 class BagError(Exception):
-    """A bag that cannot be read as asked: missing, damaged, or without the wanted topics."""
+    """A bag that cannot be read as asked (missing, damaged, or without the wanted topics) or
+    cannot be written."""
+
+
+class BagExistsError(BagError, FileExistsError):
+    """The bag to write exists already: bags are never overwritten."""
+
+
+@dataclass(frozen=True)
+class MatchingQos:
+    """The QoS that takes every offered profile (as ros2 bag record and play choose it)."""
+
+    best_effort: bool      # any publisher best effort: a reliable reader would match none of those
+    transient_local: bool  # every publisher transient local (latched), and there is one
+
+
+def _policy(value: object) -> int:
+    return int(getattr(value, 'value', value))  # rosbags' Enum or rclpy's IntEnum: the rmw integer
+
+
+def matching_qos(offered: Sequence[object]) -> MatchingQos:
+    """The matching QoS of offered profiles, rclpy's QoSProfile or rosbags' Qos alike (anything with
+    ``reliability`` and ``durability`` policies carrying the rmw integers)."""
+    best_effort = QosReliability.BEST_EFFORT.value
+    transient_local = QosDurability.TRANSIENT_LOCAL.value
+    return MatchingQos(
+        best_effort=any(_policy(q.reliability) == best_effort for q in offered),
+        transient_local=bool(offered) and all(_policy(q.durability) == transient_local for q in offered))
 
 
 class _Writer(Writer):
@@ -140,12 +167,17 @@ class BagWriter:
             raise ValueError(f'the flush interval must be a positive number of seconds, '
                              f'not {flush_interval!r}')
         self.path = Path(path)
+        if self.path.exists():
+            raise BagExistsError(f'{self.path} exists already; bags are never overwritten')
         self.storage = storage
         self.flush_interval = float(flush_interval)
         self._clock = clock
         self._lock = threading.Lock()
-        self._writer = _Writer(self.path, version=9, storage_plugin=STORAGES[storage])
-        self._writer.open()
+        try:
+            self._writer = _Writer(self.path, version=9, storage_plugin=STORAGES[storage])
+            self._writer.open()
+        except WriterError as error:
+            raise BagError(str(error)) from error
         self._connections: dict[str, object] = {}
         self.counts: dict[str, int] = {}
         self._flush()  # metadata.yaml from the start: readable even if killed in the first interval
@@ -314,6 +346,13 @@ def open_bag(path: Path | str) -> Iterator[Reader]:
         raise
     except Exception as error:  # a damaged file can make the parsers raise anything
         raise BagError(f'{type(error).__name__}: {error}') from error
+
+
+def recorded_qos(path: Path | str) -> dict[str, MatchingQos]:
+    """topic → the QoS that matches the profiles its publishers offered when it was recorded."""
+    with open_bag(path) as reader:
+        return {c.topic: matching_qos(list(getattr(c.ext, 'offered_qos_profiles', []) or []))
+                for c in reader.connections}
 
 
 def bag_topics(path: Path | str) -> dict[str, str]:

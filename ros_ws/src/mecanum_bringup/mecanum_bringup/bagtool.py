@@ -1,0 +1,74 @@
+"""What bag_record and bag_play share (ROS glue): one main, SIGTERM as Ctrl-C, the matching QoS.
+
+A bag tool's main prepares what it needs without ROS (opens the bag or the writer), so a bad bag or
+output ends it before rclpy starts: one ``<tool>: <refusal>: <reason>`` line, exit 2. Then one node
+named after the tool runs a session until it is done, Ctrl-C or SIGTERM, and the session's summary
+line is printed however it ended.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import TypeVar
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from mecanum_ros_common.bagio import BagError, MatchingQos
+
+Prepared = TypeVar('Prepared')
+# what a tool's prepare step may raise for a bad bag, output or type: refused in one line
+REFUSED = (OSError, BagError, LookupError, ValueError)
+
+
+@dataclass(frozen=True)
+class Session:
+    run: Callable[[], None]    # until done (a KeyboardInterrupt ends it early)
+    finish: Callable[[], str]  # closes what the session holds; the summary line
+
+
+def interrupt(*_: object) -> None:
+    """SIGTERM handler: end like Ctrl-C (a bag being written is closed with its metadata)."""
+    raise KeyboardInterrupt
+
+
+def qos_profile(matching: MatchingQos, depth: int = 100) -> QoSProfile:
+    """The rclpy profile of a matching QoS (keep last ``depth``)."""
+    reliability = ReliabilityPolicy.BEST_EFFORT if matching.best_effort else ReliabilityPolicy.RELIABLE
+    durability = DurabilityPolicy.TRANSIENT_LOCAL if matching.transient_local else DurabilityPolicy.VOLATILE
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=reliability,
+                      durability=durability)
+
+
+def run_bag_tool(name: str, argv: Sequence[str] | None,
+                 parse_args: Callable[[Sequence[str]], argparse.Namespace],
+                 prepare: Callable[[argparse.Namespace], Prepared],
+                 refusal: Callable[[argparse.Namespace], str],
+                 start: Callable[[Node, argparse.Namespace, Prepared], Session]) -> int:
+    """The main of a bag tool: 0 when it ran (however it was stopped), 2 when ``prepare`` refused."""
+    argv = list(sys.argv if argv is None else argv)
+    args = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    try:
+        prepared = prepare(args)
+    except REFUSED as error:
+        print(f'{name}: {refusal(args)}: {error}', file=sys.stderr, flush=True)
+        return 2
+    rclpy.init(args=argv)
+    signal.signal(signal.SIGTERM, interrupt)
+    node = rclpy.create_node(name)
+    session = start(node, args, prepared)
+    try:
+        session.run()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        print(f'{name}: {session.finish()}', flush=True)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
