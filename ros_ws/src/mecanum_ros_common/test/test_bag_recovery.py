@@ -19,7 +19,6 @@ from geometry_msgs.msg import Twist
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
-from rosbags.highlevel import AnyReader
 from rosbags.rosbag2.storage_mcap import read_string
 
 from mecanum_ros_common.bagcheck import independent_messages
@@ -106,8 +105,7 @@ def test_a_chunk_that_fills_up_between_syncs_leaves_a_complete_file(tmp_path):
     writer.add_topic('/big', 'std_msgs/msg/String')
     for k in range(10):
         writer.write('/big', 1_000 + k, serialize_message(String(data=str(k) * 400_000)))
-        with AnyReader([tmp_path / 'bag']) as reader:
-            on_disk = [deserialize_message(data, String).data[0] for _, _, data in reader.messages()]
+        on_disk = [m.data[0] for m in independent_messages(tmp_path / 'bag', '/big', String)]
         assert on_disk == [str(i) for i in range(len(on_disk))]
     assert len(on_disk) >= 8  # all but the chunk still filling
     writer.close()
@@ -234,7 +232,8 @@ def test_a_topic_filter_never_widens_to_every_topic(tmp_path_factory, in_bag, as
 # --- Jazzy's layout -------------------------------------------------------------------------------
 
 def _mcap_channel_metadata(path: Path) -> dict[str, dict[str, str]]:
-    """topic → channel metadata, read from the MCAP summary by rosbags' own reader."""
+    """topic → channel metadata, read from the MCAP summary by rosbags' own reader (deliberately
+    not bagio: an independent check of what our writer put there)."""
     from rosbags.rosbag2.storage_mcap import McapReader
 
     reader = McapReader(path)
