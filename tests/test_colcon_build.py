@@ -40,10 +40,17 @@ def test_every_package_is_built(colcon_install):
             assert (share / 'config' / config.name).is_file(), f'{package.name}: {config.name} not installed'
 
 
+# Libraries only: the shared ROS layer has no executable of its own.
+LIBRARIES = {'mecanum_ros_common'}
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize('package', packages(), ids=lambda p: p.name)
 def test_every_console_script_is_installed_where_ros2_run_looks(colcon_install, package):
     scripts = package.console_scripts()
+    if package.name in LIBRARIES:
+        assert not scripts, f'{package.name} is a library: its executables belong to other packages'
+        return
     assert scripts, f'{package.name} has no console_scripts'
     for script in scripts:
         exe = colcon_install / package.name / 'lib' / package.name / script
@@ -53,10 +60,12 @@ def test_every_console_script_is_installed_where_ros2_run_looks(colcon_install, 
 
 @pytest.mark.slow
 def test_an_installed_entry_point_runs_from_the_colcon_install(colcon_install):
-    """The installed script imports its module from install/, not from the source tree."""
-    site = next((colcon_install / 'mecanum_bringup' / 'lib').glob('python3*/site-packages'))
+    """The installed script imports its modules from install/ (its own package and the ones it
+    depends on, as a sourced install puts them on the path), not from the source tree."""
+    sites = [next((colcon_install / name / 'lib').glob('python3*/site-packages'))
+             for name in ('mecanum_bringup', 'mecanum_ros_common')]
     exe = colcon_install / 'mecanum_bringup' / 'lib' / 'mecanum_bringup' / 'bag_record'
-    env = {**os.environ, 'PYTHONPATH': str(site)}
+    env = {**os.environ, 'PYTHONPATH': os.pathsep.join(map(str, sites))}
     result = subprocess.run([sys.executable, str(exe), '--help'], capture_output=True, text=True,
                             timeout=60, env=env, cwd=colcon_install)
     assert result.returncode == 0, result.stderr
