@@ -13,11 +13,11 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>  <!-- bagcheck: the Twist the bag tests write -->
   <!-- rosbags has no rosdep key: pip install rosbags (docker/Dockerfile does it) -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
-  <test_depend>geometry_msgs</test_depend>
   <test_depend>nav_msgs</test_depend>
   <test_depend>std_msgs</test_depend>
 

@@ -18,19 +18,13 @@ from pathlib import Path
 import pytest
 import yaml
 from geometry_msgs.msg import Twist
-from rclpy.serialization import deserialize_message, serialize_message
+from rclpy.serialization import deserialize_message
 
-from mecanum_ros_common.bagcheck import independent_messages
+from mecanum_ros_common.bagcheck import independent_messages, twist_cdr
 from mecanum_ros_common.bagio import BagMessage, BagWriter, read_bag, write_bag
 
 TALKER = str(Path(__file__).with_name('talker.py'))
 TWIST = 'geometry_msgs/msg/Twist'
-
-
-def twist(x: float) -> bytes:
-    msg = Twist()
-    msg.linear.x = x
-    return serialize_message(msg)
 
 
 def product_values(bag: Path, topic: str = '/cmd_vel') -> list[float]:
@@ -119,7 +113,7 @@ def test_a_sqlite3_recording_is_written_from_the_spin_thread(tmp_path, ros_probe
 def test_bag_play_with_a_filter_that_matches_nothing_publishes_nothing(tmp_path, console_script, ros_probe,
                                                                        topics):
     """The issue's case: --topics odom on a bag of /cmd_vel played all 133 Twists at 0.3 m/s."""
-    bag = write_bag(tmp_path / 'bag', [BagMessage('/cmd_vel', TWIST, 1_000_000 * k, twist(0.3))
+    bag = write_bag(tmp_path / 'bag', [BagMessage('/cmd_vel', TWIST, 1_000_000 * k, twist_cdr(0.3))
                                        for k in range(133)])
     seen = ros_probe.collect(Twist, '/cmd_vel')
     done = subprocess.run([console_script('bag_play'), str(bag), '--topics', *topics],
@@ -169,7 +163,7 @@ CASES = {
 def test_bag_play_refuses_hostile_input_in_one_line(tmp_path, console_script, case):
     storage, damage, arguments = CASES[case]
     messages = [] if damage == 'empty' else [BagMessage('/cmd_vel', TWIST, 1_000_000_000 + k * 10_000_000,
-                                                        twist(float(k))) for k in range(50)]
+                                                        twist_cdr(float(k))) for k in range(50)]
     bag = tmp_path / 'bag'
     with BagWriter(bag, storage) as writer:
         writer.add_topic('/cmd_vel', TWIST)

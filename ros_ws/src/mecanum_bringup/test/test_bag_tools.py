@@ -11,19 +11,13 @@ from pathlib import Path
 import pytest
 import yaml
 from geometry_msgs.msg import Twist
-from rclpy.serialization import serialize_message
 
 from mecanum_bringup.playback import parse_remaps, schedule
 from mecanum_bringup.record_node import reception_stamp
+from mecanum_ros_common.bagcheck import twist_cdr
 from mecanum_ros_common.bagio import BagMessage, bag_topics, deserialize_all, write_bag
 
 TALKER = str(Path(__file__).with_name('talker.py'))
-
-
-def twist(x: float) -> bytes:
-    msg = Twist()
-    msg.linear.x = x
-    return serialize_message(msg)
 
 
 def test_schedule_keeps_timing_rate_offset_and_remaps():
@@ -103,7 +97,7 @@ def test_bag_play_refuses_a_missing_or_damaged_bag_in_one_line(tmp_path, console
 
     bag = tmp_path / 'bag'
     if damage != 'missing':
-        write_bag(bag, [BagMessage('/cmd_vel', 'geometry_msgs/msg/Twist', 1_000_000_000, twist(1.0))])
+        write_bag(bag, [BagMessage('/cmd_vel', 'geometry_msgs/msg/Twist', 1_000_000_000, twist_cdr(1.0))])
         if damage == 'garbage metadata':
             (bag / 'metadata.yaml').write_text('rosbag2_bagfile_information: [this is: not a bag')
         else:
@@ -128,7 +122,7 @@ def test_bag_record_that_cannot_write_its_output_refuses_in_one_line(tmp_path, c
         output = tmp_path / ('b' * 300)  # longer than any file system's name limit
     else:
         output = write_bag(tmp_path / 'bag', [BagMessage('/cmd_vel', 'geometry_msgs/msg/Twist', 1,
-                                                         twist(1.0))])
+                                                         twist_cdr(1.0))])
         before = sorted((p.name, p.read_bytes()) for p in output.iterdir())
     done = subprocess.run([console_script('bag_record'), 'cmd_vel', '-o', str(output)],
                           capture_output=True, text=True, timeout=60)
@@ -142,7 +136,7 @@ def test_bag_record_that_cannot_write_its_output_refuses_in_one_line(tmp_path, c
 @pytest.mark.ros
 def test_bag_play_start_offset_and_loop_across_processes(tmp_path, processes, ros_probe):
     bag = write_bag(tmp_path / 'bag', [BagMessage('/cmd_vel', 'geometry_msgs/msg/Twist',
-                                                  1_000_000_000 + k * 20_000_000, twist(float(k)))
+                                                  1_000_000_000 + k * 20_000_000, twist_cdr(float(k)))
                                        for k in range(10)])
     # --start-offset 0.09 s: the first five messages (0 .. 80 ms) are skipped
     seen = ros_probe.collect(Twist, '/offset/cmd_vel')

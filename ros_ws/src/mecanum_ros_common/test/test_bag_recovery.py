@@ -21,7 +21,7 @@ from hypothesis import strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.rosbag2.storage_mcap import read_string
 
-from mecanum_ros_common.bagcheck import independent_messages
+from mecanum_ros_common.bagcheck import independent_messages, twist_cdr
 from mecanum_ros_common.bagio import (
     BagError,
     BagMessage,
@@ -34,12 +34,6 @@ from mecanum_ros_common.bagio import (
 from mecanum_ros_common.msgtypes import message_type
 
 TWIST = 'geometry_msgs/msg/Twist'
-
-
-def twist(x: float) -> bytes:
-    msg = Twist()
-    msg.linear.x = x
-    return serialize_message(msg)
 
 
 def independent_values(bag: Path, topic: str = '/cmd_vel') -> list[float]:
@@ -75,7 +69,7 @@ def test_an_unclosed_bag_holds_every_message_older_than_one_flush_interval(tmp_p
     written_at = []
     for k, step in enumerate(steps):
         clock.now += step
-        writer.write('/cmd_vel', 1_000_000_000 + k, twist(float(k)))
+        writer.write('/cmd_vel', 1_000_000_000 + k, twist_cdr(float(k)))
         written_at.append(clock.now)
         on_disk = independent_values(bag)
         old_enough = sum(1 for t in written_at if t <= clock.now - interval)
@@ -89,7 +83,7 @@ def test_the_flush_timer_syncs_a_stream_that_stopped(tmp_path):
     clock = FakeClock()
     writer = BagWriter(tmp_path / 'bag', 'mcap', flush_interval=1.0, clock=clock)
     writer.add_topic('/cmd_vel', TWIST)
-    writer.write('/cmd_vel', 1, twist(1.0))
+    writer.write('/cmd_vel', 1, twist_cdr(1.0))
     clock.now = 1.5
     writer.flush_if_due()  # what the recorder's timer calls: no write needed
     assert independent_values(tmp_path / 'bag') == [1.0]
@@ -125,11 +119,11 @@ def _mcap_bag_with_two_flushes(path: Path) -> tuple[bytes, int, int]:
     writer = BagWriter(path, 'mcap', clock=clock)
     writer.add_topic('/cmd_vel', TWIST)
     for k in range(10):
-        writer.write('/cmd_vel', 1_000_000_000 + k * 1000, twist(float(k)))
+        writer.write('/cmd_vel', 1_000_000_000 + k * 1000, twist_cdr(float(k)))
     writer.flush()
     second_sync_start = writer._writer.storage._data_end
     for k in range(10, 25):
-        writer.write('/cmd_vel', 1_000_000_000 + k * 1000, twist(float(k)))
+        writer.write('/cmd_vel', 1_000_000_000 + k * 1000, twist_cdr(float(k)))
     writer.flush()
     data = (path / 'bag.mcap').read_bytes()
     writer.close()
@@ -160,7 +154,7 @@ def test_a_kill_during_an_mcap_sync_keeps_what_the_previous_sync_wrote(tmp_path_
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
 def test_a_bag_without_metadata_yaml_is_reindexed_from_its_storage_file(tmp_path, storage):
-    bag = write_bag(tmp_path / 'bag', [BagMessage('/cmd_vel', TWIST, 1_000 + k, twist(float(k)))
+    bag = write_bag(tmp_path / 'bag', [BagMessage('/cmd_vel', TWIST, 1_000 + k, twist_cdr(float(k)))
                                        for k in range(7)], storage)
     (bag / 'metadata.yaml').unlink()
     assert product_values(bag) == [float(k) for k in range(7)]
@@ -174,7 +168,7 @@ def test_a_bag_without_metadata_yaml_is_reindexed_from_its_storage_file(tmp_path
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
 def test_a_finished_bag_is_read_without_opening_anything_for_writing(tmp_path, monkeypatch, storage):
     """A read-only bag (a mount, another user's files) reads: only a torn one needs writing."""
-    bag = write_bag(tmp_path / 'bag', [BagMessage('/cmd_vel', TWIST, 1_000, twist(2.0))], storage)
+    bag = write_bag(tmp_path / 'bag', [BagMessage('/cmd_vel', TWIST, 1_000, twist_cdr(2.0))], storage)
     before = {f: f.read_bytes() for f in bag.iterdir()}
     real_open = Path.open
 
@@ -198,7 +192,7 @@ def test_a_writer_is_safe_from_many_threads(tmp_path):
 
     def burst(base: int) -> None:
         for k in range(50):
-            writer.write('/cmd_vel', base + k, twist(float(base + k)))
+            writer.write('/cmd_vel', base + k, twist_cdr(float(base + k)))
 
     threads = [threading.Thread(target=burst, args=(1000 * n,)) for n in range(4)]
     for thread in threads:
@@ -218,8 +212,8 @@ NAMES = ['/cmd_vel', '/odom', '/diag', '/a', '/b']
 @settings(max_examples=30)
 @given(in_bag=st.sets(st.sampled_from(NAMES), min_size=1), asked=st.lists(st.sampled_from(NAMES), max_size=4))
 def test_a_topic_filter_never_widens_to_every_topic(tmp_path_factory, in_bag, asked):
-    bag = write_bag(tmp_path_factory.mktemp('bag') / 'bag',
-                    [BagMessage(t, TWIST, 1_000 + k, twist(float(k))) for k, t in enumerate(sorted(in_bag))])
+    messages = [BagMessage(t, TWIST, 1_000 + k, twist_cdr(float(k))) for k, t in enumerate(sorted(in_bag))]
+    bag = write_bag(tmp_path_factory.mktemp('bag') / 'bag', messages)
     if not set(asked) & in_bag:
         with pytest.raises(BagError) as error:
             list(read_bag(bag, asked))
@@ -253,7 +247,7 @@ def _mcap_channel_metadata(path: Path) -> dict[str, dict[str, str]]:
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
 def test_bags_carry_what_jazzys_rosbag2_writes(tmp_path, storage):
-    bag = write_bag(tmp_path / 'bag', [BagMessage('/cmd_vel', TWIST, 1_000, twist(1.0))], storage)
+    bag = write_bag(tmp_path / 'bag', [BagMessage('/cmd_vel', TWIST, 1_000, twist_cdr(1.0))], storage)
     info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert info['ros_distro'] == 'jazzy'
     (storage_file,) = [bag / name for name in info['relative_file_paths']]

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import pytest
 import yaml
-from geometry_msgs.msg import Twist
 from hypothesis import given
 from hypothesis import strategies as st
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 
+from mecanum_ros_common.bagcheck import twist_cdr
 from mecanum_ros_common.bagio import (
     BagError,
     BagMessage,
@@ -27,15 +27,9 @@ from mecanum_ros_common.msgtypes import import_message, message_type, split_type
 TWIST = 'geometry_msgs/msg/Twist'
 
 
-def twist(x: float) -> bytes:
-    msg = Twist()
-    msg.linear.x = x
-    return serialize_message(msg)
-
-
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
 def test_written_bag_reads_back_and_has_v9_metadata(tmp_path, storage):
-    messages = [BagMessage('/cmd_vel', 'geometry_msgs/msg/Twist', 1_000_000_000 + k * 10_000_000, twist(k))
+    messages = [BagMessage('/cmd_vel', TWIST, 1_000_000_000 + k * 10_000_000, twist_cdr(k))
                 for k in range(5)]
     bag = write_bag(tmp_path / 'bag', messages, storage)
     assert [m.data for m in read_bag(bag)] == [m.data for m in messages]
@@ -86,7 +80,7 @@ def test_a_type_missing_from_the_rosbags_store_comes_from_the_installed_msg_file
 EXISTING = {
     'an empty directory': lambda path: path.mkdir(),
     'a file': lambda path: path.write_text('not a bag'),
-    'a finished bag': lambda path: write_bag(path, [BagMessage('/cmd_vel', TWIST, 1, twist(1.0))]),
+    'a finished bag': lambda path: write_bag(path, [BagMessage('/cmd_vel', TWIST, 1, twist_cdr(1.0))]),
 }
 
 
