@@ -176,10 +176,69 @@ class RosProbe:
         self.wait_for(lambda: self.node.count_publishers(topic) >= count, timeout,
                       f'{count} publisher(s) on {topic}')
 
+    def repeating(self, publisher, msg, period: float = 0.05) -> Repeater:
+        """Publish ``msg`` every ``period`` s from a thread until the ``with`` block ends (what a
+        commander does: the command stays fresh while the test judges)."""
+        return Repeater(publisher, msg, period)
+
+    def set_doubles(self, node_name: str, **values: float) -> list[tuple[str, bool]]:
+        """Ask ``node_name`` to set double parameters one by one; the list of (name, accepted)."""
+        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        from rcl_interfaces.srv import SetParameters
+
+        client = self.node.create_client(SetParameters, f'{node_name}/set_parameters')
+        assert client.wait_for_service(timeout_sec=15.0)
+        answers = []
+        for name, value in values.items():
+            request = SetParameters.Request(parameters=[Parameter(
+                name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))])
+            future = client.call_async(request)
+            self.wait_for(future.done, what=f'set {name}')
+            answers.append((name, future.result().results[0].successful))
+        return answers
+
+    def latest_pair(self, first: list, second: list) -> tuple:
+        """The latest messages of two collected lists with the same header stamp (either list may
+        miss a sample), waiting (bounded) for one."""
+        def key(msg) -> tuple[int, int]:
+            return msg.header.stamp.sec, msg.header.stamp.nanosec
+
+        def pairs() -> list[tuple]:
+            by_stamp = {key(m): m for m in second}
+            return [(m, by_stamp[key(m)]) for m in first if key(m) in by_stamp]
+
+        self.wait_for(lambda: len(pairs()) > 0, what='two messages of one stamp')
+        with self.lock:
+            return pairs()[-1]
+
     def close(self) -> None:
         self.context.try_shutdown()
         self._thread.join(timeout=5)
         self.node.destroy_node()
+
+
+class Repeater:
+    """Publishes one message periodically from a thread until stopped (``RosProbe.repeating``)."""
+
+    def __init__(self, publisher, msg, period: float) -> None:
+        self.publisher, self.msg, self.period = publisher, msg, period
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.period):
+            self.publisher.publish(self.msg)
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def __enter__(self) -> Repeater:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
 
 
 @pytest.fixture

@@ -4,7 +4,8 @@
   <name>mecanum_bringup</name>
   <version>0.1.0</version>
   <description>
-    rosbag2 bag_record / bag_play for any importable message type (rclpy raw subscriptions and
+    sim_stack and hardware_stack: kinematics_node beside the simulator or the Nexus driver in one
+    process; rosbag2 bag_record / bag_play for any importable message type (rclpy raw subscriptions and
     the rosbags container, metadata version 9), and drive_demo: the simulator stack driven through
     the thesis's simple trajectories, recorded to a bag and plotted; odom_eval: odometry against a
     ground truth (motion capture or the simulator) from a bag, SE(2) alignment, ATE and RPE.
@@ -19,6 +20,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>mecanum_kinematics</exec_depend>
   <exec_depend>mecanum_dynamics_sim</exec_depend>
+  <exec_depend>nexus_driver</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -14,7 +14,8 @@ setup(
     zip_safe=True,
     maintainer='Mecanum developers',
     maintainer_email='dev@mecanum.local',
-    description='rosbag2 record/play with rclpy + rosbags, the scripted simulator drive demo, odom_eval',
+    description='sim_stack and hardware_stack, rosbag2 record/play with rclpy + rosbags, the scripted '
+                'simulator drive demo, odom_eval',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
@@ -22,6 +23,8 @@ setup(
             'bag_play = mecanum_bringup.play_node:main',
             'drive_demo = mecanum_bringup.demo:main',
             'odom_eval = mecanum_bringup.odom_eval:main',
+            'sim_stack = mecanum_bringup.sim_stack:main',
+            'hardware_stack = mecanum_bringup.hardware_stack:main',
         ],
     },
 )

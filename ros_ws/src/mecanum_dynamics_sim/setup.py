@@ -23,7 +23,6 @@ setup(
         'console_scripts': [
             'mecanum_sim = mecanum_dynamics_sim.cli:main',
             'sim_node = mecanum_dynamics_sim.node:main',
-            'sim_stack = mecanum_dynamics_sim.bringup:main',
         ],
     },
 )

@@ -24,7 +24,6 @@ setup(
         'console_scripts': [
             'driver_node = nexus_driver.node:main',
             'nexus_emulator = nexus_driver.emulator:main',
-            'hardware_stack = nexus_driver.bringup:main',
         ],
     },
 )

@@ -1,6 +1,6 @@
 """drive_demo: the main job. Start the simulator stack, drive the thesis's simple trajectories, record, plot.
 
-1. starts ``sim_stack`` (mecanum_dynamics_sim: kinematics_node + sim_node in one process) as a
+1. starts ``sim_stack`` (kinematics_node + sim_node in one process) as a
    separate process (``--no-stack``: use one that is already running);
 2. publishes the scripted teleop (``teleop_script.THESIS_SIMPLE_TRAJECTORIES``: forward, left
    strafe, diagonal, rotation about C, stop) on ``cmd_vel`` at 20 Hz, while a bag recorder
@@ -166,7 +166,7 @@ def run_demo(out_dir: Path, *, storage: str = 'mcap', namespace: str = '', start
 
     stack = None
     if start_stack:
-        argv = [find_executable('mecanum_dynamics_sim', 'sim_stack'), *stack_args]
+        argv = [find_executable('mecanum_bringup', 'sim_stack'), *stack_args]
         if ns:
             argv += [*([] if '--ros-args' in stack_args else ['--ros-args']), '-r', f'__ns:={ns}']
         stack = Stack(argv, run_dir / 'sim_stack.log')

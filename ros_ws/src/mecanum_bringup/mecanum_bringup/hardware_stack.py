@@ -16,9 +16,9 @@ single-threaded one.
 
 from __future__ import annotations
 
-from mecanum_kinematics.node import run_beside_kinematics
+from nexus_driver.node import DriverNode
 
-from .node import DriverNode
+from .stacks import run_beside_kinematics
 
 
 def main(args: list[str] | None = None) -> None:

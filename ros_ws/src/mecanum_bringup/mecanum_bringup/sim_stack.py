@@ -17,9 +17,9 @@ thread keeps both at their rates.
 
 from __future__ import annotations
 
-from mecanum_kinematics.node import run_beside_kinematics
+from mecanum_dynamics_sim.node import SimNode
 
-from .node import SimNode
+from .stacks import run_beside_kinematics
 
 
 def main(args: list[str] | None = None) -> None:

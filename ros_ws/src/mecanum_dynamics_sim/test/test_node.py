@@ -1,17 +1,13 @@
-"""sim_node and sim_stack as real processes, driven and judged over DDS from the test process."""
+"""sim_node as a real process, driven and judged over DDS from the test process (sim_stack:
+mecanum_bringup's tests)."""
 
 import itertools
 import math
-import threading
 
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry, Path
-from rcl_interfaces.msg import Parameter as ParameterMsg
-from rcl_interfaces.msg import ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker
@@ -39,55 +35,6 @@ def counter(diagnostics, namespace, key):
     return max(values, default=0)
 
 
-def set_doubles(ros_probe, node_name, **values):
-    """Ask the node to set double parameters one by one; the list of (name, accepted)."""
-    client = ros_probe.node.create_client(SetParameters, f'{node_name}/set_parameters')
-    assert client.wait_for_service(timeout_sec=15.0)
-    answers = []
-    for name, value in values.items():
-        request = SetParameters.Request(parameters=[ParameterMsg(
-            name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))])
-        future = client.call_async(request)
-        ros_probe.wait_for(future.done, what=f'set {name}')
-        answers.append((name, future.result().results[0].successful))
-    return answers
-
-
-def latest_pair(ros_probe, truth, odom):
-    """The latest (ground_truth, odom) messages with the same stamp (either may drop a sample)."""
-    def pairs():
-        by_stamp = {(o.header.stamp.sec, o.header.stamp.nanosec): o for o in odom}
-        return [(t, by_stamp[(t.header.stamp.sec, t.header.stamp.nanosec)]) for t in truth
-                if (t.header.stamp.sec, t.header.stamp.nanosec) in by_stamp]
-    ros_probe.wait_for(lambda: len(pairs()) > 0, what='odom and ground truth of one stamp')
-    with ros_probe.lock:
-        return pairs()[-1]
-
-
-class Repeater:
-    """Publishes one message at 20 Hz from a thread until stopped (what a commander does)."""
-
-    def __init__(self, publisher, msg):
-        self.publisher, self.msg = publisher, msg
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self):
-        while not self._stop.wait(0.05):
-            self.publisher.publish(self.msg)
-
-    def stop(self):
-        self._stop.set()
-        self._thread.join()
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.stop()
-
-
 def start_sim(processes, ros_probe, namespace, *params):
     process = processes.start('sim_node', '--ros-args', '-r', f'__ns:=/{namespace}', *params)
     truth = ros_probe.collect(Odometry, f'/{namespace}/ground_truth')
@@ -106,7 +53,7 @@ def test_wheel_commands_move_the_vehicle_as_the_motors_allow(processes, ros_prob
     # Forward-left at 4 and 16 rad/s (names out of order): 16 is beyond the motors' 120 rpm.
     wanted = GEOMETRY.inverse(0.2, 0.2, 0.0)  # (0, 8, 8, 0)
     command = np.where(wanted > 0, 16.0, 0.0)
-    with Repeater(pub, wheel_msg([command[JOINT_NAMES.index(n)] for n in SHUFFLED], SHUFFLED)):
+    with ros_probe.repeating(pub, wheel_msg([command[JOINT_NAMES.index(n)] for n in SHUFFLED], SHUFFLED)):
         ros_probe.wait_for(lambda: truth[-1].pose.pose.position.x > 0.4, timeout=30, what='moving')
     last_truth, last_joints = truth[-1], joints[-1]
     no_load = MotorParams().no_load_speed
@@ -119,7 +66,7 @@ def test_wheel_commands_move_the_vehicle_as_the_motors_allow(processes, ros_prob
     p = last_truth.pose.pose.position
     assert p.y == pytest.approx(p.x, rel=0.02)
     # Encoder odometry and ground truth agree (no slip is modelled; 768-count encoders).
-    pair_truth, pair_odom = latest_pair(ros_probe, truth, odom)
+    pair_truth, pair_odom = ros_probe.latest_pair(truth, odom)
     assert pair_truth.pose.pose.position.x > 0.3
     assert pair_odom.pose.pose.position.x == pytest.approx(pair_truth.pose.pose.position.x, abs=5e-3)
     assert pair_odom.pose.pose.position.y == pytest.approx(pair_truth.pose.pose.position.y, abs=5e-3)
@@ -183,42 +130,10 @@ def test_silence_stops_the_wheels_and_efforts_drive_the_moments(processes, ros_p
     ros_probe.wait_for(lambda: len(marker) > 0 and len(path) > 0, what='marker and path')
     assert marker[-1].header.frame_id == 'odom' and len(path[-1].poses) > 1
     # Invalid updates are refused, valid ones taken.
-    assert set_doubles(ros_probe, '/quiet/sim_node', pid_kp=-1.0, real_time_factor=5000.0,
+    assert ros_probe.set_doubles('/quiet/sim_node', pid_kp=-1.0, real_time_factor=5000.0,
                        publish_rate=0.0, cmd_timeout=math.nan, pid_ki=1.0, publish_rate_=0.0) == [
         ('pid_kp', False), ('real_time_factor', False), ('publish_rate', False), ('cmd_timeout', False),
         ('pid_ki', True), ('publish_rate_', False)]
-
-
-def test_sim_stack_cmd_vel_drives_the_simulated_vehicle(processes, ros_probe):
-    # cmd_timeout 5 s: a stall of this test process between two commands must not brake the vehicle
-    stack = processes.start('sim_stack', '--ros-args', '-r', '__ns:=/stack', '-p', 'real_time_factor:=2.0',
-                            '-p', 'cmd_timeout:=5.0')
-    odom = ros_probe.collect(Odometry, '/stack/odom')
-    truth = ros_probe.collect(Odometry, '/stack/ground_truth')
-    pub = ros_probe.node.create_publisher(Twist, '/stack/cmd_vel', 10)
-    ros_probe.wait_for_subscribers(pub)
-    msg = Twist()
-    msg.linear.y, msg.angular.z = 0.15, 0.3
-    with Repeater(pub, msg):
-        ros_probe.wait_for(lambda: len(truth) > 0 and truth[-1].pose.pose.position.y > 0.2,
-                           timeout=30, what='moving left')
-    # the first sample past 0.2 m, taken while the commands still came (not one from the braking
-    # after the timeout, which a late look could find)
-    last = next(t for t in list(truth) if t.pose.pose.position.y > 0.2)
-    assert last.twist.twist.linear.y == pytest.approx(0.15, abs=0.01)
-    assert last.twist.twist.angular.z == pytest.approx(0.3, abs=0.01)
-    assert last.twist.twist.linear.x == pytest.approx(0.0, abs=0.01)
-    # odom comes from the simulator's encoders only (the kinematics node's odom is off): one odom
-    # per ground-truth sample, not two.
-    assert len(odom) <= len(truth) + 2
-    pair_truth, pair_odom = latest_pair(ros_probe, truth, odom)
-    assert pair_truth.pose.pose.position.y > 0.15
-    assert pair_odom.pose.pose.position.y == pytest.approx(pair_truth.pose.pose.position.y, abs=5e-3)
-    assert pair_odom.pose.pose.position.x == pytest.approx(pair_truth.pose.pose.position.x, abs=5e-3)
-    # Ctrl-C: a clean exit, no callback left publishing into a shut-down context.
-    assert processes.stop(stack) == 0
-    log = processes.started[-1][1].read_text()
-    assert 'Traceback' not in log and 'never retrieved' not in log
 
 
 @pytest.mark.parametrize('bad', ['model:=foo', 'rho_front:=-1.0', 'control_rate:=300.0',
@@ -241,41 +156,3 @@ def test_the_heaviest_accepted_settings_still_stop_on_ctrl_c(processes, ros_prob
     count = len(truth)
     ros_probe.wait_for(lambda: len(truth) > count, timeout=60, what='simulating')
     assert processes.stop(process) == 0  # SIGINT, SIGKILL after 10 s (a 50-period tick took 12 s)
-
-
-def test_sim_stack_survives_absurd_rates_set_at_run_time(processes, ros_probe):
-    """publish_rate 1e-300 (OverflowError in the timer) killed the whole stack; now both nodes
-    refuse it and the stack runs on."""
-    stack = processes.start('sim_stack', '--ros-args', '-r', '__ns:=/absurd')
-    truth = ros_probe.collect(Odometry, '/absurd/ground_truth')
-    ros_probe.wait_for(lambda: len(truth) > 0, what='first ground_truth')
-    for node in ('/absurd/sim_node', '/absurd/kinematics_node'):
-        assert set_doubles(ros_probe, node, publish_rate=1e-300) == [('publish_rate', False)]
-        assert set_doubles(ros_probe, node, cmd_timeout=1e-300) == [('cmd_timeout', False)]
-    # in its range, but 1 / 50 / 1e-300 s was a timer rclpy could not make (the stack died)
-    assert set_doubles(ros_probe, '/absurd/sim_node', real_time_factor=1e-300,
-                       publish_rate=1.0) == [('real_time_factor', True), ('publish_rate', True)]
-    assert set_doubles(ros_probe, '/absurd/sim_node', real_time_factor=1.0) == [('real_time_factor', True)]
-    count = len(truth)
-    ros_probe.wait_for(lambda: len(truth) > count + 3, what='still simulating')
-    assert stack.poll() is None
-
-
-def test_sim_stack_cmd_vel_beyond_the_motors_gives_the_motors_speed(processes, ros_probe):
-    """cmd_vel 1 m/s forward with the kinematics limit lifted (20 rad/s per wheel asked): the motors
-    of Table 4.2 top out at their no-load speed, so ground truth moves at R * omega_0, not 1 m/s."""
-    processes.start('sim_stack', '--ros-args', '-r', '__ns:=/fast', '-p', 'max_wheel_speed:=30.0',
-                    '-p', 'real_time_factor:=2.0', '-p', 'cmd_timeout:=5.0')
-    truth = ros_probe.collect(Odometry, '/fast/ground_truth')
-    pub = ros_probe.node.create_publisher(Twist, '/fast/cmd_vel', 10)
-    ros_probe.wait_for_subscribers(pub)
-    msg = Twist()
-    msg.linear.x = 1.0
-    with Repeater(pub, msg):
-        ros_probe.wait_for(lambda: len(truth) > 0 and truth[-1].pose.pose.position.x > 1.5,
-                           timeout=30, what='driving flat out')
-    cruising = next(t for t in list(truth) if t.pose.pose.position.x > 1.5)
-    top = GEOMETRY.wheel_radius * MotorParams().no_load_speed
-    assert top < 0.9  # the command is beyond what the motors can do
-    assert cruising.twist.twist.linear.x == pytest.approx(top, rel=0.03)
-    assert abs(cruising.twist.twist.linear.y) < 0.01 and abs(cruising.twist.twist.angular.z) < 0.01

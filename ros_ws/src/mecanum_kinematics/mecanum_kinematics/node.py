@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -315,32 +314,6 @@ class KinematicsNode(IntAsFloatNode):
         array.header.stamp = self.get_clock().now().to_msg()
         array.status = [status]
         self.diag_pub.publish(array)
-
-
-def run_beside_kinematics(factory: Callable[[], NodeT], name: str,
-                          on_shutdown: Callable[[NodeT], None] = lambda node: None,
-                          args: list[str] | None = None) -> NodeT:
-    """A stack in one process (sim_stack, hardware_stack): kinematics_node, its odom off (the other
-    node publishes odom), beside the node ``factory`` builds, on one SingleThreadedExecutor (rclpy
-    7.1's MultiThreadedExecutor busy-loops, ros2/rclpy#1452). Ctrl-C/SIGTERM: a last zero wheel
-    command, then ``on_shutdown(node)``. Returns the node once spinning has ended."""
-    init_or_exit(args, name)
-    kinematics = construct_or_exit(
-        lambda: KinematicsNode(parameter_overrides=[Parameter('publish_odom', value=False)]),
-        'kinematics_node')
-    node = construct_or_exit(factory, name)
-    executor = SingleThreadedExecutor()
-    executor.add_node(kinematics)
-    executor.add_node(node)
-
-    def shutdown() -> None:
-        # single-threaded: no callback is in flight once spin has returned
-        kinematics.publish_zero()
-        on_shutdown(node)
-        executor.shutdown(timeout_sec=2.0)
-
-    run_until_shutdown(executor, shutdown)
-    return node
 
 
 def main(args: list[str] | None = None) -> None:

@@ -1,4 +1,5 @@
-"""driver_node and hardware_stack as real processes against the emulator on a real pty."""
+"""driver_node as a real process against the emulator on a real pty (hardware_stack: mecanum_bringup's
+tests)."""
 
 from __future__ import annotations
 
@@ -8,10 +9,8 @@ import time
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import Twist
 from hypothesis import given
 from hypothesis import strategies as st
-from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 
 from mecanum_kinematics import MecanumGeometry
@@ -137,35 +136,6 @@ def test_wheel_and_encoder_signs_map_a_mirrored_kit(processes, ros_probe, emulat
                 and board.control('state')['pose'][0] > 0.05, 'signed command, forward wheels')
     assert abs(board.control('state')['pose'][1]) < 0.01
     assert all(p > 0.0 for p in joints[-1].position)
-
-
-def test_cmd_vel_through_hardware_stack_moves_odometry_as_commanded(processes, ros_probe, emulator):
-    board = emulator()
-    # cmd_timeout 2 s: a stall of this (test) process between two commands must not stop the wheels
-    _, diagnostics = start_driver(processes, ros_probe, board, 'hw', '-p', 'max_linear_accel:=0.0',
-                                  '-p', 'cmd_timeout:=2.0', executable='hardware_stack')
-    odom = ros_probe.collect(Odometry, '/hw/odom')
-    ros_probe.wait_for(lambda: len(odom) > 3, timeout=30.0, what='odom from the hardware stack')
-    pub = ros_probe.node.create_publisher(Twist, '/hw/cmd_vel', 10)
-    ros_probe.wait_for_subscribers(pub)
-    command = Twist()
-    command.linear.x, command.linear.y, command.angular.z = 0.15, 0.1, 0.0
-    end = time.monotonic() + 2.0
-    while time.monotonic() < end:  # 2 s at 20 Hz, then the stop
-        pub.publish(command)
-        time.sleep(0.05)
-    pub.publish(Twist())
-    ros_probe.wait_for(lambda: max(map(abs, board.control('state')['wheel_speeds'])) < 1e-3,
-                       what='the simulated vehicle at rest')
-    truth = board.control('state')['pose']
-    # The encoder odometry follows the simulated ground truth (the model has no slip) ...
-    ros_probe.wait_for(lambda: math.hypot(odom[-1].pose.pose.position.x - truth[0],
-                                          odom[-1].pose.pose.position.y - truth[1]) < 0.02,
-                       what='odometry at the ground truth')
-    # ... and the vehicle moved as commanded: 2 s at (0.15, 0.1) m/s, less the PID's lag.
-    assert 0.2 < truth[0] < 0.33 and 0.13 < truth[1] < 0.22 and abs(truth[2]) < 0.05
-    assert truth[1] / truth[0] == pytest.approx(0.1 / 0.15, rel=0.1)  # in the commanded direction
-    assert link_values(diagnostics, 'hw')['link_state'] == 'ready'
 
 
 def test_emulator_killed_and_restarted_driver_reconnects_and_resumes(processes, ros_probe, emulator):
