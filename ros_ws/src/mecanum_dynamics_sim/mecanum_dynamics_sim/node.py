@@ -50,6 +50,7 @@ from .control import PidGains
 from .drive import DrivenVehicle
 from .models import MODELS
 from .motor import MotorParams
+from .pacing import Pacer
 from .params import VehicleParams
 from .state import VehicleState
 
@@ -57,12 +58,6 @@ THROTTLE_S = 5.0
 RUNTIME_PARAMETERS = ('publish_rate', 'real_time_factor', 'cmd_timeout', 'max_command_speed',
                       'max_command_effort', 'publish_tf', 'pid_kp', 'pid_ki', 'pid_kd',
                       'path_length', 'odom_frame_id', 'base_frame_id')
-MAX_CHUNKS_PER_TICK = 50  # publish periods simulated per timer call at most (stays responsive)
-TICK_BUDGET_S = 0.25  # wall time one tick may simulate for: signals and commands are served between
-MIN_TICK_S = 1e-4  # the fastest timer (real_time_factor 0 or a large one): the pending time catches up
-# The slowest timer (a slow real_time_factor or publish_rate): the command timeout is judged on each
-# tick, and real_time_factor 1e-300 asked for a 1e298 s timer (the int64 nanoseconds overflow)
-MAX_TICK_S = 0.02
 # The physics rate the drive loop can run (25 us per step: 10 kHz is 4x slower than real time at most;
 # 1e12 Hz hung the process); the other bounds keep the models and timers finite.
 SIM_RANGES: dict[str, Range] = {
@@ -174,9 +169,8 @@ class SimNode(IntAsFloatNode):
 
         self._last_command_wall: float | None = None
         self._timed_out = True
-        self._pending = 0.0
-        self._last_wall = time.monotonic()
-        self._wall_start = self._last_wall
+        self._wall_start = time.monotonic()
+        self.pacer = Pacer(self._cached['publish_rate'], self._cached['real_time_factor'], self._wall_start)
         self._publishes = 0
         self._path = Path()
 
@@ -191,7 +185,7 @@ class SimNode(IntAsFloatNode):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(JointState, 'wheel_commands', self._on_wheel_commands, 10)
         self.create_subscription(JointState, 'wheel_efforts', self._on_wheel_efforts, 10)
-        self._timer = self.create_timer(self._tick_period(), self._on_tick)
+        self._timer = self.create_timer(self.pacer.timer_period, self._on_tick)
         self.create_timer(1.0, self._publish_diagnostics)
         self._publish_outputs()
         self.get_logger().info(
@@ -199,11 +193,6 @@ class SimNode(IntAsFloatNode):
             f'real-time factor {self._cached["real_time_factor"]:g}')
 
     # --- parameters -------------------------------------------------------------------------
-    def _tick_period(self) -> float:
-        period = 1.0 / self._cached['publish_rate']
-        factor = self._cached['real_time_factor']
-        return min(max(period / factor, MIN_TICK_S), MAX_TICK_S) if factor > 0.0 else MIN_TICK_S
-
     def _check_updates(self, updates: dict[str, object]) -> PidGains | None:
         """The new PID gains if any change; ValueError naming the first invalid value."""
         check_ranges(updates, SIM_RANGES)
@@ -229,8 +218,9 @@ class SimNode(IntAsFloatNode):
         if gains is not None:
             self.drive.pid.set_gains(gains)
         if 'publish_rate' in updates or 'real_time_factor' in updates:
+            self.pacer.retune(self._cached['publish_rate'], self._cached['real_time_factor'])
             self._timer.cancel()
-            self._timer = self.create_timer(self._tick_period(), self._on_tick)
+            self._timer = self.create_timer(self.pacer.timer_period, self._on_tick)
         return SetParametersResult(successful=True)
 
     # --- commands ---------------------------------------------------------------------------
@@ -275,27 +265,13 @@ class SimNode(IntAsFloatNode):
     # --- simulation -------------------------------------------------------------------------
     def _on_tick(self) -> None:
         now = time.monotonic()
-        elapsed, self._last_wall = now - self._last_wall, now
         # After a stall of this process the tick runs before the commands queued meanwhile: judge
         # the timeout on the next, punctual tick, once those commands have been taken.
-        if elapsed <= max(3.0 * self._tick_period(), 0.1):
+        if self.pacer.start_tick(now):
             self._check_timeout(now)
-        period = 1.0 / self._cached['publish_rate']
-        factor = self._cached['real_time_factor']
-        if factor > 0.0:
-            # a stalled process catches up at most a few periods, never in one huge jump
-            self._pending += min(elapsed * factor, MAX_CHUNKS_PER_TICK * period)
-        else:
-            self._pending = period
-        chunks = 0
-        while (self._pending >= period * (1.0 - 1e-9) and chunks < MAX_CHUNKS_PER_TICK
-               and time.monotonic() - now < TICK_BUDGET_S):
-            self.drive.advance(period)
-            self._pending -= period
-            chunks += 1
+        while self.pacer.chunk_due(time.monotonic()):
+            self.drive.advance(self.pacer.period)
             self._publish_outputs()
-        if self._pending >= period:  # behind what it can simulate: run slower, never queue work up
-            self._pending = 0.0
 
     def _encoder(self, angles: np.ndarray) -> np.ndarray:
         if self._encoder_step == 0.0:
