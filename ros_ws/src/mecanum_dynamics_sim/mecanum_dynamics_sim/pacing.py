@@ -68,7 +68,7 @@ class Pacer:
         """A timer tick at wall time ``now``: owe the elapsed wall time. True if the tick is punctual,
         False if it follows a stall of the process (then the commands queued meanwhile have not been
         taken yet, so a command timeout must not be judged on this tick)."""
-        elapsed = max(now - self._last_tick, 0.0)  # a clock that went back owes nothing
+        elapsed = now - self._last_tick
         self._last_tick = self._tick_start = now
         self._chunks = 0
         if self.real_time_factor > 0.0:

@@ -128,14 +128,6 @@ def test_work_the_budget_cut_off_is_dropped_never_queued(rate, factor, slow_tick
     assert chunks <= min(math.floor(owed * (1 + 1e-9)) + 1, MAX_CHUNKS_PER_TICK)
 
 
-@given(rates, running_factors, st.floats(1e-3, 10.0))
-def test_a_clock_that_goes_back_owes_nothing(rate, factor, back):
-    pacer = Pacer(rate, factor, 10.0)
-    run_tick(pacer, 10.5)
-    assert run_tick(pacer, 10.5 - back)[1] == 0
-    assert run_tick(pacer, 10.5 - back)[1] == 0
-
-
 def test_retune_keeps_the_owed_time_and_refuses_what_no_timer_can_pace():
     pacer = Pacer(50.0, 1.0, 0.0)
     pacer.start_tick(0.03)  # 0.03 s owed, one 0.02 s period due
@@ -144,3 +136,7 @@ def test_retune_keeps_the_owed_time_and_refuses_what_no_timer_can_pace():
     for rate, factor in ((0.0, 1.0), (math.inf, 1.0), (math.nan, 1.0), (50.0, -1.0), (50.0, math.nan)):
         with pytest.raises(ValueError):
             pacer.retune(rate, factor)
+    pacer.start_tick(10.0)  # 0.5 s owed at 1x (the catch-up cap), not simulated yet ...
+    pacer.retune(100.0, 0.0)  # ... then as fast as possible: one period per tick, the debt forgotten
+    pacer.start_tick(10.1)
+    assert sum(1 for _ in iter(lambda: pacer.chunk_due(10.1), False)) == 1
