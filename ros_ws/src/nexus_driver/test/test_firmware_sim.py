@@ -412,13 +412,18 @@ def test_driver_node_drives_the_simulated_firmware(sim_build: Path, tmp_path: Pa
                 last = joints[-1]
             on_target = on_target + 1 if np.allclose(last.velocity, target, atol=0.3) else 0
         assert on_target >= 10, f'joint_states velocities {list(last.velocity)} never settled at {target}'
-        truth = sim.wheels()
-        angles = truth[max(truth)][0]
-        # positions are the physical wheel angles (the log and the message are a few ms apart)
-        np.testing.assert_allclose(last.position, angles, atol=0.3)
-        assert all((a > 0) == (t > 0) for a, t in zip(angles, target, strict=True))
         # no more commands: the driver sends zeros after cmd_timeout, the wheels stop
         ros_probe.wait_for(lambda: np.allclose(joints[-1].velocity, 0.0, atol=0.1), timeout=60.0,
                            what='standstill after the commands stop')
+        # Standing still, the reported positions are the physical wheel angles. (Compared while the
+        # wheels turn, the simulator's log and the message could be a loaded machine's 0.3 s apart.)
+        settled = len(joints)
+        ros_probe.wait_for(lambda: len(joints) > settled + 5, timeout=30.0, what='joint_states at rest')
+        truth = sim.wheels()
+        angles = truth[max(truth)][0]
+        with ros_probe.lock:
+            last = joints[-1]
+        np.testing.assert_allclose(last.position, angles, atol=0.05)
+        assert all((a > 0) == (t > 0) for a, t in zip(angles, target, strict=True))
     finally:
         sim.close()
