@@ -1,0 +1,49 @@
+"""Recorded runs for the tests: DrivenVehicle in duty mode with hidden parameters, encoders as the
+real board's (3072 counts per wheel turn) plus noise, written into real rosbag2 bags."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mecanum_dynamics_sim import Body, DrivenVehicle, MotorParams, VehicleParams
+
+COUNTS_PER_TURN = 3072
+RATE = 100.0  # Hz, joint_states and duty commands
+JOINTS = ('front_left_wheel_joint', 'front_right_wheel_joint', 'rear_left_wheel_joint',
+          'rear_right_wheel_joint')
+
+# The hidden vehicle: a rider of 80 kg off the centre line, bearing losses, a motor unlike the rated one.
+RIDER = Body(80.0, x=0.06, y=-0.04, yaw_inertia=4.0)
+HIDDEN_VEHICLE = VehicleParams(payload=RIDER, viscous_friction=0.02, dry_friction=(0.03, 0.045, 0.05, 0.035))
+HIDDEN_MOTOR = MotorParams(resistance=2.6, rotor_inertia=1.5e-7)
+
+
+@dataclass(frozen=True)
+class Run:
+    t: np.ndarray          # (N,) s since the start
+    angles: np.ndarray     # (N, 4) quantised, noisy encoder angles (rad)
+    duty: np.ndarray       # (N, 4) the duty commanded at t (held to the next sample)
+    pose: np.ndarray       # (N, 3) true x, y, psi
+    speeds: np.ndarray     # (N, 4) true wheel speeds
+
+
+def record_run(duty: np.ndarray, *, vehicle: VehicleParams = HIDDEN_VEHICLE,
+               motor: MotorParams = HIDDEN_MOTOR, noise_counts: float = 0.3, seed: int = 1,
+               physics_dt: float = 0.002) -> Run:
+    drive = DrivenVehicle(vehicle, motor, physics_dt=physics_dt, control_period=0.01)
+    rng = np.random.default_rng(seed)
+    count = len(duty)
+    angles, pose, speeds = np.zeros((count, 4)), np.zeros((count, 3)), np.zeros((count, 4))
+    for k in range(count):
+        state = drive.state
+        angles[k], speeds[k] = state.wheel_angles, state.wheel_speeds
+        pose[k] = state.x, state.y, state.psi
+        drive.set_duty(duty[k])
+        drive.advance(1.0 / RATE)
+    step = 2.0 * math.pi / COUNTS_PER_TURN
+    measured = np.floor((angles + rng.normal(0.0, noise_counts * step, angles.shape)) / step) * step
+    return Run(np.arange(count) / RATE, measured, np.array(duty, dtype=float), pose, speeds)
