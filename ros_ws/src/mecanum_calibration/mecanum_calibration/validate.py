@@ -37,11 +37,12 @@ class ModelParams:
     max_torque: float
 
     @classmethod
-    def defaults(cls, geometry: MecanumGeometry) -> ModelParams:
+    def defaults(cls, geometry: MecanumGeometry, max_torque: float | None = None) -> ModelParams:
         """sim_node's defaults (Table 4.2, the rated motor, no bearing losses): the uncalibrated model."""
         vehicle, motor = VehicleParams(geometry=geometry), MotorParams()
         return cls(vehicle.mass_properties, np.full(4, vehicle.viscous_friction),
-                   np.array(vehicle.dry_friction), motor.stall_torque, motor.damping, motor.max_torque)
+                   np.array(vehicle.dry_friction), motor.stall_torque, motor.damping,
+                   motor.max_torque if max_torque is None else max_torque)
 
     def with_values(self, params: dict[str, float | list[float]]) -> ModelParams:
         """These parameters with sim_node-named values replaced (the calibrated ones)."""

@@ -47,3 +47,60 @@ def record_run(duty: np.ndarray, *, vehicle: VehicleParams = HIDDEN_VEHICLE,
     step = 2.0 * math.pi / COUNTS_PER_TURN
     measured = np.floor((angles + rng.normal(0.0, noise_counts * step, angles.shape)) / step) * step
     return Run(np.arange(count) / RATE, measured, np.array(duty, dtype=float), pose, speeds)
+
+
+def _stamp(seconds: float):
+    from builtin_interfaces.msg import Time
+
+    ns = int(round(seconds * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def joint_message(t: float, field: str, values, names=JOINTS):
+    from sensor_msgs.msg import JointState
+
+    msg = JointState(name=list(names))
+    msg.header.stamp = _stamp(t)
+    setattr(msg, field, [float(v) for v in values])
+    return msg
+
+
+def odometry_message(t: float, x: float, y: float, yaw: float):
+    from nav_msgs.msg import Odometry
+
+    msg = Odometry()
+    msg.header.stamp = _stamp(t)
+    msg.header.frame_id, msg.child_frame_id = 'odom', 'base_link'
+    msg.pose.pose.position.x, msg.pose.pose.position.y = float(x), float(y)
+    msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = math.sin(yaw / 2.0), math.cos(yaw / 2.0)
+    return msg
+
+
+START_NS = 1_700_000_000_000_000_000
+
+
+def bag_messages(run: Run, *, input_topic: str = 'wheel_duty', truth: bool = True,
+                 inputs: np.ndarray | None = None):
+    """The run as the interface's messages: joint_states and the input at RATE, truth at RATE / 2."""
+    from rclpy.serialization import serialize_message
+
+    from mecanum_calibration.bag_input import BagMessage
+
+    values = run.duty if inputs is None else inputs
+    out = []
+    for k, t in enumerate(run.t):
+        stamp = START_NS + int(round(t * 1e9))
+        out.append(BagMessage('/joint_states', 'sensor_msgs/msg/JointState', stamp,
+                              serialize_message(joint_message(START_NS / 1e9 + t, 'position', run.angles[k]))))
+        out.append(BagMessage('/' + input_topic, 'sensor_msgs/msg/JointState', stamp,
+                              serialize_message(joint_message(START_NS / 1e9 + t, 'effort', values[k]))))
+        if truth and k % 2 == 0:
+            out.append(BagMessage('/ground_truth', 'nav_msgs/msg/Odometry', stamp,
+                                  serialize_message(odometry_message(START_NS / 1e9 + t, *run.pose[k]))))
+    return out
+
+
+def write_run_bag(path: Path, run: Run, **kwargs) -> Path:
+    from mecanum_calibration.bag_input import write_bag
+
+    return write_bag(path, bag_messages(run, **kwargs))
