@@ -11,7 +11,7 @@ is put into the motor (G_e = min b_i, the smallest D_i becomes 0) and the output
 split is assumed, not measured. Any split simulates a duty or speed run the same way.
 
 A value is "determined" when no near-dependence of the regressor touches it and its standard
-error is within ``max(rel_tol |value|, ABS_TOL)``, and it is physical (inertias and mass positive,
+error is within ``factor * max(REL_TOL |value|, ABS_TOL)``, and it is physical (inertias and mass positive,
 frictions not negative). Only determined values are written; the others are listed with the reason.
 """
 
@@ -27,9 +27,12 @@ from numpy.typing import NDArray
 from .identify import Fit
 from .regressor import MOTOR_GAIN, WHEELS
 
-REL_TOL = 0.1
-ABS_TOL = {'com_x': 0.01, 'com_y': 0.01, 'viscous_friction': 0.01, 'dry_friction': 0.01,
-           'motor_damping': 0.01, 'wheel_inertia': 2e-4}
+# Largest standard error a determined value may have: max(REL_TOL |value|, ABS_TOL), both times
+# the caller's factor. Mass properties and motor gains to 2 % (so 3 sigma stays within a few
+# percent), the centre of mass to 3 mm (3 sigma within a centimetre), frictions to 25 % or 5 mN m.
+REL_TOL = {'mass': 0.02, 'yaw_inertia': 0.02, 'motor_stall_torque': 0.02, 'motor_damping': 0.02,
+           'wheel_inertia': 0.25, 'viscous_friction': 0.25, 'dry_friction': 0.25}
+ABS_TOL = {'com_x': 0.003, 'com_y': 0.003, 'viscous_friction': 0.005, 'dry_friction': 0.005}
 MUST_BE_POSITIVE = ('mass', 'yaw_inertia', 'motor_stall_torque')
 MUST_NOT_BE_NEGATIVE = ('wheel_inertia', 'viscous_friction', 'dry_friction', 'motor_damping')
 
@@ -85,7 +88,7 @@ def _jacobian(function: Callable[[dict[str, float]], float], names: tuple[str, .
     return gradient
 
 
-def estimates(fit: Fit, motor_damping: float | None = None, rel_tol: float = REL_TOL) -> list[Estimate]:
+def estimates(fit: Fit, motor_damping: float | None = None, factor: float = 1.0) -> list[Estimate]:
     """sim_node's parameters from ``fit`` (see the module docstring)."""
     kind = 'duty' if MOTOR_GAIN in fit.names or MOTOR_GAIN in fit.known else 'effort'
     point = {n: float(v) for n, v in zip(fit.names, fit.values, strict=True)} | fit.known
@@ -99,7 +102,8 @@ def estimates(fit: Fit, motor_damping: float | None = None, rel_tol: float = REL
         reason = ''
         if touched:
             reason = f'{touched[0]}: {fit.undetermined[touched[0]]}'
-        elif not math.isfinite(value) or std_error > max(rel_tol * abs(value), ABS_TOL.get(base, 0.0)):
+        elif not math.isfinite(value) or std_error > factor * max(REL_TOL.get(base, 0.0) * abs(value),
+                                                                  ABS_TOL.get(base, 0.0)):
             reason = f'standard error {std_error:.3g} too large for the value {value:.4g}: too little excitation'
         elif base in MUST_BE_POSITIVE and value <= 0.0 or base in MUST_NOT_BE_NEGATIVE and value < -2.0 * std_error:
             reason = f'identified value {value:.4g} is not physical'

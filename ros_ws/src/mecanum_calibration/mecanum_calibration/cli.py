@@ -3,7 +3,7 @@
     mecanum_identify BAG -o calibrated.yaml [--mass KG | --stall-torque NM] [--wheel-inertia KGM2]
                      [--motor-damping NMS] [--max-torque 0.9] [--input auto|duty|effort]
                      [--holdout 0.25] [--validate OTHER_BAG ...] [--cutoff HZ] [--min-speed 0.1]
-                     [--max-relative-error 0.1] [--plot PNG]
+                     [--tolerance-factor 1] [--plot PNG]
 
 Fits the suggested model to the first part of the run, simulates the fitted and the uncalibrated
 (sim_node's default) model on the held-out rest and on every ``--validate`` bag, prints both
@@ -29,7 +29,7 @@ from mecanum_dynamics_sim import VehicleParams
 from mecanum_kinematics import MecanumGeometry
 
 from .bag_input import BagError, Recording, read_recording
-from .calibration import REL_TOL, Estimate, estimates, sim_parameters
+from .calibration import Estimate, estimates, sim_parameters
 from .identify import Fit, IdentificationError, Options, identify
 from .pipeline import Prepared, RunError, prepare
 from .validate import ModelParams, plot, simulate
@@ -81,8 +81,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--cutoff', type=_positive, help='low-pass cut-off (Hz); default from the excitation band')
     p.add_argument('--min-speed', type=_non_negative, default=Options.min_speed,
                    help='samples with a slower wheel are left out (rad/s)')
-    p.add_argument('--max-relative-error', type=_positive, default=REL_TOL,
-                   help='a parameter with a larger relative standard error is not determined')
+    p.add_argument('--tolerance-factor', type=_positive, default=1.0,
+                   help='scales the largest standard error a determined parameter may have '
+                        '(2 %% for mass properties and motor gains, 3 mm for the centre of mass, ...)')
     p.add_argument('--plot', help='validation plot (PNG); default: next to the output')
     return p
 
@@ -156,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
     split = int(len(prepared.t) * (1.0 - args.holdout))
     options = Options(max_torque=args.max_torque, min_speed=args.min_speed)
     fit = identify(prepared.signals_between(0, split), geometry, known, options)
-    found = estimates(fit, args.motor_damping, args.max_relative_error)
+    found = estimates(fit, args.motor_damping, args.tolerance_factor)
     params = sim_parameters(found)
     missing = [e for e in found if not e.determined]
     lines = _report(fit, found, prepared)
