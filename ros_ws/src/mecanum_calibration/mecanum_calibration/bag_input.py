@@ -23,7 +23,7 @@ from mecanum_bringup.bagio import BagError, BagMessage, bag_topics, read_bag, wr
 
 from .regressor import InputKind
 
-__all__ = ['BagError', 'BagMessage', 'JOINTS', 'Recording', 'read_recording', 'write_bag']
+__all__ = ['JOINTS', 'BagError', 'BagMessage', 'Recording', 'read_recording', 'write_bag']
 
 JOINTS = ('front_left_wheel_joint', 'front_right_wheel_joint', 'rear_left_wheel_joint',
           'rear_right_wheel_joint')
@@ -148,7 +148,8 @@ def read_recording(path: Path | str, wanted_input: str = 'auto') -> Recording:
     if not joints.stamps:
         raise BagError('joint_states holds no usable message' + _reasons(rejected, 'joint_states'))
     if not commands.stamps:
-        raise BagError(f'{INPUT_TOPICS[kind]} holds no usable message' + _reasons(rejected, INPUT_TOPICS[kind]))
+        topic = INPUT_TOPICS[kind]
+        raise BagError(f'{topic} holds no usable message' + _reasons(rejected, topic))
     origin = joints.stamps[0]
 
     def seconds(stamps: list[int]) -> NDArray[np.float64]:

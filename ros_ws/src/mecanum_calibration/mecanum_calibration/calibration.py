@@ -104,11 +104,13 @@ def estimates(fit: Fit, motor_damping: float | None = None, factor: float = 1.0)
             reason = f'{touched[0]}: {fit.undetermined[touched[0]]}'
         elif not math.isfinite(value) or std_error > factor * max(REL_TOL.get(base, 0.0) * abs(value),
                                                                   ABS_TOL.get(base, 0.0)):
-            reason = f'standard error {std_error:.3g} too large for the value {value:.4g}: too little excitation'
-        elif base in MUST_BE_POSITIVE and value <= 0.0 or base in MUST_NOT_BE_NEGATIVE and value < -2.0 * std_error:
+            reason = (f'standard error {std_error:.3g} too large for the value {value:.4g}: '
+                      'too little excitation')
+        elif ((base in MUST_BE_POSITIVE and value <= 0.0)
+              or (base in MUST_NOT_BE_NEGATIVE and value < -2.0 * std_error)):
             reason = f'identified value {value:.4g} is not physical'
         remark = ''
-        if kind == 'duty' and motor_damping is None and (base == 'motor_damping' or base == 'viscous_friction'):
+        if kind == 'duty' and motor_damping is None and base in ('motor_damping', 'viscous_friction'):
             remark = 'split of G_e + D_i assumed (G_e = the smallest per-wheel sum), not measured'
         result.append(Estimate(name, value, std_error, not reason, reason or remark))
     return result

@@ -98,15 +98,17 @@ def _known(args: argparse.Namespace, recording: Recording) -> dict[str, float]:
         known['motor_gain'] = args.stall_torque
     if recording.kind == 'duty' and args.mass is None and args.stall_torque is None:
         raise IdentificationError('a duty run determines the parameters only up to one common scale: '
-                                  'give one known quantity, --mass KG (the vehicle weighed) or --stall-torque NM')
+                                  'give one known quantity, --mass KG (the vehicle weighed) '
+                                  'or --stall-torque NM')
     return known
 
 
 def _report(fit: Fit, found: list[Estimate], prepared: Prepared) -> list[str]:
     s = prepared.signals
-    lines = [f'{prepared.recording.kind} run: {len(prepared.t)} samples at {s.rate:.0f} Hz, low-pass {s.cutoff:.2f} Hz; '
-             f'fitted {fit.samples_used} of {fit.samples_total} samples ({fit.excluded_at_limit} at the current limit, '
-             f'{fit.excluded_slow} with a wheel below the minimum speed, {fit.excluded_edges} filter edges left out)']
+    lines = [f'{prepared.recording.kind} run: {len(prepared.t)} samples at {s.rate:.0f} Hz, '
+             f'low-pass {s.cutoff:.2f} Hz; fitted {fit.samples_used} of {fit.samples_total} samples '
+             f'({fit.excluded_at_limit} at the current limit, {fit.excluded_slow} with a wheel below the '
+             f'minimum speed, {fit.excluded_edges} filter edges left out)']
     if prepared.bridged:
         lines.append(f'{prepared.bridged} missing joint_states samples bridged by interpolation')
     for (topic, reason), count in sorted(prepared.recording.rejected.items()):
@@ -137,11 +139,12 @@ def _validate(prepared_runs: list[tuple[str, Prepared, int, int]], params: dict,
     for i, (label, prepared, start, stop) in enumerate(prepared_runs):
         segment = prepared.segment(start, stop)
         before, after = simulate(uncalibrated, geometry, segment), simulate(calibrated, geometry, segment)
+        ratio = before.speed_rms / max(after.speed_rms, 1e-12)
         line = (f'validation on {label}: wheel speed error {before.speed_rms:.4g} rad/s rms uncalibrated, '
-                f'{after.speed_rms:.4g} calibrated ({before.speed_rms / max(after.speed_rms, 1e-12):.1f} times better)')
+                f'{after.speed_rms:.4g} calibrated ({ratio:.1f} times better)')
         if before.position_rms is not None and after.position_rms is not None:
-            line += (f'; position error {before.position_rms:.4g} m rms uncalibrated, {after.position_rms:.4g} m '
-                     'calibrated')
+            line += (f'; position error {before.position_rms:.4g} m rms uncalibrated, '
+                     f'{after.position_rms:.4g} m calibrated')
         lines.append(line)
         target = plot_path if i == 0 else plot_path.with_name(f'{plot_path.stem}_{i}{plot_path.suffix}')
         plot(str(target), segment, before, after, f'mecanum_identify: {label}')
@@ -169,7 +172,8 @@ def run(args: argparse.Namespace) -> int:
     plot_path = Path(args.plot) if args.plot else output.with_suffix('.png')
     lines += _validate(runs, params, geometry, args.max_torque, plot_path)
     header = [f'sim_node parameters identified by mecanum_identify from {args.bag}',
-              'load with: sim_node --ros-args --params-file THIS_FILE (or put them under /** instead of sim_node)',
+              'load with: sim_node --ros-args --params-file THIS_FILE '
+              '(or put them under /** instead of sim_node)',
               *lines]
     if missing:
         header.append('not determined (omitted, sim_node keeps its defaults): '

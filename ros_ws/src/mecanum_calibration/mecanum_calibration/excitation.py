@@ -30,7 +30,7 @@ def _check(amplitude: float, band: tuple[float, float], duration: float, rate: f
         raise ValueError(f'band must satisfy 0 <= low < high <= rate/2 = {rate / 2.0}, got {band!r}')
     if channels < 1:
         raise ValueError(f'channels must be at least 1, got {channels}')
-    samples = int(round(duration * rate))
+    samples = round(duration * rate)
     if samples < 2:
         raise ValueError(f'duration * rate must give at least 2 samples, got {samples}')
     return samples
@@ -38,7 +38,7 @@ def _check(amplitude: float, band: tuple[float, float], duration: float, rate: f
 
 def sample_times(duration: float, rate: float) -> NDArray[np.float64]:
     """The grid t_k = k / rate the signals are given on (s)."""
-    return np.arange(int(round(duration * rate))) / rate
+    return np.arange(round(duration * rate)) / rate
 
 
 def _to_peak(signal: NDArray[np.float64], amplitude: float) -> NDArray[np.float64]:
@@ -49,7 +49,7 @@ def _to_peak(signal: NDArray[np.float64], amplitude: float) -> NDArray[np.float6
 def multisine(amplitude: float, band: tuple[float, float], duration: float, rate: float, *,
               channels: int = 4, seed: int = 0) -> NDArray[np.float64]:
     """Random-phase multisine, flat between band[0] and band[1] Hz, peak ``amplitude``."""
-    samples = _check(amplitude, band, duration, rate, channels)
+    _check(amplitude, band, duration, rate, channels)
     resolution = 1.0 / duration
     harmonics = np.arange(max(1, math.ceil(band[0] / resolution)), math.floor(band[1] / resolution) + 1)
     if harmonics.size == 0:
@@ -65,7 +65,7 @@ def prbs(amplitude: float, band: tuple[float, float], duration: float, rate: flo
          channels: int = 4, seed: int = 0) -> NDArray[np.float64]:
     """Random +-amplitude bits, each held 1 / band[1] s (band[0] is not used: a PRBS reaches DC)."""
     samples = _check(amplitude, band, duration, rate, channels)
-    hold = max(1, int(round(rate / band[1])))
+    hold = max(1, round(rate / band[1]))
     rng = np.random.default_rng(seed)
     bits = rng.choice([-1.0, 1.0], size=(math.ceil(samples / hold), channels))
     return amplitude * np.repeat(bits, hold, axis=0)[:samples]

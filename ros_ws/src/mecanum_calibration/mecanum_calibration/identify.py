@@ -168,9 +168,9 @@ def identify(signals: Signals, geometry: MecanumGeometry, known: dict[str, float
     phi_all = phi_all[..., free]
 
     count = len(signals.speeds)
-    reach = int(math.ceil(signals.rate / signals.cutoff))
+    reach = math.ceil(signals.rate / signals.cutoff)
     edges = np.zeros(count, dtype=bool)
-    edge = int(math.ceil(options.edge_periods * reach))
+    edge = math.ceil(options.edge_periods * reach)
     edges[:edge] = edges[count - edge:] = True
     slow = _dilate((np.abs(signals.speeds) < options.min_speed).any(axis=1), 2)
     base = ~edges & ~slow

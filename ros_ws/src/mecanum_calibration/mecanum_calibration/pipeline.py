@@ -47,7 +47,8 @@ class Prepared:
         slack = float(np.median(np.diff(rec.truth_t))) if rec.truth_t is not None else 0.0
         if (rec.truth_t is not None and rec.truth_t[0] <= self.t[start] + slack
                 and self.t[stop - 1] <= rec.truth_t[-1] + slack):
-            pose = np.stack([np.interp(self.t[start:stop], rec.truth_t, rec.truth[:, i]) for i in range(3)], axis=1)
+            times = self.t[start:stop]
+            pose = np.stack([np.interp(times, rec.truth_t, rec.truth[:, i]) for i in range(3)], axis=1)
         return Segment(self.t[start:stop], self.angles[start:stop], self.signals.speeds[start:stop],
                        rec.command_t, rec.commands, rec.kind, pose)
 
@@ -71,7 +72,8 @@ def prepare(recording: Recording, cutoff: float | None = None) -> Prepared:
     except ValueError as error:
         raise RunError(str(error)) from None
     if not 0.0 < chosen < rate / 2.0:
-        raise RunError(f'the cut-off {chosen:g} Hz must lie between 0 and half the sample rate ({rate / 2.0:g} Hz)')
+        raise RunError(f'the cut-off {chosen:g} Hz must lie between 0 and half the sample rate '
+                       f'({rate / 2.0:g} Hz)')
     speeds, accels = derivatives(angles, chosen, rate)
     signals = Signals(rate, chosen, speeds, accels, lowpass(inputs, chosen, rate), recording.kind)
     return Prepared(recording, grid, angles, signals, bridged)

@@ -85,6 +85,6 @@ def uniform_grid(t: NDArray[np.float64], max_gap_periods: float = 3.0) -> tuple[
         raise ValueError(f'joint_states has a gap of {steps[worst]:.3f} s at t = {t[worst] - t[0]:.2f} s '
                          f'({steps[worst] / period:.0f} sample periods); identification needs one '
                          'unbroken run')
-    count = int(round((t[-1] - t[0]) / period)) + 1
+    count = round((t[-1] - t[0]) / period) + 1
     grid = t[0] + period * np.arange(count)
     return grid, max(0, count - len(t))

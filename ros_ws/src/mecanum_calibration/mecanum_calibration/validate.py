@@ -130,8 +130,8 @@ def plot(path: str, segment: Segment, before: Tracking, after: Tracking, title: 
     t = segment.t - segment.t[0]
     for i, name in enumerate(('front left', 'front right', 'rear left', 'rear right')):
         axes[i].plot(t, segment.speeds[:, i], 'k', lw=1.2, label='recorded')
-        axes[i].plot(t, before.speeds[:, i], 'tab:red', lw=0.8, label=f'uncalibrated ({before.speed_rms:.3g} rad/s rms)')
-        axes[i].plot(t, after.speeds[:, i], 'tab:blue', lw=0.8, label=f'calibrated ({after.speed_rms:.3g} rad/s rms)')
+        for run, colour, label in ((before, 'tab:red', 'uncalibrated'), (after, 'tab:blue', 'calibrated')):
+            axes[i].plot(t, run.speeds[:, i], colour, lw=0.8, label=f'{label} ({run.speed_rms:.3g} rad/s)')
         axes[i].set_ylabel(f'{name}\nrad/s')
     axes[0].legend(loc='upper right', fontsize=7)
     axes[3].set_xlabel('t (s)')

@@ -52,7 +52,7 @@ def record_run(duty: np.ndarray, *, vehicle: VehicleParams = HIDDEN_VEHICLE,
 def _stamp(seconds: float):
     from builtin_interfaces.msg import Time
 
-    ns = int(round(seconds * 1e9))
+    ns = round(seconds * 1e9)
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
@@ -88,15 +88,16 @@ def bag_messages(run: Run, *, input_topic: str = 'wheel_duty', truth: bool = Tru
 
     values = run.duty if inputs is None else inputs
     out = []
+    joint_type = 'sensor_msgs/msg/JointState'
     for k, t in enumerate(run.t):
-        stamp = START_NS + int(round(t * 1e9))
-        out.append(BagMessage('/joint_states', 'sensor_msgs/msg/JointState', stamp,
-                              serialize_message(joint_message(START_NS / 1e9 + t, 'position', run.angles[k]))))
-        out.append(BagMessage('/' + input_topic, 'sensor_msgs/msg/JointState', stamp,
-                              serialize_message(joint_message(START_NS / 1e9 + t, 'effort', values[k]))))
+        stamp, header_t = START_NS + round(t * 1e9), START_NS / 1e9 + t
+        out.append(BagMessage('/joint_states', joint_type, stamp,
+                              serialize_message(joint_message(header_t, 'position', run.angles[k]))))
+        out.append(BagMessage('/' + input_topic, joint_type, stamp,
+                              serialize_message(joint_message(header_t, 'effort', values[k]))))
         if truth and k % 2 == 0:
             out.append(BagMessage('/ground_truth', 'nav_msgs/msg/Odometry', stamp,
-                                  serialize_message(odometry_message(START_NS / 1e9 + t, *run.pose[k]))))
+                                  serialize_message(odometry_message(header_t, *run.pose[k]))))
     return out
 
 

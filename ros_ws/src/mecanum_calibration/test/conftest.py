@@ -11,9 +11,9 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))  # calibration_runs, the shared generator
 
-from calibration_runs import RATE, record_run, write_run_bag  # noqa: E402
+from calibration_runs import RATE, record_run, write_run_bag
 
-from mecanum_calibration.excitation import multisine  # noqa: E402
+from mecanum_calibration.excitation import multisine
 
 
 @pytest.fixture(scope='session')

@@ -88,7 +88,8 @@ def test_the_regressor_with_the_true_parameters_is_the_suggested_model(mass, cx,
     twist = rng.normal(size=(30, 3))
     duty = rng.uniform(-0.3, 0.3, (30, 4))
     speeds = twist @ model.wheel_rates.T
-    accel = model.body_acceleration(twist, motor.stall_torque * duty - motor.damping * speeds) @ model.wheel_rates.T
+    moments = motor.stall_torque * duty - motor.damping * speeds
+    accel = model.body_acceleration(twist, moments) @ model.wheel_rates.T
     phi, rhs = regressor(Signals(100.0, 5.0, speeds, accel, duty, 'duty'), MecanumGeometry())
     mp = model.mass_properties
     theta = dict(mass=mp.mass, first_moment_x=mp.first_moment[0], first_moment_y=mp.first_moment[1],

@@ -23,6 +23,8 @@ from mecanum_calibration.pipeline import prepare
 from mecanum_calibration.validate import ModelParams, simulate
 from mecanum_kinematics import MecanumGeometry
 
+pytestmark = pytest.mark.slow
+
 TRUTH = HIDDEN_VEHICLE.mass_properties
 MASS = f'{HIDDEN_VEHICLE.mass:.1f}'
 
@@ -80,7 +82,8 @@ def test_a_run_exciting_only_forward_motion_says_what_it_cannot_determine(forwar
     for name in ('com_x', 'yaw_inertia'):
         assert name not in params
         line = next(line for line in printed.splitlines() if line.strip().startswith(name))
-        assert 'NOT DETERMINED' in line and not any(c.isdigit() for c in line.split('NOT DETERMINED')[0][len(name) + 2:])
+        before_verdict = line.split('NOT DETERMINED')[0].strip()[len(name):]
+        assert 'NOT DETERMINED' in line and not any(c.isdigit() for c in before_verdict)  # no number
     assert params['motor_stall_torque'] == pytest.approx(HIDDEN_MOTOR.stall_torque, rel=0.05)
 
 
