@@ -26,15 +26,17 @@ HIDDEN_MOTOR = MotorParams(resistance=2.6, rotor_inertia=1.5e-7)
 class Run:
     t: np.ndarray          # (N,) s since the start
     angles: np.ndarray     # (N, 4) quantised, noisy encoder angles (rad)
-    duty: np.ndarray       # (N, 4) the duty commanded at t (held to the next sample)
+    duty: np.ndarray       # (N, 4) the duty (or moment) commanded at t (held to the next sample)
     pose: np.ndarray       # (N, 3) true x, y, psi
     speeds: np.ndarray     # (N, 4) true wheel speeds
 
 
 def record_run(duty: np.ndarray, *, vehicle: VehicleParams = HIDDEN_VEHICLE,
                motor: MotorParams = HIDDEN_MOTOR, noise_counts: float = 0.3, seed: int = 1,
-               physics_dt: float = 0.002) -> Run:
+               physics_dt: float = 0.002, moments: bool = False) -> Run:
+    """The vehicle driven by ``duty`` (or, with ``moments``, by these wheel moments in N m)."""
     drive = DrivenVehicle(vehicle, motor, physics_dt=physics_dt, control_period=0.01)
+    command = drive.set_torques if moments else drive.set_duty
     rng = np.random.default_rng(seed)
     count = len(duty)
     angles, pose, speeds = np.zeros((count, 4)), np.zeros((count, 3)), np.zeros((count, 4))
@@ -42,7 +44,7 @@ def record_run(duty: np.ndarray, *, vehicle: VehicleParams = HIDDEN_VEHICLE,
         state = drive.state
         angles[k], speeds[k] = state.wheel_angles, state.wheel_speeds
         pose[k] = state.x, state.y, state.psi
-        drive.set_duty(duty[k])
+        command(duty[k])
         drive.advance(1.0 / RATE)
     step = 2.0 * math.pi / COUNTS_PER_TURN
     measured = np.floor((angles + rng.normal(0.0, noise_counts * step, angles.shape)) / step) * step

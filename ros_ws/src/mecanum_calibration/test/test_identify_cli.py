@@ -15,10 +15,11 @@ import subprocess
 import numpy as np
 import pytest
 import yaml
-from calibration_runs import HIDDEN_MOTOR, HIDDEN_VEHICLE, bag_messages, write_run_bag
+from calibration_runs import HIDDEN_MOTOR, HIDDEN_VEHICLE, RATE, bag_messages, record_run, write_run_bag
 
 from mecanum_calibration.bag_input import read_recording, write_bag
 from mecanum_calibration.cli import EXIT_BAD_INPUT, EXIT_OK, EXIT_PARTIAL, main
+from mecanum_calibration.excitation import multisine
 from mecanum_calibration.pipeline import prepare
 from mecanum_calibration.validate import ModelParams, simulate
 from mecanum_kinematics import MecanumGeometry
@@ -98,6 +99,28 @@ def test_a_duty_run_without_a_known_quantity_is_refused_and_the_mass_sets_the_sc
     heavier = yaml.safe_load(out.read_text())['sim_node']['ros__parameters']
     assert heavier['motor_stall_torque'] == pytest.approx(1.1 * HIDDEN_MOTOR.stall_torque, rel=0.06)
     assert abs(heavier['com_x'] - TRUTH.com_x) < 0.01
+
+
+def test_a_moment_run_needs_no_known_mass_and_separates_viscous_friction(tmp_path, capsys):
+    """wheel_efforts (sim only, motors bypassed): the moments set the scale, D_i is measured alone."""
+    moments = multisine(0.7, (0.03, 0.6), 40.0, RATE, seed=8)
+    bag = write_run_bag(tmp_path / 'moments', record_run(moments, moments=True, seed=4),
+                        input_topic='wheel_efforts')
+    out = tmp_path / 'moments.yaml'
+    assert main([str(bag), '-o', str(out)]) in (EXIT_OK, EXIT_PARTIAL)
+    params = yaml.safe_load(out.read_text())['sim_node']['ros__parameters']
+    assert params['mass'] == pytest.approx(HIDDEN_VEHICLE.mass, rel=0.03)
+    assert abs(params['com_x'] - TRUTH.com_x) < 0.01 and abs(params['com_y'] - TRUTH.com_y) < 0.01
+    np.testing.assert_allclose(params['viscous_friction'], HIDDEN_VEHICLE.viscous_friction, atol=0.006)
+    assert 'motor_stall_torque' not in params and 'motor_damping' not in params  # no duty, no motor
+
+
+def test_a_known_motor_damping_separates_it_from_the_viscous_friction(bags, tmp_path):
+    out = tmp_path / 'split.yaml'
+    main([str(bags['fit']), '-o', str(out), '--mass', MASS, '--motor-damping', f'{HIDDEN_MOTOR.damping:.4f}'])
+    params = yaml.safe_load(out.read_text())['sim_node']['ros__parameters']
+    np.testing.assert_allclose(params['viscous_friction'], HIDDEN_VEHICLE.viscous_friction, atol=0.006)
+    assert 'only their sum' not in out.read_text()
 
 
 def _messages_without(run, topic):
