@@ -158,7 +158,8 @@ def identify(signals: Signals, geometry: MecanumGeometry, known: dict[str, float
     unknown_known = set(known) - set(all_names)
     if unknown_known:
         raise IdentificationError(f'unknown known quantities {sorted(unknown_known)}')
-    if signals.kind == 'duty' and not known:
+    if signals.kind == 'duty' and not {'mass', MOTOR_GAIN} & set(known):
+        # a known J1 alone fixes the scale only through its small share of the inertia: too weakly
         raise IdentificationError('a duty run determines the parameters only up to one common scale: '
                                   'give one known quantity (the mass, or the motor gain)')
     phi_all, rhs_all = regressor(signals, geometry)
