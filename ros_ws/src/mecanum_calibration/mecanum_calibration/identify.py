@@ -181,9 +181,9 @@ def identify(signals: Signals, geometry: MecanumGeometry, known: dict[str, float
         at_limit = _dilate(_at_limit(signals, prior | known, options.max_torque), reach)
     lever = geometry.half_track + max(geometry.rho_front, geometry.rho_rear)
     row_scale = np.array([1.0, 1.0, lever])
-    solution = None
+    solution, fitted_limit = None, at_limit
     for _ in range(MAX_ITERATIONS):
-        use = base & ~at_limit
+        use, fitted_limit = base & ~at_limit, at_limit
         if use.sum() < 10 * len(names):
             raise IdentificationError(
                 f'only {int(use.sum())} usable samples of {count} ({int(edges.sum())} filter edges, '
@@ -200,9 +200,9 @@ def identify(signals: Signals, geometry: MecanumGeometry, known: dict[str, float
             break
         at_limit = limit
     assert solution is not None
-    used = base & ~at_limit
+    used = base & ~fitted_limit  # the samples of the last fit (the limit test may still move)
     return Fit(names=names, values=solution.values, covariance=solution.covariance, known=dict(known),
                samples_used=int(used.sum()), samples_total=count,
-               excluded_at_limit=int((at_limit & base).sum()), excluded_slow=int((slow & ~edges).sum()),
+               excluded_at_limit=int((fitted_limit & base).sum()), excluded_slow=int((slow & ~edges).sum()),
                excluded_edges=int(edges.sum()), residual_rms=solution.residual_rms,
                condition=solution.condition, undetermined=dict(solution.dependent))
