@@ -158,7 +158,8 @@ def run(args: argparse.Namespace) -> int:
     known = _known(args, recording)
     prepared = prepare(recording, args.cutoff)
     split = int(len(prepared.t) * (1.0 - args.holdout))
-    options = Options(max_torque=args.max_torque, min_speed=args.min_speed)
+    options = Options(max_torque=args.max_torque, min_speed=args.min_speed,
+                      motor_damping=args.motor_damping)
     fit = identify(prepared.signals_between(0, split), geometry, known, options)
     found = estimates(fit, args.motor_damping, args.tolerance_factor)
     params = sim_parameters(found)

@@ -8,8 +8,11 @@ Steps:
    edge transients, with every wheel faster than ``min_speed`` (the sign of the dry friction is
    ambiguous near a reversal, and stiction lives there) and, for duty, no motor at its current
    limit |G_u u - G_e phid| >= max_torque. The limit test needs G_u and G_e, so the fit is iterated:
-   fit, mark the samples at the limit (for any split of b_i into G_e + D_i), refit. Marked samples
-   are widened by the filter's support, which smears a saturated sample over its neighbours.
+   mark the samples at the limit, fit, mark again with the fitted gains, refit (G_e: the given
+   motor damping, else the split the params file will use). The first marking assumes the rated
+   motor (``Options.prior_gain``, ``prior_damping``): a fit on saturated samples underestimates
+   the gain and would then miss the saturation. Marked samples are widened by a quarter period of
+   the cut-off, the main lobe of the filter, which smears a saturated sample over its neighbours.
 3. Weighted least squares: each of the three equation rows (N, N, N m) is weighted by its own
    residual standard deviation (from a first pass).
 4. Identifiability: with the columns scaled to unit norm, directions with a singular value below
@@ -49,6 +52,7 @@ class Options:
     min_speed: float = 0.1        # rad/s, slower wheels are left out (dry friction's sign)
     prior_gain: float = MotorParams().stall_torque   # N m, G_u for the first limit test
     prior_damping: float = MotorParams().damping     # N m s/rad, G_e for the first limit test
+    motor_damping: float | None = None  # N m s/rad, G_e if known (else the smallest b_i)
     edge_periods: float = 2.0     # filter periods trimmed at both ends
 
 
@@ -141,13 +145,14 @@ def _solve(phi: NDArray[np.float64], rhs: NDArray[np.float64], names: tuple[str,
     return _Solution(values, covariance, residual_rms, float(s[0] / s[keep][-1]), dependent)
 
 
-def _at_limit(signals: Signals, fit_values: dict[str, float], max_torque: float) -> NDArray[np.bool_]:
-    """Samples where some motor may be at its current limit, for any split G_e + D_i = b_i."""
-    gain = fit_values[MOTOR_GAIN]
-    driven = gain * signals.inputs
-    worst = np.maximum(np.abs(driven), np.abs(driven - np.array(
-        [fit_values[f'damping_{w}'] for w in WHEELS]) * signals.speeds))
-    return (worst >= SATURATION_MARGIN * max_torque).any(axis=1)
+def _at_limit(signals: Signals, fit_values: dict[str, float], options: Options) -> NDArray[np.bool_]:
+    """Samples where some motor is at its current limit, |G_u u - G_e phid| >= max_torque, with
+    G_e the given motor damping or else the split the params file uses (the smallest b_i)."""
+    emf = options.motor_damping
+    if emf is None:
+        emf = min(fit_values[f'damping_{w}'] for w in WHEELS)
+    moment = fit_values[MOTOR_GAIN] * signals.inputs - emf * signals.speeds
+    return (np.abs(moment) >= SATURATION_MARGIN * options.max_torque).any(axis=1)
 
 
 def identify(signals: Signals, geometry: MecanumGeometry, known: dict[str, float],
@@ -178,7 +183,7 @@ def identify(signals: Signals, geometry: MecanumGeometry, known: dict[str, float
     at_limit = np.zeros(count, dtype=bool)
     if signals.kind == 'duty':
         prior = {MOTOR_GAIN: options.prior_gain} | {f'damping_{w}': options.prior_damping for w in WHEELS}
-        at_limit = _dilate(_at_limit(signals, prior | known, options.max_torque), reach)
+        at_limit = _dilate(_at_limit(signals, prior | known, options), reach // 4)
     lever = geometry.half_track + max(geometry.rho_front, geometry.rho_rear)
     row_scale = np.array([1.0, 1.0, lever])
     solution, fitted_limit = None, at_limit
@@ -195,7 +200,7 @@ def identify(signals: Signals, geometry: MecanumGeometry, known: dict[str, float
         if signals.kind != 'duty':
             break
         values = dict(zip(names, solution.values, strict=True)) | known
-        limit = _dilate(_at_limit(signals, values, options.max_torque), reach)
+        limit = _dilate(_at_limit(signals, values, options), reach // 4)
         if np.array_equal(limit, at_limit):
             break
         at_limit = limit
