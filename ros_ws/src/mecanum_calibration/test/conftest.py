@@ -18,8 +18,8 @@ from mecanum_calibration.excitation import multisine
 
 @pytest.fixture(scope='session')
 def fit_run():
-    """60 s of independent multisine duty per wheel, 0.03-0.6 Hz, peak 0.28."""
-    return record_run(multisine(0.28, (0.03, 0.6), 60.0, RATE, seed=3), seed=1)
+    """60 s of independent multisine duty per wheel, 0.03-1.5 Hz, peak 0.5 (rarely at the limit)."""
+    return record_run(multisine(0.5, (0.03, 1.5), 60.0, RATE, seed=3), seed=1)
 
 
 @pytest.fixture(scope='session')
