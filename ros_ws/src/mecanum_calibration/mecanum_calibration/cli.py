@@ -113,7 +113,8 @@ def _report(fit: Fit, found: list[Estimate], prepared: Prepared) -> list[str]:
         lines.append(f'{prepared.bridged} missing joint_states samples bridged by interpolation')
     for (topic, reason), count in sorted(prepared.recording.rejected.items()):
         lines.append(f'{count} {topic} messages left out: {reason}')
-    lines.append('known: ' + ', '.join(f'{k} = {v:g}' for k, v in fit.known.items()))
+    lines.append('known: ' + ', '.join(f'{k} = {v:g}' for k, v in fit.known.items())
+                 + ' (the standard errors below are statistical: an error in these is not in them)')
     for e in found:
         base = e.name.split('[')[0]
         if not e.determined:  # no number for what the run cannot tell
