@@ -1,0 +1,62 @@
+"""Reading a run from a bag: unusable messages are left out and counted, never used."""
+
+from __future__ import annotations
+
+import math
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from calibration_runs import JOINTS, START_NS, joint_message
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from rclpy.serialization import serialize_message
+
+from mecanum_calibration.bag_input import BagMessage, read_recording, write_bag
+
+BAD_KINDS = ('nan', 'inf', 'joint missing', 'too few values', 'duty beyond 1', 'stamp repeated')
+
+
+def _message(topic: str, t: float, field: str, values, names=JOINTS) -> BagMessage:
+    stamp = START_NS + round(t * 1e9)
+    return BagMessage(topic, 'sensor_msgs/msg/JointState', stamp,
+                      serialize_message(joint_message(START_NS / 1e9 + t, field, values, names)))
+
+
+def _bad(kind: str, t: float) -> tuple[str, BagMessage]:
+    """A bad message of ``kind`` at ``t`` and the topic it should be counted on."""
+    if kind in ('nan', 'inf'):
+        return 'joint_states', _message('/joint_states', t, 'position', [0.0, float(kind), 0.0, 0.0])
+    if kind == 'joint missing':
+        return 'joint_states', _message('/joint_states', t, 'position', [0.0] * 3, JOINTS[:3])
+    if kind == 'too few values':
+        return 'wheel_duty', _message('/wheel_duty', t, 'effort', [0.1] * 3)
+    if kind == 'duty beyond 1':
+        return 'wheel_duty', _message('/wheel_duty', t, 'effort', [0.1, -1.5, 0.0, 0.0])
+    return 'joint_states', _message('/joint_states', 0.0, 'position', [9.0] * 4)  # stamp repeated
+
+
+@settings(max_examples=10)
+@given(st.lists(st.tuples(st.sampled_from(BAD_KINDS), st.integers(1, 48)), max_size=8))
+def test_bad_messages_are_counted_and_never_used(bad):
+    good = []
+    for k in range(50):
+        good.append(_message('/joint_states', k * 0.01, 'position', [0.01 * k] * 4))
+        good.append(_message('/wheel_duty', k * 0.01, 'effort', [0.2] * 4))
+    expected: dict[str, int] = {}
+    extra = []
+    for kind, k in bad:
+        topic, message = _bad(kind, k * 0.01 + 0.005)  # between the good samples
+        expected[topic] = expected.get(topic, 0) + 1
+        extra.append(message)
+    with tempfile.TemporaryDirectory() as folder:
+        path = write_bag(Path(folder) / 'bag', sorted(good + extra, key=lambda m: m.stamp_ns))
+        recording = read_recording(path)
+    counted: dict[str, int] = {}
+    for (topic, _), count in recording.rejected.items():
+        counted[topic] = counted.get(topic, 0) + count
+    assert counted == expected
+    assert len(recording.t) == 50 and np.all(np.isfinite(recording.angles))
+    np.testing.assert_allclose(recording.angles[:, 0], 0.01 * np.arange(50))
+    assert np.all(np.abs(recording.commands) <= 1.0) and recording.commands.shape == (50, 4)
+    assert math.isclose(recording.t[-1], 0.49, abs_tol=1e-6)  # header stamps as float seconds
