@@ -23,6 +23,7 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>mecanum_kinematics</exec_depend>
+  <exec_depend>mecanum_ros_common</exec_depend>  <!-- jit: the numba shim -->
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

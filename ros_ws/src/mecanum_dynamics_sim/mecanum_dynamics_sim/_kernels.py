@@ -14,23 +14,12 @@ State (10): x, y, psi, xd, yd, wz (world-frame velocity of C and yaw rate), phi1
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
-try:  # pragma: no cover - depends on the installation
-    if os.environ.get('MECANUM_SIM_NO_NUMBA'):
-        raise ImportError('disabled by MECANUM_SIM_NO_NUMBA')
-    from numba import njit
+from mecanum_ros_common.jit import jit_or_python
 
-    ACCELERATED = True
-except ImportError:  # pragma: no cover
-    ACCELERATED = False
-
-    def njit(*args, **kwargs):  # type: ignore[no-redef]
-        if args and callable(args[0]):
-            return args[0]
-        return lambda f: f
+njit, ACCELERATED = jit_or_python('MECANUM_SIM_NO_NUMBA')
 
 
 @njit(cache=True, fastmath=False)

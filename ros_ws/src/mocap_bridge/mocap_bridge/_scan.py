@@ -1,8 +1,8 @@
 """One-pass DTrack2 datagram scanner, compiled by numba when it is installed (``ACCELERATED``).
 
-``scan(buf, p10)`` takes the datagram as a numpy uint8 array and tokenises the lines and converts
+``scan(buf, p10)`` (p10: dtrack_types.P10) takes the datagram as a numpy uint8 array and tokenises the lines and converts
 the numbers of the standard line types (fr, ts, ts2, 6dcal, 6d, 3d, 6di) into flat arrays in one
-pass. It only accepts datagrams that :mod:`mocap_bridge.dtrack`'s Python path parses without any
+pass. It only accepts datagrams that :mod:`mocap_bridge.dtrack_parse`'s Python path parses without any
 error and whose record lines are in the canonical layout that path converts as fixed-point
 mantissas; for everything else (malformed or repeated lines, other layouts, exponents, 15+
 decimals, out-of-range ids or qualities, invalid poses of tracked bodies, repeated ids, a
@@ -14,32 +14,24 @@ path). Without numba the same code runs as plain Python (slow; dtrack then skips
 
 from __future__ import annotations
 
-import os
-
 import numpy as np
 
-try:  # pragma: no cover - depends on the installation
-    if os.environ.get('MOCAP_BRIDGE_NO_NUMBA'):
-        raise ImportError('disabled by MOCAP_BRIDGE_NO_NUMBA')
-    from numba import njit
+from mecanum_ros_common.jit import jit_or_python
+from mocap_bridge.dtrack_types import (
+    MAX_ABS_MM,
+    MAX_ID,
+    MAX_MANTISSA,
+    MAX_MARKER_ID,
+    MAX_RECORDS,
+    ORTHO_TOL,
+    UINT32_MAX,
+)
 
-    ACCELERATED = True
-except ImportError:  # pragma: no cover
-    ACCELERATED = False
+njit, ACCELERATED = jit_or_python('MOCAP_BRIDGE_NO_NUMBA')
 
-    def njit(*args, **kwargs):  # type: ignore[no-redef]
-        if args and callable(args[0]):
-            return args[0]
-        return lambda f: f
-
-
-MAX_RECORDS = 10_000
-MAX_ABS_MM = 1.0e7
-MAX_ID = 1_000_000
-ORTHO_TOL = 1.0e-3
+# numba freezes these module globals into the compiled code, and its cache is keyed on this file
+# only: after changing a limit in dtrack_types, touch this file (or clear __pycache__).
 _AMBIGUOUS = 1.0e-9  # orthonormality errors this close to ORTHO_TOL: let numpy decide (Python path)
-_EXACT = 1 << 53
-P10 = 10.0 ** np.arange(20)
 
 # kind codes
 _FR, _TS, _TS2, _CAL, _6D, _3D, _6DI = 0, 1, 2, 3, 4, 5, 6
@@ -89,7 +81,7 @@ def _token(buf, i, e):  # pragma: no cover - compiled
 
 @njit(cache=True)
 def _count(buf, s, e):  # pragma: no cover - compiled
-    """dtrack._count: a 32-bit unsigned decimal of 1..10 ASCII digits -> value, else -1."""
+    """dtrack_parse._count: a 32-bit unsigned decimal of 1..10 ASCII digits -> value, else -1."""
     if e <= s or e - s > 10:
         return -1
     v = 0
@@ -98,7 +90,7 @@ def _count(buf, s, e):  # pragma: no cover - compiled
         if c < 48 or c > 57:
             return -1
         v = v * 10 + (c - 48)
-    return v if v <= 0xFFFFFFFF else -1
+    return v if v <= UINT32_MAX else -1
 
 
 @njit(cache=True)
@@ -120,7 +112,7 @@ def _timestamp(buf, s, e, p10):  # pragma: no cover - compiled
             dot = True
         else:
             return False, 0.0
-    if nd == 0 or nfrac >= 15 or m >= _EXACT:
+    if nd == 0 or nfrac >= 15 or m >= MAX_MANTISSA:
         return False, 0.0
     return True, float(m) / p10[nfrac]
 
@@ -195,7 +187,7 @@ def _records(buf, i, e, tpl, n, p10, vals):  # pragma: no cover - compiled
                 else:
                     break
                 i += 1
-            if nd == 0 or dot != dotted or nfrac >= 15 or m >= _EXACT:
+            if nd == 0 or dot != dotted or nfrac >= 15 or m >= MAX_MANTISSA:
                 return False
             if i >= e or buf[i] != tpl[t, 1]:
                 return False
@@ -215,7 +207,7 @@ def _valid(vals, kind):  # pragma: no cover - compiled
     head = 3 if kind == _6DI else 2
     for r in range(n):
         ident = vals[r, 0]
-        if ident < 0 or ident >= (2147483648.0 if kind == _3D else MAX_ID):
+        if ident < 0 or ident >= (MAX_MARKER_ID if kind == _3D else MAX_ID):
             return False
         q = vals[r, 1]
         if kind == _3D:

@@ -18,6 +18,24 @@ import numpy as np
 from mocap_bridge.transforms import matrix_to_quaternion, quaternion_to_matrix
 
 
+class MocapFileError(ValueError):
+    """A file no reader can take; the message names the file and what is wrong with it."""
+
+
+UNIT_SCALE = {'mm': 1e-3, 'cm': 1e-2, 'm': 1.0, 'meters': 1.0, 'millimeters': 1e-3,
+               'centimeters': 1e-2, 'metres': 1.0, 'millimetres': 1e-3, 'centimetres': 1e-2}
+
+
+def unit_scale(units: str, where: str) -> float:
+    """Metres per unit of a length unit name; MocapFileError for a unit it does not know (guessing
+    mm would silently scale a file in cm or m by 10 or 1000)."""
+    scale = UNIT_SCALE.get(units.strip().lower())
+    if scale is None:
+        raise MocapFileError(f'{where}: unknown length unit {units.strip()!r} '
+                             f'(known: {", ".join(sorted(UNIT_SCALE))})')
+    return scale
+
+
 @dataclass
 class BodyTrack:
     """One 6DOF body over N frames."""

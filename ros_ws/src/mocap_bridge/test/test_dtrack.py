@@ -9,7 +9,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mocap_bridge import dtrack
+from mocap_bridge import dtrack, dtrack_parse
 from mocap_bridge.dtrack import format_frame, format_parsed, parse_frame
 from mocap_bridge.transforms import matrix_to_quaternion, quaternion_to_matrix
 
@@ -34,8 +34,8 @@ reference_parse = dtrack.parse_frame_reference  # the compiled scanner and the f
 def compiled_parse(data) -> dtrack.DTrackFrame | None:
     """The one-pass scanner alone (numba-compiled, or plain Python without numba); None: declined."""
     frame = dtrack.DTrackFrame()
-    raw = dtrack._as_bytes(frame, data)
-    return frame if raw is not None and dtrack._compiled_into(frame, raw) else None
+    raw = dtrack_parse._as_bytes(frame, data)
+    return frame if raw is not None and dtrack_parse._compiled_into(frame, raw) else None
 
 
 def assert_same(a: dtrack.DTrackFrame, b: dtrack.DTrackFrame) -> None:
