@@ -1,7 +1,7 @@
 """One-pass DTrack2 datagram scanner, compiled by numba when it is installed (``ACCELERATED``).
 
-``scan(buf, p10)`` (p10: dtrack_types.P10) takes the datagram as a numpy uint8 array and tokenises the lines and converts
-the numbers of the standard line types (fr, ts, ts2, 6dcal, 6d, 3d, 6di) into flat arrays in one
+``scan(buf, p10)`` takes the datagram as a numpy uint8 array (p10: ``dtrack_types.P10``), tokenises the lines,
+converts the numbers of the standard line types (fr, ts, ts2, 6dcal, 6d, 3d, 6di) into flat arrays in one
 pass. It only accepts datagrams that :mod:`mocap_bridge.dtrack_parse`'s Python path parses without any
 error and whose record lines are in the canonical layout that path converts as fixed-point
 mantissas; for everything else (malformed or repeated lines, other layouts, exponents, 15+
