@@ -22,7 +22,6 @@ import os
 import random
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -33,6 +32,7 @@ import numpy as np
 
 from mocap_bridge import dtrack
 from mocap_bridge.dtrack import format_frame, parse_frame, parse_frames
+from mocap_bridge.udp import free_udp_port
 
 
 def datagrams(bodies: int, markers: int, count: int = 64) -> list[bytes]:
@@ -117,9 +117,7 @@ def bench_latency(seconds: float = 4.0) -> None:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(('127.0.0.1', 0))
-        port = s.getsockname()[1]
+    port = free_udp_port()
     node_proc = subprocess.Popen([executable('mocap_node'), '--ros-args', '-p', f'port:={port}',
                                   '-p', 'bind_address:=127.0.0.1', '-p', 'stamp_source:=receive',
                                   '-p', 'diagnostics_period:=0.5'],

@@ -18,7 +18,6 @@ line naming the file and leaves no bag folder behind.
 from __future__ import annotations
 
 import math
-import socket
 import subprocess
 import sys
 import time
@@ -29,6 +28,7 @@ import pytest
 from syslib import FIXTURES, REPO_ROOT, session, wait_until
 
 from mecanum_bringup.bagio import deserialize_all
+from mocap_bridge.udp import free_udp_port
 
 sys.path.insert(0, str(FIXTURES))
 from make_fixtures import C3D_FRAMES, C3D_MARKERS, MOCAP_BODIES, MOCAP_FRAMES, c3d_truth, mocap_truth
@@ -76,12 +76,6 @@ def assert_clouds_equal_the_c3d(messages: list) -> None:
         ids, xyz = cloud_xyz(msg)
         assert list(ids) == [1, 2, 3], f'frame {k}'
         np.testing.assert_allclose(xyz, np.array(c3d_truth(k)), atol=2e-6, err_msg=f'frame {k}')
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(('127.0.0.1', 0))
-        return s.getsockname()[1]
 
 
 @pytest.fixture(scope='module')

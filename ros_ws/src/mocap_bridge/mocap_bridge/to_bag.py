@@ -21,12 +21,12 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
-import yaml
 from rclpy.serialization import serialize_message
 
 from mocap_bridge.dtrack import parse_frames
 from mocap_bridge.messages import MARKER_NAMES_TOPIC, MessageBuilder, stamp_ns
 from mocap_bridge.node import validate_parameter
+from mocap_bridge.params_file import is_params_file, load_names, params_of
 from mocap_bridge.recording import Recording
 from mocap_bridge.sources import (
     MAX_STAMP,
@@ -39,39 +39,6 @@ from mocap_bridge.sources import (
 from mocap_bridge.timing import ClockOffset
 
 
-def _yaml_params(path: Path) -> dict:
-    """The parameters of a params YAML (``node: ros__parameters: {...}``) or a flat mapping;
-    MocapFileError naming the file for anything else."""
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, UnicodeError, yaml.YAMLError) as exc:
-        raise MocapFileError(f'{path}: not a readable params YAML ({type(exc).__name__})') from None
-    if isinstance(data, dict) and 'body_names' not in data and len(data) == 1:
-        data = next(iter(data.values()))
-        data = data.get('ros__parameters') if isinstance(data, dict) else None
-    if not isinstance(data, dict):
-        raise MocapFileError(f'{path}: not a params YAML (node: ros__parameters: {{...}}, or a mapping)')
-    names = data.get('body_names', [])
-    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
-        raise MocapFileError(f'{path}: body_names must be a list of strings')
-    return data
-
-
-def _is_yaml(path: Path) -> bool:
-    """Whether --names means a file: it exists, or looks like a YAML path (a missing one is an error,
-    not a list of one odd name)."""
-    return path.exists() or path.suffix.lower() in ('.yaml', '.yml')
-
-
-def load_names(spec: str) -> dict[int, str]:
-    """Body names from a params YAML (body_names list, as the node takes it) or 'name0,name1,...'."""
-    if not spec:
-        return {}
-    path = Path(spec)
-    names = _yaml_params(path).get('body_names', []) if _is_yaml(path) else spec.split(',')
-    return {i: n.strip() for i, n in enumerate(names) if n and n.strip()}
-
-
 # The node's parameters that shape its messages, with the node's defaults.
 NODE_DEFAULTS = {'hybrid_body_names': [], 'vehicle_body': '', 'vehicle_child_frame': 'base_link',
                  'frame_id': 'mocap',
@@ -82,7 +49,7 @@ NODE_DEFAULTS = {'hybrid_body_names': [], 'vehicle_body': '', 'vehicle_child_fra
 def node_parameters(spec: str) -> dict:
     """NODE_DEFAULTS with the values of a params YAML (``spec`` a path; a name list gives none)."""
     path = Path(spec) if spec else None
-    given = _yaml_params(path) if path and _is_yaml(path) else {}
+    given = params_of(path) if path and is_params_file(path) else {}
     out = {name: given.get(name, default) for name, default in NODE_DEFAULTS.items()}
     for name, value in out.items():
         # the types the node declares them with (a YAML 5 for a float is refused by the node too)

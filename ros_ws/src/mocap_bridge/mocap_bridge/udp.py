@@ -89,3 +89,11 @@ class UdpSender:
 
     def close(self) -> None:
         self.sock.close()
+
+
+def free_udp_port(host: str = '127.0.0.1') -> int:
+    """A UDP port of ``host`` that nothing is bound to right now (for tests and the benchmark: the
+    kernel picks it, so parallel runs do not collide)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]

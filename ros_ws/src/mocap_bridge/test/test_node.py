@@ -19,14 +19,9 @@ from mocap_bridge.messages import cloud_points
 from mocap_bridge.recording import BodyTrack, Recording
 from mocap_bridge.sources import recording_to_datagrams, write_c3d, write_dtrack_log
 from mocap_bridge.transforms import matrix_to_quaternion
+from mocap_bridge.udp import free_udp_port
 
 BEST_EFFORT = QoSProfile(depth=2000, reliability=ReliabilityPolicy.BEST_EFFORT)
-
-
-def free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(('127.0.0.1', 0))
-        return s.getsockname()[1]
 
 
 def diagnostics_values(messages: list) -> dict[str, str]:

@@ -1,6 +1,7 @@
 """mocap_to_bag's --names: a params YAML (node-keyed or flat) or a comma list."""
 
-from mocap_bridge.to_bag import NODE_DEFAULTS, load_names, node_parameters
+from mocap_bridge.params_file import load_names
+from mocap_bridge.to_bag import NODE_DEFAULTS, node_parameters
 
 
 def test_names_and_node_parameters_from_a_params_yaml_flat_yaml_and_comma_list(tmp_path):

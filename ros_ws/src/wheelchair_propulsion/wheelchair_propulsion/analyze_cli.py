@@ -42,7 +42,7 @@ def load_recording(path: Path, fmt: str = 'auto', names: str = '') -> Recording:
 
     ids: dict[int, str] = {}
     if names:
-        from mocap_bridge.to_bag import load_names
+        from mocap_bridge.params_file import load_names
 
         ids = load_names(names)
     return read_recording(path, fmt, ids or None)
