@@ -38,7 +38,6 @@ from mocap_bridge.sources import (
 )
 from mocap_bridge.timing import ClockOffset
 
-
 # The node's parameters that shape its messages, with the node's defaults.
 NODE_DEFAULTS = {'hybrid_body_names': [], 'vehicle_body': '', 'vehicle_child_frame': 'base_link',
                  'frame_id': 'mocap',
