@@ -15,7 +15,7 @@ Topics (relative, so namespaces work):
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Container, Mapping, Sequence
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -66,6 +66,10 @@ def _pose(position: list[float], quaternion: list[float], pose: Pose | None = No
     p.x, p.y, p.z = position
     o.x, o.y, o.z, o.w = quaternion
     return pose
+
+
+def _everything(topic: str) -> bool:
+    return True
 
 
 def markers_cloud(frame_id: str, stamp: Time, ids: np.ndarray, positions: np.ndarray) -> PointCloud2:
@@ -126,9 +130,12 @@ class MessageBuilder:
 
     def build(self, stamp_s: float, body_ids: np.ndarray, tracked: np.ndarray, positions: np.ndarray,
               rotations: np.ndarray, marker_ids: np.ndarray, marker_positions: np.ndarray,
-              hybrids: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
-              ) -> list[tuple[str, object]]:
-        """``hybrids``: (ids, tracked, positions, rotations) of the frame's 6di bodies."""
+              hybrids: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
+              wanted: Container[str] | None = None) -> list[tuple[str, object]]:
+        """``hybrids``: (ids, tracked, positions, rotations) of the frame's 6di bodies. ``wanted``:
+        the topics to build (None: all); the others are left out, and their messages never built
+        (the node passes the topics that have subscribers). The vehicle twist filter is updated
+        either way, so a topic's messages do not depend on when someone listens."""
         stamp = stamp_msg(stamp_s)
         order = np.argsort(body_ids, kind='stable')
         sel = order[tracked[order]]
@@ -139,31 +146,43 @@ class MessageBuilder:
         array.header.stamp = stamp
         transforms: list = []
         vehicle_seen = False
+        want = _everything if wanted is None else wanted.__contains__
+        publish_tf = self.publish_tf and want(TF_TOPIC)
+        bodies_wanted = want(BODIES_TOPIC)
 
         def named(name: str, position: list[float], quaternion: list[float], k: int,
                   where: tuple[np.ndarray, np.ndarray]) -> Pose:
             """mocap/<name>/pose, its /tf entry and, for the vehicle body, the ground-truth odometry;
             returns the pose (one Pose object per body: PoseArray shares it, publish copies)."""
             nonlocal vehicle_seen
-            msg = PoseStamped()
-            pose = _pose(position, quaternion, msg.pose)
-            msg.header.frame_id = self.frame_id
-            msg.header.stamp = stamp
-            out.append((body_topic(name), msg))
-            if self.publish_tf:
+            topic = body_topic(name)
+            if want(topic):
+                msg = PoseStamped()
+                pose = _pose(position, quaternion, msg.pose)
+                msg.header.frame_id = self.frame_id
+                msg.header.stamp = stamp
+                out.append((topic, msg))
+            else:
+                pose = _pose(position, quaternion)
+            if publish_tf:
                 transforms.append(self._transform(stamp, name, pose))
             if name == self.vehicle and not vehicle_seen:
                 vehicle_seen = True
-                out.append((VEHICLE_TOPIC, self._odometry(stamp, stamp_s, pose, where[0][k], where[1][k])))
+                odom = self._odometry(stamp, stamp_s, pose, where[0][k], where[1][k])  # the filter steps
+                if want(VEHICLE_TOPIC):
+                    out.append((VEHICLE_TOPIC, odom))
             return pose
 
         for k, position, quaternion in zip(sel.tolist(), positions[sel].tolist(), quats.tolist(),
                                            strict=True):
             name = self.names.get(int(body_ids[k]))
             if name is None:
-                array.poses.append(_pose(position, quaternion))
+                if bodies_wanted:
+                    array.poses.append(_pose(position, quaternion))
             else:
-                array.poses.append(named(name, position, quaternion, k, (positions, rotations)))
+                pose = named(name, position, quaternion, k, (positions, rotations))
+                if bodies_wanted:
+                    array.poses.append(pose)
         if hybrids is not None and self.hybrid_names:
             h_ids, h_tracked, h_positions, h_rotations = hybrids
             for k in np.argsort(h_ids, kind='stable').tolist():
@@ -173,10 +192,11 @@ class MessageBuilder:
                     named(name, h_positions[k].tolist(), quaternion, k, (h_positions, h_rotations))
         if self.vehicle and not vehicle_seen:
             self.twist.reset()  # not tracked: no ground truth this frame, and no stale velocity later
-        out.append((BODIES_TOPIC, array))
+        if bodies_wanted:
+            out.append((BODIES_TOPIC, array))
         if transforms:
             out.append((TF_TOPIC, TFMessage(transforms=transforms)))
-        if self.publish_markers:
+        if self.publish_markers and want(MARKERS_TOPIC):
             out.append((MARKERS_TOPIC, markers_cloud(self.frame_id, stamp, marker_ids, marker_positions)))
         return out
 
@@ -207,12 +227,13 @@ class MessageBuilder:
             odom.twist.covariance[0::7] = [-1.0] * 6
         return odom
 
-    def build_frame(self, stamp_s: float, frame) -> list[tuple[str, object]]:
-        """Messages of a parsed :class:`~mocap_bridge.dtrack.DTrackFrame`."""
+    def build_frame(self, stamp_s: float, frame, wanted: Container[str] | None = None
+                    ) -> list[tuple[str, object]]:
+        """Messages of a parsed :class:`~mocap_bridge.dtrack.DTrackFrame` (``wanted``: as :meth:`build`)."""
         return self.build(stamp_s, frame.body_ids, frame.body_tracked, frame.body_positions,
                           frame.body_rotations, frame.marker_ids, frame.marker_positions,
                           (frame.hybrid_ids, frame.hybrid_tracked, frame.hybrid_positions,
-                           frame.hybrid_rotations))
+                           frame.hybrid_rotations), wanted)
 
     def build_recording_frame(self, stamp_s: float, recording, i: int, ids: Mapping[str, int]
                               ) -> list[tuple[str, object]]:

@@ -245,11 +245,16 @@ class MocapNode(IntAsFloatNode):
         with self._lock:
             missed = self.gaps.update(frame.frame_number)
             stamp = self.offset.stamp(frame.timestamp, receive_time, self.stamp_source == 'dtrack')
-            messages = self.builder.build_frame(stamp, frame)
         if missed:
             self.get_logger().warning(f'{missed} DTrack frame(s) missed before {frame.frame_number}',
                                       throttle_duration_sec=5.0)
         try:
+            # only the messages someone receives are built and published (a publish without a matched
+            # subscriber reaches nobody; rcl's count is that same DDS match); the stats count every frame
+            wanted = {topic for topic, publisher in self.publishers_.items()
+                      if publisher.get_subscription_count()}
+            with self._lock:
+                messages = self.builder.build_frame(stamp, frame, wanted)
             for topic, msg in messages:
                 self.publishers_[topic].publish(msg)
         except RCLError:

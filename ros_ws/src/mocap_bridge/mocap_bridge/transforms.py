@@ -4,6 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
+# Shepperd's cases (w, x, y, z largest): which of the six sums/differences below is each component
+# (the case's own component, a placeholder 0 here, is s / 4)
+_CASE_TERMS = np.array([[0, 1, 2, 0], [0, 3, 4, 0], [3, 0, 5, 1], [4, 5, 0, 2]])
+_CASE_COMPONENT = np.array([3, 0, 1, 2])  # the case's own component: w, x, y, z in (x, y, z, w)
+
 
 def matrix_to_quaternion(rotation: np.ndarray) -> np.ndarray:
     """Unit quaternions (..., 4) as (x, y, z, w), w >= 0, of rotation matrices (..., 3, 3).
@@ -13,30 +18,20 @@ def matrix_to_quaternion(rotation: np.ndarray) -> np.ndarray:
     """
     r = np.asarray(rotation, dtype=float)
     shape = r.shape[:-2]
-    r = r.reshape(-1, 3, 3)
-    m00, m01, m02 = r[:, 0, 0], r[:, 0, 1], r[:, 0, 2]
-    m10, m11, m12 = r[:, 1, 0], r[:, 1, 1], r[:, 1, 2]
-    m20, m21, m22 = r[:, 2, 0], r[:, 2, 1], r[:, 2, 2]
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = r.reshape(-1, 9).T
     trace = m00 + m11 + m22
     # 4 * (w^2, x^2, y^2, z^2) - 1 + ... : the diagonal candidates
     cand = np.stack([trace, m00 - m11 - m22, m11 - m00 - m22, m22 - m00 - m11], axis=-1)
     with np.errstate(invalid='ignore'):
         pick = np.argmax(np.nan_to_num(cand, nan=-np.inf), axis=-1)
-    q = np.empty((r.shape[0], 4))
+    rows = np.arange(len(pick))
     with np.errstate(invalid='ignore', divide='ignore'):
-        s = np.sqrt(np.maximum(1.0 + cand[np.arange(len(pick)), pick], 0.0)) * 2.0  # 4 * |component|
-        w_case = pick == 0
-        x_case = pick == 1
-        y_case = pick == 2
-        z_case = pick == 3
-        q[w_case] = np.stack([(m21 - m12)[w_case] / s[w_case], (m02 - m20)[w_case] / s[w_case],
-                              (m10 - m01)[w_case] / s[w_case], 0.25 * s[w_case]], axis=-1)
-        q[x_case] = np.stack([0.25 * s[x_case], (m01 + m10)[x_case] / s[x_case],
-                              (m02 + m20)[x_case] / s[x_case], (m21 - m12)[x_case] / s[x_case]], axis=-1)
-        q[y_case] = np.stack([(m01 + m10)[y_case] / s[y_case], 0.25 * s[y_case],
-                              (m12 + m21)[y_case] / s[y_case], (m02 - m20)[y_case] / s[y_case]], axis=-1)
-        q[z_case] = np.stack([(m02 + m20)[z_case] / s[z_case], (m12 + m21)[z_case] / s[z_case],
-                              0.25 * s[z_case], (m10 - m01)[z_case] / s[z_case]], axis=-1)
+        s = np.sqrt(np.maximum(1.0 + cand[rows, pick], 0.0)) * 2.0  # 4 * |component|
+        # each case's numerators in one gather (one pass, not one masked pass per case); the picked
+        # component itself is s / 4, written after the division
+        terms = np.stack([m21 - m12, m02 - m20, m10 - m01, m01 + m10, m02 + m20, m12 + m21], axis=-1)
+        q = terms[rows[:, None], _CASE_TERMS[pick]] / s[:, None]
+        q[rows, _CASE_COMPONENT[pick]] = 0.25 * s
         q /= np.linalg.norm(q, axis=-1, keepdims=True)
     q[q[:, 3] < 0] *= -1.0
     return q.reshape(*shape, 4)
