@@ -99,8 +99,12 @@ class MessageBuilder:
     def __init__(self, names: Mapping[int, str], frame_id: str = 'mocap', vehicle: str = '',
                  vehicle_child_frame: str = 'base_link', twist_cutoff_hz: float = 10.0,
                  publish_markers: bool = True, publish_tf: bool = True,
-                 hybrid_names: Mapping[int, str] | None = None, marker_names: Sequence[str] = ()) -> None:
-        """``marker_names``: the label of marker id k + 1 at index k (empty: not known)."""
+                 hybrid_names: Mapping[int, str] | None = None, marker_names: Sequence[str] = (),
+                 reuse_poses: bool = False) -> None:
+        """``marker_names``: the label of marker id k + 1 at index k (empty: not known).
+        ``reuse_poses``: the PoseStamped and Pose objects of one frame are those of the previous one,
+        overwritten (for a caller that publishes, i.e. serialises, each frame before the next; the
+        node: building a Pose in rclpy costs about as much as publishing it)."""
         self.names = {int(k): v for k, v in names.items() if v}
         # 6di (inertial hybrid) bodies have ids of their own: named separately, published like bodies
         # on mocap/<name>/pose (and as the vehicle), not in mocap/bodies (whose index is the 6d id)
@@ -112,6 +116,25 @@ class MessageBuilder:
         self.publish_markers = publish_markers
         self.marker_names = [str(n) for n in marker_names] if publish_markers else []
         self.twist = TwistFilter(twist_cutoff_hz)
+        self.reuse_poses = reuse_poses
+        self._poses: list[Pose] = []  # the unnamed bodies' poses, by position in mocap/bodies
+        self._stamped: dict[str, PoseStamped] = {}
+
+    def _pose_slot(self, slot: int) -> Pose:
+        """A Pose for the slot-th unnamed body of this frame: a new one, or the reused one."""
+        if not self.reuse_poses:
+            return Pose()
+        while len(self._poses) <= slot:
+            self._poses.append(Pose())
+        return self._poses[slot]
+
+    def _pose_stamped(self, name: str) -> PoseStamped:
+        if not self.reuse_poses:
+            return PoseStamped()
+        msg = self._stamped.get(name)
+        if msg is None:
+            msg = self._stamped[name] = PoseStamped()
+        return msg
 
     def topics(self) -> dict[str, type]:
         """Every topic this builder can produce, with its message type."""
@@ -157,13 +180,13 @@ class MessageBuilder:
             nonlocal vehicle_seen
             topic = body_topic(name)
             if want(topic):
-                msg = PoseStamped()
+                msg = self._pose_stamped(name)
                 pose = _pose(position, quaternion, msg.pose)
                 msg.header.frame_id = self.frame_id
                 msg.header.stamp = stamp
                 out.append((topic, msg))
-            else:
-                pose = _pose(position, quaternion)
+            else:  # not wanted: the Pose only (for mocap/bodies, /tf, the odometry)
+                pose = _pose(position, quaternion, self._pose_stamped(name).pose)
             if publish_tf:
                 transforms.append(self._transform(stamp, name, pose))
             if name == self.vehicle and not vehicle_seen:
@@ -178,7 +201,7 @@ class MessageBuilder:
             name = self.names.get(int(body_ids[k]))
             if name is None:
                 if bodies_wanted:
-                    array.poses.append(_pose(position, quaternion))
+                    array.poses.append(_pose(position, quaternion, self._pose_slot(len(array.poses))))
             else:
                 pose = named(name, position, quaternion, k, (positions, rotations))
                 if bodies_wanted:

@@ -116,7 +116,7 @@ class MocapNode(IntAsFloatNode):
                                       'no mocap/vehicle/odom')
         self.builder = MessageBuilder(names, g('frame_id'), g('vehicle_body'), g('vehicle_child_frame'),
                                       g('twist_cutoff_hz'), g('publish_markers'), g('publish_tf'),
-                                      hybrid_names, [n for n in g('marker_names') if n])
+                                      hybrid_names, [n for n in g('marker_names') if n], reuse_poses=True)
         if g('publish_tf') and not TF_AVAILABLE:
             self.get_logger().info('tf2_msgs is not installed: no /tf (poses are on mocap/<name>/pose)')
         self.stamp_source = g('stamp_source')

@@ -71,15 +71,17 @@ def test_6di_hybrid_bodies_are_published_by_their_own_names_and_can_be_the_vehic
 
 
 def _frames(count: int) -> list:
-    """A vehicle (id 0) and a named body (id 5) moving, one unnamed body, markers."""
+    """A vehicle (id 0) and a named body (id 5) moving, two unnamed bodies, markers; bodies that
+    are untracked in some frames (the reused poses change places in mocap/bodies)."""
     out = []
     for k in range(count):
         a = 0.1 * k
         rz = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
         out.append(parse_frame(format_frame(
-            k, 10.0 + k / 100, bodies=[(0, 1.0, np.array([0.01 * k, 0.0, 0.2]), rz),
-                                       (2, 1.0, np.array([1.0, 2.0, 0.1]), np.eye(3)),
-                                       (5, 0.9, np.array([-1.0, 0.0, 0.5]), rz.T)],
+            k, 10.0 + k / 100, bodies=[(0, 1.0 if k % 4 != 3 else -1.0, np.array([0.01 * k, 0.0, 0.2]), rz),
+                                       (2, 1.0 if k % 2 else -1.0, np.array([1.0, 2.0, 0.1]), np.eye(3)),
+                                       (4, 0.8, np.array([0.5, 0.5, 0.1 * k]), rz),
+                                       (5, 0.9 if k % 3 else -1.0, np.array([-1.0, 0.0, 0.5]), rz.T)],
             markers=[(3, 1.0, np.array([0.1, 0.2, 0.3]))])))
     return out
 
@@ -88,10 +90,11 @@ def _frames(count: int) -> list:
 @given(st.lists(st.sets(st.sampled_from(sorted(MessageBuilder({0: 'chair', 5: 'hand'}, vehicle='chair')
                                                 .topics()))), min_size=8, max_size=8))
 def test_topics_left_out_change_no_message_of_the_others(wanted_per_frame):
-    """The node builds only the topics with subscribers: what it does build equals the full build,
-    also for the vehicle odometry after frames in which nobody wanted it (the twist filter steps)."""
+    """The node builds only the topics with subscribers, into reused Pose objects: what it does build
+    equals the full build, also for the vehicle odometry after frames in which nobody wanted it (the
+    twist filter steps) and for bodies that were untracked or unwanted in the frame before."""
     full = MessageBuilder({0: 'chair', 5: 'hand'}, vehicle='chair')
-    part = MessageBuilder({0: 'chair', 5: 'hand'}, vehicle='chair')
+    part = MessageBuilder({0: 'chair', 5: 'hand'}, vehicle='chair', reuse_poses=True)  # as the node
     for k, (frame, wanted) in enumerate(zip(_frames(8), wanted_per_frame, strict=True)):
         everything = full.build_frame(k / 100, frame)
         some = part.build_frame(k / 100, frame, wanted)
