@@ -27,6 +27,7 @@ from mecanum_kinematics.ros_start import (
 from mocap_bridge.dtrack import parse_frame, warm_up
 from mocap_bridge.messages import MARKER_NAMES_TOPIC, TF_AVAILABLE, MessageBuilder
 from mocap_bridge.sources import (
+    MAX_DATAGRAM,
     DTrackLogWriter,
     LogReadResult,
     UdpSource,
@@ -36,7 +37,6 @@ from mocap_bridge.sources import (
 )
 from mocap_bridge.timing import ClockOffset, GapCounter, RunningStats
 
-MAX_DATAGRAM = 65_535
 RUNTIME_PARAMETERS = ('stamp_source', 'twist_cutoff_hz')
 
 
