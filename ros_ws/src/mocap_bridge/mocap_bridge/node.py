@@ -27,6 +27,7 @@ from mecanum_kinematics.ros_start import (
 from mocap_bridge.dtrack import parse_frame, warm_up
 from mocap_bridge.messages import MARKER_NAMES_TOPIC, TF_AVAILABLE, MessageBuilder
 from mocap_bridge.sources import (
+    MAX_DATAGRAM,
     DTrackLogWriter,
     LogReadResult,
     UdpSource,
@@ -36,7 +37,6 @@ from mocap_bridge.sources import (
 )
 from mocap_bridge.timing import ClockOffset, GapCounter, RunningStats
 
-MAX_DATAGRAM = 65_535
 RUNTIME_PARAMETERS = ('stamp_source', 'twist_cutoff_hz')
 
 
@@ -116,7 +116,7 @@ class MocapNode(IntAsFloatNode):
                                       'no mocap/vehicle/odom')
         self.builder = MessageBuilder(names, g('frame_id'), g('vehicle_body'), g('vehicle_child_frame'),
                                       g('twist_cutoff_hz'), g('publish_markers'), g('publish_tf'),
-                                      hybrid_names, [n for n in g('marker_names') if n])
+                                      hybrid_names, [n for n in g('marker_names') if n], reuse_poses=True)
         if g('publish_tf') and not TF_AVAILABLE:
             self.get_logger().info('tf2_msgs is not installed: no /tf (poses are on mocap/<name>/pose)')
         self.stamp_source = g('stamp_source')
@@ -245,11 +245,16 @@ class MocapNode(IntAsFloatNode):
         with self._lock:
             missed = self.gaps.update(frame.frame_number)
             stamp = self.offset.stamp(frame.timestamp, receive_time, self.stamp_source == 'dtrack')
-            messages = self.builder.build_frame(stamp, frame)
         if missed:
             self.get_logger().warning(f'{missed} DTrack frame(s) missed before {frame.frame_number}',
                                       throttle_duration_sec=5.0)
         try:
+            # only the messages someone receives are built and published (a publish without a matched
+            # subscriber reaches nobody; rcl's count is that same DDS match); the stats count every frame
+            wanted = {topic for topic, publisher in self.publishers_.items()
+                      if publisher.get_subscription_count()}
+            with self._lock:
+                messages = self.builder.build_frame(stamp, frame, wanted)
             for topic, msg in messages:
                 self.publishers_[topic].publish(msg)
         except RCLError:

@@ -2,7 +2,8 @@
 
 import pytest
 
-from mocap_bridge.to_bag import NODE_DEFAULTS, load_names, main, node_parameters
+from mocap_bridge.params_file import load_names
+from mocap_bridge.to_bag import NODE_DEFAULTS, main, node_parameters
 
 
 def test_names_and_node_parameters_from_a_params_yaml_flat_yaml_and_comma_list(tmp_path):
