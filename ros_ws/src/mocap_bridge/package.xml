@@ -13,9 +13,8 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>mecanum_ros_common</exec_depend>
+  <exec_depend>mecanum_ros_common</exec_depend>  <!-- bag writer, jit (the numba shim) -->
   <exec_depend>mecanum_kinematics</exec_depend>  <!-- the shared start path (ros_start) -->
-  <exec_depend>mecanum_ros_common</exec_depend>  <!-- jit: the numba shim -->
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
