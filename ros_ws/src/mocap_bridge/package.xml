@@ -14,7 +14,7 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>mecanum_bringup</exec_depend>
-  <exec_depend>mecanum_kinematics</exec_depend>  <!-- the shared start path (ros_start) -->
+  <exec_depend>mecanum_ros_common</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>

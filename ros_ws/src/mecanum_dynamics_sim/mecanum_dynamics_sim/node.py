@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,26 +20,18 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker
 
-from mecanum_kinematics import PARAMETER_RANGES, Range, WheelOdometry, check_ranges
-from mecanum_kinematics.joint_commands import pick_joints
-
-# Shared with the kinematics node: parameter descriptors, the start and shutdown path, odom and TF.
-from mecanum_kinematics.node import JOINT_NAMES
-from mecanum_kinematics.ros_odometry import OdometryPublisher, odometry_message
-from mecanum_kinematics.ros_parameters import (
-    check_wheel_and_odometry_parameters,
-    ranged_descriptor,
-    start_values,
-)
-from mecanum_kinematics.ros_parameters import parameter_descriptor as describe
-from mecanum_kinematics.ros_start import (
+from mecanum_kinematics import PARAMETER_RANGES, MecanumGeometry, Range, WheelOdometry
+from mecanum_kinematics.joint_commands import MAX_COMMAND_SPEED, pick_joints
+from mecanum_kinematics.odometry import ODOMETRY_PARAMETERS
+from mecanum_ros_common.odometry_msgs import OdometryPublisher, odometry_message
+from mecanum_ros_common.parameter_spec import ParameterSpec, non_negative, replaced
+from mecanum_ros_common.parameters import declare_parameters
+from mecanum_ros_common.start import (
     IntAsFloatNode,
     construct_or_exit,
     init_or_exit,
@@ -54,9 +46,6 @@ from .params import VehicleParams
 from .state import VehicleState
 
 THROTTLE_S = 5.0
-RUNTIME_PARAMETERS = ('publish_rate', 'real_time_factor', 'cmd_timeout', 'max_command_speed',
-                      'max_command_effort', 'publish_tf', 'pid_kp', 'pid_ki', 'pid_kd',
-                      'path_length', 'odom_frame_id', 'base_frame_id')
 MAX_CHUNKS_PER_TICK = 50  # publish periods simulated per timer call at most (stays responsive)
 TICK_BUDGET_S = 0.25  # wall time one tick may simulate for: signals and commands are served between
 MIN_TICK_S = 1e-4  # the fastest timer (real_time_factor 0 or a large one): the pending time catches up
@@ -84,6 +73,49 @@ SIM_RANGES: dict[str, Range] = {
 }
 
 
+def _sim_spec(name: str, default: object, text: str, read_only: bool = False) -> ParameterSpec:
+    return ParameterSpec(name, default, text, SIM_RANGES.get(name), read_only)
+
+
+_VENDOR = PidGains.from_vendor()
+# Every parameter of sim_node: declared, checked at start and on update, and the README's table.
+SIM_PARAMETERS: list[ParameterSpec] = [
+    ParameterSpec('model', 'suggested', f'dynamics model: {", ".join(sorted(MODELS))}', read_only=True),
+    _sim_spec('physics_rate', 1000.0, 'RK4 steps per simulated second (Hz)', read_only=True),
+    _sim_spec('control_rate', 100.0, 'speed PID rate (Hz), 10 ms as on the Nexus board; physics_rate '
+              'must be a multiple', read_only=True),
+    _sim_spec('publish_rate', 50.0, 'odom/joint_states/ground_truth/clock rate (Hz of simulated time)'),
+    _sim_spec('real_time_factor', 1.0, 'simulated s per wall s; 0: as fast as possible'),
+    *MecanumGeometry.parameter_specs(),
+    _sim_spec('m0', 20.0, 'chassis mass (kg), Table 4.2; inertias from the thesis\'s formulas',
+              read_only=True),
+    _sim_spec('m1', 0.3, 'mass of one wheel (kg), Table 4.2', read_only=True),
+    _sim_spec('max_wheel_torque', 0.9, 'motor driver current limit as wheel moment (N m)', read_only=True),
+    _sim_spec('initial_x', 0.0, 'initial x of C (m) in odom; the encoder odometry starts there too',
+              read_only=True),
+    _sim_spec('initial_y', 0.0, 'initial y of C (m) in odom', read_only=True),
+    _sim_spec('initial_yaw', 0.0, 'initial heading (rad)', read_only=True),
+    _sim_spec('cmd_timeout', 0.5, 'no valid wheel command for this long (s, wall clock): speed targets '
+              'zero, the PIDs brake to standstill'),
+    _sim_spec('max_command_speed', MAX_COMMAND_SPEED, 'wheel_commands beyond this (rad/s) are rejected; '
+              'within it the PIDs clamp to the motor\'s 120 rpm'),
+    _sim_spec('max_command_effort', 5.0, 'wheel_efforts beyond this (N m) are rejected'),
+    _sim_spec('pid_kp', _VENDOR.kp, 'speed PID kp (duty per rad/s); vendor Kc 0.31'),
+    _sim_spec('pid_ki', _VENDOR.ki, 'speed PID ki (duty per rad); vendor TauI 0.01 s'),
+    _sim_spec('pid_kd', _VENDOR.kd, 'speed PID kd (duty s per rad); vendor TauD 0'),
+    ParameterSpec('encoder_counts_per_rev', 768, 'encoder counts per wheel turn for odom and joint_states '
+                  '(12 CPR x 64:1); 0: exact angles', read_only=True, check=non_negative),
+    *replaced([spec for spec in ODOMETRY_PARAMETERS if 'covariance' not in spec.name],
+              wheel_joint_names={'read_only': True},
+              odom_frame_id={'description': 'parent frame of odom, ground_truth, path, marker'},
+              base_frame_id={'description': 'child frame (at the centre of mass C)'}),
+    ParameterSpec('publish_clock', True, 'publish the simulated time on /clock (off for all but one of '
+                  'several simulated vehicles)', read_only=True),
+    ParameterSpec('path_length', 2000, 'poses kept in the path (0: no path)', check=non_negative),
+]
+RUNTIME_PARAMETERS = [spec.name for spec in SIM_PARAMETERS if not spec.read_only]
+
+
 def stamp_of(seconds: float) -> Time:
     whole = math.floor(seconds)
     nanoseconds = min(round((seconds - whole) * 1e9), 999_999_999)
@@ -104,51 +136,8 @@ class SimNode(IntAsFloatNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('sim_node', **kwargs)
-        vendor = PidGains.from_vendor()
-        declare = self.declare_parameter
-
-        def ranged(name: str, default: float | list[float], text: str, read_only: bool = False) -> None:
-            declare(name, default, ranged_descriptor(name, text, read_only, SIM_RANGES))
-
-        declare('model', 'suggested', describe(f'dynamics model: {", ".join(sorted(MODELS))}',
-                                                  read_only=True))
-        ranged('physics_rate', 1000.0, 'RK4 steps per simulated second (Hz)', read_only=True)
-        ranged('control_rate', 100.0, 'speed PID rate (Hz), 10 ms as on the Nexus board; '
-               'physics_rate must be a multiple', read_only=True)
-        ranged('publish_rate', 50.0, 'odom/joint_states/ground_truth/clock rate (Hz of simulated time)')
-        ranged('real_time_factor', 1.0, 'simulated s per wall s; 0: as fast as possible')
-        ranged('wheel_radius', 0.05, 'wheel radius R (m), Table 4.2', read_only=True)
-        ranged('half_track', 0.18, 'l: centre of mass to each wheel plane (m)', read_only=True)
-        ranged('rho_front', 0.2, 'rho2: centre of mass to the front axle (m)', read_only=True)
-        ranged('rho_rear', 0.2, 'rho1: centre of mass to the rear axle (m)', read_only=True)
-        ranged('roller_angles', [math.pi / 4] * 4,
-               'delta1..delta4 (rad): roller axis to wheel axle, FL FR RL RR', read_only=True)
-        ranged('m0', 20.0, 'chassis mass (kg), Table 4.2', read_only=True)
-        ranged('m1', 0.3, 'mass of one wheel (kg), Table 4.2', read_only=True)
-        ranged('max_wheel_torque', 0.9, 'motor driver current limit as wheel moment (N m)', read_only=True)
-        ranged('initial_x', 0.0, 'initial x of C (m) in odom', read_only=True)
-        ranged('initial_y', 0.0, 'initial y of C (m) in odom', read_only=True)
-        ranged('initial_yaw', 0.0, 'initial heading (rad)', read_only=True)
-        ranged('cmd_timeout', 0.5, 'no wheel command for this long (s): wheels to zero')
-        ranged('max_command_speed', 50.0, 'wheel_commands beyond this (rad/s) are rejected')
-        ranged('max_command_effort', 5.0, 'wheel_efforts beyond this (N m) are rejected')
-        ranged('pid_kp', vendor.kp, 'speed PID kp (duty per rad/s); vendor Kc 0.31')
-        ranged('pid_ki', vendor.ki, 'speed PID ki (duty per rad); vendor TauI 0.01 s')
-        ranged('pid_kd', vendor.kd, 'speed PID kd (duty s per rad); vendor TauD 0')
-        declare('encoder_counts_per_rev', 768, describe(
-            'encoder counts per wheel turn for odom and joint_states (12 CPR x 64:1); 0: exact angles',
-            read_only=True))
-        declare('wheel_joint_names', JOINT_NAMES, describe('joint names FL, FR, RL, RR', read_only=True))
-        declare('odom_frame_id', 'odom', describe('parent frame of odom, ground_truth, path, marker'))
-        declare('base_frame_id', 'base_link', describe('child frame (at the centre of mass C)'))
-        declare('publish_tf', True, describe('odom -> base_link on /tf (where tf2_msgs exists)'))
-        declare('publish_clock', True, describe(
-            'publish the simulated time on /clock (off for all but one of several simulated vehicles)',
-            read_only=True))
-        declare('path_length', 2000, describe('poses kept in the path (0: no path)'))
-
-        get = lambda name: self.get_parameter(name).value  # noqa: E731
-        check_ranges(start_values(self), SIM_RANGES)  # before any model is built on them
+        values = declare_parameters(self, SIM_PARAMETERS, self._apply_updates)
+        get = values.__getitem__
         self.vehicle = VehicleParams(
             m0=get('m0'), m1=get('m1'), rho_front=get('rho_front'), rho_rear=get('rho_rear'),
             half_track=get('half_track'), wheel_radius=get('wheel_radius'),
@@ -162,15 +151,12 @@ class SimNode(IntAsFloatNode):
             gains=PidGains(get('pid_kp'), get('pid_ki'), get('pid_kd')),
             initial_state=VehicleState(x=get('initial_x'), y=get('initial_y'), psi=get('initial_yaw')))
         self.joint_names = list(get('wheel_joint_names'))
-        check_wheel_and_odometry_parameters({'wheel_joint_names': self.joint_names})
         counts = int(get('encoder_counts_per_rev'))
         self._encoder_step = 2.0 * math.pi / counts if counts > 0 else 0.0
         self.odometry = WheelOdometry(self.vehicle.geometry)
         self.odometry.reset(get('initial_x'), get('initial_y'), get('initial_yaw'))
         self.counters = Counters()
         self._cached = {name: get(name) for name in RUNTIME_PARAMETERS}
-        self._check_updates(start_values(self))
-        self.add_on_set_parameters_callback(self._validate_parameters)
 
         self._last_command_wall: float | None = None
         self._timed_out = True
@@ -204,34 +190,15 @@ class SimNode(IntAsFloatNode):
         factor = self._cached['real_time_factor']
         return min(max(period / factor, MIN_TICK_S), MAX_TICK_S) if factor > 0.0 else MIN_TICK_S
 
-    def _check_updates(self, updates: dict[str, object]) -> PidGains | None:
-        """The new PID gains if any change; ValueError naming the first invalid value."""
-        check_ranges(updates, SIM_RANGES)
-        gains = None
-        if any(name in updates for name in ('pid_kp', 'pid_ki', 'pid_kd')):
-            values = [updates.get(name, self._cached[name]) for name in ('pid_kp', 'pid_ki', 'pid_kd')]
-            if not all(isinstance(v, float) for v in values):
-                raise ValueError('PID gains must be floats')
-            gains = PidGains(*values)
-        if 'path_length' in updates and not (isinstance(updates['path_length'], int)
-                                             and updates['path_length'] >= 0):
-            raise ValueError('path_length must be an integer >= 0')
-        return gains
-
-    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        updates = {p.name: p.value for p in parameters}
-        try:
-            gains = self._check_updates(updates)
-        except (ValueError, TypeError) as error:
-            self.get_logger().warning(f'parameter update refused: {error}')
-            return SetParametersResult(successful=False, reason=str(error))
-        self._cached.update({k: v for k, v in updates.items() if k in self._cached})
-        if gains is not None:
-            self.drive.pid.set_gains(gains)
+    def _apply_updates(self, updates: Mapping[str, object]) -> None:
+        """A valid update takes effect at once: new PID gains, a new tick period."""
+        cached = {**self._cached, **{k: v for k, v in updates.items() if k in self._cached}}
+        if any(name in updates for name in ('pid_kp', 'pid_ki', 'pid_kd')):  # refused before any change
+            self.drive.pid.set_gains(PidGains(*(cached[n] for n in ('pid_kp', 'pid_ki', 'pid_kd'))))
+        self._cached = cached
         if 'publish_rate' in updates or 'real_time_factor' in updates:
             self._timer.cancel()
             self._timer = self.create_timer(self._tick_period(), self._on_tick)
-        return SetParametersResult(successful=True)
 
     # --- commands ---------------------------------------------------------------------------
     def _reject(self, kind: str, reason: str) -> None:

@@ -18,7 +18,7 @@ from visualization_msgs.msg import Marker
 
 from mecanum_dynamics_sim.motor import MotorParams
 from mecanum_kinematics import MecanumGeometry
-from mecanum_kinematics.node import JOINT_NAMES
+from mecanum_kinematics.joint_commands import JOINT_NAMES
 
 pytestmark = pytest.mark.ros
 

@@ -14,11 +14,15 @@ set is in the signs of (3.78)-(3.88), not in delta: all four angles are pi/4 for
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
 from typing import Final
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from mecanum_ros_common.parameter_spec import ParameterSpec
+from mecanum_ros_common.ranges import Range
 
 WHEEL_NAMES: Final = ('front_left', 'front_right', 'rear_left', 'rear_right')
 
@@ -75,6 +79,24 @@ def _validated_length(name: str, value: float, *, allow_zero: bool = False) -> f
     return number
 
 
+# The parameters of every node that has the geometry: bounds that keep the inverse kinematics finite
+# (R >= 5 mm, roller angles 5..175 deg), and what each one is in the thesis's notation.
+GEOMETRY_RANGES: Final[dict[str, Range]] = {
+    'wheel_radius': Range(0.005, 1.0, 'm'),
+    'half_track': Range(0.005, 5.0, 'm'),
+    'rho_front': Range(0.0, 5.0, 'm'),
+    'rho_rear': Range(0.0, 5.0, 'm'),
+    'roller_angles': Range(math.radians(5.0), math.radians(175.0), 'rad', per_element=True),
+}
+GEOMETRY_DESCRIPTIONS: Final[dict[str, str]] = {
+    'wheel_radius': 'wheel radius R (m), Table 4.2',
+    'half_track': 'l: centre of mass to each wheel plane (m)',
+    'rho_front': 'rho2: centre of mass to the front axle (m)',
+    'rho_rear': 'rho1: centre of mass to the rear axle (m)',
+    'roller_angles': 'delta1..delta4 (rad): roller axis to wheel axle, FL FR RL RR',
+}
+
+
 @dataclass(frozen=True)
 class MecanumGeometry:
     """Geometry of the four-wheeled Mecanum vehicle; defaults are Table 4.2 (Nexus 10011 thesis platform).
@@ -112,6 +134,20 @@ class MecanumGeometry:
         jacobian = self._constraint_matrix()
         set_field(self, '_jacobian', jacobian)
         set_field(self, '_pinv', np.linalg.pinv(jacobian))
+
+    @classmethod
+    def parameter_specs(cls) -> list[ParameterSpec]:
+        """The geometry parameters of a node, defaults from this class; read-only in every node, so
+        the commands of one node and the physics or odometry of another never disagree."""
+        return [ParameterSpec(f.name, list(f.default) if isinstance(f.default, tuple) else f.default,
+                              GEOMETRY_DESCRIPTIONS[f.name], GEOMETRY_RANGES[f.name], read_only=True)
+                for f in fields(cls) if f.init]
+
+    @classmethod
+    def from_parameters(cls, values: Mapping[str, object]) -> MecanumGeometry:
+        """The geometry of a node's parameter values (other names are ignored)."""
+        return cls(**{name: tuple(v) if name == 'roller_angles' else v
+                      for name, v in values.items() if name in GEOMETRY_RANGES})
 
     @property
     def contact_points(self) -> NDArray[np.float64]:

@@ -13,6 +13,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+JOINT_NAMES = [  # FL, FR, RL, RR: the default wheel_joint_names of every node
+    'front_left_wheel_joint',
+    'front_right_wheel_joint',
+    'rear_left_wheel_joint',
+    'rear_right_wheel_joint',
+]
 # rad/s: a wheel command beyond this is nonsense (4x the Nexus motors' 120 rpm), not a fast wish;
 # the default of sim_node's and driver_node's ``max_command_speed``
 MAX_COMMAND_SPEED = 50.0

@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .geometry import MecanumGeometry
+from mecanum_ros_common.ranges import Range
+
+from .geometry import GEOMETRY_RANGES, MecanumGeometry
 
 
 def limit_wheel_speeds(speeds: ArrayLike, max_speed: float) -> NDArray[np.float64]:
@@ -58,34 +59,10 @@ def limit_body_acceleration(
     return now + scale * change
 
 
-@dataclass(frozen=True)
-class Range:
-    """The physical range of a parameter, both ends included; a list is checked value by value."""
-
-    low: float
-    high: float
-    unit: str
-    per_element: bool = False
-
-    def check(self, name: str, value: object) -> None:
-        """ValueError naming ``name`` unless ``value`` (each element of a list) is a finite number
-        within the range."""
-        values = list(value) if self.per_element and not isinstance(value, str) else [value]
-        for v in values:
-            if not (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                    and self.low <= v <= self.high):
-                raise ValueError(
-                    f'{name} must lie in [{self.low:g}, {self.high:g}] {self.unit}, got {value!r}')
-
-
-# One rule per parameter, for the start values and run-time updates of every node that has it: each
-# bound keeps the inverse kinematics finite (R >= 5 mm, roller angles 5..175 deg) and the timers sane.
+# One rule per parameter, for the start values and run-time updates of every node that has it: the
+# geometry's, and bounds that keep the timers and limits sane.
 PARAMETER_RANGES: dict[str, Range] = {
-    'wheel_radius': Range(0.005, 1.0, 'm'),
-    'half_track': Range(0.005, 5.0, 'm'),
-    'rho_front': Range(0.0, 5.0, 'm'),
-    'rho_rear': Range(0.0, 5.0, 'm'),
-    'roller_angles': Range(math.radians(5.0), math.radians(175.0), 'rad', per_element=True),
+    **GEOMETRY_RANGES,
     'max_wheel_speed': Range(0.1, 200.0, 'rad/s'),
     'max_linear_accel': Range(0.0, 50.0, 'm/s^2 (0: no limit)'),
     'max_angular_accel': Range(0.0, 100.0, 'rad/s^2 (0: no limit)'),

@@ -7,45 +7,59 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from .geometry import MecanumGeometry
-from .limits import check_ranges, wheel_command
-from .odometry import OdometryState, WheelOdometry
-from .ros_odometry import OdometryPublisher, odometry_message
-from .ros_parameters import (
-    check_wheel_and_odometry_parameters,
-    geometry_from_parameters,
-    parameter_descriptor,
-    ranged_descriptor,
-    start_values,
-)
-
-# The shared start path, also imported from here by the other nodes.
-from .ros_start import (  # noqa: F401
+from mecanum_ros_common.odometry_msgs import OdometryPublisher, odometry_message
+from mecanum_ros_common.parameter_spec import ParameterSpec
+from mecanum_ros_common.parameters import declare_parameters
+from mecanum_ros_common.start import (
     IntAsFloatNode,
     NodeT,
     construct_or_exit,
     init_or_exit,
     run_until_shutdown,
-    warn_unknown_parameters,
 )
 
-JOINT_NAMES = [
-    'front_left_wheel_joint',
-    'front_right_wheel_joint',
-    'rear_left_wheel_joint',
-    'rear_right_wheel_joint',
+from .geometry import GEOMETRY_RANGES, MecanumGeometry
+from .limits import PARAMETER_RANGES, wheel_command
+from .odometry import ODOMETRY_PARAMETERS, OdometryState, WheelOdometry
+
+R = PARAMETER_RANGES
+# Every parameter of kinematics_node: declared, checked at start and on update, and the README's table.
+KINEMATICS_PARAMETERS: list[ParameterSpec] = [
+    *MecanumGeometry.parameter_specs(),
+    ParameterSpec('max_wheel_speed', 4.0 * math.pi, 'wheel speed limit (rad/s); all wheels are scaled by '
+                  'one factor, so the direction is kept. 120 rpm, Table 4.2', R['max_wheel_speed']),
+    ParameterSpec('max_linear_accel', 1.0, 'body acceleration limit (m/s^2) of the ramp towards the '
+                  'commanded twist', R['max_linear_accel']),
+    ParameterSpec('max_angular_accel', 3.0, 'yaw acceleration limit (rad/s^2)', R['max_angular_accel']),
+    ParameterSpec('max_command_linear', 5.0, 'cmd_vel above this speed (m/s) is rejected as absurd '
+                  '(wheels get zero)', R['max_command_linear']),
+    ParameterSpec('max_command_angular', 10.0, 'cmd_vel above this yaw rate (rad/s) is rejected as absurd',
+                  R['max_command_angular']),
+    ParameterSpec('cmd_timeout', 0.5, 'no cmd_vel for this long (s): wheels to zero at once (no ramp: a '
+                  'lost command stream is a fault)', R['cmd_timeout']),
+    ParameterSpec('publish_rate', 50.0, 'wheel_commands rate (Hz), also sent on each cmd_vel',
+                  R['publish_rate']),
+    ParameterSpec('cmd_vel_stamped', False, 'subscribe geometry_msgs/TwistStamped instead of Twist',
+                  read_only=True),
+    ParameterSpec('use_command_stamp', False, 'TwistStamped only: a command whose header.stamp is older '
+                  'than cmd_timeout is stale and stops the wheels (off: the clocks of two hosts differ; '
+                  'a zero stamp counts as now)'),
+    ParameterSpec('publish_odom', True, 'integrate joint_states into odom (off when another node, e.g. '
+                  'sim_node, publishes odom: no joint_states subscription, no odom/TF publisher)',
+                  read_only=True),
+    *ODOMETRY_PARAMETERS,
 ]
+CACHED_PARAMETERS = [spec.name for spec in KINEMATICS_PARAMETERS if spec.name not in GEOMETRY_RANGES]
 THROTTLE_S = 5.0
 # The command timeout is judged this often whatever publish_rate is (at 0.1 Hz it came 7 s late).
 WATCHDOG_PERIOD_S = 0.02
@@ -68,45 +82,9 @@ class KinematicsNode(IntAsFloatNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('kinematics_node', **kwargs)
-        declare = self.declare_parameter
-        ranged = ranged_descriptor
-        declare('wheel_radius', 0.05, ranged('wheel_radius', 'wheel radius R (m), Table 4.2'))
-        declare('half_track', 0.18, ranged('half_track', 'l: centre of mass to each wheel plane (m)'))
-        declare('rho_front', 0.2, ranged('rho_front', 'rho2: centre of mass to the front axle (m)'))
-        declare('rho_rear', 0.2, ranged('rho_rear', 'rho1: centre of mass to the rear axle (m)'))
-        declare('roller_angles', [math.pi / 4] * 4,
-                ranged('roller_angles', 'delta1..delta4 (rad): roller axis to wheel axle, FL FR RL RR'))
-        declare('max_wheel_speed', 4.0 * math.pi,
-                ranged('max_wheel_speed', 'wheel speed limit (rad/s); all wheels are scaled by one '
-                       'factor. 120 rpm, Table 4.2'))
-        declare('max_linear_accel', 1.0, ranged('max_linear_accel', 'body acceleration limit (m/s^2)'))
-        declare('max_angular_accel', 3.0, ranged('max_angular_accel', 'yaw acceleration limit (rad/s^2)'))
-        declare('max_command_linear', 5.0,
-                ranged('max_command_linear', 'cmd_vel above this speed (m/s) is rejected as absurd'))
-        declare('max_command_angular', 10.0,
-                ranged('max_command_angular', 'cmd_vel above this yaw rate (rad/s) is rejected as absurd'))
-        declare('cmd_timeout', 0.5, ranged('cmd_timeout', 'no cmd_vel for this long (s): wheels to zero'))
-        declare('publish_rate', 50.0,
-                ranged('publish_rate', 'wheel_commands rate (Hz), also sent on each cmd_vel'))
-        declare('cmd_vel_stamped', False,
-                parameter_descriptor('subscribe geometry_msgs/TwistStamped instead of Twist', read_only=True))
-        declare('use_command_stamp', False, parameter_descriptor(
-            'TwistStamped only: a command whose header.stamp is older than cmd_timeout is stale and '
-            'stops the wheels (off: the clocks of two hosts differ; a zero stamp counts as now)'))
-        declare('wheel_joint_names', JOINT_NAMES, parameter_descriptor('joint names FL, FR, RL, RR'))
-        declare('odom_frame_id', 'odom', parameter_descriptor('parent frame of odom'))
-        declare('base_frame_id', 'base_link', parameter_descriptor('child frame of odom; twist is in it'))
-        declare('publish_odom', True, parameter_descriptor(
-            'integrate joint_states into odom (off when another node, e.g. sim_node, publishes odom)',
-            read_only=True))
-        declare('publish_tf', True, parameter_descriptor('odom -> base_link on /tf (where tf2_msgs exists)'))
-        declare('pose_covariance_diagonal', [0.001, 0.001, 1e6, 1e6, 1e6, 0.01],
-                parameter_descriptor('x y z roll pitch yaw variances of odom pose'))
-        declare('twist_covariance_diagonal', [0.001, 0.001, 1e6, 1e6, 1e6, 0.01],
-                parameter_descriptor('vx vy vz wx wy wz variances of odom twist'))
-
+        values = declare_parameters(self, KINEMATICS_PARAMETERS, self._apply_updates)
         self.counters = Counters()
-        self.geometry = geometry_from_parameters(self, {})
+        self.geometry = MecanumGeometry.from_parameters(values)
         self.odometry = WheelOdometry(self.geometry)
         self._target = np.zeros(3)  # body twist asked for by the last valid command
         self._current = np.zeros(3)  # body twist of the last wheel command sent
@@ -114,10 +92,7 @@ class KinematicsNode(IntAsFloatNode):
         self._last_publish_time = None
         self._last_watchdog_wall = time.monotonic()
         self._timed_out = True
-        self._check_updates(start_values(self))
-        self._cached = {}
-        self._cache_parameters()
-        self.add_on_set_parameters_callback(self._validate_parameters)
+        self._cached = {name: values[name] for name in CACHED_PARAMETERS}
 
         self.wheel_pub = self.create_publisher(JointState, 'wheel_commands', 10)
         self.odom = None
@@ -136,37 +111,12 @@ class KinematicsNode(IntAsFloatNode):
         self.get_logger().info(f'ready: {self.geometry}')
 
     # --- parameters -------------------------------------------------------------------------
-    def _cache_parameters(self) -> None:
-        for name in ('max_wheel_speed', 'max_linear_accel', 'max_angular_accel', 'max_command_linear',
-                     'max_command_angular', 'cmd_timeout', 'publish_rate', 'cmd_vel_stamped',
-                     'use_command_stamp', 'wheel_joint_names', 'odom_frame_id', 'base_frame_id',
-                     'publish_odom', 'publish_tf',
-                     'pose_covariance_diagonal', 'twist_covariance_diagonal'):
-            self._cached[name] = self.get_parameter(name).value
-
-    def _check_updates(self, updates: dict[str, object]) -> MecanumGeometry:
-        """The geometry with ``updates`` applied; ValueError naming the first invalid value."""
-        geometry = geometry_from_parameters(self, updates)
-        check_ranges(updates)  # bounded rates and limits: no timer of 1e300 s, no NaN wheel command
-        check_wheel_and_odometry_parameters(updates)
-        return geometry
-
-    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        updates = {p.name: p.value for p in parameters}
-        try:
-            geometry = self._check_updates(updates)
-        except (ValueError, TypeError) as error:
-            self.get_logger().warning(f'parameter update refused: {error}')
-            return SetParametersResult(successful=False, reason=str(error))
-        # Valid: apply now (the callback runs right before the values are stored).
+    def _apply_updates(self, updates: Mapping[str, object]) -> None:
+        """A valid update takes effect at once (the geometry is read-only: fixed at start)."""
         self._cached.update({k: v for k, v in updates.items() if k in self._cached})
-        if geometry != self.geometry:
-            self.geometry = geometry
-            self.odometry.geometry = geometry
         if 'publish_rate' in updates:
             self._timer.cancel()
             self._timer = self.create_timer(1.0 / updates['publish_rate'], self._publish_wheels)
-        return SetParametersResult(successful=True)
 
     # --- commands ---------------------------------------------------------------------------
     def _reject(self, reason: str) -> None:

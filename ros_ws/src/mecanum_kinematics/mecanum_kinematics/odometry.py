@@ -8,7 +8,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mecanum_ros_common.parameter_spec import ParameterSpec, distinct_names, variances
+
 from .geometry import MecanumGeometry
+from .joint_commands import JOINT_NAMES
 
 
 def se2_exp(dx: float, dy: float, dtheta: float) -> tuple[float, float]:
@@ -95,3 +98,18 @@ class WheelOdometry:
         )
         self._last_positions, self._last_stamp = wheels, stamp
         return self.state
+
+
+ODOM_VARIANCES = [0.001, 0.001, 1e6, 1e6, 1e6, 0.01]  # x/vx and y/vy known well, z roll pitch unknown
+# The parameters of every node publishing odom (kinematics_node, sim_node, driver_node).
+ODOMETRY_PARAMETERS: list[ParameterSpec] = [
+    ParameterSpec('wheel_joint_names', JOINT_NAMES, 'joint names FL, FR, RL, RR; 4 distinct names',
+                  check=distinct_names(4)),
+    ParameterSpec('odom_frame_id', 'odom', 'parent frame of odom'),
+    ParameterSpec('base_frame_id', 'base_link', 'child frame of odom; twist is in it'),
+    ParameterSpec('publish_tf', True, 'odom -> base_link on /tf (where tf2_msgs exists)'),
+    ParameterSpec('pose_covariance_diagonal', ODOM_VARIANCES, 'x y z roll pitch yaw variances of odom pose',
+                  check=variances(6)),
+    ParameterSpec('twist_covariance_diagonal', ODOM_VARIANCES, 'vx vy vz wx wy wz variances of odom twist',
+                  check=variances(6)),
+]

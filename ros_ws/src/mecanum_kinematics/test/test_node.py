@@ -18,7 +18,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from mecanum_kinematics import MecanumGeometry
-from mecanum_kinematics.node import JOINT_NAMES
+from mecanum_kinematics.joint_commands import JOINT_NAMES
 
 pytestmark = pytest.mark.ros
 
@@ -171,12 +171,16 @@ def test_invalid_parameter_updates_are_refused(processes, ros_probe):
         result = set_parameter(ros_probe, '/params/kinematics_node', name, value)
         assert not result.successful, (name, value)
         assert name in result.reason
-    result = set_parameter(ros_probe, '/params/kinematics_node', 'wheel_radius', 0.1)
+    # the geometry is read-only in every node: the simulator's physics never disagree with it
+    for name in ('wheel_radius', 'half_track', 'rho_front', 'rho_rear'):
+        result = set_parameter(ros_probe, '/params/kinematics_node', name, 0.1)
+        assert not result.successful and name in result.reason, (name, result.reason)
+    result = set_parameter(ros_probe, '/params/kinematics_node', 'max_wheel_speed', 11.0)
     assert result.successful
     pub = ros_probe.node.create_publisher(Twist, '/params/cmd_vel', 10)
     ros_probe.wait_for_subscribers(pub)
-    pub.publish(twist(0.5, 0.0, 0.0))
-    ros_probe.wait_for(lambda: np.allclose(wheels[-1].velocity, 5.0), what='wheels for R = 0.1 m')
+    pub.publish(twist(0.6, 0.0, 0.0))  # 12 rad/s for R = 0.05 m, scaled to the new 11 rad/s
+    ros_probe.wait_for(lambda: np.allclose(wheels[-1].velocity, 11.0), what='wheels under the new limit')
     assert all(np.all(np.isfinite(m.velocity)) for m in list(wheels))
     assert processes.started[-1][0].poll() is None
 

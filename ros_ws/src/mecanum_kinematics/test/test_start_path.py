@@ -1,4 +1,4 @@
-"""The start path every node shares (mecanum_kinematics.ros_start), run as the real entry points.
+"""The start path every node shares (mecanum_ros_common.start), run as the real entry points.
 
 A start error is one ``cannot start:`` line and exit status 2, never a traceback; an integer for a
 float parameter means that float; a parameter no node of the process declares is named in a warning.

@@ -1,21 +1,19 @@
-"""Parameter descriptors and the checks of parameter updates that the nodes share.
+"""Declaring a node's parameters from its spec list, and the one check of their start values and
+updates every node shares.
 
-Each check raises ValueError naming the parameter, so an on-set-parameters callback can refuse the
-update with that reason.
+A value a spec refuses ends the start (ValueError: ``construct_or_exit`` prints one ``cannot start:``
+line, exit 2) and is refused as an update with the spec's reason, logged; the node never runs on it.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
-from .geometry import MecanumGeometry
-from .limits import PARAMETER_RANGES, Range, check_ranges
-
-GEOMETRY_PARAMETERS = ('wheel_radius', 'half_track', 'rho_front', 'rho_rear', 'roller_angles')
+from .parameter_spec import ParameterSpec, check_values
 
 
 def parameter_descriptor(text: str, low: float | None = None, high: float | None = None,
@@ -26,42 +24,16 @@ def parameter_descriptor(text: str, low: float | None = None, high: float | None
     return descriptor
 
 
-def ranged_descriptor(name: str, text: str, read_only: bool = False,
-                      ranges: Mapping[str, Range] = PARAMETER_RANGES) -> ParameterDescriptor:
-    """The descriptor of a parameter with a physical range (``ranges[name]``): rclpy refuses values
-    outside it at start and on update, and ``ros2 param describe`` shows it."""
-    bounds = ranges[name]
-    text = f'{text}; {bounds.low:g}..{bounds.high:g} {bounds.unit}'
-    if bounds.per_element:  # rclpy applies ranges to scalars only: the node's check does the rest
-        return parameter_descriptor(text, read_only=read_only)
-    return parameter_descriptor(text, bounds.low, bounds.high, read_only)
-
-
-def _finite_number(value: object) -> bool:
-    return isinstance(value, float) and math.isfinite(value)
-
-
-def check_positive(updates: Mapping[str, object], names: Iterable[str]) -> None:
-    for name in names:
-        if name in updates and not (_finite_number(updates[name]) and updates[name] > 0):
-            raise ValueError(f'{name} must be a finite number > 0, got {updates[name]!r}')
-
-
-def check_non_negative(updates: Mapping[str, object], names: Iterable[str]) -> None:
-    for name in names:
-        if name in updates and not (_finite_number(updates[name]) and updates[name] >= 0):
-            raise ValueError(f'{name} must be a finite number >= 0, got {updates[name]!r}')
-
-
-def check_wheel_and_odometry_parameters(updates: Mapping[str, object]) -> None:
-    """wheel_joint_names (4 distinct) and the two odom covariance diagonals (6 variances >= 0)."""
-    names = updates.get('wheel_joint_names')
-    if names is not None and (len(names) != 4 or len(set(names)) != 4):
-        raise ValueError('wheel_joint_names must be 4 distinct names (FL, FR, RL, RR)')
-    for name in ('pose_covariance_diagonal', 'twist_covariance_diagonal'):
-        values = updates.get(name)
-        if values is not None and (len(values) != 6 or not all(math.isfinite(v) and v >= 0 for v in values)):
-            raise ValueError(f'{name} must hold 6 finite variances >= 0')
+def spec_descriptor(spec: ParameterSpec) -> ParameterDescriptor:
+    """The descriptor ``ros2 param describe`` shows; rclpy itself refuses a float outside the range
+    (lists and integers: the spec's check does it, rclpy applies ranges to float scalars only)."""
+    bounds = spec.range
+    if bounds is None:
+        return parameter_descriptor(spec.description, read_only=spec.read_only)
+    text = f'{spec.description}; {bounds.low:g}..{bounds.high:g} {bounds.unit}'
+    if bounds.per_element or not isinstance(spec.default, float):
+        return parameter_descriptor(text, read_only=spec.read_only)
+    return parameter_descriptor(text, bounds.low, bounds.high, spec.read_only)
 
 
 def start_values(node: Node) -> dict[str, object]:
@@ -70,10 +42,32 @@ def start_values(node: Node) -> dict[str, object]:
     return {name: parameter.value for name, parameter in node.get_parameters_by_prefix('').items()}
 
 
-def geometry_from_parameters(node: Node, updates: Mapping[str, object]) -> MecanumGeometry:
-    """The geometry of the node's parameters with ``updates`` applied; ValueError if invalid or
-    outside the physical ranges (a 1e-320 m wheel radius would give infinite wheel speeds)."""
-    values = {name: updates.get(name, node.get_parameter(name).value) for name in GEOMETRY_PARAMETERS}
-    check_ranges(values)
-    values['roller_angles'] = tuple(values['roller_angles'])
-    return MecanumGeometry(**values)
+# Checks what a spec cannot (several parameters together) and applies a valid update; raises
+# ValueError/TypeError to refuse it.
+UpdateHook = Callable[[Mapping[str, object]], None]
+
+
+def declare_parameters(node: Node, specs: Sequence[ParameterSpec],
+                       on_update: UpdateHook | None = None) -> dict[str, object]:
+    """Declare ``specs`` on ``node``, check the start values against them (ValueError naming the
+    first refused one), and add the one on-set-parameters callback: an update a spec refuses, or
+    ``on_update`` refuses by raising, is refused with the reason and logged. Returns the start values
+    by name."""
+    for spec in specs:
+        node.declare_parameter(spec.name, spec.default, spec_descriptor(spec))
+    values = {spec.name: node.get_parameter(spec.name).value for spec in specs}
+    check_values(specs, values)
+
+    def on_set(parameters: list[Parameter]) -> SetParametersResult:
+        updates = {p.name: p.value for p in parameters}
+        try:
+            check_values(specs, updates)
+            if on_update is not None:
+                on_update(updates)  # runs right before rclpy stores the values
+        except (ValueError, TypeError) as error:
+            node.get_logger().warning(f'parameter update refused: {error}')
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set)
+    return values

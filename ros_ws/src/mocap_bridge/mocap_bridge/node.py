@@ -18,7 +18,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.signals import SignalHandlerOptions
 
-from mecanum_kinematics.ros_start import (
+from mecanum_ros_common.start import (
     IntAsFloatNode,
     construct_or_exit,
     init_or_exit,

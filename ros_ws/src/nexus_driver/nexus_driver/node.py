@@ -15,28 +15,23 @@ import select
 import threading
 import time
 from collections import deque
+from collections.abc import Mapping
 from dataclasses import asdict
 
 import numpy as np
 import serial
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from mecanum_kinematics import MecanumGeometry, WheelOdometry, limit_wheel_speeds
+from mecanum_kinematics import PARAMETER_RANGES, MecanumGeometry, WheelOdometry, limit_wheel_speeds
 from mecanum_kinematics.joint_commands import MAX_COMMAND_SPEED, checked_values, pick_joints
-from mecanum_kinematics.node import JOINT_NAMES
-from mecanum_kinematics.ros_odometry import OdometryPublisher, odometry_message
-from mecanum_kinematics.ros_parameters import (
-    check_positive,
-    check_wheel_and_odometry_parameters,
-    geometry_from_parameters,
-    start_values,
-)
-from mecanum_kinematics.ros_parameters import parameter_descriptor as describe
-from mecanum_kinematics.ros_start import (
+from mecanum_kinematics.odometry import ODOMETRY_PARAMETERS
+from mecanum_ros_common.odometry_msgs import OdometryPublisher, odometry_message
+from mecanum_ros_common.parameter_spec import ParameterSpec, positive, signs
+from mecanum_ros_common.ranges import Range
+from mecanum_ros_common.parameters import declare_parameters
+from mecanum_ros_common.start import (
     IntAsFloatNode,
     construct_or_exit,
     init_or_exit,
@@ -56,6 +51,30 @@ def check_baud(value: object) -> int:
         raise ValueError(f'baud must be a standard rate ({", ".join(map(str, STANDARD_BAUD_RATES))}; '
                          f'the firmware uses 115200), got {value!r}')
     return value
+
+
+# Every parameter of driver_node: declared, checked at start and on update, and the README's table.
+DRIVER_PARAMETERS: list[ParameterSpec] = [
+    ParameterSpec('port', '/dev/ttyUSB0', 'serial device of the board', read_only=True),
+    ParameterSpec('baud', 115200, 'baud rate, a standard one (the firmware uses 115200)', read_only=True,
+                  check=lambda name, value: check_baud(value)),
+    *MecanumGeometry.parameter_specs(),
+    ParameterSpec('max_wheel_speed', 4.0 * math.pi, 'wheel speed limit (rad/s), all wheels scaled by one '
+                  'factor; 120 rpm', PARAMETER_RANGES['max_wheel_speed']),
+    ParameterSpec('command_rate', 50.0, 'SET_WHEEL_SPEEDS rate (Hz)', Range(5.0, 500.0, 'Hz'),
+                  read_only=True),
+    # the board streams at most every MIN_STREAM_PERIOD_MS (10 ms) and refuses faster
+    ParameterSpec('feedback_rate', 50.0, 'FEEDBACK rate asked of the board (Hz)',
+                  Range(1.0, 1000.0 / MIN_STREAM_PERIOD_MS, 'Hz'), read_only=True),
+    ParameterSpec('max_command_speed', MAX_COMMAND_SPEED, 'wheel_commands beyond this (rad/s) are rejected '
+                  '(zero sent), as sim_node does', check=positive),
+    ParameterSpec('cmd_timeout', 0.5, 'a wheel command older than this (s) is sent as zero', check=positive),
+    ParameterSpec('wheel_signs', [1, 1, 1, 1], '+1/-1 per wheel FL FR RL RR: board motor direction of a '
+                  'forward wheel', check=signs(4)),
+    ParameterSpec('encoder_signs', [1, 1, 1, 1], '+1/-1 per wheel FL FR RL RR: board count direction of a '
+                  'forward wheel', check=signs(4)),
+    *ODOMETRY_PARAMETERS,
+]
 
 
 class SerialPort:
@@ -83,52 +102,20 @@ class DriverNode(IntAsFloatNode):
 
     def __init__(self, **kwargs) -> None:
         super().__init__('driver_node', **kwargs)
-        declare = self.declare_parameter
-        declare('port', '/dev/ttyUSB0', describe('serial device of the board', read_only=True))
-        declare('baud', 115200, describe('baud rate, a standard one (the firmware uses 115200)',
-                                         read_only=True))
-        declare('wheel_radius', 0.05, describe('wheel radius R (m), Table 4.2'))
-        declare('half_track', 0.18, describe('l: centre of mass to each wheel plane (m)'))
-        declare('rho_front', 0.2, describe('rho2: centre of mass to the front axle (m)'))
-        declare('rho_rear', 0.2, describe('rho1: centre of mass to the rear axle (m)'))
-        declare('roller_angles', [math.pi / 4] * 4,
-                describe('delta1..delta4 (rad): roller axis to wheel axle, FL FR RL RR'))
-        declare('max_wheel_speed', 4.0 * math.pi,
-                describe('wheel speed limit (rad/s), all wheels scaled by one factor; 120 rpm'))
-        declare('command_rate', 50.0, describe('SET_WHEEL_SPEEDS rate (Hz)', 5.0, 500.0, read_only=True))
-        # the board streams at most every MIN_STREAM_PERIOD_MS (10 ms) and refuses faster
-        declare('feedback_rate', 50.0, describe('FEEDBACK rate asked of the board (Hz)', 1.0,
-                                                   1000.0 / MIN_STREAM_PERIOD_MS, read_only=True))
-        declare('max_command_speed', MAX_COMMAND_SPEED,
-                describe('wheel_commands beyond this (rad/s) are rejected (zero sent), as sim_node does'))
-        declare('cmd_timeout', 0.5, describe('a wheel command older than this (s) is sent as zero'))
-        declare('wheel_signs', [1, 1, 1, 1],
-                describe('+1/-1 per wheel FL FR RL RR: board motor direction of a forward wheel'))
-        declare('encoder_signs', [1, 1, 1, 1],
-                describe('+1/-1 per wheel FL FR RL RR: board count direction of a forward wheel'))
-        declare('wheel_joint_names', JOINT_NAMES, describe('joint names FL, FR, RL, RR'))
-        declare('odom_frame_id', 'odom', describe('parent frame of odom'))
-        declare('base_frame_id', 'base_link', describe('child frame of odom; twist is in it'))
-        declare('publish_tf', True, describe('odom -> base_link on /tf (where tf2_msgs exists)'))
-        declare('pose_covariance_diagonal', [0.001, 0.001, 1e6, 1e6, 1e6, 0.01],
-                describe('x y z roll pitch yaw variances of odom pose'))
-        declare('twist_covariance_diagonal', [0.001, 0.001, 1e6, 1e6, 1e6, 0.01],
-                describe('vx vy vz wx wy wz variances of odom twist'))
-
+        values = declare_parameters(self, DRIVER_PARAMETERS, self._apply_updates)
         self._lock = threading.Lock()
         self._cached: dict = {}
         for name in ('max_wheel_speed', 'max_command_speed', 'cmd_timeout', 'wheel_signs', 'encoder_signs',
                      'wheel_joint_names', 'odom_frame_id', 'base_frame_id', 'publish_tf',
                      'pose_covariance_diagonal', 'twist_covariance_diagonal'):
-            self._cached[name] = self.get_parameter(name).value
-        self.geometry = self._check_updates(start_values(self))
+            self._cached[name] = values[name]
+        self.geometry = MecanumGeometry.from_parameters(values)
         self.odometry = WheelOdometry(self.geometry)
         self.rejected_messages = 0
         self.link = Link(LinkConfig(
             command_period=1.0 / self.get_parameter('command_rate').value,
             cmd_timeout=self._cached['cmd_timeout'],
             feedback_period_ms=max(1, round(1000.0 / self.get_parameter('feedback_rate').value))))
-        self.add_on_set_parameters_callback(self._validate_parameters)
 
         self.joint_pub = self.create_publisher(JointState, 'joint_states', 10)
         self.odom = OdometryPublisher(self)
@@ -137,7 +124,7 @@ class DriverNode(IntAsFloatNode):
         self.create_timer(1.0, self._publish_diagnostics)
 
         self.port_path = self.get_parameter('port').value
-        self.baud = check_baud(self.get_parameter('baud').value)
+        self.baud = values['baud']
         self._port: SerialPort | None = None
         self._throttle = EventThrottle(THROTTLE_S)
         self.io_errors = 0  # exceptions in the serial thread (each reported, the port reopened)
@@ -147,36 +134,12 @@ class DriverNode(IntAsFloatNode):
         self.get_logger().info(f'driving the board on {self.port_path} at {self.baud} baud')
 
     # --- parameters -------------------------------------------------------------------------
-    @staticmethod
-    def _check_signs(values, name: str) -> None:
-        if len(values) != 4 or any(v not in (-1, 1) for v in values):
-            raise ValueError(f'{name} must be four values of +1 or -1 (FL FR RL RR), got {list(values)}')
-
-    def _check_updates(self, updates: dict[str, object]) -> MecanumGeometry:
-        """The geometry with ``updates`` applied; ValueError naming the first invalid value."""
-        geometry = geometry_from_parameters(self, updates)
-        check_positive(updates, ('max_wheel_speed', 'max_command_speed', 'cmd_timeout'))
-        for name in ('wheel_signs', 'encoder_signs'):
-            if name in updates:
-                self._check_signs(updates[name], name)
-        check_wheel_and_odometry_parameters(updates)
-        return geometry
-
-    def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
-        updates = {p.name: p.value for p in parameters}
-        try:
-            geometry = self._check_updates(updates)
-        except (ValueError, TypeError) as error:
-            self.get_logger().warning(f'parameter update refused: {error}')
-            return SetParametersResult(successful=False, reason=str(error))
+    def _apply_updates(self, updates: Mapping[str, object]) -> None:
+        """A valid update takes effect at once (the geometry is read-only: fixed at start)."""
         with self._lock:
             self._cached.update({k: v for k, v in updates.items() if k in self._cached})
             if 'cmd_timeout' in updates:
                 self.link.config.cmd_timeout = updates['cmd_timeout']
-            if geometry != self.geometry:
-                self.geometry = geometry
-                self.odometry.geometry = geometry
-        return SetParametersResult(successful=True)
 
     # --- commands ---------------------------------------------------------------------------
     def _on_wheel_commands(self, msg: JointState) -> None:

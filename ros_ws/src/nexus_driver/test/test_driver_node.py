@@ -15,7 +15,7 @@ from nav_msgs.msg import Odometry
 from sensor_msgs.msg import JointState
 
 from mecanum_kinematics import MecanumGeometry
-from mecanum_kinematics.node import JOINT_NAMES
+from mecanum_kinematics.joint_commands import JOINT_NAMES
 
 pytestmark = pytest.mark.ros
 

@@ -254,7 +254,7 @@ def test_driver_node_drives_the_simulated_firmware(sim_build: Path, tmp_path: Pa
     """The stretch goal: driver_node (unchanged, default parameters) on the firmware in simavr."""
     from sensor_msgs.msg import JointState
 
-    from mecanum_kinematics.node import JOINT_NAMES
+    from mecanum_kinematics.joint_commands import JOINT_NAMES
 
     link = tmp_path / 'nexus-sim'
     sim = SimBoard(sim_build, tmp_path / 'wheels.txt', link=link)
