@@ -35,9 +35,11 @@ from geometry_msgs.msg import Twist
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
+from mecanum_ros_common.start import stop_signals
+
 from .bagio import BagError, BagWriter, deserialize_all
 from .pathplot import Path2D, path_from_messages, plot_paths
-from .record_node import Recorder, interrupt
+from .record_node import Recorder
 from .teleop_script import THESIS_SIMPLE_TRAJECTORIES, Segment, ideal_poses, samples
 
 TOPICS = ('cmd_vel', 'odom', 'ground_truth', 'wheel_commands', 'joint_states')
@@ -156,8 +158,9 @@ def drive(publisher, segments: Sequence[Segment], rate: float, stop: threading.E
 def run_demo(out_dir: Path, *, storage: str = 'mcap', namespace: str = '', start_stack: bool = True,
              segments: Sequence[Segment] = THESIS_SIMPLE_TRAJECTORIES, manual: bool = False,
              startup_timeout: float = 90.0, settle: float = 1.5,
-             stack_args: Sequence[str] = ()) -> DemoResult:
-    """The whole main job; needs rclpy initialised. Returns the paths for the caller to report."""
+             stack_args: Sequence[str] = (), stop: threading.Event | None = None) -> DemoResult:
+    """The whole main job; needs rclpy initialised. Returns the paths for the caller to report.
+    ``stop`` set (Ctrl-C, SIGTERM): the drive ends with a zero command, the bag is closed and plotted."""
     stamp = datetime.now(timezone.utc).strftime('%Y%m%d-%H%M%S')
     run_dir = Path(out_dir) / f'drive_demo_{stamp}'
     run_dir.mkdir(parents=True, exist_ok=False)
@@ -178,13 +181,14 @@ def run_demo(out_dir: Path, *, storage: str = 'mcap', namespace: str = '', start
     executor.add_node(node)
     spinner = Spinner(executor)
     spinner.start()
-    stop = threading.Event()
+    stop = threading.Event() if stop is None else stop
     try:
         wanted = [f'{ns}/{t}' for t in ('odom', 'ground_truth', 'cmd_vel')]
-        _wait(lambda: cmd_vel.get_subscription_count() > 0
-              and all(t in recorder.subscriptions for t in wanted), startup_timeout,
+        _wait(lambda: stop.is_set() or (cmd_vel.get_subscription_count() > 0
+              and all(t in recorder.subscriptions for t in wanted)), startup_timeout,
               f'the simulator stack ({", ".join(wanted)}; a cmd_vel subscriber)', stack, spinner)
-        _wait(lambda: writer.counts.get(f'{ns}/odom', 0) > 0, startup_timeout, 'the first odom', stack,
+        _wait(lambda: stop.is_set() or writer.counts.get(f'{ns}/odom', 0) > 0, startup_timeout,
+              'the first odom', stack,
               spinner)
         if manual:
             print(f'drive_demo: recording {", ".join(wanted)}; drive on {ns}/cmd_vel, Ctrl-C to finish',
@@ -196,10 +200,10 @@ def run_demo(out_dir: Path, *, storage: str = 'mcap', namespace: str = '', start
         else:
             print(f'drive_demo: driving {" -> ".join(s.name for s in segments)} on {ns}/cmd_vel', flush=True)
             drive(cmd_vel, segments, COMMAND_RATE, stop)
-            time.sleep(settle)
+            stop.wait(settle)
+        if stop.is_set():
+            cmd_vel.publish(Twist())
         spinner.check()  # a recorder that died mid-drive: the bag is incomplete
-    except KeyboardInterrupt:
-        cmd_vel.publish(Twist())
     finally:
         recorder.close()
         executor.shutdown(timeout_sec=2.0)
@@ -280,13 +284,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv if argv is None else argv)
     args = parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
     out = args.out if args.out is not None else repository_out_dir()
-    # Ctrl-C raises KeyboardInterrupt here (no rclpy handler): the bag is closed and plotted first.
+    # Ctrl-C and SIGTERM only set ``stop`` (no rclpy handler): the bag is closed and plotted first.
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGTERM, interrupt)
     try:
-        result = run_demo(out, storage=args.storage, namespace=args.namespace,
-                          start_stack=not args.no_stack, manual=args.manual,
-                          startup_timeout=args.startup_timeout, stack_args=shlex.split(args.stack_args))
+        with stop_signals() as stop:
+            result = run_demo(out, storage=args.storage, namespace=args.namespace,
+                              start_stack=not args.no_stack, manual=args.manual,
+                              startup_timeout=args.startup_timeout, stack_args=shlex.split(args.stack_args),
+                              stop=stop)
     except (TimeoutError, RuntimeError, FileNotFoundError, BagError) as error:
         print(f'drive_demo: {error}', file=sys.stderr, flush=True)
         return 1

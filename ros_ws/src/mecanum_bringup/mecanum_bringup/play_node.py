@@ -13,21 +13,22 @@ seconds after the start of a pass.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
+import threading
 import time
 from collections.abc import Sequence
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import QosDurability, QosReliability
+
+from mecanum_ros_common.start import stop_signals
 
 from .bagio import BagError, open_bag, read_bag, recover_bag
 from .msgtypes import import_message
 from .playback import Scheduled, check_rate, parse_remaps, passes, schedule
-from .record_node import interrupt
 
 
 def recorded_qos(path: str) -> dict[str, QoSProfile]:
@@ -67,14 +68,15 @@ class Player:
             time.sleep(0.05)
         return False
 
-    def play(self, loop: bool = False) -> None:
+    def play(self, loop: bool = False, stop: threading.Event | None = None) -> None:
+        stop = threading.Event() if stop is None else stop
         for one_pass in passes(self.plan, loop):
             start = time.monotonic()
             for item in one_pass:
                 delay = start + item.due_s - time.monotonic()
                 if delay > 0:
-                    time.sleep(delay)
-                if not rclpy.ok():
+                    stop.wait(delay)
+                if stop.is_set() or not rclpy.ok():
                     return
                 self.publishers[item.topic].publish(item.message.data)
                 self.published += 1
@@ -127,23 +129,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (OSError, BagError, LookupError, ValueError) as error:
         print(f'bag_play: cannot play {args.bag}: {error}', file=sys.stderr, flush=True)
         return 2
-    rclpy.init(args=argv)
-    signal.signal(signal.SIGTERM, interrupt)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('bag_play')
     player = Player(node, plan, qos)
-    try:
-        if args.wait_for_subscribers > 0 and not player.wait_for_subscribers(
-                args.wait_for_subscribers, args.min_subscribers):
-            node.get_logger().warning('not every topic has a subscriber; playing anyway')
-        time.sleep(max(0.0, args.delay))
-        player.play(args.loop)
-        time.sleep(0.5)  # let reliable transports deliver the last messages
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        print(f'bag_play: published {player.published} messages from {args.bag}', flush=True)
-        node.destroy_node()
-        rclpy.try_shutdown()
+    with stop_signals() as stop:  # Ctrl-C/SIGTERM: stop between messages, report, exit 0
+        try:
+            if args.wait_for_subscribers > 0 and not player.wait_for_subscribers(
+                    args.wait_for_subscribers, args.min_subscribers):
+                node.get_logger().warning('not every topic has a subscriber; playing anyway')
+            stop.wait(max(0.0, args.delay))
+            player.play(args.loop, stop)
+            time.sleep(0.5)  # let reliable transports deliver the last messages
+        finally:
+            print(f'bag_play: published {player.published} messages from {args.bag}', flush=True)
+            node.destroy_node()
+            rclpy.try_shutdown()
     return 0
 
 

@@ -20,17 +20,19 @@ from __future__ import annotations
 
 import argparse
 import math
-import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rosbags.rosbag2 import WriterError
+
+from mecanum_ros_common.start import run_until_shutdown
 
 from .bagio import FLUSH_INTERVAL_S, STORAGES, BagWriter, make_qos
 from .msgtypes import import_message, message_type
@@ -156,11 +158,6 @@ class Recorder:
         self.writer.close()
 
 
-def interrupt(*_: object) -> None:
-    """SIGTERM handler: end like Ctrl-C (the bag is closed with its metadata)."""
-    raise KeyboardInterrupt
-
-
 def parse_args(argv: Sequence[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog='bag_record', description=__doc__.split('\n\n')[0])
     parser.add_argument('topics', nargs='*', help='topics to record (relative names use the namespace)')
@@ -190,24 +187,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (OSError, ValueError, WriterError) as error:
         print(f'bag_record: cannot start: {error}', file=sys.stderr, flush=True)
         return 2
-    rclpy.init(args=argv)
-    signal.signal(signal.SIGTERM, interrupt)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('bag_record')
     recorder = Recorder(node, writer, args.topics, record_all=args.all)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     end = time.monotonic() + args.duration if args.duration > 0 else None
-    try:
-        while rclpy.ok() and (end is None or time.monotonic() < end):
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+    try:  # Ctrl-C/SIGTERM end the spin between callbacks, never inside a write
+        run_until_shutdown(executor, lambda: None, done=lambda: end is not None and time.monotonic() >= end)
     finally:
         recorder.close()
         counts = ', '.join(f'{t}: {n}' for t, n in sorted(writer.counts.items())) or 'no messages'
         print(f'bag_record: wrote {args.output} ({counts})', flush=True)
-        node.destroy_node()
-        rclpy.try_shutdown()
     return 0
 
 

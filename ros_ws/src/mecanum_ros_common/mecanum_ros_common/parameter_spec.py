@@ -38,7 +38,7 @@ class ParameterSpec:
     @property
     def type_name(self) -> str:
         if isinstance(self.default, (list, tuple)):
-            return f'{type(self.default[0]).__name__}[{len(self.default)}]'
+            return f'{type(self.default[0]).__name__}[]'
         return type(self.default).__name__
 
 
@@ -95,21 +95,36 @@ def non_negative(name: str, value: object) -> None:
         raise ValueError(f'{name} must be a finite number >= 0, got {value!r}')
 
 
+def one_of(*choices: object) -> ValueCheck:
+    def check(name: str, value: object) -> None:
+        if value not in choices:
+            raise ValueError(f'{name} must be one of {", ".join(map(repr, choices))}, got {value!r}')
+    return check
+
+
+def non_blank(name: str, value: object) -> None:
+    if not (isinstance(value, str) and value.strip()):
+        raise ValueError(f'{name} must not be empty, got {value!r}')
+
+
 # --- the README table -----------------------------------------------------------------------
-def _shown(value: object) -> str:
+def _shown(value: object, in_list: bool = False) -> str:
+    if isinstance(value, str):
+        return repr(value) if in_list or not value else value
     if isinstance(value, bool):
         return str(value).lower()
     if isinstance(value, float):
-        return f'{value:.6g}'
+        text = f'{value:.6g}'
+        return text if any(c in text for c in '.en') else text + '.0'  # 1.0, not the integer 1
     if isinstance(value, (list, tuple)):
-        return '[' + ', '.join(_shown(v) for v in value) + ']'
+        return '[' + ', '.join(_shown(v, in_list=True) for v in value) + ']'
     return str(value)
 
 
 def _range_text(bounds: Range | None) -> str:
     if bounds is None:
         return ''
-    return f'{bounds.low:g} .. {bounds.high:g} {bounds.unit}'
+    return f'{bounds.low:g} .. {bounds.high:g} {bounds.unit}'.rstrip()
 
 
 def markdown_table(specs: Sequence[ParameterSpec]) -> str:

@@ -1,5 +1,5 @@
-"""The start and stop path every node of the suite shares (kinematics_node, sim_node, driver_node,
-the two stacks, mocap_node).
+"""The start and stop path every node and tool of the suite shares (kinematics_node, sim_node,
+driver_node, the two stacks, mocap_node; bag_record, bag_play and drive_demo stop the same way).
 
 A start error (an unreadable params file, a parameter of the wrong type, a value the node refuses)
 ends the process with one ``cannot start: <reason>`` line and exit status 2, never a traceback. A
@@ -12,7 +12,8 @@ import difflib
 import re
 import signal
 import threading
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from typing import NoReturn, TypeVar
 
 import rclpy
@@ -126,30 +127,43 @@ def warn_unknown_parameters(nodes: Iterable[Node]) -> None:
             f"parameter '{name}' is not a parameter of {' or '.join(receivers)}: ignored{hint}")
 
 
-def run_until_shutdown(executor: Executor, on_shutdown: Callable[[], None]) -> None:
-    """Spin ``executor`` until Ctrl-C or SIGTERM, then run ``on_shutdown`` while the context works.
-
-    First names the parameters given at start that none of the executor's nodes declares. The
-    signals only set a flag the spin loop checks, so an interrupt never lands inside a callback,
-    compiled code (numba) or rclpy's own bookkeeping (a KeyboardInterrupt there left half-built
-    rclpy Tasks behind). rclpy's own handler would shut the context down first and make a last zero
-    command impossible, so callers init rclpy with SignalHandlerOptions.NO.
-    """
-    warn_unknown_parameters(executor.get_nodes())
-    stop = threading.Event()
+@contextmanager
+def stop_signals(stop: threading.Event | None = None) -> Iterator[threading.Event]:
+    """While the block runs, Ctrl-C (SIGINT) and SIGTERM only set ``stop`` (a new Event if None),
+    which the block's loops check: an interrupt never lands inside a callback, a bag write, compiled
+    code (numba) or rclpy's own bookkeeping (a KeyboardInterrupt there left half-built rclpy Tasks
+    behind). rclpy's own handler would shut the context down first, so callers init rclpy with
+    SignalHandlerOptions.NO. The previous handlers are back once the block has ended."""
+    stop = threading.Event() if stop is None else stop
 
     def request_stop(signum, frame) -> None:
         stop.set()
 
     previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
-        while not stop.is_set() and executor.context.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except ExternalShutdownException:
-        pass
+        yield stop
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        if executor.context.ok():
-            on_shutdown()
-        rclpy.try_shutdown()
+
+
+def run_until_shutdown(executor: Executor, on_shutdown: Callable[[], None],
+                       done: Callable[[], bool] = lambda: False) -> None:
+    """Spin ``executor`` until Ctrl-C, SIGTERM or ``done()``, then run ``on_shutdown`` while the
+    context works (a last zero command), then shut rclpy down.
+
+    First names the parameters given at start that none of the executor's nodes declares. The
+    signals are taken as ``stop_signals`` does, also during ``on_shutdown``: a second Ctrl-C never
+    cuts the last command or the closing of a recording short.
+    """
+    warn_unknown_parameters(executor.get_nodes())
+    with stop_signals() as stop:
+        try:
+            while not stop.is_set() and not done() and executor.context.ok():
+                executor.spin_once(timeout_sec=0.1)
+        except ExternalShutdownException:
+            pass
+        finally:
+            if executor.context.ok():
+                on_shutdown()
+            rclpy.try_shutdown()

@@ -9,20 +9,21 @@ from __future__ import annotations
 import re
 import threading
 import time
+from collections.abc import Mapping
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy._rclpy_pybind11 import RCLError
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rclpy.signals import SignalHandlerOptions
 
+from mecanum_ros_common.parameter_spec import ParameterSpec, check_values, non_blank, one_of
+from mecanum_ros_common.parameters import declare_parameters
+from mecanum_ros_common.ranges import Range
 from mecanum_ros_common.start import (
     IntAsFloatNode,
     construct_or_exit,
     init_or_exit,
-    warn_unknown_parameters,
+    run_until_shutdown,
 )
 from mocap_bridge.dtrack import parse_frame, warm_up
 from mocap_bridge.messages import MARKER_NAMES_TOPIC, TF_AVAILABLE, MessageBuilder
@@ -37,28 +38,53 @@ from mocap_bridge.sources import (
 from mocap_bridge.timing import ClockOffset, GapCounter, RunningStats
 
 MAX_DATAGRAM = 65_535
-RUNTIME_PARAMETERS = ('stamp_source', 'twist_cutoff_hz')
-
-
-def _describe(text: str, read_only: bool = False) -> ParameterDescriptor:
-    return ParameterDescriptor(description=text, read_only=read_only)
+# Every parameter of mocap_node: declared, checked at start and on update, and the README's table;
+# all but stamp_source and twist_cutoff_hz are fixed at start.
+MOCAP_PARAMETERS: list[ParameterSpec] = [
+    ParameterSpec('source', 'udp', 'udp (live DTrack2) or file (a recorded .dtrack stream)', read_only=True,
+                  check=one_of('udp', 'file')),
+    ParameterSpec('bind_address', '0.0.0.0', 'address the UDP socket binds to', read_only=True),
+    ParameterSpec('port', 5000, 'UDP port (DTrack2: Settings -> Output -> UDP; 0: any free port)',
+                  Range(0, 65535, ''), read_only=True),
+    ParameterSpec('multicast_group', '', 'join this IPv4 multicast group, on the interface of bind_address '
+                  '(empty: unicast)', read_only=True),
+    ParameterSpec('file', '', 'recorded DTrack stream (.dtrack) for source=file', read_only=True),
+    ParameterSpec('rate', 1.0, 'playback speed for source=file (1 = as recorded, 0 = as fast as possible)',
+                  Range(0.0, 1e6, ''), read_only=True),
+    ParameterSpec('loop', False, 'replay the file forever', read_only=True),
+    ParameterSpec('frame_id', 'mocap', 'frame of every pose (the DTrack room frame)', read_only=True,
+                  check=non_blank),
+    ParameterSpec('body_names', [''], "name per DTrack 6d id (index = id, from 0); '' = unnamed (only in "
+                  'mocap/bodies)', read_only=True),
+    ParameterSpec('hybrid_body_names', [''], 'name per DTrack 6di (inertial hybrid) id: published on '
+                  'mocap/<name>/pose (and /tf, and as vehicle_body) like a 6d body, not in mocap/bodies; '
+                  'names unique across both lists', read_only=True),
+    ParameterSpec('vehicle_body', '', 'name of the body published as mocap/vehicle/odom', read_only=True),
+    ParameterSpec('vehicle_child_frame', 'base_link', 'child_frame_id of mocap/vehicle/odom', read_only=True),
+    ParameterSpec('stamp_source', 'dtrack', 'dtrack: DTrack time + estimated offset; receive: host clock',
+                  check=one_of('dtrack', 'receive')),
+    ParameterSpec('offset_window', 2.0, 'window (s) of the running-minimum clock offset estimate',
+                  Range(0.001, 3600.0, 's'), read_only=True),
+    ParameterSpec('twist_cutoff_hz', 10.0, 'low-pass cutoff of the vehicle twist (0: no filter)',
+                  Range(0.0, 1000.0, 'Hz')),
+    ParameterSpec('publish_markers', True, 'publish 3d markers on mocap/markers', read_only=True),
+    ParameterSpec('marker_names', [''], 'label per DTrack 3d marker id (index = id - 1), published once on '
+                  'the latched mocap/marker_names (empty: not published)', read_only=True),
+    ParameterSpec('publish_tf', True, 'publish frame_id -> <frame_id>/<name> on /tf (needs tf2_msgs)',
+                  read_only=True),
+    ParameterSpec('diagnostics_period', 1.0, 'period (s) of /diagnostics', Range(0.01, 3600.0, 's'),
+                  read_only=True),
+    ParameterSpec('record', '', 'append every received datagram (also hostile ones) to this .dtrack file',
+                  read_only=True),
+]
 
 
 def validate_parameter(name: str, value) -> str | None:
     """Why ``value`` is not acceptable for parameter ``name`` (None when it is)."""
-    checks = {
-        'source': lambda v: v in ('udp', 'file'),
-        'port': lambda v: isinstance(v, int) and 0 <= v <= 65535,
-        'rate': lambda v: isinstance(v, float) and v >= 0.0,
-        'stamp_source': lambda v: v in ('dtrack', 'receive'),
-        'offset_window': lambda v: isinstance(v, float) and 0.0 < v <= 3600.0,
-        'twist_cutoff_hz': lambda v: isinstance(v, float) and 0.0 <= v <= 1000.0,
-        'diagnostics_period': lambda v: isinstance(v, float) and 0.01 <= v <= 3600.0,
-        'frame_id': lambda v: isinstance(v, str) and v.strip() != '',
-    }
-    check = checks.get(name)
-    if check is not None and not check(value):
-        return f'invalid value {value!r} for {name}'
+    try:
+        check_values(MOCAP_PARAMETERS, {name: value})
+    except ValueError as error:
+        return str(error)
     return None
 
 
@@ -79,35 +105,8 @@ def check_body_names(names: list[str]) -> None:
 class MocapNode(IntAsFloatNode):
     def __init__(self, **node_options) -> None:
         super().__init__('mocap_node', **node_options)
-        p = self.declare_parameter
-        p('source', 'udp', _describe('udp (live DTrack2) or file (a recorded .dtrack stream)'))
-        p('bind_address', '0.0.0.0', _describe('address the UDP socket binds to'))
-        p('port', 5000, _describe('UDP port DTrack2 sends to (DTrack2 output settings)'))
-        p('multicast_group', '', _describe('join this multicast group (empty: unicast)'))
-        p('file', '', _describe('recorded DTrack stream (.dtrack) for source=file'))
-        p('rate', 1.0, _describe('playback speed for source=file (1 = as recorded, 0 = as fast as possible)'))
-        p('loop', False, _describe('replay the file forever'))
-        p('frame_id', 'mocap', _describe('frame of every pose (the DTrack room frame)'))
-        p('body_names', [''], _describe('body name per DTrack 6d id (index = id; empty = unnamed)'))
-        p('hybrid_body_names', [''], _describe('name per DTrack 6di (inertial hybrid) id, published '
-                                               'as bodies are (index = id; empty = unnamed)'))
-        p('vehicle_body', '', _describe('name of the body published as mocap/vehicle/odom'))
-        p('vehicle_child_frame', 'base_link', _describe('child_frame_id of mocap/vehicle/odom'))
-        p('stamp_source', 'dtrack', _describe('dtrack: DTrack time + estimated offset; receive: host clock'))
-        p('offset_window', 2.0, _describe('window (s) of the running-minimum clock offset estimate'))
-        p('twist_cutoff_hz', 10.0, _describe('low-pass cutoff of the vehicle twist (0: no filter)'))
-        p('publish_markers', True, _describe('publish 3d markers on mocap/markers'))
-        p('marker_names', [''], _describe('label per DTrack 3d marker id (index = id - 1), published '
-                                          'once on the latched mocap/marker_names (empty: not published)'))
-        p('publish_tf', True, _describe('publish frame_id -> <frame_id>/<name> on /tf (needs tf2_msgs)'))
-        p('diagnostics_period', 1.0, _describe('period (s) of /diagnostics'))
-        p('record', '', _describe('append every received datagram to this .dtrack file'))
-        for name in ('source', 'port', 'rate', 'stamp_source', 'offset_window', 'twist_cutoff_hz',
-                     'diagnostics_period', 'frame_id'):
-            problem = validate_parameter(name, self.get_parameter(name).value)
-            if problem:
-                raise ValueError(problem)
-        g = lambda name: self.get_parameter(name).value  # noqa: E731
+        values = declare_parameters(self, MOCAP_PARAMETERS, self._apply_updates)
+        g = values.__getitem__
         check_body_names(list(g('body_names')) + list(g('hybrid_body_names')))
         names = {i: n for i, n in enumerate(g('body_names')) if n}
         hybrid_names = {i: n for i, n in enumerate(g('hybrid_body_names')) if n}
@@ -143,7 +142,6 @@ class MocapNode(IntAsFloatNode):
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self.recorder = DTrackLogWriter(g('record')) if g('record') else None
-        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.create_timer(g('diagnostics_period'), self._publish_diagnostics)
         self.source_name = g('source')
         self.udp = None
@@ -166,21 +164,12 @@ class MocapNode(IntAsFloatNode):
                                f'vehicle {g("vehicle_body") or "-"}, frame {g("frame_id")}')
 
     # ------------------------------------------------------------------ parameters
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        for param in params:
-            if param.name not in RUNTIME_PARAMETERS:
-                return SetParametersResult(successful=False,
-                                           reason=f'{param.name} is fixed at start; restart the node')
-            problem = validate_parameter(param.name, param.value)
-            if problem:
-                return SetParametersResult(successful=False, reason=problem)
-        for param in params:
-            with self._lock:
-                if param.name == 'stamp_source':
-                    self.stamp_source = param.value
-                elif param.name == 'twist_cutoff_hz':
-                    self.builder.twist.cutoff_hz = param.value
-        return SetParametersResult(successful=True)
+    def _apply_updates(self, updates: Mapping[str, object]) -> None:
+        with self._lock:
+            if 'stamp_source' in updates:
+                self.stamp_source = updates['stamp_source']
+            if 'twist_cutoff_hz' in updates:
+                self.builder.twist.cutoff_hz = updates['twist_cutoff_hz']
 
     # ------------------------------------------------------------------ sources
     def _run_udp(self) -> None:
@@ -312,20 +301,12 @@ class MocapNode(IntAsFloatNode):
 
 
 def main(args=None) -> None:
-    init_or_exit(args, 'mocap_node', SignalHandlerOptions.ALL)
-    node = None
-    try:
-        # a bad parameter, a port taken, a recording not writable: one line, exit 2
-        node = construct_or_exit(MocapNode, 'mocap_node', also=(OSError,))
-        warn_unknown_parameters([node])
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    init_or_exit(args, 'mocap_node')
+    # a bad parameter, a port taken, a recording not writable: one line, exit 2
+    node = construct_or_exit(MocapNode, 'mocap_node', also=(OSError,))
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    run_until_shutdown(executor, node.close)  # Ctrl-C/SIGTERM: the recording is closed complete
 
 
 if __name__ == '__main__':

@@ -29,8 +29,8 @@ from mecanum_kinematics.joint_commands import MAX_COMMAND_SPEED, checked_values,
 from mecanum_kinematics.odometry import ODOMETRY_PARAMETERS
 from mecanum_ros_common.odometry_msgs import OdometryPublisher, odometry_message
 from mecanum_ros_common.parameter_spec import ParameterSpec, positive, signs
-from mecanum_ros_common.ranges import Range
 from mecanum_ros_common.parameters import declare_parameters
+from mecanum_ros_common.ranges import Range
 from mecanum_ros_common.start import (
     IntAsFloatNode,
     construct_or_exit,
@@ -59,12 +59,13 @@ DRIVER_PARAMETERS: list[ParameterSpec] = [
     ParameterSpec('baud', 115200, 'baud rate, a standard one (the firmware uses 115200)', read_only=True,
                   check=lambda name, value: check_baud(value)),
     *MecanumGeometry.parameter_specs(),
-    ParameterSpec('max_wheel_speed', 4.0 * math.pi, 'wheel speed limit (rad/s), all wheels scaled by one '
-                  'factor; 120 rpm', PARAMETER_RANGES['max_wheel_speed']),
-    ParameterSpec('command_rate', 50.0, 'SET_WHEEL_SPEEDS rate (Hz)', Range(5.0, 500.0, 'Hz'),
-                  read_only=True),
+    ParameterSpec('max_wheel_speed', 4.0 * math.pi, 'wheel speed limit (rad/s): commands are scaled by one '
+                  'factor to stay below it (and below the protocol\'s 15 rad/s); 120 rpm',
+                  PARAMETER_RANGES['max_wheel_speed']),
+    ParameterSpec('command_rate', 50.0, 'SET_WHEEL_SPEEDS rate (Hz), sent whether or not new commands arrive',
+                  Range(5.0, 500.0, 'Hz'), read_only=True),
     # the board streams at most every MIN_STREAM_PERIOD_MS (10 ms) and refuses faster
-    ParameterSpec('feedback_rate', 50.0, 'FEEDBACK rate asked of the board (Hz)',
+    ParameterSpec('feedback_rate', 50.0, 'FEEDBACK rate asked of the board with SET_STREAM (Hz)',
                   Range(1.0, 1000.0 / MIN_STREAM_PERIOD_MS, 'Hz'), read_only=True),
     ParameterSpec('max_command_speed', MAX_COMMAND_SPEED, 'wheel_commands beyond this (rad/s) are rejected '
                   '(zero sent), as sim_node does', check=positive),
