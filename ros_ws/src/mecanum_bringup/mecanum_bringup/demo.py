@@ -287,7 +287,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     # Ctrl-C and SIGTERM only set ``stop`` (no rclpy handler): the bag is closed and plotted first.
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     try:
-        with stop_signals() as stop:
+        with stop_signals(restore=False) as stop:
             result = run_demo(out, storage=args.storage, namespace=args.namespace,
                               start_stack=not args.no_stack, manual=args.manual,
                               startup_timeout=args.startup_timeout, stack_args=shlex.split(args.stack_args),

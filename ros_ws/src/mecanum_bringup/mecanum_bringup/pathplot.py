@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from mecanum_ros_common.stamps import stamp_seconds
+
 
 @dataclass(frozen=True)
 class Path2D:
@@ -55,7 +57,7 @@ def pose_of(msg):
 def stamp_of(msg, fallback_ns: int) -> float:
     header = getattr(msg, 'header', None)
     if header is not None and (header.stamp.sec or header.stamp.nanosec):
-        return header.stamp.sec + header.stamp.nanosec * 1e-9
+        return stamp_seconds(header.stamp)
     return fallback_ns * 1e-9
 
 

@@ -132,7 +132,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('bag_play')
     player = Player(node, plan, qos)
-    with stop_signals() as stop:  # Ctrl-C/SIGTERM: stop between messages, report, exit 0
+    with stop_signals(restore=False) as stop:  # Ctrl-C/SIGTERM: stop between messages, report, exit 0
         try:
             if args.wait_for_subscribers > 0 and not player.wait_for_subscribers(
                     args.wait_for_subscribers, args.min_subscribers):

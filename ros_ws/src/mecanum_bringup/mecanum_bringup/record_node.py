@@ -193,7 +193,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     end = time.monotonic() + args.duration if args.duration > 0 else None
-    try:  # Ctrl-C/SIGTERM end the spin between callbacks, never inside a write
+    try:  # Ctrl-C/SIGTERM end the spin between callbacks, never inside a write or the close
         run_until_shutdown(executor, lambda: None, done=lambda: end is not None and time.monotonic() >= end)
     finally:
         recorder.close()

@@ -16,8 +16,6 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
-from builtin_interfaces.msg import Time
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry, Path
 from rclpy.executors import SingleThreadedExecutor
@@ -28,9 +26,11 @@ from visualization_msgs.msg import Marker
 from mecanum_kinematics import PARAMETER_RANGES, MecanumGeometry, Range, WheelOdometry
 from mecanum_kinematics.joint_commands import MAX_COMMAND_SPEED, pick_joints
 from mecanum_kinematics.odometry import ODOMETRY_PARAMETERS
+from mecanum_ros_common.diagnostics import OK, WARN, DiagnosticsPublisher
 from mecanum_ros_common.odometry_msgs import OdometryPublisher, odometry_message
 from mecanum_ros_common.parameter_spec import ParameterSpec, non_negative, replaced
 from mecanum_ros_common.parameters import declare_parameters
+from mecanum_ros_common.stamps import stamp_from_seconds
 from mecanum_ros_common.start import (
     IntAsFloatNode,
     construct_or_exit,
@@ -116,12 +116,6 @@ SIM_PARAMETERS: list[ParameterSpec] = [
 RUNTIME_PARAMETERS = [spec.name for spec in SIM_PARAMETERS if not spec.read_only]
 
 
-def stamp_of(seconds: float) -> Time:
-    whole = math.floor(seconds)
-    nanoseconds = min(round((seconds - whole) * 1e9), 999_999_999)
-    return Time(sec=int(whole), nanosec=int(nanoseconds))
-
-
 @dataclass
 class Counters:
     wheel_commands: int = 0
@@ -174,7 +168,7 @@ class SimNode(IntAsFloatNode):
             self.clock_pub = self.create_publisher(Clock, '/clock', 10)
         self.path_pub = self.create_publisher(Path, 'path', 1)
         self.marker_pub = self.create_publisher(Marker, 'vehicle_marker', 1)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.diagnostics = DiagnosticsPublisher(self, 'simulated vehicle', 'mecanum_dynamics_sim')
         self.create_subscription(JointState, 'wheel_commands', self._on_wheel_commands, 10)
         self.create_subscription(JointState, 'wheel_efforts', self._on_wheel_efforts, 10)
         self._timer = self.create_timer(self._tick_period(), self._on_tick)
@@ -271,7 +265,7 @@ class SimNode(IntAsFloatNode):
 
     def _publish_outputs(self) -> None:
         state = self.drive.state
-        stamp = stamp_of(state.t)
+        stamp = stamp_from_seconds(state.t)
         if self.clock_pub is not None:
             self.clock_pub.publish(Clock(clock=stamp))
         encoders = self._encoder(state.wheel_angles)
@@ -331,23 +325,16 @@ class SimNode(IntAsFloatNode):
         c = self.counters
         state = self.drive.state
         wall = time.monotonic() - self._wall_start
-        status = DiagnosticStatus()
-        status.name = f'{self.get_fully_qualified_name()}: simulated vehicle'
-        status.hardware_id = 'mecanum_dynamics_sim'
         rejected = c.rejected_wheel_commands + c.rejected_wheel_efforts
-        status.level = DiagnosticStatus.WARN if rejected else DiagnosticStatus.OK
-        status.message = 'timed out, wheels stopped' if self._timed_out else f'{self.drive.mode} mode'
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in (
-            ('wheel_commands', c.wheel_commands), ('rejected_wheel_commands', c.rejected_wheel_commands),
-            ('wheel_efforts', c.wheel_efforts), ('rejected_wheel_efforts', c.rejected_wheel_efforts),
-            ('timeouts', c.timeouts), ('odometry_rejected_samples', self.odometry.rejected),
-            ('sim_time', f'{state.t:.3f}'),
-            ('real_time_factor_achieved', f'{state.t / wall:.3f}' if wall > 0 else 'n/a'),
-            ('mode', self.drive.mode))]
-        array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
-        array.status = [status]
-        self.diag_pub.publish(array)
+        self.diagnostics.publish(
+            WARN if rejected else OK,
+            'timed out, wheels stopped' if self._timed_out else f'{self.drive.mode} mode', {
+                'wheel_commands': c.wheel_commands, 'rejected_wheel_commands': c.rejected_wheel_commands,
+                'wheel_efforts': c.wheel_efforts, 'rejected_wheel_efforts': c.rejected_wheel_efforts,
+                'timeouts': c.timeouts, 'odometry_rejected_samples': self.odometry.rejected,
+                'sim_time': f'{state.t:.3f}',
+                'real_time_factor_achieved': f'{state.t / wall:.3f}' if wall > 0 else 'n/a',
+                'mode': self.drive.mode})
 
 
 def main(args: list[str] | None = None) -> None:

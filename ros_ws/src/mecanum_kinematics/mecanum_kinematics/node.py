@@ -11,15 +11,16 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from mecanum_ros_common.diagnostics import OK, WARN, DiagnosticsPublisher
 from mecanum_ros_common.odometry_msgs import OdometryPublisher, odometry_message
 from mecanum_ros_common.parameter_spec import ParameterSpec
 from mecanum_ros_common.parameters import declare_parameters
+from mecanum_ros_common.stamps import stamp_seconds
 from mecanum_ros_common.start import (
     IntAsFloatNode,
     NodeT,
@@ -99,7 +100,7 @@ class KinematicsNode(IntAsFloatNode):
         if self._cached['publish_odom']:  # no idle odom publisher beside another node's odom
             self.odom = OdometryPublisher(self)
             self.create_subscription(JointState, 'joint_states', self._on_joint_states, 10)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.diagnostics = DiagnosticsPublisher(self, 'cmd_vel to wheels', 'mecanum_kinematics')
         if self._cached['cmd_vel_stamped']:
             self._cmd_vel = self.create_subscription(TwistStamped, 'cmd_vel', self._on_stamped_command, 10)
         else:
@@ -229,7 +230,7 @@ class KinematicsNode(IntAsFloatNode):
         if header_stamp.sec == 0 and header_stamp.nanosec == 0:  # unstamped: use the receive time
             header_stamp = self.get_clock().now().to_msg()
         before = self.odometry.rejected
-        state = self.odometry.update(positions, header_stamp.sec + header_stamp.nanosec * 1e-9)
+        state = self.odometry.update(positions, stamp_seconds(header_stamp))
         if self.odometry.rejected > before:
             self._reject_joint_state('non-finite positions or time going backwards')
         if state is not None:
@@ -249,22 +250,14 @@ class KinematicsNode(IntAsFloatNode):
     # --- diagnostics ------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
         c = self.counters
-        status = DiagnosticStatus()
-        status.name = f'{self.get_fully_qualified_name()}: cmd_vel to wheels'
-        status.hardware_id = 'mecanum_kinematics'
         warn = c.rejected_commands or c.wrong_type_publishers
-        status.level = DiagnosticStatus.WARN if warn else DiagnosticStatus.OK
-        status.message = 'timed out, wheels stopped' if self._timed_out else 'following cmd_vel'
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in (
-            ('commands', c.commands), ('rejected_commands', c.rejected_commands),
-            ('timeouts', c.timeouts), ('cmd_vel_wrong_type_publishers', c.wrong_type_publishers),
-            ('joint_states', c.joint_states),
-            ('rejected_joint_states', c.rejected_joint_states),
-            ('odometry_rejected_samples', self.odometry.rejected))]
-        array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
-        array.status = [status]
-        self.diag_pub.publish(array)
+        self.diagnostics.publish(
+            WARN if warn else OK, 'timed out, wheels stopped' if self._timed_out else 'following cmd_vel', {
+                'commands': c.commands, 'rejected_commands': c.rejected_commands,
+                'timeouts': c.timeouts, 'cmd_vel_wrong_type_publishers': c.wrong_type_publishers,
+                'joint_states': c.joint_states,
+                'rejected_joint_states': c.rejected_joint_states,
+                'odometry_rejected_samples': self.odometry.rejected})
 
 
 def run_beside_kinematics(factory: Callable[[], NodeT], name: str,

@@ -128,12 +128,14 @@ def warn_unknown_parameters(nodes: Iterable[Node]) -> None:
 
 
 @contextmanager
-def stop_signals(stop: threading.Event | None = None) -> Iterator[threading.Event]:
+def stop_signals(stop: threading.Event | None = None, restore: bool = True) -> Iterator[threading.Event]:
     """While the block runs, Ctrl-C (SIGINT) and SIGTERM only set ``stop`` (a new Event if None),
     which the block's loops check: an interrupt never lands inside a callback, a bag write, compiled
     code (numba) or rclpy's own bookkeeping (a KeyboardInterrupt there left half-built rclpy Tasks
     behind). rclpy's own handler would shut the context down first, so callers init rclpy with
-    SignalHandlerOptions.NO. The previous handlers are back once the block has ended."""
+    SignalHandlerOptions.NO. The previous handlers are back once the block has ended, unless not
+    ``restore``: a process that ends after the block then ignores a second Ctrl-C instead of printing
+    a KeyboardInterrupt traceback from its exit."""
     stop = threading.Event() if stop is None else stop
 
     def request_stop(signum, frame) -> None:
@@ -143,21 +145,22 @@ def stop_signals(stop: threading.Event | None = None) -> Iterator[threading.Even
     try:
         yield stop
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        if restore:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
 
 
 def run_until_shutdown(executor: Executor, on_shutdown: Callable[[], None],
                        done: Callable[[], bool] = lambda: False) -> None:
     """Spin ``executor`` until Ctrl-C, SIGTERM or ``done()``, then run ``on_shutdown`` while the
-    context works (a last zero command), then shut rclpy down.
+    context works (a last zero command), then shut rclpy down: the end of a process.
 
     First names the parameters given at start that none of the executor's nodes declares. The
-    signals are taken as ``stop_signals`` does, also during ``on_shutdown``: a second Ctrl-C never
-    cuts the last command or the closing of a recording short.
+    signals are taken as ``stop_signals`` does, also during ``on_shutdown`` and after it: a second
+    Ctrl-C never cuts the last command or the closing of a recording short.
     """
     warn_unknown_parameters(executor.get_nodes())
-    with stop_signals() as stop:
+    with stop_signals(restore=False) as stop:
         try:
             while not stop.is_set() and not done() and executor.context.ok():
                 executor.spin_once(timeout_sec=0.1)

@@ -11,11 +11,11 @@ import threading
 import time
 from collections.abc import Mapping
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
+from mecanum_ros_common.diagnostics import OK, WARN, DiagnosticsPublisher
 from mecanum_ros_common.parameter_spec import ParameterSpec, check_values, non_blank, one_of
 from mecanum_ros_common.parameters import declare_parameters
 from mecanum_ros_common.ranges import Range
@@ -128,7 +128,7 @@ class MocapNode(IntAsFloatNode):
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
             self.marker_names_pub = self.create_publisher(names_type, MARKER_NAMES_TOPIC, latched)
             self.marker_names_pub.publish(self.builder.marker_names_message())
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.diagnostics = DiagnosticsPublisher(self, 'DTrack2', 'dtrack2')
         self.offset = ClockOffset(window=g('offset_window'))
         self.gaps = GapCounter()
         self.latency = RunningStats()  # receive -> published (s)
@@ -281,15 +281,10 @@ class MocapNode(IntAsFloatNode):
                 'clock_offset_resets': self.offset.resets,
                 'clock_jumps_held': self.offset.held,  # frames whose DTrack time jumped (stamped on receipt)
             }
-        status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: DTrack2', hardware_id='dtrack2')
         if rate == 0.0:
-            status.level, status.message = DiagnosticStatus.WARN, 'no DTrack frames'
+            self.diagnostics.publish(WARN, 'no DTrack frames', values)
         else:
-            status.level, status.message = DiagnosticStatus.OK, f'{rate:.1f} Hz'
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self.diag_pub.publish(array)
+            self.diagnostics.publish(OK, f'{rate:.1f} Hz', values)
 
     def close(self) -> None:
         self._stop.set()

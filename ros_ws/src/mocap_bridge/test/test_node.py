@@ -341,3 +341,32 @@ def test_marker_names_are_latched_for_a_subscriber_that_comes_later(processes, r
     names = ros_probe.collect(String, 'mocap/marker_names', latched)
     ros_probe.wait_for(lambda: len(names) >= 1, 30, 'the latched marker names')
     assert names[0].data == 'LHAND\nRHAND'
+
+
+@pytest.mark.ros
+@pytest.mark.parametrize('signals', [('SIGINT',), ('SIGTERM',), ('SIGINT', 'SIGTERM'), ('SIGINT', 'SIGINT')],
+                         ids='-'.join)
+def test_signals_while_recording_end_with_exit_0_and_a_whole_recording(processes, ros_probe, tmp_path,
+                                                                       signals):
+    """Ctrl-C and SIGTERM take the shared stop path: the recording is closed complete, also when a
+    second signal comes while the node closes (it raised KeyboardInterrupt inside the close)."""
+    import signal
+
+    from mocap_bridge.sources import read_dtrack_log
+
+    port, record = free_udp_port(), tmp_path / 'live.dtrack'
+    node = processes.start('mocap_node', '--ros-args', '-p', f'port:={port}', '-p', 'bind_address:=127.0.0.1',
+                           '-p', f'record:={record}')
+    bodies = ros_probe.collect(PoseArray, 'mocap/bodies', BEST_EFFORT)
+    ros_probe.wait_for_publishers('mocap/bodies', timeout=30)
+    processes.start('dtrack_sender', '--port', str(port), '--rate', '500', '--frames', '100000')
+    ros_probe.wait_for(lambda: len(bodies) >= 50, 30, 'frames flowing')
+    for name in signals:
+        if node.poll() is None:
+            node.send_signal(getattr(signal, name))
+        time.sleep(0.02)
+    assert node.wait(60) == 0
+    log = processes.started[0][1].read_text()
+    assert 'Traceback' not in log and 'KeyboardInterrupt' not in log, log
+    recording = read_dtrack_log(record)
+    assert not recording.errors and len(recording.datagrams) >= 50

@@ -20,13 +20,13 @@ from dataclasses import asdict
 
 import numpy as np
 import serial
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
 from mecanum_kinematics import PARAMETER_RANGES, MecanumGeometry, WheelOdometry, limit_wheel_speeds
 from mecanum_kinematics.joint_commands import MAX_COMMAND_SPEED, checked_values, pick_joints
 from mecanum_kinematics.odometry import ODOMETRY_PARAMETERS
+from mecanum_ros_common.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
 from mecanum_ros_common.odometry_msgs import OdometryPublisher, odometry_message
 from mecanum_ros_common.parameter_spec import ParameterSpec, positive, signs
 from mecanum_ros_common.parameters import declare_parameters
@@ -120,7 +120,7 @@ class DriverNode(IntAsFloatNode):
 
         self.joint_pub = self.create_publisher(JointState, 'joint_states', 10)
         self.odom = OdometryPublisher(self)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.diagnostics = DiagnosticsPublisher(self, 'serial link', f'nexus_10011@{values["port"]}')
         self.create_subscription(JointState, 'wheel_commands', self._on_wheel_commands, 10)
         self.create_timer(1.0, self._publish_diagnostics)
 
@@ -326,34 +326,22 @@ class DriverNode(IntAsFloatNode):
     def _publish_diagnostics(self) -> None:
         values = self.diagnostic_values()
         state = values['link_state']
-        status = DiagnosticStatus()
-        status.name = f'{self.get_fully_qualified_name()}: serial link'
-        status.hardware_id = f'nexus_10011@{self.port_path}'
         flags = int(values.get('status_flags', '0'))
         if state == LinkState.VERSION_MISMATCH.value:
-            status.level = DiagnosticStatus.ERROR
-            status.message = (values['fault']
-                              or 'protocol version mismatch: not driving (flash matching firmware)')
+            level, message = ERROR, (values['fault']
+                                     or 'protocol version mismatch: not driving (flash matching firmware)')
         elif values['fault']:  # until the board ACKs a motion command again
-            status.level = DiagnosticStatus.ERROR
-            status.message = f'{values["fault"]} (link {state}: not driving until the board obeys again)'
+            level = ERROR
+            message = f'{values["fault"]} (link {state}: not driving until the board obeys again)'
         elif state != LinkState.READY.value:
-            status.level = DiagnosticStatus.WARN
-            status.message = f'link {state}: not driving'
+            level, message = WARN, f'link {state}: not driving'
         elif flags & int(StatusFlag.ESTOP):
-            status.level = DiagnosticStatus.ERROR
-            status.message = 'board e-stopped: wheels held, commands refused until CLEAR'
+            level, message = ERROR, 'board e-stopped: wheels held, commands refused until CLEAR'
         elif flags & int(StatusFlag.WATCHDOG):
-            status.level = DiagnosticStatus.WARN
-            status.message = 'board watchdog tripped: wheels stopped'
+            level, message = WARN, 'board watchdog tripped: wheels stopped'
         else:
-            status.level = DiagnosticStatus.OK
-            status.message = 'driving'
-        status.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        array = DiagnosticArray()
-        array.header.stamp = self.get_clock().now().to_msg()
-        array.status = [status]
-        self.diag_pub.publish(array)
+            level, message = OK, 'driving'
+        self.diagnostics.publish(level, message, values)
 
     def close(self) -> None:
         """Stop the I/O thread; it sends a last zero command if the board is ours."""
