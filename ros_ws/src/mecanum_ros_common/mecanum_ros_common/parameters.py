@@ -36,12 +36,6 @@ def spec_descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     return parameter_descriptor(text, bounds.low, bounds.high, spec.read_only)
 
 
-def start_values(node: Node) -> dict[str, object]:
-    """Every parameter's value at start (default, params file or command line), by name: the node
-    checks them as it checks updates, so it never starts on a value it would refuse later."""
-    return {name: parameter.value for name, parameter in node.get_parameters_by_prefix('').items()}
-
-
 # Checks what a spec cannot (several parameters together) and applies a valid update; raises
 # ValueError/TypeError to refuse it.
 UpdateHook = Callable[[Mapping[str, object]], None]
