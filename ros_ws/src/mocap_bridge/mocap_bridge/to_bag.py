@@ -26,7 +26,7 @@ from rclpy.serialization import serialize_message
 
 from mocap_bridge.dtrack import parse_frames
 from mocap_bridge.messages import MARKER_NAMES_TOPIC, MessageBuilder, stamp_ns
-from mocap_bridge.node import validate_parameter
+from mocap_bridge.node import MOCAP_PARAMETERS, validate_parameter
 from mocap_bridge.recording import Recording
 from mocap_bridge.sources import (
     MAX_STAMP,
@@ -72,11 +72,12 @@ def load_names(spec: str) -> dict[int, str]:
     return {i: n.strip() for i, n in enumerate(names) if n and n.strip()}
 
 
-# The node's parameters that shape its messages, with the node's defaults.
-NODE_DEFAULTS = {'hybrid_body_names': [], 'vehicle_body': '', 'vehicle_child_frame': 'base_link',
-                 'frame_id': 'mocap',
-                 'stamp_source': 'dtrack', 'offset_window': 2.0, 'twist_cutoff_hz': 10.0,
-                 'publish_markers': True, 'publish_tf': True, 'marker_names': []}
+# The node's parameters that shape its messages, with the node's defaults (from its spec list; the
+# node's [''] is its empty name list: ROS cannot type an empty list).
+SHAPING = ('hybrid_body_names', 'vehicle_body', 'vehicle_child_frame', 'frame_id', 'stamp_source',
+           'offset_window', 'twist_cutoff_hz', 'publish_markers', 'publish_tf', 'marker_names')
+NODE_DEFAULTS = {spec.name: [] if spec.default == [''] else spec.default
+                 for spec in MOCAP_PARAMETERS if spec.name in SHAPING}
 
 
 def node_parameters(spec: str) -> dict:
