@@ -133,9 +133,10 @@ def stop_signals(stop: threading.Event | None = None, restore: bool = True) -> I
     which the block's loops check: an interrupt never lands inside a callback, a bag write, compiled
     code (numba) or rclpy's own bookkeeping (a KeyboardInterrupt there left half-built rclpy Tasks
     behind). rclpy's own handler would shut the context down first, so callers init rclpy with
-    SignalHandlerOptions.NO. The previous handlers are back once the block has ended, unless not
-    ``restore``: a process that ends after the block then ignores a second Ctrl-C instead of printing
-    a KeyboardInterrupt traceback from its exit."""
+    SignalHandlerOptions.NO. The previous handlers are back once the block has ended; without
+    ``restore`` (a process that only exits after the block) the signals are ignored from then on: a
+    second Ctrl-C neither prints a KeyboardInterrupt traceback nor, once Python's exit has put the
+    default handlers back, kills the process with -2 or -15 instead of its exit status."""
     stop = threading.Event() if stop is None else stop
 
     def request_stop(signum, frame) -> None:
@@ -145,9 +146,8 @@ def stop_signals(stop: threading.Event | None = None, restore: bool = True) -> I
     try:
         yield stop
     finally:
-        if restore:
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler if restore else signal.SIG_IGN)
 
 
 def run_until_shutdown(executor: Executor, on_shutdown: Callable[[], None],
