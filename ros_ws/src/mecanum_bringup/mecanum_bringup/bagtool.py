@@ -1,4 +1,4 @@
-"""What bag_record and bag_play share (ROS glue): one main, SIGTERM as Ctrl-C, the matching QoS.
+"""What bag_record and bag_play share (ROS glue): one main, the one Ctrl-C/SIGTERM path, the matching QoS.
 
 A bag tool's main prepares what it needs without ROS (opens the bag or the writer), so a bad bag or
 output ends it before rclpy starts: one ``<tool>: <refusal>: <reason>`` line, exit 2. Then one node
@@ -9,8 +9,8 @@ line is printed however it ended.
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import TypeVar
@@ -19,8 +19,10 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from mecanum_ros_common.bagio import BagError, MatchingQos
+from mecanum_ros_common.start import stop_signals
 
 Prepared = TypeVar('Prepared')
 # what a tool's prepare step may raise for a bad bag, output or type: refused in one line
@@ -29,13 +31,8 @@ REFUSED = (OSError, BagError, LookupError, ValueError)
 
 @dataclass(frozen=True)
 class Session:
-    run: Callable[[], None]    # until done (a KeyboardInterrupt ends it early)
+    run: Callable[[threading.Event], None]  # until done or the event (Ctrl-C, SIGTERM) is set
     finish: Callable[[], str]  # closes what the session holds; the summary line
-
-
-def interrupt(*_: object) -> None:
-    """SIGTERM handler: end like Ctrl-C (a bag being written is closed with its metadata)."""
-    raise KeyboardInterrupt
 
 
 def qos_profile(matching: MatchingQos, depth: int = 100) -> QoSProfile:
@@ -59,16 +56,17 @@ def run_bag_tool(name: str, argv: Sequence[str] | None,
     except REFUSED as error:
         print(f'{name}: {refusal(args)}: {error}', file=sys.stderr, flush=True)
         return 2
-    rclpy.init(args=argv)
-    signal.signal(signal.SIGTERM, interrupt)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node(name)
     session = start(node, args, prepared)
-    try:
-        session.run()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        print(f'{name}: {session.finish()}', flush=True)
-        node.destroy_node()
-        rclpy.try_shutdown()
+    # Ctrl-C/SIGTERM only set the event the session's loops check: the bag is closed whole
+    with stop_signals(restore=False) as stop:
+        try:
+            session.run(stop)
+        except ExternalShutdownException:
+            pass
+        finally:
+            print(f'{name}: {session.finish()}', flush=True)
+            node.destroy_node()
+            rclpy.try_shutdown()
     return 0

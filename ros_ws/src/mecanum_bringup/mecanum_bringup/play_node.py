@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import threading
 import time
 from collections.abc import Sequence
 
@@ -55,14 +56,15 @@ class Player:
             time.sleep(0.05)
         return False
 
-    def play(self, loop: bool = False) -> None:
+    def play(self, loop: bool = False, stop: threading.Event | None = None) -> None:
+        stop = threading.Event() if stop is None else stop
         for one_pass in passes(self.plan, loop):
             start = time.monotonic()
             for item in one_pass:
                 delay = start + item.due_s - time.monotonic()
                 if delay > 0:
-                    time.sleep(delay)
-                if not rclpy.ok():
+                    stop.wait(delay)
+                if stop.is_set() or not rclpy.ok():
                     return
                 self.publishers[item.topic].publish(item.message.data)
                 self.published += 1
@@ -111,12 +113,12 @@ def start_playing(node: Node, args: argparse.Namespace,
                   loaded: tuple[list[Scheduled], dict[str, QoSProfile]]) -> Session:
     player = Player(node, *loaded)
 
-    def run() -> None:
+    def run(stop: threading.Event) -> None:
         if args.wait_for_subscribers > 0 and not player.wait_for_subscribers(
                 args.wait_for_subscribers, args.min_subscribers):
             node.get_logger().warning('not every topic has a subscriber; playing anyway')
-        time.sleep(max(0.0, args.delay))
-        player.play(args.loop)
+        stop.wait(max(0.0, args.delay))
+        player.play(args.loop, stop)
         time.sleep(0.5)  # let reliable transports deliver the last messages
 
     return Session(run, lambda: f'published {player.published} messages from {args.bag}')

@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import threading
 import time
 from collections.abc import Callable, Sequence
 
@@ -179,8 +180,8 @@ def start_recording(node: Node, args: argparse.Namespace, writer: BagWriter) -> 
     executor.add_node(node)
     end = time.monotonic() + args.duration if args.duration > 0 else None
 
-    def run() -> None:
-        while rclpy.ok() and (end is None or time.monotonic() < end):
+    def run(stop: threading.Event) -> None:
+        while not stop.is_set() and rclpy.ok() and (end is None or time.monotonic() < end):
             executor.spin_once(timeout_sec=0.1)
 
     def finish() -> str:

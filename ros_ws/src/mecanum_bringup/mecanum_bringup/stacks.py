@@ -13,7 +13,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 
 from mecanum_kinematics.node import KinematicsNode
-from mecanum_kinematics.ros_start import NodeT, construct_or_exit, init_or_exit, run_until_shutdown
+from mecanum_ros_common.start import NodeT, construct_or_exit, init_or_exit, run_until_shutdown
 
 
 def run_beside_kinematics(factory: Callable[[], NodeT], name: str,

@@ -11,7 +11,7 @@ import time
 import numpy as np
 import pytest
 
-from mecanum_kinematics.node import JOINT_NAMES
+from mecanum_kinematics.joint_commands import JOINT_NAMES
 
 
 def bringup(console_script, port, *args: str) -> subprocess.CompletedProcess:
