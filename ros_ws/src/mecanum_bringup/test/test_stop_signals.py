@@ -13,7 +13,7 @@ import pytest
 import yaml
 from geometry_msgs.msg import Twist
 
-from mecanum_bringup.bagio import deserialize_all
+from mecanum_ros_common.bagio import deserialize_all
 
 pytestmark = pytest.mark.ros
 
