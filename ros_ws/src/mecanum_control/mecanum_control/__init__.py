@@ -1,0 +1,1 @@
+"""Trajectory following for the Mecanum vehicle: built-in trajectories, feasibility, controllers."""
