@@ -141,7 +141,32 @@ class SplineTrajectory:
                          self._spline(inside, 2) * moving)
 
 
-Trajectory = ShapedTrajectory | SegmentTrajectory | SplineTrajectory
+def _rotate(values: Array, c: float, s: float) -> Array:
+    return np.column_stack([c * values[:, 0] - s * values[:, 1], s * values[:, 0] + c * values[:, 1],
+                            values[:, 2]])
+
+
+@dataclass(frozen=True)
+class Anchored:
+    """A trajectory moved rigidly so that it starts at ``start`` (x, y, psi): a built-in one is
+    defined from the origin and followed from wherever the vehicle stands."""
+
+    trajectory: ShapedTrajectory | SegmentTrajectory | SplineTrajectory
+    start: tuple[float, float, float]
+
+    @property
+    def duration(self) -> float:
+        return self.trajectory.duration
+
+    def sample(self, t: ArrayLike) -> Reference:
+        ref = self.trajectory.sample(t)
+        x0, y0, psi0 = self.start
+        c, s = math.cos(psi0), math.sin(psi0)
+        pose = _rotate(ref.pose, c, s) + np.array([x0, y0, psi0])
+        return Reference(ref.t, pose, _rotate(ref.velocity, c, s), _rotate(ref.acceleration, c, s))
+
+
+Trajectory = ShapedTrajectory | SegmentTrajectory | SplineTrajectory | Anchored
 
 TWO_PI = 2.0 * math.pi
 

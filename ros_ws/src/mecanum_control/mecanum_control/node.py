@@ -1,0 +1,218 @@
+"""trajectory_follower: thin ROS glue around the pure cores (trajectories, feasibility, controllers).
+
+    feedback (nav_msgs/Odometry: odom, mocap/vehicle/odom or ground_truth)  -> controller
+    reference_path (nav_msgs/Path, pose stamps give the timing; trajectory:=path only)
+    -> cmd_vel (geometry_msgs/Twist, kinematic) or wheel_efforts (sensor_msgs/JointState, N m),
+       reference (nav_msgs/Odometry: the reference pose at each feedback stamp)
+
+A built-in trajectory is checked against the limits before anything moves: an infeasible one ends
+the process with one ``cannot start:`` line; an infeasible or malformed path is refused (counted,
+warned, the vehicle kept still). The trajectory is anchored at the first feedback pose and timed
+by the feedback's stamps (simulated time under sim_node). The controller runs on each feedback
+message (at most ``rate`` Hz); a non-finite feedback, or none for ``feedback_timeout`` s, commands
+zero. At the end (after ``settle_time``) and on any stop it commands zero and exits.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry, Path
+from rclpy.executors import SingleThreadedExecutor
+from sensor_msgs.msg import JointState
+
+from mecanum_bringup.pathplot import yaw_of
+from mecanum_dynamics_sim.inverse_dynamics import InverseDynamics
+from mecanum_dynamics_sim.params import Body, VehicleParams
+from mecanum_dynamics_sim.state import VehicleState
+from mecanum_kinematics.node import JOINT_NAMES
+from mecanum_kinematics.ros_odometry import odometry_message
+from mecanum_kinematics.ros_start import IntAsFloatNode, construct_or_exit, init_or_exit, run_until_shutdown
+
+from .evaluation import CONTROLLERS, make_controller
+from .feasibility import Limits, check
+from .trajectories import BUILTIN, Anchored, SplineTrajectory, Trajectory, builtin
+
+NAME = 'trajectory_follower'
+THROTTLE_S = 2.0
+
+
+class InfeasibleTrajectory(ValueError):
+    """The trajectory asks more of the wheels than the motors give."""
+
+
+def _stamp(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
+def path_trajectory(msg: Path) -> SplineTrajectory:
+    """A timed Path as a trajectory; ValueError for too few poses, bad stamps or poses."""
+    t = [_stamp(p) for p in msg.poses]
+    poses = [(p.pose.position.x, p.pose.position.y, yaw_of(p.pose.orientation)) for p in msg.poses]
+    return SplineTrajectory(t, poses, name='path')
+
+
+class TrajectoryFollower(IntAsFloatNode):
+    def __init__(self) -> None:
+        super().__init__(NAME)
+        get = self._declare_all()
+        if get('controller') not in CONTROLLERS:
+            raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {get('controller')!r}")
+        for name in ('rate', 'speed', 'feedback_timeout'):
+            if not (math.isfinite(get(name)) and get(name) > 0.0):
+                raise ValueError(f'{name} must be positive, got {get(name)}')
+        self.kind = get('controller')
+        rider = Body(get('rider_mass'), get('rider_x'), get('rider_y'), get('rider_yaw_inertia'))
+        self.vehicle = VehicleParams(payload=rider if rider.mass > 0.0 else None)
+        self.limits = Limits.of_motor()
+        self.controller = make_controller(self.kind, self.vehicle, self.limits)
+        self.dynamics = InverseDynamics(self.vehicle)
+        self.period, self.timeout = 1.0 / get('rate'), get('feedback_timeout')
+        self.settle = get('settle_time')
+        self.trajectory: Trajectory | None = None
+        self.rejected = {'feedback': 0, 'path': 0}
+        self.done = False
+        self._start: float | None = None
+        self._last_t = -math.inf
+        self._last_feedback_wall = None
+        if get('trajectory') == 'path':
+            self.create_subscription(Path, 'reference_path', self._on_path, 1)
+        else:
+            self._accept(builtin(get('trajectory'), get('speed')), fatal=True)
+        if self.kind == 'kinematic':
+            self.cmd_pub = self.create_publisher(Twist, 'cmd_vel', 10)
+        else:
+            self.effort_pub = self.create_publisher(JointState, 'wheel_efforts', 10)
+        # the reference at each feedback stamp: for plots and for judging the run (ATE against it)
+        self.reference_pub = self.create_publisher(Odometry, 'reference', 10)
+        self.create_subscription(Odometry, get('feedback_topic'), self._on_feedback, 10)
+        self.create_timer(0.1, self._watchdog)
+
+    def _declare_all(self):
+        for name, default in (('trajectory', 'circle'), ('speed', 1.0), ('controller', 'kinematic'),
+                              ('feedback_topic', 'odom'), ('rate', 50.0), ('feedback_timeout', 0.5),
+                              ('settle_time', 1.0), ('rider_mass', 0.0), ('rider_x', 0.0), ('rider_y', 0.0),
+                              ('rider_yaw_inertia', 0.0)):
+            self.declare_parameter(name, default)
+        if self.get_parameter('trajectory').value not in (*BUILTIN, 'path'):
+            raise ValueError(f"trajectory must be 'path' or one of {', '.join(BUILTIN)}, "
+                             f"got {self.get_parameter('trajectory').value!r}")
+        return lambda name: self.get_parameter(name).value
+
+    def _accept(self, trajectory: Trajectory, fatal: bool) -> None:
+        report = check(trajectory, self.dynamics, self.limits)
+        if not report.ok:
+            if fatal:
+                raise InfeasibleTrajectory(f'trajectory {getattr(trajectory, "name", "")} {report.message()}')
+            self.rejected['path'] += 1
+            self.get_logger().error(f'reference_path refused ({self.rejected["path"]} so far): '
+                                    f'{report.message()}', throttle_duration_sec=THROTTLE_S)
+            return
+        self.trajectory = trajectory
+        self.get_logger().info(f'{getattr(trajectory, "name", "path")} ({trajectory.duration:.1f} s) '
+                               f'with the '
+                               f'{self.kind} controller: {report.message()}')
+
+    # ---- inputs -----------------------------------------------------------------------------
+    def _on_path(self, msg: Path) -> None:
+        if self._start is not None:
+            return  # one trajectory per run: a new path while moving would jump the reference
+        try:
+            self._accept(path_trajectory(msg), fatal=False)
+        except ValueError as error:
+            self.rejected['path'] += 1
+            self.get_logger().error(f'reference_path refused ({self.rejected["path"]} so far): {error}',
+                                    throttle_duration_sec=THROTTLE_S)
+
+    def _feedback_state(self, msg: Odometry) -> VehicleState | None:
+        p, v = msg.pose.pose, msg.twist.twist
+        values = (_stamp(msg), p.position.x, p.position.y, yaw_of(p.orientation), v.linear.x, v.linear.y,
+                  v.angular.z)
+        if not all(math.isfinite(x) for x in values):
+            return None
+        speeds = self.vehicle.geometry.inverse(*values[4:])
+        return VehicleState(*values, wheel_speeds=speeds)
+
+    def _on_feedback(self, msg: Odometry) -> None:
+        if self.done:
+            return
+        state = self._feedback_state(msg)
+        if state is None:
+            self.rejected['feedback'] += 1
+            self.get_logger().warning(f'non-finite feedback ignored, commanding zero '
+                                      f'({self.rejected["feedback"]} so far)',
+                                      throttle_duration_sec=THROTTLE_S)
+            self.publish_zero()
+            return
+        self._last_feedback_wall = self.get_clock().now()
+        if self.trajectory is None:
+            return
+        if self._start is None:
+            self._start = state.t
+            self.trajectory = Anchored(self.trajectory, (state.x, state.y, state.psi))
+        t = state.t - self._start
+        if t < self._last_t + 0.5 * self.period:
+            return
+        self._last_t = t
+        if t > self.trajectory.duration + self.settle:
+            self.finish()
+            return
+        ref = self.trajectory.sample([t])
+        self.reference_pub.publish(odometry_message(msg.header.stamp, msg.header.frame_id, 'reference',
+                                                    *ref.pose[0], *ref.body_twist()[0]))
+        if self.kind == 'kinematic':
+            self._publish_twist(self.controller.twist(state, ref.pose[0], ref.velocity[0]))
+        else:
+            self._publish_efforts(self.controller.moments(state, ref.pose[0], ref.velocity[0],
+                                                          ref.acceleration[0]))
+
+    def _watchdog(self) -> None:
+        if self._start is None or self.done or self._last_feedback_wall is None:
+            return
+        silent = (self.get_clock().now() - self._last_feedback_wall).nanoseconds * 1e-9
+        if silent > self.timeout:
+            self.get_logger().warning(f'no feedback for {silent:.1f} s: commanding zero',
+                                      throttle_duration_sec=THROTTLE_S)
+            self.publish_zero()
+
+    # ---- outputs ----------------------------------------------------------------------------
+    def _publish_twist(self, twist: np.ndarray) -> None:
+        msg = Twist()
+        msg.linear.x, msg.linear.y, msg.angular.z = (float(v) for v in twist)
+        self.cmd_pub.publish(msg)
+
+    def _publish_efforts(self, moments: np.ndarray) -> None:
+        msg = JointState()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.name = list(JOINT_NAMES)
+        msg.effort = [float(m) for m in moments]
+        self.effort_pub.publish(msg)
+
+    def publish_zero(self) -> None:
+        if self.kind == 'kinematic':
+            self._publish_twist(np.zeros(3))
+        else:
+            self._publish_efforts(np.zeros(4))
+
+    def finish(self) -> None:
+        """Zero command, one summary line, then end the process (the spin loop sees the shutdown)."""
+        self.done = True
+        for _ in range(3):
+            self.publish_zero()
+        self.get_logger().info(f'trajectory done; rejected feedback {self.rejected["feedback"]}, '
+                               f'paths {self.rejected["path"]}')
+        self.context.try_shutdown()
+
+
+def main(args: list[str] | None = None) -> None:
+    init_or_exit(args, NAME)
+    node = construct_or_exit(TrajectoryFollower, NAME, also=(InfeasibleTrajectory,))
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    run_until_shutdown(executor, node.publish_zero)
+
+
+if __name__ == '__main__':
+    main()
