@@ -58,3 +58,54 @@ def test_an_infeasible_trajectory_is_refused_before_anything_moves(processes):
     assert follower.wait(timeout=60) == 2
     log = processes.started[-1][1].read_text()
     assert log.count('cannot start:') == 1 and 'infeasible: wheel speed' in log and 'Traceback' not in log
+
+
+def feedback(x: float, stamp_s: int) -> Odometry:
+    msg = Odometry()
+    msg.header.stamp.sec = stamp_s
+    msg.pose.pose.position.x = x
+    msg.pose.pose.orientation.w = 1.0
+    return msg
+
+
+def test_non_finite_feedback_commands_zero_and_is_counted(processes, ros_probe):
+    commands = ros_probe.collect(Twist, 'cmd_vel')
+    follower = processes.start('trajectory_follower', '--ros-args', '-p', 'trajectory:=circle',
+                               '-p', 'feedback_topic:=fb')
+    publisher = ros_probe.node.create_publisher(Odometry, 'fb', 10)
+    ros_probe.wait_for_subscribers(publisher, timeout=60)
+    with ros_probe.repeating(publisher, feedback(float('nan'), 1)):
+        ros_probe.wait_for(lambda: len(commands) >= 3, timeout=60, what='zero commands on bad feedback')
+    assert all((c.linear.x, c.linear.y, c.angular.z) == (0.0, 0.0, 0.0) for c in commands)
+    assert follower.poll() is None
+    processes.stop(follower)
+    log = processes.started[-1][1].read_text()
+    assert 'non-finite feedback ignored, commanding zero' in log and 'Traceback' not in log
+
+
+def test_a_malformed_or_infeasible_path_is_refused_and_nothing_moves(processes, ros_probe):
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path
+
+    commands = ros_probe.collect(Twist, 'cmd_vel')
+    follower = processes.start('trajectory_follower', '--ros-args', '-p', 'trajectory:=path',
+                               '-p', 'feedback_topic:=fb')
+    paths = ros_probe.node.create_publisher(Path, 'reference_path', 1)
+    odom = ros_probe.node.create_publisher(Odometry, 'fb', 10)
+    ros_probe.wait_for_subscribers(paths, timeout=60)
+
+    def path(stamps, xs) -> Path:
+        msg = Path()
+        for s, x in zip(stamps, xs, strict=True):
+            p = PoseStamped()
+            p.header.stamp.sec, p.pose.position.x, p.pose.orientation.w = s, x, 1.0
+            msg.poses.append(p)
+        return msg
+
+    log = processes.started[-1][1]
+    with ros_probe.repeating(odom, feedback(0.0, 1)):
+        for bad, why in ((path([1, 1], [0.0, 1.0]), 'increase'), (path([1, 2], [0.0, 5.0]), 'infeasible')):
+            paths.publish(bad)
+            ros_probe.wait_for(lambda why=why: why in log.read_text(), timeout=60, what=f'refusal: {why}')
+    assert all((c.linear.x, c.linear.y, c.angular.z) == (0.0, 0.0, 0.0) for c in commands)
+    assert follower.poll() is None
