@@ -35,7 +35,11 @@ def plot(name: str, speed: float, out: Path) -> Path:
     paths = [('reference', path2d(runs['kinematic'].reference))]
     paths += [(f'{kind} (ATE {run.evaluation().ate.rmse * 1000:.1f} mm)', path2d(run.actual))
               for kind, run in runs.items()]
-    return plot_paths(paths, out / f'{name}.png', f'{name}, 100 kg off-centre rider')
+    png = plot_paths(paths, out / f'{name}.png', f'{name}, 100 kg off-centre rider')
+    from PIL import Image  # matplotlib's own dependency: a 64-colour palette keeps the PNG small
+
+    Image.open(png).convert('RGB').quantize(64).save(png, optimize=True)
+    return png
 
 
 def main() -> None:
