@@ -69,3 +69,16 @@ def test_a_timed_path_passes_its_poses_and_rests_at_its_ends(poses, step):
 def test_a_bad_path_is_refused(t, poses, match):
     with pytest.raises(ValueError, match=match):
         SplineTrajectory(t, poses)
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(names, st.floats(-5, 5), st.floats(-5, 5), st.floats(-4, 4), fractions)
+def test_an_anchored_trajectory_starts_at_its_pose_and_keeps_its_body_motion(name, x0, y0, psi0, fraction):
+    from mecanum_control.trajectories import Anchored
+
+    trajectory = builtin(name)
+    moved = Anchored(trajectory, (x0, y0, psi0))
+    np.testing.assert_allclose(moved.sample([0.0]).pose[0], (x0, y0, psi0), atol=1e-12)
+    t = fraction * trajectory.duration
+    # a rigid motion of the whole trajectory leaves the body twist (and so the wheel speeds) alone
+    np.testing.assert_allclose(moved.sample([t]).body_twist(), trajectory.sample([t]).body_twist(), atol=1e-9)
