@@ -6,8 +6,8 @@ offline DrivenVehicle (suggested model, 1 kHz) along every built-in trajectory, 
 with a 100 kg rider 0.1 m ahead and 0.08 m left of base_link, the controller given the true model.
 ATE and RPE (pairs 0.5 m apart) against the reference, no alignment. The ratio column is
 ATE computed torque / ATE kinematic (below 1: the model-based controller follows more closely).
-The PNGs (reference and both controllers with the rider) go to mecanum_control/docs/ or --plots.
-Runs in a few minutes.
+With --plots, one PNG per trajectory (reference and both controllers with the rider) into
+mecanum_control/docs/ (or the folder given). About a minute; with the plots two.
 """
 
 from __future__ import annotations
@@ -45,14 +45,14 @@ def plot(name: str, speed: float, out: Path) -> Path:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--speed', type=float, default=1.0, help='speed factor of the built-in set')
-    parser.add_argument('--plots', type=Path, default=DOCS, help='folder of the PNGs')
-    parser.add_argument('--no-plots', action='store_true')
+    parser.add_argument('--plots', type=Path, nargs='?', const=DOCS, default=None,
+                        help=f'write the PNGs into this folder (default {DOCS})')
     args = parser.parse_args()
     start = time.perf_counter()
     print(format_table(table(BUILTIN, args.speed)))
     print('\nfast turns (1.3x: the curve near its moment limit with the rider):')
     print(format_table(table(('curve', 'lateral_arc'), 1.3)))
-    if not args.no_plots:
+    if args.plots is not None:
         for name in BUILTIN:
             print('wrote', plot(name, args.speed, args.plots))
     print(f'({time.perf_counter() - start:.0f} s)')
