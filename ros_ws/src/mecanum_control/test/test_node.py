@@ -76,11 +76,11 @@ def test_non_finite_feedback_commands_zero_and_is_counted(processes, ros_probe):
     ros_probe.wait_for_subscribers(publisher, timeout=60)
     with ros_probe.repeating(publisher, feedback(float('nan'), 1)):
         ros_probe.wait_for(lambda: len(commands) >= 3, timeout=60, what='zero commands on bad feedback')
+        log = processes.started[-1][1]
+        ros_probe.wait_for(lambda: 'non-finite feedback ignored, commanding zero' in log.read_text(),
+                           timeout=60, what='the warning')
     assert all((c.linear.x, c.linear.y, c.angular.z) == (0.0, 0.0, 0.0) for c in commands)
-    assert follower.poll() is None
-    processes.stop(follower)
-    log = processes.started[-1][1].read_text()
-    assert 'non-finite feedback ignored, commanding zero' in log and 'Traceback' not in log
+    assert follower.poll() is None and 'Traceback' not in log.read_text()
 
 
 def test_a_malformed_or_infeasible_path_is_refused_and_nothing_moves(processes, ros_probe):
