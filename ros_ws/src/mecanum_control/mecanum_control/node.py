@@ -2,7 +2,8 @@
 
     feedback (nav_msgs/Odometry: odom, mocap/vehicle/odom or ground_truth)  -> controller
     reference_path (nav_msgs/Path, pose stamps give the timing; trajectory:=path only)
-    -> cmd_vel (geometry_msgs/Twist, kinematic) or wheel_efforts (sensor_msgs/JointState, N m),
+    -> cmd_vel (geometry_msgs/Twist, kinematic) or wheel_efforts (sensor_msgs/JointState, N m;
+       a stop also sends zero wheel speeds on wheel_commands, to brake rather than coast),
        reference (nav_msgs/Odometry: the reference pose at each feedback stamp)
 
 A built-in trajectory is checked against the limits before anything moves: an infeasible one ends
@@ -85,6 +86,9 @@ class TrajectoryFollower(IntAsFloatNode):
             self.cmd_pub = self.create_publisher(Twist, 'cmd_vel', 10)
         else:
             self.effort_pub = self.create_publisher(JointState, 'wheel_efforts', 10)
+            # zero moments would let a moving vehicle coast on: a stop also sends zero wheel speeds,
+            # which the speed loops (sim_node, the board) brake to standstill
+            self.brake_pub = self.create_publisher(JointState, 'wheel_commands', 10)
         # the reference at each feedback stamp: for plots and for judging the run (ATE against it)
         self.reference_pub = self.create_publisher(Odometry, 'reference', 10)
         self.create_subscription(Odometry, get('feedback_topic'), self._on_feedback, 10)
@@ -183,10 +187,14 @@ class TrajectoryFollower(IntAsFloatNode):
         msg.linear.x, msg.linear.y, msg.angular.z = (float(v) for v in twist)
         self.cmd_pub.publish(msg)
 
-    def _publish_efforts(self, moments: np.ndarray) -> None:
+    def _joints(self) -> JointState:
         msg = JointState()
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.name = list(JOINT_NAMES)
+        return msg
+
+    def _publish_efforts(self, moments: np.ndarray) -> None:
+        msg = self._joints()
         msg.effort = [float(m) for m in moments]
         self.effort_pub.publish(msg)
 
@@ -195,6 +203,9 @@ class TrajectoryFollower(IntAsFloatNode):
             self._publish_twist(np.zeros(3))
         else:
             self._publish_efforts(np.zeros(4))
+            brake = self._joints()
+            brake.velocity = [0.0] * 4
+            self.brake_pub.publish(brake)
 
     def finish(self) -> None:
         """Zero command, one summary line, then end the process (the spin loop sees the shutdown)."""

@@ -36,6 +36,7 @@ def test_the_follower_drives_the_simulated_vehicle_along_the_curve(processes, ro
         processes.start('kinematics_node', '--ros-args', '-p', 'cmd_timeout:=2.0')
     else:
         commands = ros_probe.collect(JointState, 'wheel_efforts')
+        brakes = ros_probe.collect(JointState, 'wheel_commands')
     processes.start('sim_node', '--ros-args', '-p', 'cmd_timeout:=2.0')
     ros_probe.wait_for(lambda: len(truth) > 0, timeout=60, what='first ground_truth')
     follower = processes.start('trajectory_follower', '--ros-args', '-p', 'trajectory:=curve',
@@ -50,6 +51,9 @@ def test_the_follower_drives_the_simulated_vehicle_along_the_curve(processes, ro
         assert (last.linear.x, last.linear.y, last.angular.z) == (0.0, 0.0, 0.0)
     else:
         assert list(last.effort) == [0.0] * 4
+        # and zero wheel speeds, which the speed loops brake to (zero moments alone would coast)
+        ros_probe.wait_for(lambda: len(brakes) > 0, what='the brake command')
+        assert list(brakes[-1].velocity) == [0.0] * 4
 
 
 def test_an_infeasible_trajectory_is_refused_before_anything_moves(processes):
@@ -109,3 +113,18 @@ def test_a_malformed_or_infeasible_path_is_refused_and_nothing_moves(processes, 
             ros_probe.wait_for(lambda why=why: why in log.read_text(), timeout=60, what=f'refusal: {why}')
     assert all((c.linear.x, c.linear.y, c.angular.z) == (0.0, 0.0, 0.0) for c in commands)
     assert follower.poll() is None
+
+
+def test_ctrl_c_mid_run_brakes_the_computed_torque_drive(processes, ros_probe):
+    efforts = ros_probe.collect(JointState, 'wheel_efforts')
+    brakes = ros_probe.collect(JointState, 'wheel_commands')
+    follower = processes.start('trajectory_follower', '--ros-args', '-p', 'trajectory:=circle',
+                               '-p', 'controller:=computed_torque', '-p', 'feedback_topic:=fb')
+    publisher = ros_probe.node.create_publisher(Odometry, 'fb', 10)
+    ros_probe.wait_for_subscribers(publisher, timeout=60)
+    with ros_probe.repeating(publisher, feedback(0.0, 1)):
+        ros_probe.wait_for(lambda: len(efforts) > 0, timeout=60, what='a first wheel_efforts')
+        assert brakes == []  # while it follows, the moments alone drive
+        processes.stop(follower)
+    ros_probe.wait_for(lambda: len(brakes) > 0, what='the brake command')
+    assert list(brakes[-1].velocity) == [0.0] * 4 and list(efforts[-1].effort) == [0.0] * 4
