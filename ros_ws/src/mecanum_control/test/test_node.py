@@ -1,0 +1,130 @@
+"""trajectory_follower as a process with sim_node (and kinematics_node for the kinematic controller).
+
+Stated bounds: following the curve with ground_truth feedback, the ATE of ground_truth against the
+follower's own reference (published at each feedback stamp) is below 0.05 m for the kinematic
+controller (through kinematics_node's ramps and the sim's speed loops) and for the computed-torque
+one (wheel_efforts straight to the wheels); the follower ends by itself with status 0 and its last
+command is zero. A too fast trajectory ends it at start with one ``cannot start:`` line.
+"""
+
+from __future__ import annotations
+
+import pytest
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState
+
+from mecanum_bringup.pathplot import yaw_of
+from mecanum_bringup.trajectory_eval import Trajectory, evaluate
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+ATE_BOUND = 0.05  # m
+
+
+def poses(messages: list) -> Trajectory:
+    t = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in messages]
+    xy = [(m.pose.pose.position.x, m.pose.pose.position.y) for m in messages]
+    return Trajectory(t, xy, [yaw_of(m.pose.pose.orientation) for m in messages])
+
+
+@pytest.mark.parametrize('controller', ['kinematic', 'computed_torque'])
+def test_the_follower_drives_the_simulated_vehicle_along_the_curve(processes, ros_probe, controller):
+    truth = ros_probe.collect(Odometry, 'ground_truth')
+    reference = ros_probe.collect(Odometry, 'reference')
+    if controller == 'kinematic':
+        commands = ros_probe.collect(Twist, 'cmd_vel')
+        processes.start('kinematics_node', '--ros-args', '-p', 'cmd_timeout:=2.0')
+    else:
+        commands = ros_probe.collect(JointState, 'wheel_efforts')
+        brakes = ros_probe.collect(JointState, 'wheel_commands')
+    processes.start('sim_node', '--ros-args', '-p', 'cmd_timeout:=2.0')
+    ros_probe.wait_for(lambda: len(truth) > 0, timeout=60, what='first ground_truth')
+    follower = processes.start('trajectory_follower', '--ros-args', '-p', 'trajectory:=curve',
+                               '-p', f'controller:={controller}', '-p', 'feedback_topic:=ground_truth')
+    assert follower.wait(timeout=180) == 0
+    ros_probe.wait_for(lambda: len(commands) > 0, what='the last command')
+    assert len(reference) > 100
+    ev = evaluate(poses(truth), poses(reference), align='none', delta=0.5)
+    assert ev.ate.rmse < ATE_BOUND, ev.ate
+    last = commands[-1]
+    if controller == 'kinematic':
+        assert (last.linear.x, last.linear.y, last.angular.z) == (0.0, 0.0, 0.0)
+    else:
+        assert list(last.effort) == [0.0] * 4
+        # and zero wheel speeds, which the speed loops brake to (zero moments alone would coast)
+        ros_probe.wait_for(lambda: len(brakes) > 0, what='the brake command')
+        assert list(brakes[-1].velocity) == [0.0] * 4
+
+
+def test_an_infeasible_trajectory_is_refused_before_anything_moves(processes):
+    follower = processes.start('trajectory_follower', '--ros-args', '-p', 'trajectory:=circle',
+                               '-p', 'speed:=3.0')
+    assert follower.wait(timeout=60) == 2
+    log = processes.started[-1][1].read_text()
+    assert log.count('cannot start:') == 1 and 'infeasible: wheel speed' in log and 'Traceback' not in log
+
+
+def feedback(x: float, stamp_s: int) -> Odometry:
+    msg = Odometry()
+    msg.header.stamp.sec = stamp_s
+    msg.pose.pose.position.x = x
+    msg.pose.pose.orientation.w = 1.0
+    return msg
+
+
+def test_non_finite_feedback_commands_zero_and_is_counted(processes, ros_probe):
+    commands = ros_probe.collect(Twist, 'cmd_vel')
+    follower = processes.start('trajectory_follower', '--ros-args', '-p', 'trajectory:=circle',
+                               '-p', 'feedback_topic:=fb')
+    publisher = ros_probe.node.create_publisher(Odometry, 'fb', 10)
+    ros_probe.wait_for_subscribers(publisher, timeout=60)
+    with ros_probe.repeating(publisher, feedback(float('nan'), 1)):
+        ros_probe.wait_for(lambda: len(commands) >= 3, timeout=60, what='zero commands on bad feedback')
+        log = processes.started[-1][1]
+        ros_probe.wait_for(lambda: 'non-finite feedback ignored, commanding zero' in log.read_text(),
+                           timeout=60, what='the warning')
+    assert all((c.linear.x, c.linear.y, c.angular.z) == (0.0, 0.0, 0.0) for c in commands)
+    assert follower.poll() is None and 'Traceback' not in log.read_text()
+
+
+def test_a_malformed_or_infeasible_path_is_refused_and_nothing_moves(processes, ros_probe):
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path
+
+    commands = ros_probe.collect(Twist, 'cmd_vel')
+    follower = processes.start('trajectory_follower', '--ros-args', '-p', 'trajectory:=path',
+                               '-p', 'feedback_topic:=fb')
+    paths = ros_probe.node.create_publisher(Path, 'reference_path', 1)
+    odom = ros_probe.node.create_publisher(Odometry, 'fb', 10)
+    ros_probe.wait_for_subscribers(paths, timeout=60)
+
+    def path(stamps, xs) -> Path:
+        msg = Path()
+        for s, x in zip(stamps, xs, strict=True):
+            p = PoseStamped()
+            p.header.stamp.sec, p.pose.position.x, p.pose.orientation.w = s, x, 1.0
+            msg.poses.append(p)
+        return msg
+
+    log = processes.started[-1][1]
+    with ros_probe.repeating(odom, feedback(0.0, 1)):
+        for bad, why in ((path([1, 1], [0.0, 1.0]), 'increase'), (path([1, 2], [0.0, 5.0]), 'infeasible')):
+            paths.publish(bad)
+            ros_probe.wait_for(lambda why=why: why in log.read_text(), timeout=60, what=f'refusal: {why}')
+    assert all((c.linear.x, c.linear.y, c.angular.z) == (0.0, 0.0, 0.0) for c in commands)
+    assert follower.poll() is None
+
+
+def test_ctrl_c_mid_run_brakes_the_computed_torque_drive(processes, ros_probe):
+    efforts = ros_probe.collect(JointState, 'wheel_efforts')
+    brakes = ros_probe.collect(JointState, 'wheel_commands')
+    follower = processes.start('trajectory_follower', '--ros-args', '-p', 'trajectory:=circle',
+                               '-p', 'controller:=computed_torque', '-p', 'feedback_topic:=fb')
+    publisher = ros_probe.node.create_publisher(Odometry, 'fb', 10)
+    ros_probe.wait_for_subscribers(publisher, timeout=60)
+    with ros_probe.repeating(publisher, feedback(0.0, 1)):
+        ros_probe.wait_for(lambda: len(efforts) > 0, timeout=60, what='a first wheel_efforts')
+        assert brakes == []  # while it follows, the moments alone drive
+        processes.stop(follower)
+    ros_probe.wait_for(lambda: len(brakes) > 0, what='the brake command')
+    assert list(brakes[-1].velocity) == [0.0] * 4 and list(efforts[-1].effort) == [0.0] * 4
