@@ -11,6 +11,7 @@ import pytest
 import yaml
 from syslib import REPO_ROOT
 
+from mecanum_control.node import FOLLOWER_PARAMETERS
 from mecanum_dynamics_sim.node import SIM_PARAMETERS
 from mecanum_kinematics import MecanumGeometry
 from mecanum_kinematics.node import KINEMATICS_PARAMETERS
@@ -25,6 +26,7 @@ NODE_SPECS = {
     'mecanum_dynamics_sim': SIM_PARAMETERS,
     'nexus_driver': DRIVER_PARAMETERS,
     'mocap_bridge': MOCAP_PARAMETERS,
+    'mecanum_control': FOLLOWER_PARAMETERS,
 }
 CONFIG_FILES = sorted((package, path) for package in NODE_SPECS
                       for path in (SRC / package / 'config').glob('*.yaml'))

@@ -15,6 +15,7 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>mecanum_ros_common</exec_depend>
   <exec_depend>mecanum_kinematics</exec_depend>
   <exec_depend>mecanum_dynamics_sim</exec_depend>
   <exec_depend>mecanum_bringup</exec_depend>

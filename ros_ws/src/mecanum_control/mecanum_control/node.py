@@ -28,15 +28,41 @@ from mecanum_bringup.pathplot import yaw_of
 from mecanum_dynamics_sim.inverse_dynamics import InverseDynamics
 from mecanum_dynamics_sim.params import Body, VehicleParams
 from mecanum_dynamics_sim.state import VehicleState
-from mecanum_kinematics.node import JOINT_NAMES
-from mecanum_kinematics.ros_odometry import odometry_message
-from mecanum_kinematics.ros_start import IntAsFloatNode, construct_or_exit, init_or_exit, run_until_shutdown
+from mecanum_kinematics.joint_commands import JOINT_NAMES
+from mecanum_ros_common.odometry_msgs import odometry_message
+from mecanum_ros_common.parameter_spec import ParameterSpec, one_of
+from mecanum_ros_common.parameters import declare_parameters
+from mecanum_ros_common.ranges import Range
+from mecanum_ros_common.start import IntAsFloatNode, construct_or_exit, init_or_exit, run_until_shutdown
 
 from .evaluation import CONTROLLERS, make_controller
 from .feasibility import Limits, check
 from .trajectories import BUILTIN, Anchored, SplineTrajectory, Trajectory, builtin
 
 NAME = 'trajectory_follower'
+# Every parameter of trajectory_follower, all fixed at start (one trajectory per run).
+FOLLOWER_PARAMETERS: list[ParameterSpec] = [
+    ParameterSpec('trajectory', 'circle', f"built-in ({', '.join(BUILTIN)}) or path (a timed nav_msgs/Path "
+                  'on reference_path)', read_only=True, check=one_of(*BUILTIN, 'path')),
+    ParameterSpec('speed', 1.0, 'speed factor of a built-in trajectory (1: as designed)', Range(0.01, 10.0, ''),
+                  read_only=True),
+    ParameterSpec('controller', 'kinematic', 'kinematic (cmd_vel) or computed_torque (wheel_efforts)',
+                  read_only=True, check=one_of(*CONTROLLERS)),
+    ParameterSpec('feedback_topic', 'odom', 'odom, mocap/vehicle/odom or ground_truth', read_only=True),
+    ParameterSpec('rate', 50.0, 'control rate (Hz)', Range(1.0, 1000.0, 'Hz'), read_only=True),
+    ParameterSpec('feedback_timeout', 0.5, 'no feedback for this long (s): zero command',
+                  Range(0.02, 60.0, 's'), read_only=True),
+    ParameterSpec('settle_time', 1.0, 'time (s) held at the end pose before the run ends',
+                  Range(0.0, 60.0, 's'), read_only=True),
+    ParameterSpec('rider_mass', 0.0, "rider's mass (kg) in the controller's model", Range(0.0, 300.0, 'kg'),
+                  read_only=True),
+    ParameterSpec('rider_x', 0.0, "rider's centre of mass x in base_link (m)", Range(-2.0, 2.0, 'm'),
+                  read_only=True),
+    ParameterSpec('rider_y', 0.0, "rider's centre of mass y in base_link (m)", Range(-2.0, 2.0, 'm'),
+                  read_only=True),
+    ParameterSpec('rider_yaw_inertia', 0.0, "rider's yaw inertia about its own centre (kg m^2)",
+                  Range(0.0, 100.0, 'kg m^2'), read_only=True),
+]
 THROTTLE_S = 2.0
 
 
@@ -58,12 +84,8 @@ def path_trajectory(msg: Path) -> SplineTrajectory:
 class TrajectoryFollower(IntAsFloatNode):
     def __init__(self) -> None:
         super().__init__(NAME)
-        get = self._declare_all()
-        if get('controller') not in CONTROLLERS:
-            raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {get('controller')!r}")
-        for name in ('rate', 'speed', 'feedback_timeout'):
-            if not (math.isfinite(get(name)) and get(name) > 0.0):
-                raise ValueError(f'{name} must be positive, got {get(name)}')
+        values = declare_parameters(self, FOLLOWER_PARAMETERS)
+        get = values.__getitem__
         self.kind = get('controller')
         rider = Body(get('rider_mass'), get('rider_x'), get('rider_y'), get('rider_yaw_inertia'))
         self.vehicle = VehicleParams(payload=rider if rider.mass > 0.0 else None)
@@ -93,17 +115,6 @@ class TrajectoryFollower(IntAsFloatNode):
         self.reference_pub = self.create_publisher(Odometry, 'reference', 10)
         self.create_subscription(Odometry, get('feedback_topic'), self._on_feedback, 10)
         self.create_timer(0.1, self._watchdog)
-
-    def _declare_all(self):
-        for name, default in (('trajectory', 'circle'), ('speed', 1.0), ('controller', 'kinematic'),
-                              ('feedback_topic', 'odom'), ('rate', 50.0), ('feedback_timeout', 0.5),
-                              ('settle_time', 1.0), ('rider_mass', 0.0), ('rider_x', 0.0), ('rider_y', 0.0),
-                              ('rider_yaw_inertia', 0.0)):
-            self.declare_parameter(name, default)
-        if self.get_parameter('trajectory').value not in (*BUILTIN, 'path'):
-            raise ValueError(f"trajectory must be 'path' or one of {', '.join(BUILTIN)}, "
-                             f"got {self.get_parameter('trajectory').value!r}")
-        return lambda name: self.get_parameter(name).value
 
     def _accept(self, trajectory: Trajectory, fatal: bool) -> None:
         report = check(trajectory, self.dynamics, self.limits)
