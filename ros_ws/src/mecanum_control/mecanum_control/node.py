@@ -44,8 +44,8 @@ NAME = 'trajectory_follower'
 FOLLOWER_PARAMETERS: list[ParameterSpec] = [
     ParameterSpec('trajectory', 'circle', f"built-in ({', '.join(BUILTIN)}) or path (a timed nav_msgs/Path "
                   'on reference_path)', read_only=True, check=one_of(*BUILTIN, 'path')),
-    ParameterSpec('speed', 1.0, 'speed factor of a built-in trajectory (1: as designed)', Range(0.01, 10.0, ''),
-                  read_only=True),
+    ParameterSpec('speed', 1.0, 'speed factor of a built-in trajectory (1: as designed)',
+                  Range(0.01, 10.0, ''), read_only=True),
     ParameterSpec('controller', 'kinematic', 'kinematic (cmd_vel) or computed_torque (wheel_efforts)',
                   read_only=True, check=one_of(*CONTROLLERS)),
     ParameterSpec('feedback_topic', 'odom', 'odom, mocap/vehicle/odom or ground_truth', read_only=True),
