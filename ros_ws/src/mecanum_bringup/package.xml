@@ -32,6 +32,7 @@
   <test_depend>diagnostic_msgs</test_depend>
   <test_depend>builtin_interfaces</test_depend>
   <test_depend>std_msgs</test_depend>
+  <test_depend>nexus_emulator</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

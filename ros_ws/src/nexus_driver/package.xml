@@ -5,7 +5,8 @@
   <version>0.1.0</version>
   <description>
     Nexus 10011 Mecanum kit: the framed binary serial protocol (Python and C codecs, shared test
-    vectors), the ATmega328P firmware, a board emulator on a pseudo-terminal and the driver node.
+    vectors), the ATmega328P firmware, the wiring check and the driver node. Needs no simulator
+    (its tests start the board emulator of nexus_emulator).
   </description>
   <maintainer email="dev@mecanum.local">Mecanum developers</maintainer>
   <license>Apache-2.0</license>
@@ -19,13 +20,13 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>mecanum_kinematics</exec_depend>
-  <exec_depend>mecanum_dynamics_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-serial</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <test_depend>nexus_emulator</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -18,12 +18,11 @@ setup(
     zip_safe=True,
     maintainer='Mecanum developers',
     maintainer_email='dev@mecanum.local',
-    description='Nexus 10011 serial protocol, firmware, board emulator and driver node',
+    description='Nexus 10011 serial protocol, firmware and driver node',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
             'driver_node = nexus_driver.node:main',
-            'nexus_emulator = nexus_driver.emulator:main',
             'nexus_bringup = nexus_driver.signcheck:main',
         ],
     },

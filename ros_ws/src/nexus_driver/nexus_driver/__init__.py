@@ -1,1 +1,1 @@
-"""Nexus 10011 board: serial protocol, emulator and driver node."""
+"""Nexus 10011 board: serial protocol, link core, wiring check and driver node (no simulator)."""

@@ -194,7 +194,8 @@ def test_counters_for_acks_naks_watchdog_trips_and_dropped_frames():
 
 def test_against_the_emulated_board_no_frame_counts_as_dropped():
     """ACKs and FEEDBACKs share the board's sequence numbers: a clean link drops nothing."""
-    from nexus_driver.emulator import Board, make_vehicle
+    from nexus_emulator.board import Board
+    from nexus_emulator.plant import make_vehicle
 
     board, link = Board(make_vehicle()), Link(LinkConfig())
     out = link.connected(0.0)

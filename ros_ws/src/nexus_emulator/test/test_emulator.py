@@ -145,7 +145,7 @@ def test_one_mib_of_garbage_executes_exactly_the_valid_commands(emulator, host_o
 
 
 def test_a_host_that_stops_reading_loses_whole_frames_and_is_answered_again(emulator, host_on):
-    from nexus_driver.emulator import TX_BUFFER_BYTES
+    from nexus_emulator.pty_io import TX_BUFFER_BYTES
 
     board = emulator()
     host = host_on(board.link)

@@ -1,0 +1,24 @@
+from setuptools import find_packages, setup
+
+package_name = 'nexus_emulator'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='Mecanum developers',
+    maintainer_email='dev@mecanum.local',
+    description='Nexus 10011 board emulator on a pseudo-terminal, closing the loop through the dynamics',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'nexus_emulator = nexus_emulator.cli:main',
+        ],
+    },
+)
