@@ -21,17 +21,20 @@ Safety rules enforced here, not in the node:
 - the first command after every (re)connection or board reboot is zero;
 - NaN/inf commands and commands older than ``cmd_timeout`` are replaced by zero;
 - ``shutdown`` yields a final zero command.
+
+One module over 450 lines: ``Link`` is one state machine whose rules above share its state; its
+value helpers are ``feedback`` (count unwrapping, WheelFeedback) and ``throttle`` (log lines).
 """
 
 from __future__ import annotations
 
 import math
-import re
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
 
+from .feedback import CountUnwrapper, WheelFeedback, runaway_names
 from .protocol import (
     DELIMITER,
     MAX_WHEEL_SPEED,
@@ -52,6 +55,7 @@ from .protocol import (
     decode_payload,
     encode_frame,
 )
+from .throttle import EventThrottle as EventThrottle  # the node's log throttle, importable from here
 
 SEQ_MODULO = 256  # the frame's sequence number is one byte
 
@@ -106,55 +110,6 @@ class LinkCounters:
     version_mismatches: int = 0
     board_reboots: int = 0  # BOOTED flag or NAK NOT_READY while the link was ready
     count_jumps: int = 0  # FEEDBACKs dropped: counts moved further than the wheels can turn
-
-
-class CountUnwrapper:
-    """Turns the board's 32-bit counters into continuous Python ints across wrap and reboot."""
-
-    def __init__(self, bits: int = 32) -> None:
-        self.modulo = 1 << bits
-        self._last: int | None = None
-        self.total: int | None = None  # the first sample is taken as it is (signed)
-
-    def rebase(self) -> None:
-        """The next raw value continues ``total`` instead of jumping (after a board reboot)."""
-        self._last = None
-
-    def step(self, raw: int) -> int:
-        """The signed count change ``raw`` would add (0 before the first or after a rebase)."""
-        if self._last is None:
-            return 0
-        delta = (int(raw) - self._last) % self.modulo
-        return delta - self.modulo if delta >= self.modulo // 2 else delta
-
-    def update(self, raw: int) -> int:
-        raw = int(raw) % self.modulo
-        if self.total is None:
-            self.total = raw - self.modulo if raw >= self.modulo // 2 else raw
-        elif self._last is not None:
-            delta = (raw - self._last) % self.modulo
-            if delta >= self.modulo // 2:
-                delta -= self.modulo
-            self.total += delta
-        self._last = raw
-        return self.total
-
-
-def runaway_names(runaway: Sequence[bool]) -> str:
-    """'FR, RL' for the runaway bits of FEEDBACK (wheel order FL, FR, RL, RR)."""
-    return ', '.join(name for name, flag in zip(('FL', 'FR', 'RL', 'RR'), runaway, strict=True) if flag)
-
-
-@dataclass
-class WheelFeedback:
-    """One FEEDBACK frame mapped to continuous values (still in the board's sign convention)."""
-
-    board_time: float  # s, continuous across the 16-bit wrap of the frame's ms clock
-    counts: tuple[int, ...]  # cumulative counts since the link core started, continuous
-    speeds: tuple[float, ...]  # rad/s as measured by the board
-    battery_mv: int
-    status: int
-    runaway: tuple[bool, ...] = (False, False, False, False)  # the board's runaway guard, per wheel
 
 
 class Link:
@@ -534,33 +489,6 @@ class Link:
     def decoder_counters(self) -> dict[str, int]:
         """CRC errors, framing errors, resynchronisations, ... over every connection of this link."""
         return self._decoder.counters()
-
-
-_NUMBERS = re.compile(r'\d+(\.\d+)?')
-
-
-class EventThrottle:
-    """Lets each kind of log line through at most once per ``period`` s and says how many like it
-    were held back meanwhile. A kind is the level and the text with its numbers masked, so a flood
-    of one kind (a handshake per round trip) never hides a different line."""
-
-    MAX_KINDS = 256  # texts carrying arbitrary error strings must not grow the table without end
-
-    def __init__(self, period: float) -> None:
-        self.period = period
-        self._kinds: dict[tuple[str, str], tuple[float, int]] = {}
-
-    def admit(self, level: str, text: str, now: float) -> str | None:
-        """The line to log now (``text``, with the count held back since its last time), or None."""
-        kind = (level, _NUMBERS.sub('#', text))
-        last, held = self._kinds.get(kind, (-math.inf, 0))
-        if now - last < self.period:
-            self._kinds[kind] = (last, held + 1)
-            return None
-        if len(self._kinds) >= self.MAX_KINDS and kind not in self._kinds:
-            self._kinds.clear()
-        self._kinds[kind] = (now, 0)
-        return f'{text} [{held} more like it in {now - last:.0f} s]' if held else text
 
 
 def _describe(version: Version) -> str:

@@ -13,6 +13,9 @@ Wire format (``docs/protocol.md`` has the byte-by-byte tables; the C codec in
 Every frame, delimiter included, is at most 32 bytes on the wire. Multi-byte fields are little
 endian. The decoder never raises on input bytes: garbage is counted and skipped, and it
 resynchronises on the next 0x00.
+
+One module over 450 lines: the vocabulary, payload layouts, COBS/CRC framing and the stream decoder
+are one wire contract, mirrored by nx_codec.c and checked as one against test_vectors.txt.
 """
 
 from __future__ import annotations
