@@ -169,12 +169,14 @@ def test_the_propulsion_analysis_sits_on_the_bridge_and_needs_no_other_ros_packa
 
 def test_the_driver_needs_no_simulator_and_only_the_emulator_plant_imports_it():
     """A real robot runs nexus_driver alone: none of its runtime modules imports the simulator
-    (scipy, numba) or the emulator, nor declares them; in nexus_emulator only plant.py does."""
+    (scipy, numba) or the emulator, nor does its package.xml name them; in nexus_emulator only
+    plant.py imports the simulator."""
     by_name = {p.name: p for p in PACKAGES}
     driver, emulator = by_name['nexus_driver'], by_name['nexus_emulator']
     for path in source_files(driver):
         used = set(imported_modules([path]))
         assert not used & {'mecanum_dynamics_sim', 'nexus_emulator', 'scipy', 'numba'}, path.name
-    assert not driver.dependencies('depend', 'exec_depend') & {'mecanum_dynamics_sim', 'nexus_emulator'}
+    # no kind of dependency at all: nexus_emulator depends on the driver (colcon refuses a cycle)
+    assert not driver.dependencies() & {'mecanum_dynamics_sim', 'nexus_emulator'}
     importers = {p.name for p in source_files(emulator) if 'mecanum_dynamics_sim' in imported_modules([p])}
     assert importers == {'plant.py'}, f'nexus_emulator modules importing the simulator: {sorted(importers)}'

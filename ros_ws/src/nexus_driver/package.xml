@@ -26,7 +26,8 @@
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
-  <test_depend>nexus_emulator</test_depend>
+  <!-- the hardware-path tests start the nexus_emulator executable (emulator_harness); not a
+       test_depend: nexus_emulator depends on this package, a cycle colcon refuses -->
 
   <export>
     <build_type>ament_python</build_type>

@@ -13,7 +13,7 @@ from nav_msgs.msg import Odometry
 
 from mecanum_dynamics_sim.motor import MotorParams
 from mecanum_kinematics import MecanumGeometry
-from nexus_emulator.control import control_request
+from nexus_driver.emulator_harness import control_request
 
 pytestmark = pytest.mark.ros
 

@@ -1,15 +1,18 @@
-"""Test harness: ``nexus_emulator`` as a real process on a real pty, for this and other packages' tests.
+"""Test harness: the board emulator (package nexus_emulator) as a real process on a real pty.
 
-``processes`` is the repository's process harness (conftest.py: ``start(name, *args)``).
+Here, not in nexus_emulator, because this package's tests use it and nexus_emulator depends on this
+package: they start the ``nexus_emulator`` executable and speak to its control socket (one text
+command, one JSON line back), importing nothing of it. ``processes`` is the repository's process
+harness (conftest.py: ``start(name, *args)``).
 """
 
 from __future__ import annotations
 
+import json
+import socket
 import time
 from pathlib import Path
 from typing import Any
-
-from .control import control_request
 
 
 class EmulatorProcess:
@@ -58,3 +61,19 @@ class EmulatorFactory:
         board = EmulatorProcess(self.processes, folder, *args)
         self.started.append(board)
         return board
+
+
+def control_request(path: str | Path, request: str, timeout: float = 5.0) -> dict[str, Any]:
+    """Send one command to a running emulator's control socket and return its JSON answer."""
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as sock:
+        sock.settimeout(timeout)
+        sock.connect(str(path))
+        sock.sendall(request.encode())
+        chunks = []
+        while True:
+            chunk = sock.recv(65536)
+            if not chunk:
+                break
+            chunks.append(chunk)
+    return json.loads(b''.join(chunks))
+

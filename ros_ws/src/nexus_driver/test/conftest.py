@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from nexus_emulator.harness import EmulatorFactory
+from nexus_driver.emulator_harness import EmulatorFactory
 
 
 @pytest.fixture

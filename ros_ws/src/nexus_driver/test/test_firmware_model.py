@@ -13,8 +13,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from nexus_driver import firmware_model as fm
 from nexus_driver.signcheck import WHEELS, judge, suggested_signs
-from nexus_emulator import firmware_model as fm
 
 SRC = Path(__file__).resolve().parents[1] / 'firmware' / 'src'
 

@@ -2,7 +2,7 @@
 
 The firmware's behaviour (docs/protocol.md): HELLO -> VERSION handshake before anything else is
 accepted, ACK/NAK, FEEDBACK streaming at the period set by SET_STREAM, the 250 ms command watchdog
-(motors stop, status flag), ESTOP/CLEAR, SET_PWM, SET_PID. The wheel side is ``firmware_model``
+(motors stop, status flag), ESTOP/CLEAR, SET_PWM, SET_PID. The wheel side is ``nexus_driver.firmware_model``
 (encoder phase, x4 decode, speed PID, runaway guard); the motors and vehicle are any object with
 ``advance(dt)``, ``set_duty(duty)`` and ``state`` (``plant.make_vehicle``), so this module needs
 no simulator.
@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from nexus_driver.firmware_model import CONTROL_PERIOD_S, QuadratureDecoder, SpeedLoop
 from nexus_driver.protocol import (
     COMMAND_TIMEOUT_MS,
     HOST_TO_BOARD,
@@ -45,8 +46,6 @@ from nexus_driver.protocol import (
     Version,
     encode_frame,
 )
-
-from .firmware_model import CONTROL_PERIOD_S, QuadratureDecoder, SpeedLoop
 
 # 12 CPR encoders before the 64:1 gearbox (docs/design.md#nexus-10011-kit) are 768 edges of one
 # channel per wheel turn;

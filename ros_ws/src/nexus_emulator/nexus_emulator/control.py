@@ -1,7 +1,8 @@
 """The emulator's control socket: one text command per UNIX-socket connection, one JSON line back.
 
 Commands: ``drop P``, ``corrupt P``, ``direction tx|rx|both``, ``delay MS``, ``silent on|off``,
-``reboot``, ``version N``, ``stats``, ``executed``, ``state`` (README.md).
+``reboot``, ``version N``, ``stats``, ``executed``, ``state`` (README.md). The client is
+``nexus_driver.emulator_harness.control_request``.
 """
 
 from __future__ import annotations
@@ -77,19 +78,3 @@ def run_command(emulator: Any, request: str) -> dict[str, Any]:
     else:
         return {'ok': False, 'error': f'unknown command {name!r}'}
     return {'ok': True}
-
-
-def control_request(path: str | Path, request: str, timeout: float = 5.0) -> dict[str, Any]:
-    """Send one command to a running emulator's control socket and return its JSON answer."""
-    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as sock:
-        sock.settimeout(timeout)
-        sock.connect(str(path))
-        sock.sendall(request.encode())
-        chunks = []
-        while True:
-            chunk = sock.recv(65536)
-            if not chunk:
-                break
-            chunks.append(chunk)
-    return json.loads(b''.join(chunks))
-

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 import serial
 
+from nexus_driver.emulator_harness import EmulatorFactory
 from nexus_driver.protocol import Frame, FrameDecoder, encode_frame
-from nexus_emulator.harness import EmulatorFactory
 
 
 @pytest.fixture
