@@ -92,6 +92,14 @@ PARAMETER_RANGES: dict[str, Range] = {
     'max_command_linear': Range(0.01, 20.0, 'm/s'),
     'max_command_angular': Range(0.01, 50.0, 'rad/s'),
     'cmd_timeout': Range(0.02, 600.0, 's'),
+    'stop_decel': Range(0.05, 20.0, 'm/s^2'),
+    'stop_angular_decel': Range(0.05, 50.0, 'rad/s^2'),
+    'stop_jerk': Range(0.05, 200.0, 'm/s^3'),
+    'stop_angular_jerk': Range(0.05, 500.0, 'rad/s^3'),
+    'e_stop_decel': Range(0.05, 20.0, 'm/s^2'),
+    'e_stop_angular_decel': Range(0.05, 50.0, 'rad/s^2'),
+    'e_stop_jerk': Range(0.05, 200.0, 'm/s^3'),
+    'e_stop_angular_jerk': Range(0.05, 500.0, 'rad/s^3'),
     'publish_rate': Range(1.0, 1000.0, 'Hz'),
 }
 

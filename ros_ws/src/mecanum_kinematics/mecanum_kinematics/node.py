@@ -10,16 +10,18 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
-import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
 
+from .command import CommandCore, CommandLimits, StopLimits
 from .geometry import MecanumGeometry
-from .limits import check_ranges, wheel_command
+from .limits import check_ranges
 from .odometry import OdometryState, WheelOdometry
 from .ros_odometry import OdometryPublisher, odometry_message
 from .ros_parameters import (
@@ -51,13 +53,13 @@ THROTTLE_S = 5.0
 WATCHDOG_PERIOD_S = 0.02
 PUBLISHER_CHECK_PERIOD_S = 1.0  # how often the types of cmd_vel's publishers are looked at
 CMD_VEL_TYPES = {False: 'geometry_msgs/msg/Twist', True: 'geometry_msgs/msg/TwistStamped'}
+SHUTDOWN_STOP_MAX_S = 5.0  # the stop profile played on shutdown is cut off after this
+STOP_PARAMETERS = ('stop_decel', 'stop_angular_decel', 'stop_jerk', 'stop_angular_jerk')
+E_STOP_PARAMETERS = ('e_stop_decel', 'e_stop_angular_decel', 'e_stop_jerk', 'e_stop_angular_jerk')
 
 
 @dataclass
-class Counters:
-    commands: int = 0
-    rejected_commands: int = 0
-    timeouts: int = 0
+class Counters:  # the command counters are the core's (self.core.counters)
     joint_states: int = 0
     rejected_joint_states: int = 0
     wrong_type_publishers: int = 0  # publishers on cmd_vel of the other message type, now
@@ -85,7 +87,16 @@ class KinematicsNode(IntAsFloatNode):
                 ranged('max_command_linear', 'cmd_vel above this speed (m/s) is rejected as absurd'))
         declare('max_command_angular', 10.0,
                 ranged('max_command_angular', 'cmd_vel above this yaw rate (rad/s) is rejected as absurd'))
-        declare('cmd_timeout', 0.5, ranged('cmd_timeout', 'no cmd_vel for this long (s): wheels to zero'))
+        declare('cmd_timeout', 0.5, ranged('cmd_timeout', 'no cmd_vel for this long (s): stop'))
+        # Every stop (timeout, zero or bad command, shutdown) follows these; no reverse, ever.
+        declare('stop_decel', 1.0, ranged('stop_decel', 'deceleration limit of a stop (m/s^2)'))
+        declare('stop_angular_decel', 2.0, ranged('stop_angular_decel', 'yaw decel of a stop (rad/s^2)'))
+        declare('stop_jerk', 2.0, ranged('stop_jerk', 'jerk limit of a stop (m/s^3)'))
+        declare('stop_angular_jerk', 4.0, ranged('stop_angular_jerk', 'yaw jerk of a stop (rad/s^3)'))
+        declare('e_stop_decel', 2.5, ranged('e_stop_decel', 'deceleration of an e-stop (m/s^2)'))
+        declare('e_stop_angular_decel', 5.0, ranged('e_stop_angular_decel', 'yaw deceleration of an e-stop'))
+        declare('e_stop_jerk', 10.0, ranged('e_stop_jerk', 'jerk limit of an e-stop (m/s^3)'))
+        declare('e_stop_angular_jerk', 20.0, ranged('e_stop_angular_jerk', 'yaw jerk of an e-stop (rad/s^3)'))
         declare('publish_rate', 50.0,
                 ranged('publish_rate', 'wheel_commands rate (Hz), also sent on each cmd_vel'))
         declare('cmd_vel_stamped', False,
@@ -108,15 +119,11 @@ class KinematicsNode(IntAsFloatNode):
         self.counters = Counters()
         self.geometry = geometry_from_parameters(self, {})
         self.odometry = WheelOdometry(self.geometry)
-        self._target = np.zeros(3)  # body twist asked for by the last valid command
-        self._current = np.zeros(3)  # body twist of the last wheel command sent
-        self._last_command_time = None
-        self._last_publish_time = None
         self._last_watchdog_wall = time.monotonic()
-        self._timed_out = True
         self._check_updates(start_values(self))
         self._cached = {}
         self._cache_parameters()
+        self.core = CommandCore(self.geometry, self._command_limits())
         self.add_on_set_parameters_callback(self._validate_parameters)
 
         self.wheel_pub = self.create_publisher(JointState, 'wheel_commands', 10)
@@ -129,6 +136,8 @@ class KinematicsNode(IntAsFloatNode):
             self._cmd_vel = self.create_subscription(TwistStamped, 'cmd_vel', self._on_stamped_command, 10)
         else:
             self._cmd_vel = self.create_subscription(Twist, 'cmd_vel', self._on_command, 10)
+        self.create_subscription(Bool, 'e_stop', self._on_e_stop, 10)
+        self.create_service(Trigger, 'e_stop_release', self._on_e_stop_release)
         self._timer = self.create_timer(1.0 / self._cached['publish_rate'], self._publish_wheels)
         self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog)
         self.create_timer(PUBLISHER_CHECK_PERIOD_S, self._check_cmd_vel_publishers)
@@ -141,8 +150,18 @@ class KinematicsNode(IntAsFloatNode):
                      'max_command_angular', 'cmd_timeout', 'publish_rate', 'cmd_vel_stamped',
                      'use_command_stamp', 'wheel_joint_names', 'odom_frame_id', 'base_frame_id',
                      'publish_odom', 'publish_tf',
-                     'pose_covariance_diagonal', 'twist_covariance_diagonal'):
+                     'pose_covariance_diagonal', 'twist_covariance_diagonal',
+                     *STOP_PARAMETERS, *E_STOP_PARAMETERS):
             self._cached[name] = self.get_parameter(name).value
+
+    def _command_limits(self) -> CommandLimits:
+        c = self._cached
+        return CommandLimits(
+            max_command_linear=c['max_command_linear'], max_command_angular=c['max_command_angular'],
+            cmd_timeout=c['cmd_timeout'], max_linear_accel=c['max_linear_accel'],
+            max_angular_accel=c['max_angular_accel'], max_wheel_speed=c['max_wheel_speed'],
+            stop=StopLimits(*(c[n] for n in STOP_PARAMETERS)),
+            e_stop=StopLimits(*(c[n] for n in E_STOP_PARAMETERS)))
 
     def _check_updates(self, updates: dict[str, object]) -> MecanumGeometry:
         """The geometry with ``updates`` applied; ValueError naming the first invalid value."""
@@ -160,70 +179,72 @@ class KinematicsNode(IntAsFloatNode):
             return SetParametersResult(successful=False, reason=str(error))
         # Valid: apply now (the callback runs right before the values are stored).
         self._cached.update({k: v for k, v in updates.items() if k in self._cached})
+        self.core.limits = self._command_limits()
         if geometry != self.geometry:
             self.geometry = geometry
             self.odometry.geometry = geometry
+            self.core.set_geometry(geometry)
         if 'publish_rate' in updates:
             self._timer.cancel()
             self._timer = self.create_timer(1.0 / updates['publish_rate'], self._publish_wheels)
         return SetParametersResult(successful=True)
 
     # --- commands ---------------------------------------------------------------------------
-    def _reject(self, reason: str) -> None:
-        self.counters.rejected_commands += 1
-        self.get_logger().warning(
-            f'cmd_vel rejected ({reason}); wheels commanded to zero '
-            f'[{self.counters.rejected_commands} rejected so far]', throttle_duration_sec=THROTTLE_S)
-        self._target = np.zeros(3)
-        self._current = np.zeros(3)  # a bad command stops at once, no ramp from the old speed
-        self._publish_wheels()
+    def _now(self) -> tuple[object, float]:
+        """The ROS time, as a Time and in seconds (one clock read per callback)."""
+        now = self.get_clock().now()
+        return now, now.nanoseconds * 1e-9
 
     def _on_stamped_command(self, msg: TwistStamped) -> None:
         stamp = msg.header.stamp
+        age = None
         if self._cached['use_command_stamp'] and (stamp.sec or stamp.nanosec):
-            age = (self.get_clock().now().nanoseconds - (stamp.sec * 10**9 + stamp.nanosec)) * 1e-9
-            if age > self._cached['cmd_timeout']:
-                self.counters.commands += 1
-                self._reject(f'stale: stamped {age:.3g} s ago, more than cmd_timeout')
-                return
-        self._on_command(msg.twist)
+            age = self._now()[1] - (stamp.sec + stamp.nanosec * 1e-9)
+        self._on_command(msg.twist, age)
 
-    def _on_command(self, msg: Twist) -> None:
-        self.counters.commands += 1
-        fields = (msg.linear.x, msg.linear.y, msg.linear.z, msg.angular.x, msg.angular.y, msg.angular.z)
-        if not all(math.isfinite(v) for v in fields):
-            self._reject('non-finite value')
+    def _on_command(self, msg: Twist, stamp_age: float | None = None) -> None:
+        now, seconds = self._now()
+        linear, angular = msg.linear, msg.angular
+        problem = self.core.command((linear.x, linear.y, linear.z, angular.x, angular.y, angular.z),
+                                    seconds, stamp_age)
+        if problem is not None:
+            self.get_logger().warning(
+                f'cmd_vel rejected ({problem}); stopping along the stop profile '
+                f'[{self.core.counters.rejected_commands} rejected so far]', throttle_duration_sec=THROTTLE_S)
+        self._publish_wheels(now, seconds)
+
+    def _on_e_stop(self, msg: Bool) -> None:
+        if not msg.data:
+            self.get_logger().info('e_stop false ignored: only the e_stop_release service lifts an e-stop',
+                                   throttle_duration_sec=THROTTLE_S)
             return
-        vx, vy, wz = msg.linear.x, msg.linear.y, msg.angular.z
-        if math.hypot(vx, vy) > self._cached['max_command_linear']:
-            self._reject(f'linear speed {math.hypot(vx, vy):.3g} m/s is absurd')
-            return
-        if abs(wz) > self._cached['max_command_angular']:
-            self._reject(f'yaw rate {wz:.3g} rad/s is absurd')
-            return
-        self._target = np.array([vx, vy, wz])
-        self._last_command_time = self.get_clock().now()
-        self._timed_out = False
+        if not self.core.e_stopped:
+            self.get_logger().warning('e_stop: stopping at the e-stop deceleration; latched until '
+                                      'the e_stop_release service is called')
+        self.core.e_stop()
         self._publish_wheels()
 
+    def _on_e_stop_release(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        was = self.core.release_e_stop()
+        response.success = True
+        response.message = ('e-stop released; at rest until the next cmd_vel' if was
+                            else 'no e-stop was latched')
+        self.get_logger().info(response.message)
+        return response
+
     def _on_watchdog(self) -> None:
-        now = self.get_clock().now()
         wall = time.monotonic()
         late = wall - self._last_watchdog_wall > max(3.0 * WATCHDOG_PERIOD_S, 0.1)
         self._last_watchdog_wall = wall
         # After a stall of this process the timer runs before the cmd_vel queued meanwhile:
         # judge the timeout on the next punctual tick, once those commands have been taken.
-        if self._last_command_time is None or self._timed_out or late:
+        if late:
             return
-        age = (now - self._last_command_time).nanoseconds * 1e-9
-        if age > self._cached['cmd_timeout']:
-            self._timed_out = True
-            self.counters.timeouts += 1
-            # zeros at once, no ramp: a lost command stream is a fault, not a command to follow
-            self._target = np.zeros(3)
-            self._current = np.zeros(3)
-            self.get_logger().info(f'no cmd_vel for {age:.2f} s: wheels to zero')
-            self._publish_wheels()
+        now, seconds = self._now()
+        age = self.core.judge_timeout(seconds)
+        if age is not None:
+            self.get_logger().info(f'no cmd_vel for {age:.2f} s: stopping along the stop profile')
+            self._publish_wheels(now, seconds)
 
     def _check_cmd_vel_publishers(self) -> None:
         """Warn about publishers of the other message type on cmd_vel: DDS never delivers their
@@ -241,29 +262,34 @@ class KinematicsNode(IntAsFloatNode):
                 f'{expected} (cmd_vel_stamped:={str(stamped).lower()}), so their '
                 'commands never arrive and move no wheel', throttle_duration_sec=THROTTLE_S)
 
-    def _publish_wheels(self) -> None:
-        now = self.get_clock().now()
-        period = 1.0 / self._cached['publish_rate']
-        if self._last_publish_time is None:
-            dt = period
-        else:
-            # Cap the step so a long pause never allows one big jump.
-            dt = min((now - self._last_publish_time).nanoseconds * 1e-9, 2.0 * period)
-        self._last_publish_time = now
-        c = self._cached
-        wheels, self._current = wheel_command(
-            self.geometry, self._target, self._current, dt,
-            c['max_linear_accel'], c['max_angular_accel'], c['max_wheel_speed'])
+    def _publish_wheels(self, now=None, seconds: float | None = None) -> None:
+        if now is None:
+            now, seconds = self._now()
         msg = JointState()
         msg.header.stamp = now.to_msg()
-        msg.name = list(self._cached['wheel_joint_names'])
-        msg.velocity = [float(w) for w in wheels]
+        msg.name = self._joint_names
+        msg.velocity = self.core.step(seconds, 1.0 / self._cached['publish_rate'])
         self.wheel_pub.publish(msg)
 
+    @property
+    def _joint_names(self) -> list[str]:
+        return list(self._cached['wheel_joint_names'])
+
+    def stop_for_shutdown(self, executor: SingleThreadedExecutor) -> None:
+        """On shutdown: ignore commands, play the stop profile out while ``executor`` spins (so a
+        simulator or driver in the same process follows it; at most SHUTDOWN_STOP_MAX_S), then one
+        last zero wheel command."""
+        self.core.close()
+        deadline = time.monotonic() + min(
+            SHUTDOWN_STOP_MAX_S, self.core.stop_duration(1.0 / self._cached['publish_rate']))
+        while self.core.stopping and time.monotonic() < deadline and self.context.ok():
+            executor.spin_once(timeout_sec=0.05)
+        self.publish_zero()
+
     def publish_zero(self) -> None:
-        """Send one zero wheel command (on shutdown)."""
-        self._target = np.zeros(3)
-        self._current = np.zeros(3)
+        """Send one zero wheel command (the end of a shutdown)."""
+        self.core.close()
+        self.core.halt()
         self._publish_wheels()
 
     # --- odometry ---------------------------------------------------------------------------
@@ -298,16 +324,19 @@ class KinematicsNode(IntAsFloatNode):
 
     # --- diagnostics ------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
-        c = self.counters
+        c, commands = self.counters, self.core.counters
         status = DiagnosticStatus()
         status.name = f'{self.get_fully_qualified_name()}: cmd_vel to wheels'
         status.hardware_id = 'mecanum_kinematics'
-        warn = c.rejected_commands or c.wrong_type_publishers
+        warn = commands.rejected_commands or c.wrong_type_publishers or self.core.e_stopped
         status.level = DiagnosticStatus.WARN if warn else DiagnosticStatus.OK
-        status.message = 'timed out, wheels stopped' if self._timed_out else 'following cmd_vel'
+        status.message = ('e-stop latched' if self.core.e_stopped else
+                          'timed out, wheels stopped' if self.core.timed_out else 'following cmd_vel')
         status.values = [KeyValue(key=k, value=str(v)) for k, v in (
-            ('commands', c.commands), ('rejected_commands', c.rejected_commands),
-            ('timeouts', c.timeouts), ('cmd_vel_wrong_type_publishers', c.wrong_type_publishers),
+            ('commands', commands.commands), ('rejected_commands', commands.rejected_commands),
+            ('timeouts', commands.timeouts), ('e_stops', commands.e_stops),
+            ('ignored_in_e_stop', commands.ignored_in_e_stop),
+            ('cmd_vel_wrong_type_publishers', c.wrong_type_publishers),
             ('joint_states', c.joint_states),
             ('rejected_joint_states', c.rejected_joint_states),
             ('odometry_rejected_samples', self.odometry.rejected))]
@@ -335,7 +364,7 @@ def run_beside_kinematics(factory: Callable[[], NodeT], name: str,
 
     def shutdown() -> None:
         # single-threaded: no callback is in flight once spin has returned
-        kinematics.publish_zero()
+        kinematics.stop_for_shutdown(executor)
         on_shutdown(node)
         executor.shutdown(timeout_sec=2.0)
 
@@ -348,7 +377,7 @@ def main(args: list[str] | None = None) -> None:
     node = construct_or_exit(KinematicsNode, 'kinematics_node')
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    run_until_shutdown(executor, node.publish_zero)
+    run_until_shutdown(executor, lambda: node.stop_for_shutdown(executor))
 
 
 if __name__ == '__main__':

@@ -1,0 +1,291 @@
+"""kinematics_node's command handling as a pure core: commands and ticks come with the time (s).
+
+Rejection (non-finite, absurd, stale), the command timeout, the acceleration ramp and the stop
+profile, on plain floats (four wheels: numpy's small-array overhead costs more than the arithmetic).
+
+Every way of stopping (cmd_timeout, a zero command, a rejected command, an e-stop, shutdown) runs
+the same stop profile: the body twist shrinks by one common factor s from 1 to 0, so the vehicle
+keeps its path and each component goes monotonically to zero, never through it (no reverse). The
+rate of s is limited so that the linear (norm of vx, vy) and the yaw deceleration stay within their
+limits, and its change so that the jerk does too; the deceleration is eased off before standstill
+so the vehicle arrives without a jolt. An e-stop latches and uses its own, harder limits; only
+``release_e_stop`` lifts it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .geometry import MecanumGeometry
+
+Twist3 = tuple[float, float, float]
+ZERO: Twist3 = (0.0, 0.0, 0.0)
+FINISHED = 1e-6  # s below this (a micrometre per second at 1 m/s): standstill
+REST = 1e-9  # m/s, rad/s: a twist component below this is at rest (no profile, no overflow)
+
+
+@dataclass(frozen=True)
+class StopLimits:
+    """Deceleration (m/s^2, rad/s^2) and jerk (m/s^3, rad/s^3) limits of a stop, all positive."""
+
+    linear_decel: float = 1.0
+    angular_decel: float = 2.0
+    linear_jerk: float = 2.0
+    angular_jerk: float = 4.0
+
+    def __post_init__(self) -> None:
+        for name in ('linear_decel', 'angular_decel', 'linear_jerk', 'angular_jerk'):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f'{name} must be finite and positive, got {value!r}')
+
+
+@dataclass(frozen=True)
+class CommandLimits:
+    """What the core accepts and how fast it may change the twist (the node's parameters)."""
+
+    max_command_linear: float = 5.0     # m/s: faster commands are absurd, rejected
+    max_command_angular: float = 10.0   # rad/s
+    cmd_timeout: float = 0.5            # s without a command: stop
+    max_linear_accel: float = 1.0       # m/s^2 of the ramp towards a command (0: no limit)
+    max_angular_accel: float = 3.0      # rad/s^2
+    max_wheel_speed: float = 4.0 * math.pi  # rad/s; all wheels scale by one factor
+    stop: StopLimits = StopLimits()
+    e_stop: StopLimits = StopLimits(2.5, 5.0, 10.0, 20.0)
+
+
+def command_problem(fields: tuple[float, ...], limits: CommandLimits) -> str | None:
+    """Why a twist (linear x y z, angular x y z) is refused, or None if it is a command to follow."""
+    if not all(math.isfinite(v) for v in fields):
+        return 'non-finite value'
+    vx, vy, wz = fields[0], fields[1], fields[5]
+    if math.hypot(vx, vy) > limits.max_command_linear:
+        return f'linear speed {math.hypot(vx, vy):.3g} m/s is absurd'
+    if abs(wz) > limits.max_command_angular:
+        return f'yaw rate {wz:.3g} rad/s is absurd'
+    return None
+
+
+class WheelMap:
+    """The inverse kinematics and the common-factor wheel limit on plain floats (the hot path)."""
+
+    def __init__(self, geometry: MecanumGeometry) -> None:
+        scale = 1.0 / geometry.wheel_radius
+        self.rows = tuple(tuple(float(v) * scale for v in row) for row in geometry.jacobian)
+
+    def wheels(self, twist: Twist3, max_wheel_speed: float) -> tuple[list[float], float]:
+        """Wheel speeds (rad/s) for ``twist`` under the limit, and the factor the twist was scaled
+        by (1 when within it). The wheels stay consistent, so the twist they give is factor * twist."""
+        vx, vy, wz = twist
+        wheels = [a * vx + b * vy + c * wz for a, b, c in self.rows]
+        peak = max(abs(w) for w in wheels)
+        if peak <= max_wheel_speed:
+            return wheels, 1.0
+        factor = max_wheel_speed / peak
+        return [w * factor for w in wheels], factor
+
+
+def ramp(target: Twist3, current: Twist3, dt: float, max_linear: float, max_angular: float) -> Twist3:
+    """``current`` moved towards ``target`` within the acceleration limits, the change scaled by one
+    factor (its direction kept); a limit <= 0 means no limit (as limits.limit_body_acceleration)."""
+    if max_linear <= 0.0 and max_angular <= 0.0:
+        return target
+    if not (dt > 0.0):
+        return current
+    dx, dy, dw = (t - c for t, c in zip(target, current, strict=True))
+    scale = 1.0
+    linear = math.hypot(dx, dy)
+    if max_linear > 0.0 and linear > max_linear * dt:
+        scale = max_linear * dt / linear
+    if max_angular > 0.0 and abs(dw) > max_angular * dt:
+        scale = min(scale, max_angular * dt / abs(dw))
+    if scale == 1.0:
+        return target
+    return (current[0] + scale * dx, current[1] + scale * dy, current[2] + scale * dw)
+
+
+@dataclass
+class StopProfile:
+    """A stop from ``start``: the twist is ``scale * start``; ``rate`` = -d(scale)/dt >= 0."""
+
+    start: Twist3
+    scale: float = 1.0
+    rate: float = 0.0
+
+    @property
+    def twist(self) -> Twist3:
+        s = self.scale
+        return (s * self.start[0], s * self.start[1], s * self.start[2])
+
+    @property
+    def done(self) -> bool:
+        return self.scale <= 0.0
+
+    def _unit_limits(self, limits: StopLimits) -> tuple[float, float]:
+        """The deceleration and jerk limits in units of scale (1/s^2, 1/s^3)."""
+        linear = math.hypot(self.start[0], self.start[1])
+        angular = abs(self.start[2])
+        decel, jerk = math.inf, math.inf
+        if linear > REST:
+            decel, jerk = limits.linear_decel / linear, limits.linear_jerk / linear
+        if angular > REST:
+            decel = min(decel, limits.angular_decel / angular)
+            jerk = min(jerk, limits.angular_jerk / angular)
+        return decel, jerk
+
+    def advance(self, dt: float, limits: StopLimits) -> Twist3:
+        """One step of ``dt`` seconds: the fastest deceleration within the limits that can still
+        be eased to zero (at the jerk limit) by standstill; returns the twist after the step."""
+        if self.done or not (dt > 0.0):
+            return self.twist
+        decel, jerk = self._unit_limits(limits)
+        if math.isinf(decel):  # already at rest
+            self.scale, self.rate = 0.0, 0.0
+            return ZERO
+        u, r = self.scale, self.rate
+        jdt = jerk * dt
+        # Largest new rate whose continuous ease-off r'^2 / 2J still fits into what is left: the
+        # root of r'^2 / 2J + r' dt = u, in the form without cancellation.
+        fits = 2.0 * jerk * u / (jdt + math.sqrt(jdt * jdt + 2.0 * jerk * u))
+        new_rate = min(min(decel, r + jdt), max(max(0.0, r - jdt), fits))
+        left = u - new_rate * dt
+        if left <= FINISHED:
+            new_rate, left = u / dt, 0.0
+        self.scale, self.rate = left, (new_rate if left > 0.0 else 0.0)
+        return self.twist
+
+
+@dataclass
+class CommandCounters:
+    commands: int = 0
+    rejected_commands: int = 0
+    timeouts: int = 0
+    ignored_in_e_stop: int = 0  # commands that came while the e-stop was latched
+    e_stops: int = 0
+
+
+class CommandCore:
+    """Commands in, wheel speeds out; see the module docstring. All times are seconds on one clock."""
+
+    def __init__(self, geometry: MecanumGeometry, limits: CommandLimits | None = None) -> None:
+        self.limits = limits if limits is not None else CommandLimits()
+        self.wheel_map = WheelMap(geometry)
+        self.counters = CommandCounters()
+        self.target: Twist3 = ZERO     # asked for by the last valid command
+        self.current: Twist3 = ZERO    # the twist of the last wheel speeds sent
+        self.stop: StopProfile | None = None  # the stop in progress, None when following commands
+        self.e_stopped = False
+        self.closed = False            # shutting down: no command is followed any more
+        self.timed_out = True          # no command yet counts as timed out
+        self._last_command: float | None = None
+        self._last_step: float | None = None
+
+    def set_geometry(self, geometry: MecanumGeometry) -> None:
+        self.wheel_map = WheelMap(geometry)
+
+    # --- inputs ----------------------------------------------------------------------------------
+    def command(self, fields: tuple[float, ...], now: float, stamp_age: float | None = None) -> str | None:
+        """Take a twist (linear x y z, angular x y z) received at ``now``; ``stamp_age`` (s) when
+        its stamp is judged. Returns why it was refused (then the vehicle stops), or None."""
+        self.counters.commands += 1
+        if self.e_stopped or self.closed:
+            self.counters.ignored_in_e_stop += self.e_stopped
+            return None
+        problem = command_problem(fields, self.limits)
+        if problem is None and stamp_age is not None and stamp_age > self.limits.cmd_timeout:
+            problem = f'stale: stamped {stamp_age:.3g} s ago, more than cmd_timeout'
+        if problem is not None:
+            self.counters.rejected_commands += 1
+            self.begin_stop()
+            return problem
+        self._last_command = now
+        self.timed_out = False
+        twist = (float(fields[0]), float(fields[1]), float(fields[5]))
+        if twist == ZERO:
+            self.begin_stop()
+        else:
+            self.target = twist
+            self.stop = None  # follow the command from wherever the stop had got to
+        return None
+
+    def judge_timeout(self, now: float) -> float | None:
+        """Stop when the last command is older than cmd_timeout; returns its age when it just did."""
+        if self._last_command is None or self.timed_out:
+            return None
+        age = now - self._last_command
+        if age <= self.limits.cmd_timeout:
+            return None
+        self.timed_out = True
+        self.counters.timeouts += 1
+        self.begin_stop()
+        return age
+
+    def begin_stop(self) -> None:
+        """Stop along the profile from the current twist (a stop in progress goes on)."""
+        self.target = ZERO
+        if self.stop is None:
+            self.stop = StopProfile(self.current)
+
+    def e_stop(self) -> None:
+        """Latch the e-stop: stop at the e-stop limits, ignore commands until released."""
+        if not self.e_stopped:
+            self.counters.e_stops += 1
+        self.e_stopped = True
+        self.begin_stop()
+
+    def close(self) -> None:
+        """Shutting down: stop along the profile and follow no further command."""
+        self.closed = True
+        self.begin_stop()
+
+    def halt(self) -> None:
+        """Zero at once, the profile cut short (the very last command of a shutdown)."""
+        self.stop = None
+        self.target = self.current = ZERO
+
+    def release_e_stop(self) -> bool:
+        """Lift a latched e-stop (the vehicle stays at rest until the next command); True if it was."""
+        was = self.e_stopped
+        self.e_stopped = False
+        return was
+
+    # --- output ----------------------------------------------------------------------------------
+    def step(self, now: float, period: float) -> list[float]:
+        """Wheel speeds (rad/s, FL FR RL RR) to send at ``now``: the ramp or the stop advanced by
+        the time since the last step (``period`` for the first, at most two periods: a pause of this
+        process is no licence for one big jump)."""
+        limits = self.limits
+        if self.target == ZERO and self.current == ZERO and self.stop is None:
+            self._last_step = now
+            return [0.0, 0.0, 0.0, 0.0]  # at rest: nothing to compute
+        dt = period if self._last_step is None else min(max(now - self._last_step, 0.0), 2.0 * period)
+        self._last_step = now
+        if self.stop is not None:
+            twist = self.stop.advance(dt, limits.e_stop if self.e_stopped else limits.stop)
+            if self.stop.done:
+                self.stop = None
+        else:
+            twist = ramp(self.target, self.current, dt, limits.max_linear_accel, limits.max_angular_accel)
+        wheels, factor = self.wheel_map.wheels(twist, limits.max_wheel_speed)
+        if factor < 1.0 - 1e-12:  # (a twist just at the limit: rounding, not a cut)
+            twist = (twist[0] * factor, twist[1] * factor, twist[2] * factor)
+            stop = self.stop
+            if stop is not None and stop.scale > 0.0:  # go on from the twist actually sent
+                stop.rate /= stop.scale * factor
+                stop.start, stop.scale = twist, 1.0
+        self.current = twist
+        return wheels
+
+    @property
+    def stopping(self) -> bool:
+        return self.stop is not None
+
+    def stop_duration(self, period: float) -> float:
+        """An upper bound (s) on how long the stop in progress still takes."""
+        if self.stop is None:
+            return 0.0
+        decel, jerk = self.stop._unit_limits(self.limits.e_stop if self.e_stopped else self.limits.stop)
+        if math.isinf(decel):
+            return 0.0
+        return self.stop.scale / decel + 2.0 * decel / jerk + 2.0 * self.stop.rate / jerk + period

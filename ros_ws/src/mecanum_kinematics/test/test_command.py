@@ -1,0 +1,204 @@
+"""The command core without DDS: rejection, timeout, staleness, the ramp, the stop profile, e-stop."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mecanum_kinematics.command import CommandCore, CommandLimits, StopLimits, StopProfile
+from mecanum_kinematics.geometry import MecanumGeometry
+
+PERIOD = 0.02
+LIMITS = CommandLimits()
+speeds = st.floats(-1.2, 1.2)
+twists = st.tuples(speeds, speeds, st.floats(-3.0, 3.0))
+STOPS = ('timeout', 'zero', 'non-finite', 'absurd', 'e_stop')
+
+
+def fields(vx=0.0, vy=0.0, wz=0.0):
+    return (vx, vy, 0.0, 0.0, 0.0, wz)
+
+
+def drive(core, twist, seconds, t=0.0, period=PERIOD):
+    """Command ``twist`` every step for ``seconds``; returns the time after."""
+    for _ in range(round(seconds / period)):
+        core.command(fields(*twist), t)
+        core.step(t, period)
+        t += period
+    return t
+
+
+def trigger(core, how, t):
+    if how == 'zero':
+        core.command(fields(), t)
+    elif how == 'non-finite':
+        assert core.command(fields(math.nan), t) == 'non-finite value'
+    elif how == 'absurd':
+        assert 'absurd' in core.command(fields(50.0), t)
+    elif how == 'e_stop':
+        core.e_stop()
+    # 'timeout': nothing comes; the steps below judge it
+
+
+def stop_trace(core, how, t, steps, period=PERIOD):
+    """The twists sent from the stop's start on (the twist before first), with the step lengths;
+    before a timeout the last command is still followed."""
+    trace, dts = [], []
+    trigger(core, how, t)
+    for dt in steps:
+        t += dt
+        core.judge_timeout(t)
+        if core.stopping and not trace:
+            trace.append(core.current)
+        core.step(t, period)
+        if trace:
+            trace.append(core.current)
+            dts.append(dt)
+    return np.array(trace or [core.current]), np.array(dts)
+
+
+def check_stop(trace, dts, limits: StopLimits, jerk_too: bool) -> None:
+    if len(dts) == 0:  # no stop ran: it was at rest
+        assert np.all(trace == 0.0)
+        return
+    start = trace[0]
+    for i in range(3):  # each component monotonically towards zero, never through it
+        values = trace[:, i] * math.copysign(1.0, start[i]) if start[i] else trace[:, i]
+        assert np.all(values >= -1e-12), f'component {i} reversed'
+        assert np.all(np.diff(np.abs(trace[:, i])) <= 1e-12), f'component {i} grew'
+    change = np.diff(trace, axis=0) / dts[:, None]
+    linear = np.hypot(change[:, 0], change[:, 1])
+    assert np.all(linear <= limits.linear_decel * (1 + 1e-9) + 1e-12)
+    assert np.all(np.abs(change[:, 2]) <= limits.angular_decel * (1 + 1e-9) + 1e-12)
+    if jerk_too:
+        # the deceleration starts from zero and is eased back to zero at standstill
+        accel = np.vstack([np.zeros(3), change, np.zeros(3)])
+        jerk = np.diff(accel, axis=0) / np.append(dts, dts[-1])[:, None]
+        assert np.all(np.hypot(jerk[:, 0], jerk[:, 1]) <= limits.linear_jerk * (1 + 1e-6) + 1e-9)
+        assert np.all(np.abs(jerk[:, 2]) <= limits.angular_jerk * (1 + 1e-6) + 1e-9)
+
+
+@settings(derandomize=True, deadline=None, max_examples=50)
+@given(twists, st.sampled_from(STOPS), st.sampled_from([0.005, 0.02, 0.033]))
+def test_every_stop_decelerates_within_the_limits_and_never_reverses(twist, how, period):
+    core = CommandCore(MecanumGeometry())
+    t = drive(core, twist, 2.0, period=period)
+    trace, dts = stop_trace(core, how, t - period, [period] * round(8.0 / period), period)
+    limits = LIMITS.e_stop if how == 'e_stop' else LIMITS.stop
+    check_stop(trace, dts, limits, jerk_too=True)
+    assert np.all(trace[-1] == 0.0)  # and it arrives
+    assert not core.stopping
+
+
+@settings(derandomize=True, deadline=None, max_examples=40)
+@given(twists, st.sampled_from(STOPS), st.lists(st.floats(0.0, 0.05), min_size=100, max_size=100))
+def test_a_stop_on_an_irregular_clock_still_never_reverses_nor_brakes_harder(twist, how, steps):
+    core = CommandCore(MecanumGeometry())
+    t = drive(core, twist, 2.0)
+    trace, dts = stop_trace(core, how, t - PERIOD, steps + [PERIOD] * 300)  # then it must arrive
+    assert np.all(trace[-1] == 0.0)
+    limits = LIMITS.e_stop if how == 'e_stop' else LIMITS.stop
+    # a step is at most two periods long, so the deceleration is judged over what was applied
+    applied = np.minimum(dts, 2 * PERIOD)
+    assert np.all(trace[1:][applied == 0.0] == trace[:-1][applied == 0.0])  # no time: no change
+    check_stop(trace, np.where(applied > 0.0, applied, 1.0), limits, jerk_too=False)
+
+
+@settings(derandomize=True, deadline=None, max_examples=40)
+@given(twists, twists, st.sampled_from(['timeout', 'zero', 'non-finite']),
+       st.integers(1, 60))
+def test_a_stop_interrupted_by_a_command_then_stopped_again_stays_within_the_limits(
+        first, second, how, after):
+    core = CommandCore(MecanumGeometry())
+    t = drive(core, first, 2.0)
+    trigger(core, 'zero', t)
+    for _ in range(after):  # part of the stop
+        core.step(t, PERIOD)
+        t += PERIOD
+    t = drive(core, second, 3.0, t)  # a new command ramps from wherever the stop had got to
+    trace, dts = stop_trace(core, how, t - PERIOD, [PERIOD] * 400)
+    check_stop(trace, dts, LIMITS.stop, jerk_too=True)
+    assert np.all(trace[-1] == 0.0)
+
+
+@settings(derandomize=True, deadline=None, max_examples=30)
+@given(twists, st.integers(1, 80))
+def test_an_e_stop_during_a_stop_brakes_harder_and_still_never_reverses(twist, after):
+    core = CommandCore(MecanumGeometry())
+    t = drive(core, twist, 2.0)
+    trace, dts = stop_trace(core, 'zero', t - PERIOD, [PERIOD] * after)
+    core.e_stop()
+    more, more_dts = stop_trace(core, 'e_stop', t + (after - 1) * PERIOD, [PERIOD] * 300)
+    check_stop(np.vstack([trace, more[1:]]), np.append(dts, more_dts), LIMITS.e_stop, jerk_too=True)
+    assert np.all(more[-1] == 0.0)
+
+
+def test_a_stop_from_half_a_metre_per_second_takes_about_a_second():
+    core = CommandCore(MecanumGeometry())
+    t = drive(core, (0.5, 0.0, 0.0), 2.0)
+    trace, _ = stop_trace(core, 'timeout', t - PERIOD, [PERIOD] * 200)
+    assert core.counters.timeouts == 1
+    moving = int(np.argmax(trace[:, 0] == 0.0))
+    # (after 0.5 s without a command) jerk up to 1 m/s^2 and back: about one second
+    assert 0.9 <= moving * PERIOD <= 1.4
+    distance = float(np.sum(trace[:, 0]) * PERIOD)
+    assert 0.2 <= distance <= 0.8
+
+
+def test_the_timeout_counts_once_and_only_after_cmd_timeout():
+    core = CommandCore(MecanumGeometry())
+    assert core.judge_timeout(1.0) is None  # no command yet: nothing to time out
+    core.command(fields(0.3), 1.0)
+    assert core.judge_timeout(1.0 + LIMITS.cmd_timeout) is None
+    assert core.judge_timeout(1.0 + LIMITS.cmd_timeout + 0.01) == pytest.approx(0.51)
+    assert core.judge_timeout(3.0) is None
+    assert core.counters.timeouts == 1 and core.timed_out
+
+
+def test_a_stale_stamp_is_refused_and_stops():
+    core = CommandCore(MecanumGeometry())
+    drive(core, (0.4, 0.0, 0.0), 1.0)
+    problem = core.command(fields(0.4), 1.0, stamp_age=0.6)
+    assert problem.startswith('stale') and core.stopping
+    assert core.command(fields(0.4), 1.0, stamp_age=0.1) is None and not core.stopping
+
+
+def test_the_e_stop_latches_until_released():
+    core = CommandCore(MecanumGeometry())
+    t = drive(core, (0.4, 0.0, 0.0), 1.0)
+    core.e_stop()
+    t = drive(core, (0.4, 0.0, 0.0), 3.0, t)  # commands keep coming: ignored
+    assert core.current == (0.0, 0.0, 0.0) and core.e_stopped
+    assert core.counters.ignored_in_e_stop == 150 and core.counters.e_stops == 1
+    assert core.release_e_stop() and not core.release_e_stop()
+    drive(core, (0.4, 0.0, 0.0), 1.0, t)
+    assert core.current[0] > 0.3
+
+
+@settings(derandomize=True, deadline=None, max_examples=100)
+@given(twists)
+def test_the_float_wheel_map_matches_the_geometry(twist):
+    geometry = MecanumGeometry()
+    core = CommandCore(geometry, CommandLimits(max_linear_accel=0.0, max_angular_accel=0.0))
+    wheels = core.step(0.0, PERIOD) if twist == (0.0, 0.0, 0.0) else None
+    core.command(fields(*twist), 0.0)
+    wheels = core.step(0.0, PERIOD)
+    expected = geometry.inverse(*twist)
+    peak = np.max(np.abs(expected))
+    if peak > LIMITS.max_wheel_speed:
+        expected *= LIMITS.max_wheel_speed / peak
+    np.testing.assert_allclose(wheels, expected, atol=1e-12)
+    np.testing.assert_allclose(core.current, geometry.forward(wheels), atol=1e-12)
+
+
+def test_a_profile_from_rest_is_done_at_once():
+    profile = StopProfile((0.0, 0.0, 0.0))
+    assert profile.advance(PERIOD, StopLimits()) == (0.0, 0.0, 0.0) and profile.done
+
+
+def test_stop_limits_must_be_positive():
+    for bad in (0.0, -1.0, math.nan, math.inf):
+        with pytest.raises(ValueError):
+            StopLimits(linear_decel=bad)
