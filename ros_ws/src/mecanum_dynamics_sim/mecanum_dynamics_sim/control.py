@@ -81,6 +81,7 @@ class SpeedPID:
         self._gains = gains if gains is not None else PidGains.from_vendor()
         self.integral = np.zeros(self.n)      # integral of the error, rad
         self.output = np.zeros(self.n)        # last duty
+        self._direction = np.zeros(self.n)    # sign of the last non-zero set point
         self._last_measured: NDArray[np.float64] | None = None
 
     @property
@@ -99,6 +100,7 @@ class SpeedPID:
         """Clear the integral and the output; the next derivative starts from ``measured``."""
         self.integral[:] = 0.0
         self.output[:] = 0.0
+        self._direction[:] = 0.0
         self._last_measured = None if measured is None else np.array(measured, dtype=float)
 
     def update(self, target: ArrayLike, measured: ArrayLike) -> NDArray[np.float64]:
@@ -111,7 +113,18 @@ class SpeedPID:
         # Conditional integration (PID_Beta6): not while pegged at a limit in the error's direction.
         pegged = ((self.output >= self.output_limit) & (error > 0.0)) | (
             (self.output <= -self.output_limit) & (error < 0.0))
-        self.integral = np.where(pegged, self.integral, self.integral + error * self.period)
+        # Stopping (a zero set point) while the wheel still turns the way it was driven: P alone
+        # brakes it (a first-order loop, no overshoot). The integral would otherwise wind up while
+        # braking and drive the wheel through zero into reverse, and what it held for driving on
+        # would keep pushing the wheel on. Turning against the way it was driven (rolling back on a
+        # slope), the integral works as always and holds the wheel.
+        self._direction = np.where(setpoint != 0.0, np.sign(setpoint), self._direction)
+        braking = (setpoint == 0.0) & (speed * self._direction > 0.0)
+        integral = np.where(pegged | braking, self.integral, self.integral + error * self.period)
+        integral = np.where(braking & (integral * self._direction > 0.0), 0.0, integral)
+        # And it never pushes against a moving set point's direction (a reversal starts from none).
+        self.integral = np.where(setpoint > 0.0, np.maximum(integral, 0.0),
+                                 np.where(setpoint < 0.0, np.minimum(integral, 0.0), integral))
         last = speed if self._last_measured is None else self._last_measured
         slope = (speed - last) / self.period  # derivative on measurement
         g = self._gains

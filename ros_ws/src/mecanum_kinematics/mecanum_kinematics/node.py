@@ -244,6 +244,7 @@ class KinematicsNode(IntAsFloatNode):
         age = self.core.judge_timeout(seconds)
         if age is not None:
             self.get_logger().info(f'no cmd_vel for {age:.2f} s: stopping along the stop profile')
+        if self.core.stopping:  # a stop runs at this rate whatever publish_rate is
             self._publish_wheels(now, seconds)
 
     def _check_cmd_vel_publishers(self) -> None:

@@ -74,7 +74,18 @@ def test_speed_limit_scales_all_wheels_and_timeout_stops(processes, ros_probe):
     ros_probe.wait_for(lambda: counter(diagnostics, 'timeout', 'timeouts') >= 1, what='timeout count')
 
 
-def test_timeout_gives_zeros_at_once_even_with_the_acceleration_ramp(processes, ros_probe):
+def stops_along_the_profile(speeds, full) -> None:
+    """From the last message at ``full`` on, every wheel slows monotonically to zero, never
+    through it (no reverse), over several messages (a profile, not a step)."""
+    last_full = max(i for i, v in enumerate(speeds) if np.allclose(v, full))
+    after = np.array(speeds[last_full:])
+    assert np.all(after >= -1e-12), 'a wheel reversed'
+    assert np.all(np.diff(after, axis=0) <= 1e-12), 'a wheel sped up while stopping'
+    assert np.allclose(after[-1], 0.0)
+    assert np.sum(np.all(after > 0.0, axis=1) & ~np.all(np.isclose(after, full), axis=1)) >= 5
+
+
+def test_timeout_stops_along_the_profile_never_reversing(processes, ros_probe):
     wheels, _ = start_node(processes, ros_probe, 'cut', '-p', 'cmd_timeout:=0.3')  # default ramps
     pub = ros_probe.node.create_publisher(Twist, '/cut/cmd_vel', 10)
     ros_probe.wait_for_subscribers(pub)
@@ -83,11 +94,39 @@ def test_timeout_gives_zeros_at_once_even_with_the_acceleration_ramp(processes, 
         assert time.monotonic() < deadline, 'full speed not reached'
         pub.publish(twist(0.3, 0.0, 0.0))  # commanding on: the ramp must not race the timeout
         time.sleep(0.05)
-    ros_probe.wait_for(lambda: seen(wheels, [0.0] * 4) and not np.allclose(wheels[-1].velocity, 6.0),
-                       what='zeros after the timeout')
-    speeds = [m.velocity[0] for m in list(wheels)]
-    last_full = max(i for i, v in enumerate(speeds) if v == pytest.approx(6.0))
-    assert speeds[last_full + 1] == 0.0  # no ramp down from full speed
+    ros_probe.wait_for(lambda: np.allclose(wheels[-1].velocity, 0.0), what='zeros after the timeout')
+    stops_along_the_profile([list(m.velocity) for m in list(wheels)], [6.0] * 4)
+
+
+def test_e_stop_latches_until_the_release_service(processes, ros_probe):
+    from std_msgs.msg import Bool
+    from std_srvs.srv import Trigger
+    wheels, diagnostics = start_node(processes, ros_probe, 'estop', *NO_RAMP, '-p', 'cmd_timeout:=30.0')
+    pub = ros_probe.node.create_publisher(Twist, '/estop/cmd_vel', 10)
+    e_stop = ros_probe.node.create_publisher(Bool, '/estop/e_stop', 10)
+    ros_probe.wait_for_subscribers(pub)
+    ros_probe.wait_for_subscribers(e_stop)
+    pub.publish(twist(0.3, 0.0, 0.0))
+    ros_probe.wait_for(lambda: seen(wheels, [6.0] * 4), what='moving')
+    e_stop.publish(Bool(data=True))
+    ros_probe.wait_for(lambda: counter(diagnostics, 'estop', 'e_stops') >= 1, what='e-stop count')
+    deadline = time.monotonic() + 3.0
+    while time.monotonic() < deadline:  # commands keep coming: ignored while latched
+        pub.publish(twist(0.3, 0.0, 0.0))
+        e_stop.publish(Bool(data=False))  # false lifts nothing
+        time.sleep(0.05)
+    assert np.allclose(wheels[-1].velocity, 0.0)
+    stops_along_the_profile([list(m.velocity) for m in list(wheels)], [6.0] * 4)
+    client = ros_probe.node.create_client(Trigger, '/estop/e_stop_release')
+    assert client.wait_for_service(timeout_sec=30.0)
+    future = client.call_async(Trigger.Request())
+    ros_probe.wait_for(future.done, what='release reply')
+    assert future.result().success
+    deadline = time.monotonic() + 15.0
+    while wheels[-1].velocity[0] < 1.0:
+        assert time.monotonic() < deadline, 'no motion after the release'
+        pub.publish(twist(0.3, 0.0, 0.0))
+        time.sleep(0.05)
 
 
 @pytest.mark.parametrize(('executable', 'parameter', 'named'), [
@@ -108,7 +147,7 @@ def test_a_bad_start_parameter_is_refused_with_a_clear_message(processes, execut
 
 @pytest.mark.parametrize('bad', [
     twist(math.nan, 0.0, 0.0), twist(0.0, math.inf, 0.0), twist(50.0, 0.0, 0.0), twist(0.0, 0.0, -1e9)])
-def test_bad_commands_give_zero_and_are_counted(processes, ros_probe, bad):
+def test_bad_commands_stop_along_the_profile_and_are_counted(processes, ros_probe, bad):
     # a long timeout: the zeros below come from the rejection, not from the timeout
     wheels, diagnostics = start_node(processes, ros_probe, 'bad', *NO_RAMP, '-p', 'cmd_timeout:=30.0')
     pub = ros_probe.node.create_publisher(Twist, '/bad/cmd_vel', 10)
@@ -118,10 +157,8 @@ def test_bad_commands_give_zero_and_are_counted(processes, ros_probe, bad):
     pub.publish(bad)
     ros_probe.wait_for(lambda: counter(diagnostics, 'bad', 'rejected_commands') >= 1, what='reject count')
     ros_probe.wait_for(lambda: np.allclose(wheels[-1].velocity, 0.0), what='zeros')
-    speeds = [np.array(m.velocity) for m in list(wheels)]
-    full = [np.allclose(v, 6.0) for v in speeds]
-    after = speeds[max(i for i, f in enumerate(full) if f) + 1]
-    np.testing.assert_array_equal(after, 0.0)  # straight from full speed to zero, never the bad value
+    # from full speed down to zero, never the bad value, never reversing
+    stops_along_the_profile([list(m.velocity) for m in list(wheels)], [6.0] * 4)
     assert all(np.all(np.isfinite(m.velocity)) and np.max(np.abs(m.velocity)) <= 4 * math.pi + 1e-9
                for m in list(wheels))
 
@@ -194,7 +231,8 @@ def zeros_after_moving(messages) -> bool:
 def test_the_timeout_does_not_wait_for_the_publish_rate(processes, ros_probe):
     """publish_rate 1 Hz, cmd_timeout 0.2 s, on a clock the test drives (use_sim_time): the clock runs
     from the command's 100.0 s to 100.9 s and stays; the zeros come before the next 1 Hz tick could
-    (at 0.1 Hz they came 7 s after the last cmd_vel: the timeout was only judged on that tick)."""
+    (at 0.1 Hz they came 7 s after the last cmd_vel: the timeout was only judged on that tick); the
+    stop profile runs at the watchdog's 50 Hz, not at publish_rate."""
     clock = ros_probe.node.create_publisher(Clock, '/clock', 10)
     now, stop = [100.0], threading.Event()
 
@@ -206,7 +244,8 @@ def test_the_timeout_does_not_wait_for_the_publish_rate(processes, ros_probe):
     thread.start()
     try:
         processes.start('kinematics_node', '--ros-args', '-r', '__ns:=/slow', *NO_RAMP,
-                        '-p', 'use_sim_time:=true', '-p', 'publish_rate:=1.0', '-p', 'cmd_timeout:=0.2')
+                        '-p', 'use_sim_time:=true', '-p', 'publish_rate:=1.0', '-p', 'cmd_timeout:=0.2',
+                        '-p', 'stop_decel:=20.0', '-p', 'stop_jerk:=200.0')  # a stop of 0.1 s
         wheels = ros_probe.collect(JointState, '/slow/wheel_commands')
         pub = ros_probe.node.create_publisher(Twist, '/slow/cmd_vel', 10)
         ros_probe.wait_for_subscribers(pub)
