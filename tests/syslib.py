@@ -242,13 +242,35 @@ def stalled_seconds(wheel_commands: list, t0_ns: int) -> float:
     return float(np.sum(np.clip(np.diff(stamps) - 0.05, 0.0, None)))
 
 
+def commanded_end_pose(rate: float = 50.0) -> tuple[float, float, float]:
+    """Where an ideal vehicle ends that follows what kinematics_node (its defaults) makes of the
+    thesis's simple trajectories: the ramp between segments, the stop profile after the last."""
+    from mecanum_bringup.teleop_script import THESIS_SIMPLE_TRAJECTORIES, samples
+    from mecanum_kinematics.command import CommandCore
+    from mecanum_kinematics.geometry import MecanumGeometry
+    from mecanum_kinematics.odometry import se2_exp
+
+    core, x, y, yaw, period = CommandCore(MecanumGeometry()), 0.0, 0.0, 0.0, 1.0 / rate
+    script = list(samples(THESIS_SIMPLE_TRAJECTORIES, rate))
+    end = script[-1][0]
+    for k in range(len(script) + round(5.0 * rate)):  # and the stop's own seconds after the script
+        t, (vx, vy, wz) = script[k] if k < len(script) else (end + (k - len(script) + 1) * period, (0.0,) * 3)
+        core.command((vx, vy, 0.0, 0.0, 0.0, wz), t)
+        core.step(t, period)
+        bx, by, bw = core.current
+        dx, dy = se2_exp(bx * period, by * period, bw * period)
+        c, n = math.cos(yaw), math.sin(yaw)
+        x, y, yaw = x + c * dx - n * dy, y + n * dx + c * dy, yaw + bw * period
+    return x, y, yaw
+
+
 def assert_ends_at_the_ideal_pose(ground_truth: list, tolerance: float = 0.08) -> None:
-    """The recorded ground truth ends at the ideal end pose of the thesis's simple trajectories."""
+    """The recorded ground truth ends at the ideal end pose of the thesis's simple trajectories, as
+    kinematics_node commands them (``commanded_end_pose``)."""
     from mecanum_bringup.pathplot import path_from_messages
-    from mecanum_bringup.teleop_script import THESIS_SIMPLE_TRAJECTORIES, ideal_poses
 
     truth = path_from_messages(ground_truth)
-    x, y, yaw = ideal_poses(THESIS_SIMPLE_TRAJECTORIES)[-1]
+    x, y, yaw = commanded_end_pose()
     assert abs(truth.final[0] - x) < tolerance and abs(truth.final[1] - y) < tolerance, truth.final
     assert abs(math.remainder(truth.final[2] - yaw, 2 * math.pi)) < tolerance, truth.final
 
