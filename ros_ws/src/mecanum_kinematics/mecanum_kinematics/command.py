@@ -150,8 +150,9 @@ class StopProfile:
         fits = 2.0 * jerk * u / (jdt + math.sqrt(jdt * jdt + 2.0 * jerk * u))
         new_rate = min(min(decel, r + jdt), max(max(0.0, r - jdt), fits))
         left = u - new_rate * dt
-        if left <= FINISHED:
-            new_rate, left = u / dt, 0.0
+        if left <= FINISHED:  # the last bit, within the deceleration limit (a short step may not end it)
+            new_rate = min(u / dt, decel)
+            left = u - new_rate * dt if new_rate < u / dt else 0.0
         self.scale, self.rate = left, (new_rate if left > 0.0 else 0.0)
         return self.twist
 

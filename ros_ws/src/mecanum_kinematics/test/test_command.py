@@ -68,10 +68,11 @@ def check_stop(trace, dts, limits: StopLimits, jerk_too: bool) -> None:
         values = trace[:, i] * math.copysign(1.0, start[i]) if start[i] else trace[:, i]
         assert np.all(values >= -1e-12), f'component {i} reversed'
         assert np.all(np.diff(np.abs(trace[:, i])) <= 1e-12), f'component {i} grew'
-    change = np.diff(trace, axis=0) / dts[:, None]
-    linear = np.hypot(change[:, 0], change[:, 1])
-    assert np.all(linear <= limits.linear_decel * (1 + 1e-9) + 1e-12)
-    assert np.all(np.abs(change[:, 2]) <= limits.angular_decel * (1 + 1e-9) + 1e-12)
+    step = np.diff(trace, axis=0)  # judged as velocity change (a 1e-12 s step's rate is rounding)
+    linear = np.hypot(step[:, 0], step[:, 1])
+    assert np.all(linear <= limits.linear_decel * dts * (1 + 1e-9) + 1e-12)
+    assert np.all(np.abs(step[:, 2]) <= limits.angular_decel * dts * (1 + 1e-9) + 1e-12)
+    change = step / dts[:, None]
     if jerk_too:
         # the deceleration starts from zero and is eased back to zero at standstill
         accel = np.vstack([np.zeros(3), change, np.zeros(3)])
