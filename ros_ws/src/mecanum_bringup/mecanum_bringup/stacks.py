@@ -33,8 +33,9 @@ def run_beside_kinematics(factory: Callable[[], NodeT], name: str,
     executor.add_node(node)
 
     def shutdown() -> None:
-        # single-threaded: no callback is in flight once spin has returned
-        kinematics.publish_zero()
+        # single-threaded: no callback is in flight once spin has returned; the vehicle stops along
+        # the stop profile (bounded in time), then one last zero
+        kinematics.stop_for_shutdown(executor)
         on_shutdown(node)
         executor.shutdown(timeout_sec=2.0)
 

@@ -10,10 +10,11 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-import numpy as np
 from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
 
 from mecanum_ros_common.diagnostics import OK, WARN, DiagnosticsPublisher
 from mecanum_ros_common.odometry_msgs import OdometryPublisher, odometry_message
@@ -27,8 +28,9 @@ from mecanum_ros_common.start import (
     run_until_shutdown,
 )
 
+from .command import CommandCore, CommandLimits, StopLimits
 from .geometry import GEOMETRY_RANGES, MecanumGeometry
-from .limits import PARAMETER_RANGES, wheel_command
+from .limits import PARAMETER_RANGES
 from .odometry import ODOMETRY_PARAMETERS, OdometryState, WheelOdometry
 
 R = PARAMETER_RANGES
@@ -44,8 +46,20 @@ KINEMATICS_PARAMETERS: list[ParameterSpec] = [
                   '(wheels get zero)', R['max_command_linear']),
     ParameterSpec('max_command_angular', 10.0, 'cmd_vel above this yaw rate (rad/s) is rejected as absurd',
                   R['max_command_angular']),
-    ParameterSpec('cmd_timeout', 0.5, 'no cmd_vel for this long (s): wheels to zero at once (no ramp: a '
-                  'lost command stream is a fault)', R['cmd_timeout']),
+    ParameterSpec('cmd_timeout', 0.5, 'no cmd_vel for this long (s): the vehicle stops along the stop '
+                  'profile', R['cmd_timeout']),
+    # Every stop (timeout, zero or bad command, shutdown) follows these; no reverse, ever.
+    ParameterSpec('stop_decel', 1.0, 'deceleration limit of a stop (m/s^2)', R['stop_decel']),
+    ParameterSpec('stop_angular_decel', 2.0, 'yaw deceleration limit of a stop (rad/s^2)',
+                  R['stop_angular_decel']),
+    ParameterSpec('stop_jerk', 2.0, 'jerk limit of a stop (m/s^3)', R['stop_jerk']),
+    ParameterSpec('stop_angular_jerk', 4.0, 'yaw jerk limit of a stop (rad/s^3)', R['stop_angular_jerk']),
+    ParameterSpec('e_stop_decel', 2.5, 'deceleration of an e-stop (m/s^2)', R['e_stop_decel']),
+    ParameterSpec('e_stop_angular_decel', 5.0, 'yaw deceleration of an e-stop (rad/s^2)',
+                  R['e_stop_angular_decel']),
+    ParameterSpec('e_stop_jerk', 10.0, 'jerk limit of an e-stop (m/s^3)', R['e_stop_jerk']),
+    ParameterSpec('e_stop_angular_jerk', 20.0, 'yaw jerk limit of an e-stop (rad/s^3)',
+                  R['e_stop_angular_jerk']),
     ParameterSpec('publish_rate', 50.0, 'wheel_commands rate (Hz), also sent on each cmd_vel',
                   R['publish_rate']),
     ParameterSpec('cmd_vel_stamped', False, 'subscribe geometry_msgs/TwistStamped instead of Twist',
@@ -64,13 +78,13 @@ THROTTLE_S = 5.0
 WATCHDOG_PERIOD_S = 0.02
 PUBLISHER_CHECK_PERIOD_S = 1.0  # how often the types of cmd_vel's publishers are looked at
 CMD_VEL_TYPES = {False: 'geometry_msgs/msg/Twist', True: 'geometry_msgs/msg/TwistStamped'}
+SHUTDOWN_STOP_MAX_S = 5.0  # the stop profile played on shutdown is cut off after this
+STOP_PARAMETERS = ('stop_decel', 'stop_angular_decel', 'stop_jerk', 'stop_angular_jerk')
+E_STOP_PARAMETERS = ('e_stop_decel', 'e_stop_angular_decel', 'e_stop_jerk', 'e_stop_angular_jerk')
 
 
 @dataclass
-class Counters:
-    commands: int = 0
-    rejected_commands: int = 0
-    timeouts: int = 0
+class Counters:  # the command counters are the core's (self.core.counters)
     joint_states: int = 0
     rejected_joint_states: int = 0
     wrong_type_publishers: int = 0  # publishers on cmd_vel of the other message type, now
@@ -85,13 +99,9 @@ class KinematicsNode(IntAsFloatNode):
         self.counters = Counters()
         self.geometry = MecanumGeometry.from_parameters(values)
         self.odometry = WheelOdometry(self.geometry)
-        self._target = np.zeros(3)  # body twist asked for by the last valid command
-        self._current = np.zeros(3)  # body twist of the last wheel command sent
-        self._last_command_time = None
-        self._last_publish_time = None
         self._last_watchdog_wall = time.monotonic()
-        self._timed_out = True
         self._cached = {name: values[name] for name in CACHED_PARAMETERS}
+        self.core = CommandCore(self.geometry, self._command_limits())
 
         self.wheel_pub = self.create_publisher(JointState, 'wheel_commands', 10)
         self.odom = None
@@ -103,6 +113,8 @@ class KinematicsNode(IntAsFloatNode):
             self._cmd_vel = self.create_subscription(TwistStamped, 'cmd_vel', self._on_stamped_command, 10)
         else:
             self._cmd_vel = self.create_subscription(Twist, 'cmd_vel', self._on_command, 10)
+        self.create_subscription(Bool, 'e_stop', self._on_e_stop, 10)
+        self.create_service(Trigger, 'e_stop_release', self._on_e_stop_release)
         self._timer = self.create_timer(1.0 / self._cached['publish_rate'], self._publish_wheels)
         self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog)
         self.create_timer(PUBLISHER_CHECK_PERIOD_S, self._check_cmd_vel_publishers)
@@ -113,66 +125,77 @@ class KinematicsNode(IntAsFloatNode):
     def _apply_updates(self, updates: Mapping[str, object]) -> None:
         """A valid update takes effect at once (the geometry is read-only: fixed at start)."""
         self._cached.update({k: v for k, v in updates.items() if k in self._cached})
+        self.core.limits = self._command_limits()
         if 'publish_rate' in updates:
             self._timer.cancel()
             self._timer = self.create_timer(1.0 / updates['publish_rate'], self._publish_wheels)
 
+    def _command_limits(self) -> CommandLimits:
+        c = self._cached
+        return CommandLimits(
+            max_command_linear=c['max_command_linear'], max_command_angular=c['max_command_angular'],
+            cmd_timeout=c['cmd_timeout'], max_linear_accel=c['max_linear_accel'],
+            max_angular_accel=c['max_angular_accel'], max_wheel_speed=c['max_wheel_speed'],
+            stop=StopLimits(*(c[n] for n in STOP_PARAMETERS)),
+            e_stop=StopLimits(*(c[n] for n in E_STOP_PARAMETERS)))
+
     # --- commands ---------------------------------------------------------------------------
-    def _reject(self, reason: str) -> None:
-        self.counters.rejected_commands += 1
-        self.get_logger().warning(
-            f'cmd_vel rejected ({reason}); wheels commanded to zero '
-            f'[{self.counters.rejected_commands} rejected so far]', throttle_duration_sec=THROTTLE_S)
-        self._target = np.zeros(3)
-        self._current = np.zeros(3)  # a bad command stops at once, no ramp from the old speed
-        self._publish_wheels()
+    def _now(self) -> tuple[object, float]:
+        """The ROS time, as a Time and in seconds (one clock read per callback)."""
+        now = self.get_clock().now()
+        return now, now.nanoseconds * 1e-9
 
     def _on_stamped_command(self, msg: TwistStamped) -> None:
         stamp = msg.header.stamp
+        age = None
         if self._cached['use_command_stamp'] and (stamp.sec or stamp.nanosec):
-            age = (self.get_clock().now().nanoseconds - (stamp.sec * 10**9 + stamp.nanosec)) * 1e-9
-            if age > self._cached['cmd_timeout']:
-                self.counters.commands += 1
-                self._reject(f'stale: stamped {age:.3g} s ago, more than cmd_timeout')
-                return
-        self._on_command(msg.twist)
+            age = self._now()[1] - stamp_seconds(stamp)
+        self._on_command(msg.twist, age)
 
-    def _on_command(self, msg: Twist) -> None:
-        self.counters.commands += 1
-        fields = (msg.linear.x, msg.linear.y, msg.linear.z, msg.angular.x, msg.angular.y, msg.angular.z)
-        if not all(math.isfinite(v) for v in fields):
-            self._reject('non-finite value')
+    def _on_command(self, msg: Twist, stamp_age: float | None = None) -> None:
+        now, seconds = self._now()
+        linear, angular = msg.linear, msg.angular
+        problem = self.core.command((linear.x, linear.y, linear.z, angular.x, angular.y, angular.z),
+                                    seconds, stamp_age)
+        if problem is not None:
+            self.get_logger().warning(
+                f'cmd_vel rejected ({problem}); stopping along the stop profile '
+                f'[{self.core.counters.rejected_commands} rejected so far]', throttle_duration_sec=THROTTLE_S)
+        self._publish_wheels(now, seconds)
+
+    def _on_e_stop(self, msg: Bool) -> None:
+        if not msg.data:
+            self.get_logger().info('e_stop false ignored: only the e_stop_release service lifts an e-stop',
+                                   throttle_duration_sec=THROTTLE_S)
             return
-        vx, vy, wz = msg.linear.x, msg.linear.y, msg.angular.z
-        if math.hypot(vx, vy) > self._cached['max_command_linear']:
-            self._reject(f'linear speed {math.hypot(vx, vy):.3g} m/s is absurd')
-            return
-        if abs(wz) > self._cached['max_command_angular']:
-            self._reject(f'yaw rate {wz:.3g} rad/s is absurd')
-            return
-        self._target = np.array([vx, vy, wz])
-        self._last_command_time = self.get_clock().now()
-        self._timed_out = False
+        if not self.core.e_stopped:
+            self.get_logger().warning('e_stop: stopping at the e-stop deceleration; latched until '
+                                      'the e_stop_release service is called')
+        self.core.e_stop()
         self._publish_wheels()
 
+    def _on_e_stop_release(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        was = self.core.release_e_stop()
+        response.success = True
+        response.message = ('e-stop released; at rest until the next cmd_vel' if was
+                            else 'no e-stop was latched')
+        self.get_logger().info(response.message)
+        return response
+
     def _on_watchdog(self) -> None:
-        now = self.get_clock().now()
         wall = time.monotonic()
         late = wall - self._last_watchdog_wall > max(3.0 * WATCHDOG_PERIOD_S, 0.1)
         self._last_watchdog_wall = wall
         # After a stall of this process the timer runs before the cmd_vel queued meanwhile:
         # judge the timeout on the next punctual tick, once those commands have been taken.
-        if self._last_command_time is None or self._timed_out or late:
+        if late:
             return
-        age = (now - self._last_command_time).nanoseconds * 1e-9
-        if age > self._cached['cmd_timeout']:
-            self._timed_out = True
-            self.counters.timeouts += 1
-            # zeros at once, no ramp: a lost command stream is a fault, not a command to follow
-            self._target = np.zeros(3)
-            self._current = np.zeros(3)
-            self.get_logger().info(f'no cmd_vel for {age:.2f} s: wheels to zero')
-            self._publish_wheels()
+        now, seconds = self._now()
+        age = self.core.judge_timeout(seconds)
+        if age is not None:
+            self.get_logger().info(f'no cmd_vel for {age:.2f} s: stopping along the stop profile')
+        if self.core.stopping:  # a stop runs at this rate whatever publish_rate is
+            self._publish_wheels(now, seconds)
 
     def _check_cmd_vel_publishers(self) -> None:
         """Warn about publishers of the other message type on cmd_vel: DDS never delivers their
@@ -190,29 +213,34 @@ class KinematicsNode(IntAsFloatNode):
                 f'{expected} (cmd_vel_stamped:={str(stamped).lower()}), so their '
                 'commands never arrive and move no wheel', throttle_duration_sec=THROTTLE_S)
 
-    def _publish_wheels(self) -> None:
-        now = self.get_clock().now()
-        period = 1.0 / self._cached['publish_rate']
-        if self._last_publish_time is None:
-            dt = period
-        else:
-            # Cap the step so a long pause never allows one big jump.
-            dt = min((now - self._last_publish_time).nanoseconds * 1e-9, 2.0 * period)
-        self._last_publish_time = now
-        c = self._cached
-        wheels, self._current = wheel_command(
-            self.geometry, self._target, self._current, dt,
-            c['max_linear_accel'], c['max_angular_accel'], c['max_wheel_speed'])
+    def _publish_wheels(self, now=None, seconds: float | None = None) -> None:
+        if now is None:
+            now, seconds = self._now()
         msg = JointState()
         msg.header.stamp = now.to_msg()
-        msg.name = list(self._cached['wheel_joint_names'])
-        msg.velocity = [float(w) for w in wheels]
+        msg.name = self._joint_names
+        msg.velocity = self.core.step(seconds, 1.0 / self._cached['publish_rate'])
         self.wheel_pub.publish(msg)
 
+    @property
+    def _joint_names(self) -> list[str]:
+        return list(self._cached['wheel_joint_names'])
+
+    def stop_for_shutdown(self, executor: SingleThreadedExecutor) -> None:
+        """On shutdown: ignore commands, play the stop profile out while ``executor`` spins (so a
+        simulator or driver in the same process follows it; at most SHUTDOWN_STOP_MAX_S), then one
+        last zero wheel command."""
+        self.core.close()
+        deadline = time.monotonic() + min(
+            SHUTDOWN_STOP_MAX_S, self.core.stop_duration(1.0 / self._cached['publish_rate']))
+        while self.core.stopping and time.monotonic() < deadline and self.context.ok():
+            executor.spin_once(timeout_sec=0.05)
+        self.publish_zero()
+
     def publish_zero(self) -> None:
-        """Send one zero wheel command (on shutdown)."""
-        self._target = np.zeros(3)
-        self._current = np.zeros(3)
+        """Send one zero wheel command (the end of a shutdown)."""
+        self.core.close()
+        self.core.halt()
         self._publish_wheels()
 
     # --- odometry ---------------------------------------------------------------------------
@@ -247,15 +275,18 @@ class KinematicsNode(IntAsFloatNode):
 
     # --- diagnostics ------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
-        c = self.counters
-        warn = c.rejected_commands or c.wrong_type_publishers
-        self.diagnostics.publish(
-            WARN if warn else OK, 'timed out, wheels stopped' if self._timed_out else 'following cmd_vel', {
-                'commands': c.commands, 'rejected_commands': c.rejected_commands,
-                'timeouts': c.timeouts, 'cmd_vel_wrong_type_publishers': c.wrong_type_publishers,
-                'joint_states': c.joint_states,
-                'rejected_joint_states': c.rejected_joint_states,
-                'odometry_rejected_samples': self.odometry.rejected})
+        c, commands = self.counters, self.core.counters
+        warn = commands.rejected_commands or c.wrong_type_publishers or self.core.e_stopped
+        message = ('e-stop latched' if self.core.e_stopped else
+                   'timed out, wheels stopped' if self.core.timed_out else 'following cmd_vel')
+        self.diagnostics.publish(WARN if warn else OK, message, {
+            'commands': commands.commands, 'rejected_commands': commands.rejected_commands,
+            'timeouts': commands.timeouts, 'e_stops': commands.e_stops,
+            'ignored_in_e_stop': commands.ignored_in_e_stop,
+            'cmd_vel_wrong_type_publishers': c.wrong_type_publishers,
+            'joint_states': c.joint_states,
+            'rejected_joint_states': c.rejected_joint_states,
+            'odometry_rejected_samples': self.odometry.rejected})
 
 
 def main(args: list[str] | None = None) -> None:
@@ -263,7 +294,7 @@ def main(args: list[str] | None = None) -> None:
     node = construct_or_exit(KinematicsNode, 'kinematics_node')
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    run_until_shutdown(executor, node.publish_zero)
+    run_until_shutdown(executor, lambda: node.stop_for_shutdown(executor))
 
 
 if __name__ == '__main__':
