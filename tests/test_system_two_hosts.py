@@ -19,7 +19,9 @@ again. Judged from the robot side's recording (the operator's loses data during 
 - reverse travel along the driving direction after the cut is at most 1 mm (needs the bounded
   stop profile in kinematics_node: today's step to zero lets the simulated vehicle swing back);
 - after the link returns it stands still (zero wheel commands, under 2 mm) until the fresh
-  command, then it moves again.
+  command, then it moves again. (Measured before kinematics_node took cmd_vel best effort: the
+  teleop's reliable publisher re-sent the 10 commands the cut held back 1.6 s after the link
+  returned, and the wheels turned for 0.5 s, unasked.)
 """
 
 from __future__ import annotations
@@ -228,12 +230,12 @@ def test_stands_still_after_the_link_returns_until_fresh_commands(drive):
     stamps, magnitude = wheel_track(drive['robot']['/wheel_commands'])
     between = (stamps >= up) & (stamps < resume)
     assert np.count_nonzero(between) > 20
+    # The robot's (reliable) recorder gets the commands the cut link held back, late; the stack must not.
     commands = [s for s, m in drive['robot']['/cmd_vel'] if up <= s < resume and m.linear.x]
     moving = stamps[between & (magnitude > 0.0)]
     assert not moving.size, (f'wheels commanded {(moving[0] - up) * 1e-9:.2f} .. '
                              f'{(moving[-1] - up) * 1e-9:.2f} s after the link returned, unasked; '
                              f'{len(commands)} old cmd_vel arrived then')
-    assert not commands, f'{len(commands)} old cmd_vel delivered after the link returned'
     t, xy, speed = truth_track(drive['robot']['/ground_truth'])
     still = xy[(t >= up) & (t < resume)]
     assert np.max(np.linalg.norm(still - still[0], axis=1)) < 0.002

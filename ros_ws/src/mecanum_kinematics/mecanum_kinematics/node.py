@@ -15,6 +15,7 @@ from geometry_msgs.msg import Twist, TwistStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from .geometry import MecanumGeometry
@@ -50,6 +51,10 @@ THROTTLE_S = 5.0
 WATCHDOG_PERIOD_S = 0.02
 PUBLISHER_CHECK_PERIOD_S = 1.0  # how often the types of cmd_vel's publishers are looked at
 CMD_VEL_TYPES = {False: 'geometry_msgs/msg/Twist', True: 'geometry_msgs/msg/TwistStamped'}
+# cmd_vel is taken best effort: a reliable publisher then never re-sends its history to this node,
+# so the commands a cut link held back (measured: 10, seconds old, 1.6 s after the link returned)
+# cannot arrive late and move the vehicle unasked. Reliable and best-effort publishers both match.
+CMD_VEL_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
 @dataclass
@@ -125,9 +130,10 @@ class KinematicsNode(IntAsFloatNode):
             self.create_subscription(JointState, 'joint_states', self._on_joint_states, 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         if self._cached['cmd_vel_stamped']:
-            self._cmd_vel = self.create_subscription(TwistStamped, 'cmd_vel', self._on_stamped_command, 10)
+            self._cmd_vel = self.create_subscription(TwistStamped, 'cmd_vel', self._on_stamped_command,
+                                                    CMD_VEL_QOS)
         else:
-            self._cmd_vel = self.create_subscription(Twist, 'cmd_vel', self._on_command, 10)
+            self._cmd_vel = self.create_subscription(Twist, 'cmd_vel', self._on_command, CMD_VEL_QOS)
         self._timer = self.create_timer(1.0 / self._cached['publish_rate'], self._publish_wheels)
         self.create_timer(WATCHDOG_PERIOD_S, self._on_watchdog)
         self.create_timer(PUBLISHER_CHECK_PERIOD_S, self._check_cmd_vel_publishers)
