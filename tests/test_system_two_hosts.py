@@ -206,7 +206,8 @@ def test_stops_within_cmd_timeout_plus_a_period_after_the_cut(drive):
     assert np.all(np.diff(settling) <= 1e-9)
     assert settling[-1] == 0.0
     t, _, speed = truth_track(drive['robot']['/ground_truth'])
-    assert np.all(speed[(t > up - 0.5e9) & (t < up)] < 0.01), 'the robot did not stand before the link returned'
+    standing = speed[(t > up - 0.5e9) & (t < up)]
+    assert np.all(standing < 0.01), 'the robot did not stand before the link returned'
 
 
 @pytest.mark.ros
