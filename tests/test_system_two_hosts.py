@@ -4,8 +4,10 @@ Two network namespaces joined by a veth pair stand for the robot's computer and 
 machine (addresses only inside those namespaces; DDS discovers across them with
 ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET over multicast on the veth, the run's ROS_DOMAIN_ID, UDP only:
 Fast DDS's shared-memory transport would otherwise carry the data past the cut link, as both
-"hosts" share /dev/shm). Robot side: the stack (sim_stack), a recorder of its topics and a watcher
-that prints the vehicle's speed (this process lives in neither namespace). Operator side: a teleop
+"hosts" share /dev/shm). Robot side, once per stack: sim_stack, or hardware_stack on the board
+emulator's pty (nexus_emulator --link); a recorder of its topics; a watcher that prints the
+vehicle's speed (this process lives in neither namespace). Where the vehicle is: the simulator's
+ground_truth, on the hardware stack the driver's odom (from the emulated board's encoders). Operator side: a teleop
 stand-in (tests/two_hosts/teleop.py, forward 0.2 m/s at 20 Hz while a flag file exists) and a
 recorder. Needs root (CI runs as root); skipped with the reason where namespaces cannot be made.
 
@@ -16,8 +18,9 @@ again. Judged from the robot side's recording (the operator's loses data during 
 - the robot moved forward before the cut, and the operator's recorder saw its ground truth;
 - after the cut the wheel commands start to fall within cmd_timeout plus one period (plus any
   stall of the stack's process there), never rise again, and reach zero; the robot then stands;
-- reverse travel along the driving direction after the cut is at most 1 mm (needs the bounded
-  stop profile in kinematics_node: today's step to zero lets the simulated vehicle swing back);
+- reverse travel along the driving direction after the cut is at most 1 mm (on sim_stack this
+  needs the bounded stop profile in kinematics_node: a step to zero lets the simulated vehicle
+  swing back, so there it is a strict xfail until that profile is in);
 - after the link returns it stands still (zero wheel commands, under 2 mm) until the fresh
   command, then it moves again. (Measured before kinematics_node took cmd_vel best effort: the
   teleop's reliable publisher re-sent the 10 commands the cut held back 1.6 s after the link
@@ -42,7 +45,9 @@ HERE = Path(__file__).resolve().parent
 CMD_TIMEOUT = 0.5  # kinematics_node's default
 PERIOD = 1.0 / 50.0  # its publish_rate's default
 SPEED = 0.2
-ROBOT_TOPICS = ['cmd_vel', 'ground_truth', 'wheel_commands']
+# Per stack: the topic that shows where the vehicle is (the simulator's ground truth; on the
+# hardware stack the driver's odom from the emulated board's encoders).
+TRUTH = {'sim_stack': 'ground_truth', 'hardware_stack': 'odom'}
 # Fast DDS: UDP only (no shared memory across the "hosts"), discovery over the veth's subnet.
 DDS_ENV = {'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'FASTDDS_BUILTIN_TRANSPORTS': 'UDPv4'}
 
@@ -115,8 +120,19 @@ def speeds(log: Path) -> list[float]:
             if line.startswith('speed ')]
 
 
-@pytest.fixture(scope='module')
-def drive(hosts, tmp_path_factory):
+def start_stack(start, ns: str, bin_dir: Path, stack: str, tmp: Path) -> None:
+    """The stack on the robot side (hardware_stack on the board emulator's pty)."""
+    args = ['--ros-args', '-p', f'cmd_timeout:={CMD_TIMEOUT}']
+    if stack == 'hardware_stack':
+        link = tmp / 'nexus'
+        start(ns, str(bin_dir / 'nexus_emulator'), '--link', str(link))
+        wait_until(link.exists, 30, 'the emulator pty link')
+        args += ['-p', f'port:={link}']
+    start(ns, str(bin_dir / stack), *args)
+
+
+@pytest.fixture(scope='module', params=sorted(TRUTH))
+def drive(hosts, tmp_path_factory, request):
     import sys
 
     python = sys.executable
@@ -127,14 +143,16 @@ def drive(hosts, tmp_path_factory):
             return processes.start('ip', *hosts.argv(ns, exe, *args), env=env)
 
         bin_dir = Path(python).parent
-        start(hosts.robot, str(bin_dir / 'sim_stack'), '--ros-args', '-p', f'cmd_timeout:={CMD_TIMEOUT}')
-        watcher = start(hosts.robot, python, str(HERE / 'two_hosts' / 'watch.py'), 'ground_truth')
+        truth = TRUTH[request.param]
+        start_stack(start, hosts.robot, bin_dir, request.param, tmp)
+        watcher = start(hosts.robot, python, str(HERE / 'two_hosts' / 'watch.py'), truth)
         watch_log = processes.started[-1][1]
-        robot_rec = start(hosts.robot, str(bin_dir / 'bag_record'), *ROBOT_TOPICS, '-o', str(tmp / 'robot'))
-        operator_rec = start(hosts.operator, str(bin_dir / 'bag_record'), 'cmd_vel', 'ground_truth',
+        robot_rec = start(hosts.robot, str(bin_dir / 'bag_record'), 'cmd_vel', truth, 'wheel_commands',
+                          '-o', str(tmp / 'robot'))
+        operator_rec = start(hosts.operator, str(bin_dir / 'bag_record'), 'cmd_vel', truth,
                              '-o', str(tmp / 'operator'))
         start(hosts.operator, python, str(HERE / 'two_hosts' / 'teleop.py'), str(flag), str(SPEED))
-        wait_until(lambda: len(speeds(watch_log)) > 20, 60, 'ground_truth on the robot side')
+        wait_until(lambda: len(speeds(watch_log)) > 20, 60, f'{truth} on the robot side')
         time.sleep(2.0)  # the recorders subscribe meanwhile
         flag.touch()
         wait_until(lambda: max(speeds(watch_log)[-5:]) > 0.8 * SPEED, 60,
@@ -160,14 +178,15 @@ def drive(hosts, tmp_path_factory):
             assert processes.stop(recorder) == 0, 'bag_record did not end cleanly'
         processes.stop(watcher)
         return {'robot': deserialize_all(tmp / 'robot'), 'operator': deserialize_all(tmp / 'operator'),
-                **times}
+                'truth': '/' + truth, 'stack': request.param, **times}
 
 
-def truth_track(ground_truth: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(receive time ns, xy positions, speeds) of ground_truth."""
-    stamps = np.array([s for s, _ in ground_truth], dtype=np.int64)
-    xy = np.array([(m.pose.pose.position.x, m.pose.pose.position.y) for _, m in ground_truth])
-    speed = np.array([math.hypot(m.twist.twist.linear.x, m.twist.twist.linear.y) for _, m in ground_truth])
+def truth_track(drive: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(receive time ns, xy positions, speeds) of the robot side's recorded truth topic."""
+    truth = drive['robot'][drive['truth']]
+    stamps = np.array([s for s, _ in truth], dtype=np.int64)
+    xy = np.array([(m.pose.pose.position.x, m.pose.pose.position.y) for _, m in truth])
+    speed = np.array([math.hypot(m.twist.twist.linear.x, m.twist.twist.linear.y) for _, m in truth])
     return stamps, xy, speed
 
 
@@ -179,11 +198,11 @@ def wheel_track(wheel_commands: list) -> tuple[np.ndarray, np.ndarray]:
 
 @pytest.mark.ros
 def test_robot_drove_on_the_operators_commands_before_the_cut(drive):
-    stamps, _, speed = truth_track(drive['robot']['/ground_truth'])
+    stamps, _, speed = truth_track(drive)
     before = (stamps > drive['cut'] - 1.5e9) & (stamps < drive['cut'])
     assert np.any(speed[before] > 0.8 * SPEED)
-    seen = [s for s, _ in drive['operator'].get('/ground_truth', []) if s < drive['cut']]
-    assert len(seen) > 10, "the operator's recorder saw no ground truth across the link"
+    seen = [s for s, _ in drive['operator'].get(drive['truth'], []) if s < drive['cut']]
+    assert len(seen) > 10, f"the operator's recorder saw no {drive['truth']} across the link"
 
 
 @pytest.mark.ros
@@ -205,17 +224,18 @@ def test_stops_within_cmd_timeout_plus_a_period_after_the_cut(drive):
     settling = magnitude[first:np.flatnonzero(after)[-1] + 1]
     assert np.all(np.diff(settling) <= 1e-9)
     assert settling[-1] == 0.0
-    t, _, speed = truth_track(drive['robot']['/ground_truth'])
+    t, _, speed = truth_track(drive)
     standing = speed[(t > up - 0.5e9) & (t < up)]
     assert np.all(standing < 0.01), 'the robot did not stand before the link returned'
 
 
 @pytest.mark.ros
-@pytest.mark.xfail(strict=True, reason='needs the bounded stop profile in kinematics_node (max '
-                   'deceleration and jerk, no reverse; helper h13): the step to zero lets the '
-                   'simulated vehicle swing back about 2 cm')
-def test_no_reverse_travel_along_the_driving_direction_after_the_cut(drive):
-    stamps, xy, _ = truth_track(drive['robot']['/ground_truth'])
+def test_no_reverse_travel_along_the_driving_direction_after_the_cut(drive, request):
+    if drive['stack'] == 'sim_stack':  # the emulated board stops without swinging back
+        request.applymarker(pytest.mark.xfail(
+            strict=True, reason='needs the bounded stop profile in kinematics_node (max deceleration '
+            'and jerk, no reverse; helper h13): the step to zero lets the simulated vehicle swing back'))
+    stamps, xy, _ = truth_track(drive)
     cut, up = drive['cut'], drive['up']
     before = np.flatnonzero((stamps > cut - 0.5e9) & (stamps < cut))
     heading = xy[before[-1]] - xy[before[0]]
@@ -237,7 +257,7 @@ def test_stands_still_after_the_link_returns_until_fresh_commands(drive):
     assert not moving.size, (f'wheels commanded {(moving[0] - up) * 1e-9:.2f} .. '
                              f'{(moving[-1] - up) * 1e-9:.2f} s after the link returned, unasked; '
                              f'{len(commands)} old cmd_vel arrived then')
-    t, xy, speed = truth_track(drive['robot']['/ground_truth'])
+    t, xy, speed = truth_track(drive)
     still = xy[(t >= up) & (t < resume)]
     assert np.max(np.linalg.norm(still - still[0], axis=1)) < 0.002
     assert np.any(speed[t > resume] > 0.5 * SPEED), 'the robot did not move on the fresh commands'
