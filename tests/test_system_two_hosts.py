@@ -7,15 +7,16 @@ Fast DDS's shared-memory transport would otherwise carry the data past the cut l
 "hosts" share /dev/shm). Robot side, once per stack: sim_stack, or hardware_stack on the board
 emulator's pty (nexus_emulator --link); a recorder of its topics; a watcher that prints the
 vehicle's speed (this process lives in neither namespace). Where the vehicle is: the simulator's
-ground_truth, on the hardware stack the driver's odom (from the emulated board's encoders). Operator side: a teleop
-stand-in (tests/two_hosts/teleop.py, forward 0.2 m/s at 20 Hz while a flag file exists) and a
-recorder. Needs root (CI runs as root); skipped with the reason where namespaces cannot be made.
+ground_truth, on the hardware stack the driver's odom (from the emulated board's encoders).
+Operator side: a teleop stand-in (tests/two_hosts/teleop.py, forward 0.2 m/s at 20 Hz while a
+flag file exists) and a recorder. Needs root (CI runs as root); skipped with the reason where
+namespaces cannot be made.
 
 The drive: forward; the link is cut (`ip link set DEV down`, the time taken on the recorders'
 clock); the teleop goes on for 1 s into the cut (those commands never arrive, or arrive late, when
 the link returns) and then lets go; the link returns; nobody commands for 3 s; the teleop commands
 again. Judged from the robot side's recording (the operator's loses data during the cut):
-- the robot moved forward before the cut, and the operator's recorder saw its ground truth;
+- the robot moved forward before the cut, and the operator's recorder saw where it was;
 - after the cut the wheel commands start to fall within cmd_timeout plus one period (plus any
   stall of the stack's process there), never rise again, and reach zero; the robot then stands;
 - reverse travel along the driving direction after the cut is at most 1 mm (on sim_stack this
