@@ -34,7 +34,7 @@ def run_beside_kinematics(factory: Callable[[], NodeT], name: str,
 
     def shutdown() -> None:
         # single-threaded: no callback is in flight once spin has returned
-        kinematics.publish_zero()
+        kinematics.stop_for_shutdown(executor)
         on_shutdown(node)
         executor.shutdown(timeout_sec=2.0)
 
