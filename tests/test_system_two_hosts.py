@@ -19,9 +19,8 @@ again. Judged from the robot side's recording (the operator's loses data during 
 - the robot moved forward before the cut, and the operator's recorder saw where it was;
 - after the cut the wheel commands start to fall within cmd_timeout plus one period (plus any
   stall of the stack's process there), never rise again, and reach zero; the robot then stands;
-- reverse travel along the driving direction after the cut is at most 1 mm (on sim_stack this
-  needs the bounded stop profile in kinematics_node: a step to zero lets the simulated vehicle
-  swing back, so there it is a strict xfail until that profile is in);
+- reverse travel along the driving direction after the cut is at most 1 mm (kinematics_node's
+  bounded stop profile: a step to zero let the simulated vehicle swing back);
 - after the link returns it stands still (zero wheel commands, under 2 mm) until the fresh
   command, then it moves again. (Measured before kinematics_node took cmd_vel best effort: the
   teleop's reliable publisher re-sent the 10 commands the cut held back 1.6 s after the link
@@ -231,11 +230,7 @@ def test_stops_within_cmd_timeout_plus_a_period_after_the_cut(drive):
 
 
 @pytest.mark.ros
-def test_no_reverse_travel_along_the_driving_direction_after_the_cut(drive, request):
-    if drive['stack'] == 'sim_stack':  # the emulated board stops without swinging back
-        request.applymarker(pytest.mark.xfail(
-            strict=True, reason='needs the bounded stop profile in kinematics_node (max deceleration '
-            'and jerk, no reverse; helper h13): the step to zero lets the simulated vehicle swing back'))
+def test_no_reverse_travel_along_the_driving_direction_after_the_cut(drive):
     stamps, xy, _ = truth_track(drive)
     cut, up = drive['cut'], drive['up']
     before = np.flatnonzero((stamps > cut - 0.5e9) & (stamps < cut))
