@@ -53,10 +53,12 @@ THROTTLE_S = 5.0
 WATCHDOG_PERIOD_S = 0.02
 PUBLISHER_CHECK_PERIOD_S = 1.0  # how often the types of cmd_vel's publishers are looked at
 CMD_VEL_TYPES = {False: 'geometry_msgs/msg/Twist', True: 'geometry_msgs/msg/TwistStamped'}
-# cmd_vel is taken best effort: a reliable publisher then never re-sends its history to this node,
-# so the commands a cut link held back (measured: 10, seconds old, 1.6 s after the link returned)
-# cannot arrive late and move the vehicle unasked. Reliable and best-effort publishers both match.
-CMD_VEL_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+# cmd_vel_best_effort: a reliable publisher then never re-sends its history to this node, so the
+# commands a cut link held back (measured: 10, seconds old, 1.6 s after the link returned) cannot
+# arrive late and move the vehicle unasked. Reliable and best-effort publishers both match; off by
+# default, as a single command published the moment the node is discovered can then be lost.
+CMD_VEL_QOS = {False: QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
+               True: QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)}
 SHUTDOWN_STOP_MAX_S = 5.0  # the stop profile played on shutdown is cut off after this
 STOP_PARAMETERS = ('stop_decel', 'stop_angular_decel', 'stop_jerk', 'stop_angular_jerk')
 E_STOP_PARAMETERS = ('e_stop_decel', 'e_stop_angular_decel', 'e_stop_jerk', 'e_stop_angular_jerk')
@@ -105,6 +107,9 @@ class KinematicsNode(IntAsFloatNode):
                 ranged('publish_rate', 'wheel_commands rate (Hz), also sent on each cmd_vel'))
         declare('cmd_vel_stamped', False,
                 parameter_descriptor('subscribe geometry_msgs/TwistStamped instead of Twist', read_only=True))
+        declare('cmd_vel_best_effort', False, parameter_descriptor(
+            'take cmd_vel best effort: commands a cut network link held back never arrive late '
+            '(robot and operator on two machines)', read_only=True))
         declare('use_command_stamp', False, parameter_descriptor(
             'TwistStamped only: a command whose header.stamp is older than cmd_timeout is stale and '
             'stops the wheels (off: the clocks of two hosts differ; a zero stamp counts as now)'))
@@ -136,11 +141,11 @@ class KinematicsNode(IntAsFloatNode):
             self.odom = OdometryPublisher(self)
             self.create_subscription(JointState, 'joint_states', self._on_joint_states, 10)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        qos = CMD_VEL_QOS[self._cached['cmd_vel_best_effort']]
         if self._cached['cmd_vel_stamped']:
-            self._cmd_vel = self.create_subscription(TwistStamped, 'cmd_vel', self._on_stamped_command,
-                                                    CMD_VEL_QOS)
+            self._cmd_vel = self.create_subscription(TwistStamped, 'cmd_vel', self._on_stamped_command, qos)
         else:
-            self._cmd_vel = self.create_subscription(Twist, 'cmd_vel', self._on_command, CMD_VEL_QOS)
+            self._cmd_vel = self.create_subscription(Twist, 'cmd_vel', self._on_command, qos)
         self.create_subscription(Bool, 'e_stop', self._on_e_stop, 10)
         self.create_service(Trigger, 'e_stop_release', self._on_e_stop_release)
         self._timer = self.create_timer(1.0 / self._cached['publish_rate'], self._publish_wheels)
@@ -153,8 +158,8 @@ class KinematicsNode(IntAsFloatNode):
     def _cache_parameters(self) -> None:
         for name in ('max_wheel_speed', 'max_linear_accel', 'max_angular_accel', 'max_command_linear',
                      'max_command_angular', 'cmd_timeout', 'publish_rate', 'cmd_vel_stamped',
-                     'use_command_stamp', 'wheel_joint_names', 'odom_frame_id', 'base_frame_id',
-                     'publish_odom', 'publish_tf',
+                     'cmd_vel_best_effort', 'use_command_stamp', 'wheel_joint_names', 'odom_frame_id',
+                     'base_frame_id', 'publish_odom', 'publish_tf',
                      'pose_covariance_diagonal', 'twist_covariance_diagonal',
                      *STOP_PARAMETERS, *E_STOP_PARAMETERS):
             self._cached[name] = self.get_parameter(name).value

@@ -307,15 +307,17 @@ def test_joint_states_integrate_into_odom(processes, ros_probe):
     assert last.pose.covariance[0] > 0.0
 
 
-@pytest.mark.parametrize('stamped', [False, True])
-def test_cmd_vel_is_taken_best_effort(processes, ros_probe, stamped):
-    """A reliable publisher never re-sends its history to a best-effort reader: the commands a cut
-    link held back cannot arrive seconds late and move the vehicle (tests/test_system_two_hosts.py)."""
+@pytest.mark.parametrize(('stamped', 'best_effort'), [(False, True), (True, True), (False, False)])
+def test_cmd_vel_best_effort(processes, ros_probe, stamped, best_effort):
+    """Best effort: a reliable publisher never re-sends its history to this node, so the commands a
+    cut link held back cannot arrive seconds late and move the vehicle (tests/test_system_two_hosts.py)."""
     from rclpy.qos import ReliabilityPolicy
 
-    namespace = 'qos_stamped' if stamped else 'qos_plain'
-    start_node(processes, ros_probe, namespace, '-p', f'cmd_vel_stamped:={str(stamped).lower()}')
+    namespace = f'qos_{int(stamped)}{int(best_effort)}'
+    start_node(processes, ros_probe, namespace, '-p', f'cmd_vel_stamped:={str(stamped).lower()}',
+               '-p', f'cmd_vel_best_effort:={str(best_effort).lower()}')
     topic = f'/{namespace}/cmd_vel'
     ros_probe.wait_for(lambda: ros_probe.node.count_subscribers(topic) >= 1, what='the cmd_vel subscriber')
     readers = ros_probe.node.get_subscriptions_info_by_topic(topic)
-    assert [r.qos_profile.reliability for r in readers] == [ReliabilityPolicy.BEST_EFFORT]
+    want = ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE
+    assert [r.qos_profile.reliability for r in readers] == [want]
