@@ -8,7 +8,7 @@ Fast DDS's shared-memory transport would otherwise carry the data past the cut l
 emulator's pty (nexus_emulator --link); a recorder of its topics; a watcher that prints the
 vehicle's speed (this process lives in neither namespace). Where the vehicle is: the simulator's
 ground_truth, on the hardware stack the driver's odom (from the emulated board's encoders).
-Operator side: a teleop stand-in (tests/two_hosts/teleop.py, forward 0.2 m/s at 20 Hz while a
+Operator side: a teleop stand-in (tests/two_hosts/side.py teleop, forward 0.2 m/s at 20 Hz while a
 flag file exists) and a recorder. Needs root (CI runs as root); skipped with the reason where
 namespaces cannot be made.
 
@@ -145,13 +145,13 @@ def drive(hosts, tmp_path_factory, request):
         bin_dir = Path(python).parent
         truth = TRUTH[request.param]
         start_stack(start, hosts.robot, bin_dir, request.param, tmp)
-        watcher = start(hosts.robot, python, str(HERE / 'two_hosts' / 'watch.py'), truth)
+        watcher = start(hosts.robot, python, str(HERE / 'two_hosts' / 'side.py'), 'watch', truth)
         watch_log = processes.started[-1][1]
         robot_rec = start(hosts.robot, str(bin_dir / 'bag_record'), 'cmd_vel', truth, 'wheel_commands',
                           '-o', str(tmp / 'robot'))
         operator_rec = start(hosts.operator, str(bin_dir / 'bag_record'), 'cmd_vel', truth,
                              '-o', str(tmp / 'operator'))
-        start(hosts.operator, python, str(HERE / 'two_hosts' / 'teleop.py'), str(flag), str(SPEED))
+        start(hosts.operator, python, str(HERE / 'two_hosts' / 'side.py'), 'teleop', str(flag), str(SPEED))
         wait_until(lambda: len(speeds(watch_log)) > 20, 60, f'{truth} on the robot side')
         time.sleep(2.0)  # the recorders subscribe meanwhile
         flag.touch()
