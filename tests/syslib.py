@@ -184,8 +184,8 @@ def offline_vehicle_from_cmd_vel(cmd_vel: list, t0_ns: int, until_s: float, rate
                                  max_linear_accel: float = 1.0, max_angular_accel: float = 3.0,
                                  cmd_timeout: float = 0.5, ground_truth: list | None = None,
                                  wheel_commands: list | None = None):
-    """The whole chain offline: kinematics_node's defaults (acceleration ramp, timeout, 120 rpm
-    limit) at ``rate`` Hz → wheel speed targets → DrivenVehicle.
+    """The whole chain offline: kinematics_node's own command core with its defaults (acceleration
+    ramp, timeout, stop profile, 120 rpm limit) at ``rate`` Hz → wheel speed targets → DrivenVehicle.
 
     With ``ground_truth`` (the recorded one of the same run) every command is taken at the
     simulated time it arrived at, as in offline_vehicle_from_wheel_commands. With
@@ -197,9 +197,11 @@ def offline_vehicle_from_cmd_vel(cmd_vel: list, t0_ns: int, until_s: float, rate
     import numpy as np
 
     from mecanum_dynamics_sim.drive import DrivenVehicle
-    from mecanum_kinematics import MecanumGeometry, limit_body_acceleration, limit_wheel_speeds
+    from mecanum_kinematics import MecanumGeometry
+    from mecanum_kinematics.command import CommandCore, CommandLimits
 
-    geometry = MecanumGeometry()
+    core = CommandCore(MecanumGeometry(), CommandLimits(
+        cmd_timeout=cmd_timeout, max_linear_accel=max_linear_accel, max_angular_accel=max_angular_accel))
     vehicle = DrivenVehicle()
     cmds = command_times(cmd_vel, t0_ns)
     if ground_truth is not None:
@@ -214,19 +216,16 @@ def offline_vehicle_from_cmd_vel(cmd_vel: list, t0_ns: int, until_s: float, rate
         sim_t0 = float(np.interp(t0_ns, wall, sim))
         cmds = [(float(np.interp(stamp, wall, sim)) - sim_t0, twist) for (_, twist), stamp
                 in zip(cmds, stamps.tolist(), strict=True)]
-    current = np.zeros(3)
     dt = 1.0 / rate
-    k, target, last = 0, np.zeros(3), -1e9
+    k = 0
     for step in range(round(until_s * rate)):
         now = step * dt
         while k < len(cmds) and cmds[k][0] <= now:
-            target, last = np.array(cmds[k][1]), cmds[k][0]
+            vx, vy, wz = cmds[k][1]
+            core.command((vx, vy, 0.0, 0.0, 0.0, wz), cmds[k][0])
             k += 1
-        if now - last <= cmd_timeout:
-            current = limit_body_acceleration(target, current, dt, max_linear_accel, max_angular_accel)
-        else:
-            current = np.zeros(3)  # kinematics_node's timeout: zeros at once
-        vehicle.set_speed_targets(limit_wheel_speeds(geometry.inverse(*current), 120 * 2 * np.pi / 60))
+        core.judge_timeout(now)
+        vehicle.set_speed_targets(core.step(now, dt))
         vehicle.advance(dt)
     return vehicle.state
 

@@ -129,8 +129,9 @@ def test_cmd_vel_through_hardware_stack_moves_odometry_as_commanded(processes, r
     ros_probe.wait_for(lambda: math.hypot(odom[-1].pose.pose.position.x - truth[0],
                                           odom[-1].pose.pose.position.y - truth[1]) < 0.02,
                        what='odometry at the ground truth')
-    # ... and the vehicle moved as commanded: 2 s at (0.15, 0.1) m/s, less the PID's lag.
-    assert 0.2 < truth[0] < 0.33 and 0.13 < truth[1] < 0.22 and abs(truth[2]) < 0.05
+    # ... and the vehicle moved as commanded: 2 s at (0.15, 0.1) m/s, less the PID's lag, plus the
+    # stop profile's run-out after the zero command (0.042, 0.028) m.
+    assert 0.24 < truth[0] < 0.37 and 0.16 < truth[1] < 0.25 and abs(truth[2]) < 0.05
     assert truth[1] / truth[0] == pytest.approx(0.1 / 0.15, rel=0.1)  # in the commanded direction
     link_states = [kv.value for array in diagnostics for status in array.status
                    if status.name.startswith('/hw/driver_node')
