@@ -7,7 +7,8 @@
     mecanum_identify: the suggested model's parameters (mass, centre of mass, yaw and wheel
     inertia, bearing friction, motor gains) identified by least squares from a recorded run
     (rosbag2: encoder angles and duty or wheel moments), with standard errors, an identifiability
-    check, a held-out validation and a sim_node params file.
+    check, a held-out validation and a sim_node params file; mecanum_excite: the bounded
+    excitation run (multisine or PRBS per wheel) against sim_node or driver_node, recorded.
   </description>
   <maintainer email="dev@mecanum.local">Mecanum developers</maintainer>
   <license>Apache-2.0</license>
@@ -15,6 +16,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>mecanum_kinematics</exec_depend>
   <exec_depend>mecanum_dynamics_sim</exec_depend>
   <exec_depend>mecanum_bringup</exec_depend>

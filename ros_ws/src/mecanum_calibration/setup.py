@@ -19,6 +19,7 @@ setup(
     entry_points={
         'console_scripts': [
             'mecanum_identify = mecanum_calibration.cli:main',
+            'mecanum_excite = mecanum_calibration.excite:main',
         ],
     },
 )

@@ -19,5 +19,5 @@ def effective_moments(params: VehicleParams, moments: NDArray[np.float64],
     """Driving moments minus the bearing losses, (3.200)-(3.202); shapes (..., 4)."""
     if not params.has_losses:
         return moments
-    return (moments - params.viscous_friction * wheel_speeds
+    return (moments - np.asarray(params.viscous_friction) * wheel_speeds
             - np.asarray(params.dry_friction) * np.sign(wheel_speeds))

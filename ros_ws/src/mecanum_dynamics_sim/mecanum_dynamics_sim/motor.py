@@ -36,7 +36,7 @@ model; a real gearbox is less efficient when back-driven). ``rotor_inertia`` (kg
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -88,6 +88,17 @@ class MotorParams:
         return cls(voltage=voltage, resistance=voltage ** 2 / (4.0 * max_power),
                    torque_constant=constant, back_emf_constant=constant, gear_ratio=gear_ratio,
                    efficiency=efficiency, max_torque=rated_torque if max_torque is None else max_torque)
+
+    def with_wheel_constants(self, stall_torque: float, damping: float) -> MotorParams:
+        """This drive with the wheel-side constants an identification measures: the moment at full
+        duty and standstill G_u (``stall_torque``, N m) and the back-EMF damping G_e (``damping``,
+        N m s/rad). M = G_u duty - G_e omega before the current limit; voltage, gear, k_t and eta are
+        kept, the resistance and k_e are what give these two."""
+        resistance = (self.efficiency * self.gear_ratio * self.torque_constant * self.voltage
+                      / _positive('stall_torque', stall_torque))
+        back_emf = (_positive('damping', damping) * resistance
+                    / (self.efficiency * self.gear_ratio ** 2 * self.torque_constant))
+        return replace(self, resistance=resistance, back_emf_constant=back_emf)
 
     @property
     def no_load_speed(self) -> float:

@@ -4,6 +4,7 @@ Thin glue around ``drive.DrivenVehicle``: parameters and messages only.
 
     wheel_commands (JointState velocity, rad/s) -> PIDs -> motors -> dynamics
     wheel_efforts  (JointState effort, N m)     -> dynamics (moment mode, motors bypassed)
+    wheel_duty     (JointState effort, duty)    -> motors -> dynamics (open-loop PWM, as SET_PWM)
     -> odom (simulated encoders + WheelOdometry), ground_truth, joint_states, /clock, /tf,
        path (nav_msgs/Path of C), vehicle_marker (visualization_msgs/Marker), /diagnostics
 """
@@ -50,13 +51,17 @@ from .control import PidGains
 from .drive import DrivenVehicle
 from .models import MODELS
 from .motor import MotorParams
-from .params import VehicleParams
+from .params import Body, MassProperties, Slope, VehicleParams
 from .state import VehicleState
 
 THROTTLE_S = 5.0
 RUNTIME_PARAMETERS = ('publish_rate', 'real_time_factor', 'cmd_timeout', 'max_command_speed',
-                      'max_command_effort', 'publish_tf', 'pid_kp', 'pid_ki', 'pid_kd',
-                      'path_length', 'odom_frame_id', 'base_frame_id')
+                      'max_command_effort', 'max_command_duty', 'publish_tf', 'pid_kp', 'pid_ki',
+                      'pid_kd', 'path_length', 'odom_frame_id', 'base_frame_id')
+# A rider sitting down or leaning at run time: new mass properties, the state stays as it is.
+PAYLOAD_PARAMETERS = ('payload_mass', 'payload_x', 'payload_y', 'payload_yaw_inertia')
+# The vehicle the identification (mecanum_identify) writes; each default is the Table 4.2 vehicle's.
+MASS_PARAMETERS = ('mass', 'com_x', 'com_y', 'yaw_inertia', 'wheel_inertia')
 MAX_CHUNKS_PER_TICK = 50  # publish periods simulated per timer call at most (stays responsive)
 TICK_BUDGET_S = 0.25  # wall time one tick may simulate for: signals and commands are served between
 MIN_TICK_S = 1e-4  # the fastest timer (real_time_factor 0 or a large one): the pending time catches up
@@ -81,7 +86,30 @@ SIM_RANGES: dict[str, Range] = {
     'pid_kp': Range(0.0, 1000.0, 'duty per rad/s'),
     'pid_ki': Range(0.0, 1000.0, 'duty per rad'),
     'pid_kd': Range(0.0, 1000.0, 'duty s per rad'),
+    # calibration: payload, whole mass properties, losses, motor constants, slope
+    'payload_mass': Range(0.0, 500.0, 'kg'),
+    'payload_x': Range(-5.0, 5.0, 'm'),
+    'payload_y': Range(-5.0, 5.0, 'm'),
+    'payload_yaw_inertia': Range(0.0, 500.0, 'kg m^2'),
+    'mass': Range(0.1, 2000.0, 'kg'),
+    'com_x': Range(-5.0, 5.0, 'm'),
+    'com_y': Range(-5.0, 5.0, 'm'),
+    'yaw_inertia': Range(0.0, 1000.0, 'kg m^2'),
+    'wheel_inertia': Range(0.0, 1.0, 'kg m^2'),
+    'viscous_friction': Range(0.0, 100.0, 'N m s/rad', per_element=True),
+    'dry_friction': Range(0.0, 100.0, 'N m', per_element=True),
+    'motor_stall_torque': Range(0.01, 1000.0, 'N m'),
+    'motor_damping': Range(1e-4, 1000.0, 'N m s/rad'),
+    'slope_angle': Range(0.0, 30.0, 'deg'),
+    'slope_direction': Range(-1e3, 1e3, 'rad'),
+    'max_command_duty': Range(0.0, 1.0, '(duty fraction)'),
 }
+
+
+def _one_or_four(name: str, values: list[float]) -> float | list[float]:
+    if len(values) not in (1, 4):
+        raise ValueError(f'{name} must hold 1 value or 4 (FL FR RL RR), got {len(values)}')
+    return values[0] if len(values) == 1 else list(values)
 
 
 def stamp_of(seconds: float) -> Time:
@@ -96,6 +124,8 @@ class Counters:
     rejected_wheel_commands: int = 0
     wheel_efforts: int = 0
     rejected_wheel_efforts: int = 0
+    wheel_duty: int = 0
+    rejected_wheel_duty: int = 0
     timeouts: int = 0
 
 
@@ -148,19 +178,59 @@ class SimNode(IntAsFloatNode):
         declare('path_length', 2000, describe('poses kept in the path (0: no path)'))
 
         get = lambda name: self.get_parameter(name).value  # noqa: E731
+        # --- calibration parameters (payload, mass properties, losses, motor, slope, duty input) ---
+        # Mass properties default to the Table 4.2 vehicle of m0, m1 and the geometry above.
+        table = VehicleParams(
+            m0=get('m0'), m1=get('m1'), rho_front=get('rho_front'), rho_rear=get('rho_rear'),
+            half_track=get('half_track'), wheel_radius=get('wheel_radius'),
+            roller_angles=tuple(get('roller_angles'))).mass_properties
+        rated = MotorParams()
+        ranged('payload_mass', 0.0, 'payload (rider) mass (kg), changeable at run time')
+        ranged('payload_x', 0.0, "payload's centre x in base_link (m), changeable at run time")
+        ranged('payload_y', 0.0, "payload's centre y in base_link (m), changeable at run time")
+        ranged('payload_yaw_inertia', 0.0,
+               "payload's yaw inertia about its own centre (kg m^2), changeable at run time")
+        ranged('mass', table.mass, 'whole vehicle mass without payload (kg); default m0 + 4 m1',
+               read_only=True)
+        ranged('com_x', table.com_x, 'centre of mass x in base_link without payload (m)', read_only=True)
+        ranged('com_y', table.com_y, 'centre of mass y in base_link without payload (m)', read_only=True)
+        ranged('yaw_inertia', table.yaw_inertia,
+               'yaw inertia about the centre of mass without payload (kg m^2)', read_only=True)
+        ranged('wheel_inertia', table.wheel_inertia, 'J1: one wheel about its axle (kg m^2)',
+               read_only=True)
+        ranged('viscous_friction', [0.0], 'bearing viscous friction D (N m s/rad): 1 value or 4 '
+               '(FL FR RL RR)', read_only=True)
+        ranged('dry_friction', [0.0], 'bearing dry friction fc (N m): 1 value or 4 (FL FR RL RR)',
+               read_only=True)
+        ranged('motor_stall_torque', rated.stall_torque,
+               'G_u: wheel moment at full duty and standstill (N m), before the current limit',
+               read_only=True)
+        ranged('motor_damping', rated.damping, 'G_e: back-EMF damping at the wheel (N m s/rad)',
+               read_only=True)
+        ranged('slope_angle', 0.0, 'ground inclination (deg)', read_only=True)
+        ranged('slope_direction', 0.0, 'direction in odom in which the ground rises (rad)', read_only=True)
+        ranged('max_command_duty', 1.0, 'wheel_duty beyond this (duty fraction) is rejected')
+
         check_ranges(start_values(self), SIM_RANGES)  # before any model is built on them
+        losses = {name: _one_or_four(name, get(name)) for name in ('viscous_friction', 'dry_friction')}
         self.vehicle = VehicleParams(
             m0=get('m0'), m1=get('m1'), rho_front=get('rho_front'), rho_rear=get('rho_rear'),
             half_track=get('half_track'), wheel_radius=get('wheel_radius'),
-            roller_angles=tuple(get('roller_angles')))
+            roller_angles=tuple(get('roller_angles')), **losses)
         physics_rate, control_rate = get('physics_rate'), get('control_rate')
         if control_rate > physics_rate:
             raise ValueError('control_rate must not exceed physics_rate')
+        motor = MotorParams(max_torque=get('max_wheel_torque')).with_wheel_constants(
+            get('motor_stall_torque'), get('motor_damping'))
         self.drive = DrivenVehicle(
-            self.vehicle, MotorParams(max_torque=get('max_wheel_torque')), model=get('model'),
+            self.vehicle, motor, model=get('model'),
             physics_dt=1.0 / physics_rate, control_period=1.0 / control_rate,
             gains=PidGains(get('pid_kp'), get('pid_ki'), get('pid_kd')),
-            initial_state=VehicleState(x=get('initial_x'), y=get('initial_y'), psi=get('initial_yaw')))
+            initial_state=VehicleState(x=get('initial_x'), y=get('initial_y'), psi=get('initial_yaw')),
+            slope=Slope.degrees(get('slope_angle'), get('slope_direction')))
+        self._unloaded = MassProperties(**{name: get(name) for name in MASS_PARAMETERS})
+        self._payload = {name: get(name) for name in PAYLOAD_PARAMETERS}
+        self.drive.simulator.set_mass_properties(self._loaded(self._payload))
         self.joint_names = list(get('wheel_joint_names'))
         check_wheel_and_odometry_parameters({'wheel_joint_names': self.joint_names})
         counts = int(get('encoder_counts_per_rev'))
@@ -191,6 +261,7 @@ class SimNode(IntAsFloatNode):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(JointState, 'wheel_commands', self._on_wheel_commands, 10)
         self.create_subscription(JointState, 'wheel_efforts', self._on_wheel_efforts, 10)
+        self.create_subscription(JointState, 'wheel_duty', self._on_wheel_duty, 10)
         self._timer = self.create_timer(self._tick_period(), self._on_tick)
         self.create_timer(1.0, self._publish_diagnostics)
         self._publish_outputs()
@@ -218,16 +289,28 @@ class SimNode(IntAsFloatNode):
             raise ValueError('path_length must be an integer >= 0')
         return gains
 
+    def _loaded(self, payload: dict[str, float]) -> MassProperties:
+        """The whole vehicle with this payload (ValueError on an invalid one)."""
+        body = Body(payload['payload_mass'], payload['payload_x'], payload['payload_y'],
+                    payload['payload_yaw_inertia'])
+        return self._unloaded.with_payload(body)
+
     def _validate_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         updates = {p.name: p.value for p in parameters}
         try:
             gains = self._check_updates(updates)
+            payload = self._payload | {k: v for k, v in updates.items() if k in PAYLOAD_PARAMETERS}
+            loaded = self._loaded(payload)
         except (ValueError, TypeError) as error:
             self.get_logger().warning(f'parameter update refused: {error}')
             return SetParametersResult(successful=False, reason=str(error))
         self._cached.update({k: v for k, v in updates.items() if k in self._cached})
         if gains is not None:
             self.drive.pid.set_gains(gains)
+        if payload != self._payload:
+            self._payload = payload
+            self.drive.simulator.set_mass_properties(loaded)  # pose, twist, wheel angles unchanged
+            self.get_logger().info(f'payload now {payload}: mass {loaded.mass:g} kg')
         if 'publish_rate' in updates or 'real_time_factor' in updates:
             self._timer.cancel()
             self._timer = self.create_timer(self._tick_period(), self._on_tick)
@@ -246,6 +329,9 @@ class SimNode(IntAsFloatNode):
 
     def _on_wheel_efforts(self, msg: JointState) -> None:
         self._take(msg, 'wheel_efforts', 'effort', 'max_command_effort', self.drive.set_torques)
+
+    def _on_wheel_duty(self, msg: JointState) -> None:
+        self._take(msg, 'wheel_duty', 'effort', 'max_command_duty', self.drive.set_duty)
 
     def _take(self, msg: JointState, kind: str, field: str, limit: str,
               apply: Callable[[np.ndarray], None]) -> None:
@@ -367,13 +453,15 @@ class SimNode(IntAsFloatNode):
         status = DiagnosticStatus()
         status.name = f'{self.get_fully_qualified_name()}: simulated vehicle'
         status.hardware_id = 'mecanum_dynamics_sim'
-        rejected = c.rejected_wheel_commands + c.rejected_wheel_efforts
+        rejected = c.rejected_wheel_commands + c.rejected_wheel_efforts + c.rejected_wheel_duty
         status.level = DiagnosticStatus.WARN if rejected else DiagnosticStatus.OK
         status.message = 'timed out, wheels stopped' if self._timed_out else f'{self.drive.mode} mode'
         status.values = [KeyValue(key=k, value=str(v)) for k, v in (
             ('wheel_commands', c.wheel_commands), ('rejected_wheel_commands', c.rejected_wheel_commands),
             ('wheel_efforts', c.wheel_efforts), ('rejected_wheel_efforts', c.rejected_wheel_efforts),
+            ('wheel_duty', c.wheel_duty), ('rejected_wheel_duty', c.rejected_wheel_duty),
             ('timeouts', c.timeouts), ('odometry_rejected_samples', self.odometry.rejected),
+            ('mass', f'{self.drive.simulator.mass_properties.mass:g}'),
             ('sim_time', f'{state.t:.3f}'),
             ('real_time_factor_achieved', f'{state.t / wall:.3f}' if wall > 0 else 'n/a'),
             ('mode', self.drive.mode))]

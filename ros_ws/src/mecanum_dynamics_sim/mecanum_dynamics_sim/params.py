@@ -181,8 +181,9 @@ class VehicleParams:
     the vertical through C) default to the thesis's formulas (sec. 4.1, after (4.3)). ``payload``: a
     rider or load (``Body``) anywhere on the vehicle, added by the parallel-axis theorem.
     ``mass_properties`` is the whole (``MassProperties``), what the models use.
-    Bearing losses, off by default: viscous coefficient ``viscous_friction`` D_phi (N m s/rad,
-    dissipation function of (3.201)) and dry friction moments ``dry_friction`` fc_1..4 (N m, (3.202)).
+    Bearing losses, off by default: viscous coefficients ``viscous_friction`` D_phi (N m s/rad,
+    dissipation function of (3.201)) and dry friction moments ``dry_friction`` fc_1..4 (N m, (3.202)),
+    each one number for all wheels or four (FL, FR, RL, RR: an identification gives one per wheel).
     """
 
     geometry: MecanumGeometry
@@ -192,7 +193,7 @@ class VehicleParams:
     J1: float
     J2: float
     payload: Body | None
-    viscous_friction: float
+    viscous_friction: tuple[float, float, float, float]
     dry_friction: tuple[float, float, float, float]
     _mass: MassProperties = field(init=False, repr=False, compare=False)
 
@@ -201,7 +202,7 @@ class VehicleParams:
                  wheel_radius: float | None = None,
                  roller_angles: tuple[float, float, float, float] | None = None,
                  J0: float | None = None, J1: float | None = None, J2: float | None = None,
-                 viscous_friction: float = 0.0,
+                 viscous_friction: tuple[float, float, float, float] | float = 0.0,
                  dry_friction: tuple[float, float, float, float] | float = 0.0, *,
                  geometry: MecanumGeometry | None = None, payload: Body | None = None) -> None:
         set_field = object.__setattr__
@@ -228,7 +229,7 @@ class VehicleParams:
         if payload is not None and not isinstance(payload, Body):
             raise TypeError(f'payload must be a Body, got {type(payload).__name__}')
         set_field(self, 'payload', payload)
-        set_field(self, 'viscous_friction', _number('viscous_friction', viscous_friction, allow_zero=True))
+        set_field(self, 'viscous_friction', _four('viscous_friction', viscous_friction))
         set_field(self, 'dry_friction', _four('dry_friction', dry_friction))
         set_field(self, '_mass', self._mass_properties())
 
@@ -276,7 +277,7 @@ class VehicleParams:
 
     @property
     def has_losses(self) -> bool:
-        return self.viscous_friction != 0.0 or any(f != 0.0 for f in self.dry_friction)
+        return any(f != 0.0 for f in self.viscous_friction + self.dry_friction)
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,7 @@ import threading
 
 import numpy as np
 import pytest
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry, Path
@@ -16,6 +17,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker
 
+from mecanum_dynamics_sim import DrivenVehicle, Slope, VehicleParams
 from mecanum_dynamics_sim.motor import MotorParams
 from mecanum_kinematics import MecanumGeometry
 from mecanum_kinematics.node import JOINT_NAMES
@@ -279,3 +281,126 @@ def test_sim_stack_cmd_vel_beyond_the_motors_gives_the_motors_speed(processes, r
     assert top < 0.9  # the command is beyond what the motors can do
     assert cruising.twist.twist.linear.x == pytest.approx(top, rel=0.03)
     assert abs(cruising.twist.twist.linear.y) < 0.01 and abs(cruising.twist.twist.angular.z) < 0.01
+
+
+# --- calibration: payload, mass properties, losses, motor constants, slope, wheel_duty -----------
+def stamp(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def diagnostic(diagnostics, namespace, key):
+    values = [kv.value for array in diagnostics for status in array.status
+              if f'/{namespace}/' in status.name for kv in status.values if kv.key == key]
+    return values[-1] if values else None
+
+
+def test_a_rider_sitting_down_mid_run_keeps_pose_and_twist_continuous_in_base_link(processes, ros_probe):
+    truth, odom, _, diagnostics, _ = start_sim(processes, ros_probe, 'rider', '-p', 'cmd_timeout:=5.0')
+    pub = ros_probe.node.create_publisher(JointState, '/rider/wheel_commands', 10)
+    ros_probe.wait_for_subscribers(pub)
+    with Repeater(pub, wheel_msg([6.0, 4.0, 6.0, 4.0])):  # forward and turning
+        ros_probe.wait_for(lambda: truth[-1].pose.pose.position.x > 0.1, timeout=30, what='moving')
+        before = len(truth)
+        # 80 kg off the centre line, one parameter at a time: each a new mass, the state kept
+        assert set_doubles(ros_probe, '/rider/sim_node', payload_mass=80.0, payload_x=0.1,
+                           payload_y=-0.05, payload_yaw_inertia=4.0) == [
+            ('payload_mass', True), ('payload_x', True), ('payload_y', True),
+            ('payload_yaw_inertia', True)]
+        ros_probe.wait_for(lambda: diagnostic(diagnostics, 'rider', 'mass') == f'{21.2 + 80.0:g}',
+                           timeout=20, what='the rider in the mass')
+        ros_probe.wait_for(lambda: len(truth) > before + 50, timeout=30, what='driving on with the rider')
+    samples = sorted(list(truth), key=stamp)
+    assert all(t.child_frame_id == 'base_link' for t in samples)
+    # the centre of mass moved by 0.08 m: base_link's pose and twist must not jump with it
+    for a, b in itertools.pairwise(samples):
+        dt = stamp(b) - stamp(a)
+        step = math.hypot(b.pose.pose.position.x - a.pose.pose.position.x,
+                          b.pose.pose.position.y - a.pose.pose.position.y)
+        assert step <= 0.5 * dt + 1e-6  # the wheels' top speed is 0.63 m/s at most
+        assert abs(b.twist.twist.linear.x - a.twist.twist.linear.x) <= 5.0 * dt + 1e-6
+        assert abs(b.twist.twist.angular.z - a.twist.twist.angular.z) <= 20.0 * dt + 1e-6
+    # encoder odometry still follows base_link (the kinematics refer to it whatever the payload)
+    pair_truth, pair_odom = latest_pair(ros_probe, truth, odom)
+    assert pair_odom.pose.pose.position.x == pytest.approx(pair_truth.pose.pose.position.x, abs=0.01)
+    assert pair_odom.pose.pose.position.y == pytest.approx(pair_truth.pose.pose.position.y, abs=0.01)
+
+
+def test_on_a_slope_the_unbraked_vehicle_rolls_downhill_at_the_rate_the_core_predicts(processes, ros_probe):
+    truth, _, _, _, _ = start_sim(processes, ros_probe, 'slope', '-p', 'slope_angle:=5.0',
+                                  '-p', 'slope_direction:=0.0', '-p', 'cmd_timeout:=5.0')
+    pub = ros_probe.node.create_publisher(JointState, '/slope/wheel_efforts', 10)
+    ros_probe.wait_for_subscribers(pub)
+    with Repeater(pub, wheel_msg([0.0] * 4, field='effort')):  # no moment: nothing holds it
+        ros_probe.wait_for(lambda: truth[-1].twist.twist.linear.x < -0.3, timeout=30, what='rolling back')
+    rolling = sorted((t for t in list(truth) if t.twist.twist.linear.x < -0.05), key=stamp)
+    first, last = rolling[0], rolling[-1]
+    measured = (last.twist.twist.linear.x - first.twist.twist.linear.x) / (stamp(last) - stamp(first))
+    core = DrivenVehicle(VehicleParams(), slope=Slope.degrees(5.0, 0.0))
+    core.set_torques(np.zeros(4))
+    predicted = core.advance(1.0).vx
+    assert predicted < -0.5  # downhill is -x: the ground rises along +x
+    assert measured == pytest.approx(predicted, rel=0.01)
+    assert all(abs(t.twist.twist.linear.y) < 1e-6 and abs(t.pose.pose.orientation.z) < 1e-6 for t in rolling)
+
+
+def test_wheel_duty_drives_the_motors_open_loop_and_bad_duty_is_refused(processes, ros_probe):
+    truth, _, joints, diagnostics, _ = start_sim(processes, ros_probe, 'duty', '-p', 'cmd_timeout:=5.0',
+                                                 '-p', 'max_command_duty:=0.8')
+    pub = ros_probe.node.create_publisher(JointState, '/duty/wheel_duty', 10)
+    ros_probe.wait_for_subscribers(pub)
+    bad = [
+        wheel_msg([math.nan, 0.1, 0.1, 0.1], field='effort'),
+        wheel_msg([0.9, 0.1, 0.1, 0.1], field='effort'),                       # beyond max_command_duty
+        wheel_msg([0.1] * 3, ['a', 'b', 'c'], field='effort'),  # unknown names
+        wheel_msg([0.1] * 4, ['front_left_wheel_joint'] * 4, field='effort'),  # a name twice
+    ]
+    for msg in bad:
+        pub.publish(msg)
+    ros_probe.wait_for(lambda: counter(diagnostics, 'duty', 'rejected_wheel_duty') == 4, timeout=20,
+                       what='bad duty counted')
+    assert all(t.pose.pose.position.x == 0.0 for t in truth)
+    with Repeater(pub, wheel_msg([0.5] * 4, field='effort')):
+        # half duty, no load on the wheels' speed: half the no-load speed (rolling the vehicle)
+        ros_probe.wait_for(lambda: np.allclose(joints[-1].velocity, joints[-1].velocity[0], atol=1e-6)
+                           and joints[-1].velocity[0] > 5.0, timeout=30, what='duty drives')
+        ros_probe.wait_for(lambda: diagnostic(diagnostics, 'duty', 'mode') == 'duty', what='duty mode')
+
+
+def test_a_params_file_with_the_calibration_names_loads(processes, ros_probe, tmp_path):
+    """What mecanum_identify writes: the whole mass properties, per-wheel losses, motor constants."""
+    params = {'mass': 101.2, 'com_x': 0.05, 'com_y': -0.03, 'yaw_inertia': 6.0, 'wheel_inertia': 4e-4,
+              'viscous_friction': [0.02, 0.021, 0.019, 0.02], 'dry_friction': [0.03, 0.045, 0.05, 0.035],
+              'motor_stall_torque': 3.0, 'motor_damping': 0.25}
+    path = tmp_path / 'calibrated.yaml'
+    path.write_text(yaml.safe_dump({'sim_node': {'ros__parameters': params}}))
+    truth, _, joints, diagnostics, _ = start_sim(processes, ros_probe, 'cal', '--params-file', str(path),
+                                                 '-p', 'cmd_timeout:=5.0')
+    ros_probe.wait_for(lambda: diagnostic(diagnostics, 'cal', 'mass') == '101.2', timeout=20,
+                       what='the calibrated mass')
+    pub = ros_probe.node.create_publisher(JointState, '/cal/wheel_duty', 10)
+    ros_probe.wait_for_subscribers(pub)
+    # full duty: the wheels settle where G_u u = (G_e + D) w + fc (no current limit reached below 0.9)
+    with Repeater(pub, wheel_msg([0.2] * 4, field='effort')):
+        ros_probe.wait_for(lambda: joints[-1].velocity[0] > 1.0, timeout=30, what='moving')
+    assert truth[-1].pose.pose.position.x > 0.0
+
+
+@pytest.mark.parametrize('bad', ['slope_angle:=45.0', 'slope_angle:=-1.0', 'payload_mass:=-5.0',
+                                 'dry_friction:=[0.1,0.2]', 'viscous_friction:=[-0.1]', 'mass:=0.0',
+                                 'motor_stall_torque:=0.0', 'com_x:=1e9', 'yaw_inertia:=-1.0'])
+def test_bad_calibration_parameters_are_refused_by_name(processes, bad):
+    process = processes.start('sim_node', '--ros-args', '-p', bad)
+    assert process.wait(timeout=60) == 2
+    log = processes.started[-1][1].read_text()
+    assert log.count('cannot start:') == 1 and 'Traceback' not in log
+    assert bad.split(':=')[0] in log
+
+
+def test_bad_payload_updates_are_refused_and_the_vehicle_keeps_its_mass(processes, ros_probe):
+    _, _, _, diagnostics, _ = start_sim(processes, ros_probe, 'badload')
+    assert set_doubles(ros_probe, '/badload/sim_node', payload_mass=-1.0, payload_x=math.nan,
+                       payload_yaw_inertia=1e9, payload_mass_=1.0) == [
+        ('payload_mass', False), ('payload_x', False), ('payload_yaw_inertia', False),
+        ('payload_mass_', False)]
+    ros_probe.wait_for(lambda: diagnostic(diagnostics, 'badload', 'mass') is not None, what='diagnostics')
+    assert diagnostic(diagnostics, 'badload', 'mass') == '21.2'

@@ -22,7 +22,8 @@ connection, answered with one JSON line): ``drop P``, ``corrupt P`` (per byte, b
 ``direction tx|rx|both``), ``delay MS`` (board -> host), ``silent on|off`` (the board answers nothing
 and streams nothing, but keeps running), ``reboot`` (counts and board time reset, HELLO required
 again), ``version N`` (claim protocol version N), ``stats``, ``executed`` (the commands the board
-actually obeyed), ``state`` (board time, wheel speeds, counts). SIGUSR1 reboots, SIGUSR2 toggles silence.
+actually obeyed), ``executed_pwm`` (the SET_PWM duties it obeyed), ``estop`` (the e-stop
+button: as the host's ESTOP), ``state`` (board time, wheel speeds, counts). SIGUSR1 reboots, SIGUSR2 toggles silence.
 ``--never-ready`` (start only): a broken board that answers HELLO, then NAKs NOT_READY to everything.
 """
 
@@ -166,6 +167,7 @@ class Board:
         self.battery_mv = int(battery_mv)
         self.stats = BoardStats()
         self.executed: deque[tuple[int, tuple[float, ...], float]] = deque(maxlen=20000)  # seq, speeds, t
+        self.executed_pwm: deque[tuple[int, tuple[float, ...], float]] = deque(maxlen=20000)  # seq, duty, t
         self._decoder = FrameDecoder()
         self._discarded_seen = 0
         self._boot(0.0)
@@ -377,6 +379,7 @@ class Board:
                 return [self._nak(seq, NakError.VALUE_OUT_OF_RANGE)]
             if self.estop:
                 return [self._nak(seq, NakError.ESTOP_ACTIVE)]
+            self.executed_pwm.append((seq, tuple(float(v) for v in duty), self._now))
             self._motion_command('pwm')
             self._defer(lambda: self._drive(duty))
             return [self._ack(seq)]
@@ -394,15 +397,19 @@ class Board:
             self.next_feedback = self._now + self.stream_period if period else math.inf
             return [self._ack(seq)]
         if isinstance(message, Estop):
-            self.estop = True
-            self.mode = 'stopped'
-            self._defer(self._motors_off)
+            self.press_estop()
             return [self._ack(seq)]
         if isinstance(message, Clear):
             self.estop = False  # the motors stay stopped until the next motion command
             self.runaway[:] = False
             return [self._ack(seq)]
         return [self._nak(seq, NakError.UNKNOWN_TYPE)]
+
+    def press_estop(self) -> None:
+        """ESTOP (the host's frame or the button): motors off, motion refused until CLEAR."""
+        self.estop = True
+        self.mode = 'stopped'
+        self._defer(self._motors_off)
 
     def _motion_command(self, mode: str) -> None:
         """A valid motion command: feeds the watchdog, clears WATCHDOG (and PWM_MODE by mode)."""
@@ -615,6 +622,10 @@ class Emulator:
             return {'ok': True, **asdict(self.board.stats), 'stalls': self.stalls}
         elif name == 'executed':
             return {'ok': True, 'executed': [[s, list(v), t] for s, v, t in self.board.executed]}
+        elif name == 'executed_pwm':
+            return {'ok': True, 'executed': [[s, list(v), t] for s, v, t in self.board.executed_pwm]}
+        elif name == 'estop':  # the board's e-stop button: as the host's ESTOP
+            self.board.press_estop()
         elif name == 'state':
             self.send(self.board.advance(self.board_time()))
             return {'ok': True, **self.board.snapshot()}

@@ -20,6 +20,7 @@ Safety rules enforced here, not in the node:
   and counted (``count_jumps``); the wheel goes on from its next count without the jump;
 - the first command after every (re)connection or board reboot is zero;
 - NaN/inf commands and commands older than ``cmd_timeout`` are replaced by zero;
+- a duty command (open loop) goes out as SET_PWM; every zero above is a zero SET_WHEEL_SPEEDS;
 - ``shutdown`` yields a final zero command.
 """
 
@@ -31,6 +32,7 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import Enum
+from typing import Literal
 
 from .protocol import (
     DELIMITER,
@@ -45,6 +47,7 @@ from .protocol import (
     MsgType,
     Nak,
     NakError,
+    SetPwm,
     SetStream,
     SetWheelSpeeds,
     StatusFlag,
@@ -53,6 +56,7 @@ from .protocol import (
     encode_frame,
 )
 
+CommandKind = Literal['speed', 'duty']
 SEQ_MODULO = 256  # the frame's sequence number is one byte
 
 
@@ -171,6 +175,7 @@ class Link:
         self._decoder = FrameDecoder()
         self._seq = 0
         self._command: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self._command_kind: CommandKind = 'speed'  # 'duty': sent as SET_PWM (open loop)
         self._command_stamp = -math.inf
         self._force_zero = True
         self._next_command = 0.0
@@ -263,8 +268,9 @@ class Link:
         return self._start_handshake(now, silent_since, hello_at)
 
     # ---------------------------------------------------------------- commands
-    def set_command(self, speeds: Sequence[float], now: float) -> bool:
-        """Store the latest wheel command (rad/s, board order); bad ones become zero. True if used."""
+    def set_command(self, speeds: Sequence[float], now: float, kind: CommandKind = 'speed') -> bool:
+        """Store the latest wheel command (rad/s, board order; or duty fractions for ``kind``
+        'duty', sent as SET_PWM); bad ones become zero. True if used."""
         try:
             values = tuple(float(v) for v in speeds)
         except (TypeError, ValueError):
@@ -273,13 +279,14 @@ class Link:
             self.reject_command(now)
             return False
         self._command = values  # type: ignore[assignment]
+        self._command_kind = kind
         self._command_stamp = now
         return True
 
     def reject_command(self, now: float) -> None:
         """A bad command arrived: counted, and the wheels get zero (never the previous command)."""
         self.counters.rejected_commands += 1
-        self._command = (0.0, 0.0, 0.0, 0.0)
+        self._command, self._command_kind = (0.0, 0.0, 0.0, 0.0), 'speed'
         self._command_stamp = now
 
     # ---------------------------------------------------------------- periodic work
@@ -319,21 +326,26 @@ class Link:
         if self.state is not LinkState.READY:
             return []
         self._command, self._command_stamp = (0.0, 0.0, 0.0, 0.0), now
+        self._command_kind = 'speed'
         self._force_zero = True
         return [self._command_frame(now)]
 
     def _command_frame(self, now: float) -> bytes:
+        kind = self._command_kind
         if now - self._command_stamp > self.config.cmd_timeout:
             self.counters.stale_commands += int(math.isfinite(self._command_stamp))
-            speeds = (0.0, 0.0, 0.0, 0.0)
+            speeds, kind = (0.0, 0.0, 0.0, 0.0), 'speed'
         else:
             speeds = self._command
         if self._force_zero:
-            speeds = (0.0, 0.0, 0.0, 0.0)
+            speeds, kind = (0.0, 0.0, 0.0, 0.0), 'speed'
             self._force_zero = False
         self.counters.commands_sent += 1
         self.counters.zero_commands_sent += int(not any(speeds))
         self._command_seqs.append(self._seq)
+        # a stale, rejected or first command is a zero speed set point: the speed loop holds still
+        if kind == 'duty':
+            return self._frame(SetPwm(duty=speeds))
         return self._frame(SetWheelSpeeds(speeds=speeds))
 
     # ---------------------------------------------------------------- receiving

@@ -1,5 +1,8 @@
 """driver_node: wheel_commands -> Nexus board over the serial link; encoders -> joint_states, odom.
 
+wheel_duty (JointState effort = duty fraction, by joint name) -> SET_PWM, open loop (calibration
+runs), under the same rules as wheel_commands: a bad message or a timeout sends zero.
+
 Thin ROS glue: parameters and messages. The link logic (handshake, version check, sequence
 numbers, command rate, stale/NaN commands, counters, reconnect backoff) is ``link.Link``; the
 port itself is served by one I/O thread so reads are answered without waiting for the executor.
@@ -44,9 +47,10 @@ from mecanum_kinematics.ros_start import (
 )
 
 from .link import EventThrottle, Link, LinkConfig, LinkState, WheelFeedback, runaway_names
-from .protocol import MAX_WHEEL_SPEED, MIN_STREAM_PERIOD_MS, StatusFlag
+from .protocol import MAX_DUTY, MAX_WHEEL_SPEED, MIN_STREAM_PERIOD_MS, StatusFlag
 
 THROTTLE_S = 5.0
+DEFAULT_MAX_DUTY = 0.6  # open-loop duty: a bound below full voltage for calibration runs
 STANDARD_BAUD_RATES = tuple(serial.Serial.BAUDRATES)  # what termios sets on every Linux port
 
 
@@ -114,10 +118,14 @@ class DriverNode(IntAsFloatNode):
                 describe('x y z roll pitch yaw variances of odom pose'))
         declare('twist_covariance_diagonal', [0.001, 0.001, 1e6, 1e6, 1e6, 0.01],
                 describe('vx vy vz wx wy wz variances of odom twist'))
+        # --- calibration: open-loop duty input (wheel_duty -> SET_PWM) ---
+        declare('max_duty', DEFAULT_MAX_DUTY, describe(
+            'wheel_duty beyond this duty fraction is rejected (zero sent)', 0.0, MAX_DUTY))
 
         self._lock = threading.Lock()
         self._cached: dict = {}
-        for name in ('max_wheel_speed', 'max_command_speed', 'cmd_timeout', 'wheel_signs', 'encoder_signs',
+        for name in ('max_wheel_speed', 'max_command_speed', 'max_duty', 'cmd_timeout', 'wheel_signs',
+                     'encoder_signs',
                      'wheel_joint_names', 'odom_frame_id', 'base_frame_id', 'publish_tf',
                      'pose_covariance_diagonal', 'twist_covariance_diagonal'):
             self._cached[name] = self.get_parameter(name).value
@@ -134,6 +142,7 @@ class DriverNode(IntAsFloatNode):
         self.odom = OdometryPublisher(self)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(JointState, 'wheel_commands', self._on_wheel_commands, 10)
+        self.create_subscription(JointState, 'wheel_duty', self._on_wheel_duty, 10)
         self.create_timer(1.0, self._publish_diagnostics)
 
         self.port_path = self.get_parameter('port').value
@@ -196,12 +205,21 @@ class DriverNode(IntAsFloatNode):
         with self._lock:
             self.link.set_command(board, time.monotonic())
 
-    def _reject(self, reason: str) -> None:
+    def _on_wheel_duty(self, msg: JointState) -> None:
+        duty = pick_joints(msg, 'effort', self._cached['wheel_joint_names'], float(self._cached['max_duty']))
+        if isinstance(duty, str):
+            self._reject(duty, 'wheel_duty')
+            return
+        board = duty * np.asarray(self._cached['wheel_signs'], dtype=float)
+        with self._lock:
+            self.link.set_command(board, time.monotonic(), kind='duty')
+
+    def _reject(self, reason: str, topic: str = 'wheel_commands') -> None:
         """A bad wheel command: the wheels get zero (never the previous command), counted, logged."""
         with self._lock:
             self.link.reject_command(time.monotonic())
         self.rejected_messages += 1
-        self.get_logger().warning(f'wheel_commands rejected ({reason}): sending zero '
+        self.get_logger().warning(f'{topic} rejected ({reason}): sending zero '
                                   f'[{self.rejected_messages} rejected so far]',
                                   throttle_duration_sec=THROTTLE_S)
 

@@ -347,3 +347,57 @@ def test_an_exception_in_the_serial_thread_is_reported_retried_with_a_backoff_an
         driver.close()
         ros_probe.executor.remove_node(driver)
         driver.destroy_node()
+
+
+def wheel_duty(duty, names=JOINT_NAMES) -> JointState:
+    msg = JointState()
+    msg.name = list(names)
+    msg.effort = [float(v) for v in duty]
+    return msg
+
+
+def test_wheel_duty_goes_out_as_set_pwm_under_the_speed_commands_rules(processes, ros_probe, emulator):
+    """Open-loop duty (calibration runs): by joint name, bad ones -> zero (counted), silence -> zero,
+    and the board's e-stop holds the wheels whatever duty arrives."""
+    board = emulator()
+    joints, diagnostics = start_driver(processes, ros_probe, board, 'pwm', '-p', 'wheel_signs:=[1,-1,1,1]')
+    ros_probe.wait_for(lambda: len(joints) > 3, timeout=30.0, what='joint_states from the driver')
+    pub = ros_probe.node.create_publisher(JointState, '/pwm/wheel_duty', 10)
+    ros_probe.wait_for_subscribers(pub)
+    pwm = lambda: board.control('executed_pwm')['executed']  # noqa: E731
+    duty = [0.3, 0.2, -0.1, 0.25]
+    on_board = [0.3, -0.2, -0.1, 0.25]  # wheel_signs apply to duty as to speeds
+    shuffled = [JOINT_NAMES[i] for i in (3, 1, 0, 2)]
+    drive_until(pub, wheel_duty([duty[i] for i in (3, 1, 0, 2)], shuffled),
+                lambda: pwm() and pwm()[-1][1] == on_board and board.control('state')['mode'] == 'pwm',
+                'SET_PWM with the duty on the board')
+    ros_probe.wait_for(lambda: joints[-1].velocity[0] > 1.0, what='the duty turns the wheels')
+    # beyond max_duty (0.6 by default), non-finite, a name twice, a wheel missing: zero speed, counted
+    hostile = [wheel_duty([0.7, 0.0, 0.0, 0.0]), wheel_duty([math.inf, 0.0, 0.0, 0.0]),
+               wheel_duty([0.1] * 5, [*JOINT_NAMES, JOINT_NAMES[1]]), wheel_duty([0.1] * 3, JOINT_NAMES[:3])]
+    for bad in hostile:
+        drive_until(pub, wheel_duty(duty), lambda: pwm()[-1][1] == on_board
+                    and board.control('state')['mode'] == 'pwm', 'duty again')
+        drive_until(pub, bad, lambda: board.control('state')['mode'] == 'speed'
+                    and executed(board)[-1][1] == [0.0] * 4, f'zero for {list(bad.effort)}')
+    assert all(max(abs(v) for v in d) <= 0.6 for _, d, _ in pwm())
+    assert all(d == on_board for _, d, _ in pwm())
+    ros_probe.wait_for(lambda: int(link_values(diagnostics, 'pwm').get('rejected_commands', 0)) >= 4,
+                       what='the hostile duty counted')
+    # silence: after cmd_timeout a zero speed set point, never the last duty
+    drive_until(pub, wheel_duty(duty), lambda: board.control('state')['mode'] == 'pwm', 'duty before silence')
+    ros_probe.wait_for(lambda: board.control('state')['mode'] == 'speed'
+                       and executed(board)[-1][1] == [0.0] * 4, what='zero after cmd_timeout')
+    ros_probe.wait_for(lambda: np.allclose(joints[-1].velocity, 0.0, atol=0.05), what='wheels at rest')
+    # the e-stop button: duty is refused by the board, the wheels stay still, diagnostics say so
+    board.control('estop')
+    count = len(pwm())
+    deadline = time.monotonic() + 2.0
+    while time.monotonic() < deadline:
+        pub.publish(wheel_duty(duty))
+        time.sleep(0.05)
+    assert len(pwm()) == count
+    assert all(abs(w) < 0.05 for w in board.control('state')['wheel_speeds'])
+    ros_probe.wait_for(lambda: 'e-stopped' in next(
+        (s.message for a in reversed(diagnostics) for s in a.status if s.name.startswith('/pwm/driver_node')),
+        ''), what='e-stop in the diagnostics')
