@@ -148,6 +148,7 @@ class Run:
                       else node.create_publisher(JointState, 'wheel_commands', 10))
         self._message = JointState
         self.t0: int | None = None         # ns, the first joint_states stamp
+        self.last_stamp = None             # the newest joint_states stamp (the zeros follow it)
         self.last_joint_wall = time.monotonic()
         self.joint_states = 0
         self.outcome: tuple[int, str] | None = None
@@ -166,6 +167,7 @@ class Run:
             return
         self.last_joint_wall = time.monotonic()
         self.joint_states += 1
+        self.last_stamp = msg.header.stamp
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if self.t0 is None:
             self.t0 = stamp_ns
@@ -195,6 +197,11 @@ class Run:
             return
         self.outcome = (code, reason)
         stamp = self.node.get_clock().now().to_msg()
+        if self.last_stamp is not None:  # on the measurement's clock, just after its last sample
+            stamp = type(self.last_stamp)(sec=self.last_stamp.sec, nanosec=self.last_stamp.nanosec)
+            stamp.nanosec += 1_000_000
+            if stamp.nanosec >= 1_000_000_000:
+                stamp.sec, stamp.nanosec = stamp.sec + 1, stamp.nanosec - 1_000_000_000
         for _ in range(ZERO_REPEATS):
             self.input.publish(self._command(np.zeros(4), stamp))
             if self.brake is not self.input:

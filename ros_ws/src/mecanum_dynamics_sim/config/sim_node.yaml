@@ -31,3 +31,20 @@
     publish_tf: true
     publish_clock: true      # false for all but one of several simulated vehicles
     path_length: 2000
+    # calibration (what mecanum_identify writes); the commented values are the defaults
+    payload_mass: 0.0           # kg, a rider; payload_* change at run time (state kept)
+    payload_x: 0.0              # m, payload centre in base_link
+    payload_y: 0.0
+    payload_yaw_inertia: 0.0    # kg m^2 about the payload's own centre
+    # mass: 21.2                # kg without payload; default m0 + 4 m1
+    # com_x: 0.0                # m, centre of mass in base_link without payload
+    # com_y: 0.0
+    # yaw_inertia: 0.5703       # kg m^2 about the centre of mass; default from m0, m1, geometry
+    # wheel_inertia: 0.000375   # kg m^2, J1 = m1 R^2 / 2
+    viscous_friction: [0.0]     # N m s/rad, 1 value or 4 (FL FR RL RR)
+    dry_friction: [0.0]         # N m, 1 value or 4
+    # motor_stall_torque: 3.6   # N m, G_u: moment at full duty and standstill (rated motor)
+    # motor_damping: 0.2865     # N m s/rad, G_e: back-EMF damping at the wheel (rated motor)
+    slope_angle: 0.0            # deg, 0..30
+    slope_direction: 0.0        # rad in odom: the direction in which the ground rises
+    max_command_duty: 1.0       # wheel_duty beyond this is rejected

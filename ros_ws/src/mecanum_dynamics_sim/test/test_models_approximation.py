@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from mecanum_dynamics_sim.approximation import ApproximationModel, approximation_inertia
+from mecanum_dynamics_sim.losses import effective_moments
 from mecanum_dynamics_sim.params import VehicleParams, WheelchairParams
 from mecanum_dynamics_sim.scenarios import SCENARIOS
 from mecanum_dynamics_sim.simulate import simulate, thesis_ramp
@@ -91,6 +92,18 @@ def test_bearing_losses_dissipate_and_balance():
     assert traj.dissipated[-1] > 0.0 and traj.kinetic_energy[-1] < free.kinetic_energy[-1]
     change = traj.kinetic_energy[-1] - traj.kinetic_energy[0]
     assert change == pytest.approx(traj.work[-1] - traj.dissipated[-1], rel=1e-4)
+
+
+def test_viscous_friction_per_wheel_brakes_each_wheel_by_its_own_coefficient():
+    """An identification gives one viscous coefficient per wheel: each wheel loses its own D_i w_i."""
+    lossy = VehicleParams(viscous_friction=(0.01, 0.02, 0.03, 0.04), dry_friction=(0.0, 0.1, 0.0, 0.0))
+    speeds = np.array([1.0, -2.0, 3.0, 0.0])
+    lost = np.zeros(4) - effective_moments(lossy, np.zeros(4), speeds)
+    np.testing.assert_allclose(lost, [0.01, -0.04 - 0.1, 0.09, 0.0])
+    assert VehicleParams(viscous_friction=0.02).viscous_friction == (0.02,) * 4
+    for bad in ((0.1, 0.1), (0.1, -0.1, 0.1, 0.1), (0.1, math.nan, 0.1, 0.1)):
+        with pytest.raises(ValueError, match='viscous_friction'):
+            VehicleParams(viscous_friction=bad)
 
 
 def test_vehicle_params_defaults_and_validation():

@@ -100,3 +100,15 @@ def test_bad_parameters_are_refused(field, bad):
 def test_efficiency_above_one_is_refused():
     with pytest.raises(ValueError):
         MotorParams(efficiency=1.2)
+
+
+@given(st.floats(0.05, 50.0), st.floats(1e-3, 10.0))
+def test_the_identified_wheel_constants_are_the_motor_they_build(stall, damping):
+    """sim_node's motor_stall_torque (G_u) and motor_damping (G_e): M = G_u u - G_e w (unlimited)."""
+    motor = MotorParams(max_torque=1e6).with_wheel_constants(stall, damping)
+    assert motor.stall_torque == pytest.approx(stall, rel=1e-9)
+    assert motor.damping == pytest.approx(damping, rel=1e-9)
+    for duty, speed in ((1.0, 0.0), (0.3, 2.0), (-0.5, -1.0)):
+        assert motor.torque(duty, speed) == pytest.approx(stall * duty - damping * speed, rel=1e-9, abs=1e-9)
+    assert MOTOR.with_wheel_constants(MOTOR.stall_torque, MOTOR.damping).torque(0.4, 3.0) == pytest.approx(
+        MOTOR.torque(0.4, 3.0), rel=1e-12)

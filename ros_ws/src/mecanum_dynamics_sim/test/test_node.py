@@ -372,7 +372,7 @@ def test_a_params_file_with_the_calibration_names_loads(processes, ros_probe, tm
               'viscous_friction': [0.02, 0.021, 0.019, 0.02], 'dry_friction': [0.03, 0.045, 0.05, 0.035],
               'motor_stall_torque': 3.0, 'motor_damping': 0.25}
     path = tmp_path / 'calibrated.yaml'
-    path.write_text(yaml.safe_dump({'sim_node': {'ros__parameters': params}}))
+    path.write_text(yaml.safe_dump({'/cal/sim_node': {'ros__parameters': params}}))
     truth, _, joints, diagnostics, _ = start_sim(processes, ros_probe, 'cal', '--params-file', str(path),
                                                  '-p', 'cmd_timeout:=5.0')
     ros_probe.wait_for(lambda: diagnostic(diagnostics, 'cal', 'mass') == '101.2', timeout=20,

@@ -19,6 +19,7 @@ from nexus_driver.protocol import (
     Hello,
     Nak,
     NakError,
+    SetPwm,
     SetStream,
     SetWheelSpeeds,
     StatusFlag,
@@ -126,6 +127,40 @@ def test_stale_nan_and_shutdown_commands_go_out_as_zero():
     assert link.counters.rejected_commands == 2
     link.set_command([1.0, 1.0, 1.0, 1.0], t + 0.15)
     assert decode(link.shutdown(t + 0.15)) == [SetWheelSpeeds((0.0, 0.0, 0.0, 0.0))]
+
+
+ZERO = SetWheelSpeeds((0.0, 0.0, 0.0, 0.0))
+duties = st.tuples(*[st.floats(-1.0, 1.0, allow_nan=False)] * 4)
+
+
+@given(duties, st.sampled_from(['stale', 'rejected', 'shutdown', 'speed']))
+def test_duty_goes_out_as_set_pwm_and_every_zero_is_a_zero_speed_set_point(duty, then):
+    """Open-loop duty (calibration runs) under the speed commands' rules: sent as SET_PWM while
+    fresh; stale, rejected or at shutdown a zero SET_WHEEL_SPEEDS (the speed loop holds still),
+    never the last duty; a speed command afterwards replaces it."""
+    link, _ = ready_link(cmd_timeout=0.1, command_period=0.02, feedback_timeout=10.0)
+    t = 0.02
+    assert link.set_command(duty, t, kind='duty')
+    assert decode(link.poll(t)) == decode([encode_frame(SetPwm(duty), 0)])  # 1/1000 on the wire
+    if then == 'stale':
+        sent = decode(link.poll(t + 0.12))
+    elif then == 'rejected':
+        link.reject_command(t + 0.03)
+        sent = decode(link.poll(t + 0.04))
+    elif then == 'shutdown':
+        sent = decode(link.shutdown(t + 0.03))
+    else:
+        link.set_command([0.0] * 4, t + 0.03)
+        sent = decode(link.poll(t + 0.04))
+    assert sent == [ZERO]
+
+
+def test_a_duty_stored_before_the_handshake_never_goes_out_first():
+    link = Link(LinkConfig(feedback_period_ms=10))
+    link.connected(0.0)
+    link.set_command([0.5] * 4, 0.0, kind='duty')
+    sent = decode(link.receive(encode_frame(VERSION, 0), 0.001))
+    assert sent == [SetStream(10), ZERO]
 
 
 def test_commands_keep_a_fixed_rate_with_increasing_sequence_numbers():
