@@ -42,6 +42,7 @@ MAX_AMPLITUDE = {'duty': 1.0, 'effort': 5.0, 'speed': 50.0}  # the nodes' own re
 ESTOP_FLAG = 0x02  # nexus protocol StatusFlag.ESTOP in driver_node's 'status_flags'
 EXIT_DONE, EXIT_START, EXIT_SPEED, EXIT_BOARD = 0, 2, 3, 4
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
+START_SAMPLES = 10  # joint_states seen before the run starts: the measurement flows
 ZERO_REPEATS = 5  # zero commands sent at the stop (one may be lost on a busy graph)
 
 
@@ -135,9 +136,9 @@ class Run:
     """Plays the plan on each joint_states message and judges when to stop."""
 
     def __init__(self, node, args: argparse.Namespace, plan: Plan) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
 
-        from diagnostic_msgs.msg import DiagnosticArray
         from mecanum_kinematics.node import JOINT_NAMES
 
         self.node, self.args, self.plan = node, args, plan
@@ -151,6 +152,7 @@ class Run:
         self.last_stamp = None             # the newest joint_states stamp (the zeros follow it)
         self.last_joint_wall = time.monotonic()
         self.joint_states = 0
+        self.playing = False               # set once the measurement flows (start-up checked)
         self.outcome: tuple[int, str] | None = None
         node.create_subscription(JointState, 'joint_states', self._on_joints, 100)
         node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics, 10)
@@ -168,6 +170,8 @@ class Run:
         self.last_joint_wall = time.monotonic()
         self.joint_states += 1
         self.last_stamp = msg.header.stamp
+        if not self.playing:
+            return
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if self.t0 is None:
             self.t0 = stamp_ns
@@ -213,10 +217,10 @@ def _wait_for_start(executor, run: Run, timeout: float) -> str | None:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)
-        if run.joint_states > 0 and run.input.get_subscription_count() > 0:
+        if run.joint_states >= START_SAMPLES and run.input.get_subscription_count() > 0:
             return None
-    if run.joint_states == 0:
-        return f'no joint_states within {timeout:g} s'
+    if run.joint_states < START_SAMPLES:
+        return f'{run.joint_states} joint_states within {timeout:g} s (the measurement does not flow)'
     return f'nobody subscribes to {INPUT_TOPICS[run.args.mode]} within {timeout:g} s'
 
 
@@ -228,11 +232,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     from mecanum_bringup.bagio import BagWriter
     from mecanum_bringup.record_node import Recorder
 
+    class VehicleBag(BagWriter):
+        """The bag with the vehicle's own topic names (its namespace taken off), as the
+        identification reads them: /robot1/joint_states is stored as /joint_states."""
+
+        def __init__(self, path: str, storage: str, namespace: str) -> None:
+            super().__init__(path, storage)
+            self.prefix = namespace.rstrip('/') + '/'
+
+        def relative(self, topic: str) -> str:
+            return '/' + topic[len(self.prefix):] if topic.startswith(self.prefix) else topic
+
+        def add_topic(self, topic, msgtype, qos=()) -> None:
+            super().add_topic(self.relative(topic), msgtype, qos)
+
+        def write(self, topic: str, stamp_ns: int, data: bytes) -> None:
+            super().write(self.relative(topic), stamp_ns, data)
+
     argv = list(sys.argv if argv is None else argv)
     try:
         args, plan = checked_args(rclpy.utilities.remove_ros_args(argv)[1:])
-        writer = BagWriter(args.output, args.storage)
-    except (OSError, ValueError) as error:
+    except ValueError as error:
         print(f'mecanum_excite: cannot start: {error}', file=sys.stderr, flush=True)
         return EXIT_START
     received: list[int] = []
@@ -240,6 +260,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         signal.signal(number, lambda sig, _frame: received.append(sig))
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node('mecanum_excite')
+    try:
+        writer = VehicleBag(args.output, args.storage, node.get_namespace())
+    except (OSError, ValueError) as error:
+        print(f'mecanum_excite: cannot start: {error}', file=sys.stderr, flush=True)
+        node.destroy_node()
+        rclpy.try_shutdown()
+        return EXIT_START
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     run = Run(node, args, plan)
@@ -249,6 +276,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if problem is not None and not received:
             run.stop(EXIT_START, f'cannot start: {problem}')
         run.last_joint_wall = time.monotonic()
+        run.playing = True
         while run.outcome is None:
             if received:
                 run.stop(EXIT_SIGNAL[received[0]], f'{signal.Signals(received[0]).name}')

@@ -10,10 +10,6 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import JointState
-
-from mecanum_bringup.bagio import bag_topics, read_bag
 from mecanum_calibration.bag_input import read_recording
 from mecanum_calibration.excite import (
     EXIT_BOARD,
@@ -25,6 +21,10 @@ from mecanum_calibration.excite import (
     make_plan,
     over_speed,
 )
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+
+from mecanum_bringup.bagio import bag_topics, read_bag
 from nexus_driver.emulator import control_request
 
 finite = st.floats(-1e6, 1e6, allow_nan=False)
@@ -89,9 +89,9 @@ def test_a_duty_run_against_sim_node_records_a_bag_the_identification_reads(proc
     run = excite(processes, 'exsim', bag, '--target', 'sim', '--mode', 'duty', '--signal', 'multisine',
                  '--amplitude', '0.3', '--band', '0.2', '2.0', '--duration', '4', '--speed-limit', '20')
     assert run.wait(timeout=120) == EXIT_DONE
-    topics = bag_topics(bag)
-    assert {'/exsim/joint_states', '/exsim/wheel_duty', '/exsim/ground_truth'} <= set(topics)
-    duty = messages(bag, '/exsim/wheel_duty')
+    topics = bag_topics(bag)  # the vehicle's own names, its namespace taken off
+    assert {'/joint_states', '/wheel_duty', '/ground_truth'} <= set(topics)
+    duty = messages(bag, '/wheel_duty')
     assert len(duty) > 100 and max(max(abs(v) for v in m.effort) for m in duty) <= 0.3 + 1e-9
     assert any(max(abs(v) for v in m.effort) > 0.2 for m in duty)
     assert list(duty[-1].effort) == [0.0] * 4  # the stop sends zero
@@ -110,7 +110,7 @@ def test_the_speed_limit_stops_the_run_at_once_with_zero(processes, ros_probe, t
     assert run.wait(timeout=120) == EXIT_SPEED
     log = processes.started[-1][1].read_text()
     assert 'beyond --speed-limit 3' in log
-    duty = messages(bag, '/exfast/wheel_duty')
+    duty = messages(bag, '/wheel_duty')
     assert list(duty[-1].effort) == [0.0] * 4
     assert len(duty) < 30 * 50  # stopped long before the end of the signal
     # the zero wheel_commands after it: sim_node's speed loops brake the wheels to rest
@@ -139,7 +139,7 @@ def test_a_duty_run_through_driver_node_on_the_board_and_its_e_stop(processes, t
     run = excite(processes, 'exboard', bag, '--target', 'board', '--mode', 'duty', '--signal', 'prbs',
                  '--amplitude', '0.3', '--band', '0.2', '2.0', '--duration', '3', '--speed-limit', '20')
     assert run.wait(timeout=120) == EXIT_DONE
-    assert {'/exboard/joint_states', '/exboard/wheel_duty'} <= set(bag_topics(bag))
+    assert {'/joint_states', '/wheel_duty'} <= set(bag_topics(bag))
     pwm = board.control('executed_pwm')['executed']
     assert len(pwm) > 50 and all(max(abs(v) for v in d) <= 0.3 + 1e-3 for _, d, _ in pwm)
     recording = read_recording(bag)
@@ -155,4 +155,4 @@ def test_a_duty_run_through_driver_node_on_the_board_and_its_e_stop(processes, t
     board.control('estop')
     assert run.wait(timeout=60) == EXIT_BOARD
     assert 'e-stopped' in processes.started[-1][1].read_text()
-    assert list(messages(second, '/exboard/wheel_duty')[-1].effort) == [0.0] * 4
+    assert list(messages(second, '/wheel_duty')[-1].effort) == [0.0] * 4
