@@ -3,7 +3,7 @@
     mecanum_identify BAG -o calibrated.yaml [--mass KG | --stall-torque NM] [--wheel-inertia KGM2]
                      [--motor-damping NMS] [--max-torque 0.9] [--input auto|duty|effort]
                      [--holdout 0.25] [--validate OTHER_BAG ...] [--cutoff HZ] [--min-speed 0.1]
-                     [--max-relative-error 0.1] [--plot PNG]
+                     [--tolerance-factor 1] [--plot PNG]
 
 Fits the suggested model to the first part of the run, simulates the fitted and the uncalibrated
 (sim_node's default) model on the held-out rest and on every ``--validate`` bag, prints both
@@ -29,7 +29,7 @@ from mecanum_dynamics_sim import VehicleParams
 from mecanum_kinematics import MecanumGeometry
 
 from .bag_input import BagError, Recording, read_recording
-from .calibration import REL_TOL, Estimate, estimates, sim_parameters
+from .calibration import Estimate, estimates, sim_parameters
 from .identify import Fit, IdentificationError, Options, identify
 from .pipeline import Prepared, RunError, prepare
 from .validate import ModelParams, plot, simulate
@@ -81,8 +81,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--cutoff', type=_positive, help='low-pass cut-off (Hz); default from the excitation band')
     p.add_argument('--min-speed', type=_non_negative, default=Options.min_speed,
                    help='samples with a slower wheel are left out (rad/s)')
-    p.add_argument('--max-relative-error', type=_positive, default=REL_TOL,
-                   help='a parameter with a larger relative standard error is not determined')
+    p.add_argument('--tolerance-factor', type=_positive, default=1.0,
+                   help='scales the largest standard error a determined parameter may have '
+                        '(2 %% for mass properties and motor gains, 3 mm for the centre of mass, ...)')
     p.add_argument('--plot', help='validation plot (PNG); default: next to the output')
     return p
 
@@ -97,15 +98,17 @@ def _known(args: argparse.Namespace, recording: Recording) -> dict[str, float]:
         known['motor_gain'] = args.stall_torque
     if recording.kind == 'duty' and args.mass is None and args.stall_torque is None:
         raise IdentificationError('a duty run determines the parameters only up to one common scale: '
-                                  'give one known quantity, --mass KG (the vehicle weighed) or --stall-torque NM')
+                                  'give one known quantity, --mass KG (the vehicle weighed) '
+                                  'or --stall-torque NM')
     return known
 
 
 def _report(fit: Fit, found: list[Estimate], prepared: Prepared) -> list[str]:
     s = prepared.signals
-    lines = [f'{prepared.recording.kind} run: {len(prepared.t)} samples at {s.rate:.0f} Hz, low-pass {s.cutoff:.2f} Hz; '
-             f'fitted {fit.samples_used} of {fit.samples_total} samples ({fit.excluded_at_limit} at the current limit, '
-             f'{fit.excluded_slow} with a wheel below the minimum speed, {fit.excluded_edges} filter edges left out)']
+    lines = [f'{prepared.recording.kind} run: {len(prepared.t)} samples at {s.rate:.0f} Hz, '
+             f'low-pass {s.cutoff:.2f} Hz; fitted {fit.samples_used} of {fit.samples_total} samples '
+             f'({fit.excluded_at_limit} at the current limit, {fit.excluded_slow} with a wheel below the '
+             f'minimum speed, {fit.excluded_edges} filter edges left out)']
     if prepared.bridged:
         lines.append(f'{prepared.bridged} missing joint_states samples bridged by interpolation')
     for (topic, reason), count in sorted(prepared.recording.rejected.items()):
@@ -136,11 +139,12 @@ def _validate(prepared_runs: list[tuple[str, Prepared, int, int]], params: dict,
     for i, (label, prepared, start, stop) in enumerate(prepared_runs):
         segment = prepared.segment(start, stop)
         before, after = simulate(uncalibrated, geometry, segment), simulate(calibrated, geometry, segment)
+        ratio = before.speed_rms / max(after.speed_rms, 1e-12)
         line = (f'validation on {label}: wheel speed error {before.speed_rms:.4g} rad/s rms uncalibrated, '
-                f'{after.speed_rms:.4g} calibrated ({before.speed_rms / max(after.speed_rms, 1e-12):.1f} times better)')
+                f'{after.speed_rms:.4g} calibrated ({ratio:.1f} times better)')
         if before.position_rms is not None and after.position_rms is not None:
-            line += (f'; position error {before.position_rms:.4g} m rms uncalibrated, {after.position_rms:.4g} m '
-                     'calibrated')
+            line += (f'; position error {before.position_rms:.4g} m rms uncalibrated, '
+                     f'{after.position_rms:.4g} m calibrated')
         lines.append(line)
         target = plot_path if i == 0 else plot_path.with_name(f'{plot_path.stem}_{i}{plot_path.suffix}')
         plot(str(target), segment, before, after, f'mecanum_identify: {label}')
@@ -154,9 +158,10 @@ def run(args: argparse.Namespace) -> int:
     known = _known(args, recording)
     prepared = prepare(recording, args.cutoff)
     split = int(len(prepared.t) * (1.0 - args.holdout))
-    options = Options(max_torque=args.max_torque, min_speed=args.min_speed)
+    options = Options(max_torque=args.max_torque, min_speed=args.min_speed,
+                      motor_damping=args.motor_damping)
     fit = identify(prepared.signals_between(0, split), geometry, known, options)
-    found = estimates(fit, args.motor_damping, args.max_relative_error)
+    found = estimates(fit, args.motor_damping, args.tolerance_factor)
     params = sim_parameters(found)
     missing = [e for e in found if not e.determined]
     lines = _report(fit, found, prepared)
@@ -168,7 +173,8 @@ def run(args: argparse.Namespace) -> int:
     plot_path = Path(args.plot) if args.plot else output.with_suffix('.png')
     lines += _validate(runs, params, geometry, args.max_torque, plot_path)
     header = [f'sim_node parameters identified by mecanum_identify from {args.bag}',
-              'load with: sim_node --ros-args --params-file THIS_FILE (or put them under /** instead of sim_node)',
+              'load with: sim_node --ros-args --params-file THIS_FILE '
+              '(or put them under /** instead of sim_node)',
               *lines]
     if missing:
         header.append('not determined (omitted, sim_node keeps its defaults): '

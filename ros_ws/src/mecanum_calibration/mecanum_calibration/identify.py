@@ -8,8 +8,11 @@ Steps:
    edge transients, with every wheel faster than ``min_speed`` (the sign of the dry friction is
    ambiguous near a reversal, and stiction lives there) and, for duty, no motor at its current
    limit |G_u u - G_e phid| >= max_torque. The limit test needs G_u and G_e, so the fit is iterated:
-   fit, mark the samples at the limit (for any split of b_i into G_e + D_i), refit. Marked samples
-   are widened by the filter's support, which smears a saturated sample over its neighbours.
+   mark the samples at the limit, fit, mark again with the fitted gains, refit (G_e: the given
+   motor damping, else the split the params file will use). The first marking assumes the rated
+   motor (``Options.prior_gain``, ``prior_damping``): a fit on saturated samples underestimates
+   the gain and would then miss the saturation. Marked samples are widened by a quarter period of
+   the cut-off, the main lobe of the filter, which smears a saturated sample over its neighbours.
 3. Weighted least squares: each of the three equation rows (N, N, N m) is weighted by its own
    residual standard deviation (from a first pass).
 4. Identifiability: with the columns scaled to unit norm, directions with a singular value below
@@ -49,6 +52,7 @@ class Options:
     min_speed: float = 0.1        # rad/s, slower wheels are left out (dry friction's sign)
     prior_gain: float = MotorParams().stall_torque   # N m, G_u for the first limit test
     prior_damping: float = MotorParams().damping     # N m s/rad, G_e for the first limit test
+    motor_damping: float | None = None  # N m s/rad, G_e if known (else the smallest b_i)
     edge_periods: float = 2.0     # filter periods trimmed at both ends
 
 
@@ -141,13 +145,14 @@ def _solve(phi: NDArray[np.float64], rhs: NDArray[np.float64], names: tuple[str,
     return _Solution(values, covariance, residual_rms, float(s[0] / s[keep][-1]), dependent)
 
 
-def _at_limit(signals: Signals, fit_values: dict[str, float], max_torque: float) -> NDArray[np.bool_]:
-    """Samples where some motor may be at its current limit, for any split G_e + D_i = b_i."""
-    gain = fit_values[MOTOR_GAIN]
-    driven = gain * signals.inputs
-    worst = np.maximum(np.abs(driven), np.abs(driven - np.array(
-        [fit_values[f'damping_{w}'] for w in WHEELS]) * signals.speeds))
-    return (worst >= SATURATION_MARGIN * max_torque).any(axis=1)
+def _at_limit(signals: Signals, fit_values: dict[str, float], options: Options) -> NDArray[np.bool_]:
+    """Samples where some motor is at its current limit, |G_u u - G_e phid| >= max_torque, with
+    G_e the given motor damping or else the split the params file uses (the smallest b_i)."""
+    emf = options.motor_damping
+    if emf is None:
+        emf = min(fit_values[f'damping_{w}'] for w in WHEELS)
+    moment = fit_values[MOTOR_GAIN] * signals.inputs - emf * signals.speeds
+    return (np.abs(moment) >= SATURATION_MARGIN * options.max_torque).any(axis=1)
 
 
 def identify(signals: Signals, geometry: MecanumGeometry, known: dict[str, float],
@@ -158,7 +163,8 @@ def identify(signals: Signals, geometry: MecanumGeometry, known: dict[str, float
     unknown_known = set(known) - set(all_names)
     if unknown_known:
         raise IdentificationError(f'unknown known quantities {sorted(unknown_known)}')
-    if signals.kind == 'duty' and not known:
+    if signals.kind == 'duty' and not {'mass', MOTOR_GAIN} & set(known):
+        # a known J1 alone fixes the scale only through its small share of the inertia: too weakly
         raise IdentificationError('a duty run determines the parameters only up to one common scale: '
                                   'give one known quantity (the mass, or the motor gain)')
     phi_all, rhs_all = regressor(signals, geometry)
@@ -168,21 +174,21 @@ def identify(signals: Signals, geometry: MecanumGeometry, known: dict[str, float
     phi_all = phi_all[..., free]
 
     count = len(signals.speeds)
-    reach = int(math.ceil(signals.rate / signals.cutoff))
+    reach = math.ceil(signals.rate / signals.cutoff)
     edges = np.zeros(count, dtype=bool)
-    edge = int(math.ceil(options.edge_periods * reach))
+    edge = math.ceil(options.edge_periods * reach)
     edges[:edge] = edges[count - edge:] = True
     slow = _dilate((np.abs(signals.speeds) < options.min_speed).any(axis=1), 2)
     base = ~edges & ~slow
     at_limit = np.zeros(count, dtype=bool)
     if signals.kind == 'duty':
         prior = {MOTOR_GAIN: options.prior_gain} | {f'damping_{w}': options.prior_damping for w in WHEELS}
-        at_limit = _dilate(_at_limit(signals, prior | known, options.max_torque), reach)
+        at_limit = _dilate(_at_limit(signals, prior | known, options), reach // 4)
     lever = geometry.half_track + max(geometry.rho_front, geometry.rho_rear)
     row_scale = np.array([1.0, 1.0, lever])
-    solution = None
+    solution, fitted_limit = None, at_limit
     for _ in range(MAX_ITERATIONS):
-        use = base & ~at_limit
+        use, fitted_limit = base & ~at_limit, at_limit
         if use.sum() < 10 * len(names):
             raise IdentificationError(
                 f'only {int(use.sum())} usable samples of {count} ({int(edges.sum())} filter edges, '
@@ -194,14 +200,14 @@ def identify(signals: Signals, geometry: MecanumGeometry, known: dict[str, float
         if signals.kind != 'duty':
             break
         values = dict(zip(names, solution.values, strict=True)) | known
-        limit = _dilate(_at_limit(signals, values, options.max_torque), reach)
+        limit = _dilate(_at_limit(signals, values, options), reach // 4)
         if np.array_equal(limit, at_limit):
             break
         at_limit = limit
     assert solution is not None
-    used = base & ~at_limit
+    used = base & ~fitted_limit  # the samples of the last fit (the limit test may still move)
     return Fit(names=names, values=solution.values, covariance=solution.covariance, known=dict(known),
                samples_used=int(used.sum()), samples_total=count,
-               excluded_at_limit=int((at_limit & base).sum()), excluded_slow=int((slow & ~edges).sum()),
+               excluded_at_limit=int((fitted_limit & base).sum()), excluded_slow=int((slow & ~edges).sum()),
                excluded_edges=int(edges.sum()), residual_rms=solution.residual_rms,
                condition=solution.condition, undetermined=dict(solution.dependent))

@@ -26,15 +26,17 @@ HIDDEN_MOTOR = MotorParams(resistance=2.6, rotor_inertia=1.5e-7)
 class Run:
     t: np.ndarray          # (N,) s since the start
     angles: np.ndarray     # (N, 4) quantised, noisy encoder angles (rad)
-    duty: np.ndarray       # (N, 4) the duty commanded at t (held to the next sample)
+    duty: np.ndarray       # (N, 4) the duty (or moment) commanded at t (held to the next sample)
     pose: np.ndarray       # (N, 3) true x, y, psi
     speeds: np.ndarray     # (N, 4) true wheel speeds
 
 
 def record_run(duty: np.ndarray, *, vehicle: VehicleParams = HIDDEN_VEHICLE,
                motor: MotorParams = HIDDEN_MOTOR, noise_counts: float = 0.3, seed: int = 1,
-               physics_dt: float = 0.002) -> Run:
+               physics_dt: float = 0.002, moments: bool = False) -> Run:
+    """The vehicle driven by ``duty`` (or, with ``moments``, by these wheel moments in N m)."""
     drive = DrivenVehicle(vehicle, motor, physics_dt=physics_dt, control_period=0.01)
+    command = drive.set_torques if moments else drive.set_duty
     rng = np.random.default_rng(seed)
     count = len(duty)
     angles, pose, speeds = np.zeros((count, 4)), np.zeros((count, 3)), np.zeros((count, 4))
@@ -42,7 +44,7 @@ def record_run(duty: np.ndarray, *, vehicle: VehicleParams = HIDDEN_VEHICLE,
         state = drive.state
         angles[k], speeds[k] = state.wheel_angles, state.wheel_speeds
         pose[k] = state.x, state.y, state.psi
-        drive.set_duty(duty[k])
+        command(duty[k])
         drive.advance(1.0 / RATE)
     step = 2.0 * math.pi / COUNTS_PER_TURN
     measured = np.floor((angles + rng.normal(0.0, noise_counts * step, angles.shape)) / step) * step
@@ -52,7 +54,7 @@ def record_run(duty: np.ndarray, *, vehicle: VehicleParams = HIDDEN_VEHICLE,
 def _stamp(seconds: float):
     from builtin_interfaces.msg import Time
 
-    ns = int(round(seconds * 1e9))
+    ns = round(seconds * 1e9)
     return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
@@ -88,15 +90,16 @@ def bag_messages(run: Run, *, input_topic: str = 'wheel_duty', truth: bool = Tru
 
     values = run.duty if inputs is None else inputs
     out = []
+    joint_type = 'sensor_msgs/msg/JointState'
     for k, t in enumerate(run.t):
-        stamp = START_NS + int(round(t * 1e9))
-        out.append(BagMessage('/joint_states', 'sensor_msgs/msg/JointState', stamp,
-                              serialize_message(joint_message(START_NS / 1e9 + t, 'position', run.angles[k]))))
-        out.append(BagMessage('/' + input_topic, 'sensor_msgs/msg/JointState', stamp,
-                              serialize_message(joint_message(START_NS / 1e9 + t, 'effort', values[k]))))
+        stamp, header_t = START_NS + round(t * 1e9), START_NS / 1e9 + t
+        out.append(BagMessage('/joint_states', joint_type, stamp,
+                              serialize_message(joint_message(header_t, 'position', run.angles[k]))))
+        out.append(BagMessage('/' + input_topic, joint_type, stamp,
+                              serialize_message(joint_message(header_t, 'effort', values[k]))))
         if truth and k % 2 == 0:
             out.append(BagMessage('/ground_truth', 'nav_msgs/msg/Odometry', stamp,
-                                  serialize_message(odometry_message(START_NS / 1e9 + t, *run.pose[k]))))
+                                  serialize_message(odometry_message(header_t, *run.pose[k]))))
     return out
 
 
