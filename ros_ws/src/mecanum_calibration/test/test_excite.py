@@ -10,6 +10,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import JointState
+
+from mecanum_bringup.bagio import bag_topics, read_bag
 from mecanum_calibration.bag_input import read_recording
 from mecanum_calibration.excite import (
     EXIT_BOARD,
@@ -21,10 +25,6 @@ from mecanum_calibration.excite import (
     make_plan,
     over_speed,
 )
-from rclpy.serialization import deserialize_message
-from sensor_msgs.msg import JointState
-
-from mecanum_bringup.bagio import bag_topics, read_bag
 from nexus_driver.emulator import control_request
 
 finite = st.floats(-1e6, 1e6, allow_nan=False)
