@@ -10,9 +10,14 @@ signal is played on the measurement's clock: each ``joint_states`` message sends
 own time since the first one, stamped with that time, so sim_node at any real-time factor and the
 board alike see the designed signal, and the bag's input and angles share one time base.
 
-The bag holds joint_states, the input topic and ground_truth / mocap/vehicle/odom where they are
-published. The run stops at once, zero sent on the input and a zero wheel speed on wheel_commands
-(the speed loops brake), on: the end of the signal (exit 0), Ctrl-C or SIGTERM (130 / 143), a
+The bag holds joint_states, the input and ground_truth / mocap/vehicle/odom where they are
+published, under the vehicle's own names (its namespace taken off). The input in the bag is what the
+vehicle had applied over each sample period, stamped with the period's start: sim_node under load
+simulates several periods in one burst with the command it had before it (``AppliedInput``), so
+the commands answering that burst take effect only after it.
+
+The run stops at once, zero sent on the input and a zero wheel speed on wheel_commands (the speed
+loops brake), on: the end of the signal (exit 0), Ctrl-C or SIGTERM (130 / 143), a
 measured wheel speed beyond ``--speed-limit`` (3), the board's e-stop in driver_node's diagnostics or
 joint_states stopping for ``--stall-timeout`` s (4). A start-up error is one ``cannot start:`` line,
 exit 2.
@@ -25,7 +30,8 @@ import math
 import signal
 import sys
 import time
-from collections.abc import Sequence
+from collections import deque
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,6 +50,8 @@ EXIT_DONE, EXIT_START, EXIT_SPEED, EXIT_BOARD = 0, 2, 3, 4
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
 START_SAMPLES = 10  # joint_states seen before the run starts: the measurement flows
 ZERO_REPEATS = 5  # zero commands sent at the stop (one may be lost on a busy graph)
+BURST_GAP_S = 0.005  # samples arriving closer than this came from one tick of the simulator
+LATENCY_S = 0.002    # a command published later than this before a tick is not in force in it
 
 
 # --- pure core ------------------------------------------------------------------------------------
@@ -74,6 +82,34 @@ def make_plan(kind: str, amplitude: float, band: tuple[float, float], duration: 
 def over_speed(velocities: Sequence[float], limit: float) -> bool:
     """True when any measured wheel speed is beyond ``limit`` or not finite (judged as beyond)."""
     return any(not math.isfinite(v) or abs(v) > limit for v in velocities)
+
+
+class AppliedInput:
+    """Which of the published commands the measured system had applied over each sample period.
+
+    A system that publishes a burst of samples (sim_node catching up after a stall: several periods
+    in one tick) simulated all of them with the command it held when the burst began: the last one
+    published before the first sample of the burst arrived (less the transport latency). Samples
+    closer than ``BURST_GAP_S`` on arrival belong to one burst."""
+
+    def __init__(self) -> None:
+        self._sent: deque[tuple[float, NDArray[np.float64]]] = deque()
+        self._burst_start = -math.inf
+        self._last_arrival = -math.inf
+        self._applied: NDArray[np.float64] | None = None
+
+    def sent(self, wall: float, values: NDArray[np.float64]) -> None:
+        self._sent.append((wall, np.array(values, dtype=float)))
+
+    def measured(self, wall: float) -> NDArray[np.float64] | None:
+        """The command in force over the period that ended with the sample arriving at ``wall``
+        (None before the first command took effect)."""
+        if wall - self._last_arrival > BURST_GAP_S:
+            self._burst_start = wall
+        self._last_arrival = wall
+        while self._sent and self._sent[0][0] < self._burst_start - LATENCY_S:
+            self._applied = self._sent.popleft()[1]
+        return self._applied
 
 
 def board_estopped(values: dict[str, str]) -> bool:
@@ -135,7 +171,7 @@ def checked_args(argv: Sequence[str]) -> tuple[argparse.Namespace, Plan]:
 class Run:
     """Plays the plan on each joint_states message and judges when to stop."""
 
-    def __init__(self, node, args: argparse.Namespace, plan: Plan) -> None:
+    def __init__(self, node, args: argparse.Namespace, plan: Plan, record: Callable[[object], None]) -> None:
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
 
@@ -148,6 +184,8 @@ class Run:
         self.brake = (self.input if args.mode == 'speed'
                       else node.create_publisher(JointState, 'wheel_commands', 10))
         self._message = JointState
+        self.record = record               # writes an input message (what was applied) to the bag
+        self.applied = AppliedInput()
         self.t0: int | None = None         # ns, the first joint_states stamp
         self.last_stamp = None             # the newest joint_states stamp (the zeros follow it)
         self.last_joint_wall = time.monotonic()
@@ -169,9 +207,12 @@ class Run:
             return
         self.last_joint_wall = time.monotonic()
         self.joint_states += 1
-        self.last_stamp = msg.header.stamp
+        period_start, self.last_stamp = self.last_stamp, msg.header.stamp
         if not self.playing:
             return
+        applied = self.applied.measured(self.last_joint_wall)
+        if applied is not None and period_start is not None:
+            self.record(self._command(applied, period_start))
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if self.t0 is None:
             self.t0 = stamp_ns
@@ -185,6 +226,7 @@ class Run:
             self.stop(EXIT_DONE, f'excitation of {self.plan.duration:g} s complete')
             return
         self.input.publish(self._command(sample, msg.header.stamp))
+        self.applied.sent(time.monotonic(), sample)
 
     def _on_diagnostics(self, msg) -> None:
         for status in msg.status:
@@ -200,12 +242,10 @@ class Run:
         if self.outcome is not None:
             return
         self.outcome = (code, reason)
-        stamp = self.node.get_clock().now().to_msg()
-        if self.last_stamp is not None:  # on the measurement's clock, just after its last sample
-            stamp = type(self.last_stamp)(sec=self.last_stamp.sec, nanosec=self.last_stamp.nanosec)
-            stamp.nanosec += 1_000_000
-            if stamp.nanosec >= 1_000_000_000:
-                stamp.sec, stamp.nanosec = stamp.sec + 1, stamp.nanosec - 1_000_000_000
+        # on the measurement's clock: zero from its last sample on
+        stamp = self.last_stamp if self.last_stamp is not None else self.node.get_clock().now().to_msg()
+        if self.playing:
+            self.record(self._command(np.zeros(4), stamp))
         for _ in range(ZERO_REPEATS):
             self.input.publish(self._command(np.zeros(4), stamp))
             if self.brake is not self.input:
@@ -227,6 +267,7 @@ def _wait_for_start(executor, run: Run, timeout: float) -> str | None:
 def main(argv: Sequence[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.serialization import serialize_message
     from rclpy.signals import SignalHandlerOptions
 
     from mecanum_bringup.bagio import BagWriter
@@ -269,8 +310,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_START
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    run = Run(node, args, plan)
-    recorder = Recorder(node, writer, ['joint_states', INPUT_TOPICS[args.mode], *TRUTH_TOPICS])
+    input_topic = '/' + INPUT_TOPICS[args.mode]
+    writer.add_topic(input_topic, 'sensor_msgs/msg/JointState')
+    run = Run(node, args, plan, lambda msg: writer.write(input_topic, time.time_ns(), serialize_message(msg)))
+    recorder = Recorder(node, writer, ['joint_states', *TRUTH_TOPICS])
     try:
         problem = _wait_for_start(executor, run, args.start_timeout)
         if problem is not None and not received:
