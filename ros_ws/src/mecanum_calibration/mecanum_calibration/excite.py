@@ -11,10 +11,10 @@ own time since the first one, stamped with that time, so sim_node at any real-ti
 board alike see the designed signal, and the bag's input and angles share one time base.
 
 The bag holds joint_states, the input and ground_truth / mocap/vehicle/odom where they are
-published, under the vehicle's own names (its namespace taken off). The input in the bag is what the
-vehicle had applied over each sample period, stamped with the period's start: sim_node under load
-simulates several periods in one burst with the command it had before it (``AppliedInput``), so
-the commands answering that burst take effect only after it.
+published, under the vehicle's own names (its namespace taken off). Against sim_node each sample is sent
+``--lead`` s of simulated time ahead, stamped with that time, and sim_node applies it then: the
+bag's input says when each duty acted however the simulation is paced (under load sim_node
+simulates several periods in one burst). The board applies a duty on arrival (lead 0).
 
 The run stops at once, zero sent on the input and a zero wheel speed on wheel_commands (the speed
 loops brake), on: the end of the signal (exit 0), Ctrl-C or SIGTERM (130 / 143), a
@@ -30,7 +30,6 @@ import math
 import signal
 import sys
 import time
-from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -50,8 +49,7 @@ EXIT_DONE, EXIT_START, EXIT_SPEED, EXIT_BOARD = 0, 2, 3, 4
 EXIT_SIGNAL = {signal.SIGINT: 130, signal.SIGTERM: 143}
 START_SAMPLES = 10  # joint_states seen before the run starts: the measurement flows
 ZERO_REPEATS = 5  # zero commands sent at the stop (one may be lost on a busy graph)
-BURST_GAP_S = 0.005  # samples arriving closer than this came from one tick of the simulator
-LATENCY_S = 0.002    # a command published later than this before a tick is not in force in it
+SIM_LEAD_S = 0.2  # s of simulated time a duty is sent ahead (sim_node takes up to 1 s)
 
 
 # --- pure core ------------------------------------------------------------------------------------
@@ -84,34 +82,6 @@ def over_speed(velocities: Sequence[float], limit: float) -> bool:
     return any(not math.isfinite(v) or abs(v) > limit for v in velocities)
 
 
-class AppliedInput:
-    """Which of the published commands the measured system had applied over each sample period.
-
-    A system that publishes a burst of samples (sim_node catching up after a stall: several periods
-    in one tick) simulated all of them with the command it held when the burst began: the last one
-    published before the first sample of the burst arrived (less the transport latency). Samples
-    closer than ``BURST_GAP_S`` on arrival belong to one burst."""
-
-    def __init__(self) -> None:
-        self._sent: deque[tuple[float, NDArray[np.float64]]] = deque()
-        self._burst_start = -math.inf
-        self._last_arrival = -math.inf
-        self._applied: NDArray[np.float64] | None = None
-
-    def sent(self, wall: float, values: NDArray[np.float64]) -> None:
-        self._sent.append((wall, np.array(values, dtype=float)))
-
-    def measured(self, wall: float) -> NDArray[np.float64] | None:
-        """The command in force over the period that ended with the sample arriving at ``wall``
-        (None before the first command took effect)."""
-        if wall - self._last_arrival > BURST_GAP_S:
-            self._burst_start = wall
-        self._last_arrival = wall
-        while self._sent and self._sent[0][0] < self._burst_start - LATENCY_S:
-            self._applied = self._sent.popleft()[1]
-        return self._applied
-
-
 def board_estopped(values: dict[str, str]) -> bool:
     """driver_node's diagnostic values say the board is e-stopped."""
     try:
@@ -142,6 +112,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--speed-limit', type=_positive, default=10.0,
                    help='rad/s: a measured wheel speed beyond it stops the run at once')
+    p.add_argument('--lead', type=float, default=None,
+                   help=f's of simulated time each sample is sent ahead (sim: {SIM_LEAD_S:g}, board: 0)')
     p.add_argument('--stall-timeout', type=_positive, default=1.0,
                    help='s without joint_states (board stopped, driver gone) that stop the run')
     p.add_argument('--start-timeout', type=_positive, default=30.0,
@@ -163,6 +135,12 @@ def checked_args(argv: Sequence[str]) -> tuple[argparse.Namespace, Plan]:
         raise ValueError(f'--amplitude {args.amplitude:g} rad/s is beyond --speed-limit {args.speed_limit:g}')
     if Path(args.output).exists():
         raise ValueError(f'{args.output} exists already; bags are never overwritten')
+    if args.lead is None:
+        args.lead = SIM_LEAD_S if args.target == 'sim' else 0.0
+    if not (0.0 <= args.lead <= 0.9):  # sim_node takes duties at most 1 s ahead
+        raise ValueError(f'--lead must lie in [0, 0.9] s, got {args.lead:g}')
+    if args.target == 'board' and args.lead > 0.0:
+        raise ValueError('the board applies a duty on arrival: --lead 0 with --target board')
     plan = make_plan(args.signal, args.amplitude, tuple(args.band), args.duration, args.rate, args.seed)
     return args, plan
 
@@ -172,6 +150,7 @@ class Run:
     """Plays the plan on each joint_states message and judges when to stop."""
 
     def __init__(self, node, args: argparse.Namespace, plan: Plan, record: Callable[[object], None]) -> None:
+        from builtin_interfaces.msg import Time
         from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
 
@@ -183,9 +162,10 @@ class Run:
         self.input = node.create_publisher(JointState, INPUT_TOPICS[args.mode], 10)
         self.brake = (self.input if args.mode == 'speed'
                       else node.create_publisher(JointState, 'wheel_commands', 10))
-        self._message = JointState
-        self.record = record               # writes an input message (what was applied) to the bag
-        self.applied = AppliedInput()
+        self._message, self._time = JointState, Time
+        self.last_sent_ns: int | None = None  # the newest stamp sent (and recorded)
+        self.record = record               # writes an input message to the bag
+        self.lead_ns = int(args.lead * 1e9)  # commands stamped this far ahead of the sample answered
         self.t0: int | None = None         # ns, the first joint_states stamp
         self.last_stamp = None             # the newest joint_states stamp (the zeros follow it)
         self.last_joint_wall = time.monotonic()
@@ -207,12 +187,9 @@ class Run:
             return
         self.last_joint_wall = time.monotonic()
         self.joint_states += 1
-        period_start, self.last_stamp = self.last_stamp, msg.header.stamp
+        self.last_stamp = msg.header.stamp
         if not self.playing:
             return
-        applied = self.applied.measured(self.last_joint_wall)
-        if applied is not None and period_start is not None:
-            self.record(self._command(applied, period_start))
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if self.t0 is None:
             self.t0 = stamp_ns
@@ -221,12 +198,15 @@ class Run:
             self.stop(EXIT_SPEED, f'wheel speed {fastest:.3g} rad/s beyond --speed-limit '
                                   f'{self.args.speed_limit:g}')
             return
-        sample = self.plan.at((stamp_ns - self.t0) / 1e9)
+        at_ns = stamp_ns + self.lead_ns
+        sample = self.plan.at((at_ns - self.t0) / 1e9)
         if sample is None:
             self.stop(EXIT_DONE, f'excitation of {self.plan.duration:g} s complete')
             return
-        self.input.publish(self._command(sample, msg.header.stamp))
-        self.applied.sent(time.monotonic(), sample)
+        command = self._command(sample, self._stamp(at_ns))
+        self.input.publish(command)
+        self.record(command)
+        self.last_sent_ns = at_ns
 
     def _on_diagnostics(self, msg) -> None:
         for status in msg.status:
@@ -242,14 +222,17 @@ class Run:
         if self.outcome is not None:
             return
         self.outcome = (code, reason)
-        # on the measurement's clock: zero from its last sample on
-        stamp = self.last_stamp if self.last_stamp is not None else self.node.get_clock().now().to_msg()
-        if self.playing:
-            self.record(self._command(np.zeros(4), stamp))
+        # Unstamped (time zero): applied on arrival, dropping what was queued ahead. The bag ends
+        # with it just after the last duty sent; its joint_states end here (no sample of the drops).
+        if self.last_sent_ns is not None:
+            self.record(self._command(np.zeros(4), self._stamp(self.last_sent_ns + 1000)))
         for _ in range(ZERO_REPEATS):
-            self.input.publish(self._command(np.zeros(4), stamp))
+            self.input.publish(self._command(np.zeros(4), self._time()))
             if self.brake is not self.input:
-                self.brake.publish(self._command(np.zeros(4), stamp, 'velocity'))
+                self.brake.publish(self._command(np.zeros(4), self._time(), 'velocity'))
+
+    def _stamp(self, ns: int) -> object:
+        return self._time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 def _wait_for_start(executor, run: Run, timeout: float) -> str | None:
@@ -326,6 +309,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 break
             executor.spin_once(timeout_sec=0.02)
             run.check_stall()
+        recorder.close()  # the record ends with the stop (what follows is braking, not the run)
         end = time.monotonic() + 0.3  # the zeros reach the bag and the node
         while time.monotonic() < end:
             executor.spin_once(timeout_sec=0.02)

@@ -16,12 +16,10 @@ from sensor_msgs.msg import JointState
 from mecanum_bringup.bagio import bag_topics, read_bag
 from mecanum_calibration.bag_input import read_recording
 from mecanum_calibration.excite import (
-    BURST_GAP_S,
     EXIT_BOARD,
     EXIT_DONE,
     EXIT_SPEED,
     EXIT_START,
-    AppliedInput,
     board_estopped,
     checked_args,
     make_plan,
@@ -48,28 +46,6 @@ def test_the_plan_holds_each_sample_and_ends():
     np.testing.assert_array_equal(plan.at(0.5), plan.samples[25])
     np.testing.assert_array_equal(plan.at(0.519), plan.samples[25])
     assert plan.at(2.0) is None and np.all(plan.at(-1.0) == 0.0)
-
-
-@given(st.integers(1, 20), st.integers(0, 5))
-def test_a_burst_of_samples_was_simulated_with_the_command_held_before_it(burst, quiet):
-    """sim_node catching up simulates ``burst`` periods in one tick: all of them with the command it
-    had before the tick, whatever was answered to them meanwhile; punctual samples (20 ms apart)
-    each with the answer to the previous one."""
-    applied = AppliedInput()
-    wall, command = 0.0, 0
-    for _ in range(quiet + 1):  # punctual: the answer to a sample is in force over the next period
-        seen = applied.measured(wall)
-        assert (seen is None and command == 0) or seen[0] == command - 1
-        applied.sent(wall + 0.001, np.full(4, float(command)))
-        command += 1
-        wall += 0.02
-    held = command - 1
-    for k in range(burst):  # one tick: samples 1 ms apart, each answered at once
-        assert applied.measured(wall + k * 0.001)[0] == held
-        applied.sent(wall + k * 0.001 + 0.0005, np.full(4, float(command)))
-        command += 1
-    # the next tick applies the last answer of the burst
-    assert applied.measured(wall + burst * 0.001 + BURST_GAP_S + 0.01)[0] == command - 1
 
 
 def test_the_board_e_stop_is_read_from_the_driver_diagnostics():

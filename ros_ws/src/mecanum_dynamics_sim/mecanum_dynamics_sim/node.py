@@ -5,6 +5,8 @@ Thin glue around ``drive.DrivenVehicle``: parameters and messages only.
     wheel_commands (JointState velocity, rad/s) -> PIDs -> motors -> dynamics
     wheel_efforts  (JointState effort, N m)     -> dynamics (moment mode, motors bypassed)
     wheel_duty     (JointState effort, duty)    -> motors -> dynamics (open-loop PWM, as SET_PWM)
+    (wheel_duty stamped ahead in simulated time takes effect at that time: excitation runs whose
+    record must say when each duty acted, whatever the pacing; see ``_timed``)
     -> odom (simulated encoders + WheelOdometry), ground_truth, joint_states, /clock, /tf,
        path (nav_msgs/Path of C), vehicle_marker (visualization_msgs/Marker), /diagnostics
 """
@@ -13,6 +15,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -68,6 +71,7 @@ MIN_TICK_S = 1e-4  # the fastest timer (real_time_factor 0 or a large one): the 
 # The slowest timer (a slow real_time_factor or publish_rate): the command timeout is judged on each
 # tick, and real_time_factor 1e-300 asked for a 1e298 s timer (the int64 nanoseconds overflow)
 MAX_TICK_S = 0.02
+MAX_LEAD_S = 1.0  # a wheel_duty stamped further ahead in simulated time than this is rejected
 # The physics rate the drive loop can run (25 us per step: 10 kHz is 4x slower than real time at most;
 # 1e12 Hz hung the process); the other bounds keep the models and timers finite.
 SIM_RANGES: dict[str, Range] = {
@@ -249,6 +253,7 @@ class SimNode(IntAsFloatNode):
         self._wall_start = self._last_wall
         self._publishes = 0
         self._path = Path()
+        self._timed: deque[tuple[float, np.ndarray]] = deque()  # (sim time, duty) still to apply
 
         self.odom = OdometryPublisher(self)
         self.truth_pub = self.create_publisher(Odometry, 'ground_truth', 10)
@@ -325,13 +330,40 @@ class SimNode(IntAsFloatNode):
             throttle_duration_sec=THROTTLE_S)
 
     def _on_wheel_commands(self, msg: JointState) -> None:
-        self._take(msg, 'wheel_commands', 'velocity', 'max_command_speed', self.drive.set_speed_targets)
+        self._take(msg, 'wheel_commands', 'velocity', 'max_command_speed',
+                   self._now_only(self.drive.set_speed_targets))
 
     def _on_wheel_efforts(self, msg: JointState) -> None:
-        self._take(msg, 'wheel_efforts', 'effort', 'max_command_effort', self.drive.set_torques)
+        self._take(msg, 'wheel_efforts', 'effort', 'max_command_effort',
+                   self._now_only(self.drive.set_torques))
 
     def _on_wheel_duty(self, msg: JointState) -> None:
-        self._take(msg, 'wheel_duty', 'effort', 'max_command_duty', self.drive.set_duty)
+        """Applied now, or at its stamp when that lies ahead in simulated time (an excitation run
+        whose record says when each duty acted, however the simulation is paced)."""
+        at = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        now = self.drive.state.t
+        if at > now + MAX_LEAD_S or (self._timed and at < self._timed[-1][0]):
+            self.counters.wheel_duty += 1
+            self._reject('wheel_duty', f'stamp {at:.3f} s: more than {MAX_LEAD_S:g} s ahead of the '
+                                       f'simulated {now:.3f} s, or before a duty already queued')
+            return
+        if at <= now:
+            apply = self._now_only(self.drive.set_duty)
+        else:
+            def apply(values: np.ndarray) -> None:
+                self._timed.append((at, values))
+        self._take(msg, 'wheel_duty', 'effort', 'max_command_duty', apply)
+
+    def _now_only(self, apply: Callable[[np.ndarray], None]) -> Callable[[np.ndarray], None]:
+        """``apply`` after dropping the duties queued for later: the newest command rules."""
+        def now(values: np.ndarray) -> None:
+            self._timed.clear()
+            apply(values)
+        return now
+
+    def _apply_due_duty(self) -> None:
+        while self._timed and self._timed[0][0] <= self.drive.state.t + 1e-9:
+            self.drive.set_duty(self._timed.popleft()[1])
 
     def _take(self, msg: JointState, kind: str, field: str, limit: str,
               apply: Callable[[np.ndarray], None]) -> None:
@@ -355,6 +387,7 @@ class SimNode(IntAsFloatNode):
         if age > self._cached['cmd_timeout']:
             self._timed_out = True
             self.counters.timeouts += 1
+            self._timed.clear()
             self.drive.stop()
             self.get_logger().info(f'no wheel command for {age:.2f} s: speed targets zero')
 
@@ -376,12 +409,23 @@ class SimNode(IntAsFloatNode):
         chunks = 0
         while (self._pending >= period * (1.0 - 1e-9) and chunks < MAX_CHUNKS_PER_TICK
                and time.monotonic() - now < TICK_BUDGET_S):
-            self.drive.advance(period)
+            self._advance(period)
             self._pending -= period
             chunks += 1
             self._publish_outputs()
         if self._pending >= period:  # behind what it can simulate: run slower, never queue work up
             self._pending = 0.0
+
+    def _advance(self, period: float) -> None:
+        """One publish period; timed duties take effect on their physics step."""
+        if not self._timed:
+            self.drive.advance(period)
+            return
+        end = self.drive.state.t + period
+        while self._timed and self._timed[0][0] < end - 1e-9:
+            self.drive.advance(max(0.0, self._timed[0][0] - self.drive.state.t))
+            self._apply_due_duty()
+        self.drive.advance(max(0.0, end - self.drive.state.t))
 
     def _encoder(self, angles: np.ndarray) -> np.ndarray:
         if self._encoder_step == 0.0:

@@ -366,6 +366,27 @@ def test_wheel_duty_drives_the_motors_open_loop_and_bad_duty_is_refused(processe
         ros_probe.wait_for(lambda: diagnostic(diagnostics, 'duty', 'mode') == 'duty', what='duty mode')
 
 
+def test_a_duty_stamped_ahead_acts_at_its_stamp_and_one_too_far_ahead_is_refused(processes, ros_probe):
+    """Excitation runs stamp each duty with the simulated time it is meant for: it acts from the
+    physics step of that time, whatever the pacing; more than 1 s ahead is refused (counted)."""
+    _, _, joints, diagnostics, _ = start_sim(processes, ros_probe, 'ahead', '-p', 'cmd_timeout:=30.0')
+    pub = ros_probe.node.create_publisher(JointState, '/ahead/wheel_duty', 10)
+    ros_probe.wait_for_subscribers(pub)
+    ros_probe.wait_for(lambda: len(joints) > 0, what='joint_states')
+    far = wheel_msg([0.3] * 4, field='effort')
+    far.header.stamp.sec = joints[-1].header.stamp.sec + 5
+    pub.publish(far)
+    ros_probe.wait_for(lambda: counter(diagnostics, 'ahead', 'rejected_wheel_duty') == 1, timeout=20,
+                       what='too far ahead refused')
+    at = stamp(joints[-1]) + 0.5
+    msg = wheel_msg([0.3] * 4, field='effort')
+    msg.header.stamp.sec, msg.header.stamp.nanosec = int(at), int((at - int(at)) * 1e9)
+    pub.publish(msg)
+    ros_probe.wait_for(lambda: any(abs(j.effort[0]) > 0.1 for j in list(joints)), timeout=20, what='acting')
+    first = next(j for j in sorted(list(joints), key=stamp) if abs(j.effort[0]) > 0.1)
+    assert at <= stamp(first) <= at + 0.02 + 1e-6  # the first sample published after that step
+
+
 def test_a_params_file_with_the_calibration_names_loads(processes, ros_probe, tmp_path):
     """What mecanum_identify writes: the whole mass properties, per-wheel losses, motor constants."""
     params = {'mass': 101.2, 'com_x': 0.05, 'com_y': -0.03, 'yaw_inertia': 6.0, 'wheel_inertia': 4e-4,
