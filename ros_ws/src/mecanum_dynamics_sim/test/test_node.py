@@ -225,7 +225,11 @@ def test_sim_stack_cmd_vel_drives_the_simulated_vehicle(processes, ros_probe):
 
 @pytest.mark.parametrize('bad', ['model:=foo', 'rho_front:=-1.0', 'control_rate:=300.0',
                                  'wheel_joint_names:=[a,a,b,c]', 'physics_rate:=1e12', 'publish_rate:=1e-300',
-                                 'wheel_radius:=1e-4', 'm0:=0.0', 'max_wheel_torque:=1e300'])
+                                 'wheel_radius:=1e-4', 'm0:=0.0', 'max_wheel_torque:=1e300',
+                                 # calibration parameters
+                                 'slope_angle:=45.0', 'slope_angle:=-1.0', 'payload_mass:=-5.0',
+                                 'dry_friction:=[0.1,0.2]', 'viscous_friction:=[-0.1]', 'mass:=0.0',
+                                 'motor_stall_torque:=0.0', 'com_x:=1e9', 'yaw_inertia:=-1.0'])
 def test_bad_start_up_parameters_end_with_a_message_not_a_traceback(processes, bad):
     process = processes.start('sim_node', '--ros-args', '-p', bad)
     assert process.wait(timeout=60) == 2
@@ -404,17 +408,6 @@ def test_a_params_file_with_the_calibration_names_loads(processes, ros_probe, tm
     with Repeater(pub, wheel_msg([0.2] * 4, field='effort')):
         ros_probe.wait_for(lambda: joints[-1].velocity[0] > 1.0, timeout=30, what='moving')
     assert truth[-1].pose.pose.position.x > 0.0
-
-
-@pytest.mark.parametrize('bad', ['slope_angle:=45.0', 'slope_angle:=-1.0', 'payload_mass:=-5.0',
-                                 'dry_friction:=[0.1,0.2]', 'viscous_friction:=[-0.1]', 'mass:=0.0',
-                                 'motor_stall_torque:=0.0', 'com_x:=1e9', 'yaw_inertia:=-1.0'])
-def test_bad_calibration_parameters_are_refused_by_name(processes, bad):
-    process = processes.start('sim_node', '--ros-args', '-p', bad)
-    assert process.wait(timeout=60) == 2
-    log = processes.started[-1][1].read_text()
-    assert log.count('cannot start:') == 1 and 'Traceback' not in log
-    assert bad.split(':=')[0] in log
 
 
 def test_bad_payload_updates_are_refused_and_the_vehicle_keeps_its_mass(processes, ros_probe):
