@@ -77,7 +77,7 @@ def test_motoring_never_makes_energy(duty, fraction):
     speed = fraction * duty * MOTOR.no_load_speed
     mechanical = float(MOTOR.torque(duty, speed)) * speed
     electric = float(MOTOR.electric_power(duty, speed))
-    assert 0.0 <= mechanical <= electric + 1e-12
+    assert -1e-12 <= mechanical <= electric + 1e-12  # at no-load speed the moment rounds to +-1e-16
 
 
 def test_vectorised_over_four_wheels():
