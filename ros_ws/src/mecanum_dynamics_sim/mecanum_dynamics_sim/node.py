@@ -4,6 +4,9 @@ Thin glue around ``drive.DrivenVehicle``: parameters and messages only.
 
     wheel_commands (JointState velocity, rad/s) -> PIDs -> motors -> dynamics
     wheel_efforts  (JointState effort, N m)     -> dynamics (moment mode, motors bypassed)
+    wheel_duty     (JointState effort, duty)    -> motors -> dynamics (open-loop PWM, as SET_PWM)
+    (wheel_duty stamped ahead in simulated time takes effect at that time: excitation runs whose
+    record must say when each duty acted, whatever the pacing; see ``_timed``)
     -> odom (simulated encoders + WheelOdometry), ground_truth, joint_states, /clock, /tf,
        path (nav_msgs/Path of C), vehicle_marker (visualization_msgs/Marker), /diagnostics
 """
@@ -12,6 +15,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
@@ -28,7 +32,7 @@ from mecanum_kinematics.joint_commands import MAX_COMMAND_SPEED, pick_joints
 from mecanum_kinematics.odometry import ODOMETRY_PARAMETERS
 from mecanum_ros_common.diagnostics import OK, WARN, DiagnosticsPublisher
 from mecanum_ros_common.odometry_msgs import OdometryPublisher, odometry_message
-from mecanum_ros_common.parameter_spec import ParameterSpec, non_negative, replaced
+from mecanum_ros_common.parameter_spec import ParameterSpec, ValueCheck, non_negative, replaced
 from mecanum_ros_common.parameters import declare_parameters
 from mecanum_ros_common.stamps import stamp_from_seconds
 from mecanum_ros_common.start import (
@@ -43,10 +47,15 @@ from .drive import DrivenVehicle
 from .models import MODELS
 from .motor import MotorParams
 from .pacing import Pacer
-from .params import VehicleParams
+from .params import Body, MassProperties, Slope, VehicleParams
 from .state import VehicleState
 
 THROTTLE_S = 5.0
+# A rider sitting down or leaning at run time: new mass properties, the state stays as it is.
+PAYLOAD_PARAMETERS = ('payload_mass', 'payload_x', 'payload_y', 'payload_yaw_inertia')
+# The vehicle the identification (mecanum_identify) writes; each default is the Table 4.2 vehicle's.
+MASS_PARAMETERS = ('mass', 'com_x', 'com_y', 'yaw_inertia', 'wheel_inertia')
+MAX_LEAD_S = 1.0  # a wheel_duty stamped further ahead in simulated time than this is rejected
 # The physics rate the drive loop can run (25 us per step: 10 kHz is 4x slower than real time at most;
 # 1e12 Hz hung the process); the other bounds keep the models and timers finite.
 SIM_RANGES: dict[str, Range] = {
@@ -65,14 +74,45 @@ SIM_RANGES: dict[str, Range] = {
     'pid_kp': Range(0.0, 1000.0, 'duty per rad/s'),
     'pid_ki': Range(0.0, 1000.0, 'duty per rad'),
     'pid_kd': Range(0.0, 1000.0, 'duty s per rad'),
+    # calibration: payload, whole mass properties, losses, motor constants, slope
+    'payload_mass': Range(0.0, 500.0, 'kg'),
+    'payload_x': Range(-5.0, 5.0, 'm'),
+    'payload_y': Range(-5.0, 5.0, 'm'),
+    'payload_yaw_inertia': Range(0.0, 500.0, 'kg m^2'),
+    'mass': Range(0.1, 2000.0, 'kg'),
+    'com_x': Range(-5.0, 5.0, 'm'),
+    'com_y': Range(-5.0, 5.0, 'm'),
+    'yaw_inertia': Range(0.0, 1000.0, 'kg m^2'),
+    'wheel_inertia': Range(0.0, 1.0, 'kg m^2'),
+    'viscous_friction': Range(0.0, 100.0, 'N m s/rad', per_element=True),
+    'dry_friction': Range(0.0, 100.0, 'N m', per_element=True),
+    'motor_stall_torque': Range(0.01, 1000.0, 'N m'),
+    'motor_damping': Range(1e-4, 1000.0, 'N m s/rad'),
+    'slope_angle': Range(0.0, 30.0, 'deg'),
+    'slope_direction': Range(-1e3, 1e3, 'rad'),
+    'max_command_duty': Range(0.0, 1.0, '(duty fraction)'),
 }
 
 
-def _sim_spec(name: str, default: object, text: str, read_only: bool = False) -> ParameterSpec:
-    return ParameterSpec(name, default, text, SIM_RANGES.get(name), read_only)
+def _sim_spec(name: str, default: object, text: str, read_only: bool = False,
+              check: ValueCheck | None = None) -> ParameterSpec:
+    return ParameterSpec(name, default, text, SIM_RANGES.get(name), read_only, check)
+
+
+def _one_or_four(name: str, value: object) -> None:
+    if len(value) not in (1, 4):
+        raise ValueError(f'{name} must hold 1 value or 4 (FL FR RL RR), got {len(value)}')
+
+
+def _losses(values: list[float]) -> float | list[float]:
+    """One value for all four wheels, or one per wheel."""
+    return values[0] if len(values) == 1 else list(values)
 
 
 _VENDOR = PidGains.from_vendor()
+_RATED = MotorParams()
+# The Table 4.2 vehicle of the default m0, m1 and geometry: the mass properties' defaults.
+_TABLE = VehicleParams().mass_properties
 # Every parameter of sim_node: declared, checked at start and on update, and the README's table.
 SIM_PARAMETERS: list[ParameterSpec] = [
     ParameterSpec('model', 'suggested', f'dynamics model: {", ".join(sorted(MODELS))}', read_only=True),
@@ -95,6 +135,7 @@ SIM_PARAMETERS: list[ParameterSpec] = [
     _sim_spec('max_command_speed', MAX_COMMAND_SPEED, 'wheel_commands beyond this (rad/s) are rejected; '
               'within it the PIDs clamp to the motor\'s 120 rpm'),
     _sim_spec('max_command_effort', 5.0, 'wheel_efforts beyond this (N m) are rejected'),
+    _sim_spec('max_command_duty', 1.0, 'wheel_duty beyond this (duty fraction) is rejected'),
     _sim_spec('pid_kp', _VENDOR.kp, 'speed PID kp (duty per rad/s); vendor Kc 0.31'),
     _sim_spec('pid_ki', _VENDOR.ki, 'speed PID ki (duty per rad); vendor TauI 0.01 s'),
     _sim_spec('pid_kd', _VENDOR.kd, 'speed PID kd (duty s per rad); vendor TauD 0'),
@@ -107,6 +148,31 @@ SIM_PARAMETERS: list[ParameterSpec] = [
     ParameterSpec('publish_clock', True, 'publish the simulated time on /clock (off for all but one of '
                   'several simulated vehicles)', read_only=True),
     ParameterSpec('path_length', 2000, 'poses kept in the path (0: no path)', check=non_negative),
+    # calibration: payload (run time), whole mass properties, losses, motor constants, slope
+    _sim_spec('payload_mass', 0.0, 'payload (rider) mass (kg), changeable at run time'),
+    _sim_spec('payload_x', 0.0, "payload's centre x in base_link (m), changeable at run time"),
+    _sim_spec('payload_y', 0.0, "payload's centre y in base_link (m), changeable at run time"),
+    _sim_spec('payload_yaw_inertia', 0.0,
+              "payload's yaw inertia about its own centre (kg m^2), changeable at run time"),
+    _sim_spec('mass', _TABLE.mass, 'whole vehicle mass without payload (kg); left at this default: '
+              'm0 + 4 m1', read_only=True),
+    _sim_spec('com_x', _TABLE.com_x, 'centre of mass x in base_link without payload (m)', read_only=True),
+    _sim_spec('com_y', _TABLE.com_y, 'centre of mass y in base_link without payload (m)', read_only=True),
+    _sim_spec('yaw_inertia', _TABLE.yaw_inertia, 'yaw inertia about the centre of mass without payload '
+              '(kg m^2); left at this default: from m0, m1 and the geometry', read_only=True),
+    _sim_spec('wheel_inertia', _TABLE.wheel_inertia, 'J1: one wheel about its axle (kg m^2); left at '
+              'this default: from m1 and wheel_radius', read_only=True),
+    _sim_spec('viscous_friction', [0.0], 'bearing viscous friction D (N m s/rad): 1 value or 4 '
+              '(FL FR RL RR)', read_only=True, check=_one_or_four),
+    _sim_spec('dry_friction', [0.0], 'bearing dry friction fc (N m): 1 value or 4 (FL FR RL RR)',
+              read_only=True, check=_one_or_four),
+    _sim_spec('motor_stall_torque', _RATED.stall_torque,
+              'G_u: wheel moment at full duty and standstill (N m), before the current limit',
+              read_only=True),
+    _sim_spec('motor_damping', _RATED.damping, 'G_e: back-EMF damping at the wheel (N m s/rad)',
+              read_only=True),
+    _sim_spec('slope_angle', 0.0, 'ground inclination (deg)', read_only=True),
+    _sim_spec('slope_direction', 0.0, 'direction in odom in which the ground rises (rad)', read_only=True),
 ]
 RUNTIME_PARAMETERS = [spec.name for spec in SIM_PARAMETERS if not spec.read_only]
 
@@ -117,6 +183,8 @@ class Counters:
     rejected_wheel_commands: int = 0
     wheel_efforts: int = 0
     rejected_wheel_efforts: int = 0
+    wheel_duty: int = 0
+    rejected_wheel_duty: int = 0
     timeouts: int = 0
 
 
@@ -127,18 +195,25 @@ class SimNode(IntAsFloatNode):
         super().__init__('sim_node', **kwargs)
         values = declare_parameters(self, SIM_PARAMETERS, self._apply_updates)
         get = values.__getitem__
+        losses = {name: _losses(get(name)) for name in ('viscous_friction', 'dry_friction')}
         self.vehicle = VehicleParams(
             m0=get('m0'), m1=get('m1'), rho_front=get('rho_front'), rho_rear=get('rho_rear'),
             half_track=get('half_track'), wheel_radius=get('wheel_radius'),
-            roller_angles=tuple(get('roller_angles')))
+            roller_angles=tuple(get('roller_angles')), **losses)
         physics_rate, control_rate = get('physics_rate'), get('control_rate')
         if control_rate > physics_rate:
             raise ValueError('control_rate must not exceed physics_rate')
+        motor = MotorParams(max_torque=get('max_wheel_torque')).with_wheel_constants(
+            get('motor_stall_torque'), get('motor_damping'))
         self.drive = DrivenVehicle(
-            self.vehicle, MotorParams(max_torque=get('max_wheel_torque')), model=get('model'),
+            self.vehicle, motor, model=get('model'),
             physics_dt=1.0 / physics_rate, control_period=1.0 / control_rate,
             gains=PidGains(get('pid_kp'), get('pid_ki'), get('pid_kd')),
-            initial_state=VehicleState(x=get('initial_x'), y=get('initial_y'), psi=get('initial_yaw')))
+            initial_state=VehicleState(x=get('initial_x'), y=get('initial_y'), psi=get('initial_yaw')),
+            slope=Slope.degrees(get('slope_angle'), get('slope_direction')))
+        self._unloaded = self._mass_properties(get)
+        self.drive.simulator.set_mass_properties(
+            self._loaded({name: get(name) for name in PAYLOAD_PARAMETERS}))
         self.joint_names = list(get('wheel_joint_names'))
         counts = int(get('encoder_counts_per_rev'))
         self._encoder_step = 2.0 * math.pi / counts if counts > 0 else 0.0
@@ -153,6 +228,7 @@ class SimNode(IntAsFloatNode):
         self.pacer = Pacer(self._cached['publish_rate'], self._cached['real_time_factor'], self._wall_start)
         self._publishes = 0
         self._path = Path()
+        self._timed: deque[tuple[float, np.ndarray]] = deque()  # (sim time, duty) still to apply
 
         self.odom = OdometryPublisher(self)
         self.truth_pub = self.create_publisher(Odometry, 'ground_truth', 10)
@@ -165,6 +241,7 @@ class SimNode(IntAsFloatNode):
         self.diagnostics = DiagnosticsPublisher(self, 'simulated vehicle', 'mecanum_dynamics_sim')
         self.create_subscription(JointState, 'wheel_commands', self._on_wheel_commands, 10)
         self.create_subscription(JointState, 'wheel_efforts', self._on_wheel_efforts, 10)
+        self.create_subscription(JointState, 'wheel_duty', self._on_wheel_duty, 10)
         self._timer = self.create_timer(self.pacer.timer_period, self._on_tick)
         self.create_timer(1.0, self._publish_diagnostics)
         self._publish_outputs()
@@ -174,15 +251,34 @@ class SimNode(IntAsFloatNode):
 
     # --- parameters -------------------------------------------------------------------------
     def _apply_updates(self, updates: Mapping[str, object]) -> None:
-        """A valid update takes effect at once: new PID gains, a new tick period."""
+        """A valid update takes effect at once: new PID gains, a new payload, a new tick period."""
         cached = {**self._cached, **{k: v for k, v in updates.items() if k in self._cached}}
+        payload = {name: cached[name] for name in PAYLOAD_PARAMETERS}
+        loaded = self._loaded(payload)  # ValueError on an invalid payload, before any change
         if any(name in updates for name in ('pid_kp', 'pid_ki', 'pid_kd')):  # refused before any change
             self.drive.pid.set_gains(PidGains(*(cached[n] for n in ('pid_kp', 'pid_ki', 'pid_kd'))))
+        if payload != {name: self._cached[name] for name in PAYLOAD_PARAMETERS}:
+            self.drive.simulator.set_mass_properties(loaded)  # pose, twist, wheel angles unchanged
+            self.get_logger().info(f'payload now {payload}: mass {loaded.mass:g} kg')
         self._cached = cached
         if 'publish_rate' in updates or 'real_time_factor' in updates:
             self.pacer.retune(self._cached['publish_rate'], self._cached['real_time_factor'])
             self._timer.cancel()
             self._timer = self.create_timer(self.pacer.timer_period, self._on_tick)
+
+    def _mass_properties(self, get: Callable[[str], object]) -> MassProperties:
+        """The vehicle without payload: each mass parameter given, or (left at its default) the
+        Table 4.2 vehicle's of the m0, m1 and geometry given."""
+        table = self.vehicle.mass_properties
+        return MassProperties(**{
+            name: get(name) if get(name) != getattr(_TABLE, name) else getattr(table, name)
+            for name in MASS_PARAMETERS})
+
+    def _loaded(self, payload: Mapping[str, float]) -> MassProperties:
+        """The whole vehicle with this payload (ValueError on an invalid one)."""
+        body = Body(payload['payload_mass'], payload['payload_x'], payload['payload_y'],
+                    payload['payload_yaw_inertia'])
+        return self._unloaded.with_payload(body)
 
     # --- commands ---------------------------------------------------------------------------
     def _reject(self, kind: str, reason: str) -> None:
@@ -193,10 +289,40 @@ class SimNode(IntAsFloatNode):
             throttle_duration_sec=THROTTLE_S)
 
     def _on_wheel_commands(self, msg: JointState) -> None:
-        self._take(msg, 'wheel_commands', 'velocity', 'max_command_speed', self.drive.set_speed_targets)
+        self._take(msg, 'wheel_commands', 'velocity', 'max_command_speed',
+                   self._now_only(self.drive.set_speed_targets))
 
     def _on_wheel_efforts(self, msg: JointState) -> None:
-        self._take(msg, 'wheel_efforts', 'effort', 'max_command_effort', self.drive.set_torques)
+        self._take(msg, 'wheel_efforts', 'effort', 'max_command_effort',
+                   self._now_only(self.drive.set_torques))
+
+    def _on_wheel_duty(self, msg: JointState) -> None:
+        """Applied now, or at its stamp when that lies ahead in simulated time (an excitation run
+        whose record says when each duty acted, however the simulation is paced)."""
+        at = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        now = self.drive.state.t
+        if at > now + MAX_LEAD_S or (self._timed and at < self._timed[-1][0]):
+            self.counters.wheel_duty += 1
+            self._reject('wheel_duty', f'stamp {at:.3f} s: more than {MAX_LEAD_S:g} s ahead of the '
+                                       f'simulated {now:.3f} s, or before a duty already queued')
+            return
+        if at <= now:
+            apply = self._now_only(self.drive.set_duty)
+        else:
+            def apply(values: np.ndarray) -> None:
+                self._timed.append((at, values))
+        self._take(msg, 'wheel_duty', 'effort', 'max_command_duty', apply)
+
+    def _now_only(self, apply: Callable[[np.ndarray], None]) -> Callable[[np.ndarray], None]:
+        """``apply`` after dropping the duties queued for later: the newest command rules."""
+        def now(values: np.ndarray) -> None:
+            self._timed.clear()
+            apply(values)
+        return now
+
+    def _apply_due_duty(self) -> None:
+        while self._timed and self._timed[0][0] <= self.drive.state.t + 1e-9:
+            self.drive.set_duty(self._timed.popleft()[1])
 
     def _take(self, msg: JointState, kind: str, field: str, limit: str,
               apply: Callable[[np.ndarray], None]) -> None:
@@ -220,6 +346,7 @@ class SimNode(IntAsFloatNode):
         if age > self._cached['cmd_timeout']:
             self._timed_out = True
             self.counters.timeouts += 1
+            self._timed.clear()
             self.drive.stop()
             self.get_logger().info(f'no wheel command for {age:.2f} s: speed targets zero')
 
@@ -231,8 +358,19 @@ class SimNode(IntAsFloatNode):
         if self.pacer.start_tick(now):
             self._check_timeout(now)
         while self.pacer.chunk_due(time.monotonic()):
-            self.drive.advance(self.pacer.period)
+            self._advance(self.pacer.period)
             self._publish_outputs()
+
+    def _advance(self, period: float) -> None:
+        """One publish period; timed duties take effect on their physics step."""
+        if not self._timed:
+            self.drive.advance(period)
+            return
+        end = self.drive.state.t + period
+        while self._timed and self._timed[0][0] < end - 1e-9:
+            self.drive.advance(max(0.0, self._timed[0][0] - self.drive.state.t))
+            self._apply_due_duty()
+        self.drive.advance(max(0.0, end - self.drive.state.t))
 
     def _encoder(self, angles: np.ndarray) -> np.ndarray:
         if self._encoder_step == 0.0:
@@ -301,13 +439,15 @@ class SimNode(IntAsFloatNode):
         c = self.counters
         state = self.drive.state
         wall = time.monotonic() - self._wall_start
-        rejected = c.rejected_wheel_commands + c.rejected_wheel_efforts
+        rejected = c.rejected_wheel_commands + c.rejected_wheel_efforts + c.rejected_wheel_duty
         self.diagnostics.publish(
             WARN if rejected else OK,
             'timed out, wheels stopped' if self._timed_out else f'{self.drive.mode} mode', {
                 'wheel_commands': c.wheel_commands, 'rejected_wheel_commands': c.rejected_wheel_commands,
                 'wheel_efforts': c.wheel_efforts, 'rejected_wheel_efforts': c.rejected_wheel_efforts,
+                'wheel_duty': c.wheel_duty, 'rejected_wheel_duty': c.rejected_wheel_duty,
                 'timeouts': c.timeouts, 'odometry_rejected_samples': self.odometry.rejected,
+                'mass': f'{self.drive.simulator.mass_properties.mass:g}',
                 'sim_time': f'{state.t:.3f}',
                 'real_time_factor_achieved': f'{state.t / wall:.3f}' if wall > 0 else 'n/a',
                 'mode': self.drive.mode})

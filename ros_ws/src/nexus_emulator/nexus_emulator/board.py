@@ -106,6 +106,7 @@ class Board:
         self.battery_mv = int(battery_mv)
         self.stats = BoardStats()
         self.executed: deque[tuple[int, tuple[float, ...], float]] = deque(maxlen=20000)  # seq, speeds, t
+        self.executed_pwm: deque[tuple[int, tuple[float, ...], float]] = deque(maxlen=20000)  # seq, duty, t
         self._decoder = FrameDecoder()
         self._discarded_seen = 0
         self._boot(0.0)
@@ -317,6 +318,7 @@ class Board:
                 return [self._nak(seq, NakError.VALUE_OUT_OF_RANGE)]
             if self.estop:
                 return [self._nak(seq, NakError.ESTOP_ACTIVE)]
+            self.executed_pwm.append((seq, tuple(float(v) for v in duty), self._now))
             self._motion_command('pwm')
             self._defer(lambda: self._drive(duty))
             return [self._ack(seq)]
@@ -334,15 +336,19 @@ class Board:
             self.next_feedback = self._now + self.stream_period if period else math.inf
             return [self._ack(seq)]
         if isinstance(message, Estop):
-            self.estop = True
-            self.mode = 'stopped'
-            self._defer(self._motors_off)
+            self.press_estop()
             return [self._ack(seq)]
         if isinstance(message, Clear):
             self.estop = False  # the motors stay stopped until the next motion command
             self.runaway[:] = False
             return [self._ack(seq)]
         return [self._nak(seq, NakError.UNKNOWN_TYPE)]
+
+    def press_estop(self) -> None:
+        """ESTOP (the host's frame or the button): motors off, motion refused until CLEAR."""
+        self.estop = True
+        self.mode = 'stopped'
+        self._defer(self._motors_off)
 
     def _motion_command(self, mode: str) -> None:
         """A valid motion command: feeds the watchdog, clears WATCHDOG (and PWM_MODE by mode)."""

@@ -1,8 +1,8 @@
 """The emulator's control socket: one text command per UNIX-socket connection, one JSON line back.
 
 Commands: ``drop P``, ``corrupt P``, ``direction tx|rx|both``, ``delay MS``, ``silent on|off``,
-``reboot``, ``version N``, ``stats``, ``executed``, ``state`` (README.md). The client is
-``nexus_driver.emulator_harness.control_request``.
+``reboot``, ``version N``, ``stats``, ``executed``, ``executed_pwm``, ``estop``, ``state``
+(README.md). The client is ``nexus_driver.emulator_harness.control_request``.
 """
 
 from __future__ import annotations
@@ -72,6 +72,10 @@ def run_command(emulator: Any, request: str) -> dict[str, Any]:
         return {'ok': True, **asdict(board.stats), 'stalls': emulator.stalls}
     elif name == 'executed':
         return {'ok': True, 'executed': [[s, list(v), t] for s, v, t in board.executed]}
+    elif name == 'executed_pwm':
+        return {'ok': True, 'executed': [[s, list(v), t] for s, v, t in board.executed_pwm]}
+    elif name == 'estop':  # the board's e-stop button: as the host's ESTOP
+        board.press_estop()
     elif name == 'state':
         emulator.send(board.advance(emulator.board_time()))
         return {'ok': True, **board.snapshot()}
