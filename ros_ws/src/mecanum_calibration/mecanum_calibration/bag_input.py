@@ -3,10 +3,10 @@
 Topics (leading slash optional): ``joint_states`` sensor_msgs/JointState, wheel angles (rad) in
 ``position`` by joint name; the input, ``wheel_duty`` (duty fraction in [-1, 1] in ``effort``) or
 ``wheel_efforts`` (wheel moments, N m, in ``effort``); optional ground truth ``ground_truth`` or
-``mocap/vehicle/odom`` nav_msgs/Odometry. Times are the header stamps (the bag's receive time where
-a stamp is zero). A message that is unusable (a joint missing, NaN or inf, a duty outside [-1, 1],
-a stamp not after the previous one) is left out and counted per topic and reason: the run is
-judged on what is left, and the count is printed.
+``mocap/vehicle/odom`` nav_msgs/Odometry. Times are the header stamps (the bag's receive times on a
+topic whose stamps are all zero). A message that is unusable (a joint missing, NaN or inf, a duty
+outside [-1, 1], a stamp not after the previous one) is left out and counted per topic and reason:
+the run is judged on what is left, and the count is printed.
 """
 
 from __future__ import annotations
@@ -48,10 +48,9 @@ def _normal(topic: str) -> str:
     return topic.lstrip('/')
 
 
-def _stamp(message: object, bag_ns: int) -> int:
+def _header_ns(message: object) -> int:
     stamp = message.header.stamp
-    ns = int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-    return ns if ns > 0 else bag_ns
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 def _wheel_values(message: object, field_name: str) -> NDArray[np.float64] | str:
@@ -128,14 +127,19 @@ def read_recording(path: Path | str, wanted_input: str = 'auto') -> Recording:
     rejected: Counter = Counter()
     series = {name: _Series(name, rejected) for name in expected}
     classes = {'sensor_msgs/msg/JointState': JointState, 'nav_msgs/msg/Odometry': Odometry}
+    received = []
     for message in read_bag(path, [topics[n][0] for n in expected]):
         name = _normal(message.topic)
         try:
-            msg = deserialize_message(message.data, classes[message.msgtype])
+            received.append((name, deserialize_message(message.data, classes[message.msgtype]),
+                             message.stamp_ns))
         except Exception:  # a corrupt record: count it, keep the rest
             rejected[(name, 'not deserializable')] += 1
-            continue
-        stamp = _stamp(msg, message.stamp_ns)
+    # A topic whose stamps are all zero is unstamped: its receive times stand in. On a stamped one a
+    # zero is a time (sim_node's clock starts at 0), or its first sample and all after it were lost.
+    stamped = {name for name, msg, _ in received if _header_ns(msg) > 0}
+    for name, msg, bag_ns in received:
+        stamp = _header_ns(msg) if name in stamped else bag_ns
         if name == 'joint_states':
             series[name].add(stamp, _wheel_values(msg, 'position'))
         elif name == truth_topic:

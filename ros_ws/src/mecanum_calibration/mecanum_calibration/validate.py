@@ -40,7 +40,7 @@ class ModelParams:
     def defaults(cls, geometry: MecanumGeometry, max_torque: float | None = None) -> ModelParams:
         """sim_node's defaults (Table 4.2, the rated motor, no bearing losses): the uncalibrated model."""
         vehicle, motor = VehicleParams(geometry=geometry), MotorParams()
-        return cls(vehicle.mass_properties, np.full(4, vehicle.viscous_friction),
+        return cls(vehicle.mass_properties, np.array(vehicle.viscous_friction),
                    np.array(vehicle.dry_friction), motor.stall_torque, motor.damping,
                    motor.max_torque if max_torque is None else max_torque)
 

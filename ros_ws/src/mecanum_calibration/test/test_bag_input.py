@@ -60,3 +60,20 @@ def test_bad_messages_are_counted_and_never_used(bad):
     np.testing.assert_allclose(recording.angles[:, 0], 0.01 * np.arange(50))
     assert np.all(np.abs(recording.commands) <= 1.0) and recording.commands.shape == (50, 4)
     assert math.isclose(recording.t[-1], 0.49, abs_tol=1e-6)  # header stamps as float seconds
+
+
+def test_a_run_stamped_from_a_clock_that_starts_at_zero_keeps_its_first_sample_and_all_after():
+    """sim_node's first joint_states is stamped 0 (its clock starts there): that zero is a time,
+    not 'unstamped' (taking the receive time for it rejected every later sample as earlier)."""
+    messages = []
+    for k in range(50):
+        for topic, field, values in (('/joint_states', 'position', [0.01 * k] * 4),
+                                     ('/wheel_duty', 'effort', [0.2] * 4)):
+            msg = joint_message(k * 0.01, field, values, JOINTS)
+            messages.append(BagMessage(topic, 'sensor_msgs/msg/JointState', START_NS + k * 10_000_000,
+                                       serialize_message(msg)))
+    with tempfile.TemporaryDirectory() as folder:
+        recording = read_recording(write_bag(Path(folder) / 'bag', messages))
+    assert not recording.rejected
+    assert len(recording.t) == 50
+    np.testing.assert_allclose(recording.t, 0.01 * np.arange(50), atol=1e-9)

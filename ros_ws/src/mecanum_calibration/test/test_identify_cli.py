@@ -50,7 +50,8 @@ def test_the_hidden_parameters_are_recovered_within_the_stated_tolerances(identi
     assert p['motor_stall_torque'] == pytest.approx(HIDDEN_MOTOR.stall_torque, rel=0.05)
     # a duty run determines G_e + D_i per wheel
     total = np.array(p['viscous_friction']) + p['motor_damping']
-    np.testing.assert_allclose(total, HIDDEN_MOTOR.damping + HIDDEN_VEHICLE.viscous_friction, rtol=0.05)
+    wanted = HIDDEN_MOTOR.damping + np.asarray(HIDDEN_VEHICLE.viscous_friction)
+    np.testing.assert_allclose(total, wanted, rtol=0.05)
     np.testing.assert_allclose(p['dry_friction'], HIDDEN_VEHICLE.dry_friction, rtol=0.15)
     assert len(p['viscous_friction']) == len(p['dry_friction']) == 4
     header = out.read_text().split('sim_node:')[0]

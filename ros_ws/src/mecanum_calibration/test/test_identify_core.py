@@ -40,7 +40,8 @@ def test_samples_at_the_current_limit_are_left_out_and_counted(saturating):
     assert abs(params['com_x'] - truth.com_x) < 0.01 and abs(params['com_y'] - truth.com_y) < 0.01
     assert params['motor_stall_torque'] == pytest.approx(HIDDEN_MOTOR.stall_torque, rel=0.05)
     total = np.array(params['viscous_friction']) + params['motor_damping']
-    np.testing.assert_allclose(total, HIDDEN_MOTOR.damping + HIDDEN_VEHICLE.viscous_friction, rtol=0.05)
+    wanted = HIDDEN_MOTOR.damping + np.asarray(HIDDEN_VEHICLE.viscous_friction)
+    np.testing.assert_allclose(total, wanted, rtol=0.05)
 
 
 def test_fitting_through_the_limit_would_bias_the_motor_gain(saturating):
