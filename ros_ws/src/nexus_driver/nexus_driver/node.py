@@ -1,5 +1,8 @@
 """driver_node: wheel_commands -> Nexus board over the serial link; encoders -> joint_states, odom.
 
+wheel_duty (JointState effort = duty fraction, by joint name) -> SET_PWM, open loop (calibration
+runs), under the same rules as wheel_commands: a bad message or a timeout sends zero.
+
 Thin ROS glue: parameters and messages. The link logic (handshake, version check, sequence
 numbers, command rate, stale/NaN commands, counters, reconnect backoff) is ``link.Link``; the
 port itself is served by one I/O thread so reads are answered without waiting for the executor.
@@ -39,9 +42,10 @@ from mecanum_ros_common.start import (
 )
 
 from .link import EventThrottle, Link, LinkConfig, LinkState, WheelFeedback, runaway_names
-from .protocol import MAX_WHEEL_SPEED, MIN_STREAM_PERIOD_MS, StatusFlag
+from .protocol import MAX_DUTY, MAX_WHEEL_SPEED, MIN_STREAM_PERIOD_MS, StatusFlag
 
 THROTTLE_S = 5.0
+DEFAULT_MAX_DUTY = 0.6  # open-loop duty: a bound below full voltage for calibration runs
 STANDARD_BAUD_RATES = tuple(serial.Serial.BAUDRATES)  # what termios sets on every Linux port
 
 
@@ -75,6 +79,9 @@ DRIVER_PARAMETERS: list[ParameterSpec] = [
     ParameterSpec('encoder_signs', [1, 1, 1, 1], '+1/-1 per wheel FL FR RL RR: board count direction of a '
                   'forward wheel', check=signs(4)),
     *ODOMETRY_PARAMETERS,
+    # calibration: the open-loop duty input (wheel_duty -> SET_PWM)
+    ParameterSpec('max_duty', DEFAULT_MAX_DUTY, 'wheel_duty beyond this duty fraction is rejected '
+                  '(zero sent)', Range(0.0, MAX_DUTY, '(duty fraction)')),
 ]
 
 
@@ -106,7 +113,8 @@ class DriverNode(IntAsFloatNode):
         values = declare_parameters(self, DRIVER_PARAMETERS, self._apply_updates)
         self._lock = threading.Lock()
         self._cached: dict = {}
-        for name in ('max_wheel_speed', 'max_command_speed', 'cmd_timeout', 'wheel_signs', 'encoder_signs',
+        for name in ('max_wheel_speed', 'max_command_speed', 'max_duty', 'cmd_timeout', 'wheel_signs',
+                     'encoder_signs',
                      'wheel_joint_names', 'odom_frame_id', 'base_frame_id', 'publish_tf',
                      'pose_covariance_diagonal', 'twist_covariance_diagonal'):
             self._cached[name] = values[name]
@@ -122,6 +130,7 @@ class DriverNode(IntAsFloatNode):
         self.odom = OdometryPublisher(self)
         self.diagnostics = DiagnosticsPublisher(self, 'serial link', f'nexus_10011@{values["port"]}')
         self.create_subscription(JointState, 'wheel_commands', self._on_wheel_commands, 10)
+        self.create_subscription(JointState, 'wheel_duty', self._on_wheel_duty, 10)
         self.create_timer(1.0, self._publish_diagnostics)
 
         self.port_path = self.get_parameter('port').value
@@ -160,12 +169,21 @@ class DriverNode(IntAsFloatNode):
         with self._lock:
             self.link.set_command(board, time.monotonic())
 
-    def _reject(self, reason: str) -> None:
+    def _on_wheel_duty(self, msg: JointState) -> None:
+        duty = pick_joints(msg, 'effort', self._cached['wheel_joint_names'], float(self._cached['max_duty']))
+        if isinstance(duty, str):
+            self._reject(duty, 'wheel_duty')
+            return
+        board = duty * np.asarray(self._cached['wheel_signs'], dtype=float)
+        with self._lock:
+            self.link.set_command(board, time.monotonic(), kind='duty')
+
+    def _reject(self, reason: str, topic: str = 'wheel_commands') -> None:
         """A bad wheel command: the wheels get zero (never the previous command), counted, logged."""
         with self._lock:
             self.link.reject_command(time.monotonic())
         self.rejected_messages += 1
-        self.get_logger().warning(f'wheel_commands rejected ({reason}): sending zero '
+        self.get_logger().warning(f'{topic} rejected ({reason}): sending zero '
                                   f'[{self.rejected_messages} rejected so far]',
                                   throttle_duration_sec=THROTTLE_S)
 
