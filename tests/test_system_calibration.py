@@ -65,7 +65,7 @@ def test_identification_from_an_excitation_run_recovers_the_hidden_vehicle(proce
     excite(processes, 'hidden', other_bag, seed=11, band=(0.05, 0.8), duration=30)
     output = tmp_path / 'calibrated.yaml'
     identify = processes.start('mecanum_identify', str(fit_bag), '-o', str(output), '--mass', f'{TRUE.mass}',
-                               '--validate', str(other_bag), '--max-relative-error', '0.5')
+                               '--validate', str(other_bag), '--tolerance-factor', '25')
     assert identify.wait(timeout=600) in (0, 3)
     report = processes.started[-1][1].read_text()
     found = yaml.safe_load(output.read_text())['sim_node']['ros__parameters']

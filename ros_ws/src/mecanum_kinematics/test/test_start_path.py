@@ -113,14 +113,14 @@ def test_an_integer_for_a_float_parameter_means_that_float(processes, tmp_path, 
 
 @pytest.mark.parametrize('executable', sorted(NODES))
 def test_each_start_parameter_no_node_declares_is_named(processes, tmp_path, executable):
-    """A typo (wheel_radus) and a parameter of no node (payload_mass): one warning each, by name,
+    """A typo (wheel_radus) and a parameter of no node (rider_weight): one warning each, by name,
     from the -p line and from a params file; a stack's parameters of its other node are not named."""
     extra = NODES[executable][1]
-    params = yaml_file(tmp_path, '    payload_mass: 80.0\n')
+    params = yaml_file(tmp_path, '    rider_weight: 80.0\n')
     process, log = start_log(processes, executable, '-p', 'wheel_radus:=0.07', '-p', 'cmd_timeout:=0.5',
                              '-p', 'm0:=20.0', '--params-file', params, *extra)
     text = wait_for_log(log, "'wheel_radus'")
-    text = wait_for_log(log, "'payload_mass'")
+    text = wait_for_log(log, "'rider_weight'")
     assert process.poll() is None
     assert "did you mean 'wheel_radius'" in text or executable == 'mocap_node'
     assert ("'cmd_timeout'" in text) == (executable == 'mocap_node')
