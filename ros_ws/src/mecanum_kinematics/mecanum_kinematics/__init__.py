@@ -14,7 +14,6 @@ from .limits import (
     check_ranges,
     limit_body_acceleration,
     limit_wheel_speeds,
-    wheel_command,
 )
 from .odometry import OdometryState, WheelOdometry, se2_exp
 
@@ -33,5 +32,4 @@ __all__ = [
     'limit_body_acceleration',
     'limit_wheel_speeds',
     'se2_exp',
-    'wheel_command',
 ]

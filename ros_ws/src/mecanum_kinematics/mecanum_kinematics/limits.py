@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from mecanum_ros_common.ranges import Range
 
-from .geometry import GEOMETRY_RANGES, MecanumGeometry
+from .geometry import GEOMETRY_RANGES
 
 
 def limit_wheel_speeds(speeds: ArrayLike, max_speed: float) -> NDArray[np.float64]:
@@ -86,13 +86,3 @@ def check_ranges(updates: Mapping[str, object], ranges: Mapping[str, Range] = PA
     for name, value in updates.items():
         if name in ranges:
             ranges[name].check(name, value)
-
-
-def wheel_command(geometry: MecanumGeometry, target: ArrayLike, current: ArrayLike, dt: float,
-                  max_linear_accel: float, max_angular_accel: float, max_wheel_speed: float,
-                  ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The wheel speeds (rad/s) of one command step and the body twist they give: ``current`` ramps
-    towards ``target`` within the acceleration limits, then all wheels scale under the speed limit."""
-    twist = limit_body_acceleration(target, current, dt, max_linear_accel, max_angular_accel)
-    wheels = limit_wheel_speeds(geometry.inverse(*twist), max_wheel_speed)
-    return wheels, geometry.forward(wheels)

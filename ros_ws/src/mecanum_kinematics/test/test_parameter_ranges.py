@@ -13,8 +13,8 @@ from mecanum_kinematics import (
     MecanumGeometry,
     UncontrollableGeometryError,
     check_ranges,
-    wheel_command,
 )
+from mecanum_kinematics.command import CommandCore, CommandLimits, StopLimits
 
 
 def accepted(name):
@@ -44,14 +44,25 @@ def test_no_accepted_parameter_value_makes_a_non_finite_or_over_limit_wheel_comm
                                    limits['rho_rear'], tuple(limits['roller_angles']))
     except UncontrollableGeometryError:
         assume(False)  # refused by the node too (rho_front = rho_rear = 0: wheels on one line)
-    current = np.zeros(3)
-    period = 1.0 / limits['publish_rate']
-    for _ in range(5):  # a few steps, each from the twist the previous one gave
-        dt = data.draw(st.floats(0.0, 2.0 * period))  # the node caps a step at two periods
-        wheels, current = wheel_command(geometry, command(limits, data.draw), current, dt,
-                                        limits['max_linear_accel'], limits['max_angular_accel'],
-                                        limits['max_wheel_speed'])
-        assert np.all(np.isfinite(wheels)) and np.all(np.isfinite(current))
+    stop = StopLimits(*(limits[n] for n in ('stop_decel', 'stop_angular_decel', 'stop_jerk',
+                                             'stop_angular_jerk')))
+    e_stop = StopLimits(*(limits[n] for n in ('e_stop_decel', 'e_stop_angular_decel', 'e_stop_jerk',
+                                               'e_stop_angular_jerk')))
+    core = CommandCore(geometry, CommandLimits(
+        max_command_linear=limits['max_command_linear'], max_command_angular=limits['max_command_angular'],
+        cmd_timeout=limits['cmd_timeout'], max_linear_accel=limits['max_linear_accel'],
+        max_angular_accel=limits['max_angular_accel'], max_wheel_speed=limits['max_wheel_speed'],
+        stop=stop, e_stop=e_stop))
+    period, now = 1.0 / limits['publish_rate'], 0.0
+    for k in range(8):  # a few commands, each step from the twist the previous one gave, then a stop
+        now += data.draw(st.floats(0.0, 2.0 * period))  # the core caps a step at two periods
+        if k < 5:
+            vx, vy, wz = command(limits, data.draw)
+            assert core.command((vx, vy, 0.0, 0.0, 0.0, wz), now) is None
+        else:
+            core.command((0.0,) * 6, now)
+        wheels = np.array(core.step(now, period))
+        assert np.all(np.isfinite(wheels)) and np.all(np.isfinite(core.current))
         assert np.max(np.abs(wheels)) <= limits['max_wheel_speed'] * (1.0 + 1e-12)
 
 
