@@ -45,27 +45,27 @@ from mecanum_ros_common.start import (
 from .control import PidGains
 from .drive import DrivenVehicle
 from .models import MODELS
-from .motor import MotorParams
 from .pacing import Pacer
-from .params import Body, MassProperties, Slope, VehicleParams
+from .params import MassProperties
 from .state import VehicleState
+from .vehicle_config import (
+    PAYLOAD_PARAMETERS,
+    VEHICLE_DEFAULTS,
+    VEHICLE_RANGES,
+    payload_of,
+    vehicle_setup,
+)
 
 THROTTLE_S = 5.0
-# A rider sitting down or leaning at run time: new mass properties, the state stays as it is.
-PAYLOAD_PARAMETERS = ('payload_mass', 'payload_x', 'payload_y', 'payload_yaw_inertia')
-# The vehicle the identification (mecanum_identify) writes; each default is the Table 4.2 vehicle's.
-MASS_PARAMETERS = ('mass', 'com_x', 'com_y', 'yaw_inertia', 'wheel_inertia')
 MAX_LEAD_S = 1.0  # a wheel_duty stamped further ahead in simulated time than this is rejected
 # The physics rate the drive loop can run (25 us per step: 10 kHz is 4x slower than real time at most;
 # 1e12 Hz hung the process); the other bounds keep the models and timers finite.
 SIM_RANGES: dict[str, Range] = {
     **PARAMETER_RANGES,
+    **VEHICLE_RANGES,  # geometry, masses, payload, losses, motor, slope: shared with the emulator
     'physics_rate': Range(100.0, 10_000.0, 'Hz'),
     'control_rate': Range(1.0, 1000.0, 'Hz'),
     'real_time_factor': Range(0.0, 1000.0, '(0: as fast as possible)'),
-    'm0': Range(0.1, 1000.0, 'kg'),
-    'm1': Range(0.001, 100.0, 'kg'),
-    'max_wheel_torque': Range(0.001, 100.0, 'N m'),
     'initial_x': Range(-1e6, 1e6, 'm'),
     'initial_y': Range(-1e6, 1e6, 'm'),
     'initial_yaw': Range(-1e3, 1e3, 'rad'),
@@ -74,22 +74,6 @@ SIM_RANGES: dict[str, Range] = {
     'pid_kp': Range(0.0, 1000.0, 'duty per rad/s'),
     'pid_ki': Range(0.0, 1000.0, 'duty per rad'),
     'pid_kd': Range(0.0, 1000.0, 'duty s per rad'),
-    # calibration: payload, whole mass properties, losses, motor constants, slope
-    'payload_mass': Range(0.0, 500.0, 'kg'),
-    'payload_x': Range(-5.0, 5.0, 'm'),
-    'payload_y': Range(-5.0, 5.0, 'm'),
-    'payload_yaw_inertia': Range(0.0, 500.0, 'kg m^2'),
-    'mass': Range(0.1, 2000.0, 'kg'),
-    'com_x': Range(-5.0, 5.0, 'm'),
-    'com_y': Range(-5.0, 5.0, 'm'),
-    'yaw_inertia': Range(0.0, 1000.0, 'kg m^2'),
-    'wheel_inertia': Range(0.0, 1.0, 'kg m^2'),
-    'viscous_friction': Range(0.0, 100.0, 'N m s/rad', per_element=True),
-    'dry_friction': Range(0.0, 100.0, 'N m', per_element=True),
-    'motor_stall_torque': Range(0.01, 1000.0, 'N m'),
-    'motor_damping': Range(1e-4, 1000.0, 'N m s/rad'),
-    'slope_angle': Range(0.0, 30.0, 'deg'),
-    'slope_direction': Range(-1e3, 1e3, 'rad'),
     'max_command_duty': Range(0.0, 1.0, '(duty fraction)'),
 }
 
@@ -104,15 +88,8 @@ def _one_or_four(name: str, value: object) -> None:
         raise ValueError(f'{name} must hold 1 value or 4 (FL FR RL RR), got {len(value)}')
 
 
-def _losses(values: list[float]) -> float | list[float]:
-    """One value for all four wheels, or one per wheel."""
-    return values[0] if len(values) == 1 else list(values)
-
-
 _VENDOR = PidGains.from_vendor()
-_RATED = MotorParams()
-# The Table 4.2 vehicle of the default m0, m1 and geometry: the mass properties' defaults.
-_TABLE = VehicleParams().mass_properties
+_D = VEHICLE_DEFAULTS
 # Every parameter of sim_node: declared, checked at start and on update, and the README's table.
 SIM_PARAMETERS: list[ParameterSpec] = [
     ParameterSpec('model', 'suggested', f'dynamics model: {", ".join(sorted(MODELS))}', read_only=True),
@@ -122,10 +99,11 @@ SIM_PARAMETERS: list[ParameterSpec] = [
     _sim_spec('publish_rate', 50.0, 'odom/joint_states/ground_truth/clock rate (Hz of simulated time)'),
     _sim_spec('real_time_factor', 1.0, 'simulated s per wall s; 0: as fast as possible'),
     *MecanumGeometry.parameter_specs(),
-    _sim_spec('m0', 20.0, 'chassis mass (kg), Table 4.2; inertias from the thesis\'s formulas',
+    _sim_spec('m0', _D['m0'], 'chassis mass (kg), Table 4.2; inertias from the thesis\'s formulas',
               read_only=True),
-    _sim_spec('m1', 0.3, 'mass of one wheel (kg), Table 4.2', read_only=True),
-    _sim_spec('max_wheel_torque', 0.9, 'motor driver current limit as wheel moment (N m)', read_only=True),
+    _sim_spec('m1', _D['m1'], 'mass of one wheel (kg), Table 4.2', read_only=True),
+    _sim_spec('max_wheel_torque', _D['max_wheel_torque'], 'motor driver current limit as wheel moment (N m)',
+              read_only=True),
     _sim_spec('initial_x', 0.0, 'initial x of C (m) in odom; the encoder odometry starts there too',
               read_only=True),
     _sim_spec('initial_y', 0.0, 'initial y of C (m) in odom', read_only=True),
@@ -154,22 +132,22 @@ SIM_PARAMETERS: list[ParameterSpec] = [
     _sim_spec('payload_y', 0.0, "payload's centre y in base_link (m), changeable at run time"),
     _sim_spec('payload_yaw_inertia', 0.0,
               "payload's yaw inertia about its own centre (kg m^2), changeable at run time"),
-    _sim_spec('mass', _TABLE.mass, 'whole vehicle mass without payload (kg); left at this default: '
+    _sim_spec('mass', _D['mass'], 'whole vehicle mass without payload (kg); left at this default: '
               'm0 + 4 m1', read_only=True),
-    _sim_spec('com_x', _TABLE.com_x, 'centre of mass x in base_link without payload (m)', read_only=True),
-    _sim_spec('com_y', _TABLE.com_y, 'centre of mass y in base_link without payload (m)', read_only=True),
-    _sim_spec('yaw_inertia', _TABLE.yaw_inertia, 'yaw inertia about the centre of mass without payload '
+    _sim_spec('com_x', _D['com_x'], 'centre of mass x in base_link without payload (m)', read_only=True),
+    _sim_spec('com_y', _D['com_y'], 'centre of mass y in base_link without payload (m)', read_only=True),
+    _sim_spec('yaw_inertia', _D['yaw_inertia'], 'yaw inertia about the centre of mass without payload '
               '(kg m^2); left at this default: from m0, m1 and the geometry', read_only=True),
-    _sim_spec('wheel_inertia', _TABLE.wheel_inertia, 'J1: one wheel about its axle (kg m^2); left at '
+    _sim_spec('wheel_inertia', _D['wheel_inertia'], 'J1: one wheel about its axle (kg m^2); left at '
               'this default: from m1 and wheel_radius', read_only=True),
     _sim_spec('viscous_friction', [0.0], 'bearing viscous friction D (N m s/rad): 1 value or 4 '
               '(FL FR RL RR)', read_only=True, check=_one_or_four),
     _sim_spec('dry_friction', [0.0], 'bearing dry friction fc (N m): 1 value or 4 (FL FR RL RR)',
               read_only=True, check=_one_or_four),
-    _sim_spec('motor_stall_torque', _RATED.stall_torque,
+    _sim_spec('motor_stall_torque', _D['motor_stall_torque'],
               'G_u: wheel moment at full duty and standstill (N m), before the current limit',
               read_only=True),
-    _sim_spec('motor_damping', _RATED.damping, 'G_e: back-EMF damping at the wheel (N m s/rad)',
+    _sim_spec('motor_damping', _D['motor_damping'], 'G_e: back-EMF damping at the wheel (N m s/rad)',
               read_only=True),
     _sim_spec('slope_angle', 0.0, 'ground inclination (deg)', read_only=True),
     _sim_spec('slope_direction', 0.0, 'direction in odom in which the ground rises (rad)', read_only=True),
@@ -195,25 +173,18 @@ class SimNode(IntAsFloatNode):
         super().__init__('sim_node', **kwargs)
         values = declare_parameters(self, SIM_PARAMETERS, self._apply_updates)
         get = values.__getitem__
-        losses = {name: _losses(get(name)) for name in ('viscous_friction', 'dry_friction')}
-        self.vehicle = VehicleParams(
-            m0=get('m0'), m1=get('m1'), rho_front=get('rho_front'), rho_rear=get('rho_rear'),
-            half_track=get('half_track'), wheel_radius=get('wheel_radius'),
-            roller_angles=tuple(get('roller_angles')), **losses)
+        self.setup = vehicle_setup(values)
+        self.vehicle = self.setup.vehicle
         physics_rate, control_rate = get('physics_rate'), get('control_rate')
         if control_rate > physics_rate:
             raise ValueError('control_rate must not exceed physics_rate')
-        motor = MotorParams(max_torque=get('max_wheel_torque')).with_wheel_constants(
-            get('motor_stall_torque'), get('motor_damping'))
         self.drive = DrivenVehicle(
-            self.vehicle, motor, model=get('model'),
+            self.vehicle, self.setup.motor, model=get('model'),
             physics_dt=1.0 / physics_rate, control_period=1.0 / control_rate,
             gains=PidGains(get('pid_kp'), get('pid_ki'), get('pid_kd')),
             initial_state=VehicleState(x=get('initial_x'), y=get('initial_y'), psi=get('initial_yaw')),
-            slope=Slope.degrees(get('slope_angle'), get('slope_direction')))
-        self._unloaded = self._mass_properties(get)
-        self.drive.simulator.set_mass_properties(
-            self._loaded({name: get(name) for name in PAYLOAD_PARAMETERS}))
+            slope=self.setup.slope)
+        self.drive.simulator.set_mass_properties(self.setup.loaded)
         self.joint_names = list(get('wheel_joint_names'))
         counts = int(get('encoder_counts_per_rev'))
         self._encoder_step = 2.0 * math.pi / counts if counts > 0 else 0.0
@@ -266,19 +237,9 @@ class SimNode(IntAsFloatNode):
             self._timer.cancel()
             self._timer = self.create_timer(self.pacer.timer_period, self._on_tick)
 
-    def _mass_properties(self, get: Callable[[str], object]) -> MassProperties:
-        """The vehicle without payload: each mass parameter given, or (left at its default) the
-        Table 4.2 vehicle's of the m0, m1 and geometry given."""
-        table = self.vehicle.mass_properties
-        return MassProperties(**{
-            name: get(name) if get(name) != getattr(_TABLE, name) else getattr(table, name)
-            for name in MASS_PARAMETERS})
-
     def _loaded(self, payload: Mapping[str, float]) -> MassProperties:
         """The whole vehicle with this payload (ValueError on an invalid one)."""
-        body = Body(payload['payload_mass'], payload['payload_x'], payload['payload_y'],
-                    payload['payload_yaw_inertia'])
-        return self._unloaded.with_payload(body)
+        return self.setup.with_payload(payload_of(payload))
 
     # --- commands ---------------------------------------------------------------------------
     def _reject(self, kind: str, reason: str) -> None:

@@ -24,6 +24,10 @@ actually obeyed), ``executed_pwm`` (the SET_PWM duties it obeyed), ``estop`` (th
 button: as the host's ESTOP), ``state`` (board time, wheel speeds, counts). SIGUSR1 reboots,
 SIGUSR2 toggles silence.
 ``--never-ready`` (start only): a broken board that answers HELLO, then NAKs NOT_READY to everything.
+``--params-file FILE``: the vehicle the board drives, in sim_node's parameter names (a params file
+as ``mecanum_identify`` writes or sim_node takes: payload, mass properties, losses, motor constants,
+geometry, slope); entries ``/**`` and ``[/namespace/]sim_node`` apply, in file order; sim_node's other
+parameters (PID gains, rates, ...) are named and ignored: the board has its own.
 """
 
 from __future__ import annotations
@@ -35,12 +39,14 @@ import signal
 import sys
 from pathlib import Path
 
+import yaml
+
 from nexus_driver.protocol import PROTOCOL_VERSION
 
 from .board import COUNTS_PER_TURN, Board
 from .control import MAX_HEADER_VERSION
 from .faults import Faults
-from .plant import make_vehicle
+from .plant import VEHICLE_PARAMETERS, make_vehicle
 from .pty_io import Emulator
 
 
@@ -56,6 +62,29 @@ def _probability(text: str) -> float:
     if not 0.0 <= value <= 1.0:
         raise argparse.ArgumentTypeError('a probability in [0, 1]')
     return value
+
+
+def vehicle_parameters(path: Path, node: str = 'sim_node') -> tuple[dict[str, object], list[str]]:
+    """The vehicle's parameters in a ROS params file (entries ``/**`` and ``[/ns/]<node>``, merged in
+    file order) and the names in them that are not the vehicle's; ValueError naming what is wrong."""
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, UnicodeError, yaml.YAMLError) as exc:
+        raise ValueError(f'{path}: not a readable params file ({type(exc).__name__})') from None
+    if not isinstance(data, dict):
+        raise ValueError(f'{path}: not a params file (<node>: {{ros__parameters: {{...}}}})')
+    merged: dict[str, object] = {}
+    for key, entry in data.items():
+        if str(key) != '/**' and str(key).rstrip('/').split('/')[-1] != node:
+            continue
+        values = entry.get('ros__parameters') if isinstance(entry, dict) else None
+        if not isinstance(values, dict):
+            raise ValueError(f'{path}: entry {key!r} has no ros__parameters mapping')
+        merged.update(values)
+    if not merged:
+        raise ValueError(f"{path}: no parameters for '/**' or '{node}'")
+    vehicle = {name: value for name, value in merged.items() if name in VEHICLE_PARAMETERS}
+    return vehicle, sorted(set(merged) - set(vehicle))
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -82,6 +111,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument('--physics-dt', type=float, default=1e-3, help='vehicle model step, s')
     parser.add_argument('--model', default='suggested', help='mecanum_dynamics_sim model name')
     parser.add_argument('--seed', type=int, default=1, help='seed of the fault injection')
+    parser.add_argument('--params-file', type=Path,
+                        help="the vehicle in sim_node's parameter names (e.g. mecanum_identify's output)")
     args = parser.parse_args(argv)
     if not math.isfinite(args.delay_ms) or args.delay_ms < 0.0:
         parser.error('--delay-ms must be >= 0')
@@ -94,7 +125,17 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    vehicle = make_vehicle(args.physics_dt, args.model)
+    parameters: dict[str, object] = {}
+    try:
+        if args.params_file is not None:
+            parameters, ignored = vehicle_parameters(args.params_file)
+            if ignored:
+                print(f'nexus_emulator: {args.params_file}: not the vehicle\'s, ignored: '
+                      f'{", ".join(ignored)}', file=sys.stderr, flush=True)
+        vehicle = make_vehicle(args.physics_dt, args.model, parameters)
+    except ValueError as exc:
+        print(f'cannot start: {exc}', file=sys.stderr, flush=True)
+        return 2
     board = Board(vehicle, protocol_version=args.protocol_version, counts_per_turn=args.counts_per_turn,
                   motor_signs=args.motor_signs, encoder_signs=args.encoder_signs,
                   battery_mv=args.battery_mv)
@@ -119,7 +160,9 @@ def main(argv: list[str] | None = None) -> int:
     print(emulator.path, flush=True)
     print(f'nexus_emulator: board on {emulator.path}'
           f'{" (link " + str(args.link) + ")" if args.link else ""}, protocol {args.protocol_version}, '
-          f'{args.counts_per_turn} counts/turn', file=sys.stderr, flush=True)
+          f'{args.counts_per_turn} counts/turn'
+          f'{", vehicle of " + str(args.params_file) if args.params_file else ""}',
+          file=sys.stderr, flush=True)
     try:
         emulator.run()
     finally:
