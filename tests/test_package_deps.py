@@ -97,12 +97,22 @@ def required_keys(package: Package, files: list[Path]) -> dict[str, str]:
     return keys
 
 
+def support_module_files(package: Package) -> list[Path]:
+    """``<package>/testing.py``: support for its own tests and those of packages depending on it
+    (it may import test dependencies; no runtime module imports it)."""
+    return [p for p in [package.path / package.name / 'testing.py'] if p.exists()]
+
+
 def source_files(package: Package) -> list[Path]:
-    return [p for p in (package.path / package.name).rglob('*.py')]
+    support = support_module_files(package)
+    return [p for p in (package.path / package.name).rglob('*.py') if p not in support]
 
 
 def files_of_tests(package: Package) -> list[Path]:
-    return list((package.path / 'test').rglob('*.py')) if (package.path / 'test').is_dir() else []
+    tests = list((package.path / 'test').rglob('*.py')) if (package.path / 'test').is_dir() else []
+    return tests + support_module_files(package)
+
+
 
 
 PACKAGES = packages()
@@ -180,3 +190,15 @@ def test_the_driver_needs_no_simulator_and_only_the_emulator_plant_imports_it():
     assert not driver.dependencies() & {'mecanum_dynamics_sim', 'nexus_emulator'}
     importers = {p.name for p in source_files(emulator) if 'mecanum_dynamics_sim' in imported_modules([p])}
     assert importers == {'plant.py'}, f'nexus_emulator modules importing the simulator: {sorted(importers)}'
+
+
+def test_no_runtime_module_imports_a_test_support_module():
+    support = {f'{p.name}.testing' for p in PACKAGES if support_module_files(p)}
+    for package in PACKAGES:
+        for path in source_files(package):
+            tree = ast.parse(path.read_text(), str(path))
+            names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+            names |= {f'{n.module}.{a.name}' if n.module else a.name for n in ast.walk(tree)
+                      if isinstance(n, ast.ImportFrom) for a in n.names}
+            names |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+            assert not names & support, f'{path.relative_to(REPO_ROOT)} imports {sorted(names & support)}'

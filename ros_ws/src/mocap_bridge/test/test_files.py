@@ -28,6 +28,7 @@ from mocap_bridge.sources import (
     write_dtrack_log,
     write_trc,
 )
+from mocap_bridge.testing import damaged_bytes, marker_recording
 
 FIXTURES = Path(__file__).resolve().parents[4] / 'tests' / 'fixtures'
 sys.path.insert(0, str(FIXTURES))
@@ -108,11 +109,6 @@ def run_to_bag(capsys, *argv: str) -> tuple[int, str]:
     return rc, capsys.readouterr().err
 
 
-def marker_recording(n: int = 6) -> Recording:
-    t = np.arange(n) / 60.0
-    return Recording(t, {}, {'LHAND': np.stack([t, t, t], 1), 'RHAND': np.stack([-t, t, 1 + t], 1)})
-
-
 def test_to_bag_publishes_the_marker_labels_once_in_id_order(tmp_path, capsys):
     src = tmp_path / 'two.csv'
     write_csv(src, marker_recording())
@@ -180,19 +176,10 @@ def test_every_reader_on_truncated_or_damaged_bytes_raises_only_its_own_error(tm
     tmp = tmp_path_factory.mktemp('fuzz')
     files = valid_files(tmp)
     kind = data.draw(st.sampled_from(sorted(files)))
-    content = bytearray(files[kind])
-    how = data.draw(st.sampled_from(['truncate', 'flip', 'random']))
-    if how == 'truncate':
-        content = content[:data.draw(st.integers(0, len(content)))]
-    elif how == 'flip':
-        for _ in range(data.draw(st.integers(1, 8))):
-            at = data.draw(st.integers(0, len(content) - 1))
-            content[at] = data.draw(st.integers(0, 255))
-    else:
-        content = bytearray(data.draw(st.binary(max_size=3000)))
+    content = data.draw(damaged_bytes(files[kind]))
     fmt = 'c3d' if kind == 'ezc3d' else kind
     path = tmp / f'damaged.{fmt}'
-    path.write_bytes(bytes(content))
+    path.write_bytes(content)
     try:
         rec = read_recording(path)
     except MocapFileError as exc:

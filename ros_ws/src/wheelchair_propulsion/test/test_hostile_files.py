@@ -10,15 +10,10 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mocap_bridge.recording import Recording
 from mocap_bridge.sources import MocapFileError, write_c3d
+from mocap_bridge.testing import damaged_bytes, marker_recording
 from wheelchair_propulsion import analyze_cli
 from wheelchair_propulsion.npz_recording import save_npz
-
-
-def marker_recording(n: int = 6) -> Recording:
-    t = np.arange(n) / 60.0
-    return Recording(t, {}, {'LHAND': np.stack([t, t, t], 1), 'RHAND': np.stack([-t, t, 1 + t], 1)})
 
 
 def hostile_inputs(tmp: Path) -> dict[str, list[str]]:
@@ -46,18 +41,9 @@ def test_analyze_on_hostile_inputs_says_why_in_one_line(tmp_path, capsys):
 def test_the_npz_reader_on_truncated_or_damaged_bytes_raises_only_its_own_error(tmp_path_factory, data):
     tmp = tmp_path_factory.mktemp('fuzz')
     save_npz(marker_recording(), tmp / 'a.npz')
-    content = bytearray((tmp / 'a.npz').read_bytes())
-    how = data.draw(st.sampled_from(['truncate', 'flip', 'random']))
-    if how == 'truncate':
-        content = content[:data.draw(st.integers(0, len(content)))]
-    elif how == 'flip':
-        for _ in range(data.draw(st.integers(1, 8))):
-            at = data.draw(st.integers(0, len(content) - 1))
-            content[at] = data.draw(st.integers(0, 255))
-    else:
-        content = bytearray(data.draw(st.binary(max_size=3000)))
+    content = data.draw(damaged_bytes((tmp / 'a.npz').read_bytes()))
     path = tmp / 'damaged.npz'
-    path.write_bytes(bytes(content))
+    path.write_bytes(content)
     try:
         rec = analyze_cli.load_recording(path)
     except MocapFileError as exc:
