@@ -1,6 +1,7 @@
 """Benchmark: cmd_vel -> wheel_commands round trip through kinematics_node, against a bare rclpy echo.
 
-Both run as separate processes on the same DDS set-up; this process publishes cmd_vel at 100 Hz
+Both run as separate processes on the same DDS set-up, both take cmd_vel best effort (the node's
+default, so the echo is the same path); this process publishes cmd_vel (reliable) at 100 Hz
 and 500 Hz and matches every reply by the value it carries. Prints p50/p99 latency of each, their
 ratio (target <= 1.3) and lost messages (target: none at 500 Hz once discovery is done), then the
 batch throughput of MecanumGeometry.inverse against a plain per-twist loop.
@@ -33,6 +34,7 @@ ECHO = '''
 import rclpy
 import rclpy.executors
 from geometry_msgs.msg import Twist
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 rclpy.init()
 node = rclpy.create_node('echo')
@@ -42,7 +44,8 @@ def echo(msg):
     out.header.stamp = node.get_clock().now().to_msg()
     out.velocity = [msg.linear.x] * 4
     pub.publish(out)
-node.create_subscription(Twist, 'echo/cmd_vel', echo, 100)
+node.create_subscription(Twist, 'echo/cmd_vel', echo,
+                         QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT))
 try:
     rclpy.spin(node)
 except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):

@@ -22,9 +22,9 @@ again. Judged from the robot side's recording (the operator's loses data during 
 - reverse travel along the driving direction after the cut is at most 1 mm (kinematics_node's
   bounded stop profile: a step to zero let the simulated vehicle swing back);
 - after the link returns it stands still (zero wheel commands, under 2 mm) until the fresh
-  command, then it moves again (the stack runs with cmd_vel_best_effort:=true; measured without: the
-  teleop's reliable publisher re-sent the 10 commands the cut held back 1.6 s after the link
-  returned, and the wheels turned for 0.5 s, unasked).
+  command, then it moves again (the stack's defaults: kinematics_node takes cmd_vel best effort;
+  measured with cmd_vel_best_effort:=false: the teleop's reliable publisher re-sent the 10 commands
+  the cut held back 1.6 s after the link returned, and the wheels turned for 0.5 s, unasked).
 """
 
 from __future__ import annotations
@@ -122,7 +122,7 @@ def speeds(log: Path) -> list[float]:
 
 def start_stack(start, ns: str, bin_dir: Path, stack: str, tmp: Path) -> None:
     """The stack on the robot side (hardware_stack on the board emulator's pty)."""
-    args = ['--ros-args', '-p', f'cmd_timeout:={CMD_TIMEOUT}', '-p', 'cmd_vel_best_effort:=true']
+    args = ['--ros-args', '-p', f'cmd_timeout:={CMD_TIMEOUT}']  # cmd_vel best effort: the default
     if stack == 'hardware_stack':
         link = tmp / 'nexus'
         start(ns, str(bin_dir / 'nexus_emulator'), '--link', str(link))

@@ -44,6 +44,8 @@ from .teleop_script import THESIS_SIMPLE_TRAJECTORIES, Segment, ideal_poses, sam
 
 TOPICS = ('cmd_vel', 'odom', 'ground_truth', 'wheel_commands', 'joint_states')
 COMMAND_RATE = 20.0  # Hz, as teleop_twist_keyboard repeats keys
+# A stop is a short stream of zeros, not one message: kinematics_node takes cmd_vel best effort.
+STOP_COMMANDS = 5
 
 
 def repository_out_dir() -> Path:
@@ -152,7 +154,15 @@ def drive(publisher, segments: Sequence[Segment], rate: float, stop: threading.E
         msg = Twist()
         msg.linear.x, msg.linear.y, msg.angular.z = vx, vy, wz
         publisher.publish(msg)
-    publisher.publish(Twist())
+    publish_stop(publisher, rate)
+
+
+def publish_stop(publisher, rate: float) -> None:
+    """STOP_COMMANDS zero twists at ``rate`` (also after Ctrl-C: the stop must not be lost)."""
+    for k in range(STOP_COMMANDS):
+        if k:
+            time.sleep(1.0 / rate)
+        publisher.publish(Twist())
 
 
 def run_demo(out_dir: Path, *, storage: str = 'mcap', namespace: str = '', start_stack: bool = True,
@@ -202,7 +212,7 @@ def run_demo(out_dir: Path, *, storage: str = 'mcap', namespace: str = '', start
             drive(cmd_vel, segments, COMMAND_RATE, stop)
             stop.wait(settle)
         if stop.is_set():
-            cmd_vel.publish(Twist())
+            publish_stop(cmd_vel, COMMAND_RATE)
         spinner.check()  # a recorder that died mid-drive: the bag is incomplete
     finally:
         recorder.close()

@@ -10,6 +10,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState
 
 from mecanum_dynamics_sim.motor import MotorParams
 from mecanum_kinematics import MecanumGeometry
@@ -113,17 +114,17 @@ def test_cmd_vel_through_hardware_stack_moves_odometry_as_commanded(processes, r
     diagnostics = ros_probe.collect(DiagnosticArray, '/diagnostics')
     odom = ros_probe.collect(Odometry, '/hw/odom')
     ros_probe.wait_for(lambda: len(odom) > 3, timeout=30.0, what='odom from the hardware stack')
+    wheels = ros_probe.collect(JointState, '/hw/wheel_commands')
     pub = ros_probe.node.create_publisher(Twist, '/hw/cmd_vel', 10)
     ros_probe.wait_for_subscribers(pub)
     command = Twist()
     command.linear.x, command.linear.y, command.angular.z = 0.15, 0.1, 0.0
-    end = time.monotonic() + 2.0
-    while time.monotonic() < end:  # 2 s at 20 Hz, then the stop
-        pub.publish(command)
-        time.sleep(0.05)
-    pub.publish(Twist())
-    ros_probe.wait_for(lambda: max(map(abs, control_request(control, 'state')['wheel_speeds'])) < 1e-3,
-                       what='the simulated vehicle at rest')
+    with ros_probe.repeating(pub, command):  # at 20 Hz: 2 s from the first command taken, then the stop
+        ros_probe.wait_for(lambda: any(any(m.velocity) for m in wheels), what='the first command taken')
+        time.sleep(2.0)
+    with ros_probe.repeating(pub, Twist()):  # the stop too is a stream (cmd_vel is best effort)
+        ros_probe.wait_for(lambda: max(map(abs, control_request(control, 'state')['wheel_speeds'])) < 1e-3,
+                           what='the simulated vehicle at rest')
     truth = control_request(control, 'state')['pose']
     # The encoder odometry follows the simulated ground truth (the model has no slip) ...
     ros_probe.wait_for(lambda: math.hypot(odom[-1].pose.pose.position.x - truth[0],

@@ -65,8 +65,9 @@ KINEMATICS_PARAMETERS: list[ParameterSpec] = [
                   R['publish_rate']),
     ParameterSpec('cmd_vel_stamped', False, 'subscribe geometry_msgs/TwistStamped instead of Twist',
                   read_only=True),
-    ParameterSpec('cmd_vel_best_effort', False, 'take cmd_vel best effort: commands a cut network link '
-                  'held back never arrive late (robot and operator on two machines)', read_only=True),
+    ParameterSpec('cmd_vel_best_effort', True, 'take cmd_vel best effort: commands a cut network link '
+                  'held back never arrive late; reliable publishers match too (false: reliable)',
+                  read_only=True),
     ParameterSpec('use_command_stamp', False, 'TwistStamped only: a command whose header.stamp is older '
                   'than cmd_timeout is stale and stops the wheels (off: the clocks of two hosts differ; '
                   'a zero stamp counts as now)'),
@@ -81,10 +82,11 @@ THROTTLE_S = 5.0
 WATCHDOG_PERIOD_S = 0.02
 PUBLISHER_CHECK_PERIOD_S = 1.0  # how often the types of cmd_vel's publishers are looked at
 CMD_VEL_TYPES = {False: 'geometry_msgs/msg/Twist', True: 'geometry_msgs/msg/TwistStamped'}
-# cmd_vel_best_effort: a reliable publisher then never re-sends its history to this node, so the
-# commands a cut link held back (measured: 10, seconds old, 1.6 s after the link returned) cannot
-# arrive late and move the vehicle unasked. Reliable and best-effort publishers both match; off by
-# default, as a single command published the moment the node is discovered can then be lost.
+# cmd_vel_best_effort (the default): a reliable publisher then never re-sends its history to this
+# node, so the commands a cut link held back (measured: 10, seconds old, 1.6 s after the link
+# returned) cannot arrive late and move the vehicle unasked. Reliable and best-effort publishers both
+# match. The price: a command published once, while discovery is under way, can be lost; commanders
+# publish a stream anyway (the timeout stops the vehicle without one).
 CMD_VEL_QOS = {False: QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
                True: QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)}
 SHUTDOWN_STOP_MAX_S = 5.0  # the stop profile played on shutdown is cut off after this

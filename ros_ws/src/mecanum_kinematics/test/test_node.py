@@ -14,6 +14,7 @@ from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.duration import Duration
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -56,8 +57,8 @@ def test_cmd_vel_gives_the_constraint_wheel_speeds(processes, ros_probe):
     pub = ros_probe.node.create_publisher(Twist, '/values/cmd_vel', 10)
     ros_probe.wait_for_subscribers(pub)
     expected = MecanumGeometry().inverse(0.2, 0.1, 0.3)
-    pub.publish(twist(0.2, 0.1, 0.3))
-    ros_probe.wait_for(lambda: seen(wheels, expected), what='commanded wheels')
+    with ros_probe.repeating(pub, twist(0.2, 0.1, 0.3)):  # a stream: best effort may drop the first
+        ros_probe.wait_for(lambda: seen(wheels, expected), what='commanded wheels')
     moving = next(m for m in list(wheels) if np.allclose(m.velocity, expected))
     assert list(moving.name) == JOINT_NAMES
     np.testing.assert_allclose(moving.velocity, [-0.28, 8.28, 3.72, 4.28], atol=1e-12)
@@ -68,8 +69,8 @@ def test_speed_limit_scales_all_wheels_and_timeout_stops(processes, ros_probe):
                                      '-p', 'cmd_timeout:=0.3', '-p', 'max_wheel_speed:=10.0')
     pub = ros_probe.node.create_publisher(Twist, '/timeout/cmd_vel', 10)
     ros_probe.wait_for_subscribers(pub)
-    pub.publish(twist(1.0, 0.0, 0.0))  # 20 rad/s on every wheel before the limit
-    ros_probe.wait_for(lambda: seen(wheels, [10.0] * 4), what='limited wheels')
+    with ros_probe.repeating(pub, twist(1.0, 0.0, 0.0)):  # 20 rad/s on every wheel before the limit
+        ros_probe.wait_for(lambda: seen(wheels, [10.0] * 4), what='limited wheels')
     ros_probe.wait_for(lambda: np.allclose(wheels[-1].velocity, 0.0), what='zeros after the timeout')
     ros_probe.wait_for(lambda: counter(diagnostics, 'timeout', 'timeouts') >= 1, what='timeout count')
 
@@ -106,8 +107,8 @@ def test_e_stop_latches_until_the_release_service(processes, ros_probe):
     e_stop = ros_probe.node.create_publisher(Bool, '/estop/e_stop', 10)
     ros_probe.wait_for_subscribers(pub)
     ros_probe.wait_for_subscribers(e_stop)
-    pub.publish(twist(0.3, 0.0, 0.0))
-    ros_probe.wait_for(lambda: seen(wheels, [6.0] * 4), what='moving')
+    with ros_probe.repeating(pub, twist(0.3, 0.0, 0.0)):
+        ros_probe.wait_for(lambda: seen(wheels, [6.0] * 4), what='moving')
     e_stop.publish(Bool(data=True))
     ros_probe.wait_for(lambda: counter(diagnostics, 'estop', 'e_stops') >= 1, what='e-stop count')
     deadline = time.monotonic() + 3.0
@@ -152,10 +153,11 @@ def test_bad_commands_stop_along_the_profile_and_are_counted(processes, ros_prob
     wheels, diagnostics = start_node(processes, ros_probe, 'bad', *NO_RAMP, '-p', 'cmd_timeout:=30.0')
     pub = ros_probe.node.create_publisher(Twist, '/bad/cmd_vel', 10)
     ros_probe.wait_for_subscribers(pub)
-    pub.publish(twist(0.3, 0.0, 0.0))
-    ros_probe.wait_for(lambda: seen(wheels, [6.0] * 4), what='moving')
-    pub.publish(bad)
-    ros_probe.wait_for(lambda: counter(diagnostics, 'bad', 'rejected_commands') >= 1, what='reject count')
+    with ros_probe.repeating(pub, twist(0.3, 0.0, 0.0)):
+        ros_probe.wait_for(lambda: seen(wheels, [6.0] * 4), what='moving')
+    with ros_probe.repeating(pub, bad):
+        ros_probe.wait_for(lambda: counter(diagnostics, 'bad', 'rejected_commands') >= 1,
+                           what='reject count')
     ros_probe.wait_for(lambda: np.allclose(wheels[-1].velocity, 0.0), what='zeros')
     # from full speed down to zero, never the bad value, never reversing
     stops_along_the_profile([list(m.velocity) for m in list(wheels)], [6.0] * 4)
@@ -169,8 +171,8 @@ def test_twist_stamped_mode(processes, ros_probe):
     ros_probe.wait_for_subscribers(pub)
     msg = TwistStamped()
     msg.twist = twist(0.0, 0.25, 0.0)
-    pub.publish(msg)
-    ros_probe.wait_for(lambda: seen(wheels, [-5, 5, 5, -5]), what='strafe wheels')
+    with ros_probe.repeating(pub, msg):
+        ros_probe.wait_for(lambda: seen(wheels, [-5, 5, 5, -5]), what='strafe wheels')
 
 
 def test_acceleration_limit_ramps_the_wheels(processes, ros_probe):
@@ -178,8 +180,8 @@ def test_acceleration_limit_ramps_the_wheels(processes, ros_probe):
                            '-p', 'cmd_timeout:=5.0')
     pub = ros_probe.node.create_publisher(Twist, '/ramp/cmd_vel', 10)
     ros_probe.wait_for_subscribers(pub)
-    pub.publish(twist(0.4, 0.0, 0.0))
-    ros_probe.wait_for(lambda: np.allclose(wheels[-1].velocity, 8.0), what='full speed')
+    with ros_probe.repeating(pub, twist(0.4, 0.0, 0.0)):
+        ros_probe.wait_for(lambda: np.allclose(wheels[-1].velocity, 8.0), what='full speed')
     speeds = [m.velocity[0] for m in wheels]
     steps = np.diff(speeds)
     # Never more than 2 publish periods (40 ms) of 0.5 m/s^2 = 0.02 m/s = 0.4 rad/s per message.
@@ -216,8 +218,8 @@ def test_invalid_parameter_updates_are_refused(processes, ros_probe):
     assert result.successful
     pub = ros_probe.node.create_publisher(Twist, '/params/cmd_vel', 10)
     ros_probe.wait_for_subscribers(pub)
-    pub.publish(twist(0.6, 0.0, 0.0))  # 12 rad/s for R = 0.05 m, scaled to the new 11 rad/s
-    ros_probe.wait_for(lambda: np.allclose(wheels[-1].velocity, 11.0), what='wheels under the new limit')
+    with ros_probe.repeating(pub, twist(0.6, 0.0, 0.0)):  # 12 rad/s for R = 0.05 m, scaled to 11 rad/s
+        ros_probe.wait_for(lambda: np.allclose(wheels[-1].velocity, 11.0), what='wheels under the new limit')
     assert all(np.all(np.isfinite(m.velocity)) for m in list(wheels))
     assert processes.started[-1][0].poll() is None
 
@@ -299,16 +301,17 @@ def test_use_command_stamp_treats_old_commands_as_stale(processes, ros_probe):
     pub = ros_probe.node.create_publisher(TwistStamped, '/stale/cmd_vel', 10)
     ros_probe.wait_for_subscribers(pub)
     old = ros_probe.node.get_clock().now() - Duration(seconds=10.0)
-    pub.publish(stamped_twist(old.to_msg(), 0.3))
-    ros_probe.wait_for(lambda: counter(diagnostics, 'stale', 'rejected_commands') >= 1, what='stale counted')
+    with ros_probe.repeating(pub, stamped_twist(old.to_msg(), 0.3)):
+        ros_probe.wait_for(lambda: counter(diagnostics, 'stale', 'rejected_commands') >= 1,
+                           what='stale counted')
     assert not seen(wheels, [6.0] * 4)
     deadline = time.monotonic() + 15.0
     while not seen(wheels, [6.0] * 4):  # fresh stamps, and a zero stamp (now), are followed
         assert time.monotonic() < deadline, 'fresh commands not followed'
         pub.publish(stamped_twist(ros_probe.node.get_clock().now().to_msg(), 0.3))
         time.sleep(0.05)
-    pub.publish(stamped_twist(Time(), 0.2))
-    ros_probe.wait_for(lambda: seen(wheels, [4.0] * 4), what='a zero stamp taken as now')
+    with ros_probe.repeating(pub, stamped_twist(Time(), 0.2)):
+        ros_probe.wait_for(lambda: seen(wheels, [4.0] * 4), what='a zero stamp taken as now')
 
 
 def test_without_use_command_stamp_the_stamp_is_not_judged(processes, ros_probe):
@@ -316,8 +319,8 @@ def test_without_use_command_stamp_the_stamp_is_not_judged(processes, ros_probe)
     pub = ros_probe.node.create_publisher(TwistStamped, '/anystamp/cmd_vel', 10)
     ros_probe.wait_for_subscribers(pub)
     old = ros_probe.node.get_clock().now() - Duration(seconds=10.0)  # another host's clock
-    pub.publish(stamped_twist(old.to_msg(), 0.3))
-    ros_probe.wait_for(lambda: seen(wheels, [6.0] * 4), what='followed')
+    with ros_probe.repeating(pub, stamped_twist(old.to_msg(), 0.3)):
+        ros_probe.wait_for(lambda: seen(wheels, [6.0] * 4), what='followed')
 
 
 def test_joint_states_integrate_into_odom(processes, ros_probe):
@@ -350,17 +353,28 @@ def test_joint_states_integrate_into_odom(processes, ros_probe):
     assert last.pose.covariance[0] > 0.0
 
 
-@pytest.mark.parametrize(('stamped', 'best_effort'), [(False, True), (True, True), (False, False)])
-def test_cmd_vel_best_effort(processes, ros_probe, stamped, best_effort):
-    """Best effort: a reliable publisher never re-sends its history to this node, so the commands a
-    cut link held back cannot arrive seconds late and move the vehicle (tests/test_system_two_hosts.py)."""
-    from rclpy.qos import ReliabilityPolicy
-
-    namespace = f'qos_{int(stamped)}{int(best_effort)}'
-    start_node(processes, ros_probe, namespace, '-p', f'cmd_vel_stamped:={str(stamped).lower()}',
-               '-p', f'cmd_vel_best_effort:={str(best_effort).lower()}')
+@pytest.mark.parametrize(('stamped', 'best_effort'),
+                         [(False, None), (True, None), (False, True), (False, False)])
+def test_cmd_vel_is_best_effort_by_default_and_a_reliable_publisher_drives_it(
+        processes, ros_probe, stamped, best_effort):
+    """Best effort (the default, None here): a reliable publisher never re-sends its history to this
+    node, so the commands a cut link held back cannot arrive seconds late and move the vehicle
+    (tests/test_system_two_hosts.py); a reliable publisher, as teleop_twist_keyboard and nav2 are,
+    still drives it. cmd_vel_best_effort:=false opts back into a reliable subscription."""
+    namespace = f'qos_{int(stamped)}{best_effort}'.lower()
+    choice = [] if best_effort is None else ['-p', f'cmd_vel_best_effort:={str(best_effort).lower()}']
+    wheels, _ = start_node(processes, ros_probe, namespace, *NO_RAMP,
+                           '-p', f'cmd_vel_stamped:={str(stamped).lower()}', *choice)
     topic = f'/{namespace}/cmd_vel'
     ros_probe.wait_for(lambda: ros_probe.node.count_subscribers(topic) >= 1, what='the cmd_vel subscriber')
     readers = ros_probe.node.get_subscriptions_info_by_topic(topic)
-    want = ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE
+    want = ReliabilityPolicy.RELIABLE if best_effort is False else ReliabilityPolicy.BEST_EFFORT
     assert [r.qos_profile.reliability for r in readers] == [want]
+    reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    pub = ros_probe.node.create_publisher(TwistStamped if stamped else Twist, topic, reliable)
+    ros_probe.wait_for_subscribers(pub)
+    command = twist(0.0, 0.25, 0.0)
+    if stamped:
+        command = TwistStamped(twist=command)
+    with ros_probe.repeating(pub, command):
+        ros_probe.wait_for(lambda: seen(wheels, [-5, 5, 5, -5]), what='strafe wheels')
