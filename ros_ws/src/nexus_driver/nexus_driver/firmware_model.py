@@ -27,6 +27,10 @@ QUAD_STEP = (0, -1, 1, 0, 1, 0, 0, -1, -1, 0, 0, 1, 0, 1, -1, 0)
 VENDOR_PHASE = ((0, 0), (0, 1), (1, 1), (1, 0))
 
 CONTROL_PERIOD_S = 0.01  # config.h CONTROL_PERIOD_MS
+# 12 CPR encoders before the 64:1 gearbox (docs/design.md#nexus-10011-kit) are 768 edges of one
+# channel per wheel turn; the firmware decodes both channels on both edges (x4).
+COUNTS_PER_TURN = 4 * 12 * 64  # config.h COUNTS_PER_TURN, reported in VERSION
+FIRMWARE_VERSION = (2, 0, 0)  # config.h FIRMWARE_VERSION_MAJOR, _MINOR, _PATCH
 DEFAULT_GAINS = (0.05, 1.0, 0.0)  # config.h PID_KP, PID_KI, PID_KD
 RUNAWAY_PERIODS = 5  # config.h
 RUNAWAY_RISE = 1.0  # rad/s, config.h RUNAWAY_RISE_RAD_S

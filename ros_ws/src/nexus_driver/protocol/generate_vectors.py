@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from nexus_driver.firmware_model import COUNTS_PER_TURN
 from nexus_driver.protocol import (
     MAX_FRAME_BYTES,
     PROTOCOL_VERSION,
@@ -37,7 +38,7 @@ from nexus_driver.vectors import decode_events, describe
 GOOD = [
     ('ok_hello', Hello(), 0),
     ('ok_hello_seq255', Hello(), 255),
-    ('ok_version', Version((1, 2, 3), PROTOCOL_VERSION, 3072), 1),
+    ('ok_version', Version((1, 2, 3), PROTOCOL_VERSION, COUNTS_PER_TURN), 1),  # 1.2.3: byte order seen
     ('ok_set_wheel_speeds', SetWheelSpeeds((1.0, -1.0, 0.0, 15.0)), 2),
     ('ok_set_wheel_speeds_fine', SetWheelSpeeds((0.001, -0.009, 12.345, -14.999)), 3),
     ('ok_set_wheel_speeds_too_fast', SetWheelSpeeds((32.767, -32.768, 15.001, 0.0)), 4),

@@ -32,6 +32,9 @@ def test_model_is_the_firmware_source() -> None:
     assert _c_define('RUNAWAY_PERIODS') == fm.RUNAWAY_PERIODS
     assert _c_define('RUNAWAY_RISE_RAD_S') == fm.RUNAWAY_RISE
     assert _c_define('CONTROL_PERIOD_MS') / 1000.0 == fm.CONTROL_PERIOD_S
+    assert _c_define('COUNTS_PER_TURN') == fm.COUNTS_PER_TURN
+    version = tuple(_c_define(f'FIRMWARE_VERSION_{part}') for part in ('MAJOR', 'MINOR', 'PATCH'))
+    assert version == fm.FIRMWARE_VERSION
 
 
 @settings(max_examples=200, deadline=None, derandomize=True)
@@ -68,8 +71,8 @@ def _run_loop(targets: np.ndarray, sign: np.ndarray, seconds: float, start: np.n
     angle = np.zeros(4)
     tripped = np.zeros(4, dtype=bool)
     for _ in range(round(seconds / fm.CONTROL_PERIOD_S)):
-        counts = np.floor(sign * angle * 3072 / (2 * math.pi))
-        measured = (counts - window[0]) * (2 * math.pi / 3072) / 0.04
+        counts = np.floor(sign * angle * fm.COUNTS_PER_TURN / (2 * math.pi))
+        measured = (counts - window[0]) * (2 * math.pi / fm.COUNTS_PER_TURN) / 0.04
         window = [*window[1:], counts]
         duty, trips = loop.update(targets, measured)
         tripped |= trips
@@ -117,7 +120,7 @@ def test_bringup_judges_every_wiring(motor, encoder, duty) -> None:
     """For every wiring of motors (wheel turns with the duty or against it) and encoders (counts with
     the wheel or against it): counts against the duty exactly where the two differ, and the driver
     signs it suggests are the motor signs when the board's loop is right everywhere."""
-    cpt = 3072
+    cpt = fm.COUNTS_PER_TURN
     deltas = [[0] * 4 for _ in range(4)]
     for w in range(4):
         deltas[w][w] = int(encoder[w] * motor[w] * np.sign(duty) * 500)

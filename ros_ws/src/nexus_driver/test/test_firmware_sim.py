@@ -22,6 +22,7 @@ import pytest
 import serial
 
 from nexus_driver import protocol as p
+from nexus_driver.firmware_model import COUNTS_PER_TURN, FIRMWARE_VERSION
 
 FIRMWARE = Path(__file__).resolve().parents[1] / 'firmware'
 WAIT_S = 20.0  # generous wall-clock bound: the simulation may run slower than real time on a busy CPU
@@ -164,7 +165,7 @@ def test_hello_gets_version_and_stream_gets_feedback(board: SimBoard) -> None:
     board.send_raw(b'\x00')
     board.send(p.Hello())
     version = board.wait_for(lambda f: isinstance(f.message, p.Version), 'VERSION').message
-    assert version == p.Version((2, 0, 0), p.PROTOCOL_VERSION, 3072)
+    assert version == p.Version(FIRMWARE_VERSION, p.PROTOCOL_VERSION, COUNTS_PER_TURN)
     after = board.wait_for(lambda f: _feedback(f) and not f.message.status & p.StatusFlag.BOOTED,
                            'FEEDBACK without BOOTED')
     assert after.message.counts == (0, 0, 0, 0) and after.message.battery_mv == 0
@@ -290,7 +291,7 @@ def test_speed_pid_tracks_set_points_on_simulated_motors(board: SimBoard) -> Non
     dt = (last.board_time_ms - t_truth) / 1000.0
     for w, target in enumerate(targets):
         # the firmware's counts (sign-corrected) follow the physical wheel, forward positive
-        reported_angle = last.counts[w] * 2 * 3.141592653589793 / 3072
+        reported_angle = last.counts[w] * 2 * 3.141592653589793 / COUNTS_PER_TURN
         assert reported_angle == pytest.approx(angles[w] + target * dt, abs=0.05), (w, reported_angle, angles)
         assert (angles[w] > 0) == (target > 0) and abs(angles[w]) > 0.2
     # the right-side encoders count backwards on the pins (mirrored motors); the firmware's signs undo it
@@ -368,7 +369,7 @@ def test_encoder_interrupt_cycles_and_pwm_frequency_measured(board: SimBoard, su
     assert pc2['count'] > 5000 and pc1['count'] > 5000, stats
     response = 4  # cycles of the interrupt response before the vector (datasheet)
     # worst case: every edge its own interrupt (edges of different wheels never coincide), 15 rad/s
-    edges = 15.0 / (2 * 3.141592653589793) * 3072
+    edges = 15.0 / (2 * 3.141592653589793) * COUNTS_PER_TURN
     one_wheel = (edges * (pc2['max'] + response) + 3 * edges * (pc1['min'] + response)) / 16e6
     all_three = (edges * (pc2['max'] + response) + 3 * edges * (pc1['max'] + response)) / 16e6
     busy = pc1['cycles'] + pc2['cycles'] + response * (pc1['count'] + pc2['count'])

@@ -5,11 +5,13 @@ from __future__ import annotations
 import itertools
 import math
 import random
+from dataclasses import replace
 
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from nexus_driver.firmware_model import COUNTS_PER_TURN, FIRMWARE_VERSION
 from nexus_driver.link import CountUnwrapper, Link, LinkConfig, LinkState
 from nexus_driver.protocol import (
     PROTOCOL_VERSION,
@@ -27,7 +29,7 @@ from nexus_driver.protocol import (
     encode_frame,
 )
 
-VERSION = Version((1, 0, 0), PROTOCOL_VERSION, 768)
+VERSION = Version(FIRMWARE_VERSION, PROTOCOL_VERSION, COUNTS_PER_TURN)  # the real firmware's answer
 
 
 def decode(frames: list[bytes]) -> list:
@@ -74,7 +76,7 @@ def test_wrong_protocol_version_latches_an_error_and_never_moves():
     link = Link()
     link.connected(0.0)
     link.set_command([5.0] * 4, 0.0)
-    other = Version((9, 0, 0), PROTOCOL_VERSION + 1, 768)
+    other = replace(VERSION, firmware_version=(9, 0, 0), protocol_version=PROTOCOL_VERSION + 1)
     sent = decode(link.receive(encode_frame(other, 0, version=PROTOCOL_VERSION + 1), 0.01))
     assert link.state is LinkState.VERSION_MISMATCH
     assert link.board_version == other  # read from the foreign frame: HELLO/VERSION never change
@@ -91,7 +93,7 @@ def test_wrong_protocol_version_latches_an_error_and_never_moves():
 def test_version_field_mismatch_inside_a_frame_of_our_version_is_refused_too():
     link = Link()
     link.connected(0.0)
-    link.receive(encode_frame(Version((1, 0, 0), PROTOCOL_VERSION + 2, 768), 0), 0.0)
+    link.receive(encode_frame(replace(VERSION, protocol_version=PROTOCOL_VERSION + 2), 0), 0.0)
     assert link.state is LinkState.VERSION_MISMATCH
     link.receive(encode_frame(VERSION, 1), 0.0)  # a later "right" answer does not unlatch it
     assert link.state is LinkState.VERSION_MISMATCH
@@ -101,13 +103,13 @@ def test_a_board_without_counts_per_turn_is_latched_counted_once_and_never_drive
     link = Link()
     link.connected(0.0)
     link.set_command([5.0] * 4, 0.0)
-    sent = decode(link.receive(encode_frame(Version((1, 0, 0), PROTOCOL_VERSION, 0), 0), 0.01))
+    sent = decode(link.receive(encode_frame(replace(VERSION, counts_per_turn=0), 0), 0.01))
     assert link.state is LinkState.VERSION_MISMATCH
     for k in range(2, 300):
         now = k * 0.01
         link.set_command([5.0] * 4, now)
         sent += decode(link.poll(now))
-        sent += decode(link.receive(encode_frame(Version((1, 0, 0), PROTOCOL_VERSION, 0), k % 256), now))
+        sent += decode(link.receive(encode_frame(replace(VERSION, counts_per_turn=0), k % 256), now))
     assert all(isinstance(m, Hello) for m in sent)
     assert link.counters.version_mismatches == 1 and link.counters.commands_sent == 0
     assert any(level == 'error' and 'counts per turn' in text for level, text in link.events)
@@ -228,23 +230,23 @@ def test_counters_for_acks_naks_watchdog_trips_and_dropped_frames():
 
 
 def test_after_a_silence_the_counts_go_on_unless_the_board_restarted_them():
-    link, _ = ready_link()  # 768 counts per turn: at most ~2750 counts/s at 15 rad/s
-    link.receive(encode_frame(feedback(10, counts=(5000, -5000, 5000, 2**32 - 5)), 1), 0.1)
-    assert link.last_feedback.counts == (5000, -5000, 5000, -5)
+    link, _ = ready_link()  # 3072 counts per turn: at most ~7300 counts/s at 15 rad/s
+    link.receive(encode_frame(feedback(10, counts=(20000, -20000, 20000, 2**32 - 5)), 1), 0.1)
+    assert link.last_feedback.counts == (20000, -20000, 20000, -5)
     link.poll(0.5)  # 0.4 s without a frame (> feedback_timeout): HELLO again
     assert link.state is LinkState.HANDSHAKE
     link.receive(encode_frame(VERSION, 2), 0.55)
-    link.receive(encode_frame(feedback(20, counts=(5400, -5400, 5000, 20)), 3), 0.6)
-    assert link.last_feedback.counts == (5400, -5400, 5000, 20)  # turns made while silent are kept
+    link.receive(encode_frame(feedback(20, counts=(21600, -21600, 20000, 20)), 3), 0.6)
+    assert link.last_feedback.counts == (21600, -21600, 20000, 20)  # turns made while silent are kept
     assert link.last_feedback.board_time == 0.02  # the board clock goes on too
     assert link.counters.board_reboots == 0
     # a second silence after which the board counts from zero: a reboot nobody saw, no jump
     link.poll(1.0)
     link.receive(encode_frame(VERSION, 0), 1.05)
     link.receive(encode_frame(feedback(5, counts=(3, 0, 0, 0)), 1), 1.1)
-    assert link.last_feedback.counts == (5400, -5400, 5000, 20)
+    assert link.last_feedback.counts == (21600, -21600, 20000, 20)
     link.receive(encode_frame(feedback(15, counts=(13, -10, 0, 0)), 2), 1.12)
-    assert link.last_feedback.counts == (5410, -5410, 5000, 20)
+    assert link.last_feedback.counts == (21610, -21610, 20000, 20)
     assert link.counters.board_reboots == 1
 
 
@@ -329,7 +331,8 @@ def test_any_frame_of_another_protocol_version_stops_a_ready_link_and_it_never_d
     sent = decode(link.receive(encode_frame(reply, 2, version=other), 0.02))
     assert sent == [Hello()] and link.state is LinkState.HANDSHAKE
     assert link.fault and link.counters.unexpected_frames == 1
-    sent = decode(link.receive(encode_frame(Version((2, 0, 0), other, 768), 3, version=other), 0.03))
+    foreign = replace(VERSION, protocol_version=other)
+    sent = decode(link.receive(encode_frame(foreign, 3, version=other), 0.03))
     assert link.state is LinkState.VERSION_MISMATCH and link.fault
     for k in range(4, 400):
         now = k * 0.01
@@ -431,13 +434,13 @@ def test_the_backoff_ends_when_the_board_obeys_again():
 
 # ---------------------------------------------------------------- impossible encoder motion
 def streaming_link(counts=(1000, -1000, 0, 5)) -> Link:
-    link, _ = ready_link(feedback_timeout=1e9)  # 768 counts per turn
+    link, _ = ready_link(feedback_timeout=1e9)  # VERSION's counts per turn
     link.receive(encode_frame(feedback(100, counts), 1), 0.1)
     return link
 
 
 def reach_counts(elapsed_s: float) -> float:
-    return 1.5 * 15.0 / (2 * math.pi) * 768 * (elapsed_s + 0.002) + 8
+    return 1.5 * 15.0 / (2 * math.pi) * COUNTS_PER_TURN * (elapsed_s + 0.002) + 8
 
 
 @given(st.integers(10, 10000), st.integers(0, 3), st.integers(1, 2**31 - 1), st.booleans(),
@@ -470,7 +473,7 @@ def test_any_motion_the_wheels_can_make_is_kept(elapsed_ms, fractions):
     """Up to 15 rad/s (the board's limit) over the elapsed board time: every count arrives."""
     start = (1000, -1000, 0, 5)
     link = streaming_link(start)
-    steps = [math.floor(f * 15.0 / (2 * math.pi) * 768 * elapsed_ms / 1000.0) for f in fractions]
+    steps = [math.floor(f * 15.0 / (2 * math.pi) * COUNTS_PER_TURN * elapsed_ms / 1000.0) for f in fractions]
     counts = [c + s for c, s in zip(start, steps, strict=True)]
     link.receive(encode_frame(feedback((100 + elapsed_ms) % 65536, [c % 2**32 for c in counts]), 2), 0.2)
     assert link.counters.count_jumps == 0 and link.last_feedback.counts == tuple(counts)

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from nexus_driver.firmware_model import CONTROL_PERIOD_S, QuadratureDecoder, SpeedLoop
+from nexus_driver.firmware_model import CONTROL_PERIOD_S, COUNTS_PER_TURN, QuadratureDecoder, SpeedLoop
 from nexus_driver.protocol import (
     COMMAND_TIMEOUT_MS,
     HOST_TO_BOARD,
@@ -47,10 +47,7 @@ from nexus_driver.protocol import (
     encode_frame,
 )
 
-# 12 CPR encoders before the 64:1 gearbox (docs/design.md#nexus-10011-kit) are 768 edges of one
-# channel per wheel turn;
-# the firmware decodes both channels on both edges (x4), as does the emulator by default.
-COUNTS_PER_TURN = 4 * 12 * 64
+# COUNTS_PER_TURN: the firmware's x4 decoding of both encoder channels, as the emulator by default.
 WATCHDOG_S = COMMAND_TIMEOUT_MS / 1000.0  # no valid motion command for 250 ms -> motors stop
 # the emulator's own "firmware" version, apart from the real firmware's 2.0.0 (config.h), so the
 # driver's 'board ready: firmware ...' line tells an emulated board from a flashed one

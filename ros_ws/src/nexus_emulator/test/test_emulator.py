@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from mecanum_kinematics import MecanumGeometry
+from nexus_driver.firmware_model import COUNTS_PER_TURN
 from nexus_driver.protocol import (
     PROTOCOL_VERSION,
     Ack,
@@ -49,7 +50,7 @@ def test_handshake_then_command_gives_consistent_feedback(emulator, host_on):
     host = host_on(board.link)
     version = handshake(host)
     assert version.protocol_version == PROTOCOL_VERSION
-    assert version.counts_per_turn == 3072  # 12 CPR x 64:1, x4 decoding (as the firmware)
+    assert version.counts_per_turn == COUNTS_PER_TURN  # 12 CPR x 64:1, x4 decoding (as the firmware)
     cpt = version.counts_per_turn
     seq = host.send(SetStream(period_ms=20))
     host.wait_for(lambda f: f.message == Ack(seq), what='ACK of SET_STREAM')
@@ -65,7 +66,7 @@ def test_handshake_then_command_gives_consistent_feedback(emulator, host_on):
     assert not last.status & StatusFlag.WATCHDOG
     np.testing.assert_allclose(last.speeds, target, atol=0.35)  # the PID has settled
     state = board.control('state')
-    # Counts are the simulated wheel angles quantised at 3072 per turn (floor of the edge count).
+    # Counts are the simulated wheel angles quantised at COUNTS_PER_TURN (floor of the edge count).
     angles_turns = np.array(state['counts']) / cpt
     assert np.all(np.abs(np.array(state['counts'])) > 200)
     assert np.all(np.sign(angles_turns) == np.sign(target))
