@@ -12,6 +12,7 @@ import time
 from collections.abc import Mapping
 
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.event_handler import PublisherEventCallbacks, QoSPublisherMatchedInfo, UnsupportedEventTypeError
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 
@@ -105,6 +106,7 @@ def check_body_names(names: list[str]) -> None:
 class MocapNode(IntAsFloatNode):
     def __init__(self, **node_options) -> None:
         super().__init__('mocap_node', **node_options)
+        self._lock = threading.Lock()
         values = declare_parameters(self, MOCAP_PARAMETERS, self._apply_updates)
         g = values.__getitem__
         check_body_names(list(g('body_names')) + list(g('hybrid_body_names')))
@@ -121,7 +123,10 @@ class MocapNode(IntAsFloatNode):
         self.stamp_source = g('stamp_source')
         topics = self.builder.topics()
         names_type = topics.pop(MARKER_NAMES_TOPIC, None)
-        self.publishers_ = {topic: self.create_publisher(msg_type, topic, qos_profile_sensor_data)
+        # The topics someone subscribes to, kept by the publishers' match events (asking every
+        # publisher's count cost ~2.5 us each per frame); None: this rmw has no match events.
+        self._wanted: frozenset[str] | None = frozenset()
+        self.publishers_ = {topic: self._sensor_publisher(msg_type, topic)
                             for topic, msg_type in topics.items()}
         if names_type is not None:  # latched: a subscriber that comes later still gets the labels
             latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -139,7 +144,6 @@ class MocapNode(IntAsFloatNode):
         self.published_frames = 0
         self._window_frames = 0
         self._window_start = time.monotonic()
-        self._lock = threading.Lock()
         self._stop = threading.Event()
         self.recorder = DTrackLogWriter(g('record')) if g('record') else None
         self.create_timer(g('diagnostics_period'), self._publish_diagnostics)
@@ -162,6 +166,27 @@ class MocapNode(IntAsFloatNode):
         self._thread.start()
         self.get_logger().info(f'mocap_node: {where}, {len(names)} named bodies, '
                                f'vehicle {g("vehicle_body") or "-"}, frame {g("frame_id")}')
+
+    def _sensor_publisher(self, msg_type: type, topic: str):
+        def on_matched(info: QoSPublisherMatchedInfo) -> None:  # in the executor's thread
+            with self._lock:
+                if self._wanted is not None:
+                    self._wanted = (self._wanted | {topic} if info.current_count > 0
+                                    else self._wanted - {topic})
+
+        try:
+            return self.create_publisher(msg_type, topic, qos_profile_sensor_data,
+                                         event_callbacks=PublisherEventCallbacks(matched=on_matched))
+        except UnsupportedEventTypeError:
+            self._wanted = None
+            return self.create_publisher(msg_type, topic, qos_profile_sensor_data)
+
+    def _wanted_topics(self) -> frozenset[str]:
+        wanted = self._wanted  # one read: the executor's thread may replace it meanwhile
+        if wanted is not None:
+            return wanted
+        return frozenset(topic for topic, publisher in self.publishers_.items()
+                         if publisher.get_subscription_count())
 
     # ------------------------------------------------------------------ parameters
     def _apply_updates(self, updates: Mapping[str, object]) -> None:
@@ -239,9 +264,8 @@ class MocapNode(IntAsFloatNode):
                                       throttle_duration_sec=5.0)
         try:
             # only the messages someone receives are built and published (a publish without a matched
-            # subscriber reaches nobody; rcl's count is that same DDS match); the stats count every frame
-            wanted = {topic for topic, publisher in self.publishers_.items()
-                      if publisher.get_subscription_count()}
+            # subscriber reaches nobody); the stats count every frame
+            wanted = self._wanted_topics()
             with self._lock:
                 messages = self.builder.build_frame(stamp, frame, wanted)
             for topic, msg in messages:

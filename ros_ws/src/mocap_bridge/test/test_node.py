@@ -355,3 +355,63 @@ def test_signals_while_recording_end_with_exit_0_and_a_whole_recording(processes
     assert 'Traceback' not in log and 'KeyboardInterrupt' not in log, log
     recording = read_dtrack_log(record)
     assert not recording.errors and len(recording.datagrams) >= 50
+
+
+@pytest.mark.ros
+def test_a_body_topic_subscribed_later_is_published_from_then_on(processes, ros_probe, tmp_path):
+    """The node builds only the topics someone subscribes to, kept by match events: a subscriber
+    that comes while frames flow gets the body's poses, again after it left and came back."""
+    log = tmp_path / 'run.dtrack'
+    write_dtrack_log(log, [(5000.0 + k / 60, d) for k, d in enumerate(recording_to_datagrams(
+        thesis_like_recording(), {'hand_right': 9, 'chair': 18}))])
+    names = ','.join("'chair'" if i == 18 else "''" for i in range(19))
+    bodies = ros_probe.collect(PoseArray, 'mocap/bodies', BEST_EFFORT)
+    processes.start('mocap_node', '--ros-args', '-p', 'source:=file', '-p', f'file:={log}',
+                    '-p', 'loop:=true', '-p', f'body_names:=[{names}]', '-p', 'stamp_source:=receive')
+    ros_probe.wait_for(lambda: len(bodies) >= 10, 30, 'frames flowing to mocap/bodies')
+    for visit in range(2):
+        chair: list = []
+        subscription = ros_probe.node.create_subscription(
+            PoseStamped, 'mocap/chair/pose', chair.append, BEST_EFFORT)
+        ros_probe.wait_for(lambda: len(chair) >= 5, 30, f'chair poses (visit {visit})')  # noqa: B023
+        ros_probe.node.destroy_subscription(subscription)
+
+
+@pytest.mark.ros
+def test_the_wanted_topics_follow_subscribers_that_come_and_go():
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from mocap_bridge.node import MocapNode
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    node = MocapNode(context=context, parameter_overrides=[
+        Parameter('port', value=free_udp_port()), Parameter('bind_address', value='127.0.0.1'),
+        Parameter('body_names', value=['chair'])])
+    other = rclpy.create_node('subscriber', context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.add_node(other)
+
+    def spin_until(condition, what: str) -> None:
+        deadline = time.monotonic() + 30
+        while not condition():
+            assert time.monotonic() < deadline, what
+            executor.spin_once(timeout_sec=0.05)
+
+    try:
+        assert 'mocap/chair/pose' not in node._wanted_topics()
+        for visit in range(2):
+            subscription = other.create_subscription(PoseStamped, 'mocap/chair/pose', lambda m: None,
+                                                     BEST_EFFORT)
+            spin_until(lambda: 'mocap/chair/pose' in node._wanted_topics(), f'matched (visit {visit})')
+            assert 'mocap/bodies' not in node._wanted_topics()
+            other.destroy_subscription(subscription)
+            spin_until(lambda: 'mocap/chair/pose' not in node._wanted_topics(), f'unmatched (visit {visit})')
+    finally:
+        executor.shutdown()
+        other.destroy_node()
+        node.close()
+        node.destroy_node()
+        rclpy.shutdown(context=context)
