@@ -16,7 +16,7 @@ through the per-block reference path here. All give identical results (tests com
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 
 import numpy as np
 
@@ -89,21 +89,27 @@ def _line_values(kind: bytes, n: int, body: bytes, errors: list[str],
 
 class _Rows:
     """Records of one line type from one frame (``seg`` None) or from many (``seg``: frame index per
-    row, ascending): errors go to the right frame, results are sliced back per frame."""
+    row, ascending): errors go to the right frame (``errors``: frame index -> the list its errors of
+    this line go to; default each frame's own), results are sliced back per frame."""
 
-    def __init__(self, frames: list[DTrackFrame], seg: np.ndarray | None) -> None:
+    def __init__(self, frames: list[DTrackFrame], seg: np.ndarray | None,
+                 errors: Mapping[int, list[str]] | None = None) -> None:
         self.frames = frames
         self.seg = seg
+        self.errors = errors
+
+    def _errors(self, i: int) -> list[str]:
+        return self.frames[i].errors if self.errors is None else self.errors[i]
 
     def report(self, bad: np.ndarray, message: str) -> None:
         if not bad.any():
             return
         if self.seg is None:
-            self.frames[0].errors.append(message.format(int(bad.sum())))
+            self._errors(0).append(message.format(int(bad.sum())))
             return
         counts = np.bincount(self.seg[bad], minlength=len(self.frames))
         for i in np.flatnonzero(counts).tolist():
-            self.frames[i].errors.append(message.format(int(counts[i])))
+            self._errors(i).append(message.format(int(counts[i])))
 
     def repeated(self, ids: np.ndarray, keep: np.ndarray) -> np.ndarray:
         """Rows repeating an earlier id of the same frame."""
@@ -216,12 +222,15 @@ def _finish_6di(rows: _Rows, v: np.ndarray, clean: bool) -> None:
 _FINISH = {b'6d': _finish_6d, b'3d': _finish_3d, b'6di': _finish_6di}
 
 
-def _parse_record_line(frame: DTrackFrame, kind: bytes, n: int, body: bytes, fast: bool = True) -> None:
+def _parse_record_line(frame: DTrackFrame, kind: bytes, n: int, body: bytes, fast: bool = True,
+                       errors: list[str] | None = None) -> None:
+    """One record line into ``frame``; its errors appended to ``errors`` (default: the frame's)."""
+    errors = frame.errors if errors is None else errors
     try:
-        v, clean = _line_values(kind, n, body, frame.errors, fast)
-        _FINISH[kind](_Rows([frame], None), v, clean)
+        v, clean = _line_values(kind, n, body, errors, fast)
+        _FINISH[kind](_Rows([frame], None, {0: errors}), v, clean)
     except Exception as exc:  # defensive: hostile input must never escape as an exception
-        frame.errors.append(f'{kind.decode()}: unparsable ({type(exc).__name__})')
+        errors.append(f'{kind.decode()}: unparsable ({type(exc).__name__})')
 
 
 
@@ -388,20 +397,25 @@ def parse_frames(datagrams: Iterable[bytes | bytearray | memoryview | str]) -> l
     """Parse many datagrams (a recorded stream): the same results as parse_frame on each, faster.
 
     Canonical record lines of all frames are converted and validated together (one numpy pass per
-    line type instead of one per frame); anything else takes the per-frame path.
+    line type instead of one per frame); anything else takes the per-frame path. A deferred line's
+    errors are put where the frame parser reports them: at the line's place among the frame's.
     """
     frames: list[DTrackFrame] = []
-    groups: dict[tuple[bytes, int], tuple[list[int], list[int], list[bytes]]] = {}
+    groups: dict[tuple[bytes, int], tuple[list[int], list[int], list[bytes], list[list[str]]]] = {}
+    # frame index -> (where in its errors, that deferred line's errors), in line order
+    places: dict[int, list[tuple[int, list[str]]]] = {}
 
     def defer(frame: DTrackFrame, kind: bytes, n: int, body: bytes) -> None:
         variant = canonical_variant(kind, n, body) if n else None
         if variant is None:
             _parse_record_line(frame, kind, n, body)
             return
-        index, counts, bodies = groups.setdefault((kind, variant), ([], [], []))
+        index, counts, bodies, errors = groups.setdefault((kind, variant), ([], [], [], []))
         index.append(len(frames) - 1)
         counts.append(n)
         bodies.append(body)
+        errors.append([])
+        places.setdefault(len(frames) - 1, []).append((len(frame.errors), errors[-1]))
 
     for data in datagrams:
         frame = DTrackFrame()
@@ -409,15 +423,21 @@ def parse_frames(datagrams: Iterable[bytes | bytearray | memoryview | str]) -> l
         raw = _as_bytes(frame, data)
         if raw is not None and not (USE_COMPILED and _compiled_into(frame, raw)):
             _parse_lines(frame, raw, defer)
-    for (kind, variant), (index, counts, bodies) in groups.items():
+    for (kind, variant), (index, counts, bodies, errors) in groups.items():
         total = sum(counts)
         values = convert(kind, variant, total, b' '.join(bodies)) if total <= 1 << 22 else None
         if values is not None:
             try:
-                _FINISH[kind](_Rows(frames, np.repeat(np.array(index), counts)), values, True)
+                rows = _Rows(frames, np.repeat(np.array(index), counts),
+                             dict(zip(index, errors, strict=True)))
+                _FINISH[kind](rows, values, True)
                 continue
             except Exception:  # defensive: redo these lines one by one
                 pass
-        for i, n, body in zip(index, counts, bodies, strict=True):
-            _parse_record_line(frames[i], kind, n, body)
+        for i, n, body, line_errors in zip(index, counts, bodies, errors, strict=True):
+            line_errors.clear()
+            _parse_record_line(frames[i], kind, n, body, errors=line_errors)
+    for i, deferred in places.items():
+        for at, line_errors in reversed(deferred):  # from the last: earlier places stay where they are
+            frames[i].errors[at:at] = line_errors
     return frames

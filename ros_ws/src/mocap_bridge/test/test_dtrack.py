@@ -318,9 +318,7 @@ def test_batch_parse_equals_frame_by_frame(frames_edits):
     for text, got in zip(texts, batch, strict=True):
         one = parse_frame(text)
         assert_same(got, one)
-        assert bool(got.errors) == bool(one.errors)
-        # the same errors; the batch path checks the line types in another order
-        assert sorted(got.errors) == sorted(one.errors)
+        assert got.errors == one.errors  # the same errors in the same order
 
 
 _NUMBER = st.one_of(st.floats(-5e3, 5e3), st.sampled_from([0.0, -0.0, -1e-7, 1e-7, 0.5, -0.5]))
