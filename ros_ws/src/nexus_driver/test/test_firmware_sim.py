@@ -427,3 +427,74 @@ def test_driver_node_drives_the_simulated_firmware(sim_build: Path, tmp_path: Pa
         assert all((a > 0) == (t > 0) for a, t in zip(angles, target, strict=True))
     finally:
         sim.close()
+
+
+# ------------------------------------------------------------------------------ stopping
+WHEEL_RADIUS = 0.05  # m, Table 4.2: what a wheel angle means at the rim
+REVERSE_BOUND = 9  # counts: 1 mm at the rim of a 50 mm wheel is 9.8 counts (3072 per turn)
+STOP_DECEL, STOP_JERK = 20.0, 40.0  # rad/s^2, rad/s^3: config.h (kinematics_node's 1 m/s^2, 2 m/s^3)
+INTEGRAL_HEAVY = (0.1, 5.0, 0.0)  # a tuning whose integral winds up in a stop: what the rule is for
+
+
+def _board_s(fb: p.Feedback, base: p.Feedback) -> float:
+    return ((fb.board_time_ms - base.board_time_ms) % 65536) / 1000.0
+
+
+def _reverse_counts(feedbacks: list[p.Feedback], senses: tuple[float, ...]) -> int:
+    """The most counts any wheel went back from its furthest point along its sense (0: never)."""
+    worst = 0
+    for w, sense in enumerate(senses):
+        along = [int(np.sign(sense)) * fb.counts[w] for fb in feedbacks]
+        furthest = np.maximum.accumulate(along)
+        worst = max(worst, int(np.max(furthest - along)))
+    return worst
+
+
+def _command_until(board: SimBoard, command: Callable[[float], p.Message | None], seconds: float,
+                   start: p.Feedback) -> list[p.Feedback]:
+    """FEEDBACKs for ``seconds`` of board time after ``start``; after each batch ``command`` (given the
+    board time since ``start``) says what to send, None for nothing (commanding while judging)."""
+    seen: list[p.Feedback] = [start]
+    deadline = time.monotonic() + 3 * WAIT_S
+    while _board_s(seen[-1], start) < seconds and time.monotonic() < deadline:
+        message = command(_board_s(seen[-1], start))
+        if message is not None:
+            board.send(message)
+        time.sleep(0.01)
+        seen += [f.message for f in board.pump() if _feedback(f)]
+    board.cursor = len(board.frames)
+    assert _board_s(seen[-1], start) >= seconds, f'the board fell silent: {board.frames[-3:]}'
+    return seen
+
+
+def _at_speed(board: SimBoard, targets: tuple[float, ...], gains: tuple[float, float, float]) -> p.Feedback:
+    _handshake(board, stream_ms=10)
+    seq = board.send(p.SetPid(*gains))
+    assert board.reply_to(seq) == p.Ack(seq)
+    return _settle(board, targets)[-1]
+
+
+def _ramp(targets: tuple[float, ...], decel: float) -> Callable[[float], p.Message]:
+    """Set points shrinking by one factor, the fastest wheel at ``decel`` rad/s^2, to zero."""
+    peak = max(abs(t) for t in targets)
+    return lambda t: p.SetWheelSpeeds(tuple(v * max(0.0, 1.0 - decel * t / peak) for v in targets))
+
+
+@pytest.mark.parametrize('gains', [p.SetPid(0.05, 1.0, 0.0), p.SetPid(*INTEGRAL_HEAVY)],
+                         ids=['default gains', 'integral-heavy gains'])
+@pytest.mark.parametrize('how', ['step', 'ramp'])
+@pytest.mark.parametrize('speed', [4.0, 8.0, 12.0])
+def test_a_wheel_commanded_to_zero_never_turns_backwards(board: SimBoard, speed: float, how: str,
+                                                         gains: p.SetPid) -> None:
+    """The firmware's PID at a stop (set point 0 or a ramp to it): P brakes the wheel, an integral
+    that pushes on is dropped, and no wheel goes back more than REVERSE_BOUND counts (1 mm at the rim)
+    from its furthest point. Both senses of both motor mountings; an integral-heavy tuning too,
+    whose integral, wound up by the braking, used to drive the wheels through zero on a ramp."""
+    targets = (speed, -speed, speed / 2, -speed / 2)
+    start = _at_speed(board, targets, (gains.kp, gains.ki, gains.kd))
+    command = (lambda t: p.SetWheelSpeeds((0.0,) * 4)) if how == 'step' else _ramp(targets, 100.0)
+    seen = _command_until(board, command, 1.0, start)
+    assert all(abs(v) < 0.1 for v in seen[-1].speeds), seen[-1]
+    back = _reverse_counts(seen, targets)
+    print(f'{how} from {speed} rad/s, gains {gains}: back {back} counts')
+    assert back <= REVERSE_BOUND, back

@@ -79,6 +79,20 @@
 #define PID_KD 0.0f
 #endif
 
+/* The command watchdog's stop (main.c stop_profile_advance): the set points shrink by one common
+ * factor with at most this deceleration and jerk on the fastest wheel, in wheel terms. They are
+ * kinematics_node's stop_decel 1.0 m/s^2 and stop_jerk 2.0 m/s^3 at the Table 4.2 wheel radius
+ * 0.05 m. MOTOR_FULL_DUTY_RAD_S scales a SET_PWM duty to a wheel speed for the same profile. */
+#ifndef STOP_DECEL_RAD_S2
+#define STOP_DECEL_RAD_S2 20.0f
+#endif
+#ifndef STOP_JERK_RAD_S3
+#define STOP_JERK_RAD_S3 40.0f
+#endif
+#ifndef MOTOR_FULL_DUTY_RAD_S
+#define MOTOR_FULL_DUTY_RAD_S 13.0f
+#endif
+
 /* Battery: the vendor pin-out uses all of PC0..PC5 for encoders, so a Duemilanove has no free
  * ADC input and the battery reads 0 (= not measured). Boards with ADC6/ADC7 (Nano, SMD 328P) can
  * wire a divider there: -DBATTERY_ADC_CHANNEL=6 -DBATTERY_DIVIDER=3.0 */

@@ -1,10 +1,12 @@
 /* Nexus 10011 Mecanum kit firmware for the ATmega328P (16 MHz), plain avr-libc (no Arduino core).
  *
  * - four quadrature encoders on pin-change interrupts (x4 decoding, 3072 counts per wheel turn)
- * - per-wheel speed PID every 10 ms (as the vendor's MotorWheel/PID_Beta6 library), PWM + DIR out
+ * - per-wheel speed PID every 10 ms (as the vendor's MotorWheel/PID_Beta6 library), PWM + DIR out;
+ *   it never drives a stopping wheel through zero (integral_term)
  * - the host protocol v1 (nx_codec.c, ../../docs/protocol.md) on UART0 at 115200 baud, received
  *   into a ring buffer by the RX interrupt and sent from a ring buffer by the UDRE interrupt
- * - command watchdog: no valid motion command for 250 ms -> motors stop, WATCHDOG status flag
+ * - command watchdog: no valid motion command for 250 ms -> WATCHDOG status flag, the set points
+ *   go to zero along a bounded deceleration and jerk profile (stop_begin), then the motors stop
  * - AVR hardware watchdog (120 ms) against a hung main loop
  * - FEEDBACK streamed at the period set by SET_STREAM
  * Pins and motor/encoder signs: config.h.
@@ -12,6 +14,7 @@
 #include <avr/interrupt.h>
 #include <avr/io.h>
 #include <avr/wdt.h>
+#include <math.h>
 #include <stdint.h>
 #include <string.h>
 #include <util/atomic.h>
@@ -233,12 +236,18 @@ static void battery_poll(void)
 }
 
 /* ---------------------------------------------------------------------------------- control */
-enum { MODE_STOPPED, MODE_SPEED, MODE_PWM };
+enum { MODE_STOPPED, MODE_SPEED, MODE_PWM, MODE_STOPPING };
 static uint8_t mode = MODE_STOPPED;
 static int16_t target_mrad[4];
 static int16_t duty_permille[4];
 static float kp = PID_KP, ki = PID_KI, kd = PID_KD;
 static float integ[4], prev_err[4], speed[4];
+static int8_t direction[4]; /* sign of each wheel's last non-zero set point (kept across resets) */
+/* The watchdog's stop: the set points (or SET_PWM duties) at the trip times a common factor that
+ * goes from 1 to 0; its rate (-d factor/dt) and limits are per unit of the factor. */
+static uint8_t stop_pwm;
+static int16_t stop_base[4];
+static float stop_scale, stop_rate, stop_decel, stop_jerk;
 static uint32_t history[SPEED_WINDOW][4];
 static uint8_t history_i;
 static uint8_t saturated;
@@ -271,16 +280,120 @@ static void stop_motors(void)
         motor_write(w, 0.0f);
 }
 
+static uint8_t speed_loop_on(void) /* the speed PIDs run: speed mode or the watchdog's stop from it */
+{
+    return mode == MODE_SPEED || (mode == MODE_STOPPING && !stop_pwm);
+}
+
+/* The watchdog's stop from the current set points (speed mode) or duties (PWM mode): a common
+ * factor on all four wheels, so the vehicle keeps its direction of motion while it slows down. */
+static void stop_begin(uint8_t pwm)
+{
+    const int16_t *from = pwm ? duty_permille : target_mrad;
+    float peak = 0.0f; /* rad/s of the fastest wheel */
+    uint8_t w;
+    for (w = 0; w < 4; ++w) {
+        float v = (float)(from[w] < 0 ? -from[w] : from[w]);
+        stop_base[w] = from[w];
+        if (v > peak)
+            peak = v;
+    }
+    peak *= pwm ? MOTOR_FULL_DUTY_RAD_S * 1e-3f : 1e-3f;
+    if (peak <= 0.0f) {
+        stop_motors();
+        return;
+    }
+    stop_pwm = pwm;
+    stop_scale = 1.0f;
+    stop_rate = 0.0f;
+    stop_decel = STOP_DECEL_RAD_S2 / peak;
+    stop_jerk = STOP_JERK_RAD_S3 / peak;
+    mode = MODE_STOPPING;
+}
+
+/* One period of the stop (the law of kinematics_node's stop profile): the fastest decrease of the
+ * factor within the deceleration limit that can still be eased off at the jerk limit by standstill,
+ * the rate changing by at most jerk * dt. The factor never goes below 0: no set point changes sign. */
+static float stop_profile_advance(float dt)
+{
+    float u = stop_scale, jdt = stop_jerk * dt, rate, left;
+    float fits = 2.0f * stop_jerk * u / (jdt + sqrtf(jdt * jdt + 2.0f * stop_jerk * u));
+    rate = stop_rate - jdt > fits ? stop_rate - jdt : fits;
+    if (rate > stop_rate + jdt)
+        rate = stop_rate + jdt;
+    if (rate > stop_decel)
+        rate = stop_decel;
+    left = u - rate * dt;
+    if (left <= 1e-6f) { /* the last bit, within the deceleration limit */
+        rate = u / dt < stop_decel ? u / dt : stop_decel;
+        left = rate < u / dt ? u - rate * dt : 0.0f;
+    }
+    stop_scale = left;
+    stop_rate = left > 0.0f ? rate : 0.0f;
+    return left;
+}
+
+/* The stop's set points (or duties) for this period; at the end of the profile all motors stop. */
+static void stop_step(float dt)
+{
+    float s = stop_profile_advance(dt);
+    int16_t *to = stop_pwm ? duty_permille : target_mrad;
+    uint8_t w;
+    if (s <= 0.0f) {
+        stop_motors();
+        return;
+    }
+    for (w = 0; w < 4; ++w)
+        to[w] = (int16_t)((float)stop_base[w] * s); /* truncated toward zero, never across it */
+}
+
+/* The rule that keeps a stop from overshooting zero (the simulator's SpeedPID follows the same):
+ * at set point 0 while the wheel still turns the way it was last driven it is braking: P alone
+ * brakes it, an integral that pushes that way is dropped, nothing is integrated. Its error is the
+ * speed it still has that way by the lesser of the 40 ms window and the last period's counts (the
+ * window lags about 20 ms: braking on it would push on for that long after the wheel stopped, into
+ * reverse), 0 once the last period saw no count that way. */
+static uint8_t braking(uint8_t w, float target)
+{
+    return target == 0.0f && speed[w] * (float)direction[w] > 0.0f;
+}
+
+static float brake_error(uint8_t w, float recent)
+{
+    float dir = (float)direction[w], along = recent * dir;
+    if (along < 0.0f)
+        along = 0.0f;
+    if (along > speed[w] * dir)
+        along = speed[w] * dir;
+    if (integ[w] * dir > 0.0f)
+        integ[w] = 0.0f;
+    return -dir * along;
+}
+
+/* Otherwise the integral integrates (clamped to +-1 duty), and with a set point it never pushes
+ * against it (a reversal starts from none); a wheel turning against the way it was driven (pushed
+ * back) integrates as always and is held. */
+static float integrated(uint8_t w, float target, float err, float dt)
+{
+    float i = integ[w] + ki * err * dt;
+    if (i > 1.0f) i = 1.0f;
+    if (i < -1.0f) i = -1.0f;
+    if ((target > 0.0f && i < 0.0f) || (target < 0.0f && i > 0.0f))
+        i = 0.0f;
+    return i;
+}
+
 /* Runaway guard, one wheel, one control period: 1 if its output is pegged at full duty toward the
  * set point while the error has grown more than RUNAWAY_RISE_RAD_S above its least value of this
  * pegged run, i.e. full drive makes the measured speed move away from the set point (or run the
  * wrong way): the signature of a motor/encoder sign error (positive feedback) or a lost encoder. A
  * wheel that accelerates, or holds a speed below the set point (a ramp, a stall), never grows its
- * error and never trips. */
+ * error and never trips. At set point 0 "toward" is the error's own sense: braking shrinks it. */
 static uint8_t runaway_suspect(uint8_t w, float target, float err, float u)
 {
-    float toward = target > 0.0f ? err : -err; /* > 0: slower than the set point in its sense */
-    uint8_t pegged = target > 0.0f ? u >= 1.0f : u <= -1.0f;
+    float sense = target != 0.0f ? target : err;
+    float toward = sense > 0.0f ? err : -err; /* > 0: slower than the set point in its sense */
+    uint8_t pegged = sense > 0.0f ? u >= 1.0f : u <= -1.0f;
     if (!pegged) { /* the next pegged run starts afresh (a step that pegs at once is no runaway) */
         runaway_least_err[w] = 1e9f;
         return 0;
@@ -295,29 +408,35 @@ static void control(void) /* every CONTROL_PERIOD_MS */
     const float dt = CONTROL_PERIOD_MS * 1e-3f;
     const float rad_per_count = TWO_PI / (float)COUNTS_PER_TURN;
     uint32_t counts[4];
-    uint8_t w, sat = 0;
+    uint8_t w, sat = 0, closed, open;
+    if (mode == MODE_STOPPING)
+        stop_step(dt);
+    closed = speed_loop_on();
+    open = mode == MODE_PWM || (mode == MODE_STOPPING && stop_pwm);
     read_counts(counts);
     for (w = 0; w < 4; ++w) {
         int32_t delta = (int32_t)(counts[w] - history[history_i][w]);
+        int32_t last = (int32_t)(counts[w] - history[(history_i + SPEED_WINDOW - 1u) % SPEED_WINDOW][w]);
         float u = 0.0f;
         speed[w] = (float)delta * rad_per_count / (SPEED_WINDOW * dt);
         history[history_i][w] = counts[w];
-        if (mode == MODE_SPEED && target_mrad[w] != 0) {
-            float err = target_mrad[w] * 1e-3f - speed[w];
-            float deriv = (err - prev_err[w]) / dt;
+        if (closed) {
+            float target = target_mrad[w] * 1e-3f, err, deriv;
+            if (target_mrad[w] != 0)
+                direction[w] = target_mrad[w] > 0 ? 1 : -1;
+            if (braking(w, target)) {
+                err = brake_error(w, (float)last * rad_per_count / dt);
+            } else {
+                err = target - speed[w];
+                integ[w] = integrated(w, target, err, dt);
+            }
+            deriv = (err - prev_err[w]) / dt;
             prev_err[w] = err;
-            integ[w] += ki * err * dt;
-            if (integ[w] > 1.0f) integ[w] = 1.0f;
-            if (integ[w] < -1.0f) integ[w] = -1.0f;
             u = kp * err + integ[w] + kd * deriv;
-            runaway_periods[w] = runaway_suspect(w, target_mrad[w] * 1e-3f, err, u) ? runaway_periods[w] + 1u : 0u;
+            runaway_periods[w] = runaway_suspect(w, target, err, u) ? runaway_periods[w] + 1u : 0u;
             if (runaway_periods[w] >= RUNAWAY_PERIODS)
                 runaway |= (uint8_t)(1u << w);
-        } else if (mode == MODE_SPEED) { /* zero set point: let the wheel stop, no hunting */
-            integ[w] = 0.0f;
-            prev_err[w] = 0.0f;
-            runaway_restart(w);
-        } else if (mode == MODE_PWM) {
+        } else if (open) {
             u = duty_permille[w] * 1e-3f;
         }
         if (u >= 1.0f || u <= -1.0f)
@@ -326,7 +445,7 @@ static void control(void) /* every CONTROL_PERIOD_MS */
     }
     history_i = (uint8_t)((history_i + 1u) % SPEED_WINDOW);
     saturated = sat;
-    if (runaway && mode == MODE_SPEED) /* all four stop: the vehicle must not go on with three */
+    if (runaway && closed) /* all four stop: the vehicle must not go on with three */
         stop_motors();
     battery_poll();
 }
@@ -449,7 +568,7 @@ static void handle(const nx_frame_t *f, uint32_t now)
             for (w = 0; w < 4; ++w)
                 duty_permille[w] = q.v[w];
         } else {
-            if (mode != MODE_SPEED)
+            if (!speed_loop_on())
                 reset_controllers();
             mode = MODE_SPEED;
             for (w = 0; w < 4; ++w)
@@ -581,8 +700,8 @@ int main(void)
             control();
         }
         now = millis();
-        if (mode != MODE_STOPPED && (uint32_t)(now - last_command_ms) >= NX_COMMAND_TIMEOUT_MS) {
-            stop_motors();
+        if ((mode == MODE_SPEED || mode == MODE_PWM) && (uint32_t)(now - last_command_ms) >= NX_COMMAND_TIMEOUT_MS) {
+            stop_begin(mode == MODE_PWM);
             watchdog_tripped = 1;
         }
         if (stream_period && (int32_t)(now - next_feedback_ms) >= 0) {
