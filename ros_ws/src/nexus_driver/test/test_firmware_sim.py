@@ -498,3 +498,85 @@ def test_a_wheel_commanded_to_zero_never_turns_backwards(board: SimBoard, speed:
     back = _reverse_counts(seen, targets)
     print(f'{how} from {speed} rad/s, gains {gains}: back {back} counts')
     assert back <= REVERSE_BOUND, back
+
+
+def _stop_figures(board: SimBoard, since_ms: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """From the harness's wheel log (true angles every 20 ms) after board ms ``since_ms``: the
+    wheels' speeds (rad/s) and their rates of change (rad/s^2) per interval, and the travel (rad) of
+    the fastest wheel to its standstill."""
+    truth = board.wheels()
+    times = np.array(sorted(t for t in truth if t >= since_ms), dtype=float) / 1000.0
+    angles = np.array([truth[int(round(t * 1000.0))][0] for t in times])
+    speeds = np.diff(angles, axis=0) / np.diff(times)[:, None]
+    accels = np.diff(speeds, axis=0) / np.diff(times)[1:, None]
+    fastest = int(np.argmax(np.abs(speeds[0])))
+    travel = abs(angles[-1, fastest] - angles[0, fastest])
+    return speeds, accels, travel
+
+
+def _stop_run(board: SimBoard, start: p.Feedback, how: str) -> tuple[list[p.Feedback], int]:
+    """Stop the wheels by ``how`` ('silence': the command watchdog, 'estop'): the FEEDBACKs of the next
+    2.5 s of board time and the board ms of the last FEEDBACK before the stop (flag not yet set)."""
+    if how == 'estop':
+        seq = board.send(p.Estop())
+        assert board.reply_to(seq) == p.Ack(seq)
+    flag = p.StatusFlag.WATCHDOG if how == 'silence' else p.StatusFlag.ESTOP
+    seen = _command_until(board, lambda t: None, 2.5, start)
+    first = next(i for i, fb in enumerate(seen) if fb.status & flag)
+    assert first > 0 and all(fb.status & flag for fb in seen[first:])
+    began = seen[first - 1]
+    unwrapped = max(board.wheels())  # the harness's full board ms, to place the 16-bit FEEDBACK time
+    since = unwrapped - (unwrapped - began.board_time_ms) % 65536
+    return seen, since
+
+
+@pytest.mark.parametrize(('mode', 'level'), [('speed', 10.0), ('pwm', 1.0)],
+                         ids=['10 rad/s (0.5 m/s) in speed mode', 'full duty in PWM mode'])
+def test_command_watchdog_stops_along_a_bounded_profile(board: SimBoard, mode: str, level: float,
+                                                       summary_line) -> None:
+    """No command for 250 ms: WATCHDOG at once, then the set points (or duties) shrink by one factor
+    with the fastest wheel within 20 rad/s^2 and 40 rad/s^3 (config.h), no wheel reverses, and the
+    motors are off at the end. Figures measured on the harness's true wheel angles."""
+    senses = (1.0, -0.6, 0.4, -1.0)  # a diagonal motion with a turn: every wheel its own speed
+    if mode == 'speed':
+        start = _at_speed(board, tuple(level * s for s in senses), (0.05, 1.0, 0.0))
+    else:
+        _handshake(board, stream_ms=10)
+        duty = p.SetPwm(tuple(level * s for s in senses))
+        start = _command_until(board, lambda t: duty, 0.6, board.wait_for(_feedback, 'FEEDBACK').message)[-1]
+    seen, since = _stop_run(board, start, 'silence')
+    speeds, accels, travel = _stop_figures(board, since)
+    fastest = int(np.argmax(np.abs(speeds[0])))
+    along = speeds * np.sign(senses)
+    decel = float(np.max(-accels[:, fastest] * np.sign(senses[fastest])))
+    jerk = float(np.max(np.abs(np.diff(accels[:, fastest]) / 0.02)))
+    stopped = next(i for i, v in enumerate(np.abs(speeds[:, fastest])) if v < 0.05)
+    summary_line(f'firmware watchdog stop ({mode} mode, simavr) from {abs(speeds[0, fastest]):.1f} rad/s: '
+                 f'{travel:.2f} rad = {1000 * travel * WHEEL_RADIUS:.0f} mm at the 50 mm rim in '
+                 f'{0.02 * stopped:.2f} s, peak deceleration {decel:.1f} rad/s^2 '
+                 f'({decel * WHEEL_RADIUS:.2f} m/s^2), peak jerk {jerk:.0f} rad/s^3, back '
+                 f'{_reverse_counts(seen, senses)} counts')
+    assert decel <= 1.1 * STOP_DECEL
+    assert jerk <= 2.5 * STOP_JERK  # the set points' is 40 (by construction); the PID's response adds to it
+    assert np.all(along >= -0.05)  # no wheel turns against its sense
+    assert _reverse_counts(seen, senses) <= REVERSE_BOUND
+    # one common factor: every wheel at the same fraction of its start while it slows down
+    fraction = speeds[: stopped] / speeds[0]
+    assert np.all(np.ptp(fraction, axis=1) <= 0.1), fraction
+    last = seen[-1]
+    assert last.status & p.StatusFlag.WATCHDOG and not last.status & p.StatusFlag.PWM_MODE
+    assert all(v == 0.0 for v in last.speeds) and seen[-10].counts == last.counts  # motors off
+
+
+def test_estop_is_the_fastest_stop_and_never_reverses(board: SimBoard, summary_line) -> None:
+    """ESTOP cuts the PWM at once (the H-bridges brake on the back-EMF, whatever the signs): faster
+    than the watchdog's profile, and no wheel turns back."""
+    senses = (1.0, -0.6, 0.4, -1.0)
+    start = _at_speed(board, tuple(10.0 * s for s in senses), (0.05, 1.0, 0.0))
+    seen, since = _stop_run(board, start, 'estop')
+    speeds, accels, travel = _stop_figures(board, since)
+    summary_line(f'firmware ESTOP (simavr) from {np.max(np.abs(speeds[0])):.1f} rad/s: {travel:.2f} rad = '
+                 f'{1000 * travel * WHEEL_RADIUS:.0f} mm at the rim, back {_reverse_counts(seen, senses)} counts')
+    assert _reverse_counts(seen, senses) <= REVERSE_BOUND
+    assert np.all(speeds * np.sign(senses) >= -0.05)
+    assert travel < 10.0 * (10.0 / STOP_DECEL) / 2  # shorter than the profile's stop even without jerk
