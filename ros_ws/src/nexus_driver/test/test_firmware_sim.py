@@ -505,8 +505,9 @@ def _stop_figures(board: SimBoard, since_ms: int) -> tuple[np.ndarray, np.ndarra
     wheels' speeds (rad/s) and their rates of change (rad/s^2) per interval, and the travel (rad) of
     the fastest wheel to its standstill."""
     truth = board.wheels()
-    times = np.array(sorted(t for t in truth if t >= since_ms), dtype=float) / 1000.0
-    angles = np.array([truth[int(round(t * 1000.0))][0] for t in times])
+    kept = sorted(t for t in truth if t >= since_ms)
+    times = np.array(kept, dtype=float) / 1000.0
+    angles = np.array([truth[t][0] for t in kept])
     speeds = np.diff(angles, axis=0) / np.diff(times)[:, None]
     accels = np.diff(speeds, axis=0) / np.diff(times)[1:, None]
     fastest = int(np.argmax(np.abs(speeds[0])))
@@ -574,9 +575,10 @@ def test_estop_is_the_fastest_stop_and_never_reverses(board: SimBoard, summary_l
     senses = (1.0, -0.6, 0.4, -1.0)
     start = _at_speed(board, tuple(10.0 * s for s in senses), (0.05, 1.0, 0.0))
     seen, since = _stop_run(board, start, 'estop')
-    speeds, accels, travel = _stop_figures(board, since)
+    speeds, _, travel = _stop_figures(board, since)
+    back = _reverse_counts(seen, senses)
     summary_line(f'firmware ESTOP (simavr) from {np.max(np.abs(speeds[0])):.1f} rad/s: {travel:.2f} rad = '
-                 f'{1000 * travel * WHEEL_RADIUS:.0f} mm at the rim, back {_reverse_counts(seen, senses)} counts')
-    assert _reverse_counts(seen, senses) <= REVERSE_BOUND
+                 f'{1000 * travel * WHEEL_RADIUS:.0f} mm at the rim, back {back} counts')
+    assert back <= REVERSE_BOUND
     assert np.all(speeds * np.sign(senses) >= -0.05)
     assert travel < 10.0 * (10.0 / STOP_DECEL) / 2  # shorter than the profile's stop even without jerk
