@@ -8,9 +8,17 @@
   ``quad_step``) stepped edge by edge over them. A decoder or a phase with the wrong sign counts a
   forward motor backwards, and the speed loop below then runs away, as it would on the kit.
 - **Speed loop and runaway guard** (``main.c`` ``control``/``runaway_suspect``): per wheel every
-  10 ms, u = kp e + integral (clamped to +-1) + kd de/dt, duty 0 at a zero set point; a wheel whose
-  output is pegged toward its set point while its error grows more than ``RUNAWAY_RISE`` above the
-  least error of that pegged run, ``RUNAWAY_PERIODS`` periods in a row, trips the guard.
+  10 ms, u = kp e + integral (clamped to +-1) + kd de/dt; a wheel whose output is pegged toward its
+  set point while its error grows more than ``RUNAWAY_RISE`` above the least error of that pegged
+  run, ``RUNAWAY_PERIODS`` periods in a row, trips the guard.
+- **No overshoot at a stop** (``main.c`` ``braking``/``brake_error``/``integrated``, the rule of
+  the simulator's ``SpeedPID``): at set point 0 while a wheel still turns the way of its last
+  non-zero set point, P alone brakes it on the lesser of its 40 ms speed and its last period's (so
+  it stops braking as soon as the counts stop), and an integral pushing that way is dropped; with a
+  set point the integral never pushes against it.
+- **The command watchdog's stop** (``main.c`` ``stop_begin``/``stop_step``): the set points (or
+  SET_PWM duties) shrink by one factor along kinematics_node's stop profile law, the fastest wheel
+  within ``STOP_DECEL`` and ``STOP_JERK``, then the motors stop.
 """
 
 from __future__ import annotations
@@ -21,6 +29,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mecanum_kinematics.command import StopLimits, StopProfile
+
 # main.c quad_step[old << 2 | new] with a wheel's two pins read as s = B << 1 | A
 QUAD_STEP = (0, -1, 1, 0, 1, 0, 0, -1, -1, 0, 0, 1, 0, 1, -1, 0)
 # (A, B) shown for pin count c mod 4 in the vendor's phase: B rises first going up (B leads A)
@@ -30,6 +40,11 @@ CONTROL_PERIOD_S = 0.01  # config.h CONTROL_PERIOD_MS
 DEFAULT_GAINS = (0.05, 1.0, 0.0)  # config.h PID_KP, PID_KI, PID_KD
 RUNAWAY_PERIODS = 5  # config.h
 RUNAWAY_RISE = 1.0  # rad/s, config.h RUNAWAY_RISE_RAD_S
+STOP_DECEL = 20.0  # rad/s^2, config.h STOP_DECEL_RAD_S2 (1 m/s^2 at the 0.05 m wheel)
+STOP_JERK = 40.0  # rad/s^3, config.h STOP_JERK_RAD_S3 (2 m/s^3)
+MOTOR_FULL_DUTY_SPEED = 13.0  # rad/s, config.h MOTOR_FULL_DUTY_RAD_S: a duty's speed for the stop
+# the profile on the fastest wheel's speed as its only (linear) component
+_WHEEL_STOP = StopLimits(linear_decel=STOP_DECEL, linear_jerk=STOP_JERK)
 
 
 def encoder_state(pin_count: int) -> int:
@@ -74,6 +89,7 @@ class SpeedLoop:
     previous_error: NDArray[np.float64] = field(default_factory=lambda: np.zeros(4))
     least_error: NDArray[np.float64] = field(default_factory=lambda: np.full(4, math.inf))
     suspect_periods: NDArray[np.int64] = field(default_factory=lambda: np.zeros(4, dtype=np.int64))
+    direction: NDArray[np.float64] = field(default_factory=lambda: np.zeros(4))  # kept across resets
 
     def reset(self) -> None:
         self.integral[:] = 0.0
@@ -85,21 +101,55 @@ class SpeedLoop:
         self.kp, self.ki, self.kd = float(kp), float(ki), float(kd)
         self.reset()
 
-    def update(self, targets: ArrayLike,
-               measured: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-        """Duty (unclamped: |u| >= 1 is saturated) and the wheels whose runaway guard trips now."""
+    def update(self, targets: ArrayLike, measured: ArrayLike,
+               recent: ArrayLike | None = None) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """Duty (unclamped: |u| >= 1 is saturated) and the wheels whose runaway guard trips now, from
+        the 40 ms speeds ``measured`` and the last period's ``recent`` (default: the same)."""
         target = np.asarray(targets, dtype=float)
-        error = target - np.asarray(measured, dtype=float)
-        driven = target != 0.0
-        slope = (error - self.previous_error) / self.period
+        speed = np.asarray(measured, dtype=float)
+        last = speed if recent is None else np.asarray(recent, dtype=float)
+        self.direction = np.where(target != 0.0, np.sign(target), self.direction)
+        along = speed * self.direction
+        braking = (target == 0.0) & (along > 0.0)
+        brake_error = -self.direction * np.minimum(np.maximum(last * self.direction, 0.0), along)
+        error = np.where(braking, brake_error, target - speed)
         integral = np.clip(self.integral + self.ki * error * self.period, -1.0, 1.0)
-        self.integral = np.where(driven, integral, 0.0)
-        self.previous_error = np.where(driven, error, 0.0)
-        duty = np.where(driven, self.kp * error + self.integral + self.kd * slope, 0.0)
-        # runaway guard: pegged toward the set point while the error grows away from its least value
-        toward = np.where(target > 0.0, error, -error)
-        pegged = driven & np.where(target > 0.0, duty >= 1.0, duty <= -1.0)
+        integral = np.where(((target > 0.0) & (integral < 0.0)) | ((target < 0.0) & (integral > 0.0)),
+                            0.0, integral)
+        held = np.where(self.integral * self.direction > 0.0, 0.0, self.integral)
+        self.integral = np.where(braking, held, integral)
+        slope = (error - self.previous_error) / self.period
+        self.previous_error = error
+        duty = self.kp * error + self.integral + self.kd * slope
+        # runaway guard: pegged toward the set point while the error grows away from its least
+        # value; at set point 0 toward is the error's own sense (braking shrinks it)
+        sense = np.where(target != 0.0, target, error)
+        toward = np.where(sense > 0.0, error, -error)
+        pegged = np.where(sense > 0.0, duty >= 1.0, duty <= -1.0)
         self.least_error = np.where(pegged, np.minimum(self.least_error, toward), math.inf)  # per run
         suspect = pegged & (toward > self.least_error + RUNAWAY_RISE)
         self.suspect_periods = np.where(suspect, self.suspect_periods + 1, 0)
         return duty, self.suspect_periods >= RUNAWAY_PERIODS
+
+
+class WatchdogStop:
+    """The command watchdog's stop (main.c ``stop_begin``/``stop_step``): the set points (rad/s) or
+    duties at the trip times one factor from 1 to 0, one ``step`` per control period."""
+
+    def __init__(self, base: ArrayLike, pwm: bool) -> None:
+        self.base = np.asarray(base, dtype=float)
+        self.pwm = pwm
+        peak = float(np.max(np.abs(self.base))) * (MOTOR_FULL_DUTY_SPEED if pwm else 1.0)
+        self._profile = StopProfile((peak, 0.0, 0.0), scale=1.0 if peak > 0.0 else 0.0)
+
+    @property
+    def done(self) -> bool:
+        return self._profile.done
+
+    def step(self) -> NDArray[np.float64] | None:
+        """This period's set points or duties, truncated toward zero to the firmware's 1/1000 steps
+        (never across zero); None when the profile has ended and the motors stop."""
+        self._profile.advance(CONTROL_PERIOD_S, _WHEEL_STOP)
+        if self._profile.done:
+            return None
+        return np.trunc(self.base * 1000.0 * self._profile.scale) / 1000.0

@@ -32,6 +32,8 @@ def test_model_is_the_firmware_source() -> None:
     assert _c_define('RUNAWAY_PERIODS') == fm.RUNAWAY_PERIODS
     assert _c_define('RUNAWAY_RISE_RAD_S') == fm.RUNAWAY_RISE
     assert _c_define('CONTROL_PERIOD_MS') / 1000.0 == fm.CONTROL_PERIOD_S
+    assert _c_define('STOP_DECEL_RAD_S2') == fm.STOP_DECEL and _c_define('STOP_JERK_RAD_S3') == fm.STOP_JERK
+    assert _c_define('MOTOR_FULL_DUTY_RAD_S') == fm.MOTOR_FULL_DUTY_SPEED
 
 
 @settings(max_examples=200, deadline=None, derandomize=True)
@@ -58,27 +60,43 @@ def test_decoder_counts_every_path_of_the_pins_as_the_motor_turned(start: int, m
         assert decoder.count == pins - start
 
 
+class Motors:
+    """Four first-order motors (13 rad/s at full duty, 50 ms: the simavr harness's), 1 ms steps,
+    measured through ``sign`` (-1: a wheel measured backwards) as the firmware measures: counts
+    over the last 40 ms and over the last 10 ms period."""
+
+    def __init__(self, sign: np.ndarray, start: np.ndarray | None = None) -> None:
+        self.sign = sign
+        self.speed = np.zeros(4) if start is None else start.copy()
+        self.angle = np.zeros(4)
+        self.window: list[np.ndarray] = [np.zeros(4)] * 4
+
+    def measure(self) -> tuple[np.ndarray, np.ndarray]:
+        counts = np.floor(self.sign * self.angle * 3072 / (2 * math.pi))
+        rad = 2 * math.pi / 3072
+        measured, recent = (counts - self.window[0]) * rad / 0.04, (counts - self.window[-1]) * rad / 0.01
+        self.window = [*self.window[1:], counts]
+        return measured, recent
+
+    def run(self, duty: np.ndarray) -> None:
+        for _ in range(10):  # one control period
+            self.speed += (np.clip(duty, -1, 1) * 13.0 - self.speed) * 0.001 / 0.05
+            self.angle += self.speed * 0.001
+
+
 def _run_loop(targets: np.ndarray, sign: np.ndarray, seconds: float, start: np.ndarray | None = None,
               gains: tuple[float, float, float] = fm.DEFAULT_GAINS) -> tuple[np.ndarray, np.ndarray]:
-    """The loop on four first-order motors (13 rad/s at full duty, 50 ms) measured through ``sign``
-    (-1: a wheel measured backwards), speeds quantised as counts over 40 ms: final speeds, tripped."""
+    """The loop on Motors measured through ``sign``: final speeds, tripped."""
     loop = fm.SpeedLoop(*gains)
-    speed = np.zeros(4) if start is None else start.copy()
-    window: list[np.ndarray] = [np.zeros(4)] * 4
-    angle = np.zeros(4)
+    motors = Motors(sign, start)
     tripped = np.zeros(4, dtype=bool)
     for _ in range(round(seconds / fm.CONTROL_PERIOD_S)):
-        counts = np.floor(sign * angle * 3072 / (2 * math.pi))
-        measured = (counts - window[0]) * (2 * math.pi / 3072) / 0.04
-        window = [*window[1:], counts]
-        duty, trips = loop.update(targets, measured)
+        duty, trips = loop.update(targets, *motors.measure())
         tripped |= trips
         if trips.any():
             break
-        for _ in range(10):  # 1 ms motor steps
-            speed += (np.clip(duty, -1, 1) * 13.0 - speed) * 0.001 / 0.05
-            angle += speed * 0.001
-    return speed, tripped
+        motors.run(duty)
+    return motors.speed, tripped
 
 
 speeds = st.floats(-12.0, 12.0).filter(lambda v: abs(v) >= 0.5)
@@ -129,3 +147,71 @@ def test_bringup_judges_every_wiring(motor, encoder, duty) -> None:
         assert signs == [m if duty > 0 else -m for m in motor]
     else:
         assert signs is None
+
+
+REVERSE_BOUND = 9  # counts: 1 mm at the rim of a 50 mm wheel (3072 counts per turn)
+INTEGRAL_HEAVY = (0.1, 5.0, 0.0)
+
+
+def _furthest_back(angles: list[np.ndarray], senses: np.ndarray) -> float:
+    """The most any wheel went back (counts) from its furthest point along its sense."""
+    along = np.array(angles) * np.sign(senses) * 3072 / (2 * math.pi)
+    return float(np.max(np.maximum.accumulate(along, axis=0) - along))
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(st.tuples(speeds, speeds, speeds, speeds), st.sampled_from(['step', 'ramp']),
+       st.floats(20.0, 300.0), st.sampled_from([fm.DEFAULT_GAINS, INTEGRAL_HEAVY]))
+def test_a_stop_never_drives_a_wheel_through_zero(targets, how, decel, gains) -> None:
+    """The rule (main.c braking/integrated): from any speeds, a step or a ramp of set points to zero
+    (one factor, the fastest wheel at ``decel`` rad/s^2) never turns a wheel back more than 1 mm at
+    the rim, with the default tuning and with one whose integral winds up; and the wheels come to
+    rest. (A P gain so stiff that the brake crosses zero within one 10 ms period, kp 0.3, can go
+    back about 1.2 mm: the sampled loop's limit, README.)"""
+    target = np.array(targets)
+    loop = fm.SpeedLoop(*gains)
+    motors = Motors(np.ones(4))
+    for _ in range(80):  # 0.8 s at the set points
+        motors.run(loop.update(target, *motors.measure())[0])
+    angles = [motors.angle.copy()]
+    peak = np.max(np.abs(target))
+    for k in range(120):
+        factor = 0.0 if how == 'step' else max(0.0, 1.0 - decel * k * fm.CONTROL_PERIOD_S / peak)
+        duty, tripped = loop.update(target * factor, *motors.measure())
+        assert not tripped.any()
+        motors.run(duty)
+        angles.append(motors.angle.copy())
+    assert _furthest_back(angles, target) <= REVERSE_BOUND
+    assert np.all(np.abs(motors.speed) < 0.1)
+
+
+def _profile(base: np.ndarray, pwm: bool) -> np.ndarray:
+    stop = fm.WatchdogStop(base, pwm)
+    values = [base]
+    while (step := stop.step()) is not None:
+        values.append(step)
+        assert len(values) < 1000
+    return np.array([*values, np.zeros(4)])
+
+
+wheel_speeds = st.floats(-15.0, 15.0)
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(st.tuples(wheel_speeds, wheel_speeds, wheel_speeds, wheel_speeds), st.booleans())
+def test_watchdog_stop_is_one_shrinking_factor_within_the_limits(base, pwm) -> None:
+    """From any set points (or duties): every wheel goes monotonically to zero and never across it,
+    all at one factor of their start (to the firmware's 1/1000 steps), the fastest wheel within
+    STOP_DECEL and (but for those steps) STOP_JERK, in wheel terms."""
+    start = np.array(base) / (15.0 if pwm else 1.0)
+    values = _profile(start, pwm)
+    assert np.all(values * np.sign(start) >= 0.0) and np.all(np.diff(np.abs(values), axis=0) <= 1e-12)
+    scale = fm.MOTOR_FULL_DUTY_SPEED if pwm else 1.0
+    fastest = int(np.argmax(np.abs(start)))
+    factor = values[:, fastest] / start[fastest] if start[fastest] else np.zeros(len(values))
+    assert np.all(np.abs(values - factor[:, None] * start) <= 1e-3 + 1e-9)
+    speed = np.abs(values[:, fastest]) * scale
+    decel = -np.diff(speed) / fm.CONTROL_PERIOD_S
+    step = 1e-3 * scale / fm.CONTROL_PERIOD_S  # one 1/1000 step within a period, rad/s^2
+    assert np.all(decel <= fm.STOP_DECEL * (1 + 1e-6) + step)
+    assert np.all(np.abs(np.diff(decel)) / fm.CONTROL_PERIOD_S <= fm.STOP_JERK * (1 + 1e-6) + 2 * step / 0.01)

@@ -2,10 +2,11 @@
 
 The firmware's behaviour (docs/protocol.md): HELLO -> VERSION handshake before anything else is
 accepted, ACK/NAK, FEEDBACK streaming at the period set by SET_STREAM, the 250 ms command watchdog
-(motors stop, status flag), ESTOP/CLEAR, SET_PWM, SET_PID. The wheel side is ``nexus_driver.firmware_model``
-(encoder phase, x4 decode, speed PID, runaway guard); the motors and vehicle are any object with
-``advance(dt)``, ``set_duty(duty)`` and ``state`` (``plant.make_vehicle``), so this module needs
-no simulator.
+(status flag, then the set points ramp to zero along the firmware's stop profile and the motors
+stop), ESTOP/CLEAR, SET_PWM, SET_PID. The wheel side is ``nexus_driver.firmware_model`` (encoder
+phase, x4 decode, speed PID with its no-overshoot rule, runaway guard, the watchdog's stop); the
+motors and vehicle are any object with ``advance(dt)``, ``set_duty(duty)`` and ``state``
+(``plant.make_vehicle``), so this module needs no simulator.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from nexus_driver.firmware_model import CONTROL_PERIOD_S, QuadratureDecoder, SpeedLoop
+from nexus_driver.firmware_model import CONTROL_PERIOD_S, QuadratureDecoder, SpeedLoop, WatchdogStop
 from nexus_driver.protocol import (
     COMMAND_TIMEOUT_MS,
     HOST_TO_BOARD,
@@ -123,7 +124,8 @@ class Board:
         self.estop = False
         self.watchdog = True  # set after reset until the first motion command
         self.last_command = -math.inf
-        self.mode = 'stopped'  # 'speed', 'pwm' or 'stopped'
+        self.mode = 'stopped'  # 'speed', 'pwm', 'stopping' (the watchdog's stop) or 'stopped'
+        self._stop: WatchdogStop | None = None
         self.runaway = np.zeros(4, dtype=bool)  # latched until CLEAR
         self._seq = 0
         self._actions: deque[tuple[float, Callable[[], None]]] = deque()
@@ -151,12 +153,18 @@ class Board:
         decoded = np.array([d.count for d in self._decoders], dtype=np.int64)
         return self._count_sign * decoded
 
-    def measured_speeds(self) -> np.ndarray:
-        """rad/s from the count difference over the last SPEED_WINDOW_S (what the firmware can know)."""
+    @property
+    def watchdog_deadline(self) -> float:
+        """Board time at which the command watchdog trips (inf when no motion command is running)."""
+        return self.last_command + WATCHDOG_S if self.mode in ('speed', 'pwm') else math.inf
+
+    def measured_speeds(self, window: float = SPEED_WINDOW_S) -> np.ndarray:
+        """rad/s from the count difference over the last ``window`` (what the firmware can know):
+        its 40 ms speed, or over one control period the counts its braking judges by."""
         t_now, c_now = self._history[-1]
         t_old, c_old = self._history[0]
         for t_h, c_h in self._history:
-            if t_now - t_h >= SPEED_WINDOW_S - 1e-9:
+            if t_now - t_h >= window - 1e-9:
                 t_old, c_old = t_h, c_h
         if t_now - t_old <= 0.0:
             return np.zeros(4)
@@ -197,18 +205,17 @@ class Board:
             target = min(t, self.next_feedback, self.next_control)
             if self._actions:
                 target = min(target, self._actions[0][0])
-            deadline = self.last_command + WATCHDOG_S
-            if self.mode != 'stopped' and deadline < target:
+            deadline = self.watchdog_deadline
+            if deadline < target:
                 target = max(deadline, self.t)
             self._simulate_to(target)
             if self.t >= self.next_control - 1e-9:
                 self._control()
                 self.next_control += CONTROL_PERIOD_S
-            if self.mode != 'stopped' and self.t >= deadline - 1e-9:
-                self.watchdog = True  # motors stop exactly WATCHDOG_S after the last command
+            if self.t >= deadline - 1e-9:
+                self.watchdog = True  # the stop begins exactly WATCHDOG_S after the last command
                 self.stats.watchdog_trips += 1
-                self.mode = 'stopped'
-                self._motors_off()
+                self._begin_stop()
             if self.t >= self.next_feedback - 1e-9:
                 out.append(self._feedback())
                 self.next_feedback += self.stream_period
@@ -226,8 +233,24 @@ class Board:
             while len(self._history) > 2 and self.t - self._history[1][0] >= SPEED_WINDOW_S:
                 self._history.popleft()
 
+    def _begin_stop(self) -> None:
+        """The watchdog's stop from the set points (speed mode) or the duties (PWM mode)."""
+        pwm = self.mode == 'pwm'
+        self._stop = WatchdogStop(self._output if pwm else self._targets, pwm)
+        if self._stop.done:  # nothing turning: off at once
+            self.mode = 'stopped'
+            self._motors_off()
+        else:
+            self.mode = 'stopping'
+
+    def _speed_loop_on(self) -> bool:
+        """The speed PIDs run: speed mode or the watchdog's stop from it (main.c speed_loop_on)."""
+        return self.mode == 'speed' or (self.mode == 'stopping' and self._stop is not None
+                                        and not self._stop.pwm)
+
     def _motors_off(self) -> None:
         """Targets zero, PWM 0, integrators reset (the H-bridges then brake on the back-EMF)."""
+        self._stop = None
         self._targets = np.zeros(4)
         self._output = np.zeros(4)
         self.loop.reset()
@@ -239,10 +262,21 @@ class Board:
         self.vehicle.set_duty(self._duty_sign * np.clip(self._output, -MAX_DUTY, MAX_DUTY))
 
     def _control(self) -> None:
-        """The firmware's 10 ms control step: speed PID on the measured speeds, runaway guard."""
-        if self.mode != 'speed':
+        """The firmware's 10 ms control step: the watchdog's stop, speed PID on the measured speeds,
+        runaway guard."""
+        if self.mode == 'stopping' and self._stop is not None:
+            values = self._stop.step()
+            if values is None:  # the end of the profile: motors off
+                self.mode = 'stopped'
+                self._motors_off()
+            elif self._stop.pwm:
+                self._drive(values)
+            else:
+                self._targets = values
+        if not self._speed_loop_on():
             return
-        output, tripped = self.loop.update(self._targets, self.measured_speeds())
+        output, tripped = self.loop.update(self._targets, self.measured_speeds(),
+                                           self.measured_speeds(CONTROL_PERIOD_S))
         self._drive(output)
         if np.any(tripped):  # all four stop: the vehicle must not go on with three wheels
             self.runaway |= tripped
@@ -267,7 +301,7 @@ class Board:
         """Bytes from the host at board time ``t``; returns the frames written in reply."""
         t = max(t, self.t)
         out: list[bytes] = []
-        if self.next_feedback <= t or (self.mode != 'stopped' and self.last_command + WATCHDOG_S <= t):
+        if self.next_feedback <= t or self.watchdog_deadline <= t:
             out = self.advance(t)  # a FEEDBACK or the watchdog is due first: keep their order exact
         self._now = t
         self.stats.rx_bytes += len(data)
@@ -307,7 +341,7 @@ class Board:
                 return [self._nak(seq, NakError.RUNAWAY)]  # open-loop SET_PWM stays allowed
             self.stats.commands += 1
             self.executed.append((seq, tuple(float(v) for v in speeds), self._now))
-            if self.mode != 'speed':
+            if not self._speed_loop_on():
                 self._defer(self.loop.reset)
             self._motion_command('speed')
             self._defer(lambda: setattr(self, '_targets', speeds))
@@ -345,9 +379,11 @@ class Board:
         return [self._nak(seq, NakError.UNKNOWN_TYPE)]
 
     def press_estop(self) -> None:
-        """ESTOP (the host's frame or the button): motors off, motion refused until CLEAR."""
+        """ESTOP (the host's frame or the button): motors off at once (the fastest stop, the
+        H-bridges brake, nothing can reverse), motion refused until CLEAR."""
         self.estop = True
         self.mode = 'stopped'
+        self._stop = None
         self._defer(self._motors_off)
 
     def _motion_command(self, mode: str) -> None:

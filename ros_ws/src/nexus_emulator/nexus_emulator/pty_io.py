@@ -16,7 +16,7 @@ import tty
 from collections.abc import Callable
 from pathlib import Path
 
-from .board import WATCHDOG_S, Board
+from .board import Board
 from .control import listen, serve_one
 from .faults import Faults
 
@@ -126,8 +126,7 @@ class Emulator:
             self.send(self.board.advance(min(now_board, self.board.t + PHYSICS_SLICE_S)))
             behind = self.board.t < now_board - 1e-6
             wake = 0.0 if behind else self.board.next_feedback - self.board_time()
-            if self.board.mode != 'stopped':
-                wake = min(wake, self.board.last_command + WATCHDOG_S - self.board_time())
+            wake = min(wake, self.board.watchdog_deadline - self.board_time())
             if self.pending:
                 wake = min(wake, self.pending[0][0] - self.clock())
             timeout = min(max(wake, 0.0), 0.05)
