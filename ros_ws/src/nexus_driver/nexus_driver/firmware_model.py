@@ -15,7 +15,8 @@
   the simulator's ``SpeedPID``): at set point 0 while a wheel still turns the way of its last
   non-zero set point, P alone brakes it on the lesser of its 40 ms speed and its last period's (so
   it stops braking as soon as the counts stop), and an integral pushing that way is dropped; with a
-  set point the integral never pushes against it.
+  set point the integral never pushes against it. A wheel never driven since boot (no direction
+  yet) is left alone at set point 0 (duty 0).
 - **The command watchdog's stop** (``main.c`` ``stop_begin``/``stop_step``): the set points (or
   SET_PWM duties) shrink by one factor along kinematics_node's stop profile law, the fastest wheel
   within ``STOP_DECEL`` and ``STOP_JERK``, then the motors stop.
@@ -121,11 +122,14 @@ class SpeedLoop:
         slope = (error - self.previous_error) / self.period
         self.previous_error = error
         duty = self.kp * error + self.integral + self.kd * slope
+        # a wheel never driven since boot (no direction) is left alone at set point 0
+        idle = self.direction == 0.0
+        self.integral[idle], self.previous_error[idle], duty[idle] = 0.0, 0.0, 0.0
         # runaway guard: pegged toward the set point while the error grows away from its least
         # value; at set point 0 toward is the error's own sense (braking shrinks it)
         sense = np.where(target != 0.0, target, error)
         toward = np.where(sense > 0.0, error, -error)
-        pegged = np.where(sense > 0.0, duty >= 1.0, duty <= -1.0)
+        pegged = np.where(sense > 0.0, duty >= 1.0, duty <= -1.0) & ~idle
         self.least_error = np.where(pegged, np.minimum(self.least_error, toward), math.inf)  # per run
         suspect = pegged & (toward > self.least_error + RUNAWAY_RISE)
         self.suspect_periods = np.where(suspect, self.suspect_periods + 1, 0)

@@ -85,7 +85,7 @@ def test_host_silence_stops_the_wheels_within_250_ms_of_board_time(emulator, hos
     for _ in range(25):
         host.send(SetWheelSpeeds((4.0, 4.0, 4.0, 4.0)))
         host.pump(0.02)
-    host.pump(1.0)  # silence
+    host.pump(1.5)  # silence
     executed = board.control('executed')['executed']
     last_command_time = executed[-1][2]
     after = [m for m in feedbacks(host) if m.board_time_ms / 1000.0 > last_command_time]
@@ -97,8 +97,14 @@ def test_host_silence_stops_the_wheels_within_250_ms_of_board_time(emulator, hos
     assert 0.250 - 1e-3 <= trip_time - last_command_time <= 0.250 + 0.010 + 1e-3
     untripped = [m for m in after if not m.status & StatusFlag.WATCHDOG]
     assert all(m.board_time_ms / 1000.0 < last_command_time + 0.250 for m in untripped)
-    # The motors are off from the trip on: the wheels brake to a standstill and the counts freeze.
+    # From the trip on the set points shrink along the firmware's stop profile (20 rad/s^2 at most,
+    # nexus_driver.firmware_model), no wheel turns back, then the motors are off and the counts freeze.
     assert max(abs(s) for s in tripped[0].speeds) > 1.0  # still turning at the trip instant
+    times = np.array([m.board_time_ms for m in tripped[::4]]) / 1000.0
+    speeds = np.array([m.speeds for m in tripped[::4]])
+    quantum = 2 * math.pi / 3072 / 0.04  # one count in the 40 ms speed window, rad/s
+    assert np.all(-np.diff(speeds, axis=0) <= (20.0 * 1.1) * np.diff(times)[:, None] + 2 * quantum)
+    assert np.all(np.diff([m.counts for m in after], axis=0) >= 0)  # every wheel forward or still
     assert all(s == 0.0 for s in tripped[-1].speeds)
     assert np.all(np.abs(np.subtract(tripped[-1].counts, tripped[-5].counts)) <= 1)
     assert board.control('stats')['watchdog_trips'] == 1

@@ -420,10 +420,10 @@ static void control(void) /* every CONTROL_PERIOD_MS */
         float u = 0.0f;
         speed[w] = (float)delta * rad_per_count / (SPEED_WINDOW * dt);
         history[history_i][w] = counts[w];
-        if (closed) {
+        if (target_mrad[w] != 0)
+            direction[w] = target_mrad[w] > 0 ? 1 : -1;
+        if (closed && direction[w] != 0) { /* a wheel never driven since boot is left alone */
             float target = target_mrad[w] * 1e-3f, err, deriv;
-            if (target_mrad[w] != 0)
-                direction[w] = target_mrad[w] > 0 ? 1 : -1;
             if (braking(w, target)) {
                 err = brake_error(w, (float)last * rad_per_count / dt);
             } else {
