@@ -582,3 +582,65 @@ def test_estop_is_the_fastest_stop_and_never_reverses(board: SimBoard, summary_l
     assert back <= REVERSE_BOUND
     assert np.all(speeds * np.sign(senses) >= -0.05)
     assert travel < 10.0 * (10.0 / STOP_DECEL) / 2  # shorter than the profile's stop even without jerk
+
+
+class HarnessMotors:
+    """The simavr harness's four motors (sim/nexus_sim.c: 13 rad/s at full duty, 50 ms, 50 us steps)
+    as the emulator board's plant: duty in (+ = forward), physical wheel angles out."""
+
+    def __init__(self) -> None:
+        self.duty = np.zeros(4)
+        self.speed = np.zeros(4)
+        self.wheel_angles = np.zeros(4)
+
+    @property
+    def state(self) -> HarnessMotors:
+        return self
+
+    def set_duty(self, duty: np.ndarray) -> None:
+        self.duty = np.clip(np.asarray(duty, dtype=float), -1.0, 1.0)
+
+    def advance(self, dt: float) -> None:
+        steps = max(1, round(dt / 50e-6))
+        h = dt / steps
+        for _ in range(steps):
+            self.speed += (self.duty * 13.0 - self.speed) * h / 0.05
+            self.wheel_angles = self.wheel_angles + self.speed * h
+
+
+def _emulated_watchdog_stop(targets: tuple[float, ...]) -> list[p.Feedback]:
+    """The emulator's board model (nexus_emulator.board) on the harness's motors: commanded at 50 Hz
+    for 1.5 s, then silence for 2.5 s; its FEEDBACKs (10 ms)."""
+    from nexus_emulator.board import Board
+
+    board, decoder, frames = Board(HarnessMotors()), p.FrameDecoder(), []
+    frames += board.receive(p.encode_frame(p.Hello(), 0) + p.encode_frame(p.SetStream(10), 1), 0.0)
+    for k in range(75):
+        frames += board.advance(0.02 * k)
+        frames += board.receive(p.encode_frame(p.SetWheelSpeeds(targets), (2 + k) % 256), 0.02 * k)
+    frames += board.advance(4.0)
+    return [f.message for f in decoder.feed(b''.join(frames)) if _feedback(f)]
+
+
+def test_the_emulated_board_stops_as_the_firmware(board: SimBoard) -> None:
+    """Same inputs (the set points, then silence), same plant (the harness's motors): the emulator's
+    board model and the compiled firmware go through the watchdog's stop alike, FEEDBACK by FEEDBACK
+    from the first one flagged WATCHDOG (one stream period of alignment: 0.2 rad/s at 20 rad/s^2)."""
+    targets = tuple(10.0 * s for s in (1.0, -0.6, 0.4, -1.0))
+    seen, _ = _stop_run(board, _at_speed(board, targets, (0.05, 1.0, 0.0)), 'silence')
+    emulated = _emulated_watchdog_stop(targets)
+
+    def from_trip(feedbacks: list[p.Feedback]) -> tuple[np.ndarray, np.ndarray]:
+        first = next(i for i, fb in enumerate(feedbacks) if fb.status & p.StatusFlag.WATCHDOG)
+        run = feedbacks[first:first + 130]  # 1.3 s: the profile from 10 rad/s takes 1.0 s
+        return np.array([fb.speeds for fb in run]), np.array([fb.counts for fb in run])
+
+    (fw_speeds, fw_counts), (em_speeds, em_counts) = from_trip(seen), from_trip(emulated)
+    assert len(fw_speeds) == len(em_speeds) == 130
+    worst = float(np.max(np.abs(fw_speeds - em_speeds)))
+    travel_fw, travel_em = fw_counts[-1] - fw_counts[0], em_counts[-1] - em_counts[0]
+    print(f'firmware vs emulator through the watchdog stop: speeds within {worst:.2f} rad/s, travel '
+          f'{travel_fw} vs {travel_em} counts')
+    assert worst <= 0.4
+    np.testing.assert_allclose(travel_em, travel_fw, rtol=0.05, atol=60)
+    assert np.all(fw_speeds[-10:] == 0.0) and np.all(em_speeds[-10:] == 0.0)
