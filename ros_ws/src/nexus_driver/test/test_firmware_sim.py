@@ -575,10 +575,14 @@ def test_estop_is_the_fastest_stop_and_never_reverses(board: SimBoard, summary_l
     senses = (1.0, -0.6, 0.4, -1.0)
     start = _at_speed(board, tuple(10.0 * s for s in senses), (0.05, 1.0, 0.0))
     seen, since = _stop_run(board, start, 'estop')
-    speeds, _, travel = _stop_figures(board, since)
+    speeds, accels, travel = _stop_figures(board, since)
     back = _reverse_counts(seen, senses)
-    summary_line(f'firmware ESTOP (simavr) from {np.max(np.abs(speeds[0])):.1f} rad/s: {travel:.2f} rad = '
-                 f'{1000 * travel * WHEEL_RADIUS:.0f} mm at the rim, back {back} counts')
+    fastest = int(np.argmax(np.abs(speeds[0])))
+    stopped = next(i for i, v in enumerate(np.abs(speeds[:, fastest])) if v < 0.05)
+    decel = float(np.max(np.abs(accels[:, fastest])))
+    summary_line(f'firmware ESTOP (simavr) from {abs(speeds[0, fastest]):.1f} rad/s: {travel:.2f} rad = '
+                 f'{1000 * travel * WHEEL_RADIUS:.0f} mm at the rim in {0.02 * stopped:.2f} s, peak '
+                 f'deceleration {decel:.0f} rad/s^2, back {back} counts')
     assert back <= REVERSE_BOUND
     assert np.all(speeds * np.sign(senses) >= -0.05)
     assert travel < 10.0 * (10.0 / STOP_DECEL) / 2  # shorter than the profile's stop even without jerk
