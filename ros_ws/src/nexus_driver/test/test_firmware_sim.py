@@ -10,137 +10,35 @@ skips on a machine without."""
 from __future__ import annotations
 
 import itertools
-import os
-import shutil
-import subprocess
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
-import serial
 
 from nexus_driver import protocol as p
-
-FIRMWARE = Path(__file__).resolve().parents[1] / 'firmware'
-WAIT_S = 20.0  # generous wall-clock bound: the simulation may run slower than real time on a busy CPU
+from nexus_driver.firmware_harness import (
+    WAIT_S,
+    SimBoard,
+    at_speed,
+    build_firmware,
+    command_until,
+    handshake,
+    is_feedback,
+    make_sim,
+    settle,
+    stop_run,
+    tools_problem,
+)
 
 
 @pytest.fixture(scope='module')
 def sim_build(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    missing = [tool for tool in ('avr-gcc', 'make', 'gcc') if shutil.which(tool) is None]
-    if not Path('/usr/include/simavr/sim_avr.h').exists():
-        missing.append('libsimavr-dev')
-    if missing:
-        if os.environ.get('NEXUS_SKIP_FIRMWARE') == '1':
-            pytest.skip(f'missing {missing} and NEXUS_SKIP_FIRMWARE=1')
-        pytest.fail(f'missing {missing}: apt-get install gcc-avr avr-libc simavr libsimavr-dev libelf-dev')
-    build = tmp_path_factory.mktemp('fw')
-    result = subprocess.run(['make', '-C', str(FIRMWARE), f'BUILD={build}', 'sim'],
-                            capture_output=True, text=True, timeout=300, check=False)
-    assert result.returncode == 0, result.stdout + result.stderr
-    return build
-
-
-def build_firmware(sim_build: Path, folder: Path, cflags: str) -> Path:
-    """The firmware ELF built with other config.h values (``-DNAME=value ...``), next to sim_build's."""
-    elf = folder / 'nexus_firmware.elf'
-    args = ['make', '-C', str(FIRMWARE), f'BUILD={folder}', f'CFLAGS_EXTRA={cflags}', str(elf)]
-    result = subprocess.run(args, capture_output=True, text=True, timeout=300, check=False)
-    assert result.returncode == 0, result.stdout + result.stderr
-    return elf
-
-
-class SimBoard:
-    """The simulated board on its pty: send messages, collect decoded frames."""
-
-    def __init__(self, build: Path, wheels_log: Path, link: Path | None = None,
-                 elf: Path | None = None) -> None:
-        self.wheels_log = wheels_log
-        self.stats_path = wheels_log.with_name(wheels_log.stem + '.stats')
-        elf = elf if elf is not None else build / 'nexus_firmware.elf'
-        args = [str(build / 'nexus_sim'), str(elf), '--wheels', str(wheels_log),
-                '--stats', str(self.stats_path)]
-        if link is not None:  # someone else (driver_node) talks to the board
-            args += ['--link', str(link)]
-        self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        path = None
-        deadline = time.monotonic() + WAIT_S
-        while path is None and time.monotonic() < deadline:
-            line = self.proc.stdout.readline()
-            if not line:
-                break
-            if line.startswith('PTY '):
-                path = line.split()[1]
-        assert path, 'nexus_sim printed no PTY line'
-        self.port = serial.Serial(path, 115200, timeout=0.05) if link is None else None
-        self.decoder = p.FrameDecoder()
-        self.frames: list[p.Frame] = []
-        self.cursor = 0  # frames before it were consumed by wait_for: frames are matched in stream order
-        self.seq = 0
-
-    def send(self, message: p.Message, version: int = p.PROTOCOL_VERSION) -> int:
-        self.seq = (self.seq + 1) % 256
-        self.port.write(p.encode_frame(message, self.seq, version))
-        return self.seq
-
-    def send_raw(self, data: bytes) -> None:
-        self.port.write(data)
-
-    def wait_for(self, cond: Callable[[p.Frame], bool], what: str) -> p.Frame:
-        """The next frame after the previously matched one that satisfies ``cond``."""
-        deadline = time.monotonic() + WAIT_S
-        while time.monotonic() < deadline:
-            for i in range(self.cursor, len(self.frames)):
-                if cond(self.frames[i]):
-                    self.cursor = i + 1
-                    return self.frames[i]
-            self.frames += self.decoder.feed(self.port.read(256))
-        raise AssertionError(f'timed out waiting for {what}; got {self.frames[-5:]}')
-
-    def reply_to(self, seq: int) -> p.Message:
-        frame = self.wait_for(lambda f: isinstance(f.message, (p.Ack, p.Nak)) and f.message.seq == seq,
-                              f'ACK/NAK of seq {seq}')
-        return frame.message
-
-    def wheels(self) -> dict[int, tuple[list[float], list[int]]]:
-        """The harness's truth by board ms: wheel angles (rad, + = forward), encoder counts on the pins."""
-        truth = {}
-        for line in self.wheels_log.read_text().splitlines():
-            fields = line.split()
-            if len(fields) == 9:
-                truth[int(fields[0])] = ([float(x) for x in fields[1:5]], [int(x) for x in fields[5:]])
-        return truth
-
-    def pump(self) -> list[p.Frame]:
-        """Read what has arrived; returns the new frames (all are kept in ``frames``)."""
-        new = self.decoder.feed(self.port.read(4096))
-        self.frames += new
-        return new
-
-    def close(self) -> None:
-        if self.port is not None:
-            self.port.close()
-        self.proc.terminate()
-        try:
-            self.proc.wait(10)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait(10)
-
-    def stats(self) -> dict[str, dict[str, float]]:
-        """After close: the harness's --stats (ISR counts/cycles, simulated cycles, PWM frequencies)."""
-        stats: dict[str, dict[str, float]] = {}
-        for line in self.stats_path.read_text().splitlines():
-            words = line.split()
-            if words[0] == 'isr':
-                stats[words[1]] = {k: float(v) for k, v in zip(words[2::2], words[3::2], strict=True)}
-            elif words[0] == 'cycles':
-                stats['cycles'] = {'total': float(words[1])}
-            elif words[0] == 'pwm':
-                stats['pwm'] = {k: float(v) for k, v in zip(words[1::2], words[2::2], strict=True)}
-        return stats
+    problem = tools_problem()
+    if problem:
+        (pytest.skip if problem[1] else pytest.fail)(problem[0])
+    return make_sim(tmp_path_factory.mktemp('fw'))
 
 
 @pytest.fixture
@@ -150,27 +48,23 @@ def board(sim_build: Path, tmp_path: Path) -> Iterator[SimBoard]:
     sim.close()
 
 
-def _feedback(frame: p.Frame) -> bool:
-    return isinstance(frame.message, p.Feedback)
-
-
 def test_hello_gets_version_and_stream_gets_feedback(board: SimBoard) -> None:
     seq = board.send(p.SetWheelSpeeds((1.0, 0.0, 0.0, 0.0)))
     assert board.reply_to(seq) == p.Nak(seq, p.NakError.NOT_READY)  # no motion before the handshake
     seq = board.send(p.SetStream(20))
     assert board.reply_to(seq) == p.Ack(seq)
-    first = board.wait_for(_feedback, 'FEEDBACK').message
+    first = board.wait_for(is_feedback, 'FEEDBACK').message
     assert first.status & p.StatusFlag.BOOTED and first.status & p.StatusFlag.WATCHDOG
     board.send_raw(b'\x00')
     board.send(p.Hello())
     version = board.wait_for(lambda f: isinstance(f.message, p.Version), 'VERSION').message
     assert version == p.Version((2, 0, 0), p.PROTOCOL_VERSION, 3072)
-    after = board.wait_for(lambda f: _feedback(f) and not f.message.status & p.StatusFlag.BOOTED,
+    after = board.wait_for(lambda f: is_feedback(f) and not f.message.status & p.StatusFlag.BOOTED,
                            'FEEDBACK without BOOTED')
     assert after.message.counts == (0, 0, 0, 0) and after.message.battery_mv == 0
     times = []
     while len(times) < 10:
-        times.append(board.wait_for(_feedback, 'FEEDBACK').message.board_time_ms)
+        times.append(board.wait_for(is_feedback, 'FEEDBACK').message.board_time_ms)
     periods = {(b - a) % 65536 for a, b in itertools.pairwise(times)}
     assert periods == {20}, periods  # on the board's clock
     assert board.decoder.crc_errors == board.decoder.framing_errors == 0
@@ -203,13 +97,13 @@ def test_naks_and_estop(board: SimBoard) -> None:
     assert not any(isinstance(f.message, (p.Ack, p.Nak)) and f.message.seq == 79 for f in board.frames)
     seq = board.send(p.SetStream(10))
     assert board.reply_to(seq) == p.Ack(seq)
-    rx_error = board.wait_for(_feedback, 'FEEDBACK').message
+    rx_error = board.wait_for(is_feedback, 'FEEDBACK').message
     assert rx_error.status & p.StatusFlag.RX_ERROR  # the bad-CRC frame was noticed
     seq = board.send(p.Estop())
     assert board.reply_to(seq) == p.Ack(seq)
     seq = board.send(p.SetWheelSpeeds((1.0, 1.0, 1.0, 1.0)))
     assert board.reply_to(seq) == p.Nak(seq, p.NakError.ESTOP_ACTIVE)
-    board.wait_for(lambda f: _feedback(f) and f.message.status & p.StatusFlag.ESTOP, 'ESTOP flag')
+    board.wait_for(lambda f: is_feedback(f) and f.message.status & p.StatusFlag.ESTOP, 'ESTOP flag')
     seq = board.send(p.Clear())
     assert board.reply_to(seq) == p.Ack(seq)
     seq = board.send(p.SetWheelSpeeds((1.0, 1.0, 1.0, 1.0)))
@@ -221,16 +115,16 @@ def test_command_watchdog_stops_after_250_ms_of_board_time(board: SimBoard) -> N
     board.wait_for(lambda f: isinstance(f.message, p.Version), 'VERSION')
     seq = board.send(p.SetStream(10))
     assert board.reply_to(seq) == p.Ack(seq)
-    board.wait_for(_feedback, 'FEEDBACK')
+    board.wait_for(is_feedback, 'FEEDBACK')
     seq = board.send(p.SetPwm((0.2, 0.2, 0.2, 0.2)))
     assert board.reply_to(seq) == p.Ack(seq)
     ack_at = board.cursor - 1
     # the FEEDBACKs just before and just after the ACK bracket the command's board time
-    before = next(f.message for f in reversed(board.frames[:ack_at]) if _feedback(f))
-    running = board.wait_for(_feedback, 'FEEDBACK after the ACK').message
+    before = next(f.message for f in reversed(board.frames[:ack_at]) if is_feedback(f))
+    running = board.wait_for(is_feedback, 'FEEDBACK after the ACK').message
     assert not running.status & p.StatusFlag.WATCHDOG and running.status & p.StatusFlag.PWM_MODE
     assert before.status & p.StatusFlag.WATCHDOG
-    tripped = board.wait_for(lambda f: _feedback(f) and f.message.status & p.StatusFlag.WATCHDOG,
+    tripped = board.wait_for(lambda f: is_feedback(f) and f.message.status & p.StatusFlag.WATCHDOG,
                              'WATCHDOG flag').message
     assert not tripped.status & p.StatusFlag.PWM_MODE
     # command at t in [before, running]; motors stop at t + 250 ms, seen by the next 10 ms FEEDBACK
@@ -238,49 +132,16 @@ def test_command_watchdog_stops_after_250_ms_of_board_time(board: SimBoard) -> N
     assert (tripped.board_time_ms - running.board_time_ms) % 65536 <= 250 + 10
 
 
-def _handshake(board: SimBoard, stream_ms: int = 20) -> None:
-    board.send(p.Hello())
-    board.wait_for(lambda f: isinstance(f.message, p.Version), 'VERSION')
-    seq = board.send(p.SetStream(stream_ms))
-    assert board.reply_to(seq) == p.Ack(seq)
-
-
-def _settle(board: SimBoard, targets: tuple[float, ...],
-            seen: list[p.Feedback] | None = None) -> list[p.Feedback]:
-    """Command ``targets`` until 5 FEEDBACKs in a row are at them (a busy host may starve the command
-    stream and trip the board's watchdog once; the loop must then settle again). Every FEEDBACK
-    read goes to ``seen``."""
-
-    def on_target(fb: p.Feedback) -> bool:
-        return not fb.status & (p.StatusFlag.WATCHDOG | p.StatusFlag.SATURATED) and all(
-            abs(m - t) <= 0.3 for m, t in zip(fb.speeds, targets, strict=True))
-
-    settled: list[p.Feedback] = []
-    deadline = time.monotonic() + 3 * WAIT_S
-    while len(settled) < 5 and time.monotonic() < deadline:
-        board.send(p.SetWheelSpeeds(targets))  # keep the command watchdog fed
-        time.sleep(0.05)
-        board.pump()
-        for frame in board.frames[board.cursor:]:
-            if _feedback(frame):
-                settled = [*settled, frame.message] if on_target(frame.message) else []
-                if seen is not None:
-                    seen.append(frame.message)
-        board.cursor = len(board.frames)
-    assert len(settled) >= 5, f'never settled at {targets}: {board.frames[-3:]}'
-    return settled
-
-
 def test_speed_pid_tracks_set_points_on_simulated_motors(board: SimBoard) -> None:
     """With the vendor's encoder phase on the pins (B leads A for DIR HIGH): a firmware decoding the
     other phase measures every wheel backwards and runs away instead of settling."""
-    _handshake(board)
+    handshake(board)
     targets = (4.0, -3.0, 2.0, 5.0)  # FL, FR, RL, RR in rad/s, + = forward
     seq = board.send(p.SetWheelSpeeds(targets))
     assert board.reply_to(seq) == p.Ack(seq)
-    start = board.wait_for(_feedback, 'FEEDBACK').message.board_time_ms
+    start = board.wait_for(is_feedback, 'FEEDBACK').message.board_time_ms
     seen: list[p.Feedback] = []
-    settled = _settle(board, targets, seen)
+    settled = settle(board, targets, seen)
     settle_ms = (settled[0].board_time_ms - start) % 65536
     print(f'settled within {settle_ms} ms of board time; speeds {settled[-1].speeds}')
     last = settled[-1]
@@ -297,7 +158,7 @@ def test_speed_pid_tracks_set_points_on_simulated_motors(board: SimBoard) -> Non
     assert pin_counts[1] > 0 > last.counts[1] and pin_counts[3] < 0 < last.counts[3]
     assert pin_counts[0] > 0 and pin_counts[2] > 0
     # a full reversal at full duty is no runaway: the error shrinks all the way
-    _settle(board, tuple(-t for t in targets), seen)
+    settle(board, tuple(-t for t in targets), seen)
     # nor is a step that a stiff gain pegs at once (the pegged run starts at the step's error)
     seq = board.send(p.SetPid(0.3, 2.0, 0.0))
     assert board.reply_to(seq) == p.Ack(seq)
@@ -306,7 +167,7 @@ def test_speed_pid_tracks_set_points_on_simulated_motors(board: SimBoard) -> Non
     while len(stiff) < 50 and time.monotonic() < deadline:  # 1 s of board time
         board.send(p.SetWheelSpeeds(targets))
         time.sleep(0.05)
-        stiff += [f.message for f in board.pump() if _feedback(f)]
+        stiff += [f.message for f in board.pump() if is_feedback(f)]
     seen += stiff
     assert len(stiff) >= 50 and any(fb.status & p.StatusFlag.SATURATED for fb in stiff)
     assert not any(any(fb.runaway) for fb in seen), [fb for fb in seen if any(fb.runaway)][:2]
@@ -321,10 +182,10 @@ def test_runaway_guard_stops_a_wheel_measured_with_the_wrong_sign(
     """A firmware whose sign of a wheel's motor or encoder is wrong measures that wheel moving away from
     its set point at full duty (positive feedback): the board stops all motors, latches the wheel's
     RUNAWAY bit in FEEDBACK, NAKs SET_WHEEL_SPEEDS with RUNAWAY until CLEAR, and still obeys SET_PWM."""
-    elf = build_firmware(sim_build, tmp_path / 'fw', cflags)
+    elf = build_firmware(tmp_path / 'fw', cflags)
     board = SimBoard(sim_build, tmp_path / 'wheels.txt', elf=elf)
     try:
-        _handshake(board, stream_ms=10)
+        handshake(board, stream_ms=10)
         targets = (2.0, 2.0, 2.0, 2.0)
         tripped = None
         deadline = time.monotonic() + 3 * WAIT_S
@@ -332,11 +193,11 @@ def test_runaway_guard_stops_a_wheel_measured_with_the_wrong_sign(
             board.send(p.SetWheelSpeeds(targets))  # keep commanding while judging
             time.sleep(0.05)
             tripped = next((f.message for f in board.pump()
-                            if _feedback(f) and any(f.message.runaway)), None)
+                            if is_feedback(f) and any(f.message.runaway)), None)
         assert tripped is not None, f'no runaway flagged: {board.frames[-3:]}'
         board.cursor = len(board.frames)
         # all four stop at the first wheel that trips; only wrong wheels ever trip
-        stopped = board.wait_for(lambda f: _feedback(f) and all(abs(v) < 0.1 for v in f.message.speeds),
+        stopped = board.wait_for(lambda f: is_feedback(f) and all(abs(v) < 0.1 for v in f.message.speeds),
                                  'all wheels stopped').message
         assert any(stopped.runaway) and all(w for r, w in zip(stopped.runaway, wrong, strict=True) if r)
         seq = board.send(p.SetWheelSpeeds(targets))
@@ -345,7 +206,7 @@ def test_runaway_guard_stops_a_wheel_measured_with_the_wrong_sign(
         assert board.reply_to(seq) == p.Ack(seq)
         seq = board.send(p.Clear())
         assert board.reply_to(seq) == p.Ack(seq)
-        board.wait_for(lambda f: _feedback(f) and not any(f.message.runaway), 'runaway cleared by CLEAR')
+        board.wait_for(lambda f: is_feedback(f) and not any(f.message.runaway), 'runaway cleared by CLEAR')
     finally:
         board.close()
 
@@ -354,13 +215,13 @@ def test_encoder_interrupt_cycles_and_pwm_frequency_measured(board: SimBoard, su
     """All wheels at full duty (about 13 rad/s): simavr counts each encoder interrupt's cycles; the
     README's CPU share is this measurement. Timer1 and Timer2 run the PWM at 31.4 kHz (the vendor's
     prescaler 1)."""
-    _handshake(board, stream_ms=50)
+    handshake(board, stream_ms=50)
     fast: list[p.Feedback] = []
     deadline = time.monotonic() + 3 * WAIT_S
     while len(fast) < 20 and time.monotonic() < deadline:  # 1 s of board time at full speed
         board.send(p.SetPwm((1.0, 1.0, 1.0, 1.0)))
         time.sleep(0.05)
-        fast += [f.message for f in board.pump() if _feedback(f) and min(f.message.speeds) > 12.0]
+        fast += [f.message for f in board.pump() if is_feedback(f) and min(f.message.speeds) > 12.0]
     assert len(fast) >= 20, board.frames[-3:]
     board.close()
     stats = board.stats()
@@ -436,10 +297,6 @@ STOP_DECEL, STOP_JERK = 20.0, 40.0  # rad/s^2, rad/s^3: config.h (kinematics_nod
 INTEGRAL_HEAVY = (0.1, 5.0, 0.0)  # a tuning whose integral winds up in a stop: what the rule is for
 
 
-def _board_s(fb: p.Feedback, base: p.Feedback) -> float:
-    return ((fb.board_time_ms - base.board_time_ms) % 65536) / 1000.0
-
-
 def _reverse_counts(feedbacks: list[p.Feedback], senses: tuple[float, ...]) -> int:
     """The most counts any wheel went back from its furthest point along its sense (0: never)."""
     worst = 0
@@ -448,30 +305,6 @@ def _reverse_counts(feedbacks: list[p.Feedback], senses: tuple[float, ...]) -> i
         furthest = np.maximum.accumulate(along)
         worst = max(worst, int(np.max(furthest - along)))
     return worst
-
-
-def _command_until(board: SimBoard, command: Callable[[float], p.Message | None], seconds: float,
-                   start: p.Feedback) -> list[p.Feedback]:
-    """FEEDBACKs for ``seconds`` of board time after ``start``; after each batch ``command`` (given the
-    board time since ``start``) says what to send, None for nothing (commanding while judging)."""
-    seen: list[p.Feedback] = [start]
-    deadline = time.monotonic() + 3 * WAIT_S
-    while _board_s(seen[-1], start) < seconds and time.monotonic() < deadline:
-        message = command(_board_s(seen[-1], start))
-        if message is not None:
-            board.send(message)
-        time.sleep(0.01)
-        seen += [f.message for f in board.pump() if _feedback(f)]
-    board.cursor = len(board.frames)
-    assert _board_s(seen[-1], start) >= seconds, f'the board fell silent: {board.frames[-3:]}'
-    return seen
-
-
-def _at_speed(board: SimBoard, targets: tuple[float, ...], gains: tuple[float, float, float]) -> p.Feedback:
-    _handshake(board, stream_ms=10)
-    seq = board.send(p.SetPid(*gains))
-    assert board.reply_to(seq) == p.Ack(seq)
-    return _settle(board, targets)[-1]
 
 
 def _ramp(targets: tuple[float, ...], decel: float) -> Callable[[float], p.Message]:
@@ -491,9 +324,9 @@ def test_a_wheel_commanded_to_zero_never_turns_backwards(board: SimBoard, speed:
     from its furthest point. Both senses of both motor mountings; an integral-heavy tuning too,
     whose integral, wound up by the braking, used to drive the wheels through zero on a ramp."""
     targets = (speed, -speed, speed / 2, -speed / 2)
-    start = _at_speed(board, targets, (gains.kp, gains.ki, gains.kd))
+    start = at_speed(board, targets, (gains.kp, gains.ki, gains.kd))
     command = (lambda t: p.SetWheelSpeeds((0.0,) * 4)) if how == 'step' else _ramp(targets, 100.0)
-    seen = _command_until(board, command, 1.0, start)
+    seen = command_until(board, command, 1.0, start)
     assert all(abs(v) < 0.1 for v in seen[-1].speeds), seen[-1]
     back = _reverse_counts(seen, targets)
     print(f'{how} from {speed} rad/s, gains {gains}: back {back} counts')
@@ -515,22 +348,6 @@ def _stop_figures(board: SimBoard, since_ms: int) -> tuple[np.ndarray, np.ndarra
     return speeds, accels, travel
 
 
-def _stop_run(board: SimBoard, start: p.Feedback, how: str) -> tuple[list[p.Feedback], int]:
-    """Stop the wheels by ``how`` ('silence': the command watchdog, 'estop'): the FEEDBACKs of the next
-    2.5 s of board time and the board ms of the last FEEDBACK before the stop (flag not yet set)."""
-    if how == 'estop':
-        seq = board.send(p.Estop())
-        assert board.reply_to(seq) == p.Ack(seq)
-    flag = p.StatusFlag.WATCHDOG if how == 'silence' else p.StatusFlag.ESTOP
-    seen = _command_until(board, lambda t: None, 2.5, start)
-    first = next(i for i, fb in enumerate(seen) if fb.status & flag)
-    assert first > 0 and all(fb.status & flag for fb in seen[first:])
-    began = seen[first - 1]
-    unwrapped = max(board.wheels())  # the harness's full board ms, to place the 16-bit FEEDBACK time
-    since = unwrapped - (unwrapped - began.board_time_ms) % 65536
-    return seen, since
-
-
 @pytest.mark.parametrize(('mode', 'level'), [('speed', 10.0), ('pwm', 1.0)],
                          ids=['10 rad/s (0.5 m/s) in speed mode', 'full duty in PWM mode'])
 def test_command_watchdog_stops_along_a_bounded_profile(board: SimBoard, mode: str, level: float,
@@ -540,12 +357,12 @@ def test_command_watchdog_stops_along_a_bounded_profile(board: SimBoard, mode: s
     motors are off at the end. Figures measured on the harness's true wheel angles."""
     senses = (1.0, -0.6, 0.4, -1.0)  # a diagonal motion with a turn: every wheel its own speed
     if mode == 'speed':
-        start = _at_speed(board, tuple(level * s for s in senses), (0.05, 1.0, 0.0))
+        start = at_speed(board, tuple(level * s for s in senses), (0.05, 1.0, 0.0))
     else:
-        _handshake(board, stream_ms=10)
+        handshake(board, stream_ms=10)
         duty = p.SetPwm(tuple(level * s for s in senses))
-        start = _command_until(board, lambda t: duty, 0.6, board.wait_for(_feedback, 'FEEDBACK').message)[-1]
-    seen, since = _stop_run(board, start, 'silence')
+        start = command_until(board, lambda t: duty, 0.6, board.wait_for(is_feedback, 'FEEDBACK').message)[-1]
+    seen, since = stop_run(board, start, 'silence')
     speeds, accels, travel = _stop_figures(board, since)
     fastest = int(np.argmax(np.abs(speeds[0])))
     along = speeds * np.sign(senses)
@@ -573,8 +390,8 @@ def test_estop_is_the_fastest_stop_and_never_reverses(board: SimBoard, summary_l
     """ESTOP cuts the PWM at once (the H-bridges brake on the back-EMF, whatever the signs): faster
     than the watchdog's profile, and no wheel turns back."""
     senses = (1.0, -0.6, 0.4, -1.0)
-    start = _at_speed(board, tuple(10.0 * s for s in senses), (0.05, 1.0, 0.0))
-    seen, since = _stop_run(board, start, 'estop')
+    start = at_speed(board, tuple(10.0 * s for s in senses), (0.05, 1.0, 0.0))
+    seen, since = stop_run(board, start, 'estop')
     speeds, accels, travel = _stop_figures(board, since)
     back = _reverse_counts(seen, senses)
     fastest = int(np.argmax(np.abs(speeds[0])))
@@ -587,64 +404,3 @@ def test_estop_is_the_fastest_stop_and_never_reverses(board: SimBoard, summary_l
     assert np.all(speeds * np.sign(senses) >= -0.05)
     assert travel < 10.0 * (10.0 / STOP_DECEL) / 2  # shorter than the profile's stop even without jerk
 
-
-class HarnessMotors:
-    """The simavr harness's four motors (sim/nexus_sim.c: 13 rad/s at full duty, 50 ms, 50 us steps)
-    as the emulator board's plant: duty in (+ = forward), physical wheel angles out."""
-
-    def __init__(self) -> None:
-        self.duty = np.zeros(4)
-        self.speed = np.zeros(4)
-        self.wheel_angles = np.zeros(4)
-
-    @property
-    def state(self) -> HarnessMotors:
-        return self
-
-    def set_duty(self, duty: np.ndarray) -> None:
-        self.duty = np.clip(np.asarray(duty, dtype=float), -1.0, 1.0)
-
-    def advance(self, dt: float) -> None:
-        steps = max(1, round(dt / 50e-6))
-        h = dt / steps
-        for _ in range(steps):
-            self.speed += (self.duty * 13.0 - self.speed) * h / 0.05
-            self.wheel_angles = self.wheel_angles + self.speed * h
-
-
-def _emulated_watchdog_stop(targets: tuple[float, ...]) -> list[p.Feedback]:
-    """The emulator's board model (nexus_emulator.board) on the harness's motors: commanded at 50 Hz
-    for 1.5 s, then silence for 2.5 s; its FEEDBACKs (10 ms)."""
-    from nexus_emulator.board import Board
-
-    board, decoder, frames = Board(HarnessMotors()), p.FrameDecoder(), []
-    frames += board.receive(p.encode_frame(p.Hello(), 0) + p.encode_frame(p.SetStream(10), 1), 0.0)
-    for k in range(75):
-        frames += board.advance(0.02 * k)
-        frames += board.receive(p.encode_frame(p.SetWheelSpeeds(targets), (2 + k) % 256), 0.02 * k)
-    frames += board.advance(4.0)
-    return [f.message for f in decoder.feed(b''.join(frames)) if _feedback(f)]
-
-
-def test_the_emulated_board_stops_as_the_firmware(board: SimBoard) -> None:
-    """Same inputs (the set points, then silence), same plant (the harness's motors): the emulator's
-    board model and the compiled firmware go through the watchdog's stop alike, FEEDBACK by FEEDBACK
-    from the first one flagged WATCHDOG (one stream period of alignment: 0.2 rad/s at 20 rad/s^2)."""
-    targets = tuple(10.0 * s for s in (1.0, -0.6, 0.4, -1.0))
-    seen, _ = _stop_run(board, _at_speed(board, targets, (0.05, 1.0, 0.0)), 'silence')
-    emulated = _emulated_watchdog_stop(targets)
-
-    def from_trip(feedbacks: list[p.Feedback]) -> tuple[np.ndarray, np.ndarray]:
-        first = next(i for i, fb in enumerate(feedbacks) if fb.status & p.StatusFlag.WATCHDOG)
-        run = feedbacks[first:first + 130]  # 1.3 s: the profile from 10 rad/s takes 1.0 s
-        return np.array([fb.speeds for fb in run]), np.array([fb.counts for fb in run])
-
-    (fw_speeds, fw_counts), (em_speeds, em_counts) = from_trip(seen), from_trip(emulated)
-    assert len(fw_speeds) == len(em_speeds) == 130
-    worst = float(np.max(np.abs(fw_speeds - em_speeds)))
-    travel_fw, travel_em = fw_counts[-1] - fw_counts[0], em_counts[-1] - em_counts[0]
-    print(f'firmware vs emulator through the watchdog stop: speeds within {worst:.2f} rad/s, travel '
-          f'{travel_fw} vs {travel_em} counts')
-    assert worst <= 0.4
-    np.testing.assert_allclose(travel_em, travel_fw, rtol=0.05, atol=60)
-    assert np.all(np.abs(fw_speeds[-5:]) <= 0.1) and np.all(np.abs(em_speeds[-5:]) <= 0.1)  # at rest

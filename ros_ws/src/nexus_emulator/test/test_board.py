@@ -1,7 +1,16 @@
-"""The pure board (board.py) against the driver's link core (nexus_driver.link), in process."""
+"""The pure board (board.py) against the driver's link core (nexus_driver.link), in process; and
+against the compiled firmware in simavr (nexus_driver.firmware_harness) on the same inputs."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nexus_driver import protocol as p
+from nexus_driver.firmware_harness import SimBoard, at_speed, is_feedback, make_sim, stop_run, tools_problem
 from nexus_driver.link import Link, LinkConfig, LinkState
 from nexus_emulator.board import Board
 from nexus_emulator.plant import make_vehicle
@@ -19,3 +28,75 @@ def test_against_the_emulated_board_no_frame_counts_as_dropped():
     assert link.state is LinkState.READY
     assert link.counters.acks > 50 and len(link.feedback) > 50
     assert link.counters.dropped_frames == 0
+
+
+@pytest.fixture
+def sim(tmp_path: Path) -> Iterator[SimBoard]:
+    """The compiled firmware in simavr on a pty."""
+    problem = tools_problem()
+    if problem:
+        (pytest.skip if problem[1] else pytest.fail)(problem[0])
+    build = make_sim(tmp_path / 'fw')
+    board = SimBoard(build, tmp_path / 'wheels.txt')
+    yield board
+    board.close()
+
+
+class HarnessMotors:
+    """The simavr harness's four motors (sim/nexus_sim.c: 13 rad/s at full duty, 50 ms, 50 us steps)
+    as the emulator board's plant: duty in (+ = forward), physical wheel angles out."""
+
+    def __init__(self) -> None:
+        self.duty = np.zeros(4)
+        self.speed = np.zeros(4)
+        self.wheel_angles = np.zeros(4)
+
+    @property
+    def state(self) -> HarnessMotors:
+        return self
+
+    def set_duty(self, duty: np.ndarray) -> None:
+        self.duty = np.clip(np.asarray(duty, dtype=float), -1.0, 1.0)
+
+    def advance(self, dt: float) -> None:
+        steps = max(1, round(dt / 50e-6))
+        h = dt / steps
+        for _ in range(steps):
+            self.speed += (self.duty * 13.0 - self.speed) * h / 0.05
+            self.wheel_angles = self.wheel_angles + self.speed * h
+
+
+def _emulated_watchdog_stop(targets: tuple[float, ...]) -> list[p.Feedback]:
+    """The emulator's board model (nexus_emulator.board) on the harness's motors: commanded at 50 Hz
+    for 1.5 s, then silence for 2.5 s; its FEEDBACKs (10 ms)."""
+    board, decoder, frames = Board(HarnessMotors()), p.FrameDecoder(), []
+    frames += board.receive(p.encode_frame(p.Hello(), 0) + p.encode_frame(p.SetStream(10), 1), 0.0)
+    for k in range(75):
+        frames += board.advance(0.02 * k)
+        frames += board.receive(p.encode_frame(p.SetWheelSpeeds(targets), (2 + k) % 256), 0.02 * k)
+    frames += board.advance(4.0)
+    return [f.message for f in decoder.feed(b''.join(frames)) if is_feedback(f)]
+
+
+def test_the_emulated_board_stops_as_the_firmware(sim: SimBoard) -> None:
+    """Same inputs (the set points, then silence), same plant (the harness's motors): the emulator's
+    board model and the compiled firmware go through the watchdog's stop alike, FEEDBACK by FEEDBACK
+    from the first one flagged WATCHDOG (one stream period of alignment: 0.2 rad/s at 20 rad/s^2)."""
+    targets = tuple(10.0 * s for s in (1.0, -0.6, 0.4, -1.0))
+    seen, _ = stop_run(sim, at_speed(sim, targets, (0.05, 1.0, 0.0)), 'silence')
+    emulated = _emulated_watchdog_stop(targets)
+
+    def from_trip(feedbacks: list[p.Feedback]) -> tuple[np.ndarray, np.ndarray]:
+        first = next(i for i, fb in enumerate(feedbacks) if fb.status & p.StatusFlag.WATCHDOG)
+        run = feedbacks[first:first + 130]  # 1.3 s: the profile from 10 rad/s takes 1.0 s
+        return np.array([fb.speeds for fb in run]), np.array([fb.counts for fb in run])
+
+    (fw_speeds, fw_counts), (em_speeds, em_counts) = from_trip(seen), from_trip(emulated)
+    assert len(fw_speeds) == len(em_speeds) == 130
+    worst = float(np.max(np.abs(fw_speeds - em_speeds)))
+    travel_fw, travel_em = fw_counts[-1] - fw_counts[0], em_counts[-1] - em_counts[0]
+    print(f'firmware vs emulator through the watchdog stop: speeds within {worst:.2f} rad/s, travel '
+          f'{travel_fw} vs {travel_em} counts')
+    assert worst <= 0.4
+    np.testing.assert_allclose(travel_em, travel_fw, rtol=0.05, atol=60)
+    assert np.all(np.abs(fw_speeds[-5:]) <= 0.1) and np.all(np.abs(em_speeds[-5:]) <= 0.1)  # at rest
