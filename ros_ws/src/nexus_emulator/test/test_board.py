@@ -3,12 +3,16 @@ against the compiled firmware in simavr (nexus_driver.firmware_harness) on the s
 
 from __future__ import annotations
 
+import itertools
+import math
 from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from mecanum_dynamics_sim.drive import DrivenVehicle
+from mecanum_dynamics_sim.params import Body, VehicleParams
 from nexus_driver import protocol as p
 from nexus_driver.firmware_harness import SimBoard, at_speed, is_feedback, make_sim, stop_run, tools_problem
 from nexus_driver.link import Link, LinkConfig, LinkState
@@ -100,3 +104,44 @@ def test_the_emulated_board_stops_as_the_firmware(sim: SimBoard) -> None:
     assert worst <= 0.4
     np.testing.assert_allclose(travel_em, travel_fw, rtol=0.05, atol=60)
     assert np.all(np.abs(fw_speeds[-5:]) <= 0.1) and np.all(np.abs(em_speeds[-5:]) <= 0.1)  # at rest
+
+
+WHEEL_RADIUS = 0.05  # m, Table 4.2
+REVERSE_BOUND = 9  # counts: 1 mm at the rim (3072 counts per turn)
+
+
+@pytest.mark.parametrize('payload', [None, Body(100.0, x=0.05, y=0.03, yaw_inertia=8.0)],
+                         ids=['20 kg', 'with an off-centre 100 kg rider'])
+@pytest.mark.parametrize('how', ['silence', 'estop'])
+def test_the_emulated_vehicle_stops_from_half_a_metre_per_second_without_reversing(
+        payload, how, summary_line) -> None:
+    """The board on the simulated vehicle (the emulator's plant) at 0.5 m/s forward: the host falls
+    silent (the watchdog's stop: within 20 rad/s^2 + 10 % in wheel terms) or sends ESTOP (the
+    fastest stop); no wheel turns back more than 1 mm at the rim. Figures on the true wheel speeds."""
+    vehicle = DrivenVehicle(vehicle=VehicleParams(payload=payload), physics_dt=1e-3, control_period=0.01)
+    board, seq = Board(vehicle), itertools.count()
+    board.receive(p.encode_frame(p.Hello(), next(seq)), 0.0)
+    for k in range(100):  # 2 s at 10 rad/s on every wheel
+        board.advance(0.02 * k)
+        board.receive(p.encode_frame(p.SetWheelSpeeds((10.0,) * 4), next(seq)), 0.02 * k)
+    t = 0.02 * 99
+    if how == 'estop':
+        board.receive(p.encode_frame(p.Estop(), next(seq)), t)
+    speeds, angles = [], []
+    for k in range(1, 300):  # 3 s, 10 ms samples
+        board.advance(t + 0.01 * k)
+        speeds.append(np.array(vehicle.state.wheel_speeds, dtype=float))
+        angles.append(np.array(vehicle.state.wheel_angles, dtype=float))
+    speed, angle = np.array(speeds), np.array(angles)
+    decel = float(np.max(-np.diff(speed, axis=0)) / 0.01)
+    back = float(np.max(np.maximum.accumulate(angle, axis=0) - angle)) * 3072 / (2 * math.pi)
+    stopped = next(i for i, v in enumerate(np.max(np.abs(speed), axis=1)) if v < 0.05)
+    travel = float(np.mean(angle[-1] - angle[0]))
+    load = '20 kg' if payload is None else '20 kg + 100 kg rider'
+    summary_line(f'emulator ({load}) {how} stop from 0.5 m/s: {1000 * travel * WHEEL_RADIUS:.0f} mm in '
+                 f'{0.01 * stopped:.2f} s, peak wheel deceleration {decel:.1f} rad/s^2 '
+                 f'({decel * WHEEL_RADIUS:.2f} m/s^2), back {back:.1f} counts')
+    assert back <= REVERSE_BOUND
+    assert np.all(np.abs(speed[-10:]) < 0.05)
+    if how == 'silence':
+        assert decel <= 1.1 * 20.0
