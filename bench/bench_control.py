@@ -17,7 +17,7 @@ import time
 from pathlib import Path
 
 from mecanum_bringup.pathplot import Path2D, plot_paths
-from mecanum_control.evaluation import OFF_CENTRE_RIDER, follow, format_table, table
+from mecanum_control.evaluation import CONTROLLERS, OFF_CENTRE_RIDER, follow, format_table, table
 from mecanum_control.trajectories import BUILTIN, builtin
 from mecanum_dynamics_sim.params import VehicleParams
 
@@ -31,7 +31,7 @@ def path2d(poses) -> Path2D:
 def plot(name: str, speed: float, out: Path) -> Path:
     heavy = VehicleParams(payload=OFF_CENTRE_RIDER)
     trajectory = builtin(name, speed)
-    runs = {kind: follow(trajectory, kind, heavy) for kind in ('kinematic', 'computed_torque')}
+    runs = {kind: follow(trajectory, kind, heavy) for kind in CONTROLLERS}
     paths = [('reference', path2d(runs['kinematic'].reference))]
     paths += [(f'{kind} (ATE {run.evaluation().ate.rmse * 1000:.1f} mm)', path2d(run.actual))
               for kind, run in runs.items()]

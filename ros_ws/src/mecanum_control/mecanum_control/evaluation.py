@@ -2,7 +2,9 @@
 
 The plant is ``DrivenVehicle`` (suggested model at 1 ms): the kinematic controller's twist becomes
 wheel speed targets for the vehicle's speed PIDs and motors (as kinematics_node and the board do);
-the computed-torque controller's moments go straight to the wheels (as sim_node's wheel_efforts).
+the computed-torque controller's moments go straight to the wheels (as sim_node's wheel_efforts);
+computed_torque_speed's set points (kinematic + moment feed-forward) go to the speed PIDs, as on
+a drive that takes only speeds.
 Each controller runs at ``rate`` Hz on the true state. The run is compared with the reference by
 the existing evaluation core (``mecanum_bringup.trajectory_eval``, no alignment: a tracking error).
 """
@@ -22,12 +24,20 @@ from mecanum_dynamics_sim.motor import MotorParams
 from mecanum_dynamics_sim.params import Body, VehicleParams
 from mecanum_dynamics_sim.state import VehicleState
 
-from .controllers import ComputedTorqueController, KinematicController
+from .controllers import (
+    ComputedTorqueController,
+    KinematicController,
+    SpeedComputedTorqueController,
+    SpeedLoop,
+)
 from .feasibility import Limits
 from .trajectories import Trajectory, builtin
 
-ControllerKind = Literal['kinematic', 'computed_torque']
-CONTROLLERS: tuple[ControllerKind, ...] = ('kinematic', 'computed_torque')
+ControllerKind = Literal['kinematic', 'computed_torque', 'computed_torque_speed']
+CONTROLLERS: tuple[ControllerKind, ...] = ('kinematic', 'computed_torque', 'computed_torque_speed')
+# the output each controller drives: a body twist, wheel moments, or wheel speed set points
+OUTPUTS: dict[ControllerKind, str] = {'kinematic': 'cmd_vel', 'computed_torque': 'wheel_efforts',
+                                      'computed_torque_speed': 'wheel_commands'}
 # the heavy case: a 100 kg rider sitting 0.1 m ahead of and 0.08 m left of base_link
 OFF_CENTRE_RIDER = Body(mass=100.0, x=0.1, y=0.08, yaw_inertia=6.0)
 LOADS: dict[str, Body | None] = {'20 kg': None, '100 kg off-centre': OFF_CENTRE_RIDER}
@@ -44,12 +54,20 @@ class Run:
         return evaluate(self.actual, self.reference, align='none', delta=delta, unit='m')
 
 
-def make_controller(kind: ControllerKind, vehicle: VehicleParams, limits: Limits):
+def make_controller(kind: ControllerKind, vehicle: VehicleParams, limits: Limits,
+                    loop: SpeedLoop | None = None):
+    """A fresh controller ``kind`` (computed_torque_speed keeps state: one per run); ``loop`` is the
+    drive's speed loop (default: ``limits``' motor with the vendor PI)."""
     if kind == 'kinematic':
         return KinematicController(vehicle.geometry, limits.max_wheel_speed)
     if kind == 'computed_torque':
         return ComputedTorqueController(InverseDynamics(vehicle), limits.motor.max_torque)
-    raise ValueError(f'controller is kinematic or computed_torque, got {kind!r}')
+    if kind == 'computed_torque_speed':
+        return SpeedComputedTorqueController(KinematicController(vehicle.geometry, limits.max_wheel_speed),
+                                             InverseDynamics(vehicle),
+                                             loop if loop is not None else SpeedLoop.of(limits.motor),
+                                             limits.motor.max_torque)
+    raise ValueError(f'controller is one of {", ".join(CONTROLLERS)}, got {kind!r}')
 
 
 def follow(trajectory: Trajectory, kind: ControllerKind, vehicle: VehicleParams,
@@ -70,8 +88,9 @@ def follow(trajectory: Trajectory, kind: ControllerKind, vehicle: VehicleParams,
         state = plant.state
         actual[i] = state.x, state.y, state.psi
         pose, velocity, acceleration = reference.at(i)
-        if kind == 'kinematic':
-            speeds = controller.wheel_speeds(state, pose, velocity)
+        if kind != 'computed_torque':
+            speeds = (controller.wheel_speeds(state, pose, velocity) if kind == 'kinematic' else
+                      controller.wheel_speeds(state, pose, velocity, acceleration, period))
             saturated += bool(np.max(np.abs(speeds)) >= limits.max_wheel_speed * (1 - 1e-9))
             plant.set_speed_targets(speeds)
         else:
@@ -97,7 +116,7 @@ class Row:
 
 def table(names: tuple[str, ...], speed: float = 1.0, loads: dict[str, Body | None] | None = None,
           base: VehicleParams | None = None) -> list[Row]:
-    """Both controllers on each trajectory ``names`` at ``speed``, for each load: ATE/RPE rows."""
+    """The three controllers on each trajectory ``names`` at ``speed``, for each load: ATE/RPE rows."""
     rows = []
     for name in names:
         trajectory = builtin(name, speed)
@@ -112,14 +131,19 @@ def table(names: tuple[str, ...], speed: float = 1.0, loads: dict[str, Body | No
 
 
 def format_table(rows: list[Row]) -> str:
-    """A markdown table, one line per (trajectory, load) with both controllers and their ATE ratio."""
-    lines = ['| trajectory | load | ATE kinematic (m) | ATE computed torque (m) | ratio CT/kin '
-             '| RPE kin (m / deg) | RPE CT (m / deg) |', '|---|---|---|---|---|---|---|']
+    """A markdown table, one line per (trajectory, load): the three controllers' ATE, their ATE
+    ratios to the kinematic one and the RPEs."""
+    lines = ['| trajectory | load | ATE kinematic (m) | ATE CT moments (m) | ATE CT speeds (m) '
+             '| ratio CT moments/kin | ratio CT speeds/kin '
+             '| RPE kin (m / deg) | RPE CT moments (m / deg) | RPE CT speeds (m / deg) |',
+             '|---|---|---|---|---|---|---|---|---|---|']
     by_key: dict[tuple[str, str], dict[str, Row]] = {}
     for r in rows:
         by_key.setdefault((r.trajectory, r.load), {})[r.controller] = r
-    for (name, load), pair in by_key.items():
-        k, c = pair['kinematic'], pair['computed_torque']
-        lines.append(f'| {name} | {load} | {k.ate_m:.4f} | {c.ate_m:.4f} | {c.ate_m / k.ate_m:.2f} '
-                     f'| {k.rpe_m:.4f} / {k.rpe_deg:.2f} | {c.rpe_m:.4f} / {c.rpe_deg:.2f} |')
+    for (name, load), runs in by_key.items():
+        k, c, v = (runs[kind] for kind in CONTROLLERS)
+        lines.append(f'| {name} | {load} | {k.ate_m:.4f} | {c.ate_m:.4f} | {v.ate_m:.4f} '
+                     f'| {c.ate_m / k.ate_m:.2f} | {v.ate_m / k.ate_m:.2f} '
+                     f'| {k.rpe_m:.4f} / {k.rpe_deg:.2f} | {c.rpe_m:.4f} / {c.rpe_deg:.2f} '
+                     f'| {v.rpe_m:.4f} / {v.rpe_deg:.2f} |')
     return '\n'.join(lines)
