@@ -1,56 +1,87 @@
-"""trajectory_follower: thin ROS glue around the pure cores (trajectories, feasibility, controllers).
+"""trajectory_follower: thin ROS glue around the pure cores (trajectories, feasibility, controllers,
+stopping).
 
     feedback (nav_msgs/Odometry: odom, mocap/vehicle/odom or ground_truth)  -> controller
     reference_path (nav_msgs/Path, pose stamps give the timing; trajectory:=path only)
-    -> cmd_vel (geometry_msgs/Twist, kinematic) or wheel_efforts (sensor_msgs/JointState, N m;
-       a stop also sends zero wheel speeds on wheel_commands, to brake rather than coast),
+    e_stop (std_msgs/Bool: true latches a stop), e_stop_release (std_srvs/Trigger)
+    -> cmd_vel (geometry_msgs/Twist, kinematic), wheel_efforts (sensor_msgs/JointState, N m,
+       computed_torque) or wheel_commands (sensor_msgs/JointState, rad/s, computed_torque_speed),
        reference (nav_msgs/Odometry: the reference pose at each feedback stamp)
 
 A built-in trajectory is checked against the limits before anything moves: an infeasible one ends
 the process with one ``cannot start:`` line; an infeasible or malformed path is refused (counted,
 warned, the vehicle kept still). The trajectory is anchored at the first feedback pose and timed
 by the feedback's stamps (simulated time under sim_node). The controller runs on each feedback
-message (at most ``rate`` Hz); a non-finite feedback, or none for ``feedback_timeout`` s, commands
-zero. At the end (after ``settle_time``) and on any stop it commands zero and exits.
+message (at most ``rate`` Hz).
+
+Every stop (the end of the run, no feedback for ``feedback_timeout``, a non-finite feedback, an
+e-stop, Ctrl-C or SIGTERM) follows the bounded stop profile and never reverses: on cmd_vel a zero
+twist, which kinematics_node profiles (it takes the same e_stop too); on wheel_efforts or
+wheel_commands the follower plays the profile itself (``stopping.FollowerStop``, on this node's
+clock: set use_sim_time with a simulator not at real time) and then hands over to zero wheel speeds
+on wheel_commands (the speed loops hold the vehicle; zero moments alone would let it coast). A stop
+ends the run and the process: status 0 after the trajectory or Ctrl-C, 1 when the run was abandoned
+(no or bad feedback; an e-stop, which stays latched until e_stop_release). A new run is a new start.
+The process ends through ``run_until_shutdown`` only: no callback shuts rclpy down under the executor.
 """
 
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry, Path
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import Executor, SingleThreadedExecutor
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from std_srvs.srv import Trigger
 
 from mecanum_bringup.pathplot import yaw_of
 from mecanum_dynamics_sim.inverse_dynamics import InverseDynamics
+from mecanum_dynamics_sim.node import SIM_PARAMETERS
 from mecanum_dynamics_sim.params import Body, VehicleParams
 from mecanum_dynamics_sim.state import VehicleState
+from mecanum_kinematics.command import StopLimits
 from mecanum_kinematics.joint_commands import JOINT_NAMES
+from mecanum_kinematics.limits import limit_wheel_speeds
+from mecanum_kinematics.node import E_STOP_PARAMETERS, KINEMATICS_PARAMETERS, STOP_PARAMETERS
 from mecanum_ros_common.odometry_msgs import odometry_message
-from mecanum_ros_common.parameter_spec import ParameterSpec, one_of
+from mecanum_ros_common.parameter_spec import ParameterSpec, one_of, replaced
 from mecanum_ros_common.parameters import declare_parameters
 from mecanum_ros_common.ranges import Range
 from mecanum_ros_common.start import IntAsFloatNode, construct_or_exit, init_or_exit, run_until_shutdown
 
-from .evaluation import CONTROLLERS, make_controller
+from .controllers import SpeedLoop
+from .evaluation import CONTROLLERS, OUTPUTS, make_controller
 from .feasibility import Limits, check
+from .stopping import FollowerStop
 from .trajectories import BUILTIN, Anchored, SplineTrajectory, Trajectory, builtin
 
 NAME = 'trajectory_follower'
+# the drive the computed_torque_speed set points go to: sim_node's names and defaults (the board's)
+DRIVE_PARAMETERS = ('pid_kp', 'pid_ki', 'motor_stall_torque', 'motor_damping')
+
+
+def _borrowed(specs: list[ParameterSpec], names: tuple[str, ...], why: str) -> list[ParameterSpec]:
+    """Another node's parameter specs by name, read-only here, their meaning prefixed with ``why``."""
+    picked = [spec for spec in specs if spec.name in names]
+    return replaced(picked, **{spec.name: {'read_only': True, 'description': f'{why}: {spec.description}'}
+                               for spec in picked})
+
+
 # Every parameter of trajectory_follower, all fixed at start (one trajectory per run).
 FOLLOWER_PARAMETERS: list[ParameterSpec] = [
     ParameterSpec('trajectory', 'circle', f"built-in ({', '.join(BUILTIN)}) or path (a timed nav_msgs/Path "
                   'on reference_path)', read_only=True, check=one_of(*BUILTIN, 'path')),
     ParameterSpec('speed', 1.0, 'speed factor of a built-in trajectory (1: as designed)',
                   Range(0.01, 10.0, ''), read_only=True),
-    ParameterSpec('controller', 'kinematic', 'kinematic (cmd_vel) or computed_torque (wheel_efforts)',
+    ParameterSpec('controller', 'kinematic', ', '.join(f'{kind} ({out})' for kind, out in OUTPUTS.items()),
                   read_only=True, check=one_of(*CONTROLLERS)),
     ParameterSpec('feedback_topic', 'odom', 'odom, mocap/vehicle/odom or ground_truth', read_only=True),
     ParameterSpec('rate', 50.0, 'control rate (Hz)', Range(1.0, 1000.0, 'Hz'), read_only=True),
-    ParameterSpec('feedback_timeout', 0.5, 'no feedback for this long (s): zero command',
+    ParameterSpec('feedback_timeout', 0.5, 'no feedback for this long (s): stop, the run abandoned',
                   Range(0.02, 60.0, 's'), read_only=True),
     ParameterSpec('settle_time', 1.0, 'time (s) held at the end pose before the run ends',
                   Range(0.0, 60.0, 's'), read_only=True),
@@ -62,8 +93,11 @@ FOLLOWER_PARAMETERS: list[ParameterSpec] = [
                   read_only=True),
     ParameterSpec('rider_yaw_inertia', 0.0, "rider's yaw inertia about its own centre (kg m^2)",
                   Range(0.0, 100.0, 'kg m^2'), read_only=True),
+    *_borrowed(SIM_PARAMETERS, DRIVE_PARAMETERS, "computed_torque_speed, the drive's"),
+    *_borrowed(KINEMATICS_PARAMETERS, STOP_PARAMETERS + E_STOP_PARAMETERS, 'wheel-level output'),
 ]
 THROTTLE_S = 2.0
+SHUTDOWN_STOP_MAX_S = 10.0  # a stop on Ctrl-C is played out for at most this long (wall clock)
 
 
 class InfeasibleTrajectory(ValueError):
@@ -87,34 +121,47 @@ class TrajectoryFollower(IntAsFloatNode):
         values = declare_parameters(self, FOLLOWER_PARAMETERS)
         get = values.__getitem__
         self.kind = get('controller')
+        self.output = OUTPUTS[self.kind]
         rider = Body(get('rider_mass'), get('rider_x'), get('rider_y'), get('rider_yaw_inertia'))
         self.vehicle = VehicleParams(payload=rider if rider.mass > 0.0 else None)
         self.limits = Limits.of_motor()
-        self.controller = make_controller(self.kind, self.vehicle, self.limits)
+        loop = SpeedLoop(*(get(name) for name in DRIVE_PARAMETERS))
+        self.controller = make_controller(self.kind, self.vehicle, self.limits, loop)
         self.dynamics = InverseDynamics(self.vehicle)
+        self.stop_limits = {False: StopLimits(*(get(n) for n in STOP_PARAMETERS)),
+                            True: StopLimits(*(get(n) for n in E_STOP_PARAMETERS))}
         self.period, self.timeout = 1.0 / get('rate'), get('feedback_timeout')
         self.settle = get('settle_time')
         self.trajectory: Trajectory | None = None
         self.rejected = {'feedback': 0, 'path': 0}
-        self.done = False
+        self.state: VehicleState | None = None  # the last good feedback
+        self.stop: FollowerStop | None = None  # the stop being played (wheel-level outputs)
+        self.stopping = False  # a stop has begun: no more following
+        self.e_stopped = False
+        self.ended = False  # the run is over: run_until_shutdown ends the process
+        self.exit_status = 0
         self._start: float | None = None
         self._last_t = -math.inf
-        self._last_feedback_wall = None
+        self._last_feedback_wall: float | None = None
+        self._last_stop_step: float | None = None
         if get('trajectory') == 'path':
             self.create_subscription(Path, 'reference_path', self._on_path, 1)
         else:
             self._accept(builtin(get('trajectory'), get('speed')), fatal=True)
-        if self.kind == 'kinematic':
+        if self.output == 'cmd_vel':
             self.cmd_pub = self.create_publisher(Twist, 'cmd_vel', 10)
         else:
             self.effort_pub = self.create_publisher(JointState, 'wheel_efforts', 10)
-            # zero moments would let a moving vehicle coast on: a stop also sends zero wheel speeds,
-            # which the speed loops (sim_node, the board) brake to standstill
-            self.brake_pub = self.create_publisher(JointState, 'wheel_commands', 10)
+            # speed set points (computed_torque_speed) and, for either wheel-level output, the zero
+            # wheel speeds at the end of a stop, which the speed loops hold
+            self.speed_pub = self.create_publisher(JointState, 'wheel_commands', 10)
         # the reference at each feedback stamp: for plots and for judging the run (ATE against it)
         self.reference_pub = self.create_publisher(Odometry, 'reference', 10)
         self.create_subscription(Odometry, get('feedback_topic'), self._on_feedback, 10)
+        self.create_subscription(Bool, 'e_stop', self._on_e_stop, 10)
+        self.create_service(Trigger, 'e_stop_release', self._on_e_stop_release)
         self.create_timer(0.1, self._watchdog)
+        self.create_timer(self.period, self._step_stop)
 
     def _accept(self, trajectory: Trajectory, fatal: bool) -> None:
         report = check(trajectory, self.dynamics, self.limits)
@@ -127,8 +174,7 @@ class TrajectoryFollower(IntAsFloatNode):
             return
         self.trajectory = trajectory
         self.get_logger().info(f'{getattr(trajectory, "name", "path")} ({trajectory.duration:.1f} s) '
-                               f'with the '
-                               f'{self.kind} controller: {report.message()}')
+                               f'with the {self.kind} controller on {self.output}: {report.message()}')
 
     # ---- inputs -----------------------------------------------------------------------------
     def _on_path(self, msg: Path) -> None:
@@ -151,17 +197,21 @@ class TrajectoryFollower(IntAsFloatNode):
         return VehicleState(*values, wheel_speeds=speeds)
 
     def _on_feedback(self, msg: Odometry) -> None:
-        if self.done:
+        if self.stopping:
             return
         state = self._feedback_state(msg)
         if state is None:
             self.rejected['feedback'] += 1
-            self.get_logger().warning(f'non-finite feedback ignored, commanding zero '
-                                      f'({self.rejected["feedback"]} so far)',
-                                      throttle_duration_sec=THROTTLE_S)
-            self.publish_zero()
+            then = 'commanding zero' if self._start is None else 'stopping, the run abandoned'
+            self.get_logger().warning(f'non-finite feedback ignored, {then} ({self.rejected["feedback"]} '
+                                      'so far)', throttle_duration_sec=THROTTLE_S)
+            if self._start is None:
+                self.publish_zero()  # not moving yet: keep it so
+            else:
+                self.begin_stop('non-finite feedback', abandoned=True)
             return
-        self._last_feedback_wall = self.get_clock().now()
+        self.state = state
+        self._last_feedback_wall = time.monotonic()
         if self.trajectory is None:
             return
         if self._start is None:
@@ -170,27 +220,109 @@ class TrajectoryFollower(IntAsFloatNode):
         t = state.t - self._start
         if t < self._last_t + 0.5 * self.period:
             return
+        dt = self.period if math.isinf(self._last_t) else t - self._last_t
         self._last_t = t
         if t > self.trajectory.duration + self.settle:
-            self.finish()
+            self.begin_stop('trajectory done')
             return
         ref = self.trajectory.sample([t])
         self.reference_pub.publish(odometry_message(msg.header.stamp, msg.header.frame_id, 'reference',
                                                     *ref.pose[0], *ref.body_twist()[0]))
-        if self.kind == 'kinematic':
-            self._publish_twist(self.controller.twist(state, ref.pose[0], ref.velocity[0]))
+        pose, velocity, acceleration = ref.at(0)
+        if self.output == 'cmd_vel':
+            self._publish_twist(self.controller.twist(state, pose, velocity))
+        elif self.output == 'wheel_efforts':
+            self._publish_efforts(self.controller.moments(state, pose, velocity, acceleration))
         else:
-            self._publish_efforts(self.controller.moments(state, ref.pose[0], ref.velocity[0],
-                                                          ref.acceleration[0]))
+            self._publish_speeds(self.controller.wheel_speeds(state, pose, velocity, acceleration, dt))
+
+    def _on_e_stop(self, msg: Bool) -> None:
+        if not msg.data:
+            self.get_logger().info('e_stop false ignored: only the e_stop_release service lifts an e-stop',
+                                   throttle_duration_sec=THROTTLE_S)
+            return
+        if not self.e_stopped:
+            self.get_logger().warning('e_stop: stopping at the e-stop deceleration, the run abandoned; '
+                                      'latched until the e_stop_release service is called')
+        self.e_stopped = True
+        self.begin_stop('e-stop', abandoned=True)
+
+    def _on_e_stop_release(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        response.success = True
+        if not self.e_stopped:
+            response.message = 'no e-stop was latched'
+        else:
+            response.message = 'e-stop released; the run was abandoned: the follower ends (start a new run)'
+            self.e_stopped = False
+            self.ended = self.stop is None  # else once the stop has been played out
+        self.get_logger().info(response.message)
+        return response
 
     def _watchdog(self) -> None:
-        if self._start is None or self.done or self._last_feedback_wall is None:
+        if self._start is None or self.stopping or self._last_feedback_wall is None:
             return
-        silent = (self.get_clock().now() - self._last_feedback_wall).nanoseconds * 1e-9
+        silent = time.monotonic() - self._last_feedback_wall
         if silent > self.timeout:
-            self.get_logger().warning(f'no feedback for {silent:.1f} s: commanding zero',
-                                      throttle_duration_sec=THROTTLE_S)
-            self.publish_zero()
+            self.begin_stop(f'no feedback for {silent:.1f} s', abandoned=True)
+
+    # ---- stops ------------------------------------------------------------------------------
+    def begin_stop(self, reason: str, abandoned: bool = False) -> None:
+        """Stop along the profile (the e-stop's when latched). A stop in progress goes on; an e-stop
+        during it goes on from where it has got to at the e-stop limits."""
+        if abandoned:
+            self.exit_status = 1
+        harder = self.e_stopped and self.stop is not None and self.stop.limits is not self.stop_limits[True]
+        if self.stopping and not harder:
+            return
+        if not self.stopping:
+            self.get_logger().info(f'{reason}: stopping along the {"e-stop" if self.e_stopped else "stop"} '
+                                   f'profile; rejected feedback {self.rejected["feedback"]}, '
+                                   f'paths {self.rejected["path"]}')
+        self.stopping = True
+        if self.output == 'cmd_vel':  # kinematics_node profiles a zero twist
+            for _ in range(3):
+                self.publish_zero()
+            self.ended = not self.e_stopped
+            return
+        twist = self.stop.profile.twist if self.stop is not None else (
+            (self.state.vx, self.state.vy, self.state.wz) if self.state is not None else (0.0, 0.0, 0.0))
+        self.stop = FollowerStop(twist, self.stop_limits[self.e_stopped])
+        self._last_stop_step = None
+        self._step_stop()
+
+    def _step_stop(self) -> None:
+        """One step of the stop being played (a timer at ``rate`` Hz), then zero wheel speeds."""
+        if self.stop is None:
+            return
+        now = self.get_clock().now().nanoseconds * 1e-9
+        dt = self.period if self._last_stop_step is None else min(max(now - self._last_stop_step, 0.0),
+                                                                  2.0 * self.period)
+        self._last_stop_step = now
+        twist, rate = self.stop.advance(dt)
+        if self.stop.done:
+            self.stop = None
+            for _ in range(3):
+                self.publish_zero()
+            self.ended = not self.e_stopped
+            return
+        if self.output == 'wheel_commands':
+            self._publish_speeds(limit_wheel_speeds(self.vehicle.geometry.inverse(*twist),
+                                                    self.limits.max_wheel_speed))
+            return
+        state = self.state if self.state is not None else VehicleState(0.0, 0.0, 0.0, 0.0)
+        moving = VehicleState.trusted(state.t, state.x, state.y, state.psi, *(float(v) for v in twist),
+                                      np.zeros(4), self.vehicle.geometry.inverse(*twist))
+        self._publish_efforts(limit_wheel_speeds(self.dynamics.body_moments(moving, rate),
+                                                 self.limits.motor.max_torque))
+
+    def stop_for_shutdown(self, executor: Executor) -> None:
+        """Ctrl-C or SIGTERM: the stop played out while ``executor`` spins (at most
+        SHUTDOWN_STOP_MAX_S), then the last zero command."""
+        self.begin_stop('shutdown')
+        deadline = time.monotonic() + SHUTDOWN_STOP_MAX_S
+        while self.stop is not None and time.monotonic() < deadline and self.context.ok():
+            executor.spin_once(timeout_sec=self.period)
+        self.publish_zero()
 
     # ---- outputs ----------------------------------------------------------------------------
     def _publish_twist(self, twist: np.ndarray) -> None:
@@ -209,23 +341,17 @@ class TrajectoryFollower(IntAsFloatNode):
         msg.effort = [float(m) for m in moments]
         self.effort_pub.publish(msg)
 
+    def _publish_speeds(self, speeds: np.ndarray) -> None:
+        msg = self._joints()
+        msg.velocity = [float(w) for w in speeds]
+        self.speed_pub.publish(msg)
+
     def publish_zero(self) -> None:
-        if self.kind == 'kinematic':
+        """Zero twist, or zero wheel speeds (which the speed loops brake to and hold)."""
+        if self.output == 'cmd_vel':
             self._publish_twist(np.zeros(3))
         else:
-            self._publish_efforts(np.zeros(4))
-            brake = self._joints()
-            brake.velocity = [0.0] * 4
-            self.brake_pub.publish(brake)
-
-    def finish(self) -> None:
-        """Zero command, one summary line, then end the process (the spin loop sees the shutdown)."""
-        self.done = True
-        for _ in range(3):
-            self.publish_zero()
-        self.get_logger().info(f'trajectory done; rejected feedback {self.rejected["feedback"]}, '
-                               f'paths {self.rejected["path"]}')
-        self.context.try_shutdown()
+            self._publish_speeds(np.zeros(4))
 
 
 def main(args: list[str] | None = None) -> None:
@@ -233,7 +359,8 @@ def main(args: list[str] | None = None) -> None:
     node = construct_or_exit(TrajectoryFollower, NAME, also=(InfeasibleTrajectory,))
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    run_until_shutdown(executor, node.publish_zero)
+    run_until_shutdown(executor, lambda: node.stop_for_shutdown(executor), done=lambda: node.ended)
+    raise SystemExit(node.exit_status)
 
 
 if __name__ == '__main__':

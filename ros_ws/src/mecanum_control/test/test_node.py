@@ -21,6 +21,10 @@ pytestmark = [pytest.mark.ros, pytest.mark.slow]
 ATE_BOUND = 0.05  # m
 
 
+def stamp(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
 def poses(messages: list) -> Trajectory:
     t = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in messages]
     xy = [(m.pose.pose.position.x, m.pose.pose.position.y) for m in messages]
@@ -50,10 +54,11 @@ def test_the_follower_drives_the_simulated_vehicle_along_the_curve(processes, ro
     if controller == 'kinematic':
         assert (last.linear.x, last.linear.y, last.angular.z) == (0.0, 0.0, 0.0)
     else:
-        assert list(last.effort) == [0.0] * 4
-        # and zero wheel speeds, which the speed loops brake to (zero moments alone would coast)
+        # the last command is zero wheel speeds, after the last moment: the speed loops hold the
+        # vehicle (zero moments alone would let it coast)
         ros_probe.wait_for(lambda: len(brakes) > 0, what='the brake command')
         assert list(brakes[-1].velocity) == [0.0] * 4
+        assert stamp(brakes[-1]) >= stamp(last)
 
 
 def test_an_infeasible_trajectory_is_refused_before_anything_moves(processes):
@@ -127,4 +132,4 @@ def test_ctrl_c_mid_run_brakes_the_computed_torque_drive(processes, ros_probe):
         assert brakes == []  # while it follows, the moments alone drive
         processes.stop(follower)
     ros_probe.wait_for(lambda: len(brakes) > 0, what='the brake command')
-    assert list(brakes[-1].velocity) == [0.0] * 4 and list(efforts[-1].effort) == [0.0] * 4
+    assert list(brakes[-1].velocity) == [0.0] * 4 and stamp(brakes[-1]) >= stamp(efforts[-1])
