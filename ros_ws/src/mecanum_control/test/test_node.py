@@ -9,6 +9,7 @@ command is zero. A too fast trajectory ends it at start with one ``cannot start:
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
@@ -133,3 +134,65 @@ def test_ctrl_c_mid_run_brakes_the_computed_torque_drive(processes, ros_probe):
         processes.stop(follower)
     ros_probe.wait_for(lambda: len(brakes) > 0, what='the brake command')
     assert list(brakes[-1].velocity) == [0.0] * 4 and stamp(brakes[-1]) >= stamp(efforts[-1])
+
+
+# ---- the follower's own stops ----------------------------------------------------------------
+STOP_DECEL = 0.8  # m/s^2 configured for the normal stop (kinematics_node's parameter names)
+E_STOP_DECEL = 2.0  # m/s^2 for the e-stop
+MAX_REVERSE = 0.001  # m
+
+
+def linear_speed(msg: Odometry) -> float:
+    return float(np.hypot(msg.twist.twist.linear.x, msg.twist.twist.linear.y))
+
+
+def reverse_travel_and_peak_decel(truth: list[Odometry]) -> tuple[float, float]:
+    """From the first sample on: the largest distance travelled back against the direction of
+    travel at that sample (m), and the largest drop of the linear speed per second (m/s^2)."""
+    t = np.array([stamp(m) for m in truth])
+    xy = np.array([(m.pose.pose.position.x, m.pose.pose.position.y) for m in truth])
+    psi = yaw_of(truth[0].pose.pose.orientation)
+    vx, vy = truth[0].twist.twist.linear.x, truth[0].twist.twist.linear.y
+    heading = np.array([np.cos(psi) * vx - np.sin(psi) * vy, np.sin(psi) * vx + np.cos(psi) * vy])
+    along = (xy - xy[0]) @ (heading / np.linalg.norm(heading))
+    reverse = float(np.max(np.maximum.accumulate(along) - along))
+    speed = np.array([linear_speed(m) for m in truth])
+    decel = -np.diff(speed) / np.diff(t)
+    return reverse, float(decel.max())
+
+
+@pytest.mark.parametrize(('controller', 'how'), [('computed_torque', 'sigint'),
+                                                 ('computed_torque_speed', 'e_stop')])
+def test_a_stop_mid_trajectory_follows_the_profile_and_never_reverses(processes, ros_probe, controller, how):
+    from std_msgs.msg import Bool
+    from std_srvs.srv import Trigger
+
+    truth = ros_probe.collect(Odometry, 'ground_truth')
+    processes.start('sim_node', '--ros-args', '-p', 'cmd_timeout:=2.0')
+    ros_probe.wait_for(lambda: len(truth) > 0, timeout=60, what='first ground_truth')
+    follower = processes.start('trajectory_follower', '--ros-args', '-p', 'trajectory:=curve',
+                               '-p', 'speed:=1.6', '-p', f'controller:={controller}',
+                               '-p', 'feedback_topic:=ground_truth', '-p', f'stop_decel:={STOP_DECEL}',
+                               '-p', f'e_stop_decel:={E_STOP_DECEL}')
+    ros_probe.wait_for(lambda: linear_speed(truth[-1]) > 0.4, timeout=120, what='cruising at 0.4 m/s')
+    start = len(truth)
+    if how == 'sigint':
+        assert processes.stop(follower, timeout=30) == 0
+        limit = STOP_DECEL
+    else:
+        e_stop = ros_probe.node.create_publisher(Bool, 'e_stop', 10)
+        with ros_probe.repeating(e_stop, Bool(data=True)):
+            ros_probe.wait_for(lambda: linear_speed(truth[-1]) < 1e-3, timeout=30, what='standstill')
+        assert follower.poll() is None  # latched: it waits for the release
+        release = ros_probe.node.create_client(Trigger, 'e_stop_release')
+        assert release.wait_for_service(timeout_sec=30)
+        future = release.call_async(Trigger.Request())
+        ros_probe.wait_for(future.done, timeout=30, what='the release')
+        assert follower.wait(timeout=30) == 1  # the run was abandoned
+        limit = E_STOP_DECEL
+    ros_probe.wait_for(lambda: len(truth) > start + 100, timeout=60, what='two seconds more of ground truth')
+    reverse, peak = reverse_travel_and_peak_decel(truth[start - 1:])
+    assert reverse <= MAX_REVERSE, reverse
+    assert peak <= 1.1 * limit, peak
+    assert linear_speed(truth[-1]) < 1e-3
+    assert 'Traceback' not in processes.started[-1][1].read_text()
