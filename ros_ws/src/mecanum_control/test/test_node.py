@@ -47,6 +47,7 @@ def test_the_follower_drives_the_simulated_vehicle_along_the_curve(processes, ro
     follower = processes.start('trajectory_follower', '--ros-args', '-p', 'trajectory:=curve',
                                '-p', f'controller:={controller}', '-p', 'feedback_topic:=ground_truth')
     assert follower.wait(timeout=180) == 0
+    assert 'Traceback' not in processes.started[-1][1].read_text()
     ros_probe.wait_for(lambda: len(commands) > 0, what='the last command')
     assert len(reference) > 100
     ev = evaluate(poses(truth), poses(reference), align='none', delta=0.5)
@@ -196,3 +197,25 @@ def test_a_stop_mid_trajectory_follows_the_profile_and_never_reverses(processes,
     assert peak <= 1.1 * limit, peak
     assert linear_speed(truth[-1]) < 1e-3
     assert 'Traceback' not in processes.started[-1][1].read_text()
+
+
+def test_ctrl_c_mid_run_ends_the_follower_cleanly_every_time(processes, ros_probe):
+    """Ctrl-C at different moments of a run: status 0 and no traceback (rclpy's InvalidHandle was
+    seen once after a SIGINT), each run ending in zero wheel speeds."""
+    commands = ros_probe.collect(JointState, 'wheel_commands')
+    efforts = ros_probe.collect(JointState, 'wheel_efforts')
+    processes.start('sim_node', '--ros-args', '-p', 'cmd_timeout:=2.0')
+    ros_probe.wait_for_publishers('ground_truth', timeout=60)
+    for run, (controller, moving) in enumerate([('computed_torque_speed', 5), ('computed_torque', 20),
+                                                ('computed_torque_speed', 60)]):
+        sent = commands if controller == 'computed_torque_speed' else efforts
+        before = len(sent)
+        follower = processes.start('trajectory_follower', '--ros-args', '-p', 'trajectory:=circle',
+                                   '-p', f'controller:={controller}', '-p', 'feedback_topic:=ground_truth')
+        ros_probe.wait_for(lambda sent=sent, n=before + moving: len(sent) >= n, timeout=60,
+                           what=f'run {run} moving')
+        assert processes.stop(follower, timeout=30) == 0, run
+        log = processes.started[-1][1].read_text()
+        assert 'Traceback' not in log and 'InvalidHandle' not in log, log
+        ros_probe.wait_for(lambda: len(commands) > 0 and list(commands[-1].velocity) == [0.0] * 4,
+                           what=f'run {run}: zero wheel speeds at the end')
