@@ -1,13 +1,18 @@
 """Benchmark of the trajectory controllers (not a test: prints a table, writes one PNG per trajectory).
 
-Both controllers of mecanum_control (kinematic: twist -> wheel speed targets -> the vehicle's speed
-PIDs and motors; computed torque: suggested-model inverse dynamics + PD -> wheel moments) drive the
-offline DrivenVehicle (suggested model, 1 kHz) along every built-in trajectory, empty (20 kg) and
-with a 100 kg rider 0.1 m ahead and 0.08 m left of base_link, the controller given the true model.
-ATE and RPE (pairs 0.5 m apart) against the reference, no alignment. The ratio column is
-ATE computed torque / ATE kinematic (below 1: the model-based controller follows more closely).
-With --plots, one PNG per trajectory (reference and both controllers with the rider) into
+The three controllers of mecanum_control drive the offline DrivenVehicle (suggested model, 1 kHz,
+the vendor speed PIDs at 10 ms) along every built-in trajectory, empty (20 kg) and with a 100 kg
+rider 0.1 m ahead and 0.08 m left of base_link, the controller given the true model:
+kinematic (twist -> wheel speed targets -> the speed PIDs and motors), computed torque on moments
+(suggested-model inverse dynamics + PD -> wheel moments, the speed loops bypassed) and computed
+torque on speeds (the kinematic wheel speeds + the model's moment feed-forward as speed offsets for
+the same PIDs: the model's own share, the output path and the feedback being the kinematic one's).
+ATE and RPE (pairs 0.5 m apart) against the reference, no alignment. The ratio columns are
+ATE model-based / ATE kinematic (below 1: the model-based controller follows more closely).
+With --plots, one PNG per trajectory (reference and the three controllers with the rider) into
 mecanum_control/docs/ (or the folder given). About a minute; with the plots two.
+``./dev bench`` runs it with the other benchmarks; ``./dev exec python bench/bench_control.py --plots``
+alone regenerates the README's table and plots.
 """
 
 from __future__ import annotations
@@ -16,9 +21,22 @@ import argparse
 import time
 from pathlib import Path
 
+import numpy as np
+
 from mecanum_bringup.pathplot import Path2D, plot_paths
-from mecanum_control.evaluation import CONTROLLERS, OFF_CENTRE_RIDER, follow, format_table, table
+from mecanum_control.evaluation import (
+    CONTROLLERS,
+    LOADS,
+    OFF_CENTRE_RIDER,
+    follow,
+    format_table,
+    make_controller,
+    table,
+)
+from mecanum_control.feasibility import Limits
 from mecanum_control.trajectories import BUILTIN, builtin
+from mecanum_dynamics_sim.drive import with_rotor_inertia
+from mecanum_dynamics_sim.motor import MotorParams
 from mecanum_dynamics_sim.params import VehicleParams
 
 DOCS = Path(__file__).resolve().parents[1] / 'ros_ws' / 'src' / 'mecanum_control' / 'docs'
@@ -42,6 +60,32 @@ def plot(name: str, speed: float, out: Path) -> Path:
     return png
 
 
+class MotorOnly:
+    """An inverse dynamics without the vehicle's mass: no moment (the ablation of the model)."""
+
+    def moments(self, state, xdd: float, ydd: float, psidd: float) -> np.ndarray:
+        return np.zeros(4)
+
+
+def model_share(cases: tuple[tuple[str, float], ...]) -> str:
+    """Computed torque on speed set points with the motor's feed-forward alone (the drive's back-EMF
+    duty, no moment from the model) against the motor and the mass model: ATE (mm)."""
+    lines = ['| trajectory | load | ATE kinematic | ATE feed-forward motor only | ATE motor + mass model |',
+             '|---|---|---|---|---|']
+    motor, limits = MotorParams(), Limits.of_motor()
+    for name, speed in cases:
+        trajectory = builtin(name, speed)
+        for load, payload in LOADS.items():
+            vehicle = VehicleParams(payload=payload)
+            ablated = make_controller('computed_torque_speed', with_rotor_inertia(vehicle, motor), limits)
+            ablated.dynamics = MotorOnly()
+            ate = [follow(trajectory, kind, vehicle, controller=c).evaluation().ate.rmse * 1000 for kind, c in
+                   (('kinematic', None), ('computed_torque_speed', ablated), ('computed_torque_speed', None))]
+            lines.append(f'| {name}{f", {speed:g}x" if speed != 1.0 else ""} | {load} | '
+                         + ' | '.join(f'{a:.2f}' for a in ate) + ' |')
+    return '\n'.join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--speed', type=float, default=1.0, help='speed factor of the built-in set')
@@ -52,6 +96,8 @@ def main() -> None:
     print(format_table(table(BUILTIN, args.speed)))
     print('\nfast turns (1.3x: the curve near its moment limit with the rider):')
     print(format_table(table(('curve', 'lateral_arc'), 1.3)))
+    print("\nthe model's share on speed set points (ATE, mm):")
+    print(model_share((('figure_eight', 1.0), ('curve', 1.3), ('lateral_arc', 1.3))))
     if args.plots is not None:
         for name in BUILTIN:
             print('wrote', plot(name, args.speed, args.plots))

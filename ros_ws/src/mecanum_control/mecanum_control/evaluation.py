@@ -72,13 +72,14 @@ def make_controller(kind: ControllerKind, vehicle: VehicleParams, limits: Limits
 
 def follow(trajectory: Trajectory, kind: ControllerKind, vehicle: VehicleParams,
            motor: MotorParams | None = None, rate: float = 50.0,
-           start: VehicleState | None = None) -> Run:
+           start: VehicleState | None = None, controller=None) -> Run:
     """Drive a simulated ``vehicle`` along ``trajectory`` with the controller ``kind`` (it is given the
-    true model: the same mass properties as the plant)."""
+    true model: the same mass properties as the plant), or with ``controller``, one of that kind."""
     motor = motor if motor is not None else MotorParams()
     limits = Limits.of_motor(motor)
     plant = DrivenVehicle(vehicle, motor, initial_state=start)
-    controller = make_controller(kind, with_rotor_inertia(vehicle, motor), limits)
+    if controller is None:
+        controller = make_controller(kind, with_rotor_inertia(vehicle, motor), limits)
     period = 1.0 / rate
     times = np.arange(0.0, trajectory.duration + period / 2, period)
     reference = trajectory.sample(times)
