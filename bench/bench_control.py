@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -93,9 +94,9 @@ def main() -> None:
                         help=f'write the PNGs into this folder (default {DOCS})')
     args = parser.parse_args()
     start = time.perf_counter()
-    print(format_table(table(BUILTIN, args.speed)))
-    print('\nfast turns (1.3x: the curve near its moment limit with the rider):')
-    print(format_table(table(('curve', 'lateral_arc'), 1.3)))
+    # and the fast turns (1.3x: the curve near its moment limit with the rider)
+    fast = [replace(r, trajectory=f'{r.trajectory}, 1.3x') for r in table(('curve', 'lateral_arc'), 1.3)]
+    print(format_table(table(BUILTIN, args.speed) + fast))
     print("\nthe model's share on speed set points (ATE, mm):")
     print(model_share((('figure_eight', 1.0), ('curve', 1.3), ('lateral_arc', 1.3))))
     if args.plots is not None:

@@ -7,7 +7,8 @@ curve and lateral arc at 1.3x: the curve then needs 72 % of the moment the motor
 controller drives its own output into the same simulated vehicle: kinematic through
 kinematics_node (cmd_vel -> wheel_commands, started for those runs only: its idle zero
 wheel_commands would override the moments), computed torque on wheel_efforts, and computed torque
-on wheel speed set points (wheel_commands, as a drive that takes only speeds). Each run starts where
+on wheel speed set points (wheel_commands, as a drive that takes only speeds; on the curve only, to
+keep the run time near 100 s). Each run starts where
 the last one stopped (the trajectory is anchored at the first feedback pose).
 
 Judged by the existing evaluation core (mecanum_bringup.trajectory_eval, no alignment): ATE and RPE
@@ -15,8 +16,9 @@ Judged by the existing evaluation core (mecanum_bringup.trajectory_eval, no alig
 stamp. Stated bounds: every run within ATE_BOUND; computed torque on moments beats the kinematic
 controller by MOMENTS_FACTOR in ATE, and on speed set points by SPEEDS_FACTOR (the model's own
 feed-forward, the feedback path being the kinematic one); both have a smaller RPE. Measured in
-quiet runs (ATE, mm): curve 2.8 / 0.35 / 0.6, lateral arc 2.1 / 0.3 / 0.5 (kinematic / moments /
-speeds); offline (bench/bench_control.py) 2.6 / 0.2 / 0.6 and 2.0 / 0.2 / 0.4.
+one run (ATE, mm): curve 9.0 / 0.27 / 2.3, lateral arc 6.8 / 0.7 (kinematic / moments / speeds;
+kinematics_node's ramps and one more DDS hop cost the kinematic controller more than offline,
+where bench/bench_control.py gives 2.8 / 0.2 / 0.6 and 2.1 / 0.2 / 0.4).
 """
 
 from __future__ import annotations

@@ -15,6 +15,8 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>mecanum_ros_common</exec_depend>
   <exec_depend>mecanum_kinematics</exec_depend>
   <exec_depend>mecanum_dynamics_sim</exec_depend>
