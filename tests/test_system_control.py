@@ -8,8 +8,9 @@ controller drives its own output into the same simulated vehicle: kinematic thro
 kinematics_node (cmd_vel -> wheel_commands, started for those runs only: its idle zero
 wheel_commands would override the moments), computed torque on wheel_efforts, and computed torque
 on wheel speed set points (wheel_commands, as a drive that takes only speeds; on the curve only, to
-keep the run time near 100 s). Each run starts where
-the last one stopped (the trajectory is anchored at the first feedback pose).
+keep the run time near 100 s). Each run starts where the last one stopped (the trajectory is
+anchored at the first feedback pose). A second test drives the speed set points through
+driver_node into the board emulator.
 
 Judged by the existing evaluation core (mecanum_bringup.trajectory_eval, no alignment): ATE and RPE
 (pairs 0.5 m apart) of ground_truth against the reference the follower published at each feedback
@@ -95,3 +96,34 @@ def test_model_based_control_beats_kinematic_with_a_heavy_off_centre_rider_in_fa
             kinematic = results[name, 'kinematic']
             assert model_based.ate.rmse < factors[controller] * kinematic.ate.rmse, summary
             assert model_based.rpe.trans_rmse < kinematic.rpe.trans_rmse, summary
+
+
+def test_speed_set_points_drive_the_board_through_driver_node(processes, ros_probe, tmp_path):
+    """computed_torque_speed on the hardware path: wheel_commands -> driver_node -> the board
+    emulator on a pty (the Nexus protocol), feedback from kinematics_node's wheel odometry (its own
+    wheel_commands remapped away, they would fight the follower's). The curve at 1.3x is followed
+    within ATE_BOUND in odom (measured 4.5 and 7.1 mm in two runs), and the run ends in zero wheel
+    speeds."""
+    from sensor_msgs.msg import JointState
+
+    odom = ros_probe.collect(Odometry, 'odom')
+    reference = ros_probe.collect(Odometry, 'reference')
+    commands = ros_probe.collect(JointState, 'wheel_commands')
+    link = tmp_path / 'nexus'
+    processes.start('nexus_emulator', '--link', str(link))
+    ros_probe.wait_for(link.exists, timeout=30, what='the emulator pty link')
+    processes.start('driver_node', *ros_args(f'port:={link}'))
+    processes.start('kinematics_node', '--ros-args', '-r', 'wheel_commands:=unused_wheel_commands')
+    ros_probe.wait_for(lambda: len(odom) > 0, timeout=60, what='first odom')
+    follower = processes.start('trajectory_follower', *ros_args(
+        'trajectory:=curve', f'speed:={SPEED}', 'controller:=computed_torque_speed', 'feedback_topic:=odom',
+        'settle_time:=0.5'))
+    assert follower.wait(timeout=120) == 0
+    assert 'Traceback' not in processes.started[-1][1].read_text()
+    ros_probe.wait_for(lambda: len(reference) > 100, what='the reference')
+    with ros_probe.lock:
+        ev = evaluate(poses(list(odom)), poses(list(reference)), align='none', delta=0.5)
+        last = list(commands[-1].velocity)
+    print(f'through driver_node: ATE {ev.ate.rmse * 1000:.2f} mm, RPE {ev.rpe.trans_rmse * 1000:.2f} mm')
+    assert ev.path_length > 2.0 and ev.ate.rmse < ATE_BOUND, ev.ate
+    assert last == [0.0] * 4
