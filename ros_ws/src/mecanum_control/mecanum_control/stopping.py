@@ -32,5 +32,7 @@ class FollowerStop:
 
     def advance(self, dt: float) -> tuple[Array, Array]:
         """One step of ``dt`` s: the body twist after it and its rate (vxd, vyd, wzd) during it."""
+        before = self.profile.scale
         twist = np.array(self.profile.advance(dt, self.limits))
-        return twist, -self.profile.rate * np.array(self.profile.start)
+        # the change of scale over the step (the profile's own rate is 0 once it is done)
+        return twist, (self.profile.scale - before) / dt * np.array(self.profile.start)
