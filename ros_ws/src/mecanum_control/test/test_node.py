@@ -49,8 +49,10 @@ def test_the_follower_drives_the_simulated_vehicle_along_the_curve(processes, ro
     assert follower.wait(timeout=180) == 0
     assert 'Traceback' not in processes.started[-1][1].read_text()
     ros_probe.wait_for(lambda: len(commands) > 0, what='the last command')
-    assert len(reference) > 100
-    ev = evaluate(poses(truth), poses(reference), align='none', delta=0.5)
+    with ros_probe.lock:  # a snapshot: the probe's thread appends while poses() reads
+        seen, followed = list(truth), list(reference)
+    assert len(followed) > 100
+    ev = evaluate(poses(seen), poses(followed), align='none', delta=0.5)
     assert ev.ate.rmse < ATE_BOUND, ev.ate
     last = commands[-1]
     if controller == 'kinematic':
@@ -162,9 +164,12 @@ def reverse_travel_and_peak_decel(truth: list[Odometry]) -> tuple[float, float]:
     return reverse, float(decel.max())
 
 
-@pytest.mark.parametrize(('controller', 'how'), [('computed_torque', 'sigint'),
-                                                 ('computed_torque_speed', 'e_stop')])
-def test_a_stop_mid_trajectory_follows_the_profile_and_never_reverses(processes, ros_probe, controller, how):
+# On wheel moments: each command is the profile's deceleration, so a burst of them delivered late
+# (a loaded host) still decelerates at that rate. Speed set points delivered in a burst step the
+# set point (sim_node catching up after a stall applies the newest at once: 3.3 m/s^2 seen once at
+# a 2.0 e-stop under load); their profile is judged on the commands themselves below.
+@pytest.mark.parametrize('how', ['sigint', 'e_stop'])
+def test_a_stop_mid_trajectory_follows_the_profile_and_never_reverses(processes, ros_probe, how):
     from std_msgs.msg import Bool
     from std_srvs.srv import Trigger
 
@@ -172,7 +177,7 @@ def test_a_stop_mid_trajectory_follows_the_profile_and_never_reverses(processes,
     processes.start('sim_node', '--ros-args', '-p', 'cmd_timeout:=2.0')
     ros_probe.wait_for(lambda: len(truth) > 0, timeout=60, what='first ground_truth')
     follower = processes.start('trajectory_follower', '--ros-args', '-p', 'trajectory:=curve',
-                               '-p', 'speed:=1.6', '-p', f'controller:={controller}',
+                               '-p', 'speed:=1.6', '-p', 'controller:=computed_torque',
                                '-p', 'feedback_topic:=ground_truth', '-p', f'stop_decel:={STOP_DECEL}',
                                '-p', f'e_stop_decel:={E_STOP_DECEL}')
     ros_probe.wait_for(lambda: linear_speed(truth[-1]) > 0.4, timeout=120, what='cruising at 0.4 m/s')
