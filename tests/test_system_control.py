@@ -17,9 +17,10 @@ Judged by the existing evaluation core (mecanum_bringup.trajectory_eval, no alig
 stamp. Stated bounds: every run within ATE_BOUND; computed torque on moments beats the kinematic
 controller by MOMENTS_FACTOR in ATE, and on speed set points by SPEEDS_FACTOR (the model's own
 feed-forward, the feedback path being the kinematic one); both have a smaller RPE. Measured in
-one run (ATE, mm): curve 9.0 / 0.27 / 2.3, lateral arc 6.8 / 0.7 (kinematic / moments / speeds;
-kinematics_node's ramps and one more DDS hop cost the kinematic controller more than offline,
-where bench/bench_control.py gives 2.8 / 0.2 / 0.6 and 2.1 / 0.2 / 0.4).
+three runs, two on a loaded host (ATE, mm): curve 7.4-9.0 / 0.27-0.58 / 1.7-2.7, lateral arc
+6.8-10.8 / 0.67-2.5 (kinematic / moments / speeds; kinematics_node's ramps and one more DDS hop
+cost the kinematic controller more than offline, where bench/bench_control.py gives
+2.8 / 0.2 / 0.6 and 2.1 / 0.2 / 0.4).
 """
 
 from __future__ import annotations
@@ -103,8 +104,8 @@ def test_speed_set_points_drive_the_board_through_driver_node(processes, ros_pro
     """computed_torque_speed on the hardware path: wheel_commands -> driver_node -> the board
     emulator on a pty (the Nexus protocol), feedback from kinematics_node's wheel odometry (its own
     wheel_commands remapped away, they would fight the follower's). The curve at 1.3x is followed
-    within BOARD_ATE_BOUND in odom (measured 4.5 and 7.1 mm in quiet runs, 17 mm on a loaded host:
-    three more processes that stall), and the run ends in zero wheel speeds."""
+    within BOARD_ATE_BOUND in odom (measured 4.5 and 7.1 mm in quiet runs, 9 and 17 mm on a
+    loaded host: three more processes that stall), and the run ends in zero wheel speeds."""
     from sensor_msgs.msg import JointState
 
     odom = ros_probe.collect(Odometry, 'odom')
