@@ -9,6 +9,7 @@ command is zero. A too fast trajectory ends it at start with one ``cannot start:
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
@@ -19,6 +20,10 @@ from mecanum_bringup.trajectory_eval import Trajectory, evaluate
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 ATE_BOUND = 0.05  # m
+
+
+def stamp(msg) -> float:
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
 def poses(messages: list) -> Trajectory:
@@ -42,18 +47,22 @@ def test_the_follower_drives_the_simulated_vehicle_along_the_curve(processes, ro
     follower = processes.start('trajectory_follower', '--ros-args', '-p', 'trajectory:=curve',
                                '-p', f'controller:={controller}', '-p', 'feedback_topic:=ground_truth')
     assert follower.wait(timeout=180) == 0
+    assert 'Traceback' not in processes.started[-1][1].read_text()
     ros_probe.wait_for(lambda: len(commands) > 0, what='the last command')
-    assert len(reference) > 100
-    ev = evaluate(poses(truth), poses(reference), align='none', delta=0.5)
+    with ros_probe.lock:  # a snapshot: the probe's thread appends while poses() reads
+        seen, followed = list(truth), list(reference)
+    assert len(followed) > 100
+    ev = evaluate(poses(seen), poses(followed), align='none', delta=0.5)
     assert ev.ate.rmse < ATE_BOUND, ev.ate
     last = commands[-1]
     if controller == 'kinematic':
         assert (last.linear.x, last.linear.y, last.angular.z) == (0.0, 0.0, 0.0)
     else:
-        assert list(last.effort) == [0.0] * 4
-        # and zero wheel speeds, which the speed loops brake to (zero moments alone would coast)
+        # the last command is zero wheel speeds, after the last moment: the speed loops hold the
+        # vehicle (zero moments alone would let it coast)
         ros_probe.wait_for(lambda: len(brakes) > 0, what='the brake command')
         assert list(brakes[-1].velocity) == [0.0] * 4
+        assert stamp(brakes[-1]) >= stamp(last)
 
 
 def test_an_infeasible_trajectory_is_refused_before_anything_moves(processes):
@@ -127,4 +136,121 @@ def test_ctrl_c_mid_run_brakes_the_computed_torque_drive(processes, ros_probe):
         assert brakes == []  # while it follows, the moments alone drive
         processes.stop(follower)
     ros_probe.wait_for(lambda: len(brakes) > 0, what='the brake command')
-    assert list(brakes[-1].velocity) == [0.0] * 4 and list(efforts[-1].effort) == [0.0] * 4
+    assert list(brakes[-1].velocity) == [0.0] * 4 and stamp(brakes[-1]) >= stamp(efforts[-1])
+
+
+# ---- the follower's own stops ----------------------------------------------------------------
+STOP_DECEL = 0.8  # m/s^2 configured for the normal stop (kinematics_node's parameter names)
+E_STOP_DECEL = 2.0  # m/s^2 for the e-stop
+MAX_REVERSE = 0.001  # m
+
+
+def linear_speed(msg: Odometry) -> float:
+    return float(np.hypot(msg.twist.twist.linear.x, msg.twist.twist.linear.y))
+
+
+def reverse_travel_and_peak_decel(truth: list[Odometry]) -> tuple[float, float]:
+    """From the first sample on: the largest distance travelled back against the direction of
+    travel at that sample (m), and the largest drop of the linear speed per second (m/s^2)."""
+    t = np.array([stamp(m) for m in truth])
+    xy = np.array([(m.pose.pose.position.x, m.pose.pose.position.y) for m in truth])
+    psi = yaw_of(truth[0].pose.pose.orientation)
+    vx, vy = truth[0].twist.twist.linear.x, truth[0].twist.twist.linear.y
+    heading = np.array([np.cos(psi) * vx - np.sin(psi) * vy, np.sin(psi) * vx + np.cos(psi) * vy])
+    along = (xy - xy[0]) @ (heading / np.linalg.norm(heading))
+    reverse = float(np.max(np.maximum.accumulate(along) - along))
+    speed = np.array([linear_speed(m) for m in truth])
+    decel = -np.diff(speed) / np.diff(t)
+    return reverse, float(decel.max())
+
+
+# On wheel moments: each command is the profile's deceleration, so a burst of them delivered late
+# (a loaded host) still decelerates at that rate. Speed set points delivered in a burst step the
+# set point (sim_node catching up after a stall applies the newest at once: 3.3 m/s^2 seen once at
+# a 2.0 e-stop under load); their profile is judged on the commands themselves below.
+@pytest.mark.parametrize('how', ['sigint', 'e_stop'])
+def test_a_stop_mid_trajectory_follows_the_profile_and_never_reverses(processes, ros_probe, how):
+    from std_msgs.msg import Bool
+    from std_srvs.srv import Trigger
+
+    truth = ros_probe.collect(Odometry, 'ground_truth')
+    processes.start('sim_node', '--ros-args', '-p', 'cmd_timeout:=2.0')
+    ros_probe.wait_for(lambda: len(truth) > 0, timeout=60, what='first ground_truth')
+    follower = processes.start('trajectory_follower', '--ros-args', '-p', 'trajectory:=curve',
+                               '-p', 'speed:=1.6', '-p', 'controller:=computed_torque',
+                               '-p', 'feedback_topic:=ground_truth', '-p', f'stop_decel:={STOP_DECEL}',
+                               '-p', f'e_stop_decel:={E_STOP_DECEL}')
+    ros_probe.wait_for(lambda: linear_speed(truth[-1]) > 0.4, timeout=120, what='cruising at 0.4 m/s')
+    start = len(truth)
+    if how == 'sigint':
+        assert processes.stop(follower, timeout=30) == 0
+        limit = STOP_DECEL
+    else:
+        e_stop = ros_probe.node.create_publisher(Bool, 'e_stop', 10)
+        with ros_probe.repeating(e_stop, Bool(data=True)):
+            ros_probe.wait_for(lambda: linear_speed(truth[-1]) < 1e-3, timeout=30, what='standstill')
+        assert follower.poll() is None  # latched: it waits for the release
+        release = ros_probe.node.create_client(Trigger, 'e_stop_release')
+        assert release.wait_for_service(timeout_sec=30)
+        future = release.call_async(Trigger.Request())
+        ros_probe.wait_for(future.done, timeout=30, what='the release')
+        assert follower.wait(timeout=30) == 1  # the run was abandoned
+        limit = E_STOP_DECEL
+    ros_probe.wait_for(lambda: len(truth) > start + 100, timeout=60, what='two seconds more of ground truth')
+    reverse, peak = reverse_travel_and_peak_decel(truth[start - 1:])
+    assert reverse <= MAX_REVERSE, reverse
+    assert peak <= 1.1 * limit, peak
+    assert linear_speed(truth[-1]) < 1e-3
+    assert 'Traceback' not in processes.started[-1][1].read_text()
+
+
+def test_ctrl_c_mid_run_ends_the_follower_cleanly_every_time(processes, ros_probe):
+    """Ctrl-C at different moments of a run: status 0 and no traceback (rclpy's InvalidHandle was
+    seen once after a SIGINT), each run ending in zero wheel speeds."""
+    commands = ros_probe.collect(JointState, 'wheel_commands')
+    efforts = ros_probe.collect(JointState, 'wheel_efforts')
+    processes.start('sim_node', '--ros-args', '-p', 'cmd_timeout:=2.0')
+    ros_probe.wait_for_publishers('ground_truth', timeout=60)
+    for run, (controller, moving) in enumerate([('computed_torque_speed', 5), ('computed_torque', 20),
+                                                ('computed_torque_speed', 60)]):
+        sent = commands if controller == 'computed_torque_speed' else efforts
+        before = len(sent)
+        follower = processes.start('trajectory_follower', '--ros-args', '-p', 'trajectory:=circle',
+                                   '-p', f'controller:={controller}', '-p', 'feedback_topic:=ground_truth')
+        ros_probe.wait_for(lambda sent=sent, n=before + moving: len(sent) >= n, timeout=60,
+                           what=f'run {run} moving')
+        assert processes.stop(follower, timeout=30) == 0, run
+        log = processes.started[-1][1].read_text()
+        assert 'Traceback' not in log and 'InvalidHandle' not in log, log
+        ros_probe.wait_for(lambda: len(commands) > 0 and list(commands[-1].velocity) == [0.0] * 4,
+                           what=f'run {run}: zero wheel speeds at the end')
+
+
+def test_lost_feedback_stops_the_wheels_along_the_profile_and_abandons_the_run(processes, ros_probe):
+    """Feedback says 0.3 m/s forward, then falls silent: after feedback_timeout the follower plays
+    the stop profile on wheel_commands from that speed (each wheel shrinking to zero, never through
+    it, no faster than stop_decel), then ends with status 1."""
+    commands = ros_probe.collect(JointState, 'wheel_commands')
+    follower = processes.start('trajectory_follower', '--ros-args', '-p', 'trajectory:=circle',
+                               '-p', 'controller:=computed_torque_speed', '-p', 'feedback_topic:=fb',
+                               '-p', f'stop_decel:={STOP_DECEL}')
+    publisher = ros_probe.node.create_publisher(Odometry, 'fb', 10)
+    ros_probe.wait_for_subscribers(publisher, timeout=60)
+    moving = feedback(0.0, 1)
+    moving.twist.twist.linear.x = 0.3
+    with ros_probe.repeating(publisher, moving):
+        ros_probe.wait_for(lambda: len(commands) > 0, timeout=60, what='a first set point')
+    assert follower.wait(timeout=60) == 1
+    log = processes.started[-1][1].read_text()
+    assert 'no feedback for' in log and 'Traceback' not in log
+    with ros_probe.lock:
+        stop = [np.array(c.velocity) for c in commands[1:]]
+        times = np.array([stamp(c) for c in commands[1:]])
+    wheels = np.array(stop)
+    start = wheels[0]
+    assert np.all(np.abs(start) > 0.9 * 0.3 / 0.05)  # it began from the moving twist (wheel radius 0.05 m)
+    assert np.all(wheels * np.sign(start) >= 0.0) and np.all(wheels[-1] == 0.0)
+    assert np.all(np.diff(np.abs(wheels), axis=0) <= 1e-9)
+    linear = 0.05 * np.mean(np.abs(wheels), axis=1)  # m/s: straight ahead, every wheel at v / radius
+    decel = -np.diff(linear) / np.diff(times)
+    assert decel.max() <= 1.1 * STOP_DECEL, decel.max()
