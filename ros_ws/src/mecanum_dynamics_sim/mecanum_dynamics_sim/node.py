@@ -9,6 +9,10 @@ Thin glue around ``drive.DrivenVehicle``: parameters and messages only.
     record must say when each duty acted, whatever the pacing; see ``_timed``)
     -> odom (simulated encoders + WheelOdometry), ground_truth, joint_states, /clock, /tf,
        path (nav_msgs/Path of C), vehicle_marker (visualization_msgs/Marker), /diagnostics
+
+A command timeout, a rejected command and shutdown stop the wheels along the stop profile
+(mecanum_kinematics' ``WheelStop``, in simulated time): speed targets from the ones followed (or, after
+duty or moments, from the measured wheel speeds) down to zero, as driver_node does on the board.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker
 
 from mecanum_kinematics import PARAMETER_RANGES, MecanumGeometry, Range, WheelOdometry
+from mecanum_kinematics.command import StopLimits, WheelStop, stop_parameter_specs
 from mecanum_kinematics.joint_commands import MAX_COMMAND_SPEED, pick_joints
 from mecanum_kinematics.odometry import ODOMETRY_PARAMETERS
 from mecanum_ros_common.diagnostics import OK, WARN, DiagnosticsPublisher
@@ -51,6 +56,7 @@ from .params import Body, MassProperties, Slope, VehicleParams
 from .state import VehicleState
 
 THROTTLE_S = 5.0
+SHUTDOWN_STOP_MAX_S = 5.0  # wall s: the stop played on shutdown is cut off after this
 # A rider sitting down or leaning at run time: new mass properties, the state stays as it is.
 PAYLOAD_PARAMETERS = ('payload_mass', 'payload_x', 'payload_y', 'payload_yaw_inertia')
 # The vehicle the identification (mecanum_identify) writes; each default is the Table 4.2 vehicle's.
@@ -130,8 +136,11 @@ SIM_PARAMETERS: list[ParameterSpec] = [
               read_only=True),
     _sim_spec('initial_y', 0.0, 'initial y of C (m) in odom', read_only=True),
     _sim_spec('initial_yaw', 0.0, 'initial heading (rad)', read_only=True),
-    _sim_spec('cmd_timeout', 0.5, 'no valid wheel command for this long (s, wall clock): speed targets '
-              'zero, the PIDs brake to standstill'),
+    _sim_spec('cmd_timeout', 0.5, 'no valid wheel command for this long (s, wall clock): the wheels stop '
+              'along the stop profile'),
+    # Every stop of the simulator's own (timeout, rejected command, shutdown) follows these in body
+    # terms, as kinematics_node's: one factor on all wheels, none reverses.
+    *stop_parameter_specs(),
     _sim_spec('max_command_speed', MAX_COMMAND_SPEED, 'wheel_commands beyond this (rad/s) are rejected; '
               'within it the PIDs clamp to the motor\'s 120 rpm'),
     _sim_spec('max_command_effort', 5.0, 'wheel_efforts beyond this (N m) are rejected'),
@@ -221,9 +230,12 @@ class SimNode(IntAsFloatNode):
         self.odometry.reset(get('initial_x'), get('initial_y'), get('initial_yaw'))
         self.counters = Counters()
         self._cached = {name: get(name) for name in RUNTIME_PARAMETERS}
+        self._stop_limits = StopLimits.from_parameters(self._cached)
 
         self._last_command_wall: float | None = None
         self._timed_out = True
+        self._stop: WheelStop | None = None  # the stop in progress (speed targets), None otherwise
+        self._closing = False  # shutting down: the stop plays out, no command is followed
         self._wall_start = time.monotonic()
         self.pacer = Pacer(self._cached['publish_rate'], self._cached['real_time_factor'], self._wall_start)
         self._publishes = 0
@@ -261,6 +273,7 @@ class SimNode(IntAsFloatNode):
             self.drive.simulator.set_mass_properties(loaded)  # pose, twist, wheel angles unchanged
             self.get_logger().info(f'payload now {payload}: mass {loaded.mass:g} kg')
         self._cached = cached
+        self._stop_limits = StopLimits.from_parameters(cached)
         if 'publish_rate' in updates or 'real_time_factor' in updates:
             self.pacer.retune(self._cached['publish_rate'], self._cached['real_time_factor'])
             self._timer.cancel()
@@ -282,11 +295,23 @@ class SimNode(IntAsFloatNode):
 
     # --- commands ---------------------------------------------------------------------------
     def _reject(self, kind: str, reason: str) -> None:
+        """Counted, logged (throttled), and the wheels stop along the profile, as driver_node's."""
         setattr(self.counters, f'rejected_{kind}', getattr(self.counters, f'rejected_{kind}') + 1)
+        self._begin_stop()
         self.get_logger().warning(
-            f'{kind} rejected ({reason}); previous command held '
+            f'{kind} rejected ({reason}); stopping along the stop profile '
             f'[{getattr(self.counters, f"rejected_{kind}")} rejected so far]',
             throttle_duration_sec=THROTTLE_S)
+
+    def _begin_stop(self) -> None:
+        """Stop from the speed targets followed (after duty or moments: the measured wheel speeds);
+        a stop in progress goes on, duties queued for later are dropped."""
+        self._timed.clear()
+        if self._stop is None:
+            drive = self.drive
+            start = drive.speed_targets if drive.mode == 'speed' else drive.state.wheel_speeds
+            self._stop = WheelStop(self.vehicle.geometry, start)
+            drive.set_speed_targets(self._stop.wheels)
 
     def _on_wheel_commands(self, msg: JointState) -> None:
         self._take(msg, 'wheel_commands', 'velocity', 'max_command_speed',
@@ -317,20 +342,24 @@ class SimNode(IntAsFloatNode):
         """``apply`` after dropping the duties queued for later: the newest command rules."""
         def now(values: np.ndarray) -> None:
             self._timed.clear()
+            self._stop = None  # follow the command from wherever the stop had got to
             apply(values)
         return now
 
     def _apply_due_duty(self) -> None:
         while self._timed and self._timed[0][0] <= self.drive.state.t + 1e-9:
+            self._stop = None
             self.drive.set_duty(self._timed.popleft()[1])
 
     def _take(self, msg: JointState, kind: str, field: str, limit: str,
               apply: Callable[[np.ndarray], None]) -> None:
-        """Count the message; apply its four values, or reject it and keep the previous command."""
+        """Count the message; apply its four values, or reject it (the stop begins)."""
         setattr(self.counters, kind, getattr(self.counters, kind) + 1)
         values = pick_joints(msg, field, self.joint_names, self._cached[limit])
         if isinstance(values, str):
             self._reject(kind, values)
+            return
+        if self._closing:
             return
         apply(values)
         self._command_received()
@@ -346,9 +375,8 @@ class SimNode(IntAsFloatNode):
         if age > self._cached['cmd_timeout']:
             self._timed_out = True
             self.counters.timeouts += 1
-            self._timed.clear()
-            self.drive.stop()
-            self.get_logger().info(f'no wheel command for {age:.2f} s: speed targets zero')
+            self._begin_stop()
+            self.get_logger().info(f'no wheel command for {age:.2f} s: stopping along the stop profile')
 
     # --- simulation -------------------------------------------------------------------------
     def _on_tick(self) -> None:
@@ -362,7 +390,12 @@ class SimNode(IntAsFloatNode):
             self._publish_outputs()
 
     def _advance(self, period: float) -> None:
-        """One publish period; timed duties take effect on their physics step."""
+        """One publish period; timed duties take effect on their physics step, a stop's targets
+        at its start."""
+        if self._stop is not None:
+            self.drive.set_speed_targets(self._stop.advance(period, self._stop_limits))
+            if self._stop.done:
+                self._stop = None
         if not self._timed:
             self.drive.advance(period)
             return
@@ -434,6 +467,18 @@ class SimNode(IntAsFloatNode):
         marker.color.r, marker.color.g, marker.color.b, marker.color.a = 0.2, 0.4, 0.8, 0.8
         self.marker_pub.publish(marker)
 
+    def stop_for_shutdown(self, executor: SingleThreadedExecutor) -> None:
+        """On shutdown: follow no command, play the stop out while ``executor`` spins (the simulation
+        goes on; at most SHUTDOWN_STOP_MAX_S of wall time)."""
+        self._closing = True
+        self._begin_stop()
+        simulated = self._stop.profile.duration_bound(self._stop_limits, self.pacer.period)
+        factor = self._cached['real_time_factor']  # 0: as fast as the machine can
+        wall = simulated / factor if factor > 0.0 else 0.0
+        deadline = time.monotonic() + min(SHUTDOWN_STOP_MAX_S, wall + 1.0)
+        while self._stop is not None and time.monotonic() < deadline and self.context.ok():
+            executor.spin_once(timeout_sec=0.05)
+
     # --- diagnostics ------------------------------------------------------------------------
     def _publish_diagnostics(self) -> None:
         c = self.counters
@@ -458,7 +503,7 @@ def main(args: list[str] | None = None) -> None:
     node = construct_or_exit(SimNode, 'sim_node')
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    run_until_shutdown(executor, lambda: None)
+    run_until_shutdown(executor, lambda: node.stop_for_shutdown(executor))
 
 
 if __name__ == '__main__':

@@ -10,14 +10,21 @@ rate of s is limited so that the linear (norm of vx, vy) and the yaw deceleratio
 limits, and its change so that the jerk does too; the deceleration is eased off before standstill
 so the vehicle arrives without a jolt. An e-stop latches and uses its own, harder limits; only
 ``release_e_stop`` lifts it.
+
+``WheelStop`` plays the same profile on four wheel speeds, for the drives downstream (driver_node,
+sim_node) when their own commands time out or are refused.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+from mecanum_ros_common.parameter_spec import ParameterSpec
+
 from .geometry import MecanumGeometry
+from .limits import PARAMETER_RANGES
 
 Twist3 = tuple[float, float, float]
 ZERO: Twist3 = (0.0, 0.0, 0.0)
@@ -39,6 +46,30 @@ class StopLimits:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f'{name} must be finite and positive, got {value!r}')
+
+
+    @classmethod
+    def from_parameters(cls, values: Mapping[str, object], prefix: str = 'stop') -> StopLimits:
+        """The limits of a node's ``<prefix>_decel``, ``<prefix>_angular_decel``, ... parameters."""
+        return cls(**{field: float(values[f'{prefix}_{suffix}']) for suffix, field, _ in LIMIT_PARAMETERS})
+
+
+# (parameter suffix, StopLimits field, description) of the stop limits, in StopLimits' order
+LIMIT_PARAMETERS = (
+    ('decel', 'linear_decel', 'deceleration limit of a stop (m/s^2)'),
+    ('angular_decel', 'angular_decel', 'yaw deceleration limit of a stop (rad/s^2)'),
+    ('jerk', 'linear_jerk', 'jerk limit of a stop (m/s^3)'),
+    ('angular_jerk', 'angular_jerk', 'yaw jerk limit of a stop (rad/s^3)'),
+)
+STOP_PARAMETER_NAMES = tuple(f'stop_{suffix}' for suffix, _, _ in LIMIT_PARAMETERS)
+
+
+def stop_parameter_specs() -> list[ParameterSpec]:
+    """The stop limits of every node that stops along the profile: one set of names, defaults and
+    ranges (kinematics_node's, driver_node's, sim_node's)."""
+    defaults = StopLimits()
+    return [ParameterSpec(name, getattr(defaults, field), text, PARAMETER_RANGES[name])
+            for name, (_, field, text) in zip(STOP_PARAMETER_NAMES, LIMIT_PARAMETERS, strict=True)]
 
 
 @dataclass(frozen=True)
@@ -107,11 +138,14 @@ def ramp(target: Twist3, current: Twist3, dt: float, max_linear: float, max_angu
 
 @dataclass
 class StopProfile:
-    """A stop from ``start``: the twist is ``scale * start``; ``rate`` = -d(scale)/dt >= 0."""
+    """A stop from ``start``: the twist is ``scale * start``; ``rate`` = -d(scale)/dt >= 0.
+    ``residual`` (m/s): wheel rim speed no twist explains (wheels working against each other), held
+    to the linear limits along with the twist."""
 
     start: Twist3
     scale: float = 1.0
     rate: float = 0.0
+    residual: float = 0.0
 
     @property
     def twist(self) -> Twist3:
@@ -124,7 +158,7 @@ class StopProfile:
 
     def _unit_limits(self, limits: StopLimits) -> tuple[float, float]:
         """The deceleration and jerk limits in units of scale (1/s^2, 1/s^3)."""
-        linear = math.hypot(self.start[0], self.start[1])
+        linear = math.hypot(self.start[0], self.start[1]) + self.residual
         angular = abs(self.start[2])
         decel, jerk = math.inf, math.inf
         if linear > REST:
@@ -155,6 +189,47 @@ class StopProfile:
             left = u - new_rate * dt if new_rate < u / dt else 0.0
         self.scale, self.rate = left, (new_rate if left > 0.0 else 0.0)
         return self.twist
+
+    def duration_bound(self, limits: StopLimits, period: float) -> float:
+        """An upper bound (s) on how long the rest of this stop takes, stepped every ``period``."""
+        decel, jerk = self._unit_limits(limits)
+        if self.done or math.isinf(decel):
+            return 0.0
+        return self.scale / decel + 2.0 * decel / jerk + 2.0 * self.rate / jerk + period
+
+
+class WheelStop:
+    """A stop of a drive from four wheel speeds (rad/s, the ones it was commanding or measuring).
+
+    Every set point is ``scale * start``: one common factor, so the wheels keep their ratios (the
+    vehicle its path) and none goes through zero. The factor follows a ``StopProfile`` of the body
+    twist those wheels make (the geometry's forward kinematics), so the deceleration and jerk limits
+    hold in body terms, as in kinematics_node's stop."""
+
+    def __init__(self, geometry: MecanumGeometry, wheels: Sequence[float]) -> None:
+        start = tuple(float(w) for w in wheels)
+        if len(start) != 4 or not all(math.isfinite(w) for w in start):
+            raise ValueError(f'a stop starts from 4 finite wheel speeds, got {wheels!r}')
+        self.start = start
+        vx, vy, wz = (float(v) for v in geometry.forward(start))
+        residual = geometry.wheel_radius * max(abs(float(r)) for r in geometry.residual(start))
+        self.profile = StopProfile((vx, vy, wz), residual=residual if residual > REST else 0.0)
+        if max(abs(w) for w in start) * geometry.wheel_radius <= REST:
+            self.profile.scale = 0.0  # at rest already
+
+    @property
+    def wheels(self) -> list[float]:
+        s = self.profile.scale
+        return [s * w for w in self.start] if s > 0.0 else [0.0, 0.0, 0.0, 0.0]
+
+    @property
+    def done(self) -> bool:
+        return self.profile.done
+
+    def advance(self, dt: float, limits: StopLimits) -> list[float]:
+        """One step of ``dt`` seconds; the wheel set points after it."""
+        self.profile.advance(dt, limits)
+        return self.wheels
 
 
 @dataclass
@@ -286,7 +361,4 @@ class CommandCore:
         """An upper bound (s) on how long the stop in progress still takes."""
         if self.stop is None:
             return 0.0
-        decel, jerk = self.stop._unit_limits(self.limits.e_stop if self.e_stopped else self.limits.stop)
-        if math.isinf(decel):
-            return 0.0
-        return self.stop.scale / decel + 2.0 * decel / jerk + 2.0 * self.stop.rate / jerk + period
+        return self.stop.duration_bound(self.limits.e_stop if self.e_stopped else self.limits.stop, period)

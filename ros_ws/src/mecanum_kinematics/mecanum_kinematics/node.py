@@ -29,7 +29,7 @@ from mecanum_ros_common.start import (
     run_until_shutdown,
 )
 
-from .command import CommandCore, CommandLimits, StopLimits
+from .command import CommandCore, CommandLimits, StopLimits, stop_parameter_specs
 from .geometry import GEOMETRY_RANGES, MecanumGeometry
 from .limits import PARAMETER_RANGES
 from .odometry import ODOMETRY_PARAMETERS, OdometryState, WheelOdometry
@@ -50,11 +50,7 @@ KINEMATICS_PARAMETERS: list[ParameterSpec] = [
     ParameterSpec('cmd_timeout', 0.5, 'no cmd_vel for this long (s): the vehicle stops along the stop '
                   'profile', R['cmd_timeout']),
     # Every stop (timeout, zero or bad command, shutdown) follows these; no reverse, ever.
-    ParameterSpec('stop_decel', 1.0, 'deceleration limit of a stop (m/s^2)', R['stop_decel']),
-    ParameterSpec('stop_angular_decel', 2.0, 'yaw deceleration limit of a stop (rad/s^2)',
-                  R['stop_angular_decel']),
-    ParameterSpec('stop_jerk', 2.0, 'jerk limit of a stop (m/s^3)', R['stop_jerk']),
-    ParameterSpec('stop_angular_jerk', 4.0, 'yaw jerk limit of a stop (rad/s^3)', R['stop_angular_jerk']),
+    *stop_parameter_specs(),
     ParameterSpec('e_stop_decel', 2.5, 'deceleration of an e-stop (m/s^2)', R['e_stop_decel']),
     ParameterSpec('e_stop_angular_decel', 5.0, 'yaw deceleration of an e-stop (rad/s^2)',
                   R['e_stop_angular_decel']),
@@ -88,8 +84,6 @@ CMD_VEL_TYPES = {False: 'geometry_msgs/msg/Twist', True: 'geometry_msgs/msg/Twis
 CMD_VEL_QOS = {False: QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE),
                True: QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)}
 SHUTDOWN_STOP_MAX_S = 5.0  # the stop profile played on shutdown is cut off after this
-STOP_PARAMETERS = ('stop_decel', 'stop_angular_decel', 'stop_jerk', 'stop_angular_jerk')
-E_STOP_PARAMETERS = ('e_stop_decel', 'e_stop_angular_decel', 'e_stop_jerk', 'e_stop_angular_jerk')
 
 
 @dataclass
@@ -146,8 +140,7 @@ class KinematicsNode(IntAsFloatNode):
             max_command_linear=c['max_command_linear'], max_command_angular=c['max_command_angular'],
             cmd_timeout=c['cmd_timeout'], max_linear_accel=c['max_linear_accel'],
             max_angular_accel=c['max_angular_accel'], max_wheel_speed=c['max_wheel_speed'],
-            stop=StopLimits(*(c[n] for n in STOP_PARAMETERS)),
-            e_stop=StopLimits(*(c[n] for n in E_STOP_PARAMETERS)))
+            stop=StopLimits.from_parameters(c), e_stop=StopLimits.from_parameters(c, 'e_stop'))
 
     # --- commands ---------------------------------------------------------------------------
     def _now(self) -> tuple[object, float]:

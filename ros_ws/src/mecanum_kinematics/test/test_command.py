@@ -7,8 +7,16 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mecanum_kinematics.command import CommandCore, CommandLimits, StopLimits, StopProfile
+from mecanum_kinematics.command import (
+    CommandCore,
+    CommandLimits,
+    StopLimits,
+    StopProfile,
+    WheelStop,
+    stop_parameter_specs,
+)
 from mecanum_kinematics.geometry import MecanumGeometry
+from mecanum_kinematics.limits import PARAMETER_RANGES
 
 PERIOD = 0.02
 LIMITS = CommandLimits()
@@ -203,3 +211,69 @@ def test_stop_limits_must_be_positive():
     for bad in (0.0, -1.0, math.nan, math.inf):
         with pytest.raises(ValueError):
             StopLimits(linear_decel=bad)
+
+
+def limits_in_range(prefix: str = 'stop'):
+    """StopLimits from anywhere in the parameters' ranges."""
+    names = [spec.name.replace('stop', prefix, 1) for spec in stop_parameter_specs()]
+    return st.tuples(*(st.floats(PARAMETER_RANGES[n].low, PARAMETER_RANGES[n].high) for n in names)).map(
+        lambda values: StopLimits(*values))
+
+
+wheel_speeds = st.lists(st.floats(-15.0, 15.0), min_size=4, max_size=4)
+
+
+@settings(derandomize=True, deadline=None, max_examples=120)
+@given(wheel_speeds, limits_in_range(), st.sampled_from([0.005, 0.01, 0.02, 0.033]),
+       st.booleans())
+def test_a_wheel_stop_scales_every_wheel_by_one_factor_within_the_body_limits(start, limits, period,
+                                                                              consistent):
+    """From any wheel speeds (also ones no rigid twist explains), under any limits in range: no set
+    point changes sign or grows, the wheels keep their ratios, the body twist they make decelerates
+    within the limits (jerk too), and the stop arrives within its own duration bound."""
+    geometry = MecanumGeometry()
+    if consistent:  # the wheels of one twist, as a drive that follows kinematics_node has them
+        start = list(geometry.inverse(*geometry.forward(start)))
+    stop = WheelStop(geometry, start)
+    bound = stop.profile.duration_bound(limits, period)
+    wheels = [list(stop.wheels)]
+    while not stop.done and len(wheels) * period <= bound + 2 * period:
+        wheels.append(stop.advance(period, limits))
+    wheels = np.array(wheels)
+    assert stop.done and np.all(wheels[-1] == 0.0)
+    sign = np.sign(start)
+    assert np.all(wheels * sign >= 0.0), 'a wheel reversed'
+    assert np.all(wheels[:, sign == 0.0] == 0.0)
+    assert np.all(np.diff(np.abs(wheels), axis=0) <= 1e-12), 'a wheel sped up'
+    moving = np.abs(np.asarray(start)) > 0.0
+    if moving.any():  # one factor for all four
+        ratios = wheels[:, moving] / np.asarray(start)[moving]
+        np.testing.assert_allclose(ratios, ratios[:, :1] * np.ones_like(ratios), rtol=1e-9, atol=1e-12)
+    twists = geometry.forward(wheels)
+    dts = np.full(len(wheels) - 1, period)
+    check_stop(twists, dts, limits, jerk_too=False)
+    # the jerk, from the drive at speed on, up to the arrival: its last step (from a scale under
+    # FINISHED, a micrometre per second at 1 m/s) ends the stop within the deceleration limit only
+    accel = np.vstack([np.zeros(3), np.diff(twists, axis=0)[:-1] / period])
+    jerk = np.diff(accel, axis=0) / period
+    assert np.all(np.hypot(jerk[:, 0], jerk[:, 1]) <= limits.linear_jerk * (1 + 1e-6) + 1e-9)
+    assert np.all(np.abs(jerk[:, 2]) <= limits.angular_jerk * (1 + 1e-6) + 1e-9)
+
+
+def test_a_wheel_stop_from_rest_is_done_at_once_and_bad_speeds_are_refused():
+    stop = WheelStop(MecanumGeometry(), [0.0] * 4)
+    assert stop.done and stop.advance(PERIOD, StopLimits()) == [0.0] * 4
+    for bad in ([math.nan, 0.0, 0.0, 0.0], [1.0, 2.0, 3.0], [math.inf] * 4):
+        with pytest.raises(ValueError):
+            WheelStop(MecanumGeometry(), bad)
+
+
+def test_wheels_that_fight_each_other_are_ramped_down_too():
+    """Wheel speeds with no rigid twist (a lifted vehicle run open loop): not stepped to zero."""
+    geometry = MecanumGeometry()
+    null = geometry.residual([1.0, 0.0, 0.0, 0.0])  # wheel speeds no twist explains
+    fighting = list(5.0 * null / np.max(np.abs(null)))
+    assert np.allclose(geometry.forward(fighting), 0.0, atol=1e-9)
+    stop = WheelStop(geometry, fighting)
+    first = stop.advance(PERIOD, StopLimits())
+    assert 4.9 < abs(first[0]) < 5.0 and not stop.done

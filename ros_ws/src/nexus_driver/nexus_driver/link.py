@@ -18,9 +18,13 @@ Safety rules enforced here, not in the node:
   ACKed (a board that refuses everything is not hammered with handshakes);
 - FEEDBACK counts that moved more than the wheels can turn in the elapsed board time are dropped
   and counted (``count_jumps``); the wheel goes on from its next count without the jump;
-- the first command after every (re)connection or board reboot is zero;
-- NaN/inf commands and commands older than ``cmd_timeout`` are replaced by zero;
-- a duty command (open loop) goes out as SET_PWM; every zero above is a zero SET_WHEEL_SPEEDS;
+- the first command after every (re)connection or board reboot is zero (a stop in progress ends:
+  it never speeds the wheels up again after the board stopped them);
+- a command older than ``cmd_timeout``, a rejected (NaN/inf) command and ``close`` (shutdown) stop
+  the wheels along the stop profile (``StopConfig``: mecanum_kinematics' ``WheelStop``, the limits
+  in body terms), never at once: zero set points from speed would brake as hard as the motors can;
+- a duty command (open loop) goes out as SET_PWM; its stop is speed set points from the measured
+  wheel speeds down to zero (zero duty would coast, zero speed would lurch);
 - ``shutdown`` yields a final zero command.
 
 One module over 450 lines: ``Link`` is one state machine whose rules above share its state; its
@@ -32,9 +36,12 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from enum import Enum
 from typing import Literal
+
+from mecanum_kinematics.command import StopLimits, WheelStop
+from mecanum_kinematics.geometry import MecanumGeometry
 
 from .feedback import CountUnwrapper, WheelFeedback, runaway_names
 from .protocol import (
@@ -72,15 +79,27 @@ class LinkState(str, Enum):
 
 
 @dataclass
+class StopConfig:
+    """How the link stops the wheels on its own: along the stop profile of this vehicle, the board's
+    wheels turned into the vehicle's by the signs (+1/-1 per wheel FL FR RL RR)."""
+
+    geometry: MecanumGeometry = field(default_factory=MecanumGeometry)
+    limits: StopLimits = field(default_factory=StopLimits)
+    wheel_signs: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)    # board motor direction of a forward wheel
+    encoder_signs: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)  # board count direction of a forward wheel
+
+
+@dataclass
 class LinkConfig:
     command_period: float = 0.02  # s between SET_WHEEL_SPEEDS frames (50 Hz)
-    cmd_timeout: float = 0.5  # s: a command older than this is sent as zero
+    cmd_timeout: float = 0.5  # s: a command older than this starts the stop
     feedback_period_ms: int = 20  # asked of the board with SET_STREAM after the handshake
     hello_interval: float = 0.25  # s between HELLO retries while waiting for VERSION
     mismatch_hello_interval: float = 2.0  # s between HELLOs to a board of the wrong version
     feedback_timeout: float = 0.3  # s without any frame from a READY board: handshake again
     backoff_initial: float = 0.1  # s before the first reconnect attempt or repeated re-handshake
     backoff_max: float = 0.5  # s, cap of the doubling backoff
+    stop: StopConfig = field(default_factory=StopConfig)
 
     def __post_init__(self) -> None:
         for name in ('command_period', 'cmd_timeout', 'hello_interval', 'mismatch_hello_interval',
@@ -99,7 +118,9 @@ class LinkCounters:
     rx_frames: int = 0
     rx_bytes: int = 0
     commands_sent: int = 0
-    zero_commands_sent: int = 0  # of those, forced to zero (stale, NaN, first after connect)
+    zero_commands_sent: int = 0  # of those, all zero (the first after connect, the end of a stop)
+    stop_commands_sent: int = 0  # of those, set points of a stop (timeout, rejected, shutdown)
+    stops: int = 0  # stops begun
     rejected_commands: int = 0  # NaN/inf/wrong-length commands from the host side
     stale_commands: int = 0  # command ticks where the last command was older than cmd_timeout
     acks: int = 0
@@ -132,6 +153,10 @@ class Link:
         self._command: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self._command_kind: CommandKind = 'speed'  # 'duty': sent as SET_PWM (open loop)
         self._command_stamp = -math.inf
+        self._stop: WheelStop | None = None  # the stop in progress, None while following commands
+        self._sent: tuple[CommandKind, tuple[float, ...]] = ('speed', (0.0, 0.0, 0.0, 0.0))  # last sent
+        self._last_command_frame: float | None = None
+        self.closing = False  # shutting down: the stop plays out, no command is followed
         self._force_zero = True
         self._next_command = 0.0
         self._next_hello = 0.0
@@ -225,7 +250,7 @@ class Link:
     # ---------------------------------------------------------------- commands
     def set_command(self, speeds: Sequence[float], now: float, kind: CommandKind = 'speed') -> bool:
         """Store the latest wheel command (rad/s, board order; or duty fractions for ``kind``
-        'duty', sent as SET_PWM); bad ones become zero. True if used."""
+        'duty', sent as SET_PWM); a bad one starts the stop. True if used (ends a stop)."""
         try:
             values = tuple(float(v) for v in speeds)
         except (TypeError, ValueError):
@@ -233,16 +258,52 @@ class Link:
         if len(values) != 4 or not all(math.isfinite(v) for v in values):
             self.reject_command(now)
             return False
+        if self.closing:
+            return False
         self._command = values  # type: ignore[assignment]
         self._command_kind = kind
         self._command_stamp = now
+        self._stop = None  # follow the command from wherever the stop had got to
         return True
 
     def reject_command(self, now: float) -> None:
-        """A bad command arrived: counted, and the wheels get zero (never the previous command)."""
+        """A bad command arrived: counted, and the wheels stop along the profile (never the previous
+        command, never zero at once)."""
         self.counters.rejected_commands += 1
+        self._begin_stop()
+
+    def close(self) -> None:
+        """Shutting down: stop along the profile and follow no further command (see ``stopping``)."""
+        self.closing = True
+        self._begin_stop()
+
+    @property
+    def stopping(self) -> bool:
+        """A stop is in progress (its set points still go out)."""
+        return self._stop is not None
+
+    def stop_duration(self) -> float:
+        """An upper bound (s) on how long the stop in progress still takes."""
+        if self._stop is None:
+            return 0.0
+        return self._stop.profile.duration_bound(self.config.stop.limits, self.config.command_period)
+
+    def _begin_stop(self) -> None:
+        """Stop from the wheel speeds of now (a stop in progress goes on): the set points last sent,
+        or after a duty the measured speeds. The command is zero from here on."""
         self._command, self._command_kind = (0.0, 0.0, 0.0, 0.0), 'speed'
-        self._command_stamp = now
+        if self._stop is not None:
+            return
+        stop = self.config.stop
+        kind, sent = self._sent
+        if kind == 'speed':
+            wheels = [v * s for v, s in zip(sent, stop.wheel_signs, strict=True)]
+        elif self.last_feedback is not None:  # open loop: where the wheels are
+            wheels = [v * s for v, s in zip(self.last_feedback.speeds, stop.encoder_signs, strict=True)]
+        else:
+            wheels = [0.0, 0.0, 0.0, 0.0]
+        self._stop = WheelStop(stop.geometry, wheels)
+        self.counters.stops += 1
 
     # ---------------------------------------------------------------- periodic work
     def poll(self, now: float) -> list[bytes]:
@@ -277,7 +338,9 @@ class Link:
         return self._next_hello
 
     def shutdown(self, now: float) -> list[bytes]:
-        """Frames to send before closing the port: a zero command when the board is ours."""
+        """Frames to send before closing the port: a zero command when the board is ours (the end
+        of the stop ``close`` began, or zero at once when that was cut short)."""
+        self.closing = True
         if self.state is not LinkState.READY:
             return []
         self._command, self._command_stamp = (0.0, 0.0, 0.0, 0.0), now
@@ -286,19 +349,31 @@ class Link:
         return [self._command_frame(now)]
 
     def _command_frame(self, now: float) -> bytes:
-        kind = self._command_kind
+        # the step of a stop: the time since the last command (at most two periods: a stall of the
+        # caller is no licence for one big jump)
+        period = self.config.command_period
+        last, self._last_command_frame = self._last_command_frame, now
+        dt = period if last is None else min(max(now - last, 0.0), 2.0 * period)
         if now - self._command_stamp > self.config.cmd_timeout:
             self.counters.stale_commands += int(math.isfinite(self._command_stamp))
+            if self._command != (0.0, 0.0, 0.0, 0.0) or self._command_kind == 'duty':
+                self._begin_stop()
+        speeds, kind = self._command, self._command_kind
+        if self._force_zero:  # the first of a session: the board's own watchdog stopped the wheels
             speeds, kind = (0.0, 0.0, 0.0, 0.0), 'speed'
-        else:
-            speeds = self._command
-        if self._force_zero:
-            speeds, kind = (0.0, 0.0, 0.0, 0.0), 'speed'
+            self._stop = None  # (its command is zero already)
             self._force_zero = False
+        elif self._stop is not None:
+            signs = self.config.stop.wheel_signs
+            wheels = self._stop.advance(dt, self.config.stop.limits)
+            speeds, kind = tuple(w * s for w, s in zip(wheels, signs, strict=True)), 'speed'
+            self.counters.stop_commands_sent += 1
+            if self._stop.done:
+                self._stop = None
         self.counters.commands_sent += 1
         self.counters.zero_commands_sent += int(not any(speeds))
         self._command_seqs.append(self._seq)
-        # a stale, rejected or first command is a zero speed set point: the speed loop holds still
+        self._sent = (kind, speeds)  # type: ignore[assignment]
         if kind == 'duty':
             return self._frame(SetPwm(duty=speeds))
         return self._frame(SetWheelSpeeds(speeds=speeds))

@@ -1,7 +1,8 @@
 """driver_node: wheel_commands -> Nexus board over the serial link; encoders -> joint_states, odom.
 
 wheel_duty (JointState effort = duty fraction, by joint name) -> SET_PWM, open loop (calibration
-runs), under the same rules as wheel_commands: a bad message or a timeout sends zero.
+runs), under the same rules as wheel_commands: a bad message, a timeout or shutdown stops the wheels
+along the stop profile (the link's ``StopConfig``; from the measured speeds after a duty).
 
 Thin ROS glue: parameters and messages. The link logic (handshake, version check, sequence
 numbers, command rate, stale/NaN commands, counters, reconnect backoff) is ``link.Link``; the
@@ -27,6 +28,7 @@ from rclpy.executors import SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 
 from mecanum_kinematics import PARAMETER_RANGES, MecanumGeometry, WheelOdometry, limit_wheel_speeds
+from mecanum_kinematics.command import STOP_PARAMETER_NAMES, StopLimits, stop_parameter_specs
 from mecanum_kinematics.joint_commands import MAX_COMMAND_SPEED, checked_values, pick_joints
 from mecanum_kinematics.odometry import ODOMETRY_PARAMETERS
 from mecanum_ros_common.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
@@ -41,10 +43,11 @@ from mecanum_ros_common.start import (
     run_until_shutdown,
 )
 
-from .link import EventThrottle, Link, LinkConfig, LinkState, WheelFeedback, runaway_names
+from .link import EventThrottle, Link, LinkConfig, LinkState, StopConfig, WheelFeedback, runaway_names
 from .protocol import MAX_DUTY, MAX_WHEEL_SPEED, MIN_STREAM_PERIOD_MS, StatusFlag
 
 THROTTLE_S = 5.0
+SHUTDOWN_STOP_MAX_S = 5.0  # the stop played on shutdown is cut off after this (then zero)
 DEFAULT_MAX_DUTY = 0.6  # open-loop duty: a bound below full voltage for calibration runs
 STANDARD_BAUD_RATES = tuple(serial.Serial.BAUDRATES)  # what termios sets on every Linux port
 
@@ -72,16 +75,21 @@ DRIVER_PARAMETERS: list[ParameterSpec] = [
     ParameterSpec('feedback_rate', 50.0, 'FEEDBACK rate asked of the board with SET_STREAM (Hz)',
                   Range(1.0, 1000.0 / MIN_STREAM_PERIOD_MS, 'Hz'), read_only=True),
     ParameterSpec('max_command_speed', MAX_COMMAND_SPEED, 'wheel_commands beyond this (rad/s) are rejected '
-                  '(zero sent), as sim_node does', check=positive),
-    ParameterSpec('cmd_timeout', 0.5, 'a wheel command older than this (s) is sent as zero', check=positive),
+                  '(the wheels stop along the stop profile), as sim_node does', check=positive),
+    ParameterSpec('cmd_timeout', 0.5, 'no wheel command for this long (s): the wheels stop along the stop '
+                  'profile', check=positive),
+    # Every stop of the driver's own (timeout, rejected command, shutdown) follows these in body terms
+    # (through the geometry), as kinematics_node's: one factor on all wheels, none reverses.
+    *stop_parameter_specs(),
     ParameterSpec('wheel_signs', [1, 1, 1, 1], '+1/-1 per wheel FL FR RL RR: board motor direction of a '
                   'forward wheel', check=signs(4)),
     ParameterSpec('encoder_signs', [1, 1, 1, 1], '+1/-1 per wheel FL FR RL RR: board count direction of a '
                   'forward wheel', check=signs(4)),
     *ODOMETRY_PARAMETERS,
     # calibration: the open-loop duty input (wheel_duty -> SET_PWM)
-    ParameterSpec('max_duty', DEFAULT_MAX_DUTY, 'wheel_duty beyond this duty fraction is rejected '
-                  '(zero sent)', Range(0.0, MAX_DUTY, '(duty fraction)')),
+    ParameterSpec('max_duty', DEFAULT_MAX_DUTY, 'wheel_duty beyond this duty fraction is rejected (speed '
+                  'set points from the measured speeds down to zero)',
+                  Range(0.0, MAX_DUTY, '(duty fraction)')),
 ]
 
 
@@ -114,7 +122,7 @@ class DriverNode(IntAsFloatNode):
         self._lock = threading.Lock()
         self._cached: dict = {}
         for name in ('max_wheel_speed', 'max_command_speed', 'max_duty', 'cmd_timeout', 'wheel_signs',
-                     'encoder_signs',
+                     'encoder_signs', *STOP_PARAMETER_NAMES,
                      'wheel_joint_names', 'odom_frame_id', 'base_frame_id', 'publish_tf',
                      'pose_covariance_diagonal', 'twist_covariance_diagonal'):
             self._cached[name] = values[name]
@@ -124,7 +132,8 @@ class DriverNode(IntAsFloatNode):
         self.link = Link(LinkConfig(
             command_period=1.0 / self.get_parameter('command_rate').value,
             cmd_timeout=self._cached['cmd_timeout'],
-            feedback_period_ms=max(1, round(1000.0 / self.get_parameter('feedback_rate').value))))
+            feedback_period_ms=max(1, round(1000.0 / self.get_parameter('feedback_rate').value)),
+            stop=self._stop_config()))
 
         self.joint_pub = self.create_publisher(JointState, 'joint_states', 10)
         self.odom = OdometryPublisher(self)
@@ -150,6 +159,12 @@ class DriverNode(IntAsFloatNode):
             self._cached.update({k: v for k, v in updates.items() if k in self._cached})
             if 'cmd_timeout' in updates:
                 self.link.config.cmd_timeout = updates['cmd_timeout']
+            self.link.config.stop = self._stop_config()
+
+    def _stop_config(self) -> StopConfig:
+        c = self._cached
+        return StopConfig(self.geometry, StopLimits.from_parameters(c),
+                          tuple(map(float, c['wheel_signs'])), tuple(map(float, c['encoder_signs'])))
 
     # --- commands ---------------------------------------------------------------------------
     def _on_wheel_commands(self, msg: JointState) -> None:
@@ -179,11 +194,12 @@ class DriverNode(IntAsFloatNode):
             self.link.set_command(board, time.monotonic(), kind='duty')
 
     def _reject(self, reason: str, topic: str = 'wheel_commands') -> None:
-        """A bad wheel command: the wheels get zero (never the previous command), counted, logged."""
+        """A bad wheel command: the wheels stop along the stop profile (never the previous command,
+        never zero at once), counted, logged."""
         with self._lock:
             self.link.reject_command(time.monotonic())
         self.rejected_messages += 1
-        self.get_logger().warning(f'{topic} rejected ({reason}): sending zero '
+        self.get_logger().warning(f'{topic} rejected ({reason}): stopping along the stop profile '
                                   f'[{self.rejected_messages} rejected so far]',
                                   throttle_duration_sec=THROTTLE_S)
 
@@ -367,7 +383,17 @@ class DriverNode(IntAsFloatNode):
         self.diagnostics.publish(level, message, values)
 
     def close(self) -> None:
-        """Stop the I/O thread; it sends a last zero command if the board is ours."""
+        """Play the stop out (while the board is ours, at most SHUTDOWN_STOP_MAX_S), then stop the
+        I/O thread; it sends a last zero command if the board is ours."""
+        if not self._stop.is_set():
+            with self._lock:
+                self.link.close()
+                deadline = time.monotonic() + min(SHUTDOWN_STOP_MAX_S, self.link.stop_duration())
+            while time.monotonic() < deadline and self._io.is_alive():
+                with self._lock:
+                    if not self.link.stopping or self.link.state is not LinkState.READY:
+                        break
+                time.sleep(0.01)
         self._stop.set()
         self._io.join(timeout=2.0)
 

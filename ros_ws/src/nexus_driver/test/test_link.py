@@ -6,11 +6,14 @@ import itertools
 import math
 import random
 
+import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from nexus_driver.link import CountUnwrapper, Link, LinkConfig, LinkState
+from mecanum_kinematics.command import StopLimits
+from mecanum_kinematics.geometry import MecanumGeometry
+from nexus_driver.link import CountUnwrapper, Link, LinkConfig, LinkState, StopConfig
 from nexus_driver.protocol import (
     PROTOCOL_VERSION,
     Ack,
@@ -113,46 +116,135 @@ def test_a_board_without_counts_per_turn_is_latched_counted_once_and_never_drive
     assert any(level == 'error' and 'counts per turn' in text for level, text in link.events)
 
 
-def test_stale_nan_and_shutdown_commands_go_out_as_zero():
-    link, _ = ready_link(cmd_timeout=0.1, command_period=0.02, feedback_timeout=10.0)
-    t = 0.02
-    link.set_command([1.0, 2.0, 3.0, 4.0], t)
-    assert decode(link.poll(t)) == [SetWheelSpeeds((1.0, 2.0, 3.0, 4.0))]
-    assert decode(link.poll(t + 0.09)) == [SetWheelSpeeds((1.0, 2.0, 3.0, 4.0))]
-    assert decode(link.poll(t + 0.12)) == [SetWheelSpeeds((0.0, 0.0, 0.0, 0.0))]  # stale
-    assert link.counters.stale_commands == 1
-    assert not link.set_command([1.0, math.nan, 0.0, 0.0], t + 0.13)
-    assert not link.set_command([1.0, 2.0], t + 0.13)
-    assert decode(link.poll(t + 0.14)) == [SetWheelSpeeds((0.0, 0.0, 0.0, 0.0))]
-    assert link.counters.rejected_commands == 2
-    link.set_command([1.0, 1.0, 1.0, 1.0], t + 0.15)
-    assert decode(link.shutdown(t + 0.15)) == [SetWheelSpeeds((0.0, 0.0, 0.0, 0.0))]
-
-
 ZERO = SetWheelSpeeds((0.0, 0.0, 0.0, 0.0))
 duties = st.tuples(*[st.floats(-1.0, 1.0, allow_nan=False)] * 4)
+GEOMETRY = MecanumGeometry()
+PERIOD = 0.02
+wheel_speeds = st.tuples(*[st.floats(-12.0, 12.0, allow_nan=False)] * 4)
+STOP_REASONS = ('stale', 'nan', 'wrong length', 'rejected', 'close')
 
 
-@given(duties, st.sampled_from(['stale', 'rejected', 'shutdown', 'speed']))
-def test_duty_goes_out_as_set_pwm_and_every_zero_is_a_zero_speed_set_point(duty, then):
+def start_stop(link: Link, how: str, t: float) -> float:
+    """Make the link stop as ``how`` says; returns the time of the first poll after."""
+    if how == 'stale':
+        return t + link.config.cmd_timeout + 0.001
+    if how == 'nan':
+        assert not link.set_command([1.0, math.nan, 0.0, 0.0], t)
+    elif how == 'wrong length':
+        assert not link.set_command([1.0, 2.0], t)
+    elif how == 'rejected':
+        link.reject_command(t)
+    else:
+        link.close()
+    return t + PERIOD
+
+
+def poll_stop(link: Link, t: float, seconds: float = 8.0) -> list:
+    """Everything the link sends, polled every period from ``t`` on, for ``seconds``."""
+    sent = []
+    for k in range(round(seconds / PERIOD)):
+        sent += decode(link.poll(t + k * PERIOD))
+    return sent
+
+
+def check_wheel_stop(start, set_points, limits: StopLimits, signs=(1, 1, 1, 1)) -> None:
+    """Speed set points of a stop from ``start`` (rad/s, board order): no wheel reverses or speeds
+    up, the body twist they make decelerates within the limits (mrad/s on the wire), and they end
+    at zero."""
+    wheels = np.array([start, *set_points]) * np.asarray(signs, dtype=float)
+    assert np.all(wheels * np.sign(wheels[0]) >= 0.0), 'a wheel reversed'
+    assert np.all(np.diff(np.abs(wheels), axis=0) <= 1e-12), 'a wheel sped up'
+    assert np.all(wheels[-1] == 0.0)
+    twists = GEOMETRY.forward(wheels)
+    change = np.diff(twists, axis=0)
+    quantum = GEOMETRY.wheel_radius * 2e-3  # two wheels' rounding to 1 mrad/s
+    assert np.all(np.hypot(change[:, 0], change[:, 1]) <= limits.linear_decel * PERIOD + quantum)
+    assert np.all(np.abs(change[:, 2]) <= limits.angular_decel * PERIOD + 4 * quantum / GEOMETRY.half_track)
+
+
+@settings(derandomize=True, deadline=None, max_examples=60)
+@given(wheel_speeds, st.sampled_from(STOP_REASONS))
+def test_a_timeout_a_rejected_command_or_closing_stops_along_the_profile_never_at_once(speeds, how):
+    """From any speed command: the set points ramp each wheel down by one factor within the stop
+    limits (in body terms), never a step to zero from speed, never the old command again."""
+    link, _ = ready_link(cmd_timeout=0.1, command_period=PERIOD, feedback_timeout=100.0)
+    t = 0.02
+    assert link.set_command(speeds, t)
+    sent = decode(link.poll(t))
+    assert sent == decode([encode_frame(SetWheelSpeeds(speeds), 0)])  # mrad/s on the wire
+    start = sent[0].speeds
+    t = start_stop(link, how, t)
+    sent = poll_stop(link, t)
+    assert all(isinstance(m, SetWheelSpeeds) for m in sent)
+    set_points = [m.speeds for m in sent]
+    check_wheel_stop(start, set_points, link.config.stop.limits)
+    if max(abs(v) for v in start) > 0.5:  # from speed: the first set point is close to it
+        assert max(abs(v) for v in set_points[0]) > 0.9 * max(abs(v) for v in start)
+        assert link.counters.stops == 1 and link.counters.stop_commands_sent > 10
+    assert not link.stopping and set_points[-1] == (0.0, 0.0, 0.0, 0.0)
+    assert (link.counters.rejected_commands == 1) == (how in ('nan', 'wrong length', 'rejected'))
+
+
+def test_a_fresh_command_ends_the_stop_and_a_reconnect_never_resumes_one():
+    link, _ = ready_link(cmd_timeout=0.1, command_period=PERIOD, feedback_timeout=100.0)
+    link.set_command([4.0] * 4, 0.02)
+    link.poll(0.02)
+    link.reject_command(0.03)
+    (first,) = decode(link.poll(0.04))
+    assert link.stopping and 3.9 < first.speeds[0] < 4.0
+    assert link.set_command([2.0] * 4, 0.05) and not link.stopping  # a valid command: followed again
+    assert decode(link.poll(0.06)) == [SetWheelSpeeds((2.0,) * 4)]
+    link.reject_command(0.07)
+    decode(link.poll(0.08))
+    link.disconnected(0.09, 'unplugged')  # the board went away mid-stop: a new session
+    sent = decode(link.connected(0.1))
+    sent += decode(link.receive(encode_frame(VERSION, 0), 0.11))
+    sent += poll_stop(link, 0.12, 1.0)
+    assert all(m == ZERO for m in sent if isinstance(m, SetWheelSpeeds))  # the stop is not picked up again
+    assert not link.stopping
+
+
+def test_closing_follows_no_further_command_and_shutdown_ends_with_zero():
+    link, _ = ready_link(cmd_timeout=0.1, command_period=PERIOD, feedback_timeout=100.0)
+    link.set_command([1.0, 2.0, 3.0, 4.0], 0.02)
+    link.poll(0.02)
+    link.close()
+    assert link.stopping and link.stop_duration() > 0.5
+    assert not link.set_command([5.0] * 4, 0.03)
+    (first,) = decode(link.poll(0.04))
+    assert 0.0 < first.speeds[3] < 4.0
+    assert decode(link.shutdown(0.05)) == [ZERO]  # cut short: the final zero
+
+
+@settings(derandomize=True, deadline=None, max_examples=40)
+@given(duties, wheel_speeds, st.sampled_from(STOP_REASONS))
+def test_a_duty_stops_as_speed_set_points_from_the_measured_speeds(duty, measured, how):
     """Open-loop duty (calibration runs) under the speed commands' rules: sent as SET_PWM while
-    fresh; stale, rejected or at shutdown a zero SET_WHEEL_SPEEDS (the speed loop holds still),
-    never the last duty; a speed command afterwards replaces it."""
-    link, _ = ready_link(cmd_timeout=0.1, command_period=0.02, feedback_timeout=10.0)
+    fresh; stale, rejected or closing: SET_WHEEL_SPEEDS from the measured wheel speeds (encoder
+    signs to wheel signs) ramped to zero, never the last duty, never zero duty (it would coast)."""
+    link, _ = ready_link(cmd_timeout=0.1, command_period=PERIOD, feedback_timeout=100.0)
+    link.config.stop = StopConfig(wheel_signs=(1.0, -1.0, 1.0, 1.0), encoder_signs=(1.0, 1.0, -1.0, 1.0))
     t = 0.02
     assert link.set_command(duty, t, kind='duty')
     assert decode(link.poll(t)) == decode([encode_frame(SetPwm(duty), 0)])  # 1/1000 on the wire
-    if then == 'stale':
-        sent = decode(link.poll(t + 0.12))
-    elif then == 'rejected':
-        link.reject_command(t + 0.03)
-        sent = decode(link.poll(t + 0.04))
-    elif then == 'shutdown':
-        sent = decode(link.shutdown(t + 0.03))
-    else:
-        link.set_command([0.0] * 4, t + 0.03)
-        sent = decode(link.poll(t + 0.04))
-    assert sent == [ZERO]
+    link.receive(encode_frame(Feedback(20, (0, 0, 0, 0), measured, 12300, StatusFlag.NONE), 1), t)
+    board = link.last_feedback.speeds  # as the wire carries them (0.02 rad/s)
+    vehicle = np.asarray(board) * (1.0, 1.0, -1.0, 1.0)
+    t = start_stop(link, how, t)
+    sent = poll_stop(link, t)
+    assert sent and all(isinstance(m, SetWheelSpeeds) for m in sent)
+    check_wheel_stop(vehicle * (1.0, -1.0, 1.0, 1.0), [m.speeds for m in sent], link.config.stop.limits,
+                     signs=(1.0, -1.0, 1.0, 1.0))
+    if np.max(np.abs(vehicle)) > 0.5:
+        np.testing.assert_allclose(sent[0].speeds, vehicle * (1.0, -1.0, 1.0, 1.0), rtol=0.02, atol=2e-3)
+
+
+def test_a_speed_command_after_a_duty_replaces_it():
+    link, _ = ready_link(cmd_timeout=0.1, command_period=PERIOD, feedback_timeout=100.0)
+    link.set_command([0.3] * 4, 0.02, kind='duty')
+    link.poll(0.02)
+    link.set_command([0.0] * 4, 0.03)
+    assert decode(link.poll(0.04)) == [ZERO]
 
 
 def test_a_duty_stored_before_the_handshake_never_goes_out_first():
