@@ -98,17 +98,96 @@ def test_bad_commands_do_nothing_and_are_counted(processes, ros_probe):
                        and counter(diagnostics, 'bad', 'rejected_wheel_efforts') == 2,
                        timeout=20, what='rejections counted')
     assert all(abs(t.pose.pose.position.x) < 1e-12 and abs(t.pose.pose.position.y) < 1e-12 for t in truth)
-    # A good command, then bad ones: the good one is held.
+    # A good command, then bad ones: neither held nor zeroed at once, the wheels stop along the profile.
     pub.publish(wheel_msg([3.0] * 4))
     ros_probe.wait_for(lambda: np.allclose(joints[-1].velocity, 3.0, atol=0.01), timeout=20,
                        what='wheels at 3 rad/s')
+    count = len(joints)
     for msg in bad:
         pub.publish(msg)
     ros_probe.wait_for(lambda: counter(diagnostics, 'bad', 'rejected_wheel_commands') == 10,
                        timeout=20, what='second rejections counted')
-    count = len(joints)
-    ros_probe.wait_for(lambda: len(joints) > count + 10, what='more joint states')
-    np.testing.assert_allclose(joints[-1].velocity, 3.0, atol=0.01)
+    ros_probe.wait_for(lambda: np.allclose(joints[-1].velocity, 0.0, atol=1e-3), timeout=20,
+                       what='the wheels stopped')
+    assert all(min(j.velocity) > -0.05 for j in joints[count:])  # no wheel reversed
+
+
+STOP_SPEED = 0.5  # m/s: driven straight ahead at this, then stopped
+
+
+def drive_then(ros_probe, pub, truth, stop) -> int:
+    """Drive straight ahead at STOP_SPEED (commands kept fresh) until ground_truth has shown it
+    steadily, then ``stop()``; returns the index of the ground truth from which the stop is judged."""
+    command = wheel_msg(GEOMETRY.inverse(STOP_SPEED, 0.0, 0.0))
+    steady = lambda: len(truth) > 10 and all(abs(t.twist.twist.linear.x - STOP_SPEED) < 0.01  # noqa: E731
+                                             for t in truth[-10:])
+    with ros_probe.repeating(pub, command, period=0.02):
+        ros_probe.wait_for(steady, timeout=30, what=f'driving at {STOP_SPEED} m/s')
+        with ros_probe.lock:
+            start = len(truth) - 1
+    stop()
+    return start
+
+
+def judge_stop(ros_probe, truth, start: int, decel_limit: float) -> None:
+    """The ground truth from ``start`` on, once the vehicle is at rest: reverse travel <= 1 mm, the
+    peak deceleration (over one publish period, 20 ms) within the limit + 10 %, and a stop that took
+    its time (a profile, not a step)."""
+    at_rest = lambda: len(truth) > start + 20 and all(abs(t.twist.twist.linear.x) < 1e-3  # noqa: E731
+                                                      for t in truth[-10:])
+    ros_probe.wait_for(at_rest, timeout=30, what='the vehicle at rest')
+    with ros_probe.lock:
+        judged = truth[start:]
+    t = np.array([stamp(m) for m in judged])
+    x = np.array([m.pose.pose.position.x for m in judged])
+    vx = np.array([m.twist.twist.linear.x for m in judged])
+    reverse = float(np.max(np.maximum.accumulate(x) - x))
+    assert reverse <= 1e-3, f'{reverse * 1e3:.2f} mm backwards'
+    dt = np.diff(t)
+    decel = -np.diff(vx)[dt > 0] / dt[dt > 0]
+    assert np.max(decel) <= 1.1 * decel_limit, f'peak deceleration {np.max(decel):.2f} m/s^2'
+    braking = t[vx < 0.9 * STOP_SPEED]
+    assert t[np.argmax(np.abs(vx) < 1e-3)] - braking[0] > 0.3
+
+
+def test_a_timeout_stops_along_the_profile_without_reverse_or_a_lurch(processes, ros_probe):
+    truth, _, _, diagnostics, _ = start_sim(processes, ros_probe, 'lapse', '-p', 'cmd_timeout:=0.3')
+    pub = ros_probe.node.create_publisher(JointState, '/lapse/wheel_commands', 10)
+    ros_probe.wait_for_subscribers(pub)
+    start = drive_then(ros_probe, pub, truth, lambda: None)  # the commands just stop
+    judge_stop(ros_probe, truth, start, 1.0)
+    assert counter(diagnostics, 'lapse', 'timeouts') == 1
+
+
+@pytest.mark.parametrize('bad', [wheel_msg([math.nan, 10.0, 10.0, 10.0]), wheel_msg([1e6] * 4),
+                                 wheel_msg([10.0] * 4, [JOINT_NAMES[0]] * 4)])
+def test_a_rejected_command_mid_drive_stops_along_the_profile_too(processes, ros_probe, bad):
+    """Not the previous command held (driver_node would stop), not zero at once: the stop profile,
+    at the configured limit (0.6 m/s^2 here); a valid command afterwards drives again."""
+    truth, _, _, diagnostics, _ = start_sim(processes, ros_probe, 'reject', '-p', 'cmd_timeout:=30.0',
+                                            '-p', 'stop_decel:=0.6')
+    pub = ros_probe.node.create_publisher(JointState, '/reject/wheel_commands', 10)
+    ros_probe.wait_for_subscribers(pub)
+    start = drive_then(ros_probe, pub, truth, lambda: pub.publish(bad))
+    judge_stop(ros_probe, truth, start, 0.6)
+    assert counter(diagnostics, 'reject', 'rejected_wheel_commands') == 1
+    assert counter(diagnostics, 'reject', 'timeouts') == 0
+    with ros_probe.repeating(pub, wheel_msg([4.0] * 4)):
+        ros_probe.wait_for(lambda: truth[-1].twist.twist.linear.x > 0.15, timeout=30, what='driving again')
+
+
+def test_ctrl_c_mid_drive_plays_the_stop_out_before_the_node_exits(processes, ros_probe):
+    truth, _, _, _, process = start_sim(processes, ros_probe, 'ctrlc', '-p', 'cmd_timeout:=30.0')
+    pub = ros_probe.node.create_publisher(JointState, '/ctrlc/wheel_commands', 10)
+    ros_probe.wait_for_subscribers(pub)
+    codes = []
+    start = drive_then(ros_probe, pub, truth, lambda: codes.append(processes.stop(process)))
+    assert codes == [0]
+    with ros_probe.lock:
+        judged = truth[start:]
+    vx = np.array([m.twist.twist.linear.x for m in judged])
+    assert abs(vx[-1]) < 0.02, f'the node exited at {vx[-1]:.3f} m/s'
+    assert np.min(vx) > -1e-3 and len(judged) > 25  # no reverse; a profile over half a second or more
 
 
 def test_silence_stops_the_wheels_and_efforts_drive_the_moments(processes, ros_probe):
