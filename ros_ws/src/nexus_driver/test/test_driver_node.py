@@ -59,6 +59,37 @@ def drive_until(pub, command, condition, what: str, timeout: float = 20.0) -> No
     raise AssertionError(f'{what}: not within {timeout} s')
 
 
+def scaled(speeds, target, quantum: float = 2e-3) -> bool:
+    """``speeds`` is ``c * target`` for some 0 <= c <= 1 (a stop on its way, or either end): one
+    factor on all wheels, within the wire's mrad/s rounding."""
+    target = np.asarray(target, dtype=float)
+    c = float(np.dot(speeds, target) / np.dot(target, target))
+    return -1e-9 <= c <= 1.0 + 1e-6 and np.allclose(speeds, c * target, atol=quantum)
+
+
+def check_ramp(set_points, start, limit: float = 1.0, period: float = 0.02) -> None:
+    """Set points the board obeyed during a stop from ``start`` (rad/s): one factor on all wheels,
+    each wheel monotonically to zero without reversing, every step within the body deceleration
+    ``limit`` over at most two command periods (the link's cap after a stall), never a step to zero
+    from speed; the last is zero."""
+    wheels = np.array([start, *set_points], dtype=float)
+    assert all(scaled(w, start) for w in wheels), 'not one factor on all wheels'
+    assert np.all(wheels * np.sign(wheels[0]) >= -1e-9), 'a wheel reversed'
+    assert np.all(np.diff(np.abs(wheels), axis=0) <= 2e-3), 'a wheel sped up'
+    twists = MecanumGeometry().forward(wheels)
+    step = np.hypot(*np.diff(twists, axis=0)[:, :2].T)
+    assert np.max(step) <= limit * 2 * period + 1e-3, f'a step of {np.max(step):.3f} m/s'
+    assert np.all(wheels[-1] == 0.0)
+    assert len(set_points) > 10, 'a step, not a ramp'
+
+
+def stop_set_points(board, since: int) -> list[list[float]]:
+    """The set points the board obeyed from index ``since`` on, up to the first zero."""
+    points = [speeds for _, speeds, _ in executed(board)[since:]]
+    zero = next(i for i, p in enumerate(points) if p == [0.0] * 4)
+    return points[:zero + 1]
+
+
 def test_driver_drives_by_joint_name_zeroes_stale_and_nan_and_stops_on_shutdown(
         processes, ros_probe, emulator):
     board = emulator('--counts-per-turn', '768')  # a board counting one edge: the driver adapts
@@ -81,7 +112,7 @@ def test_driver_drives_by_joint_name_zeroes_stale_and_nan_and_stops_on_shutdown(
     assert values['link_state'] == 'ready' and values['_level'] == DiagnosticStatus.OK
     assert int(values['battery_mv']) == 12300 and int(values['decoder_crc_errors']) == 0
 
-    # Stale: no more wheel_commands -> after cmd_timeout (0.5 s) zeros go out, at the fixed rate.
+    # Stale: no more wheel_commands -> after cmd_timeout (0.5 s) the stop, then zeros, at the fixed rate.
     ros_probe.wait_for(lambda: executed(board)[-1][1] == [0.0] * 4, what='zero after cmd_timeout')
     stats = board.control('stats')
     assert stats['watchdog_trips'] == 0  # the driver kept commanding: the board never timed out
@@ -102,22 +133,53 @@ def test_driver_drives_by_joint_name_zeroes_stale_and_nan_and_stops_on_shutdown(
                        what='the NaN command counted')
 
     # Beyond max_command_speed (50 rad/s, as sim_node) or a joint named twice: rejected, counted and
-    # zero sent, never clamped to a full-speed command (kept fresh while judged).
+    # the stop begins, never clamped to a full-speed command (kept fresh while judged).
     hostile = [wheel_command([1e308] * 4), wheel_command([1e6, -1e6, 1e6, -1e6]),
                wheel_command([2.0, 2.0, 2.0, 2.0, -2.0], [*JOINT_NAMES, JOINT_NAMES[0]])]
     for bad in hostile:
         drive_until(pub, wheel_command(target), lambda: executed(board)[-1][1] == target, 'driving again')
         drive_until(pub, bad, lambda: executed(board)[-1][1] == [0.0] * 4, f'zero for {list(bad.velocity)}')
-    assert all(speeds in ([0.0] * 4, target) for _, speeds, _ in executed(board))
+    assert all(scaled(speeds, target) for _, speeds, _ in executed(board))
     ros_probe.wait_for(lambda: int(link_values(diagnostics, 'drv').get('rejected_commands', 0)) >= 4,
                        what='the hostile commands counted')
 
-    # Shutdown (SIGINT) while driving: the last command the board obeyed is zero.
+    # Shutdown (SIGINT) while driving: the stop is played out, the last command the board obeyed is zero.
     drive_until(pub, wheel_command(target), lambda: executed(board)[-1][1] == target,
                 'driving before the shutdown')
+    since = len(executed(board))
     driver = processes.started[-1][0]
     assert processes.stop(driver) == 0
     ros_probe.wait_for(lambda: executed(board)[-1][1] == [0.0] * 4, timeout=5.0, what='zero at shutdown')
+    check_ramp(stop_set_points(board, since), target)
+
+
+@pytest.mark.parametrize('how', ['timeout', 'nan', 'absurd'])
+def test_a_timeout_or_a_rejected_command_ramps_the_set_points_down_never_a_step(
+        processes, ros_probe, emulator, how):
+    """What the board obeyed after the commands stopped (or a bad one came): set points ramping
+    down along the stop profile, not zero at once from speed (the board's PID would brake as hard
+    as the motors allow); a valid command afterwards drives again."""
+    board = emulator()
+    timeout = '0.3' if how == 'timeout' else '30.0'
+    joints, diagnostics = start_driver(processes, ros_probe, board, 'ramp', '-p', f'cmd_timeout:={timeout}')
+    ros_probe.wait_for(lambda: len(joints) > 3, timeout=30.0, what='joint_states from the driver')
+    pub = ros_probe.node.create_publisher(JointState, '/ramp/wheel_commands', 10)
+    ros_probe.wait_for_subscribers(pub)
+    target = [8.0] * 4  # 0.4 m/s straight ahead
+    drive_until(pub, wheel_command(target), lambda: executed(board)[-1][1] == target
+                and np.allclose(joints[-1].velocity, target, atol=0.4), 'driving at 0.4 m/s')
+    since = len(executed(board))
+    if how == 'nan':
+        pub.publish(wheel_command([8.0, math.nan, 8.0, 8.0]))
+    elif how == 'absurd':
+        pub.publish(wheel_command([1e6] * 4))
+    ros_probe.wait_for(lambda: executed(board)[-1][1] == [0.0] * 4, what='the stop at its end')
+    check_ramp(stop_set_points(board, since), target)
+    ros_probe.wait_for(lambda: int(link_values(diagnostics, 'ramp').get('stops', 0)) >= 1,
+                       what='the stop counted')
+    values = link_values(diagnostics, 'ramp')
+    assert int(values['rejected_commands']) == (how != 'timeout')
+    drive_until(pub, wheel_command(target), lambda: executed(board)[-1][1] == target, 'driving again')
 
 
 def test_wheel_and_encoder_signs_map_a_mirrored_kit(processes, ros_probe, emulator):
@@ -177,8 +239,8 @@ def test_a_noisy_line_is_survived_counted_and_never_moves_a_wheel_wrongly(proces
                        + int(link_values(diagnostics, 'noisy').get('decoder_framing_errors', 0)) > 0,
                        what='the damaged frames counted')
     assert link_values(diagnostics, 'noisy')['link_state'] == 'ready'
-    # the board only ever obeyed what was sent: zero or the commanded speeds
-    assert all(speeds in ([0.0] * 4, [2.0] * 4) for _, speeds, _ in executed(board))
+    # the board only ever obeyed what was sent: the commanded speeds, zero, or a stop between them
+    assert all(scaled(speeds, [2.0] * 4) for _, speeds, _ in executed(board))
     assert all(np.all(np.isfinite(j.velocity)) and np.all(np.isfinite(j.position)) for j in list(joints))
 
 
@@ -354,10 +416,18 @@ def test_wheel_duty_goes_out_as_set_pwm_under_the_speed_commands_rules(processes
     assert all(d == on_board for _, d, _ in pwm())
     ros_probe.wait_for(lambda: int(link_values(diagnostics, 'pwm').get('rejected_commands', 0)) >= 4,
                        what='the hostile duty counted')
-    # silence: after cmd_timeout a zero speed set point, never the last duty
-    drive_until(pub, wheel_duty(duty), lambda: board.control('state')['mode'] == 'pwm', 'duty before silence')
+    # silence: after cmd_timeout speed set points from the measured wheel speeds down to zero, never
+    # the last duty, never zero duty (it would coast) nor zero speed at once (a lurch)
+    drive_until(pub, wheel_duty(duty), lambda: board.control('state')['mode'] == 'pwm'
+                and joints[-1].velocity[0] > 1.0
+                and np.allclose(joints[-1].velocity, joints[-10].velocity, atol=0.1), 'steady duty before silence')
+    since = len(executed(board))
+    measured = np.array(joints[-1].velocity)  # the board's own directions (encoder_signs all 1)
     ros_probe.wait_for(lambda: board.control('state')['mode'] == 'speed'
                        and executed(board)[-1][1] == [0.0] * 4, what='zero after cmd_timeout')
+    ramp = stop_set_points(board, since)
+    np.testing.assert_allclose(ramp[0], measured, rtol=0.25, atol=0.3)  # from where the wheels were
+    check_ramp(ramp[1:], ramp[0])
     ros_probe.wait_for(lambda: np.allclose(joints[-1].velocity, 0.0, atol=0.05), what='wheels at rest')
     # the e-stop button: duty is refused by the board, the wheels stay still, diagnostics say so
     board.control('estop')

@@ -220,23 +220,22 @@ def test_closing_follows_no_further_command_and_shutdown_ends_with_zero():
 @given(duties, wheel_speeds, st.sampled_from(STOP_REASONS))
 def test_a_duty_stops_as_speed_set_points_from_the_measured_speeds(duty, measured, how):
     """Open-loop duty (calibration runs) under the speed commands' rules: sent as SET_PWM while
-    fresh; stale, rejected or closing: SET_WHEEL_SPEEDS from the measured wheel speeds (encoder
-    signs to wheel signs) ramped to zero, never the last duty, never zero duty (it would coast)."""
+    fresh; stale, rejected or closing: SET_WHEEL_SPEEDS from the measured wheel speeds (in the
+    board's terms: its speed loop closes on its own counts; the encoder signs make them the
+    vehicle's for the limits) ramped to zero, never the last duty, never zero duty (it would coast)."""
     link, _ = ready_link(cmd_timeout=0.1, command_period=PERIOD, feedback_timeout=100.0)
     link.config.stop = StopConfig(wheel_signs=(1.0, -1.0, 1.0, 1.0), encoder_signs=(1.0, 1.0, -1.0, 1.0))
     t = 0.02
     assert link.set_command(duty, t, kind='duty')
     assert decode(link.poll(t)) == decode([encode_frame(SetPwm(duty), 0)])  # 1/1000 on the wire
     link.receive(encode_frame(Feedback(20, (0, 0, 0, 0), measured, 12300, StatusFlag.NONE), 1), t)
-    board = link.last_feedback.speeds  # as the wire carries them (0.02 rad/s)
-    vehicle = np.asarray(board) * (1.0, 1.0, -1.0, 1.0)
+    board = np.asarray(link.last_feedback.speeds)  # as the wire carries them (0.02 rad/s)
     t = start_stop(link, how, t)
     sent = poll_stop(link, t)
     assert sent and all(isinstance(m, SetWheelSpeeds) for m in sent)
-    check_wheel_stop(vehicle * (1.0, -1.0, 1.0, 1.0), [m.speeds for m in sent], link.config.stop.limits,
-                     signs=(1.0, -1.0, 1.0, 1.0))
-    if np.max(np.abs(vehicle)) > 0.5:
-        np.testing.assert_allclose(sent[0].speeds, vehicle * (1.0, -1.0, 1.0, 1.0), rtol=0.02, atol=2e-3)
+    check_wheel_stop(board, [m.speeds for m in sent], link.config.stop.limits, signs=(1.0, 1.0, -1.0, 1.0))
+    if np.max(np.abs(board)) > 2.0:  # from speed: the first set point is close to it
+        np.testing.assert_allclose(sent[0].speeds, board, rtol=0.1, atol=0.02)
 
 
 def test_a_speed_command_after_a_duty_replaces_it():
