@@ -420,7 +420,8 @@ def test_wheel_duty_goes_out_as_set_pwm_under_the_speed_commands_rules(processes
     # the last duty, never zero duty (it would coast) nor zero speed at once (a lurch)
     drive_until(pub, wheel_duty(duty), lambda: board.control('state')['mode'] == 'pwm'
                 and joints[-1].velocity[0] > 1.0
-                and np.allclose(joints[-1].velocity, joints[-10].velocity, atol=0.1), 'steady duty before silence')
+                and np.allclose(joints[-1].velocity, joints[-10].velocity, atol=0.1),
+                'steady duty before silence')
     since = len(executed(board))
     measured = np.array(joints[-1].velocity)  # the board's own directions (encoder_signs all 1)
     ros_probe.wait_for(lambda: board.control('state')['mode'] == 'speed'
