@@ -412,7 +412,7 @@ def test_driver_node_drives_the_simulated_firmware(sim_build: Path, tmp_path: Pa
                 last = joints[-1]
             on_target = on_target + 1 if np.allclose(last.velocity, target, atol=0.3) else 0
         assert on_target >= 10, f'joint_states velocities {list(last.velocity)} never settled at {target}'
-        # no more commands: the driver sends zeros after cmd_timeout, the wheels stop
+        # no more commands: after cmd_timeout the driver's stop ramps the set points to zero
         ros_probe.wait_for(lambda: np.allclose(joints[-1].velocity, 0.0, atol=0.1), timeout=60.0,
                            what='standstill after the commands stop')
         # Standing still, the reported positions are the physical wheel angles. (Compared while the
