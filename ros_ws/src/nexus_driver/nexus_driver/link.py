@@ -154,6 +154,7 @@ class Link:
         self._command_kind: CommandKind = 'speed'  # 'duty': sent as SET_PWM (open loop)
         self._command_stamp = -math.inf
         self._stop: WheelStop | None = None  # the stop in progress, None while following commands
+        self._stop_signs: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)  # its wheels <-> board's, both ways
         self._sent: tuple[CommandKind, tuple[float, ...]] = ('speed', (0.0, 0.0, 0.0, 0.0))  # last sent
         self._last_command_frame: float | None = None
         self.closing = False  # shutting down: the stop plays out, no command is followed
@@ -289,20 +290,22 @@ class Link:
         return self._stop.profile.duration_bound(self.config.stop.limits, self.config.command_period)
 
     def _begin_stop(self) -> None:
-        """Stop from the wheel speeds of now (a stop in progress goes on): the set points last sent,
-        or after a duty the measured speeds. The command is zero from here on."""
+        """Stop from the board's wheel speeds of now (a stop in progress goes on): the set points
+        last sent, or after a duty the measured speeds (the board's speed loop closes on its own
+        counts, so these are set points in its terms). The profile judges them as the vehicle's
+        wheels (the signs); the command is zero from here on."""
         self._command, self._command_kind = (0.0, 0.0, 0.0, 0.0), 'speed'
         if self._stop is not None:
             return
         stop = self.config.stop
-        kind, sent = self._sent
-        if kind == 'speed':
-            wheels = [v * s for v, s in zip(sent, stop.wheel_signs, strict=True)]
-        elif self.last_feedback is not None:  # open loop: where the wheels are
-            wheels = [v * s for v, s in zip(self.last_feedback.speeds, stop.encoder_signs, strict=True)]
-        else:
-            wheels = [0.0, 0.0, 0.0, 0.0]
-        self._stop = WheelStop(stop.geometry, wheels)
+        kind, board = self._sent
+        signs = stop.wheel_signs
+        if kind == 'duty':  # open loop: from where the wheels are (zero when nothing was measured)
+            feedback = self.last_feedback
+            board = feedback.speeds if feedback is not None else (0.0, 0.0, 0.0, 0.0)
+            signs = stop.encoder_signs
+        self._stop = WheelStop(stop.geometry, [v * s for v, s in zip(board, signs, strict=True)])
+        self._stop_signs = signs
         self.counters.stops += 1
 
     # ---------------------------------------------------------------- periodic work
@@ -364,9 +367,8 @@ class Link:
             self._stop = None  # (its command is zero already)
             self._force_zero = False
         elif self._stop is not None:
-            signs = self.config.stop.wheel_signs
             wheels = self._stop.advance(dt, self.config.stop.limits)
-            speeds, kind = tuple(w * s for w, s in zip(wheels, signs, strict=True)), 'speed'
+            speeds, kind = tuple(w * s for w, s in zip(wheels, self._stop_signs, strict=True)), 'speed'
             self.counters.stop_commands_sent += 1
             if self._stop.done:
                 self._stop = None
