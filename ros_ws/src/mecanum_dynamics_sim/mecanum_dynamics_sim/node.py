@@ -487,7 +487,8 @@ class SimNode(IntAsFloatNode):
         rejected = c.rejected_wheel_commands + c.rejected_wheel_efforts + c.rejected_wheel_duty
         self.diagnostics.publish(
             WARN if rejected else OK,
-            'timed out, wheels stopped' if self._timed_out else f'{self.drive.mode} mode', {
+            'stopping along the stop profile' if self._stop is not None
+            else 'timed out, wheels stopped' if self._timed_out else f'{self.drive.mode} mode', {
                 'wheel_commands': c.wheel_commands, 'rejected_wheel_commands': c.rejected_wheel_commands,
                 'wheel_efforts': c.wheel_efforts, 'rejected_wheel_efforts': c.rejected_wheel_efforts,
                 'wheel_duty': c.wheel_duty, 'rejected_wheel_duty': c.rejected_wheel_duty,
