@@ -96,10 +96,15 @@ class SpeedPID:
             self.integral *= self._gains.ki / gains.ki
         self._gains = gains
 
-    def reset(self, measured: ArrayLike | None = None) -> None:
-        """Clear the integral and the output; the next derivative starts from ``measured``."""
+    def reset(self, measured: ArrayLike | None = None, output: ArrayLike | None = None) -> None:
+        """Clear the integral and the output; the next derivative starts from ``measured``. With
+        ``output`` (the duty in force, taking over from open loop) the integral term starts at it,
+        so the loop takes over without a jump (without ki it cannot: it starts from zero)."""
         self.integral[:] = 0.0
         self.output[:] = 0.0
+        if output is not None and self._gains.ki != 0.0:
+            self.output[:] = np.clip(np.asarray(output, dtype=float), -self.output_limit, self.output_limit)
+            self.integral[:] = self.output / self._gains.ki
         self._direction[:] = 0.0
         self._last_measured = None if measured is None else np.array(measured, dtype=float)
 

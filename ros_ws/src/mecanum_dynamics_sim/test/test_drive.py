@@ -56,6 +56,20 @@ def test_open_loop_duty_runs_the_wheels_at_duty_times_no_load_speed():
     assert state.vx == pytest.approx(0.0, abs=1e-9) and state.wz > 0.0
 
 
+@pytest.mark.parametrize('duty', [0.2, 0.5, -0.8, 1.0])
+def test_speed_targets_at_the_measured_speeds_take_over_from_duty_without_a_jump(duty):
+    """From open loop to the speed loop (a drive's stop after wheel_duty starts at the measured
+    speeds): the loop starts from the duty in force, so the wheels neither brake nor lurch (the
+    integral starting at zero gave zero duty: the motors' back-EMF braked at full strength)."""
+    drive = DrivenVehicle()
+    drive.set_duty(np.full(4, duty))
+    before = drive.advance(2.0).wheel_speeds.copy()
+    drive.set_speed_targets(before)
+    after = drive.advance(0.2).wheel_speeds
+    np.testing.assert_allclose(after, before, rtol=0.02)
+    np.testing.assert_allclose(drive.duty, np.clip(duty, -1.0, 1.0), atol=0.02)
+
+
 def test_torque_mode_is_the_bare_simulator():
     drive = DrivenVehicle()
     bare = VehicleSimulator(VehicleParams())

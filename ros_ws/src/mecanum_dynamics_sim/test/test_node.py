@@ -115,14 +115,15 @@ def test_bad_commands_do_nothing_and_are_counted(processes, ros_probe):
 STOP_SPEED = 0.5  # m/s: driven straight ahead at this, then stopped
 
 
-def drive_then(ros_probe, pub, truth, stop) -> int:
-    """Drive straight ahead at STOP_SPEED (commands kept fresh) until ground_truth has shown it
-    steadily, then ``stop()``; returns the index of the ground truth from which the stop is judged."""
-    command = wheel_msg(GEOMETRY.inverse(STOP_SPEED, 0.0, 0.0))
-    steady = lambda: len(truth) > 10 and all(abs(t.twist.twist.linear.x - STOP_SPEED) < 0.01  # noqa: E731
-                                             for t in truth[-10:])
+def drive_then(ros_probe, pub, truth, stop, command=None) -> int:
+    """Drive straight ahead with ``command`` (kept fresh; STOP_SPEED by default) until ground_truth
+    has shown a steady speed, then ``stop()``; returns the index of the ground truth from which the
+    stop is judged."""
+    command = command or wheel_msg(GEOMETRY.inverse(STOP_SPEED, 0.0, 0.0))
+    steady = lambda: len(truth) > 10 and truth[-1].twist.twist.linear.x > 0.2 and all(  # noqa: E731
+        abs(t.twist.twist.linear.x - truth[-1].twist.twist.linear.x) < 0.005 for t in truth[-10:])
     with ros_probe.repeating(pub, command, period=0.02):
-        ros_probe.wait_for(steady, timeout=30, what=f'driving at {STOP_SPEED} m/s')
+        ros_probe.wait_for(steady, timeout=30, what='driving steadily')
         with ros_probe.lock:
             start = len(truth) - 1
     stop()
@@ -146,7 +147,7 @@ def judge_stop(ros_probe, truth, start: int, decel_limit: float) -> None:
     dt = np.diff(t)
     decel = -np.diff(vx)[dt > 0] / dt[dt > 0]
     assert np.max(decel) <= 1.1 * decel_limit, f'peak deceleration {np.max(decel):.2f} m/s^2'
-    braking = t[vx < 0.9 * STOP_SPEED]
+    braking = t[vx < 0.9 * vx[0]]
     assert t[np.argmax(np.abs(vx) < 1e-3)] - braking[0] > 0.3
 
 
@@ -174,6 +175,18 @@ def test_a_rejected_command_mid_drive_stops_along_the_profile_too(processes, ros
     assert counter(diagnostics, 'reject', 'timeouts') == 0
     with ros_probe.repeating(pub, wheel_msg([4.0] * 4)):
         ros_probe.wait_for(lambda: truth[-1].twist.twist.linear.x > 0.15, timeout=30, what='driving again')
+
+
+def test_a_timeout_after_open_loop_duty_brakes_along_the_profile_from_the_measured_speeds(
+        processes, ros_probe):
+    """Zero duty would let the vehicle coast, zero speed targets would lurch: speed targets from
+    the wheel speeds the duty reached, down the profile."""
+    truth, _, _, diagnostics, _ = start_sim(processes, ros_probe, 'coast', '-p', 'cmd_timeout:=0.3')
+    pub = ros_probe.node.create_publisher(JointState, '/coast/wheel_duty', 10)
+    ros_probe.wait_for_subscribers(pub)
+    start = drive_then(ros_probe, pub, truth, lambda: None, wheel_msg([0.5] * 4, field='effort'))
+    judge_stop(ros_probe, truth, start, 1.0)
+    assert counter(diagnostics, 'coast', 'timeouts') == 1
 
 
 def test_ctrl_c_mid_drive_plays_the_stop_out_before_the_node_exits(processes, ros_probe):
