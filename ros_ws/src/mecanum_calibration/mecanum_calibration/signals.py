@@ -7,9 +7,14 @@ differentiated by central differences. The same low-pass goes over the input (du
 the nonlinear regressor columns ("parallel filtering"), so both sides of the model equation see the
 same filter and its attenuation cancels instead of biasing the fit.
 
-The cut-off is chosen from the excitation band: 1.5 times the frequency below which 99 % of the
-input's (mean-free) power lies, so everything the input excites passes and the quantisation noise
-above it does not.
+The cut-off is chosen from the excitation band: 4 times the frequency below which 99 % of the
+input's (mean-free) power lies. The input itself would pass a lower one, but the regressor's Coriolis
+columns are products of two speeds, whose spectrum reaches twice the band; they are formed from the
+filtered speeds, so the filter must pass twice the band unattenuated (at half the cut-off the
+zero-phase filter keeps 99.6 %) or the products of filtered speeds and the filtered input disagree.
+At 1.5 times the band (measured on a sim_node run, band 0.03-0.6 Hz) this bias put the yaw inertia
+5 % high and the centre of mass 2-3 mm off. Much higher cut-offs let the quantisation noise into the
+acceleration columns, which biases the inertias low.
 """
 
 from __future__ import annotations
@@ -22,7 +27,7 @@ from scipy.signal import butter, filtfilt
 
 FILTER_ORDER = 4
 POWER_FRACTION = 0.99
-CUTOFF_OVER_BAND = 1.5
+CUTOFF_OVER_BAND = 4.0  # twice the band (the speed products) at half the cut-off
 
 
 def lowpass(values: NDArray[np.float64], cutoff: float, rate: float) -> NDArray[np.float64]:

@@ -30,8 +30,10 @@ def other_run():
 
 @pytest.fixture(scope='session')
 def forward_run():
-    """30 s of the same duty on all four wheels: straight forward and back, no yaw, no strafing."""
-    one = multisine(0.28, (0.03, 0.6), 30.0, RATE, channels=1, seed=5)
+    """15 s of the same duty on all four wheels: straight forward and back, no yaw commanded. Short:
+    the rider's offset alone yaws the vehicle a little (5 mrad/s rms), and over 30 s that is just
+    enough to determine the yaw inertia to 2 %."""
+    one = multisine(0.28, (0.03, 0.6), 15.0, RATE, channels=1, seed=5)
     return record_run(np.repeat(one, 4, axis=1), seed=3)
 
 

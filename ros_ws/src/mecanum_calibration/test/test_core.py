@@ -64,8 +64,8 @@ def test_the_filter_recovers_speed_and_acceleration_from_quantised_counts():
 def test_cutoff_follows_the_excitation_band():
     slow = multisine(0.2, (0.05, 0.6), 60.0, 100.0)
     fast = multisine(0.2, (0.05, 3.0), 60.0, 100.0)
-    assert 0.6 <= excitation_cutoff(slow, 100.0) <= 1.0
-    assert 3.0 <= excitation_cutoff(fast, 100.0) <= 5.0
+    assert 2.2 <= excitation_cutoff(slow, 100.0) <= 2.6  # 4 times the band: its speed products pass
+    assert 11.0 <= excitation_cutoff(fast, 100.0) <= 13.0
 
 
 def test_held_commands_are_averaged_over_each_sample():
