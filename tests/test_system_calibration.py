@@ -10,12 +10,15 @@ Stated tolerances: yaw inertia within 5 %, the centre of mass within 1 cm, the m
 calibrated model tracks a second, different run (other seed and band) at least 3 times better than
 the uncalibrated one (mecanum_identify's own validation on that bag).
 
-Not met yet (xfail, not strict): on a sim_node bag (50 Hz joint_states) the identification leaves
-most values "not determined" (relative standard errors above 10 %) and biased: last runs gave
-com (0.052, -0.029) m for (0.047, -0.032), G_u 2.22 N m for 2.93, 1.5-1.6 times better tracking.
-The input timing is exact (sim_node applies each duty at its stamp; the recorded duty equals the
-one the motors saw to 6e-4 rms); what is left is on the identification side (at 100 Hz its reader
-kept 1 sample of 5990: to be looked at with mecanum_identify's owner).
+Every parameter must come out determined at mecanum_identify's own standard-error rule (exit 0, no
+--tolerance-factor). History: this test was an xfail while the identification was biased on
+sim_node bags (com (0.052, -0.029) m for (0.047, -0.032), G_u 2.22 N m for 2.93, tracking 1.5 times
+better). Two causes, both in the identification: the bag reader dropped every sample after a zero
+stamp (sim_node's clock starts at 0), and the differentiating filter's cut-off sat at 1.5 times the
+excitation band (0.9 Hz here) and cut the Coriolis columns, products of two speeds reaching twice
+the band, on one side of the equation only (yaw inertia 5 % high, the centre of mass 2-3 mm off).
+At 4 times the band (2.4 Hz) a run measured: every value within 0.1 %, 0.3 mm and 2 %
+(dry friction), 38 times better tracking.
 """
 
 from __future__ import annotations
@@ -56,8 +59,6 @@ def excite(processes, namespace, bag, seed, band, duration):
     assert run.wait(timeout=duration * 4 + 120) == 0, processes.logs()[-3000:]
 
 
-@pytest.mark.xfail(reason='identification from sim_node bags not within the stated tolerances yet '
-                          '(see the module docstring)', strict=False)
 def test_identification_from_an_excitation_run_recovers_the_hidden_vehicle(processes, tmp_path):
     processes.start('sim_node', *hidden_vehicle('hidden'))
     fit_bag, other_bag = tmp_path / 'fit', tmp_path / 'other'
@@ -65,10 +66,11 @@ def test_identification_from_an_excitation_run_recovers_the_hidden_vehicle(proce
     excite(processes, 'hidden', other_bag, seed=11, band=(0.05, 0.8), duration=30)
     output = tmp_path / 'calibrated.yaml'
     identify = processes.start('mecanum_identify', str(fit_bag), '-o', str(output), '--mass', f'{TRUE.mass}',
-                               '--validate', str(other_bag), '--tolerance-factor', '25')
-    assert identify.wait(timeout=600) in (0, 3)
+                               '--validate', str(other_bag))
+    code = identify.wait(timeout=600)
     report = processes.started[-1][1].read_text()
-    found = yaml.safe_load(output.read_text())['sim_node']['ros__parameters']
+    assert code == 0, report  # every parameter determined
+    found = yaml.safe_load(output.read_text())['/**']['ros__parameters']
     assert found['com_x'] == pytest.approx(TRUE.com_x, abs=0.01), report
     assert found['com_y'] == pytest.approx(TRUE.com_y, abs=0.01), report
     assert found['yaw_inertia'] == pytest.approx(TRUE.yaw_inertia, rel=0.05), report

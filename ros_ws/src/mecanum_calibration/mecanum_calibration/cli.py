@@ -38,6 +38,7 @@ EXIT_OK, EXIT_BAD_INPUT, EXIT_PARTIAL = 0, 2, 3
 UNITS = {'mass': 'kg', 'com_x': 'm', 'com_y': 'm', 'yaw_inertia': 'kg m^2', 'wheel_inertia': 'kg m^2',
          'viscous_friction': 'N m s/rad', 'dry_friction': 'N m', 'motor_stall_torque': 'N m',
          'motor_damping': 'N m s/rad'}
+NODE_KEY = '/**'  # rcl's wildcard: the file applies to sim_node under any name and namespace
 KNOWN_AS = {'mass': 'mass', 'wheel_inertia': 'wheel_inertia', 'motor_stall_torque': 'motor_gain'}
 
 
@@ -127,8 +128,8 @@ def _report(fit: Fit, found: list[Estimate], prepared: Prepared) -> list[str]:
     return lines
 
 
-def _params_file(params: dict, header: list[str]) -> str:
-    body = yaml.safe_dump({'sim_node': {'ros__parameters': params}}, sort_keys=False)
+def params_file(params: dict, header: list[str]) -> str:
+    body = yaml.safe_dump({NODE_KEY: {'ros__parameters': params}}, sort_keys=False)
     return ''.join(f'# {line}\n' for line in header) + body
 
 
@@ -174,8 +175,8 @@ def run(args: argparse.Namespace) -> int:
     plot_path = Path(args.plot) if args.plot else output.with_suffix('.png')
     lines += _validate(runs, params, geometry, args.max_torque, plot_path)
     header = [f'sim_node parameters identified by mecanum_identify from {args.bag}',
-              'load with: sim_node --ros-args --params-file THIS_FILE '
-              '(or put them under /** instead of sim_node)',
+              'load with: sim_node --ros-args --params-file THIS_FILE (the key /** matches any node '
+              'name and namespace, e.g. -r __ns:=/vehicle)',
               *lines]
     if missing:
         header.append('not determined (omitted, sim_node keeps its defaults): '
@@ -183,7 +184,7 @@ def run(args: argparse.Namespace) -> int:
     if recording.kind == 'duty' and args.motor_damping is None:
         header.append('motor_damping and viscous_friction: a duty run determines only their sum per wheel; '
                       'give --motor-damping or record a moment-mode run (wheel_efforts) to separate them')
-    output.write_text(_params_file(params, header))
+    output.write_text(params_file(params, header))
     for line in header[2:]:
         print(line)
     print(f'wrote {output}')

@@ -41,8 +41,8 @@ def test_the_hidden_parameters_are_recovered_within_the_stated_tolerances(identi
     code, out = identified
     assert code == EXIT_OK
     document = yaml.safe_load(out.read_text())
-    assert list(document) == ['sim_node'] and list(document['sim_node']) == ['ros__parameters']
-    p = document['sim_node']['ros__parameters']
+    assert list(document) == ['/**'] and list(document['/**']) == ['ros__parameters']  # any node name
+    p = document['/**']['ros__parameters']
     assert p['mass'] == pytest.approx(HIDDEN_VEHICLE.mass)
     assert abs(p['com_x'] - TRUTH.com_x) < 0.01          # within a centimetre
     assert abs(p['com_y'] - TRUTH.com_y) < 0.01
@@ -54,14 +54,14 @@ def test_the_hidden_parameters_are_recovered_within_the_stated_tolerances(identi
     np.testing.assert_allclose(total, wanted, rtol=0.05)
     np.testing.assert_allclose(p['dry_friction'], HIDDEN_VEHICLE.dry_friction, rtol=0.15)
     assert len(p['viscous_friction']) == len(p['dry_friction']) == 4
-    header = out.read_text().split('sim_node:')[0]
+    header = out.read_text().split('/**:')[0]
     assert '+-' in header and 'only their sum per wheel' in header  # standard errors, the split
     assert out.with_suffix('.png').stat().st_size > 10_000
 
 
 def test_the_calibrated_simulator_tracks_a_different_run_several_times_better(identified, bags):
     _, out = identified
-    params = yaml.safe_load(out.read_text())['sim_node']['ros__parameters']
+    params = yaml.safe_load(out.read_text())['/**']['ros__parameters']
     geometry = MecanumGeometry()
     prepared = prepare(read_recording(bags['other']))
     segment = prepared.segment(0, len(prepared.t))
@@ -76,7 +76,7 @@ def test_a_run_exciting_only_forward_motion_says_what_it_cannot_determine(forwar
     out = tmp_path / 'forward.yaml'
     assert main([str(bag), '-o', str(out), '--mass', MASS]) == EXIT_PARTIAL
     printed = capsys.readouterr().out
-    params = yaml.safe_load(out.read_text())['sim_node']['ros__parameters']
+    params = yaml.safe_load(out.read_text())['/**']['ros__parameters']
     # No yaw is commanded, so the yaw inertia and the CoM's x (its lever on the yaw rate) are not
     # determined. The CoM's y is: a forward push on an off-centre mass needs a yaw moment, which
     # the kinematically coupled wheels must supply, and the yaw row sees it.
@@ -97,7 +97,7 @@ def test_a_duty_run_without_a_known_quantity_is_refused_and_the_mass_sets_the_sc
     assert not out.exists()
     # ten percent more mass: the gains and inertias follow (up to the fixed wheel inertia), the CoM not
     main([str(bags['fit']), '-o', str(out), '--mass', f'{1.1 * HIDDEN_VEHICLE.mass:.2f}'])
-    heavier = yaml.safe_load(out.read_text())['sim_node']['ros__parameters']
+    heavier = yaml.safe_load(out.read_text())['/**']['ros__parameters']
     assert heavier['motor_stall_torque'] == pytest.approx(1.1 * HIDDEN_MOTOR.stall_torque, rel=0.06)
     assert abs(heavier['com_x'] - TRUTH.com_x) < 0.01
 
@@ -109,7 +109,7 @@ def test_a_moment_run_needs_no_known_mass_and_separates_viscous_friction(tmp_pat
                         input_topic='wheel_efforts')
     out = tmp_path / 'moments.yaml'
     assert main([str(bag), '-o', str(out)]) in (EXIT_OK, EXIT_PARTIAL)
-    params = yaml.safe_load(out.read_text())['sim_node']['ros__parameters']
+    params = yaml.safe_load(out.read_text())['/**']['ros__parameters']
     assert params['mass'] == pytest.approx(HIDDEN_VEHICLE.mass, rel=0.03)
     assert abs(params['com_x'] - TRUTH.com_x) < 0.01 and abs(params['com_y'] - TRUTH.com_y) < 0.01
     np.testing.assert_allclose(params['viscous_friction'], HIDDEN_VEHICLE.viscous_friction, atol=0.006)
@@ -119,7 +119,7 @@ def test_a_moment_run_needs_no_known_mass_and_separates_viscous_friction(tmp_pat
 def test_a_known_motor_damping_separates_it_from_the_viscous_friction(bags, tmp_path):
     out = tmp_path / 'split.yaml'
     main([str(bags['fit']), '-o', str(out), '--mass', MASS, '--motor-damping', f'{HIDDEN_MOTOR.damping:.4f}'])
-    params = yaml.safe_load(out.read_text())['sim_node']['ros__parameters']
+    params = yaml.safe_load(out.read_text())['/**']['ros__parameters']
     np.testing.assert_allclose(params['viscous_friction'], HIDDEN_VEHICLE.viscous_friction, atol=0.006)
     assert 'only their sum' not in out.read_text()
 
