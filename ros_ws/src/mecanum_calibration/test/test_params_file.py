@@ -24,7 +24,10 @@ def _read_back(ros_probe, node: str, names: list[str]) -> list:
     return [parameter_value_to_python(v) for v in future.result().values]
 
 
-@pytest.mark.parametrize('remap', [['-r', '__ns:=/x'], ['-r', '__ns:=/fleet/a', '-r', '__node:=calibrated_sim']])
+RENAMED = ['-r', '__ns:=/fleet/a', '-r', '__node:=calibrated_sim']
+
+
+@pytest.mark.parametrize('remap', [['-r', '__ns:=/x'], RENAMED])
 def test_the_calibrated_file_applies_to_sim_node_under_any_namespace_and_name(remap, processes, ros_probe,
                                                                               tmp_path):
     path = tmp_path / 'calibrated.yaml'
