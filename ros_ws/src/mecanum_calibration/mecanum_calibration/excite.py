@@ -159,7 +159,8 @@ class Run:
         self.node, self.args, self.plan = node, args, plan
         self.joint_names = list(JOINT_NAMES)
         self.field = INPUT_FIELDS[args.mode]
-        self.input = node.create_publisher(JointState, INPUT_TOPICS[args.mode], 10)
+        # depth: after a stall the answers to the joint_states held meanwhile leave in one burst
+        self.input = node.create_publisher(JointState, INPUT_TOPICS[args.mode], 100)
         self.brake = (self.input if args.mode == 'speed'
                       else node.create_publisher(JointState, 'wheel_commands', 10))
         self._message, self._time = JointState, Time

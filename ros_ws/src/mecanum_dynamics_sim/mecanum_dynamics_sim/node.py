@@ -6,7 +6,8 @@ Thin glue around ``drive.DrivenVehicle``: parameters and messages only.
     wheel_efforts  (JointState effort, N m)     -> dynamics (moment mode, motors bypassed)
     wheel_duty     (JointState effort, duty)    -> motors -> dynamics (open-loop PWM, as SET_PWM)
     (wheel_duty stamped ahead in simulated time takes effect at that time: excitation runs whose
-    record must say when each duty acted, whatever the pacing; see ``_timed``)
+    record must say when each duty acted, whatever the pacing; see ``_timed``. While such a stream
+    runs, the simulation waits for it: see ``_duty_stream_allows``)
     -> odom (simulated encoders + WheelOdometry), ground_truth, joint_states, /clock, /tf,
        path (nav_msgs/Path of C), vehicle_marker (visualization_msgs/Marker), /diagnostics
 """
@@ -229,6 +230,7 @@ class SimNode(IntAsFloatNode):
         self._publishes = 0
         self._path = Path()
         self._timed: deque[tuple[float, np.ndarray]] = deque()  # (sim time, duty) still to apply
+        self._newest_timed: float | None = None  # stamp of the last duty taken ahead (a stream runs)
 
         self.odom = OdometryPublisher(self)
         self.truth_pub = self.create_publisher(Odometry, 'ground_truth', 10)
@@ -241,7 +243,8 @@ class SimNode(IntAsFloatNode):
         self.diagnostics = DiagnosticsPublisher(self, 'simulated vehicle', 'mecanum_dynamics_sim')
         self.create_subscription(JointState, 'wheel_commands', self._on_wheel_commands, 10)
         self.create_subscription(JointState, 'wheel_efforts', self._on_wheel_efforts, 10)
-        self.create_subscription(JointState, 'wheel_duty', self._on_wheel_duty, 10)
+        # a stream stamped ahead arrives in bursts after a stall of its commander: keep a second's worth
+        self.create_subscription(JointState, 'wheel_duty', self._on_wheel_duty, 100)
         self._timer = self.create_timer(self.pacer.timer_period, self._on_tick)
         self.create_timer(1.0, self._publish_diagnostics)
         self._publish_outputs()
@@ -306,17 +309,24 @@ class SimNode(IntAsFloatNode):
             self._reject('wheel_duty', f'stamp {at:.3f} s: more than {MAX_LEAD_S:g} s ahead of the '
                                        f'simulated {now:.3f} s, or before a duty already queued')
             return
-        if at <= now:
+        if at == 0.0:  # unstamped: now
             apply = self._now_only(self.drive.set_duty)
-        else:
+        else:  # stamped: a stream, which holds the simulation from now on (``_duty_stream_allows``)
+            act_now = self._now_only(self.drive.set_duty)
+
             def apply(values: np.ndarray) -> None:
-                self._timed.append((at, values))
+                if at < now - 1e-9:
+                    act_now(values)  # late: only before the stream held the simulation
+                else:
+                    self._timed.append((at, values))  # ahead or due now: from its physics step
+                self._newest_timed = at
         self._take(msg, 'wheel_duty', 'effort', 'max_command_duty', apply)
 
     def _now_only(self, apply: Callable[[np.ndarray], None]) -> Callable[[np.ndarray], None]:
         """``apply`` after dropping the duties queued for later: the newest command rules."""
         def now(values: np.ndarray) -> None:
             self._timed.clear()
+            self._newest_timed = None
             apply(values)
         return now
 
@@ -358,8 +368,22 @@ class SimNode(IntAsFloatNode):
         if self.pacer.start_tick(now):
             self._check_timeout(now)
         while self.pacer.chunk_due(time.monotonic()):
+            if not self._duty_stream_allows():
+                break  # that period is dropped: the simulation runs slower, waiting for the stream
             self._advance(self.pacer.period)
             self._publish_outputs()
+
+    def _duty_stream_allows(self) -> bool:
+        """False while a stream of duties stamped ahead runs and the simulation has passed its newest
+        stamp (it may run one period past it: the next sample is stamped a period later). The
+        commander sends each sample for a joint_states time plus its lead; a burst after a stall of
+        this process (up to ``MAX_CHUNKS_PER_TICK`` periods) would otherwise outrun the lead, and the
+        duties still in flight would act late while their stamps, which the recording keeps, say
+        otherwise. A stream that stops releases the
+        simulation after ``cmd_timeout`` (the timeout brakes the wheels)."""
+        if self._newest_timed is None or self._timed_out:
+            return True
+        return self.drive.state.t <= self._newest_timed + 1e-9
 
     def _advance(self, period: float) -> None:
         """One publish period; timed duties take effect on their physics step."""

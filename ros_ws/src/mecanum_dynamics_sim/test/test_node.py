@@ -267,6 +267,51 @@ def test_a_duty_stamped_ahead_acts_at_its_stamp_and_one_too_far_ahead_is_refused
     assert at <= stamp(first) <= at + 0.02 + 1e-6  # the first sample published after that step
 
 
+def test_a_stamped_duty_stream_that_falls_behind_holds_the_simulation_and_never_acts_late(processes,
+                                                                                          ros_probe):
+    """An excitation commander answers each joint_states sample with the duty for its time plus a
+    0.2 s lead, then stalls for 0.8 s (as mecanum_excite under load) and answers the samples held
+    meanwhile in one burst. The simulation must wait for it: every duty acts over exactly the period
+    after its stamp (the torque's sign in joint_states follows the stamped duty, which alternates
+    each sample), before, across and after the stall."""
+    import time
+
+    _, _, joints, _, _ = start_sim(processes, ros_probe, 'stream', '-p', 'cmd_timeout:=5.0')
+    pub = ros_probe.node.create_publisher(JointState, '/stream/wheel_duty', 100)
+    ros_probe.wait_for_subscribers(pub)
+    ros_probe.wait_for(lambda: len(joints) > 0, what='joint_states')
+    period, lead = 0.02, 0.2
+
+    def duty(k: int) -> float:
+        return 0.3 if k % 2 == 0 else -0.3
+
+    sent: dict[int, float] = {}
+    answered, stall_at = len(joints), None
+    while len(sent) < 200:
+        if len(sent) >= 60 and stall_at is None:
+            stall_at = max(sent)
+            time.sleep(0.8)  # the commander stalls; the simulation must not run past its stream
+        fresh = list(joints)[answered:]
+        answered += len(fresh)
+        for j in fresh:
+            k = round((stamp(j) + lead) / period)
+            msg = wheel_msg([duty(k)] * 4, field='effort')
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * 20_000_000, 10**9)
+            pub.publish(msg)
+            sent[k] = duty(k)
+        time.sleep(0.002)
+    # judged once the stream flows: its first samples may go out before discovery completes, or
+    # late (the simulation runs free until a stamped duty arrives)
+    first = min(round(stamp(j) / period) for j in list(joints) if j.effort[0] != 0.0) + 10
+    last = max(sent)
+    judged = [(round(stamp(j) / period), j.effort[0]) for j in list(joints)
+              if first < round(stamp(j) / period) <= last]
+    # the torque over the period ending at sample k is the duty stamped k - 1
+    wrong = [(k, effort) for k, effort in judged if np.sign(effort) != np.sign(sent.get(k - 1, 0.0))]
+    assert stall_at is not None and any(k > stall_at + 20 for k, _ in judged)
+    assert len(judged) > 100 and not wrong, wrong[:10]
+
+
 def test_a_params_file_with_the_calibration_names_loads(processes, ros_probe, tmp_path):
     """What mecanum_identify writes: the whole mass properties, per-wheel losses, motor constants."""
     params = {'mass': 101.2, 'com_x': 0.05, 'com_y': -0.03, 'yaw_inertia': 6.0, 'wheel_inertia': 4e-4,
