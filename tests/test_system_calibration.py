@@ -13,10 +13,13 @@ the uncalibrated one (mecanum_identify's own validation on that bag).
 Every parameter must come out determined at mecanum_identify's own standard-error rule (exit 0, no
 --tolerance-factor). History: this test was an xfail while the identification was biased on
 sim_node bags (com (0.052, -0.029) m for (0.047, -0.032), G_u 2.22 N m for 2.93, tracking 1.5 times
-better). Two causes, both in the identification: the bag reader dropped every sample after a zero
-stamp (sim_node's clock starts at 0), and the differentiating filter's cut-off sat at 1.5 times the
-excitation band (0.9 Hz here) and cut the Coriolis columns, products of two speeds reaching twice
-the band, on one side of the equation only (yaw inertia 5 % high, the centre of mass 2-3 mm off).
+better). Three causes: the bag reader dropped every sample after a zero stamp (sim_node's clock
+starts at 0); the differentiating filter's cut-off sat at 1.5 times the excitation band (0.9 Hz
+here) and cut the Coriolis columns, products of two speeds reaching twice the band, on one side of
+the equation only (yaw inertia 5 % high, the centre of mass 2-3 mm off); and under load sim_node
+simulated a burst of periods past the duties still in flight (mecanum_excite's lead is 0.2 s), so
+those acted late while the bag said at their stamps (one such run: G_u 30 % low, nothing
+determined); a stamped duty stream now holds the simulation.
 At 4 times the band (2.4 Hz) a run measured: every value within 0.1 %, 0.3 mm and 2 %
 (dry friction), 38 times better tracking.
 """
