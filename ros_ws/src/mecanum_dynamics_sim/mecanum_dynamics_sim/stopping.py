@@ -1,9 +1,11 @@
 """Stopping distance, reverse travel and peak deceleration of the simulated vehicle.
 
 kinematics_node's own command core (``mecanum_kinematics.command``) makes the wheel commands at its
-50 Hz, as on the stacks: driven straight ahead at ``speed``, then stopped, by its stop profile or by
-an e-stop, or by wheel targets stepped to zero (what a node without the profile, or sim_node's own
-cmd_timeout, does). ``DrivenVehicle`` (speed PIDs, motors, dynamics at 1 ms) follows them.
+50 Hz, as on the stacks: driven straight ahead at ``speed``, then stopped, by its stop profile (a
+zero command, or no command for cmd_timeout) or by an e-stop, or by wheel targets stepped to zero
+(what a node without the profile, or sim_node's own cmd_timeout, does). ``DrivenVehicle`` (speed
+PIDs, motors, dynamics at 1 ms) follows them. ``stop_figures`` turns samples of any spacing (the
+board emulator's ground truth, polled over its control socket, too) into the same figures.
 
 Run ``python -m mecanum_dynamics_sim.stopping`` for the table in the README.
 """
@@ -21,9 +23,10 @@ from mecanum_kinematics.geometry import MecanumGeometry
 from .drive import DrivenVehicle
 from .params import Body, VehicleParams
 
-StopKind = Literal['profile', 'e_stop', 'step']
+StopKind = Literal['profile', 'cmd_timeout', 'e_stop', 'step']
 COMMAND_PERIOD = 0.02  # s: kinematics_node's publish_rate 50 Hz
 DECEL_WINDOW = 0.02    # s: the deceleration is the mean over this (one command period)
+STILL = 1e-3           # m/s: slower is standstill
 
 
 @dataclass(frozen=True)
@@ -32,7 +35,8 @@ class StopResult:
     distance: float         # m travelled forwards from then on
     reverse_travel: float   # m travelled backwards (the rule: none)
     peak_decel: float       # m/s^2, the largest mean over DECEL_WINDOW
-    duration: float         # s until the speed stays below 1 mm/s
+    duration: float         # s until the speed stays below STILL
+    peak_jerk: float = 0.0  # m/s^3, the largest change of that mean deceleration over DECEL_WINDOW
 
 
 def rider(mass: float = 100.0) -> Body:
@@ -47,11 +51,13 @@ def measure_stop(speed: float, kind: StopKind = 'profile', payload: Body | None 
     car = DrivenVehicle(vehicle)
     core = CommandCore(MecanumGeometry())
     steps = round(COMMAND_PERIOD / car.physics_dt)
-    t, speeds = 0.0, []
+    t, samples = 0.0, []  # (x, vx) from the stop's start on, every physics step
     for _ in range(round((settle + after) / COMMAND_PERIOD)):
-        stopping = t >= settle
+        stopping = t >= settle - 1e-9
         if not stopping:
             core.command((speed, 0.0, 0.0, 0.0, 0.0, 0.0), t)
+        elif kind == 'cmd_timeout':
+            core.judge_timeout(t)  # (the commands ended at the stop's start)
         elif kind == 'e_stop':
             core.e_stop()
         elif kind == 'step':
@@ -60,20 +66,39 @@ def measure_stop(speed: float, kind: StopKind = 'profile', payload: Body | None 
             core.command((0.0,) * 6, t)
         car.set_speed_targets(core.step(t, COMMAND_PERIOD))
         for _ in range(steps):
-            car.step()
             if stopping:
-                speeds.append(car.state.vx)
+                samples.append((car.state.x, car.state.vx))
+            car.step()
         t += COMMAND_PERIOD
-    v = np.array(speeds)
-    dt = car.physics_dt
-    window = round(DECEL_WINDOW / dt)
-    decel = -(v[window:] - v[:-window]) / DECEL_WINDOW
-    moving = np.nonzero(np.abs(v) >= 1e-3)[0]
-    return StopResult(speed=float(v[0]), distance=float(np.sum(np.maximum(v, 0.0)) * dt),
-                      reverse_travel=float(-np.sum(np.minimum(v, 0.0)) * dt),
-                      peak_decel=float(np.max(decel)),
-                      duration=float((moving[-1] + 1) * dt if moving.size else 0.0))
+    x, v = np.array(samples).T
+    return stop_figures(np.arange(v.size) * car.physics_dt, x, v)
 
+
+def windowed_rate(t: np.ndarray, y: np.ndarray, window: float) -> tuple[np.ndarray, np.ndarray]:
+    """The mean rate of change of ``y`` over every span of at least ``window`` s that starts at a
+    sample (to the first sample that far on), at the span's middle; samples of any spacing."""
+    ends = np.searchsorted(t, t + window - 1e-9)
+    starts = np.nonzero(ends < t.size)[0]
+    ends = ends[starts]
+    span = t[ends] - t[starts]
+    return (t[starts] + t[ends]) / 2.0, (y[ends] - y[starts]) / span
+
+
+def stop_figures(t: np.ndarray, position: np.ndarray, speed: np.ndarray,
+                 window: float = DECEL_WINDOW) -> StopResult:
+    """The figures of a stop from samples taken from its start on: time (s, increasing, any
+    spacing), the position along the direction of travel (m) and the speed along it (m/s).
+    Sparse samples average the deceleration over longer spans (a lower peak), never shorter."""
+    t, position, speed = (np.asarray(a, dtype=float) for a in (t, position, speed))
+    travel = np.diff(position)
+    decel_t, decel = windowed_rate(t, -speed, window)
+    _, jerk = windowed_rate(decel_t, decel, window)
+    moving = np.nonzero(np.abs(speed) >= STILL)[0]
+    return StopResult(speed=float(speed[0]), distance=float(np.sum(np.maximum(travel, 0.0))),
+                      reverse_travel=float(-np.sum(np.minimum(travel, 0.0))),
+                      peak_decel=float(np.max(decel, initial=0.0)),
+                      duration=float(t[moving[-1]] - t[0] if moving.size else 0.0),
+                      peak_jerk=float(np.max(np.abs(jerk), initial=0.0)))
 
 def main() -> None:
     print('| start | rider | stop | distance (m) | reverse (mm) | peak decel (m/s^2) | time (s) |')

@@ -378,5 +378,7 @@ class Board:
             'counts': [int(c) for c in self.counts()],
             'wheel_speeds': [float(w) for w in state.wheel_speeds],
             'pose': [float(state.x), float(state.y), float(state.psi)],
+            # the vehicle's true body twist (vx, vy m/s, wz rad/s): ground truth beside the pose
+            'twist': [float(state.vx), float(state.vy), float(state.wz)],
         }
 

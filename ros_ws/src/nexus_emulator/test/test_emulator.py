@@ -75,6 +75,8 @@ def test_handshake_then_command_gives_consistent_feedback(emulator, host_on):
     rates = (np.array(fb[-1].counts) - np.array(fb[0].counts)) * 2 * math.pi / cpt / dt
     np.testing.assert_allclose(rates, target, atol=0.3)
     assert state['pose'][0] > 0.02 and state['pose'][2] < -0.1  # forward, turning clockwise
+    # the true body twist beside it: the commanded one, as far as the PID has settled
+    assert state['twist'] == pytest.approx([0.1, 0.0, -0.5], abs=0.05)
 
 
 def test_host_silence_stops_the_wheels_within_250_ms_of_board_time(emulator, host_on):
