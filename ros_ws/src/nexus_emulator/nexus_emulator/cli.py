@@ -21,8 +21,8 @@ connection, answered with one JSON line): ``drop P``, ``corrupt P`` (per byte, b
 and streams nothing, but keeps running), ``reboot`` (counts and board time reset, HELLO required
 again), ``version N`` (claim protocol version N), ``stats``, ``executed`` (the commands the board
 actually obeyed), ``executed_pwm`` (the SET_PWM duties it obeyed), ``estop`` (the e-stop
-button: as the host's ESTOP), ``state`` (board time, wheel speeds, counts, the vehicle's true pose and body twist). SIGUSR1 reboots,
-SIGUSR2 toggles silence.
+button: as the host's ESTOP), ``state`` (board time, wheel speeds, counts, the vehicle's true pose
+and body twist). SIGUSR1 reboots, SIGUSR2 toggles silence.
 ``--never-ready`` (start only): a broken board that answers HELLO, then NAKs NOT_READY to everything.
 ``--params-file FILE``: the vehicle the board drives, in sim_node's parameter names (a params file
 as ``mecanum_identify`` writes or sim_node takes: payload, mass properties, losses, motor constants,
