@@ -23,6 +23,9 @@
   <exec_depend>mecanum_kinematics</exec_depend>
   <exec_depend>mecanum_dynamics_sim</exec_depend>
   <exec_depend>nexus_driver</exec_depend>
+  <exec_depend>nexus_emulator</exec_depend>  <!-- stop_trial starts it (bench, system test) -->
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- rosbags has no rosdep key: pip install rosbags (docker/Dockerfile does it) -->
@@ -32,8 +35,6 @@
   <test_depend>python3-yaml</test_depend>
   <test_depend>diagnostic_msgs</test_depend>
   <test_depend>builtin_interfaces</test_depend>
-  <test_depend>std_msgs</test_depend>
-  <test_depend>nexus_emulator</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -26,6 +26,10 @@ from .params import Body, VehicleParams
 StopKind = Literal['profile', 'cmd_timeout', 'e_stop', 'step']
 COMMAND_PERIOD = 0.02  # s: kinematics_node's publish_rate 50 Hz
 DECEL_WINDOW = 0.02    # s: the deceleration is the mean over this (one command period)
+# s: the jerk is the change of that mean deceleration over this; over 20 ms it is mostly the ripple
+# of the 10 ms speed loop and the 50 Hz command steps (through the emulator 10-30 m/s^3), not what a
+# seated person feels
+JERK_WINDOW = 0.1
 STILL = 1e-3           # m/s: slower is standstill
 
 
@@ -36,7 +40,7 @@ class StopResult:
     reverse_travel: float   # m travelled backwards (the rule: none)
     peak_decel: float       # m/s^2, the largest mean over DECEL_WINDOW
     duration: float         # s until the speed stays below STILL
-    peak_jerk: float = 0.0  # m/s^3, the largest change of that mean deceleration over DECEL_WINDOW
+    peak_jerk: float = 0.0  # m/s^3, the largest change of that mean deceleration over JERK_WINDOW
 
 
 def rider(mass: float = 100.0) -> Body:
@@ -85,17 +89,17 @@ def windowed_rate(t: np.ndarray, y: np.ndarray, window: float) -> tuple[np.ndarr
 
 
 def stop_figures(t: np.ndarray, position: np.ndarray, speed: np.ndarray,
-                 window: float = DECEL_WINDOW) -> StopResult:
+                 window: float = DECEL_WINDOW, jerk_window: float = JERK_WINDOW) -> StopResult:
     """The figures of a stop from samples taken from its start on: time (s, increasing, any
     spacing), the position along the direction of travel (m) and the speed along it (m/s).
     Sparse samples average the deceleration over longer spans (a lower peak), never shorter."""
     t, position, speed = (np.asarray(a, dtype=float) for a in (t, position, speed))
     travel = np.diff(position)
     decel_t, decel = windowed_rate(t, -speed, window)
-    _, jerk = windowed_rate(decel_t, decel, window)
+    _, jerk = windowed_rate(decel_t, decel, jerk_window)
     moving = np.nonzero(np.abs(speed) >= STILL)[0]
     return StopResult(speed=float(speed[0]), distance=float(np.sum(np.maximum(travel, 0.0))),
-                      reverse_travel=float(-np.sum(np.minimum(travel, 0.0))),
+                      reverse_travel=float(np.sum(np.maximum(-travel, 0.0))),
                       peak_decel=float(np.max(decel, initial=0.0)),
                       duration=float(t[moving[-1]] - t[0] if moving.size else 0.0),
                       peak_jerk=float(np.max(np.abs(jerk), initial=0.0)))

@@ -1,0 +1,102 @@
+"""Benchmark of the stop (not a test: prints the figures; the README's "Stopping" table is its output).
+
+For the 20 kg platform and a 100 kg rider (centred, and 0.1 m ahead / 0.08 m left of base_link),
+from 0.5 m/s and from full speed (the wheels' 4 pi rad/s, 0.63 m/s), for each way of stopping
+(``cmd_timeout``: the commands end, the distance includes the 0.5 s until kinematics_node gives up on
+them; ``zero``: a zero command; ``e_stop``: ``e_stop`` true while the drive command goes on):
+stopping distance, time to standstill (below 1 mm/s), peak deceleration (mean over 20 ms, the
+limits are 1.0 m/s^2 for a stop and 2.5 m/s^2 for an e-stop), peak jerk (change of that mean over
+100 ms, stopping.JERK_WINDOW; limits 2 and 10 m/s^3) and reverse travel (the rule: none, the tests
+allow 1 mm):
+
+- simulator: ``mecanum_dynamics_sim.stopping.measure_stop`` (kinematics_node's command core at
+  50 Hz into DrivenVehicle at 1 kHz, offline);
+- emulator: hardware_stack (kinematics_node + driver_node) on a real pty to nexus_emulator (the
+  firmware's 10 ms speed PID, the vehicle carrying the rider from a params file), driven on cmd_vel
+  in real time and judged on the emulator's ground truth (``mecanum_bringup.stop_trial``). With a
+  rider the drive ramps up at 0.4 m/s^2 (stop_trial.RIDER_STACK_ARGS: at 1.0 the firmware's runaway
+  guard trips on the wheel that falls behind).
+
+About two minutes (18 real-time runs through the emulator); ``--sim-only`` takes seconds.
+
+    ./dev bench            (or: .venv/bin/python bench/bench_stopping.py [--sim-only])
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / 'tests'))
+from syslib import session  # the repository's process harness and probe node
+
+from mecanum_control.evaluation import OFF_CENTRE_RIDER
+from mecanum_dynamics_sim.params import Body
+from mecanum_dynamics_sim.stopping import StopResult, measure_stop, rider
+from mecanum_kinematics.geometry import MecanumGeometry
+
+FULL = 4.0 * np.pi * MecanumGeometry().wheel_radius  # m/s: the wheels' limit, 120 rpm
+SPEEDS = {'0.5 m/s': 0.5, f'full ({FULL:.2f} m/s)': FULL}
+LOADS: dict[str, Body | None] = {'20 kg': None, '100 kg centred': rider(),
+                                 '100 kg off-centre': OFF_CENTRE_RIDER}
+KINDS = ('cmd_timeout', 'zero', 'e_stop')
+SIM_KIND = {'cmd_timeout': 'cmd_timeout', 'zero': 'profile', 'e_stop': 'e_stop'}
+HEADER = ('| load | start | stop | distance (m) | time (s) | peak decel (m/s²) | peak jerk (m/s³) '
+          '| reverse (mm) |\n|---|---|---|---|---|---|---|---|')
+
+
+def row(load: str, start: str, kind: str, r: StopResult) -> str:
+    return (f'| {load} | {start} | {kind} | {r.distance:.3f} | {r.duration:.2f} | {r.peak_decel:.2f} | '
+            f'{r.peak_jerk:.1f} | {r.reverse_travel * 1e3:.2f} |')
+
+
+def simulator() -> list[str]:
+    return [row(load, start, kind, measure_stop(speed, SIM_KIND[kind], payload))
+            for load, payload in LOADS.items() for start, speed in SPEEDS.items() for kind in KINDS]
+
+
+def emulator() -> list[str]:
+    from mecanum_bringup.stop_trial import StopTrials, start_loaded_stack
+
+    rows = []
+    for load, payload in LOADS.items():
+        with session(Path(tempfile.mkdtemp(prefix='bench-stop-'))) as (processes, probe, tmp):
+            board = start_loaded_stack(processes, tmp / 'board', payload)
+            trials = StopTrials(probe.node, board.control_path)
+            try:
+                trials.wait_ready()
+                for start, speed in SPEEDS.items():
+                    for kind in KINDS:
+                        trial = trials.run(speed, kind, least=1.0, watch=0.5)
+                        rows.append(row(load, start, kind, trial.result))
+                        print(rows[-1], f'({trial.samples} samples)', flush=True)
+            finally:
+                trials.close()
+    return rows
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--sim-only', action='store_true', help='only the simulator (seconds)')
+    args = parser.parse_args()
+    began = time.perf_counter()
+    print(f'load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (the emulator runs in '
+          'real time; a loaded machine thins its ground-truth samples)')
+    print('\nsimulator (mecanum_dynamics_sim.stopping, 1 kHz):')
+    print(HEADER, *simulator(), sep='\n')
+    if not args.sim_only:
+        print('\nemulator (hardware_stack + nexus_emulator on a pty, real time), as measured:')
+        rows = emulator()
+        print('\nemulator, the table:')
+        print(HEADER, *rows, sep='\n')
+    print(f'({time.perf_counter() - began:.0f} s)')
+
+
+if __name__ == '__main__':
+    main()
