@@ -14,8 +14,8 @@ allow 1 mm):
 - emulator: hardware_stack (kinematics_node + driver_node) on a real pty to nexus_emulator (the
   firmware's 10 ms speed PID, the vehicle carrying the rider from a params file), driven on cmd_vel
   in real time and judged on the emulator's ground truth (``mecanum_bringup.stop_trial``). With a
-  rider the drive ramps up at 0.4 m/s^2 (stop_trial.RIDER_STACK_ARGS: at 1.0 the firmware's runaway
-  guard trips on the wheel that falls behind).
+  rider the drive ramps up at 0.25 m/s^2 (stop_trial.RIDER_STACK_ARGS: faster, the firmware's
+  runaway guard trips on a wheel that falls behind).
 
 About two minutes (18 real-time runs through the emulator); ``--sim-only`` takes seconds.
 
@@ -73,7 +73,12 @@ def emulator() -> list[str]:
                 trials.wait_ready()
                 for start, speed in SPEEDS.items():
                     for kind in KINDS:
-                        trial = trials.run(speed, kind, least=1.0, watch=0.5)
+                        try:
+                            trial = trials.run(speed, kind, least=1.0, watch=0.5)
+                        except AssertionError as exc:  # a board fault: said, not measured
+                            rows.append(f'| {load} | {start} | {kind} | failed: {exc} ||||||')
+                            print(rows[-1], f'(logs in {tmp})', flush=True)
+                            continue
                         rows.append(row(load, start, kind, trial.result))
                         print(rows[-1], f'({trial.samples} samples)', flush=True)
             finally:

@@ -33,9 +33,11 @@ COMMAND_PERIOD = 0.05  # s: a teleop client's 20 Hz
 POLL_PERIOD = 0.004    # s between two ground-truth requests (the socket's round trip adds ~1 ms)
 # With a 100 kg rider the motors' current limit gives the vehicle about 0.59 m/s^2: on
 # kinematics_node's default 1.0 m/s^2 ramp a wheel falls behind its set point at full duty and the
-# firmware's runaway guard takes that for a runaway (all wheels stop). So loaded drives ramp up at
-# 0.4 m/s^2; the stop's limits stay the defaults.
-RIDER_STACK_ARGS = ('-p', 'max_linear_accel:=0.4')
+# firmware's runaway guard takes that for a runaway (all wheels stop); at 0.4 m/s^2 it still did now
+# and then near full speed, where the back-EMF leaves little torque. So loaded drives ramp up at
+# 0.25 m/s^2; the stop's limits stay the defaults.
+RIDER_STACK_ARGS = ('-p', 'max_linear_accel:=0.25')
+WHEELS = ('FL', 'FR', 'RL', 'RR')
 
 
 def params_file(path: Path, payload: Body | None) -> Path:
@@ -70,6 +72,7 @@ class GroundTruth:
     def __init__(self, control_path: Path) -> None:
         self.control_path = control_path
         self.samples: list[tuple[float, float, float, float, float, float]] = []
+        self.last: dict[str, Any] = {}  # the latest reply (board flags: mode, runaway, ...)
         self.lock = threading.Lock()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
@@ -87,6 +90,7 @@ class GroundTruth:
             x, y, psi = state['pose']
             with self.lock:
                 self.samples.append((asked, state['board_time'], x, y, psi, state['twist'][0]))
+                self.last = state
 
     def since(self, wall: float) -> np.ndarray:
         """The samples asked for at or after the wall-clock instant ``wall`` (rows as above)."""
@@ -152,11 +156,13 @@ class StopTrials:
 
     def drive(self, speed: float, least: float = 2.5, timeout: float = 12.0) -> float:
         """Command ``speed`` (m/s, straight ahead) for at least ``least`` s and until the true speed
-        has held within 1 % over the last 0.3 s of board time (bounded); the speed reached."""
+        has held within 1 % over the last 0.3 s of board time (bounded); the speed reached.
+        AssertionError when the board's runaway guard stopped the wheels."""
         start = time.monotonic()
         while True:
             self._command(speed)
             time.sleep(COMMAND_PERIOD)
+            self._check_board()
             rows = self._latest()
             recent = rows[rows[:, 1] >= rows[-1, 1] - 0.3] if rows.size else rows
             held = recent.shape[0] >= 5 and np.ptp(recent[:, 5]) <= 0.01 * speed
@@ -191,6 +197,13 @@ class StopTrials:
         if rows.shape[0] < 2:
             raise AssertionError('no ground truth from the emulator over the stop')
         return Trial(kind, figures(rows), rows.shape[0])
+
+    def _check_board(self) -> None:
+        with self.truth.lock:
+            tripped = [w for w, r in zip(WHEELS, self.truth.last.get('runaway', ()), strict=False) if r]
+        if tripped:
+            raise AssertionError(f"the board's runaway guard stopped the drive (wheel {', '.join(tripped)} "
+                                 'at full duty fell behind its set point); the board needs a CLEAR')
 
     @staticmethod
     def _rested_for(rows: np.ndarray, watch: float) -> bool:
