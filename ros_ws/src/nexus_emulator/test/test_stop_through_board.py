@@ -1,0 +1,69 @@
+"""kinematics_node's stop profile through the board (the firmware's 10 ms speed PID, the motors and
+the vehicle), offline and exact: the pure Board takes the command core's wheel speeds as
+SET_WHEEL_SPEEDS frames at the instants they are sent, the 20 kg platform from 0.5 m/s and from
+full speed (0.63 m/s, the wheels at their 4 pi rad/s limit).
+
+On time (every 20 ms) the stop keeps to the profile's 1 m/s^2. With the send instants off by up to
+15 ms, as on a loaded host, the set point becomes an uneven staircase, which the PID follows step by
+step, and the 20 ms mean deceleration peaks 10-20 % above the limit now and then (through the real
+link bench_stopping measured up to 1.34 m/s^2 from full speed, where the profile holds its limit
+longest). Known problem, pinned here (strict xfail): the board follows each set point as a step; a
+fix belongs in the loop (e.g. the firmware ramping from one set point to the next over the command
+period), not in the test.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mecanum_dynamics_sim.stopping import StopResult, stop_figures
+from mecanum_kinematics.command import CommandCore, CommandLimits
+from mecanum_kinematics.geometry import MecanumGeometry
+from nexus_driver.protocol import Hello, SetWheelSpeeds, encode_frame
+from nexus_emulator.board import Board
+from nexus_emulator.plant import make_vehicle
+
+FULL = 4.0 * math.pi * MecanumGeometry().wheel_radius
+PERIOD = 0.02  # s: kinematics_node's 50 Hz
+LIMIT = CommandLimits().stop.linear_decel
+
+
+def stop_through_board(speed: float, jitter: float = 0.0, seed: int = 0, settle: float = 2.5) -> StopResult:
+    """Drive at ``speed``, then zero commands (the stop profile); each send ``jitter`` s early/late."""
+    rng = np.random.default_rng(seed)
+    board = Board(make_vehicle())
+    board.receive(encode_frame(Hello(), 0), 0.0)
+    core = CommandCore(MecanumGeometry())
+    t, seq, samples = 0.0, 1, []
+    while t < settle + 2.5:
+        core.command((speed if t < settle else 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), t)
+        board.receive(encode_frame(SetWheelSpeeds(tuple(core.step(t, PERIOD))), seq & 0xFF), t)
+        seq += 1
+        end = t + PERIOD + (rng.uniform(-jitter, jitter) if jitter else 0.0)
+        while board.t < end - 1e-9:
+            board.advance(min(end, board.t + 1e-3))
+            if board.t >= settle:
+                state = board.vehicle.state
+                samples.append((board.t, state.x, state.vx))
+        t = end
+    rows = np.array(samples)
+    return stop_figures(rows[:, 0], rows[:, 1], rows[:, 2])
+
+
+@pytest.mark.parametrize('speed', [0.5, FULL])
+def test_the_stop_on_time_keeps_the_profile(speed):
+    result = stop_through_board(speed)
+    assert result.speed == pytest.approx(speed, abs=0.01)
+    assert result.reverse_travel <= 1e-3
+    assert result.peak_decel <= LIMIT * 1.1
+
+
+@pytest.mark.xfail(strict=True, reason='known: the board follows an uneven set point staircase step by '
+                   'step; the deceleration peaks above the limit + 10 % now and then')
+def test_uneven_send_instants_stay_within_the_limit():
+    results = [stop_through_board(speed, 0.015, seed) for speed in (0.5, FULL) for seed in range(4)]
+    assert all(r.reverse_travel <= 1e-3 for r in results)
+    assert max(r.peak_decel for r in results) <= LIMIT * 1.1
