@@ -47,43 +47,55 @@ LOADS: dict[str, Body | None] = {'20 kg': None, '100 kg centred': rider(),
                                  '100 kg off-centre': OFF_CENTRE_RIDER}
 KINDS = ('cmd_timeout', 'zero', 'e_stop')
 SIM_KIND = {'cmd_timeout': 'cmd_timeout', 'zero': 'profile', 'e_stop': 'e_stop'}
+Case = tuple[str, str, str]  # load, start, stop
 HEADER = ('| load | start | stop | distance (m) | time (s) | peak decel (m/s²) | peak jerk (m/s³) '
           '| reverse (mm) |\n|---|---|---|---|---|---|---|---|')
 
 
-def row(load: str, start: str, kind: str, r: StopResult) -> str:
-    return (f'| {load} | {start} | {kind} | {r.distance:.3f} | {r.duration:.2f} | {r.peak_decel:.2f} | '
-            f'{r.peak_jerk:.1f} | {r.reverse_travel * 1e3:.2f} |')
+def cases() -> list[tuple[Case, Body | None, float]]:
+    return [((load, start, kind), payload, speed) for load, payload in LOADS.items()
+            for start, speed in SPEEDS.items() for kind in KINDS]
 
 
-def simulator() -> list[str]:
-    return [row(load, start, kind, measure_stop(speed, SIM_KIND[kind], payload))
-            for load, payload in LOADS.items() for start, speed in SPEEDS.items() for kind in KINDS]
+def cells(r: StopResult | str) -> tuple[str, ...]:
+    if isinstance(r, str):
+        return (r, '', '', '', '')
+    return (f'{r.distance:.3f}', f'{r.duration:.2f}', f'{r.peak_decel:.2f}', f'{r.peak_jerk:.1f}',
+            f'{r.reverse_travel * 1e3:.2f}')
 
 
-def emulator() -> list[str]:
+def row(case: Case, *results: StopResult | str) -> str:
+    """One table row; with two results (simulator, emulator) each cell is 'sim / emulator'."""
+    columns = zip(*(cells(r) for r in results), strict=True)
+    return '| ' + ' | '.join((*case, *(' / '.join(c) for c in columns))) + ' |'
+
+
+def simulator() -> dict[Case, StopResult]:
+    return {case: measure_stop(speed, SIM_KIND[case[2]], payload) for case, payload, speed in cases()}
+
+
+def emulator() -> dict[Case, StopResult | str]:
     from mecanum_bringup.stop_trial import StopTrials, start_loaded_stack
 
-    rows = []
+    results: dict[Case, StopResult | str] = {}
     for load, payload in LOADS.items():
         with session(Path(tempfile.mkdtemp(prefix='bench-stop-'))) as (processes, probe, tmp):
             board = start_loaded_stack(processes, tmp / 'board', payload)
             trials = StopTrials(probe.node, board.control_path)
             try:
                 trials.wait_ready()
-                for start, speed in SPEEDS.items():
-                    for kind in KINDS:
-                        try:
-                            trial = trials.run(speed, kind, least=1.0, watch=0.5)
-                        except AssertionError as exc:  # a board fault: said, not measured
-                            rows.append(f'| {load} | {start} | {kind} | failed: {exc} ||||||')
-                            print(rows[-1], f'(logs in {tmp})', flush=True)
-                            continue
-                        rows.append(row(load, start, kind, trial.result))
-                        print(rows[-1], f'({trial.samples} samples)', flush=True)
+                for case, _, speed in (c for c in cases() if c[0][0] == load):
+                    try:
+                        trial = trials.run(speed, case[2], least=1.0, watch=0.5)
+                    except AssertionError as exc:  # a board fault: said, not measured
+                        results[case] = f'failed: {exc}'
+                        print(row(case, results[case]), f'(logs in {tmp})', flush=True)
+                        continue
+                    results[case] = trial.result
+                    print(row(case, trial.result), f'({trial.samples} samples)', flush=True)
             finally:
                 trials.close()
-    return rows
+    return results
 
 
 def main() -> None:
@@ -93,13 +105,14 @@ def main() -> None:
     began = time.perf_counter()
     print(f'load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (the emulator runs in '
           'real time; a loaded machine thins its ground-truth samples)')
+    simulated = simulator()
     print('\nsimulator (mecanum_dynamics_sim.stopping, 1 kHz):')
-    print(HEADER, *simulator(), sep='\n')
+    print(HEADER, *(row(case, r) for case, r in simulated.items()), sep='\n')
     if not args.sim_only:
         print('\nemulator (hardware_stack + nexus_emulator on a pty, real time), as measured:')
-        rows = emulator()
-        print('\nemulator, the table:')
-        print(HEADER, *rows, sep='\n')
+        emulated = emulator()
+        print('\nthe table, each cell simulator / emulator:')
+        print(HEADER, *(row(case, simulated[case], emulated[case]) for case in simulated), sep='\n')
     print(f'({time.perf_counter() - began:.0f} s)')
 
 

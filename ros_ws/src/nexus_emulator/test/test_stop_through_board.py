@@ -4,12 +4,19 @@ SET_WHEEL_SPEEDS frames at the instants they are sent, the 20 kg platform from 0
 full speed (0.63 m/s, the wheels at their 4 pi rad/s limit).
 
 On time (every 20 ms) the stop keeps to the profile's 1 m/s^2. With the send instants off by up to
-15 ms, as on a loaded host, the set point becomes an uneven staircase, which the PID follows step by
-step, and the 20 ms mean deceleration peaks 10-20 % above the limit now and then (through the real
-link bench_stopping measured up to 1.34 m/s^2 from full speed, where the profile holds its limit
-longest). Known problem, pinned here (strict xfail): the board follows each set point as a step; a
-fix belongs in the loop (e.g. the firmware ramping from one set point to the next over the command
-period), not in the test.
+15 ms the set point becomes an uneven staircase, which the PID follows step by step, and the 20 ms
+mean deceleration peaks 10-20 % above the limit now and then. On the stack the staircase is uneven
+by design: driver_node sends the latest wheel command on its own free-running 50 Hz timer
+(command_rate), so against kinematics_node's 50 Hz a frame now and then carries two profile steps at
+once (the board's ``executed`` log showed 0.7-1.0 rad/s steps against 0.4), and load adds
+kinematics_node's own tick jitter; bench_stopping measured up to 1.34 m/s^2 from full speed (where
+the profile holds its limit longest; command_rate 100 Hz: up to 1.13). Known problem, pinned here
+(strict xfail): the board follows each set point as a step; a fix belongs in the loop (e.g. the
+firmware ramping from one set point to the next over the command period, or driver_node sending each
+new command at once), not in the test.
+
+With a 100 kg rider a pause of the command stream mid-stop reverses the vehicle: the firmware's
+integral windup (pinned below, strict xfail too).
 """
 
 from __future__ import annotations
@@ -31,18 +38,24 @@ PERIOD = 0.02  # s: kinematics_node's 50 Hz
 LIMIT = CommandLimits().stop.linear_decel
 
 
-def stop_through_board(speed: float, jitter: float = 0.0, seed: int = 0, settle: float = 2.5) -> StopResult:
-    """Drive at ``speed``, then zero commands (the stop profile); each send ``jitter`` s early/late."""
+def stop_through_board(speed: float, jitter: float = 0.0, seed: int = 0, settle: float = 2.5,
+                       rider: float = 0.0, pause_at: float | None = None, pause: float = 0.0) -> StopResult:
+    """Drive at ``speed``, then zero commands (the stop profile); each send ``jitter`` s early/late;
+    ``rider`` kg at base_link (the drive then ramps up at 0.25 m/s^2, as stop_trial's); ``pause`` s
+    without a command ``pause_at`` s into the stop (the board holds the last set point)."""
     rng = np.random.default_rng(seed)
-    board = Board(make_vehicle())
+    payload = {'payload_mass': rider, 'payload_yaw_inertia': rider * 2 * 0.45**2 / 12.0}
+    board = Board(make_vehicle(parameters=payload if rider else None))
     board.receive(encode_frame(Hello(), 0), 0.0)
-    core = CommandCore(MecanumGeometry())
+    core = CommandCore(MecanumGeometry(), CommandLimits(max_linear_accel=0.25) if rider else None)
     t, seq, samples = 0.0, 1, []
-    while t < settle + 2.5:
+    while t < settle + 3.5:
         core.command((speed if t < settle else 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), t)
         board.receive(encode_frame(SetWheelSpeeds(tuple(core.step(t, PERIOD))), seq & 0xFF), t)
         seq += 1
         end = t + PERIOD + (rng.uniform(-jitter, jitter) if jitter else 0.0)
+        if pause_at is not None and t >= settle + pause_at:
+            end, pause_at = t + pause, None
         while board.t < end - 1e-9:
             board.advance(min(end, board.t + 1e-3))
             if board.t >= settle:
@@ -67,3 +80,17 @@ def test_uneven_send_instants_stay_within_the_limit():
     results = [stop_through_board(speed, 0.015, seed) for speed in (0.5, FULL) for seed in range(4)]
     assert all(r.reverse_travel <= 1e-3 for r in results)
     assert max(r.peak_decel for r in results) <= LIMIT * 1.1
+
+
+@pytest.mark.xfail(strict=True, reason='known: the firmware speed loop\'s integral, wound up braking, '
+                   'pushes against a held set point and drives the loaded vehicle backwards')
+def test_a_pause_of_the_commands_mid_stop_never_reverses_the_loaded_vehicle():
+    """A 100 kg rider, the stream paused for 0.2 s (below the board's 250 ms watchdog) somewhere in
+    the stop: the wheel, braking at the current limit with its integral at -1, passes below the
+    held set point and the integral keeps braking it, through zero and backwards (12-22 mm here;
+    bench_stopping saw 5 mm once through the real link). mecanum_dynamics_sim's PID keeps its
+    integral from pushing against a non-zero set point's direction; the firmware's does not."""
+    for pause_at in (0.4, 0.6, 0.8, 1.0):
+        result = stop_through_board(0.5, settle=3.0, rider=100.0, pause_at=pause_at, pause=0.2)
+        back = result.reverse_travel
+        assert back <= 1e-3, f'paused at {pause_at} s: {back * 1e3:.1f} mm back'
