@@ -67,7 +67,7 @@ def start_loaded_stack(processes: Any, folder: Path, payload: Body | None,
 
 class GroundTruth:
     """Polls the emulator's ``state`` from a thread: samples (request wall time, board time, x, y,
-    psi, vx); a failed request (the emulator busy or gone) is skipped."""
+    psi, vx); a failed request (the emulator busy or gone) or a reply without them is skipped."""
 
     def __init__(self, control_path: Path) -> None:
         self.control_path = control_path
@@ -85,11 +85,13 @@ class GroundTruth:
                 state = control_request(self.control_path, 'state', timeout=2.0)
             except (OSError, ValueError):
                 continue
-            if not state.get('ok'):
+            try:
+                x, y, psi = state['pose']
+                row = (asked, float(state['board_time']), x, y, psi, state['twist'][0])
+            except (KeyError, TypeError, ValueError):  # not a state reply (an error, an old emulator)
                 continue
-            x, y, psi = state['pose']
             with self.lock:
-                self.samples.append((asked, state['board_time'], x, y, psi, state['twist'][0]))
+                self.samples.append(row)
                 self.last = state
 
     def since(self, wall: float) -> np.ndarray:
