@@ -15,8 +15,9 @@ the profile holds its limit longest; command_rate 100 Hz: up to 1.13). Known pro
 firmware ramping from one set point to the next over the command period, or driver_node sending each
 new command at once), not in the test.
 
-With a 100 kg rider a pause of the command stream mid-stop reverses the vehicle: the firmware's
-integral windup (pinned below, strict xfail too).
+With a 100 kg rider a pause of the command stream mid-stop reversed the vehicle (12-22 mm) while the
+firmware's integral, wound up braking, could push against a held set point; the firmware's PID now
+clamps it to the set point's direction (the no-overshoot rule) and the test below holds.
 """
 
 from __future__ import annotations
@@ -82,14 +83,12 @@ def test_uneven_send_instants_stay_within_the_limit():
     assert max(r.peak_decel for r in results) <= LIMIT * 1.1
 
 
-@pytest.mark.xfail(strict=True, reason='known: the firmware speed loop\'s integral, wound up braking, '
-                   'pushes against a held set point and drives the loaded vehicle backwards')
 def test_a_pause_of_the_commands_mid_stop_never_reverses_the_loaded_vehicle():
     """A 100 kg rider, the stream paused for 0.2 s (below the board's 250 ms watchdog) somewhere in
     the stop: the wheel, braking at the current limit with its integral at -1, passes below the
     held set point and the integral keeps braking it, through zero and backwards (12-22 mm here;
-    bench_stopping saw 5 mm once through the real link). mecanum_dynamics_sim's PID keeps its
-    integral from pushing against a non-zero set point's direction; the firmware's does not."""
+    bench_stopping saw 5 mm once through the real link) before the firmware's PID clamped its
+    integral to a non-zero set point's direction, as mecanum_dynamics_sim's does."""
     for pause_at in (0.4, 0.6, 0.8, 1.0):
         result = stop_through_board(0.5, settle=3.0, rider=100.0, pause_at=pause_at, pause=0.2)
         back = result.reverse_travel
