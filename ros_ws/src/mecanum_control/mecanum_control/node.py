@@ -43,10 +43,10 @@ from mecanum_dynamics_sim.inverse_dynamics import InverseDynamics
 from mecanum_dynamics_sim.node import SIM_PARAMETERS
 from mecanum_dynamics_sim.params import Body, VehicleParams
 from mecanum_dynamics_sim.state import VehicleState
-from mecanum_kinematics.command import StopLimits
+from mecanum_kinematics.command import STOP_PARAMETER_NAMES, StopLimits
 from mecanum_kinematics.joint_commands import JOINT_NAMES
 from mecanum_kinematics.limits import limit_wheel_speeds
-from mecanum_kinematics.node import E_STOP_PARAMETERS, KINEMATICS_PARAMETERS, STOP_PARAMETERS
+from mecanum_kinematics.node import KINEMATICS_PARAMETERS
 from mecanum_ros_common.odometry_msgs import odometry_message
 from mecanum_ros_common.parameter_spec import ParameterSpec, one_of, replaced
 from mecanum_ros_common.parameters import declare_parameters
@@ -62,6 +62,7 @@ from .trajectories import BUILTIN, Anchored, SplineTrajectory, Trajectory, built
 NAME = 'trajectory_follower'
 # the drive the computed_torque_speed set points go to: sim_node's names and defaults (the board's)
 DRIVE_PARAMETERS = ('pid_kp', 'pid_ki', 'motor_stall_torque', 'motor_damping')
+E_STOP_PARAMETER_NAMES = tuple(f'e_{name}' for name in STOP_PARAMETER_NAMES)  # kinematics_node's e-stop
 
 
 def _borrowed(specs: list[ParameterSpec], names: tuple[str, ...], why: str) -> list[ParameterSpec]:
@@ -94,7 +95,7 @@ FOLLOWER_PARAMETERS: list[ParameterSpec] = [
     ParameterSpec('rider_yaw_inertia', 0.0, "rider's yaw inertia about its own centre (kg m^2)",
                   Range(0.0, 100.0, 'kg m^2'), read_only=True),
     *_borrowed(SIM_PARAMETERS, DRIVE_PARAMETERS, "computed_torque_speed, the drive's"),
-    *_borrowed(KINEMATICS_PARAMETERS, STOP_PARAMETERS + E_STOP_PARAMETERS, 'wheel-level output'),
+    *_borrowed(KINEMATICS_PARAMETERS, STOP_PARAMETER_NAMES + E_STOP_PARAMETER_NAMES, 'wheel-level output'),
 ]
 THROTTLE_S = 2.0
 SHUTDOWN_STOP_MAX_S = 10.0  # a stop on Ctrl-C is played out for at most this long (wall clock)
@@ -128,8 +129,8 @@ class TrajectoryFollower(IntAsFloatNode):
         loop = SpeedLoop(*(get(name) for name in DRIVE_PARAMETERS))
         self.controller = make_controller(self.kind, self.vehicle, self.limits, loop)
         self.dynamics = InverseDynamics(self.vehicle)
-        self.stop_limits = {False: StopLimits(*(get(n) for n in STOP_PARAMETERS)),
-                            True: StopLimits(*(get(n) for n in E_STOP_PARAMETERS))}
+        self.stop_limits = {False: StopLimits.from_parameters(values, 'stop'),
+                            True: StopLimits.from_parameters(values, 'e_stop')}
         self.period, self.timeout = 1.0 / get('rate'), get('feedback_timeout')
         self.settle = get('settle_time')
         self.trajectory: Trajectory | None = None
