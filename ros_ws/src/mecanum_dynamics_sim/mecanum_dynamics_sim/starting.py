@@ -1,0 +1,107 @@
+"""Peak acceleration, overshoot and rise time of the simulated vehicle when a command changes.
+
+kinematics_node's command core (``mecanum_kinematics.command``) makes the wheel commands at its
+50 Hz, as on the stacks: held at ``start`` (the vehicle settles there), then a step of cmd_vel to
+``target``, from rest or between speeds. ``DrivenVehicle`` (speed PIDs, motors, dynamics at 1 ms)
+follows them. The acceleration is that of the body twist (the twist the core limits), the mean over
+one command period, as the stop's deceleration in ``stopping``.
+
+Run ``python -m mecanum_dynamics_sim.starting`` for the table in the README.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from mecanum_kinematics.command import CommandCore, CommandLimits, Twist3
+from mecanum_kinematics.geometry import MecanumGeometry
+
+from .drive import DrivenVehicle
+from .params import Body, VehicleParams
+from .stopping import COMMAND_PERIOD, DECEL_WINDOW, rider
+
+SETTLED = 0.02  # of the change: within this the twist has risen (the rise time's end)
+
+
+@dataclass(frozen=True)
+class StartResult:
+    peak_linear_accel: float   # m/s^2: the largest norm of d(vx, vy)/dt, mean over DECEL_WINDOW
+    peak_angular_accel: float  # rad/s^2: likewise of d(wz)/dt
+    overshoot_linear: float    # m/s: the furthest (vx, vy) went beyond the target along the change
+    overshoot_angular: float   # rad/s: likewise wz
+    rise_time: float           # s from the step until the twist stays within SETTLED of the change
+
+
+def _beyond(values: np.ndarray, start: float, target: float) -> float:
+    """How far ``values`` went past ``target`` seen from ``start`` (0 if never)."""
+    if target == start:
+        return 0.0
+    return max(0.0, float(np.max((values - target) * np.sign(target - start))))
+
+
+def measure_start(target: Twist3, start: Twist3 = (0.0, 0.0, 0.0), payload: Body | None = None,
+                  limits: CommandLimits | None = None, settle: float = 3.0,
+                  after: float = 3.0) -> StartResult:
+    """Hold ``start`` for ``settle`` s (none from rest), step to ``target`` and watch ``after`` s."""
+    vehicle = VehicleParams().with_payload(payload) if payload is not None else VehicleParams()
+    car = DrivenVehicle(vehicle)
+    core = CommandCore(MecanumGeometry(), limits)
+    steps = round(COMMAND_PERIOD / car.physics_dt)
+    hold = 0.0 if start == (0.0, 0.0, 0.0) else settle
+    t, twists = 0.0, []
+    for _ in range(round((hold + after) / COMMAND_PERIOD)):
+        changed = t >= hold
+        vx, vy, wz = target if changed else start
+        core.command((vx, vy, 0.0, 0.0, 0.0, wz), t)
+        car.set_speed_targets(core.step(t, COMMAND_PERIOD))
+        for _ in range(steps):
+            car.step()
+            if changed:
+                twists.append((car.state.vx, car.state.vy, car.state.wz))
+        t += COMMAND_PERIOD
+    v = np.array(twists)
+    window = round(DECEL_WINDOW / car.physics_dt)
+    accel = (v[window:] - v[:-window]) / DECEL_WINDOW
+    begin = v[0] if hold else np.zeros(3)
+    change = np.array(target) - begin
+    linear_change = float(np.hypot(change[0], change[1]))
+    along = change[:2] / linear_change if linear_change > 0.0 else np.zeros(2)
+    # Linear overshoot: along the change's direction, beyond the target (the path's own measure).
+    linear_beyond = max(0.0, float(np.max((v[:, :2] - np.array(target[:2])) @ along))) if linear_change else 0.0
+    scale = np.maximum(np.abs(change), 1e-9)
+    away = np.max(np.abs(v - np.array(target)) / scale, axis=1)
+    outside = np.nonzero(away > SETTLED)[0]
+    dt = car.physics_dt
+    return StartResult(
+        peak_linear_accel=float(np.max(np.hypot(accel[:, 0], accel[:, 1]))),
+        peak_angular_accel=float(np.max(np.abs(accel[:, 2]))),
+        overshoot_linear=linear_beyond,
+        overshoot_angular=_beyond(v[:, 2], float(begin[2]), target[2]),
+        rise_time=float((outside[-1] + 1) * dt if outside.size else 0.0))
+
+
+CASES: tuple[tuple[str, Twist3, Twist3], ...] = (
+    ('rest -> 0.5 m/s forward', (0.0, 0.0, 0.0), (0.5, 0.0, 0.0)),
+    ('rest -> 0.5 m/s strafe', (0.0, 0.0, 0.0), (0.0, 0.5, 0.0)),
+    ('rest -> 0.4, 0.4 diagonal', (0.0, 0.0, 0.0), (0.4, 0.4, 0.0)),
+    ('rest -> 0.3 m/s + 1 rad/s', (0.0, 0.0, 0.0), (0.3, 0.0, 1.0)),
+    ('rest -> 1.5 rad/s', (0.0, 0.0, 0.0), (0.0, 0.0, 1.5)),
+    ('0.5 forward -> 0.5 strafe', (0.5, 0.0, 0.0), (0.0, 0.5, 0.0)),
+    ('0.2 -> 0.55 m/s forward', (0.2, 0.0, 0.0), (0.55, 0.0, 0.0)),
+)
+
+
+def main() -> None:
+    print('| step | rider | peak accel (m/s^2) | peak yaw accel (rad/s^2) | overshoot (mm/s) | rise (s) |')
+    print('|---|---|---|---|---|---|')
+    for name, start, target in CASES:
+        for payload, who in ((None, 'none (20 kg)'), (rider(), '100 kg')):
+            r = measure_start(target, start, payload)
+            print(f'| {name} | {who} | {r.peak_linear_accel:.2f} | {r.peak_angular_accel:.2f} | '
+                  f'{r.overshoot_linear * 1e3:.1f} | {r.rise_time:.2f} |')
+
+
+if __name__ == '__main__':
+    main()
