@@ -1,7 +1,8 @@
 """kinematics_node's command handling as a pure core: commands and ticks come with the time (s).
 
-Rejection (non-finite, absurd, stale), the command timeout, the acceleration ramp and the stop
-profile, on plain floats (four wheels: numpy's small-array overhead costs more than the arithmetic).
+Rejection (non-finite, absurd, stale), the command timeout, the approach to a command and the
+stop profile, on plain floats (four wheels: numpy's small-array overhead costs more than the
+arithmetic).
 
 Every way of stopping (cmd_timeout, a zero command, a rejected command, an e-stop, shutdown) runs
 the same stop profile: the body twist shrinks by one common factor s from 1 to 0, so the vehicle
@@ -10,6 +11,13 @@ rate of s is limited so that the linear (norm of vx, vy) and the yaw deceleratio
 limits, and its change so that the jerk does too; the deceleration is eased off before standstill
 so the vehicle arrives without a jolt. An e-stop latches and uses its own, harder limits; only
 ``release_e_stop`` lifts it.
+
+A change to a new command (from rest or between speeds) runs the same profile on the difference:
+the twist goes along the straight line from where it was to the target (each component
+monotonically, never beyond the target), its acceleration within max_linear_accel and
+max_angular_accel and its jerk within max_linear_jerk and max_angular_jerk. Without the jerk limit
+the wheel speed PIDs lag the linear ramp and then catch up faster than the limit. A target the
+wheels cannot reach is scaled into reach first, so the approach ends where the wheels can follow.
 """
 
 from __future__ import annotations
@@ -23,6 +31,7 @@ Twist3 = tuple[float, float, float]
 ZERO: Twist3 = (0.0, 0.0, 0.0)
 FINISHED = 1e-6  # s below this (a micrometre per second at 1 m/s): standstill
 REST = 1e-9  # m/s, rad/s: a twist component below this is at rest (no profile, no overflow)
+UNLIMITED = 1e12  # a limit of 0 (none) as a finite one no step comes near (StopLimits are finite)
 
 
 @dataclass(frozen=True)
@@ -48,11 +57,23 @@ class CommandLimits:
     max_command_linear: float = 5.0     # m/s: faster commands are absurd, rejected
     max_command_angular: float = 10.0   # rad/s
     cmd_timeout: float = 0.5            # s without a command: stop
-    max_linear_accel: float = 1.0       # m/s^2 of the ramp towards a command (0: no limit)
+    max_linear_accel: float = 1.0       # m/s^2 of the approach to a command (0: no limit)
     max_angular_accel: float = 3.0      # rad/s^2
+    max_linear_jerk: float = 2.0        # m/s^3 of that approach (0: no limit, a linear ramp)
+    max_angular_jerk: float = 6.0       # rad/s^3
     max_wheel_speed: float = 4.0 * math.pi  # rad/s; all wheels scale by one factor
     stop: StopLimits = StopLimits()
     e_stop: StopLimits = StopLimits(2.5, 5.0, 10.0, 20.0)
+
+    @property
+    def unlimited(self) -> bool:
+        """No acceleration limit at all: a command is followed at once."""
+        return self.max_linear_accel <= 0.0 and self.max_angular_accel <= 0.0
+
+    def approach(self) -> StopLimits:
+        """The limits of the approach to a command, as the profile takes them (0: none)."""
+        return StopLimits(*(v if v > 0.0 else UNLIMITED for v in (
+            self.max_linear_accel, self.max_angular_accel, self.max_linear_jerk, self.max_angular_jerk)))
 
 
 def command_problem(fields: tuple[float, ...], limits: CommandLimits) -> str | None:
@@ -84,25 +105,6 @@ class WheelMap:
             return wheels, 1.0
         factor = max_wheel_speed / peak
         return [w * factor for w in wheels], factor
-
-
-def ramp(target: Twist3, current: Twist3, dt: float, max_linear: float, max_angular: float) -> Twist3:
-    """``current`` moved towards ``target`` within the acceleration limits, the change scaled by one
-    factor (its direction kept); a limit <= 0 means no limit (as limits.limit_body_acceleration)."""
-    if max_linear <= 0.0 and max_angular <= 0.0:
-        return target
-    if not (dt > 0.0):
-        return current
-    dx, dy, dw = (t - c for t, c in zip(target, current, strict=True))
-    scale = 1.0
-    linear = math.hypot(dx, dy)
-    if max_linear > 0.0 and linear > max_linear * dt:
-        scale = max_linear * dt / linear
-    if max_angular > 0.0 and abs(dw) > max_angular * dt:
-        scale = min(scale, max_angular * dt / abs(dw))
-    if scale == 1.0:
-        return target
-    return (current[0] + scale * dx, current[1] + scale * dy, current[2] + scale * dw)
 
 
 @dataclass
@@ -157,6 +159,42 @@ class StopProfile:
         return self.twist
 
 
+def profile_acceleration(profile: StopProfile) -> Twist3:
+    """The rate of change (m/s^2, m/s^2, rad/s^2) of a profile's twist over its last step."""
+    r = profile.rate
+    return (-r * profile.start[0], -r * profile.start[1], -r * profile.start[2])
+
+
+@dataclass
+class Approach(StopProfile):
+    """The way from one twist to ``goal``: the stop profile run on their difference, so the twist
+    is ``goal + scale * start`` (``start``: where it began minus ``goal``) and reaches the goal
+    along a straight line without passing it."""
+
+    goal: Twist3 = ZERO
+
+    @property
+    def twist(self) -> Twist3:
+        s, g, d = self.scale, self.goal, self.start
+        return (g[0] + s * d[0], g[1] + s * d[1], g[2] + s * d[2])
+
+    def advance(self, dt: float, limits: StopLimits) -> Twist3:
+        super().advance(dt, limits)
+        return self.twist  # (a difference at rest ends the profile with ZERO there: here the goal)
+
+    @classmethod
+    def between(cls, current: Twist3, goal: Twist3, acceleration: Twist3, limits: StopLimits) -> Approach:
+        """From ``current`` (changing at ``acceleration``) to ``goal``. The part of the acceleration
+        along the new line is kept (a joystick changes its target with every message: starting
+        each from zero acceleration would hardly move); the rest, and any against it, is dropped."""
+        start = (current[0] - goal[0], current[1] - goal[1], current[2] - goal[2])
+        # Weighted by the limits, so metres and radians are compared as fractions of their limit.
+        weights = (limits.linear_decel ** -2, limits.linear_decel ** -2, limits.angular_decel ** -2)
+        along = -sum(w * a * d for w, a, d in zip(weights, acceleration, start, strict=True))
+        norm = sum(w * d * d for w, d in zip(weights, start, strict=True))
+        return cls(start, rate=max(0.0, along / norm) if norm > 0.0 else 0.0, goal=goal)
+
+
 @dataclass
 class CommandCounters:
     commands: int = 0
@@ -176,6 +214,8 @@ class CommandCore:
         self.target: Twist3 = ZERO     # asked for by the last valid command
         self.current: Twist3 = ZERO    # the twist of the last wheel speeds sent
         self.stop: StopProfile | None = None  # the stop in progress, None when following commands
+        self.approach: Approach | None = None  # the way to the target in progress, None when there
+        self.acceleration: Twist3 = ZERO  # the rate of change of the twist over the last step
         self.e_stopped = False
         self.closed = False            # shutting down: no command is followed any more
         self.timed_out = True          # no command yet counts as timed out
@@ -225,6 +265,7 @@ class CommandCore:
     def begin_stop(self) -> None:
         """Stop along the profile from the current twist (a stop in progress goes on)."""
         self.target = ZERO
+        self.approach = None  # a command after the stop starts afresh from where the stop got to
         if self.stop is None:
             self.stop = StopProfile(self.current)
 
@@ -242,8 +283,8 @@ class CommandCore:
 
     def halt(self) -> None:
         """Zero at once, the profile cut short (the very last command of a shutdown)."""
-        self.stop = None
-        self.target = self.current = ZERO
+        self.stop = self.approach = None
+        self.target = self.current = self.acceleration = ZERO
 
     def release_e_stop(self) -> bool:
         """Lift a latched e-stop (the vehicle stays at rest until the next command); True if it was."""
@@ -253,7 +294,7 @@ class CommandCore:
 
     # --- output ----------------------------------------------------------------------------------
     def step(self, now: float, period: float) -> list[float]:
-        """Wheel speeds (rad/s, FL FR RL RR) to send at ``now``: the ramp or the stop advanced by
+        """Wheel speeds (rad/s, FL FR RL RR) to send at ``now``: the approach or the stop advanced by
         the time since the last step (``period`` for the first, at most two periods: a pause of this
         process is no licence for one big jump)."""
         limits = self.limits
@@ -262,12 +303,16 @@ class CommandCore:
             return [0.0, 0.0, 0.0, 0.0]  # at rest: nothing to compute
         dt = period if self._last_step is None else min(max(now - self._last_step, 0.0), 2.0 * period)
         self._last_step = now
+        acceleration = ZERO
         if self.stop is not None:
             twist = self.stop.advance(dt, limits.e_stop if self.e_stopped else limits.stop)
+            acceleration = profile_acceleration(self.stop)
             if self.stop.done:
                 self.stop = None
+        elif limits.unlimited:
+            twist, self.approach = self.target, None
         else:
-            twist = ramp(self.target, self.current, dt, limits.max_linear_accel, limits.max_angular_accel)
+            twist, acceleration = self._approach_step(dt)
         wheels, factor = self.wheel_map.wheels(twist, limits.max_wheel_speed)
         if factor < 1.0 - 1e-12:  # (a twist just at the limit: rounding, not a cut)
             twist = (twist[0] * factor, twist[1] * factor, twist[2] * factor)
@@ -275,8 +320,29 @@ class CommandCore:
             if stop is not None and stop.scale > 0.0:  # go on from the twist actually sent
                 stop.rate /= stop.scale * factor
                 stop.start, stop.scale = twist, 1.0
-        self.current = twist
+        self.current, self.acceleration = twist, acceleration
         return wheels
+
+    def _approach_step(self, dt: float) -> tuple[Twist3, Twist3]:
+        """The twist after ``dt`` on the way to the target, and its acceleration."""
+        goal = self._reachable(self.target)
+        approach = self.approach
+        if approach is None or approach.goal != goal:  # a new target (or a new wheel limit)
+            if goal == self.current:
+                self.approach = None
+                return goal, ZERO
+            approach = self.approach = Approach.between(self.current, goal, self.acceleration,
+                                                        self.limits.approach())
+        twist = approach.advance(dt, self.limits.approach())
+        if approach.done:
+            self.approach = None
+        return twist, profile_acceleration(approach)
+
+    def _reachable(self, twist: Twist3) -> Twist3:
+        """``twist`` scaled into the wheel limit (one factor), so an approach ends where the wheels
+        can follow; a straight line between two reachable twists stays reachable."""
+        _, factor = self.wheel_map.wheels(twist, self.limits.max_wheel_speed)
+        return twist if factor == 1.0 else (twist[0] * factor, twist[1] * factor, twist[2] * factor)
 
     @property
     def stopping(self) -> bool:

@@ -66,6 +66,8 @@ PARAMETER_RANGES: dict[str, Range] = {
     'max_wheel_speed': Range(0.1, 200.0, 'rad/s'),
     'max_linear_accel': Range(0.0, 50.0, 'm/s^2 (0: no limit)'),
     'max_angular_accel': Range(0.0, 100.0, 'rad/s^2 (0: no limit)'),
+    'max_linear_jerk': Range(0.0, 200.0, 'm/s^3 (0: no limit)'),
+    'max_angular_jerk': Range(0.0, 500.0, 'rad/s^3 (0: no limit)'),
     'max_command_linear': Range(0.01, 20.0, 'm/s'),
     'max_command_angular': Range(0.01, 50.0, 'rad/s'),
     'cmd_timeout': Range(0.02, 600.0, 's'),

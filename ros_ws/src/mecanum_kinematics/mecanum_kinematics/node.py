@@ -40,9 +40,13 @@ KINEMATICS_PARAMETERS: list[ParameterSpec] = [
     *MecanumGeometry.parameter_specs(),
     ParameterSpec('max_wheel_speed', 4.0 * math.pi, 'wheel speed limit (rad/s); all wheels are scaled by '
                   'one factor, so the direction is kept. 120 rpm, Table 4.2', R['max_wheel_speed']),
-    ParameterSpec('max_linear_accel', 1.0, 'body acceleration limit (m/s^2) of the ramp towards the '
+    ParameterSpec('max_linear_accel', 1.0, 'body acceleration limit (m/s^2) of the approach to the '
                   'commanded twist', R['max_linear_accel']),
     ParameterSpec('max_angular_accel', 3.0, 'yaw acceleration limit (rad/s^2)', R['max_angular_accel']),
+    # Without a jerk limit the wheel speed PIDs lag the ramp, then catch up faster than its limit.
+    ParameterSpec('max_linear_jerk', 2.0, 'jerk limit (m/s^3) of that approach: the acceleration '
+                  'builds up and eases off', R['max_linear_jerk']),
+    ParameterSpec('max_angular_jerk', 6.0, 'yaw jerk limit (rad/s^3) of that approach', R['max_angular_jerk']),
     ParameterSpec('max_command_linear', 5.0, 'cmd_vel above this speed (m/s) is rejected as absurd '
                   '(wheels get zero)', R['max_command_linear']),
     ParameterSpec('max_command_angular', 10.0, 'cmd_vel above this yaw rate (rad/s) is rejected as absurd',
@@ -145,7 +149,8 @@ class KinematicsNode(IntAsFloatNode):
         return CommandLimits(
             max_command_linear=c['max_command_linear'], max_command_angular=c['max_command_angular'],
             cmd_timeout=c['cmd_timeout'], max_linear_accel=c['max_linear_accel'],
-            max_angular_accel=c['max_angular_accel'], max_wheel_speed=c['max_wheel_speed'],
+            max_angular_accel=c['max_angular_accel'], max_linear_jerk=c['max_linear_jerk'],
+            max_angular_jerk=c['max_angular_jerk'], max_wheel_speed=c['max_wheel_speed'],
             stop=StopLimits(*(c[n] for n in STOP_PARAMETERS)),
             e_stop=StopLimits(*(c[n] for n in E_STOP_PARAMETERS)))
 

@@ -203,3 +203,100 @@ def test_stop_limits_must_be_positive():
     for bad in (0.0, -1.0, math.nan, math.inf):
         with pytest.raises(ValueError):
             StopLimits(linear_decel=bad)
+
+
+# --- the approach to a command (from rest or between speeds) ------------------------------------
+def reachable(core, twist):
+    """``twist`` scaled into the wheel limit, where an approach to it ends."""
+    _, factor = core.wheel_map.wheels(twist, core.limits.max_wheel_speed)
+    return np.array(twist) * factor
+
+
+def approach_trace(core, target, t, steps, period=PERIOD):
+    """The twists sent while ``target`` is commanded every step (the twist before first)."""
+    trace = [core.current]
+    for dt in steps:
+        t += dt
+        core.command(fields(*target), t)
+        core.step(t, period)
+        trace.append(core.current)
+    return np.array(trace)
+
+
+def check_approach(trace, dts, goal, limits: CommandLimits, jerk_too: bool) -> None:
+    """Within the acceleration (and jerk) limits, each component monotonically towards ``goal`` and
+    never beyond it, and there at the end."""
+    start = trace[0]
+    for i in range(3):
+        toward = math.copysign(1.0, goal[i] - start[i]) if goal[i] != start[i] else 0.0
+        assert np.all(np.diff(trace[:, i]) * toward >= -1e-12), f'component {i} turned back'
+        if toward:
+            assert np.all((trace[:, i] - goal[i]) * toward <= 1e-12), f'component {i} passed the goal'
+        else:
+            assert np.all(np.abs(trace[:, i] - goal[i]) <= 1e-12), f'component {i} moved'
+    np.testing.assert_allclose(trace[-1], goal, atol=1e-12)
+    step = np.diff(trace, axis=0)
+    assert np.all(np.hypot(step[:, 0], step[:, 1]) <= limits.max_linear_accel * dts * (1 + 1e-9) + 1e-12)
+    assert np.all(np.abs(step[:, 2]) <= limits.max_angular_accel * dts * (1 + 1e-9) + 1e-12)
+    if jerk_too:  # the acceleration builds up from zero and is eased back to zero at the goal
+        accel = np.vstack([np.zeros(3), step / dts[:, None], np.zeros(3)])
+        jerk = np.diff(accel, axis=0) / np.append(dts, dts[-1])[:, None]
+        assert np.all(np.hypot(jerk[:, 0], jerk[:, 1]) <= limits.max_linear_jerk * (1 + 1e-6) + 1e-9)
+        assert np.all(np.abs(jerk[:, 2]) <= limits.max_angular_jerk * (1 + 1e-6) + 1e-9)
+
+
+@settings(derandomize=True, deadline=None, max_examples=60)
+@given(twists, twists, st.sampled_from([0.005, 0.02, 0.033]))
+def test_every_approach_to_a_command_stays_within_the_acceleration_and_jerk_limits_and_never_passes_it(
+        first, second, period):
+    """From rest or a settled speed to any other (the wheel limit scales it into reach): before the
+    jerk limit the ramp stepped its acceleration from 0 to the limit and back in one step."""
+    core = CommandCore(MecanumGeometry())
+    t = drive(core, first, 5.0, period=period)
+    assert core.approach is None  # settled
+    steps = [period] * round(6.0 / period)
+    trace = approach_trace(core, second, t - period, steps, period)
+    check_approach(trace, np.array(steps), reachable(core, second), LIMITS, jerk_too=True)
+
+
+@settings(derandomize=True, deadline=None, max_examples=40)
+@given(twists, twists, st.lists(st.floats(0.0, 0.05), min_size=100, max_size=100))
+def test_an_approach_on_an_irregular_clock_still_keeps_the_acceleration_limit_and_the_goal(
+        first, second, steps):
+    core = CommandCore(MecanumGeometry())
+    t = drive(core, first, 5.0)
+    trace = approach_trace(core, second, t - PERIOD, steps + [PERIOD] * 300)
+    applied = np.minimum(np.array(steps + [PERIOD] * 300), 2 * PERIOD)  # at most two periods a step
+    check_approach(trace, np.where(applied > 0.0, applied, 1.0), reachable(core, second), LIMITS,
+                   jerk_too=False)
+
+
+def test_a_joystick_that_changes_its_target_every_message_is_followed_promptly():
+    """Each new target keeps the acceleration along the way (a restart from zero acceleration at
+    every message would have crawled: 2 m/s^3 for 20 ms is 0.8 mm/s)."""
+    core = CommandCore(MecanumGeometry())
+    t, trace = 0.0, [core.current]
+    for k in range(100):  # the stick pushed from 0 to 0.5 m/s over a second, then held
+        core.command(fields(0.5 * min(1.0, k / 50.0), 0.1 * min(1.0, k / 50.0)), t)
+        core.step(t, PERIOD)
+        trace.append(core.current)
+        t += PERIOD
+    trace = np.array(trace)
+    step = np.diff(trace, axis=0)
+    assert np.all(np.hypot(step[:, 0], step[:, 1]) <= LIMITS.max_linear_accel * PERIOD * (1 + 1e-9))
+    assert np.all(trace[:, 0] <= 0.5 + 1e-12) and np.all(np.diff(trace[:, 0]) >= -1e-12)
+    assert trace[75, 0] >= 0.45  # half a second after the stick stopped
+
+
+def test_without_a_jerk_limit_the_approach_is_the_linear_ramp():
+    core = CommandCore(MecanumGeometry(), CommandLimits(max_linear_jerk=0.0, max_angular_jerk=0.0))
+    trace = approach_trace(core, (0.4, 0.0, 0.0), 0.0, [PERIOD] * 30)
+    np.testing.assert_allclose(trace[1:21, 0], LIMITS.max_linear_accel * PERIOD * np.arange(1, 21))
+    assert np.all(trace[21:, 0] == 0.4)
+
+
+def test_a_command_beyond_the_wheel_limit_is_approached_to_where_the_wheels_can_follow():
+    core = CommandCore(MecanumGeometry())
+    trace = approach_trace(core, (2.0, 0.0, 0.0), 0.0, [PERIOD] * 200)
+    full = LIMITS.max_wheel_speed * MecanumGeometry().wheel_radius
+    check_approach(trace, np.full(200, PERIOD), np.array([full, 0.0, 0.0]), LIMITS, jerk_too=True)

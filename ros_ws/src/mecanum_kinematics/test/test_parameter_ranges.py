@@ -51,7 +51,8 @@ def test_no_accepted_parameter_value_makes_a_non_finite_or_over_limit_wheel_comm
     core = CommandCore(geometry, CommandLimits(
         max_command_linear=limits['max_command_linear'], max_command_angular=limits['max_command_angular'],
         cmd_timeout=limits['cmd_timeout'], max_linear_accel=limits['max_linear_accel'],
-        max_angular_accel=limits['max_angular_accel'], max_wheel_speed=limits['max_wheel_speed'],
+        max_angular_accel=limits['max_angular_accel'], max_linear_jerk=limits['max_linear_jerk'],
+        max_angular_jerk=limits['max_angular_jerk'], max_wheel_speed=limits['max_wheel_speed'],
         stop=stop, e_stop=e_stop))
     period, now = 1.0 / limits['publish_rate'], 0.0
     for k in range(8):  # a few commands, each step from the twist the previous one gave, then a stop
