@@ -22,7 +22,8 @@ from .drive import DrivenVehicle
 from .params import Body, VehicleParams
 from .stopping import COMMAND_PERIOD, DECEL_WINDOW, rider
 
-SETTLED = 0.02  # of the change: within this the twist has risen (the rise time's end)
+SETTLED = 0.02  # of the change: within this (and the floors below) the twist has risen
+SETTLED_FLOOR = (1e-3, 5e-3)  # m/s, rad/s: what a component that hardly changes may be off by
 
 
 @dataclass(frozen=True)
@@ -31,7 +32,7 @@ class StartResult:
     peak_angular_accel: float  # rad/s^2: likewise of d(wz)/dt
     overshoot_linear: float    # m/s: the furthest (vx, vy) went beyond the target along the change
     overshoot_angular: float   # rad/s: likewise wz
-    rise_time: float           # s from the step until the twist stays within SETTLED of the change
+    rise_time: float           # s from the step until the twist stays within SETTLED of the target
 
 
 def _beyond(values: np.ndarray, start: float, target: float) -> float:
@@ -67,12 +68,12 @@ def measure_start(target: Twist3, start: Twist3 = (0.0, 0.0, 0.0), payload: Body
     begin = v[0] if hold else np.zeros(3)
     change = np.array(target) - begin
     linear_change = float(np.hypot(change[0], change[1]))
-    along = change[:2] / linear_change if linear_change > 0.0 else np.zeros(2)
-    # Linear overshoot: along the change's direction, beyond the target (the path's own measure).
-    linear_beyond = max(0.0, float(np.max((v[:, :2] - np.array(target[:2])) @ along))) if linear_change else 0.0
-    scale = np.maximum(np.abs(change), 1e-9)
-    away = np.max(np.abs(v - np.array(target)) / scale, axis=1)
-    outside = np.nonzero(away > SETTLED)[0]
+    # Linear overshoot: beyond the target along the change's direction.
+    linear_beyond = 0.0 if linear_change == 0.0 else max(0.0, float(np.max(
+        (v[:, :2] - np.array(target[:2])) @ (change[:2] / linear_change))))
+    error = v - np.array(target)
+    outside = np.nonzero((np.hypot(error[:, 0], error[:, 1]) > SETTLED * linear_change + SETTLED_FLOOR[0])
+                         | (np.abs(error[:, 2]) > SETTLED * abs(change[2]) + SETTLED_FLOOR[1]))[0]
     dt = car.physics_dt
     return StartResult(
         peak_linear_accel=float(np.max(np.hypot(accel[:, 0], accel[:, 1]))),

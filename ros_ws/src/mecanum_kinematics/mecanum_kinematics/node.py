@@ -46,7 +46,8 @@ KINEMATICS_PARAMETERS: list[ParameterSpec] = [
     # Without a jerk limit the wheel speed PIDs lag the ramp, then catch up faster than its limit.
     ParameterSpec('max_linear_jerk', 2.0, 'jerk limit (m/s^3) of that approach: the acceleration '
                   'builds up and eases off', R['max_linear_jerk']),
-    ParameterSpec('max_angular_jerk', 6.0, 'yaw jerk limit (rad/s^3) of that approach', R['max_angular_jerk']),
+    ParameterSpec('max_angular_jerk', 6.0, 'yaw jerk limit (rad/s^3) of that approach',
+                  R['max_angular_jerk']),
     ParameterSpec('max_command_linear', 5.0, 'cmd_vel above this speed (m/s) is rejected as absurd '
                   '(wheels get zero)', R['max_command_linear']),
     ParameterSpec('max_command_angular', 10.0, 'cmd_vel above this yaw rate (rad/s) is rejected as absurd',
