@@ -94,6 +94,43 @@ def test_sim_stack_cmd_vel_beyond_the_motors_gives_the_motors_speed(processes, r
     assert abs(cruising.twist.twist.linear.y) < 0.01 and abs(cruising.twist.twist.angular.z) < 0.01
 
 
+def peak_acceleration(truth: list, window: float = 0.1) -> float:
+    """The largest mean acceleration (m/s^2) of ground truth's (vx, vy) over ``window`` s of
+    simulated time (its stamps), from each sample to the first one at least that much later.
+    Over 20 ms the means jitter by up to 30 %: sim_node holds the latest wheel command for a whole
+    20 ms chunk of simulated time, and kinematics_node's commands come on other wall-clock ticks."""
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in truth]
+    speeds = [(m.twist.twist.linear.x, m.twist.twist.linear.y) for m in truth]
+    peak, j = 0.0, 0
+    for i, t in enumerate(stamps):
+        j = max(j, i + 1)
+        while j < len(stamps) and stamps[j] - t < window:
+            j += 1
+        if j == len(stamps):
+            break
+        dv = math.hypot(speeds[j][0] - speeds[i][0], speeds[j][1] - speeds[i][1])
+        peak = max(peak, dv / (stamps[j] - t))
+    return peak
+
+
+def test_sim_stack_a_held_command_starts_within_the_acceleration_limit(processes, ros_probe):
+    """A held teleop key (0.5 m/s ahead) on sim_stack: before the start was jerk-limited the speed
+    PIDs lagged kinematics_node's linear ramp and caught up faster than its 1.0 m/s^2 (measured over
+    0.1 s: 1.17-1.58 m/s^2, and 9-11 mm/s past the command; now 0.92-1.02 and none)."""
+    processes.start('sim_stack', '--ros-args', '-r', '__ns:=/start', '-p', 'cmd_timeout:=5.0')
+    truth = ros_probe.collect(Odometry, '/start/ground_truth')
+    pub = ros_probe.node.create_publisher(Twist, '/start/cmd_vel', 10)
+    ros_probe.wait_for_subscribers(pub)
+    msg = Twist()
+    msg.linear.x = 0.5
+    with ros_probe.repeating(pub, msg):
+        ros_probe.wait_for(lambda: len(truth) > 0 and truth[-1].pose.pose.position.x > 0.8,
+                           timeout=60, what='driving at 0.5 m/s')
+    moving = [m for m in list(truth) if m.pose.pose.position.x <= 0.8]
+    assert max(m.twist.twist.linear.x for m in moving) <= 0.5 + 3e-3  # never past the command
+    assert peak_acceleration(moving) <= 1.1  # max_linear_accel 1.0 plus 10 %
+
+
 def start_emulator(processes, tmp_path):
     """nexus_emulator on a real pty (a stable link to it) with its control socket; the socket's path."""
     link, control = tmp_path / 'nexus', tmp_path / 'nexus.ctl'
