@@ -188,11 +188,18 @@ class Approach(StopProfile):
         along the new line is kept (a joystick changes its target with every message: starting
         each from zero acceleration would hardly move); the rest, and any against it, is dropped."""
         start = (current[0] - goal[0], current[1] - goal[1], current[2] - goal[2])
-        # Weighted by the limits, so metres and radians are compared as fractions of their limit.
-        weights = (limits.linear_decel ** -2, limits.linear_decel ** -2, limits.angular_decel ** -2)
-        along = -sum(w * a * d for w, a, d in zip(weights, acceleration, start, strict=True))
-        norm = sum(w * d * d for w, d in zip(weights, start, strict=True))
-        return cls(start, rate=max(0.0, along / norm) if norm > 0.0 else 0.0, goal=goal)
+        # In fractions of the limits, so metres and radians compare; the way normalised to its
+        # largest part, so no limit however small overflows the sums.
+        scales = (limits.linear_decel, limits.linear_decel, limits.angular_decel)
+        way = [-d / s for d, s in zip(start, scales, strict=True)]
+        largest = max(abs(w) for w in way)
+        profile = cls(start, goal=goal)
+        if largest > 0.0:
+            way = [w / largest for w in way]
+            along = sum(a / s * w for a, s, w in zip(acceleration, scales, way, strict=True))
+            rate = max(0.0, along / sum(w * w for w in way) / largest)
+            profile.rate = min(rate, profile._unit_limits(limits)[0])  # never above the limit
+        return profile
 
 
 @dataclass
