@@ -2,7 +2,9 @@
 
 Topics (leading slash optional): ``joint_states`` sensor_msgs/JointState, wheel angles (rad) in
 ``position`` by joint name; the input, ``wheel_duty`` (duty fraction in [-1, 1] in ``effort``) or
-``wheel_efforts`` (wheel moments, N m, in ``effort``); optional ground truth ``ground_truth`` or
+``wheel_efforts`` (wheel moments, N m, in ``effort``); where the bag holds ``wheel_duty_applied``
+(driver_node: the SET_PWMs the board ACKed, stamped when the board got them) that is the duty
+input instead of the requested ``wheel_duty``; optional ground truth ``ground_truth`` or
 ``mocap/vehicle/odom`` nav_msgs/Odometry. Times are the header stamps (the bag's receive times on a
 topic whose stamps are all zero). A message that is unusable (a joint missing, NaN or inf, a duty
 outside [-1, 1], a stamp not after the previous one) is left out and counted per topic and reason:
@@ -29,6 +31,7 @@ JOINTS = ('front_left_wheel_joint', 'front_right_wheel_joint', 'rear_left_wheel_
           'rear_right_wheel_joint')
 INPUT_TOPICS: dict[InputKind, str] = {'duty': 'wheel_duty', 'effort': 'wheel_efforts'}
 TRUTH_TOPICS = ('ground_truth', 'mocap/vehicle/odom')
+APPLIED_DUTY_TOPIC = 'wheel_duty_applied'  # what the board obeyed, when: preferred over wheel_duty
 MAX_EFFORT = 5.0  # N m, sim_node's max_command_effort: larger commanded moments are not real
 
 
@@ -116,9 +119,10 @@ def read_recording(path: Path | str, wanted_input: str = 'auto') -> Recording:
     if 'joint_states' not in topics:
         raise BagError(f'the bag has no joint_states topic (topics: {sorted(topics)})')
     kind = _pick_input({t: k for t, (_, k) in topics.items()}, wanted_input)
+    applied = kind == 'duty' and APPLIED_DUTY_TOPIC in topics
+    input_topic = APPLIED_DUTY_TOPIC if applied else INPUT_TOPICS[kind]
     truth_topic = next((t for t in TRUTH_TOPICS if t in topics), None)
-    expected = {'joint_states': 'sensor_msgs/msg/JointState',
-                INPUT_TOPICS[kind]: 'sensor_msgs/msg/JointState'}
+    expected = {'joint_states': 'sensor_msgs/msg/JointState', input_topic: 'sensor_msgs/msg/JointState'}
     if truth_topic is not None:
         expected[truth_topic] = 'nav_msgs/msg/Odometry'
     for name, msgtype in expected.items():
@@ -148,12 +152,11 @@ def read_recording(path: Path | str, wanted_input: str = 'auto') -> Recording:
             series[name].add(stamp, pose if np.all(np.isfinite(pose)) else 'pose not finite')
         else:
             series[name].add(stamp, _command(msg, kind))
-    joints, commands = series['joint_states'], series[INPUT_TOPICS[kind]]
+    joints, commands = series['joint_states'], series[input_topic]
     if not joints.stamps:
         raise BagError('joint_states holds no usable message' + _reasons(rejected, 'joint_states'))
     if not commands.stamps:
-        topic = INPUT_TOPICS[kind]
-        raise BagError(f'{topic} holds no usable message' + _reasons(rejected, topic))
+        raise BagError(f'{input_topic} holds no usable message' + _reasons(rejected, input_topic))
     origin = joints.stamps[0]
 
     def seconds(stamps: list[int]) -> NDArray[np.float64]:

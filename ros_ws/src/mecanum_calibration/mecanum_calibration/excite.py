@@ -14,7 +14,10 @@ The bag holds joint_states, the input and ground_truth / mocap/vehicle/odom wher
 published, under the vehicle's own names (its namespace taken off). Against sim_node each sample is sent
 ``--lead`` s of simulated time ahead, stamped with that time, and sim_node applies it then: the
 bag's input says when each duty acted however the simulation is paced (under load sim_node
-simulates several periods in one burst). The board applies a duty on arrival (lead 0).
+simulates several periods in one burst). The board applies a duty on arrival (lead 0), and
+driver_node sends it on its next command tick: the bag also holds driver_node's
+``wheel_duty_applied``, each SET_PWM the board ACKed, stamped when the board got it, which the
+identification takes as the input (driver_node stamps joint_states when the board measured them).
 
 The run stops at once, zero sent on the input and a zero wheel speed on wheel_commands (the speed
 loops brake), on: the end of the signal (exit 0), Ctrl-C or SIGTERM (130 / 143), a
@@ -37,6 +40,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from .bag_input import APPLIED_DUTY_TOPIC
 from .excitation import multisine, prbs
 
 INPUT_TOPICS = {'duty': 'wheel_duty', 'effort': 'wheel_efforts', 'speed': 'wheel_commands'}
@@ -296,7 +300,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     input_topic = '/' + INPUT_TOPICS[args.mode]
     writer.add_topic(input_topic, 'sensor_msgs/msg/JointState')
     run = Run(node, args, plan, lambda msg: writer.write(input_topic, time.time_ns(), serialize_message(msg)))
-    recorder = Recorder(node, writer, ['joint_states', *TRUTH_TOPICS])
+    recorder = Recorder(node, writer, ['joint_states', APPLIED_DUTY_TOPIC, *TRUTH_TOPICS])
     try:
         problem = _wait_for_start(executor, run, args.start_timeout)
         if problem is not None and not received:

@@ -1,9 +1,13 @@
-"""FEEDBACK frames as continuous values: 32-bit counters unwrapped across wrap and reboot."""
+"""FEEDBACK frames as continuous values: 32-bit counters unwrapped across wrap and reboot, and
+the host time at which the board took each sample."""
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
+
+SAMPLE_CLOCK_WINDOW_S = 1.0  # board time over which the smallest link latency is looked for
 
 
 class CountUnwrapper:
@@ -53,3 +57,41 @@ class WheelFeedback:
     battery_mv: int
     status: int
     runaway: tuple[bool, ...] = (False, False, False, False)  # the board's runaway guard, per wheel
+
+
+class SampleClock:
+    """The host time at which the board took a sample: its board time plus the smallest
+    host-minus-board offset among the samples of the last ``window`` s of board time.
+
+    The host reads a frame some time after the board sent it, and that time varies: a loaded host
+    reads a few frames at once after a pause. The smallest offset in the window belongs to the
+    frame read soonest, so board time + that offset is the sample's own time on the host's clock
+    (late by the shortest link latency only) and keeps the board's even spacing whatever the reads
+    did. The window is short so the mapping follows a clock that drifts or skips; a board time that
+    goes back (a reboot) starts it again. Stamps strictly increase."""
+
+    def __init__(self, window: float = SAMPLE_CLOCK_WINDOW_S) -> None:
+        self.window = float(window)
+        self._offsets: deque[tuple[float, float]] = deque()  # (board time, offset), offsets rising
+        self._last: tuple[float, float] | None = None  # (board time, stamp) of the previous sample
+
+    def reset(self) -> None:
+        self._offsets.clear()
+        self._last = None
+
+    def stamp(self, board_time: float, received: float) -> float:
+        """The host time of the sample taken at ``board_time`` (s) and received at ``received``
+        (s on the host's clock)."""
+        if self._last is not None and board_time <= self._last[0]:
+            self.reset()
+        offset = received - board_time
+        while self._offsets and self._offsets[-1][1] >= offset:
+            self._offsets.pop()  # a smaller offset seen later wins for the whole window
+        self._offsets.append((board_time, offset))
+        while self._offsets[0][0] < board_time - self.window:
+            self._offsets.popleft()
+        stamp = board_time + self._offsets[0][1]
+        if self._last is not None:
+            stamp = max(stamp, self._last[1] + 1e-6)
+        self._last = (board_time, stamp)
+        return stamp

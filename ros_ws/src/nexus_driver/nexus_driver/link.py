@@ -21,6 +21,8 @@ Safety rules enforced here, not in the node:
 - the first command after every (re)connection or board reboot is zero;
 - NaN/inf commands and commands older than ``cmd_timeout`` are replaced by zero;
 - a duty command (open loop) goes out as SET_PWM; every zero above is a zero SET_WHEEL_SPEEDS;
+- each SET_PWM the board ACKs is reported (``duty_acked``) with when it was sent, so a record can
+  say when a duty acted (the board obeys it on arrival), not when it was asked for;
 - ``shutdown`` yields a final zero command.
 
 One module over 450 lines: ``Link`` is one state machine whose rules above share its state; its
@@ -116,6 +118,17 @@ class LinkCounters:
     count_jumps: int = 0  # FEEDBACKs dropped: counts moved further than the wheels can turn
 
 
+@dataclass(frozen=True)
+class SentDuty:
+    """A SET_PWM frame the board ACKed: the duty it obeys from ``sent`` (the caller's clock, when
+    the frame was made) plus the time the frame's ``frame_bytes`` take on the wire."""
+
+    seq: int
+    duty: tuple[float, ...]
+    sent: float
+    frame_bytes: int
+
+
 class Link:
     """Handshake, sequence numbers, command scheduling, counters and reconnect backoff."""
 
@@ -148,6 +161,8 @@ class Link:
         self.fault = ''  # why the link does not drive, for an ERROR in diagnostics; '' when none
         self._first_version: Version | None = None  # what the board said at this run's first handshake
         self._command_seqs: deque[int] = deque(maxlen=16)  # recent motion commands, to match ACKs
+        self._duty_sent: deque[SentDuty] = deque(maxlen=16)  # recent SET_PWM frames, to match ACKs
+        self.duty_acked: deque[SentDuty] = deque(maxlen=1000)  # SET_PWMs the board ACKed, for the node
         self._session_acked = False  # the board ACKed a motion command since the last HELLO
         self._hello_waiting = False  # a re-handshake waits for its backoff: no HELLO of it sent yet
 
@@ -200,6 +215,7 @@ class Link:
         self._force_zero = True
         self._board_seq = None
         self._command_seqs.clear()
+        self._duty_sent.clear()
         self._session_acked = False
         self._silent_since = silent_since
         if silent_since is None:  # a (possible) reboot: the board's clock and counts start again
@@ -300,7 +316,10 @@ class Link:
         self._command_seqs.append(self._seq)
         # a stale, rejected or first command is a zero speed set point: the speed loop holds still
         if kind == 'duty':
-            return self._frame(SetPwm(duty=speeds))
+            frame = self._frame(SetPwm(duty=speeds))
+            self._duty_sent.append(SentDuty(self._command_seqs[-1], tuple(speeds), now, len(frame)))
+            return frame
+        self._duty_sent.clear()  # the duty stream ended: no later ACK may be taken for one of it
         return self._frame(SetWheelSpeeds(speeds=speeds))
 
     # ---------------------------------------------------------------- receiving
@@ -337,6 +356,7 @@ class Link:
             self.counters.acks += 1
             if message.seq in self._command_seqs:
                 self._command_acked()
+            self._take_duty_ack(message.seq)
             return []
         self.counters.naks += 1
         self._event('warn', f'board refused frame {message.seq}: {_nak_name(message.error)}')
@@ -348,6 +368,15 @@ class Link:
                 self._event('error', f'{self.fault}; handshaking again with a backoff')
             return self._handshake_again(now)
         return []
+
+    def _take_duty_ack(self, seq: int) -> None:
+        """An ACK of a SET_PWM: that duty acts on the board. The board answers in order, so the
+        SET_PWMs sent before it and not ACKed were lost or refused: they are forgotten."""
+        if not any(d.seq == seq for d in self._duty_sent):
+            return
+        while (sent := self._duty_sent.popleft()).seq != seq:
+            pass
+        self.duty_acked.append(sent)
 
     def _unexpected(self, now: float, what: str) -> list[bytes]:
         """A frame no board of our version sends to a host. To a READY host it means the board is

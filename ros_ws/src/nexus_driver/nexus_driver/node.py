@@ -1,7 +1,10 @@
 """driver_node: wheel_commands -> Nexus board over the serial link; encoders -> joint_states, odom.
 
 wheel_duty (JointState effort = duty fraction, by joint name) -> SET_PWM, open loop (calibration
-runs), under the same rules as wheel_commands: a bad message or a timeout sends zero.
+runs), under the same rules as wheel_commands: a bad message or a timeout sends zero. Each SET_PWM
+the board ACKed is published on wheel_duty_applied (effort = the duty, stamped when the board got
+it), and joint_states are stamped when the board measured them: a record of the two says when each
+duty acted and when each angle was taken, whatever the host's threads and the links delayed.
 
 Thin ROS glue: parameters and messages. The link logic (handshake, version check, sequence
 numbers, command rate, stale/NaN commands, counters, reconnect backoff) is ``link.Link``; the
@@ -24,6 +27,7 @@ from dataclasses import asdict
 import numpy as np
 import serial
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.time import Time
 from sensor_msgs.msg import JointState
 
 from mecanum_kinematics import PARAMETER_RANGES, MecanumGeometry, WheelOdometry, limit_wheel_speeds
@@ -41,11 +45,13 @@ from mecanum_ros_common.start import (
     run_until_shutdown,
 )
 
-from .link import EventThrottle, Link, LinkConfig, LinkState, WheelFeedback, runaway_names
+from .feedback import SampleClock
+from .link import EventThrottle, Link, LinkConfig, LinkState, SentDuty, WheelFeedback, runaway_names
 from .protocol import MAX_DUTY, MAX_WHEEL_SPEED, MIN_STREAM_PERIOD_MS, StatusFlag
 
 THROTTLE_S = 5.0
 DEFAULT_MAX_DUTY = 0.6  # open-loop duty: a bound below full voltage for calibration runs
+BITS_PER_BYTE = 10  # 8N1: start, 8 data, stop
 STANDARD_BAUD_RATES = tuple(serial.Serial.BAUDRATES)  # what termios sets on every Linux port
 
 
@@ -127,6 +133,8 @@ class DriverNode(IntAsFloatNode):
             feedback_period_ms=max(1, round(1000.0 / self.get_parameter('feedback_rate').value))))
 
         self.joint_pub = self.create_publisher(JointState, 'joint_states', 10)
+        self._sample_clock = SampleClock()  # serial thread only
+        self.duty_pub = self.create_publisher(JointState, 'wheel_duty_applied', 10)
         self.odom = OdometryPublisher(self)
         self.diagnostics = DiagnosticsPublisher(self, 'serial link', f'nexus_10011@{values["port"]}')
         self.create_subscription(JointState, 'wheel_commands', self._on_wheel_commands, 10)
@@ -254,9 +262,12 @@ class DriverNode(IntAsFloatNode):
             out += self.link.poll(time.monotonic())
             samples = _drain(self.link.feedback)
             events = _drain(self.link.events)
+            duties = _drain(self.link.duty_acked)
         self._write(out)
         for level, text in events:
             self._log(level, text)
+        for duty in duties:
+            self._publish_applied_duty(duty)
         for sample in samples:
             self._publish_feedback(sample)
 
@@ -296,7 +307,9 @@ class DriverNode(IntAsFloatNode):
         version = self.link.board_version
         if version is None:
             return
-        stamp = self.get_clock().now().to_msg()
+        # stamped when the board measured it, not when this thread got round to reading it
+        received = self.get_clock().now().nanoseconds * 1e-9
+        stamp = Time(nanoseconds=round(self._sample_clock.stamp(sample.board_time, received) * 1e9)).to_msg()
         signs = np.asarray(self._cached['encoder_signs'], dtype=float)
         positions = signs * np.asarray(sample.counts, dtype=float) * (2.0 * math.pi / version.counts_per_turn)
         speeds = signs * np.asarray(sample.speeds, dtype=float)
@@ -315,6 +328,17 @@ class DriverNode(IntAsFloatNode):
             stamp, c['odom_frame_id'], c['base_frame_id'], state.x, state.y, state.yaw,
             state.vx, state.vy, state.wz, c['pose_covariance_diagonal'], c['twist_covariance_diagonal']),
             c['publish_tf'])
+
+    def _publish_applied_duty(self, sent: SentDuty) -> None:
+        """A SET_PWM the board ACKed, in wheel sense, stamped when its last byte reached the board."""
+        on_wire = sent.frame_bytes * BITS_PER_BYTE / self.baud
+        ago = time.monotonic() - sent.sent - on_wire
+        msg = JointState()
+        msg.header.stamp = Time(nanoseconds=self.get_clock().now().nanoseconds - round(ago * 1e9)).to_msg()
+        msg.name = list(self._cached['wheel_joint_names'])
+        signs = np.asarray(self._cached['wheel_signs'], dtype=float)
+        msg.effort = [float(v) for v in signs * np.asarray(sent.duty, dtype=float)]
+        self.duty_pub.publish(msg)
 
     # --- diagnostics ------------------------------------------------------------------------
     def diagnostic_values(self) -> dict[str, str]:

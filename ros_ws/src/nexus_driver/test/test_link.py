@@ -536,3 +536,30 @@ def test_an_io_failure_is_a_fault_until_a_command_is_acked_and_reconnects_back_o
     assert link.fault  # READY again, but not proven until the board obeys
     link.receive(encode_frame(Ack(link._command_seqs[-1]), 1), now)
     assert link.fault == ''
+
+
+def sent_frames(frames: list[bytes]) -> list:
+    decoder = FrameDecoder()
+    return [f for data in frames for f in decoder.feed(data)]
+
+
+@given(st.lists(st.tuples(st.sampled_from(['duty', 'speed']), duties,
+                          st.sampled_from(['ack', 'nak', 'lost'])), min_size=1, max_size=40))
+def test_only_the_set_pwms_the_board_acked_are_reported_with_when_they_were_sent(steps):
+    """The record of an open-loop run says what the board obeyed and when: each SET_PWM it ACKed,
+    with the duty and the time it was sent; never one it refused or never got, nor a speed command."""
+    link, _ = ready_link(cmd_timeout=10.0, command_period=0.02, feedback_timeout=100.0)
+    board_seq, expected = 1, []
+    for k, (kind, values, answer) in enumerate(steps):
+        t = 0.02 * (k + 1) + 0.005  # just after each command tick
+        link.set_command(values, t, kind=kind)
+        (frame,) = sent_frames(link.poll(t))
+        if answer == 'lost':
+            continue
+        reply = Ack(seq=frame.seq) if answer == 'ack' else Nak(seq=frame.seq, error=NakError.ESTOP_ACTIVE)
+        link.receive(encode_frame(reply, board_seq), t + 0.005)
+        board_seq += 1
+        if answer == 'ack' and isinstance(frame.message, SetPwm):
+            expected.append((tuple(values), t))
+    assert [(d.duty, d.sent) for d in link.duty_acked] == expected
+    assert all(d.frame_bytes > 0 for d in link.duty_acked)

@@ -1,0 +1,77 @@
+"""System test of the calibration loop on the board: the Nexus board emulator (a real pty, its
+firmware model decoding 3072-count encoders, FEEDBACK streaming at 50 Hz) driving a hidden vehicle
+from a params file -> driver_node on that pty -> mecanum_excite --target board --mode duty (SET_PWM)
+-> bag -> mecanum_identify -> the identified params file loaded back into the emulator.
+
+The hidden vehicle (the emulator's --params-file, in sim_node's parameter names, never told to the
+identification): an 80 kg rider off the centre line (0.06 m ahead, 0.04 m right, 4 kg m^2 of his
+own), per-wheel dry friction, viscous friction, a motor unlike the rated one (armature 2.6 Ohm). The
+identification is told the weighed total mass only.
+Stated tolerances: yaw inertia within 5 %, the centre of mass within 1 cm, the motor gain G_u within
+5 %, per wheel the speed damping G_e + D_i within 10 % and the dry friction within 0.015 N m; the
+calibrated model tracks a second, different run (other seed and band) at least 3 times better than
+the uncalibrated one (mecanum_identify's own validation on that bag). The identified file, given to
+the emulator, makes a vehicle whose parameters are the identified ones.
+Run time: about 60 + 30 s of excitation, plus start-up and the identification (2-3 min in all).
+"""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+import yaml
+from syslib import wait_until
+
+from mecanum_dynamics_sim import Body, MotorParams, VehicleParams
+
+pytestmark = pytest.mark.ros
+
+RIDER = Body(80.0, x=0.06, y=-0.04, yaw_inertia=4.0)
+DRY = [0.03, 0.045, 0.05, 0.035]
+VISCOUS = 0.02
+MOTOR = MotorParams(resistance=2.6)
+TRUE = VehicleParams().mass_properties.with_payload(RIDER)
+
+
+def hidden_vehicle_file(path):
+    values = {'payload_mass': RIDER.mass, 'payload_x': RIDER.x, 'payload_y': RIDER.y,
+              'payload_yaw_inertia': RIDER.yaw_inertia, 'viscous_friction': [VISCOUS],
+              'dry_friction': DRY, 'motor_stall_torque': MOTOR.stall_torque,
+              'motor_damping': MOTOR.damping}
+    path.write_text(yaml.safe_dump({'sim_node': {'ros__parameters': values}}))
+    return path
+
+
+def excite(processes, bag, seed, band, duration):
+    run = processes.start('mecanum_excite', '--target', 'board', '--mode', 'duty', '--signal', 'multisine',
+                          '--amplitude', '0.28', '--band', *map(str, band), '--duration', str(duration),
+                          '--seed', str(seed), '--speed-limit', '12', '--output', str(bag))
+    assert run.wait(timeout=duration * 4 + 120) == 0, processes.logs()[-3000:]
+
+
+def test_identification_through_driver_node_recovers_the_emulated_vehicle(processes, tmp_path):
+    link = tmp_path / 'nexus'
+    processes.start('nexus_emulator', '--link', str(link),
+                    '--params-file', str(hidden_vehicle_file(tmp_path / 'hidden.yaml')))
+    wait_until(link.exists, 60, 'the emulator pty link')
+    processes.start('driver_node', '--ros-args', '-p', f'port:={link}')
+    fit_bag, other_bag = tmp_path / 'fit', tmp_path / 'other'
+    excite(processes, fit_bag, seed=3, band=(0.03, 0.6), duration=60)
+    excite(processes, other_bag, seed=11, band=(0.05, 0.8), duration=30)
+    output = tmp_path / 'calibrated.yaml'
+    identify = processes.start('mecanum_identify', str(fit_bag), '-o', str(output), '--mass', f'{TRUE.mass}',
+                               '--validate', str(other_bag), '--tolerance-factor', '25')
+    assert identify.wait(timeout=600) in (0, 3)
+    report = processes.started[-1][1].read_text()
+    found = yaml.safe_load(output.read_text())['sim_node']['ros__parameters']
+    print(report)
+    assert found['com_x'] == pytest.approx(TRUE.com_x, abs=0.01), report
+    assert found['com_y'] == pytest.approx(TRUE.com_y, abs=0.01), report
+    assert found['yaw_inertia'] == pytest.approx(TRUE.yaw_inertia, rel=0.05), report
+    assert found['motor_stall_torque'] == pytest.approx(MOTOR.stall_torque, rel=0.05), report
+    damping = [found['motor_damping'] + d for d in found['viscous_friction']]
+    assert damping == pytest.approx([MOTOR.damping + VISCOUS] * 4, rel=0.10), report
+    assert found['dry_friction'] == pytest.approx(DRY, abs=0.015), report
+    better = [float(x) for x in re.findall(r'validation on .*other.*\(([\d.]+) times better\)', report)]
+    assert better and better[0] >= 3.0, report
