@@ -371,3 +371,41 @@ def test_wheel_duty_goes_out_as_set_pwm_under_the_speed_commands_rules(processes
     ros_probe.wait_for(lambda: 'e-stopped' in next(
         (s.message for a in reversed(diagnostics) for s in a.status if s.name.startswith('/pwm/driver_node')),
         ''), what='e-stop in the diagnostics')
+
+
+def stamp_s(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def test_joint_states_carry_the_boards_sample_times_and_the_acked_duties_are_published(
+        processes, ros_probe, emulator):
+    """For a record of an open-loop run (calibration): joint_states are stamped when the board
+    measured them, even when the driver reads them late (here: stopped for 0.2 s, then reading the
+    frames that piled up at once), and each SET_PWM the board ACKed is published on
+    wheel_duty_applied in wheel sense, stamped when the board got it."""
+    import os
+    import signal
+
+    board = emulator()
+    driver = processes.start('driver_node', '--ros-args', '-r', '__ns:=/stamps', '-p', f'port:={board.link}',
+                             '-p', 'wheel_signs:=[1,-1,1,1]')
+    joints = ros_probe.collect(JointState, '/stamps/joint_states')
+    applied = ros_probe.collect(JointState, '/stamps/wheel_duty_applied')
+    ros_probe.wait_for(lambda: len(joints) > 10, timeout=30.0, what='joint_states from the driver')
+    pub = ros_probe.node.create_publisher(JointState, '/stamps/wheel_duty', 10)
+    ros_probe.wait_for_subscribers(pub)
+    duty = [0.2, 0.1, -0.1, 0.15]
+    drive_until(pub, wheel_duty(duty), lambda: len(applied) >= 20, 'duties the board ACKed')
+    assert all(list(m.effort) == pytest.approx(duty) and list(m.name) == list(JOINT_NAMES) for m in applied)
+    stamps = [stamp_s(m) for m in list(applied)]
+    assert np.all(np.diff(stamps) > 0)
+    assert len(board.control('executed_pwm')['executed']) >= len(stamps)  # none the board did not obey
+    # the driver stops reading for 0.2 s: the frames pile up and are read at once
+    count = len(joints)
+    os.kill(driver.pid, signal.SIGSTOP)
+    time.sleep(0.2)
+    os.kill(driver.pid, signal.SIGCONT)
+    ros_probe.wait_for(lambda: len(joints) > count + 50, timeout=20.0, what='joint_states after the pause')
+    sample_times = sorted(stamp_s(m) for m in list(joints)[count - 10:count + 50])
+    gaps = np.diff(sample_times)
+    assert np.max(gaps) < 0.1, f'joint_states stamps have a gap of {np.max(gaps):.3f} s over the pause'

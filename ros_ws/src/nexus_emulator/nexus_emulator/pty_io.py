@@ -1,8 +1,8 @@
 """The emulator's I/O: a Board on a pseudo-terminal in real time, plus its control socket.
 
 Only protocol bytes (``protocol.encode_frame``) are ever written to the pty; logs go to stderr.
-Board time follows the monotonic clock except over stalls of this process (it skips them, as a
-real board never stalls).
+Board time follows the monotonic clock: a short stall of this process (a loaded host deschedules
+it) is caught up, as a real board never stops; only a long one (beyond STALL_S) is skipped.
 """
 
 from __future__ import annotations
@@ -21,7 +21,11 @@ from .control import listen, serve_one
 from .faults import Faults
 
 PHYSICS_SLICE_S = 0.002  # board time simulated between two looks at the pty
-STALL_S = 0.02  # a loop iteration this much longer than planned is a stall of the emulator process
+# A loop iteration this much longer than planned is a stall of the emulator process, skipped in board
+# time. Shorter ones are caught up: skipping them made the board's time (and its vehicle) run up to a
+# third slower than the host's on a loaded machine. Bytes the host sent during a caught-up stall are
+# read late by at most this, well inside the 250 ms watchdog at 50 Hz commands.
+STALL_S = 0.1
 # Bytes held for a host that reads too slowly (a USB-serial adapter plus the host's tty buffers,
 # Linux keeps up to 64 KiB); frames beyond that are lost, as on a wire.
 TX_BUFFER_BYTES = 64 * 1024
@@ -108,7 +112,7 @@ class Emulator:
         readers = [self.master] + ([self.control] if self.control is not None else [])
         while self.running:
             # A real board never stalls; this process can (descheduled on a loaded machine). Board time
-            # skips such stalls, so bytes the host sent in time are not read "late" by the watchdog.
+            # skips a long stall, so bytes the host sent in time are not read "late" by the watchdog.
             top = self.clock()
             overrun = top - last_top - last_timeout
             if overrun > STALL_S:

@@ -288,3 +288,20 @@ def test_a_lone_wrong_motor_sign_runs_away_and_the_board_stops(emulator, host_on
     host.send(Clear())
     host.wait_for(lambda f: isinstance(f.message, Feedback) and not any(f.message.runaway),
                   what='runaway cleared')
+
+
+def test_short_stalls_of_the_emulator_process_cost_the_board_no_time(emulator):
+    """A loaded host deschedules the emulator for tens of ms at a time; a real board keeps running
+    meanwhile, so the board's time (and its vehicle's) must keep the host's: short stalls are caught
+    up, not skipped (skipping them made the emulated vehicle run up to a third slower than the host
+    under load). Six stops of 60 ms, each one a stall the emulator must catch up."""
+    board = emulator()
+    start = board.control('state')['board_time'], time.monotonic()
+    for _ in range(6):
+        os.kill(board.process.pid, signal.SIGSTOP)
+        time.sleep(0.06)
+        os.kill(board.process.pid, signal.SIGCONT)
+        time.sleep(0.1)
+    end = board.control('state')['board_time'], time.monotonic()
+    lost = (end[1] - start[1]) - (end[0] - start[0])
+    assert lost < 0.15, f'board time lost {lost:.3f} s over six 60 ms stalls'
