@@ -24,6 +24,7 @@ import yaml
 from syslib import wait_until
 
 from mecanum_dynamics_sim import Body, MotorParams, VehicleParams
+from nexus_driver.emulator_harness import control_request
 
 pytestmark = pytest.mark.ros
 
@@ -51,14 +52,15 @@ def excite(processes, bag, seed, band, duration):
 
 
 def test_identification_through_driver_node_recovers_the_emulated_vehicle(processes, tmp_path):
-    link = tmp_path / 'nexus'
-    processes.start('nexus_emulator', '--link', str(link),
+    link, control = tmp_path / 'nexus', tmp_path / 'nexus.ctl'
+    processes.start('nexus_emulator', '--link', str(link), '--control', str(control),
                     '--params-file', str(hidden_vehicle_file(tmp_path / 'hidden.yaml')))
-    wait_until(link.exists, 60, 'the emulator pty link')
+    wait_until(lambda: link.exists() and control.exists(), 60, 'the emulator pty link')
     processes.start('driver_node', '--ros-args', '-p', f'port:={link}')
     fit_bag, other_bag = tmp_path / 'fit', tmp_path / 'other'
     excite(processes, fit_bag, seed=3, band=(0.03, 0.6), duration=60)
     excite(processes, other_bag, seed=11, band=(0.05, 0.8), duration=30)
+    print('emulator:', control_request(control, 'stats'))
     output = tmp_path / 'calibrated.yaml'
     identify = processes.start('mecanum_identify', str(fit_bag), '-o', str(output), '--mass', f'{TRUE.mass}',
                                '--validate', str(other_bag), '--tolerance-factor', '25')

@@ -7,7 +7,8 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-SAMPLE_CLOCK_WINDOW_S = 1.0  # board time over which the smallest link latency is looked for
+SAMPLE_CLOCK_WINDOW_S = 5.0  # board time over which the smallest link latency is looked for
+SAMPLE_CLOCK_MAX_RISE = 0.1  # s the offset may grow per s of board time (stamps stretch by 10 % at most)
 
 
 class CountUnwrapper:
@@ -67,13 +68,17 @@ class SampleClock:
     reads a few frames at once after a pause. The smallest offset in the window belongs to the
     frame read soonest, so board time + that offset is the sample's own time on the host's clock
     (late by the shortest link latency only) and keeps the board's even spacing whatever the reads
-    did. The window is short so the mapping follows a clock that drifts or skips; a board time that
-    goes back (a reboot) starts it again. Stamps strictly increase."""
+    did. The window lets the mapping follow a board clock that drifts, or skips (the emulator
+    skips a long stall of its own process); the offset then grows by at most ``max_rise`` s per s of
+    board time, so the stamps stretch a little instead of jumping (a record with a gap is refused
+    by the identification). A board time that goes back (a reboot) starts it again. Stamps
+    strictly increase."""
 
-    def __init__(self, window: float = SAMPLE_CLOCK_WINDOW_S) -> None:
-        self.window = float(window)
+    def __init__(self, window: float = SAMPLE_CLOCK_WINDOW_S,
+                 max_rise: float = SAMPLE_CLOCK_MAX_RISE) -> None:
+        self.window, self.max_rise = float(window), float(max_rise)
         self._offsets: deque[tuple[float, float]] = deque()  # (board time, offset), offsets rising
-        self._last: tuple[float, float] | None = None  # (board time, stamp) of the previous sample
+        self._last: tuple[float, float, float] | None = None  # (board time, stamp, offset) of the last
 
     def reset(self) -> None:
         self._offsets.clear()
@@ -90,8 +95,11 @@ class SampleClock:
         self._offsets.append((board_time, offset))
         while self._offsets[0][0] < board_time - self.window:
             self._offsets.popleft()
-        stamp = board_time + self._offsets[0][1]
+        offset = self._offsets[0][1]
+        if self._last is not None:
+            offset = min(offset, self._last[2] + self.max_rise * (board_time - self._last[0]))
+        stamp = board_time + offset
         if self._last is not None:
             stamp = max(stamp, self._last[1] + 1e-6)
-        self._last = (board_time, stamp)
+        self._last = (board_time, stamp, offset)
         return stamp

@@ -58,3 +58,22 @@ def test_a_board_time_that_goes_back_starts_the_mapping_again():
         clock.stamp(10.0 + k * PERIOD, 1000.0 + k * PERIOD)
     assert clock.stamp(0.0, 1003.0) == pytest.approx(1003.0)
     assert clock.stamp(PERIOD, 1003.0 + PERIOD) == pytest.approx(1003.0 + PERIOD)
+
+
+@given(st.lists(st.tuples(st.integers(5, 300), st.floats(0.0, 0.5)), min_size=1, max_size=10),
+       st.floats(0.0005, 0.01))
+def test_a_board_clock_that_skips_stretches_the_stamps_but_never_makes_a_gap(skips, latency):
+    """The emulator skips a long stall of its own process: its board time falls behind the host's
+    at once. The stamps follow within a few seconds, stretched by at most 10 %, never with a gap
+    (the identification refuses a record with one), and never later than the frame was read."""
+    board, received, behind = [], [], 0.0
+    for frames, skip in skips:
+        for _ in range(frames):
+            board.append(len(board) * PERIOD)
+            received.append(board[-1] + 100.0 + latency + behind)
+        behind += skip
+    clock = SampleClock()
+    stamps = np.array([clock.stamp(b, r) for b, r in zip(board, received, strict=True)])
+    assert np.all(np.diff(stamps) > 0)
+    assert np.max(np.diff(stamps)) <= PERIOD * (1.0 + clock.max_rise) + 1e-9
+    assert np.all(stamps <= np.array(received) + 1e-9)

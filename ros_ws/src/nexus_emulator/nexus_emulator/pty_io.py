@@ -22,10 +22,11 @@ from .faults import Faults
 
 PHYSICS_SLICE_S = 0.002  # board time simulated between two looks at the pty
 # A loop iteration this much longer than planned is a stall of the emulator process, skipped in board
-# time. Shorter ones are caught up: skipping them made the board's time (and its vehicle) run up to a
-# third slower than the host's on a loaded machine. Bytes the host sent during a caught-up stall are
-# read late by at most this, well inside the 250 ms watchdog at 50 Hz commands.
-STALL_S = 0.1
+# time. Shorter ones are caught up: skipping every one beyond 20 ms made the board's time (and its
+# vehicle) run up to a third slower than the host's on a loaded machine (over a hundred stalls beyond
+# 0.1 s in 100 s were counted there). Bytes the host sent during a caught-up stall are read late by at
+# most this, inside the 250 ms watchdog (the host's last command came just before the stall).
+STALL_S = 0.2
 # Bytes held for a host that reads too slowly (a USB-serial adapter plus the host's tty buffers,
 # Linux keeps up to 64 KiB); frames beyond that are lost, as on a wire.
 TX_BUFFER_BYTES = 64 * 1024
