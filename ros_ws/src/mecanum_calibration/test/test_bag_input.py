@@ -77,3 +77,23 @@ def test_a_run_stamped_from_a_clock_that_starts_at_zero_keeps_its_first_sample_a
     assert not recording.rejected
     assert len(recording.t) == 50
     np.testing.assert_allclose(recording.t, 0.01 * np.arange(50), atol=1e-9)
+
+
+@settings(max_examples=10)
+@given(st.floats(0.0, 2.0), st.lists(st.floats(-0.5, 0.5), min_size=20, max_size=20))
+def test_the_duty_the_board_acked_is_the_input_not_the_one_asked_for(lag, duties):
+    """Against the board the requested wheel_duty acts later than its stamp (driver_node's command
+    tick, the link, a loaded host: up to seconds); driver_node's wheel_duty_applied says what the
+    board obeyed and when. Where the bag holds it, it is the input, whatever the lag."""
+    messages = []
+    for k in range(60):
+        messages.append(_message('/joint_states', k * 0.02, 'position', [0.01 * k] * 4))
+    for k, duty in enumerate(duties):
+        messages.append(_message('/wheel_duty', k * 0.05, 'effort', [duty] * 4))
+        messages.append(_message('/wheel_duty_applied', k * 0.05 + lag + 0.001, 'effort',
+                                 [duty, -duty, duty, 0.0]))
+    messages.sort(key=lambda m: m.stamp_ns)
+    with tempfile.TemporaryDirectory() as folder:
+        recording = read_recording(write_bag(Path(folder) / 'bag', messages))
+    np.testing.assert_allclose(recording.command_t, 0.05 * np.arange(20) + lag + 0.001, atol=1e-6)
+    np.testing.assert_allclose(recording.commands, [[d, -d, d, 0.0] for d in duties])

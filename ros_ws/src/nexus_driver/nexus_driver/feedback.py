@@ -8,7 +8,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 SAMPLE_CLOCK_WINDOW_S = 5.0  # board time over which the smallest link latency is looked for
-SAMPLE_CLOCK_MAX_RISE = 0.1  # s the offset may grow per s of board time (stamps stretch by 10 % at most)
+# s the offset may grow per s of board time: the stamps of a board clock that skipped stretch to at
+# most twice the board's spacing (the identification bridges that; it refuses a gap beyond three)
+SAMPLE_CLOCK_MAX_RISE = 1.0
 
 
 class CountUnwrapper:
@@ -70,8 +72,8 @@ class SampleClock:
     (late by the shortest link latency only) and keeps the board's even spacing whatever the reads
     did. The window lets the mapping follow a board clock that drifts, or skips (the emulator
     skips a long stall of its own process); the offset then grows by at most ``max_rise`` s per s of
-    board time, so the stamps stretch a little instead of jumping (a record with a gap is refused
-    by the identification). A board time that goes back (a reboot) starts it again. Stamps
+    board time, so the stamps stretch for a moment instead of jumping (a record with a gap is
+    refused by the identification). A board time that goes back (a reboot) starts it again. Stamps
     strictly increase."""
 
     def __init__(self, window: float = SAMPLE_CLOCK_WINDOW_S,

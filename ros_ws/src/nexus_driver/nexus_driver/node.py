@@ -52,6 +52,7 @@ from .protocol import MAX_DUTY, MAX_WHEEL_SPEED, MIN_STREAM_PERIOD_MS, StatusFla
 THROTTLE_S = 5.0
 DEFAULT_MAX_DUTY = 0.6  # open-loop duty: a bound below full voltage for calibration runs
 BITS_PER_BYTE = 10  # 8N1: start, 8 data, stop
+RECORD_DEPTH = 100  # history of the topics a calibration run records (2 s at 50 Hz)
 STANDARD_BAUD_RATES = tuple(serial.Serial.BAUDRATES)  # what termios sets on every Linux port
 
 
@@ -132,9 +133,10 @@ class DriverNode(IntAsFloatNode):
             cmd_timeout=self._cached['cmd_timeout'],
             feedback_period_ms=max(1, round(1000.0 / self.get_parameter('feedback_rate').value))))
 
-        self.joint_pub = self.create_publisher(JointState, 'joint_states', 10)
+        # 2 s of history: a recorder on a loaded host that falls behind for a moment loses nothing
+        self.joint_pub = self.create_publisher(JointState, 'joint_states', RECORD_DEPTH)
         self._sample_clock = SampleClock()  # serial thread only
-        self.duty_pub = self.create_publisher(JointState, 'wheel_duty_applied', 10)
+        self.duty_pub = self.create_publisher(JointState, 'wheel_duty_applied', RECORD_DEPTH)
         self.odom = OdometryPublisher(self)
         self.diagnostics = DiagnosticsPublisher(self, 'serial link', f'nexus_10011@{values["port"]}')
         self.create_subscription(JointState, 'wheel_commands', self._on_wheel_commands, 10)

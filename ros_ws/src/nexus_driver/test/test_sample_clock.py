@@ -64,7 +64,7 @@ def test_a_board_time_that_goes_back_starts_the_mapping_again():
        st.floats(0.0005, 0.01))
 def test_a_board_clock_that_skips_stretches_the_stamps_but_never_makes_a_gap(skips, latency):
     """The emulator skips a long stall of its own process: its board time falls behind the host's
-    at once. The stamps follow within a few seconds, stretched by at most 10 %, never with a gap
+    at once. The stamps follow within a moment, their spacing at most doubled, never with a gap
     (the identification refuses a record with one), and never later than the frame was read."""
     board, received, behind = [], [], 0.0
     for frames, skip in skips:
