@@ -51,6 +51,31 @@ def excite(processes, bag, seed, band, duration):
     assert run.wait(timeout=duration * 4 + 120) == 0, processes.logs()[-3000:]
 
 
+def assert_the_emulator_takes(path, found: dict) -> None:
+    """The identified file, as the emulator reads it (--params-file), makes a vehicle with exactly the
+    identified parameters (the motors' rotor inertia comes on top of the wheel inertia, as in sim_node)."""
+    from mecanum_dynamics_sim.vehicle_config import vehicle_setup
+    from nexus_emulator.cli import vehicle_parameters
+    from nexus_emulator.plant import make_vehicle
+
+    parameters, ignored = vehicle_parameters(path)
+    assert not ignored and parameters == found
+    vehicle = make_vehicle(parameters=parameters)
+    loaded = vehicle.simulator.model.mass_properties
+    for name in ('mass', 'com_x', 'com_y', 'yaw_inertia'):
+        if name in found:
+            assert getattr(loaded, name) == pytest.approx(found[name], rel=1e-12), name
+    if 'wheel_inertia' in found:
+        assert loaded.wheel_inertia == pytest.approx(found['wheel_inertia'] + vehicle.motor.reflected_inertia)
+    for name, value in (('motor_stall_torque', vehicle.motor.stall_torque), ('motor_damping', vehicle.motor.damping)):
+        if name in found:
+            assert value == pytest.approx(found[name], rel=1e-12), name
+    for name in ('viscous_friction', 'dry_friction'):
+        if name in found:
+            assert list(getattr(vehicle.vehicle, name)) == pytest.approx(found[name], rel=1e-12), name
+    assert vehicle_setup(parameters).loaded == loaded
+
+
 def test_identification_through_driver_node_recovers_the_emulated_vehicle(processes, tmp_path):
     link, control = tmp_path / 'nexus', tmp_path / 'nexus.ctl'
     processes.start('nexus_emulator', '--link', str(link), '--control', str(control),
@@ -68,6 +93,7 @@ def test_identification_through_driver_node_recovers_the_emulated_vehicle(proces
     report = processes.started[-1][1].read_text()
     found = yaml.safe_load(output.read_text())['sim_node']['ros__parameters']
     print(report)
+    assert_the_emulator_takes(output, found)
     assert found['com_x'] == pytest.approx(TRUE.com_x, abs=0.01), report
     assert found['com_y'] == pytest.approx(TRUE.com_y, abs=0.01), report
     assert found['yaw_inertia'] == pytest.approx(TRUE.yaw_inertia, rel=0.05), report

@@ -8,6 +8,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 SAMPLE_CLOCK_WINDOW_S = 5.0  # board time over which the smallest link latency is looked for
+SAMPLE_CLOCK_NOW_S = 0.2  # the same over a short time: how board and host clock relate right now
 # s the offset may grow per s of board time: the stamps of a board clock that skipped stretch to at
 # most twice the board's spacing (the identification bridges that; it refuses a gap beyond three)
 SAMPLE_CLOCK_MAX_RISE = 1.0
@@ -74,29 +75,37 @@ class SampleClock:
     skips a long stall of its own process); the offset then grows by at most ``max_rise`` s per s of
     board time, so the stamps stretch for a moment instead of jumping (a record with a gap is
     refused by the identification). A board time that goes back (a reboot) starts it again. Stamps
-    strictly increase."""
+    strictly increase. ``host_stamp`` puts a host time (a command sent) on the same time base, by
+    how the clocks relate right now (the smallest offset of the last ``now_window`` s), so a record
+    of both says when a command reached the board in the samples' time, even while the stamps are
+    still catching up with a skip."""
 
     def __init__(self, window: float = SAMPLE_CLOCK_WINDOW_S,
                  max_rise: float = SAMPLE_CLOCK_MAX_RISE) -> None:
         self.window, self.max_rise = float(window), float(max_rise)
+        self.now_window = min(SAMPLE_CLOCK_NOW_S, self.window)
         self._offsets: deque[tuple[float, float]] = deque()  # (board time, offset), offsets rising
+        self._recent: deque[tuple[float, float]] = deque()  # the same over now_window
         self._last: tuple[float, float, float] | None = None  # (board time, stamp, offset) of the last
 
     def reset(self) -> None:
         self._offsets.clear()
+        self._recent.clear()
         self._last = None
+
+    def host_stamp(self, host_time: float) -> float:
+        """A host time (s) on the stamps' time base: unchanged before the first sample."""
+        if self._last is None:
+            return host_time
+        return host_time - self._recent[0][1] + self._last[2]
 
     def stamp(self, board_time: float, received: float) -> float:
         """The host time of the sample taken at ``board_time`` (s) and received at ``received``
         (s on the host's clock)."""
         if self._last is not None and board_time <= self._last[0]:
             self.reset()
-        offset = received - board_time
-        while self._offsets and self._offsets[-1][1] >= offset:
-            self._offsets.pop()  # a smaller offset seen later wins for the whole window
-        self._offsets.append((board_time, offset))
-        while self._offsets[0][0] < board_time - self.window:
-            self._offsets.popleft()
+        for window, offsets in ((self.window, self._offsets), (self.now_window, self._recent)):
+            _push_min(offsets, board_time, received - board_time, window)
         offset = self._offsets[0][1]
         if self._last is not None:
             offset = min(offset, self._last[2] + self.max_rise * (board_time - self._last[0]))
@@ -105,3 +114,12 @@ class SampleClock:
             stamp = max(stamp, self._last[1] + 1e-6)
         self._last = (board_time, stamp, offset)
         return stamp
+
+
+def _push_min(offsets: deque[tuple[float, float]], board_time: float, offset: float, window: float) -> None:
+    """A sliding minimum: ``offsets`` keeps rising offsets of the last ``window`` s, the smallest first."""
+    while offsets and offsets[-1][1] >= offset:
+        offsets.pop()  # a smaller offset seen later wins for the whole window
+    offsets.append((board_time, offset))
+    while offsets[0][0] < board_time - window:
+        offsets.popleft()

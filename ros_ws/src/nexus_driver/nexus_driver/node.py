@@ -332,11 +332,14 @@ class DriverNode(IntAsFloatNode):
             c['publish_tf'])
 
     def _publish_applied_duty(self, sent: SentDuty) -> None:
-        """A SET_PWM the board ACKed, in wheel sense, stamped when its last byte reached the board."""
+        """A SET_PWM the board ACKed, in wheel sense, stamped when its last byte reached the board
+        (serial thread only: the sample clock's)."""
         on_wire = sent.frame_bytes * BITS_PER_BYTE / self.baud
         ago = time.monotonic() - sent.sent - on_wire
+        arrived = self.get_clock().now().nanoseconds * 1e-9 - ago
         msg = JointState()
-        msg.header.stamp = Time(nanoseconds=self.get_clock().now().nanoseconds - round(ago * 1e9)).to_msg()
+        # on the joint_states' time base, which follows the board's clock
+        msg.header.stamp = Time(nanoseconds=round(self._sample_clock.host_stamp(arrived) * 1e9)).to_msg()
         msg.name = list(self._cached['wheel_joint_names'])
         signs = np.asarray(self._cached['wheel_signs'], dtype=float)
         msg.effort = [float(v) for v in signs * np.asarray(sent.duty, dtype=float)]

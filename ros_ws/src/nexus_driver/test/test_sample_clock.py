@@ -66,14 +66,23 @@ def test_a_board_clock_that_skips_stretches_the_stamps_but_never_makes_a_gap(ski
     """The emulator skips a long stall of its own process: its board time falls behind the host's
     at once. The stamps follow within a moment, their spacing at most doubled, never with a gap
     (the identification refuses a record with one), and never later than the frame was read."""
-    board, received, behind = [], [], 0.0
+    board, received, behind, skipped_at = [], [], 0.0, []
     for frames, skip in skips:
         for _ in range(frames):
             board.append(len(board) * PERIOD)
             received.append(board[-1] + 100.0 + latency + behind)
         behind += skip
-    clock = SampleClock()
-    stamps = np.array([clock.stamp(b, r) for b, r in zip(board, received, strict=True)])
+        skipped_at.append(len(board) * PERIOD)
+    clock, stamps, commands = SampleClock(), [], []
+    for b, r in zip(board, received, strict=True):
+        stamps.append(clock.stamp(b, r))
+        # a command that reached the board right at this sample, sent when the host's clock said so
+        commands.append(clock.host_stamp(r - latency))
+    stamps = np.array(stamps)
     assert np.all(np.diff(stamps) > 0)
     assert np.max(np.diff(stamps)) <= PERIOD * (1.0 + clock.max_rise) + 1e-9
     assert np.all(stamps <= np.array(received) + 1e-9)
+    # ... lands on the stamp of that sample (less the link latency the stamps carry), once the
+    # clock has seen the skip for now_window
+    settled = [not any(0.0 <= b - t < clock.now_window for t in skipped_at) for b in board]
+    np.testing.assert_allclose(np.array(commands)[settled], (stamps - latency)[settled], atol=1e-6)
