@@ -67,7 +67,8 @@ def assert_the_emulator_takes(path, found: dict) -> None:
             assert getattr(loaded, name) == pytest.approx(found[name], rel=1e-12), name
     if 'wheel_inertia' in found:
         assert loaded.wheel_inertia == pytest.approx(found['wheel_inertia'] + vehicle.motor.reflected_inertia)
-    for name, value in (('motor_stall_torque', vehicle.motor.stall_torque), ('motor_damping', vehicle.motor.damping)):
+    motor = {'motor_stall_torque': vehicle.motor.stall_torque, 'motor_damping': vehicle.motor.damping}
+    for name, value in motor.items():
         if name in found:
             assert value == pytest.approx(found[name], rel=1e-12), name
     for name in ('viscous_friction', 'dry_friction'):
