@@ -44,11 +44,20 @@ def hidden_vehicle_file(path):
     return path
 
 
-def excite(processes, bag, seed, band, duration):
-    run = processes.start('mecanum_excite', '--target', 'board', '--mode', 'duty', '--signal', 'multisine',
-                          '--amplitude', '0.28', '--band', *map(str, band), '--duration', str(duration),
-                          '--seed', str(seed), '--speed-limit', '12', '--output', str(bag))
-    assert run.wait(timeout=duration * 4 + 120) == 0, processes.logs()[-3000:]
+def excite(processes, bag, seed, band, duration, tries=3):
+    """One unbroken excitation run into ``bag`` (or ``bag``-2, -3: a run mecanum_excite stopped at a gap
+    in joint_states is kept and recorded again; on a loaded host the emulator's process can stall
+    beyond driver_node's 0.3 s feedback timeout, and the re-handshake leaves a gap)."""
+    for k in range(tries):
+        path = bag if k == 0 else bag.with_name(f'{bag.name}-{k + 1}')
+        run = processes.start('mecanum_excite', '--target', 'board', '--mode', 'duty', '--signal', 'multisine',
+                              '--amplitude', '0.28', '--band', *map(str, band), '--duration', str(duration),
+                              '--seed', str(seed), '--speed-limit', '12', '--output', str(path))
+        code = run.wait(timeout=duration * 4 + 120)
+        if code == 0:
+            return path
+        assert code == 4 and 'gap' in processes.started[-1][1].read_text(), processes.logs()[-3000:]
+    raise AssertionError(f'{tries} runs broken by gaps in joint_states: {processes.logs()[-3000:]}')
 
 
 def assert_the_emulator_takes(path, found: dict) -> None:
@@ -83,9 +92,8 @@ def test_identification_through_driver_node_recovers_the_emulated_vehicle(proces
                     '--params-file', str(hidden_vehicle_file(tmp_path / 'hidden.yaml')))
     wait_until(lambda: link.exists() and control.exists(), 60, 'the emulator pty link')
     processes.start('driver_node', '--ros-args', '-p', f'port:={link}')
-    fit_bag, other_bag = tmp_path / 'fit', tmp_path / 'other'
-    excite(processes, fit_bag, seed=3, band=(0.03, 0.6), duration=60)
-    excite(processes, other_bag, seed=11, band=(0.05, 0.8), duration=30)
+    fit_bag = excite(processes, tmp_path / 'fit', seed=3, band=(0.03, 0.6), duration=60)
+    other_bag = excite(processes, tmp_path / 'other', seed=11, band=(0.05, 0.8), duration=30)
     print('emulator:', control_request(control, 'stats'))
     output = tmp_path / 'calibrated.yaml'
     identify = processes.start('mecanum_identify', str(fit_bag), '-o', str(output), '--mass', f'{TRUE.mass}',

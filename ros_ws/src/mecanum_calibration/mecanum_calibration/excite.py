@@ -21,9 +21,10 @@ identification takes as the input (driver_node stamps joint_states when the boar
 
 The run stops at once, zero sent on the input and a zero wheel speed on wheel_commands (the speed
 loops brake), on: the end of the signal (exit 0), Ctrl-C or SIGTERM (130 / 143), a
-measured wheel speed beyond ``--speed-limit`` (3), the board's e-stop in driver_node's diagnostics or
-joint_states stopping for ``--stall-timeout`` s (4). A start-up error is one ``cannot start:`` line,
-exit 2.
+measured wheel speed beyond ``--speed-limit`` (3), the board's e-stop in driver_node's diagnostics,
+joint_states stopping for ``--stall-timeout`` s or a gap in their stamps the identification would
+refuse (over 3 sample periods: the link was lost for a moment) (4); what came before it is usable.
+A start-up error is one ``cannot start:`` line, exit 2.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ import math
 import signal
 import sys
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -42,6 +44,7 @@ from numpy.typing import NDArray
 
 from .bag_input import APPLIED_DUTY_TOPIC
 from .excitation import multisine, prbs
+from .signals import MAX_GAP_PERIODS
 
 INPUT_TOPICS = {'duty': 'wheel_duty', 'effort': 'wheel_efforts', 'speed': 'wheel_commands'}
 INPUT_FIELDS = {'duty': 'effort', 'effort': 'effort', 'speed': 'velocity'}
@@ -84,6 +87,30 @@ def make_plan(kind: str, amplitude: float, band: tuple[float, float], duration: 
 def over_speed(velocities: Sequence[float], limit: float) -> bool:
     """True when any measured wheel speed is beyond ``limit`` or not finite (judged as beyond)."""
     return any(not math.isfinite(v) or abs(v) > limit for v in velocities)
+
+
+class GapWatch:
+    """Judges the joint_states stamps (the samples' times) as the identification does: a gap of
+    more than ``max_periods`` sample periods (the median interval so far) breaks the run, which the
+    identification then refuses; a run stopped there keeps everything before it usable."""
+
+    def __init__(self, max_periods: float = MAX_GAP_PERIODS, history: int = 50) -> None:
+        self.max_periods = max_periods
+        self._intervals: deque[float] = deque(maxlen=history)
+        self._last: float | None = None
+
+    def gap(self, stamp: float) -> str | None:
+        """None, or what the gap before the sample stamped ``stamp`` (s) is."""
+        last, self._last = self._last, stamp
+        if last is None:
+            return None
+        interval = stamp - last
+        period = float(np.median(self._intervals)) if len(self._intervals) >= START_SAMPLES else None
+        self._intervals.append(interval)
+        if period is None or interval <= self.max_periods * period:
+            return None
+        return (f'joint_states has a gap of {interval:.3f} s ({interval / period:.0f} sample periods): '
+                'the identification needs one unbroken run')
 
 
 def board_estopped(values: dict[str, str]) -> bool:
@@ -174,6 +201,7 @@ class Run:
         self.last_stamp = None             # the newest joint_states stamp (the zeros follow it)
         self.last_joint_wall = time.monotonic()
         self.joint_states = 0
+        self.gaps = GapWatch()
         self.playing = False               # set once the measurement flows (start-up checked)
         self.outcome: tuple[int, str] | None = None
         node.create_subscription(JointState, 'joint_states', self._on_joints, 100)
@@ -197,6 +225,10 @@ class Run:
         stamp_ns = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
         if self.t0 is None:
             self.t0 = stamp_ns
+        gap = self.gaps.gap(stamp_ns / 1e9)
+        if gap is not None:
+            self.stop(EXIT_BOARD, gap)
+            return
         if over_speed(list(msg.velocity), self.args.speed_limit):
             fastest = max((abs(v) for v in msg.velocity), default=math.nan)
             self.stop(EXIT_SPEED, f'wheel speed {fastest:.3g} rad/s beyond --speed-limit '

@@ -23,6 +23,7 @@ from scipy.signal import butter, filtfilt
 FILTER_ORDER = 4
 POWER_FRACTION = 0.99
 CUTOFF_OVER_BAND = 1.5
+MAX_GAP_PERIODS = 3.0  # a longer gap in the samples breaks the run: the filter needs one unbroken run
 
 
 def lowpass(values: NDArray[np.float64], cutoff: float, rate: float) -> NDArray[np.float64]:
@@ -73,7 +74,8 @@ def zoh_average(command_t: NDArray[np.float64], command_values: NDArray[np.float
     return np.diff(integral, axis=0) / dt
 
 
-def uniform_grid(t: NDArray[np.float64], max_gap_periods: float = 3.0) -> tuple[NDArray[np.float64], int]:
+def uniform_grid(t: NDArray[np.float64],
+                 max_gap_periods: float = MAX_GAP_PERIODS) -> tuple[NDArray[np.float64], int]:
     """A uniform grid over ``t`` at its median period and how many samples it adds to bridge gaps;
     ValueError when a gap is longer than ``max_gap_periods`` periods (the filter needs one run)."""
     steps = np.diff(t)

@@ -19,11 +19,13 @@ from mecanum_calibration.excite import (
     EXIT_DONE,
     EXIT_SPEED,
     EXIT_START,
+    GapWatch,
     board_estopped,
     checked_args,
     make_plan,
     over_speed,
 )
+from mecanum_calibration.signals import uniform_grid
 from mecanum_ros_common.bagio import bag_topics, read_bag
 from nexus_driver.emulator_harness import control_request
 
@@ -38,6 +40,26 @@ def test_any_wheel_beyond_the_limit_or_not_finite_stops_the_run(speeds, limit, p
         speeds[wheel] = poison
     beyond = poison is not None or any(abs(v) > limit for v in speeds)
     assert over_speed(speeds, limit) == beyond
+
+
+@settings(derandomize=True, deadline=None, max_examples=200)
+@given(st.lists(st.floats(0.0, 0.2), min_size=12, max_size=200), st.floats(0.005, 0.05))
+def test_a_gap_stops_the_run_exactly_where_the_identification_would_refuse_it(extra, period):
+    """The run stops at the first gap in the joint_states stamps the identification refuses (the
+    driver re-handshaking after a silent board), so the bag before it stays one usable run."""
+    stamps = [0.0]
+    for k, late in enumerate(extra):  # the first samples set the period
+        stamps.append(stamps[-1] + period + (late if k >= 12 else 0.0))
+    watch, stop = GapWatch(), None
+    for k, stamp in enumerate(stamps):
+        if watch.gap(stamp) is not None:
+            stop = k
+            break
+    kept = np.array(stamps[:stop])
+    uniform_grid(kept)  # what is kept, the identification takes
+    if stop is not None:
+        with pytest.raises(ValueError, match='gap'):
+            uniform_grid(np.array(stamps[:stop + 1]))
 
 
 def test_the_plan_holds_each_sample_and_ends():
