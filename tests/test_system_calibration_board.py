@@ -52,7 +52,8 @@ def excite(processes, bag, seed, band, duration, tries=3):
         path = bag if k == 0 else bag.with_name(f'{bag.name}-{k + 1}')
         run = processes.start('mecanum_excite', '--target', 'board', '--mode', 'duty',
                               '--signal', 'multisine', '--amplitude', '0.28', '--band', *map(str, band),
-                              '--duration', str(duration), '--seed', str(seed), '--speed-limit', '12', '--output', str(path))
+                              '--duration', str(duration), '--seed', str(seed), '--speed-limit', '12',
+                              '--output', str(path))
         code = run.wait(timeout=duration * 4 + 120)
         if code == 0:
             return path
