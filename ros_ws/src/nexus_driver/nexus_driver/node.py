@@ -137,6 +137,7 @@ class DriverNode(IntAsFloatNode):
         self.joint_pub = self.create_publisher(JointState, 'joint_states', RECORD_DEPTH)
         self._sample_clock = SampleClock()  # serial thread only
         self.duty_pub = self.create_publisher(JointState, 'wheel_duty_applied', RECORD_DEPTH)
+        self._last_duty_ns = 0  # serial thread only
         self.odom = OdometryPublisher(self)
         self.diagnostics = DiagnosticsPublisher(self, 'serial link', f'nexus_10011@{values["port"]}')
         self.create_subscription(JointState, 'wheel_commands', self._on_wheel_commands, 10)
@@ -337,9 +338,11 @@ class DriverNode(IntAsFloatNode):
         on_wire = sent.frame_bytes * BITS_PER_BYTE / self.baud
         ago = time.monotonic() - sent.sent - on_wire
         arrived = self.get_clock().now().nanoseconds * 1e-9 - ago
+        # on the joint_states' time base, which follows the board's clock; in the order the board obeyed
+        stamp_ns = max(round(self._sample_clock.host_stamp(arrived) * 1e9), self._last_duty_ns + 1000)
+        self._last_duty_ns = stamp_ns
         msg = JointState()
-        # on the joint_states' time base, which follows the board's clock
-        msg.header.stamp = Time(nanoseconds=round(self._sample_clock.host_stamp(arrived) * 1e9)).to_msg()
+        msg.header.stamp = Time(nanoseconds=stamp_ns).to_msg()
         msg.name = list(self._cached['wheel_joint_names'])
         signs = np.asarray(self._cached['wheel_signs'], dtype=float)
         msg.effort = [float(v) for v in signs * np.asarray(sent.duty, dtype=float)]
