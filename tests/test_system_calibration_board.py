@@ -3,10 +3,10 @@ firmware model decoding 3072-count encoders, FEEDBACK streaming at 50 Hz) drivin
 from a params file -> driver_node on that pty -> mecanum_excite --target board --mode duty (SET_PWM)
 -> bag -> mecanum_identify -> the identified params file loaded back into the emulator.
 
-The hidden vehicle (the emulator's --params-file, in sim_node's parameter names, never told to the
-identification): an 80 kg rider off the centre line (0.06 m ahead, 0.04 m right, 4 kg m^2 of his
-own), per-wheel dry friction, viscous friction, a motor unlike the rated one (armature 2.6 Ohm). The
-identification is told the weighed total mass only.
+The hidden vehicle (the sim test's, as the emulator's --params-file in sim_node's parameter names,
+never told to the identification): an 80 kg rider off the centre line (0.06 m ahead, 0.04 m right,
+4 kg m^2 of his own), per-wheel dry friction, viscous friction, a motor unlike the rated one
+(armature 2.6 Ohm). The identification is told the weighed total mass only.
 Stated tolerances: yaw inertia within 5 %, the centre of mass within 1 cm, the motor gain G_u within
 5 %, per wheel the speed damping G_e + D_i within 10 % and the dry friction within 0.015 N m; the
 calibrated model tracks a second, different run (other seed and band) at least 3 times better than
@@ -33,17 +33,11 @@ import re
 import pytest
 import yaml
 from syslib import wait_until
+from test_system_calibration import DRY, MOTOR, RIDER, TRUE, VISCOUS  # the sim test's hidden vehicle
 
-from mecanum_dynamics_sim import Body, MotorParams, VehicleParams
 from nexus_driver.emulator_harness import control_request
 
 pytestmark = pytest.mark.ros
-
-RIDER = Body(80.0, x=0.06, y=-0.04, yaw_inertia=4.0)
-DRY = [0.03, 0.045, 0.05, 0.035]
-VISCOUS = 0.02
-MOTOR = MotorParams(resistance=2.6)
-TRUE = VehicleParams().mass_properties.with_payload(RIDER)
 
 
 def hidden_vehicle_file(path):
