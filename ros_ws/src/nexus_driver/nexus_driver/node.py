@@ -269,10 +269,10 @@ class DriverNode(IntAsFloatNode):
         self._write(out)
         for level, text in events:
             self._log(level, text)
-        for duty in duties:
-            self._publish_applied_duty(duty)
         for sample in samples:
             self._publish_feedback(sample)
+        for duty in duties:  # after the samples: the sample clock knows how the clocks relate now
+            self._publish_applied_duty(duty)
 
     def _write(self, frames: list[bytes]) -> None:
         if not frames or self._port is None:
