@@ -20,10 +20,13 @@ the emulator makes exactly the identified vehicle. Not met yet (xfail at run tim
 after the strict part): the tolerances. Before driver_node stamped joint_states with the board's
 sample times and the bag held the duties the board ACKed, the identification refused the bags (gaps)
 or found no motor at all (G_u 0.04 N m: the recorded duty acted up to 2 s after its stamp on a loaded
-host). Since then, on a host at load 9 on 2 cores: com (0.037, -0.014) m for (0.047, -0.032), yaw
-inertia 5.74 for 4.66 kg m^2, G_u 2.36 for 2.93 N m, dry friction within 0.02 N m, 2.4 times better
-on the held-out quarter: the bias the same identification shows on sim_node's bags with exact timing
-(tests/test_system_calibration.py), so it lies in the identification, not in the board path.
+host). Since then, two runs on a host at load 9 on 2 cores (the emulator's process stalled beyond
+0.2 s 40-70 times, driver_node re-handshook 4-7 times, 150-260 samples of 3000 lost and bridged):
+com (0.037, -0.014) and (0.048, 0.007) m for (0.047, -0.032), yaw inertia 5.74 and 4.47 for 4.66
+kg m^2, G_u 2.36 and 1.40 for 2.93 N m (G_e + D_i low by the same factor), 2.4 and 2.5 times better
+on held-out data. Biased as on sim_node's bags with exact timing (tests/test_system_calibration.py),
+and scattered by the load: duties that acted at other times than recorded (the emulator reads late
+after a stall) are errors in the input, which pull the motor gain towards zero.
 """
 
 from __future__ import annotations
