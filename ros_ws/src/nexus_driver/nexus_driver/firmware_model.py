@@ -17,6 +17,9 @@
   it stops braking as soon as the counts stop), and an integral pushing that way is dropped; with a
   set point the integral never pushes against it. A wheel never driven since boot (no direction
   yet) is left alone at set point 0 (duty 0).
+- **PWM -> speed hand-over** (``main.c`` ``take_over_from_duty``): from open-loop duties to the
+  speed loop each integral starts at the duty in force (``SpeedLoop.reset(duty)``), so set points at
+  the measured speeds keep that duty; with ki = 0 it starts at zero (P alone, not bumpless).
 - **The command watchdog's stop** (``main.c`` ``stop_begin``/``stop_step``): the set points (or
   SET_PWM duties) shrink by one factor along kinematics_node's stop profile law, the fastest wheel
   within ``STOP_DECEL`` and ``STOP_JERK``, then the motors stop.
@@ -96,8 +99,12 @@ class SpeedLoop:
     suspect_periods: NDArray[np.int64] = field(default_factory=lambda: np.zeros(4, dtype=np.int64))
     direction: NDArray[np.float64] = field(default_factory=lambda: np.zeros(4))  # kept across resets
 
-    def reset(self) -> None:
-        self.integral[:] = 0.0
+    def reset(self, duty: ArrayLike | None = None) -> None:
+        """Integrals, errors and runaway runs cleared; with ``duty`` (the duty in force, taking over
+        from open loop) each integral starts at it, so the first output at set points at the measured
+        speeds is that duty. With ki = 0 it starts at zero: an integral that cannot integrate would
+        hold the duty as a fixed offset."""
+        self.integral[:] = 0.0 if duty is None or self.ki == 0.0 else np.clip(duty, -1.0, 1.0)
         self.previous_error[:] = 0.0
         self.least_error[:] = math.inf
         self.suspect_periods[:] = 0

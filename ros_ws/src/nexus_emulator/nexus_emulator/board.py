@@ -135,6 +135,7 @@ class Board:
         self._now = 0.0
         self._targets = np.zeros(4)
         self._output = np.zeros(4)  # the firmware's last controller output per wheel
+        self._loop_closed = False  # the speed PIDs run, at the physics' instant (mode is at the frames')
         self.next_control = CONTROL_PERIOD_S
         self._motors_off()
         self._decoders = [QuadratureDecoder(pins=p) for p in self._pins()]
@@ -245,15 +246,31 @@ class Board:
             self._motors_off()
         else:
             self.mode = 'stopping'
+            self._loop_closed = not pwm
 
     def _speed_loop_on(self) -> bool:
         """The speed PIDs run: speed mode or the watchdog's stop from it (main.c speed_loop_on)."""
         return self.mode == 'speed' or (self.mode == 'stopping' and self._stop is not None
                                         and not self._stop.pwm)
 
+    def _open_loop_on(self) -> bool:
+        """The SET_PWM duties drive: PWM mode or the watchdog's stop from it (main.c open_loop_on)."""
+        return self.mode == 'pwm' or (self.mode == 'stopping' and self._stop is not None and self._stop.pwm)
+
+    def _close_loop(self, from_duty: bool) -> None:
+        """The speed PIDs take over; from open loop their integrals start at the duty in force
+        (main.c take_over_from_duty), else from zero."""
+        self.loop.reset(self._output if from_duty else None)
+        self._loop_closed = True
+
+    def _open_loop(self, duty: np.ndarray) -> None:
+        self._loop_closed = False
+        self._drive(duty)
+
     def _motors_off(self) -> None:
         """Targets zero, PWM 0, integrators reset (the H-bridges then brake on the back-EMF)."""
         self._stop = None
+        self._loop_closed = False
         self._targets = np.zeros(4)
         self._output = np.zeros(4)
         self.loop.reset()
@@ -276,7 +293,7 @@ class Board:
                 self._drive(values)
             else:
                 self._targets = values
-        if not self._speed_loop_on():
+        if not self._loop_closed:
             return
         output, tripped = self.loop.update(self._targets, self.measured_speeds(),
                                            self.measured_speeds(CONTROL_PERIOD_S))
@@ -345,7 +362,8 @@ class Board:
             self.stats.commands += 1
             self.executed.append((seq, tuple(float(v) for v in speeds), self._now))
             if not self._speed_loop_on():
-                self._defer(self.loop.reset)
+                from_duty = self._open_loop_on()
+                self._defer(lambda: self._close_loop(from_duty))
             self._motion_command('speed')
             self._defer(lambda: setattr(self, '_targets', speeds))
             return [self._ack(seq)]
@@ -357,7 +375,7 @@ class Board:
                 return [self._nak(seq, NakError.ESTOP_ACTIVE)]
             self.executed_pwm.append((seq, tuple(float(v) for v in duty), self._now))
             self._motion_command('pwm')
-            self._defer(lambda: self._drive(duty))
+            self._defer(lambda: self._open_loop(duty))
             return [self._ack(seq)]
         if isinstance(message, SetPid):
             gains = (float(message.kp), float(message.ki), float(message.kd))

@@ -285,6 +285,26 @@ static uint8_t speed_loop_on(void) /* the speed PIDs run: speed mode or the watc
     return mode == MODE_SPEED || (mode == MODE_STOPPING && !stop_pwm);
 }
 
+static uint8_t open_loop_on(void) /* the SET_PWM duties drive: PWM mode or the watchdog's stop from it */
+{
+    return mode == MODE_PWM || (mode == MODE_STOPPING && stop_pwm);
+}
+
+/* From the duties to the speed loop: each integral starts at the duty in force, so at set points at
+ * the measured speeds the first output is that duty (from zero the motors would brake on their
+ * back-EMF: a lurch). The no-overshoot rule still applies from the first period on (integrated,
+ * brake_error). With ki = 0 no integral can hold a duty (it would stay a fixed offset): it starts
+ * at zero and P alone takes over, not bumpless. */
+static void take_over_from_duty(void)
+{
+    uint8_t w;
+    reset_controllers();
+    if (ki == 0.0f)
+        return;
+    for (w = 0; w < 4; ++w)
+        integ[w] = duty_permille[w] * 1e-3f; /* |duty| <= 1 (motion_refused): within the clamp */
+}
+
 /* The watchdog's stop from the current set points (speed mode) or duties (PWM mode): a common
  * factor on all four wheels, so the vehicle keeps its direction of motion while it slows down. */
 static void stop_begin(uint8_t pwm)
@@ -412,7 +432,7 @@ static void control(void) /* every CONTROL_PERIOD_MS */
     if (mode == MODE_STOPPING)
         stop_step(dt);
     closed = speed_loop_on();
-    open = mode == MODE_PWM || (mode == MODE_STOPPING && stop_pwm);
+    open = open_loop_on();
     read_counts(counts);
     for (w = 0; w < 4; ++w) {
         int32_t delta = (int32_t)(counts[w] - history[history_i][w]);
@@ -568,7 +588,9 @@ static void handle(const nx_frame_t *f, uint32_t now)
             for (w = 0; w < 4; ++w)
                 duty_permille[w] = q.v[w];
         } else {
-            if (!speed_loop_on())
+            if (open_loop_on())
+                take_over_from_duty();
+            else if (!speed_loop_on())
                 reset_controllers();
             mode = MODE_SPEED;
             for (w = 0; w < 4; ++w)
