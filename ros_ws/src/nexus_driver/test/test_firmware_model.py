@@ -218,3 +218,38 @@ def test_watchdog_stop_is_one_shrinking_factor_within_the_limits(base, pwm) -> N
     step = 1e-3 * scale / fm.CONTROL_PERIOD_S  # one 1/1000 step within a period, rad/s^2
     assert np.all(decel <= fm.STOP_DECEL * (1 + 1e-6) + step)
     assert np.all(np.abs(np.diff(decel)) / fm.CONTROL_PERIOD_S <= fm.STOP_JERK * (1 + 1e-6) + 2 * step / 0.01)
+
+
+duties = st.floats(-1.0, 1.0)
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(st.tuples(duties, duties, duties, duties), st.sampled_from([fm.DEFAULT_GAINS, INTEGRAL_HEAVY]))
+def test_the_speed_loop_takes_over_from_any_duty_without_a_jump(duty, gains) -> None:
+    """main.c take_over_from_duty: after a duty run, set points at the measured speeds (driver_node's
+    stop after SET_PWM starts there) keep every wheel's duty within 0.05 of the run's and its speed
+    within 0.5 rad/s; from a zero integral the duty fell to about 0 (the motors brake)."""
+    run = np.array(duty)
+    motors = Motors(np.ones(4))
+    for _ in range(60):  # 0.6 s of open loop: at the duty's speed
+        motors.measure()
+        motors.run(run)
+    before = motors.speed.copy()
+    measured, recent = motors.measure()
+    targets = measured.copy()  # held for 0.3 s
+    loop = fm.SpeedLoop(*gains)
+    loop.reset(run)
+    for _ in range(30):
+        out, tripped = loop.update(targets, measured, recent)
+        assert not tripped.any()
+        assert np.all(np.abs(np.clip(out, -1.0, 1.0) - run) <= 0.05), (out, run)
+        motors.run(out)
+        measured, recent = motors.measure()
+    assert np.all(np.abs(motors.speed - before) <= 0.5)
+
+
+def test_without_ki_the_take_over_starts_from_zero() -> None:
+    """With ki = 0 no integral can hold the duty (it would stay a fixed offset): P alone takes over."""
+    loop = fm.SpeedLoop(0.05, 0.0, 0.0)
+    loop.reset(np.array([0.5, -0.5, 1.0, 0.0]))
+    assert np.all(loop.integral == 0.0)

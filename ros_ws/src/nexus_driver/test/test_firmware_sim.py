@@ -405,3 +405,46 @@ def test_estop_is_the_fastest_stop_and_never_reverses(board: SimBoard, summary_l
     assert np.all(speeds * np.sign(senses) >= -0.05)
     assert travel < 10.0 * (10.0 / STOP_DECEL) / 2  # shorter than the profile's stop even without jerk
 
+
+
+# rad/s: how far a wheel may move off its speed at the hand-over (2.5 cm/s at the rim; measured up to
+# 0.35; a PID from a zero integral lost 3.5-5.2 and braked at 93-172 rad/s^2)
+HAND_OVER_DRIFT = 0.5
+
+
+def _true_speeds(board: SimBoard, since: p.Feedback) -> np.ndarray:
+    """The harness's true wheel speeds (rad/s, every 20 ms) from the board time of ``since``."""
+    unwrapped = max(board.wheels())  # the harness's full board ms, to place the 16-bit FEEDBACK time
+    since_ms = unwrapped - (unwrapped - since.board_time_ms) % 65536
+    return _stop_figures(board, since_ms)[0]
+
+
+@pytest.mark.parametrize('duty', [(1.0, -1.0, 1.0, -1.0), (0.6, -0.3, 0.2, -0.6)],
+                         ids=['full duty', 'a diagonal with a turn'])
+@pytest.mark.parametrize('when', ['during SET_PWM', "during the watchdog's stop from it"])
+def test_speed_set_points_at_the_measured_speeds_take_over_from_duty_without_a_jump(
+        board: SimBoard, duty: tuple[float, ...], when: str) -> None:
+    """driver_node ends a duty run by SET_WHEEL_SPEEDS from the measured speeds down to zero. The
+    PID takes over from the duty in force (its integral starts there): set points at the measured
+    speeds keep the wheels within HAND_OVER_DRIFT of their speed, and during the watchdog's stop no
+    wheel slows down faster than the stop itself (STOP_DECEL). A PID starting from a zero integral
+    dropped the duty to about 0 and braked the wheels on their back-EMF (~150 rad/s^2)."""
+    handshake(board, stream_ms=10)
+    run = p.SetPwm(duty)
+    start = command_until(board, lambda t: run, 0.6, board.wait_for(is_feedback, 'FEEDBACK').message)[-1]
+    if when == 'during SET_PWM':
+        assert start.status & p.StatusFlag.PWM_MODE and not start.status & p.StatusFlag.WATCHDOG
+    else:  # silence: the watchdog's stop from the duties runs for about 0.15 s
+        start = command_until(board, lambda t: None, 0.4, start)[-1]
+        assert start.status & p.StatusFlag.WATCHDOG and not start.status & p.StatusFlag.PWM_MODE
+    hold = p.SetWheelSpeeds(start.speeds)
+    seen = command_until(board, lambda t: hold, 0.5, start)
+    assert all(not fb.status & p.StatusFlag.PWM_MODE for fb in seen[-40:])  # the speed loop has it
+    speeds = _true_speeds(board, start)
+    senses = np.sign(duty)
+    decel = float(np.max(-np.diff(speeds, axis=0) * senses / 0.02))
+    drift = float(np.max(np.abs(speeds - speeds[0])))
+    print(f'hand-over {when} from duty {duty}: peak deceleration {decel:.1f} rad/s^2, drift {drift:.2f} rad/s')
+    assert decel <= 1.1 * STOP_DECEL
+    if when == 'during SET_PWM':
+        assert drift <= HAND_OVER_DRIFT

@@ -5,16 +5,27 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from mecanum_dynamics_sim.drive import DrivenVehicle
 from mecanum_dynamics_sim.params import Body, VehicleParams
 from nexus_driver import protocol as p
-from nexus_driver.firmware_harness import SimBoard, at_speed, is_feedback, make_sim, stop_run, tools_problem
+from nexus_driver.firmware_harness import (
+    SimBoard,
+    at_speed,
+    command_until,
+    handshake,
+    is_feedback,
+    make_sim,
+    stop_run,
+    tools_problem,
+)
 from nexus_driver.link import Link, LinkConfig, LinkState
 from nexus_emulator.board import Board
 from nexus_emulator.plant import make_vehicle
@@ -145,3 +156,64 @@ def test_the_emulated_vehicle_stops_from_half_a_metre_per_second_without_reversi
     assert np.all(np.abs(speed[-10:]) < 0.05)
     if how == 'silence':
         assert decel <= 1.1 * 20.0
+
+
+HAND_OVER_DUTY = (0.6, -0.3, 0.2, -0.6)  # a diagonal with a turn: every wheel its own duty
+
+
+def _emulated_hand_over(duty: tuple[float, ...], lag: float = 0.0) -> tuple[list[p.Feedback], np.ndarray]:
+    """The emulator's board on the harness's motors: SET_PWM ``duty`` at 50 Hz for 0.6 s, then
+    SET_WHEEL_SPEEDS at the last FEEDBACK's speeds at 50 Hz for 0.5 s, each frame received with the
+    physics ``lag`` s behind (as pty_io's slices leave it); its FEEDBACKs (10 ms) from that last one
+    and the motors' true speeds every 10 ms after it."""
+    motors = HarnessMotors()
+    board, decoder, seq = Board(motors), p.FrameDecoder(), itertools.count()
+    board.receive(p.encode_frame(p.Hello(), next(seq)) + p.encode_frame(p.SetStream(10), next(seq)), 0.0)
+    feedbacks: list[p.Feedback] = []
+
+    def run(message: Callable[[], p.Message], start: float, seconds: float) -> list[np.ndarray]:
+        true = []
+        for k in range(round(seconds / 0.01)):
+            t = start + 0.01 * k
+            frames = board.advance(t - lag if k % 2 == 0 else t)
+            if k % 2 == 0:
+                frames += board.receive(p.encode_frame(message(), next(seq) % 256), t)
+            feedbacks.extend(f.message for f in decoder.feed(b''.join(frames)) if is_feedback(f))
+            true.append(motors.speed.copy())
+        return true
+
+    run(lambda: p.SetPwm(duty), 0.0, 0.6)
+    at = len(feedbacks) - 1
+    hold = p.SetWheelSpeeds(feedbacks[at].speeds)
+    true = run(lambda: hold, 0.6, 0.5)
+    return feedbacks[at:], np.array(true)
+
+
+def test_the_emulated_board_takes_over_from_duty_as_the_firmware(sim: SimBoard) -> None:
+    """driver_node ends a duty run by SET_WHEEL_SPEEDS from the measured speeds: the emulator's board
+    takes over from the duty in force as the firmware does (main.c take_over_from_duty). Its wheels
+    stay within 0.5 rad/s of their speed (a PID from a zero integral lost about 4 rad/s, braking on
+    the back-EMF), and its FEEDBACKs match the firmware's in simavr on the same inputs (0.4 rad/s)."""
+    emulated, true = _emulated_hand_over(HAND_OVER_DUTY)
+    assert np.all(np.abs(true - true[0]) <= 0.5), np.max(np.abs(true - true[0]))
+    handshake(sim, stream_ms=10)
+    run = p.SetPwm(HAND_OVER_DUTY)
+    start = command_until(sim, lambda t: run, 0.6, sim.wait_for(is_feedback, 'FEEDBACK').message)[-1]
+    hold = p.SetWheelSpeeds(start.speeds)
+    firmware = command_until(sim, lambda t: hold, 0.5, start)
+    fw_speeds = np.array([fb.speeds for fb in firmware[:45]])
+    em_speeds = np.array([fb.speeds for fb in emulated[:45]])
+    assert len(fw_speeds) == len(em_speeds) == 45
+    worst = float(np.max(np.abs(fw_speeds - em_speeds)))
+    print(f'firmware vs emulator through the PWM -> speed hand-over: speeds within {worst:.2f} rad/s')
+    assert worst <= 0.4
+
+
+@settings(max_examples=15, deadline=None, derandomize=True)
+@given(st.tuples(*[st.floats(-1.0, 1.0)] * 4), st.floats(0.0, 0.01))
+def test_the_emulated_board_takes_over_from_any_duty_with_the_physics_behind(duty, lag) -> None:
+    """The hand-over from any duty, the frame handled while the physics lags by up to a control
+    period: a control step in that lag still runs open loop (the switch happens at the frame's
+    instant), so the PID takes over from the duty in force and no wheel moves more than 0.5 rad/s."""
+    _, true = _emulated_hand_over(duty, lag)
+    assert np.all(np.abs(true - true[0]) <= 0.5), np.max(np.abs(true - true[0]))
