@@ -444,7 +444,7 @@ def test_speed_set_points_at_the_measured_speeds_take_over_from_duty_without_a_j
     senses = np.sign(duty)
     decel = float(np.max(-np.diff(speeds, axis=0) * senses / 0.02))
     drift = float(np.max(np.abs(speeds - speeds[0])))
-    print(f'hand-over {when} from duty {duty}: peak deceleration {decel:.1f} rad/s^2, drift {drift:.2f} rad/s')
+    print(f'hand-over {when} from duty {duty}: peak deceleration {decel:.1f} rad/s^2, drift {drift:.2f}')
     assert decel <= 1.1 * STOP_DECEL
     if when == 'during SET_PWM':
         assert drift <= HAND_OVER_DRIFT
