@@ -4,9 +4,9 @@ The firmware's behaviour (docs/protocol.md): HELLO -> VERSION handshake before a
 accepted, ACK/NAK, FEEDBACK streaming at the period set by SET_STREAM, the 250 ms command watchdog
 (status flag, then the set points ramp to zero along the firmware's stop profile and the motors
 stop), ESTOP/CLEAR, SET_PWM, SET_PID. The wheel side is ``nexus_driver.firmware_model`` (encoder
-phase, x4 decode, speed PID with its no-overshoot rule, runaway guard, the watchdog's stop); the
-motors and vehicle are any object with ``advance(dt)``, ``set_duty(duty)`` and ``state``
-(``plant.make_vehicle``), so this module needs no simulator.
+phase, x4 decode, speed PID with its no-overshoot rule and its bumpless take-over from SET_PWM,
+runaway guard, the watchdog's stop); the motors and vehicle are any object with ``advance(dt)``,
+``set_duty(duty)`` and ``state`` (``plant.make_vehicle``), so this module needs no simulator.
 """
 
 from __future__ import annotations
