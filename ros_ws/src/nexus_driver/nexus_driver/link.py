@@ -27,6 +27,13 @@ Safety rules enforced here, not in the node:
   wheel speeds down to zero (zero duty would coast, zero speed would lurch);
 - ``shutdown`` yields a final zero command.
 
+Command scheduling: a fresh valid command goes out at the next ``poll`` (the caller's next wake-up),
+not at the next tick, so set points reach the board at the instants they were made (a profile's
+steps one per frame, not two in one now and then); never sooner than ``min_command_spacing`` after
+the previous command frame (the link budget): one arriving within it replaces the pending one
+(coalesced, counted), never queued. The ``command_period`` tick only re-sends the last command when
+nothing new came (the board's 250 ms watchdog wants a refresh) and paces the link's own stop steps.
+
 One module over 450 lines: ``Link`` is one state machine whose rules above share its state; its
 value helpers are ``feedback`` (count unwrapping, WheelFeedback) and ``throttle`` (log lines).
 """
@@ -91,7 +98,8 @@ class StopConfig:
 
 @dataclass
 class LinkConfig:
-    command_period: float = 0.02  # s between SET_WHEEL_SPEEDS frames (50 Hz)
+    command_period: float = 0.02  # s: refresh of the last command when none came (50 Hz); stop steps
+    min_command_spacing: float = 0.005  # s: a fresh command waits this long after the last (200 Hz)
     cmd_timeout: float = 0.5  # s: a command older than this starts the stop
     feedback_period_ms: int = 20  # asked of the board with SET_STREAM after the handshake
     hello_interval: float = 0.25  # s between HELLO retries while waiting for VERSION
@@ -102,11 +110,14 @@ class LinkConfig:
     stop: StopConfig = field(default_factory=StopConfig)
 
     def __post_init__(self) -> None:
-        for name in ('command_period', 'cmd_timeout', 'hello_interval', 'mismatch_hello_interval',
+        for name in ('command_period', 'min_command_spacing', 'cmd_timeout', 'hello_interval', 'mismatch_hello_interval',
                      'feedback_timeout', 'backoff_initial', 'backoff_max'):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
                 raise ValueError(f'{name} must be a positive number of seconds, got {value!r}')
+        if self.min_command_spacing > self.command_period:
+            raise ValueError(f'min_command_spacing ({self.min_command_spacing} s) must not exceed '
+                             f'command_period ({self.command_period} s)')
         if not 1 <= int(self.feedback_period_ms) <= 65535:
             raise ValueError(f'feedback_period_ms must be 1..65535, got {self.feedback_period_ms!r}')
 
@@ -120,6 +131,8 @@ class LinkCounters:
     commands_sent: int = 0
     zero_commands_sent: int = 0  # of those, all zero (the first after connect, the end of a stop)
     stop_commands_sent: int = 0  # of those, set points of a stop (timeout, rejected, shutdown)
+    fresh_commands_sent: int = 0  # of those, a new command sent on arrival (not a refresh tick)
+    coalesced_commands: int = 0  # new commands replaced by a newer one before they could be sent
     stops: int = 0  # stops begun
     rejected_commands: int = 0  # NaN/inf/wrong-length commands from the host side
     stale_commands: int = 0  # command ticks where the last command was older than cmd_timeout
@@ -153,6 +166,7 @@ class Link:
         self._command: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         self._command_kind: CommandKind = 'speed'  # 'duty': sent as SET_PWM (open loop)
         self._command_stamp = -math.inf
+        self._fresh = False  # a new command waits to be sent (at once, or after the minimum spacing)
         self._stop: WheelStop | None = None  # the stop in progress, None while following commands
         self._stop_signs: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)  # its wheels <-> board's, both ways
         self._sent: tuple[CommandKind, tuple[float, ...]] = ('speed', (0.0, 0.0, 0.0, 0.0))  # last sent
@@ -261,6 +275,8 @@ class Link:
             return False
         if self.closing:
             return False
+        self.counters.coalesced_commands += int(self._fresh and self.state is LinkState.READY)
+        self._fresh = True
         self._command = values  # type: ignore[assignment]
         self._command_kind = kind
         self._command_stamp = now
@@ -295,6 +311,7 @@ class Link:
         counts, so these are set points in its terms). The profile judges them as the vehicle's
         wheels (the signs); the command is zero from here on."""
         self._command, self._command_kind = (0.0, 0.0, 0.0, 0.0), 'speed'
+        self._fresh = False  # the stop's own steps go at the tick
         if self._stop is not None:
             return
         stop = self.config.stop
@@ -325,17 +342,28 @@ class Link:
                 self._event('warn', f'no frame from the board for {self.config.feedback_timeout} s; '
                                     'handshaking again')
                 return self._handshake_again(now, silent_since=self._last_rx)
-            if now >= self._next_command:
+            if self._fresh and now >= self._fresh_due():
+                # A new command at once; the refresh follows one period after it if nothing comes.
+                self._next_command = now + self.config.command_period
+                self.counters.fresh_commands_sent += 1
+                out.append(self._command_frame(now))
+            elif now >= self._next_command:
                 # Fixed rate without drift; after a stall skip the missed ticks instead of bursting.
                 self._next_command = max(self._next_command + self.config.command_period,
                                          now + 0.5 * self.config.command_period)
                 out.append(self._command_frame(now))
         return out
 
+    def _fresh_due(self) -> float:
+        """When a new command may go out: the minimum spacing after the last command frame."""
+        last = self._last_command_frame
+        return -math.inf if last is None else last + self.config.min_command_spacing
+
     def next_deadline(self, now: float) -> float:
         """Monotonic time of the next thing ``poll`` will do (for the caller's select timeout)."""
         if self.state is LinkState.READY:
-            return min(self._next_command, self._last_rx + self.config.feedback_timeout)
+            command = min(self._next_command, self._fresh_due()) if self._fresh else self._next_command
+            return min(command, self._last_rx + self.config.feedback_timeout)
         if self.state is LinkState.DISCONNECTED:
             return self._next_connect
         return self._next_hello
@@ -372,6 +400,7 @@ class Link:
             self.counters.stop_commands_sent += 1
             if self._stop.done:
                 self._stop = None
+        self._fresh = False  # sent, or superseded by the zero of a new session
         self.counters.commands_sent += 1
         self.counters.zero_commands_sent += int(not any(speeds))
         self._command_seqs.append(self._seq)

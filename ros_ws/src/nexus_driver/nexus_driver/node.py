@@ -6,7 +6,9 @@ along the stop profile (the link's ``StopConfig``; from the measured speeds afte
 
 Thin ROS glue: parameters and messages. The link logic (handshake, version check, sequence
 numbers, command rate, stale/NaN commands, counters, reconnect backoff) is ``link.Link``; the
-port itself is served by one I/O thread so reads are answered without waiting for the executor.
+port itself is served by one I/O thread so reads are answered without waiting for the executor. A
+new command wakes that thread (a pipe in its select), so it goes to the board at once, not at the
+next refresh tick.
 
     ros2 run nexus_driver driver_node --ros-args -p port:=/dev/ttyUSB0
 """
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import select
 import threading
 import time
@@ -50,6 +53,7 @@ THROTTLE_S = 5.0
 SHUTDOWN_STOP_MAX_S = 5.0  # the stop played on shutdown is cut off after this (then zero)
 DEFAULT_MAX_DUTY = 0.6  # open-loop duty: a bound below full voltage for calibration runs
 STANDARD_BAUD_RATES = tuple(serial.Serial.BAUDRATES)  # what termios sets on every Linux port
+MIN_COMMAND_SPACING = 0.005  # s: new commands at most at 200 Hz (docs/protocol.md's link budget)
 
 
 def check_baud(value: object) -> int:
@@ -69,7 +73,8 @@ DRIVER_PARAMETERS: list[ParameterSpec] = [
     ParameterSpec('max_wheel_speed', 4.0 * math.pi, 'wheel speed limit (rad/s): commands are scaled by one '
                   'factor to stay below it (and below the protocol\'s 15 rad/s); 120 rpm',
                   PARAMETER_RANGES['max_wheel_speed']),
-    ParameterSpec('command_rate', 50.0, 'SET_WHEEL_SPEEDS rate (Hz), sent whether or not new commands arrive',
+    ParameterSpec('command_rate', 50.0, 'rate (Hz) of re-sending the last command when no new one came '
+                  '(a new one goes out at once, at most every 5 ms) and of the driver\'s own stop steps',
                   Range(5.0, 500.0, 'Hz'), read_only=True),
     # the board streams at most every MIN_STREAM_PERIOD_MS (10 ms) and refuses faster
     ParameterSpec('feedback_rate', 50.0, 'FEEDBACK rate asked of the board with SET_STREAM (Hz)',
@@ -129,8 +134,10 @@ class DriverNode(IntAsFloatNode):
         self.geometry = MecanumGeometry.from_parameters(values)
         self.odometry = WheelOdometry(self.geometry)
         self.rejected_messages = 0
+        command_period = 1.0 / self.get_parameter('command_rate').value
         self.link = Link(LinkConfig(
-            command_period=1.0 / self.get_parameter('command_rate').value,
+            command_period=command_period,
+            min_command_spacing=min(MIN_COMMAND_SPACING, command_period),
             cmd_timeout=self._cached['cmd_timeout'],
             feedback_period_ms=max(1, round(1000.0 / self.get_parameter('feedback_rate').value)),
             stop=self._stop_config()))
@@ -148,6 +155,9 @@ class DriverNode(IntAsFloatNode):
         self._throttle = EventThrottle(THROTTLE_S)
         self.io_errors = 0  # exceptions in the serial thread (each reported, the port reopened)
         self._stop = threading.Event()
+        self._wake_read, self._wake_write = os.pipe()  # a new command wakes the serial thread's select
+        os.set_blocking(self._wake_read, False)
+        os.set_blocking(self._wake_write, False)
         self._io = threading.Thread(target=self._io_loop, name='nexus_io', daemon=True)
         self._io.start()
         self.get_logger().info(f'driving the board on {self.port_path} at {self.baud} baud')
@@ -183,6 +193,7 @@ class DriverNode(IntAsFloatNode):
         board = limit_wheel_speeds(speeds, drive_limit) * np.asarray(self._cached['wheel_signs'], dtype=float)
         with self._lock:
             self.link.set_command(board, time.monotonic())
+            self._wake()
 
     def _on_wheel_duty(self, msg: JointState) -> None:
         duty = pick_joints(msg, 'effort', self._cached['wheel_joint_names'], float(self._cached['max_duty']))
@@ -192,6 +203,14 @@ class DriverNode(IntAsFloatNode):
         board = duty * np.asarray(self._cached['wheel_signs'], dtype=float)
         with self._lock:
             self.link.set_command(board, time.monotonic(), kind='duty')
+            self._wake()
+
+    def _wake(self) -> None:
+        """Wake the serial thread so the new command goes out now (one byte is enough: a full pipe
+        already wakes it). Call with the lock held (``close`` closes the pipe under it)."""
+        if self._wake_write >= 0:
+            with contextlib.suppress(BlockingIOError, OSError):
+                os.write(self._wake_write, b'\0')
 
     def _reject(self, reason: str, topic: str = 'wheel_commands') -> None:
         """A bad wheel command: the wheels stop along the stop profile (never the previous command,
@@ -260,8 +279,11 @@ class DriverNode(IntAsFloatNode):
         with self._lock:
             timeout = min(max(0.0, self.link.next_deadline(now) - now), 0.05)
         try:
-            readable, _, _ = select.select([self._port.fd], [], [], timeout)
-            data = self._port.read() if readable else b''
+            readable, _, _ = select.select([self._port.fd, self._wake_read], [], [], timeout)
+            if self._wake_read in readable:
+                with contextlib.suppress(BlockingIOError, OSError):
+                    os.read(self._wake_read, 4096)
+            data = self._port.read() if self._port.fd in readable else b''
         except (OSError, ValueError, serial.SerialException) as error:
             self._lost(str(error))
             return
@@ -396,6 +418,11 @@ class DriverNode(IntAsFloatNode):
                 time.sleep(0.01)
         self._stop.set()
         self._io.join(timeout=2.0)
+        with self._lock:
+            if not self._io.is_alive() and self._wake_read >= 0:
+                for fd in (self._wake_read, self._wake_write):
+                    os.close(fd)
+                self._wake_read = self._wake_write = -1
 
 
 def _drain(queue: deque) -> list:

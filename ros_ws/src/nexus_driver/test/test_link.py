@@ -271,6 +271,83 @@ def test_commands_keep_a_fixed_rate_with_increasing_sequence_numbers():
     assert len(decode(link.poll(5.0))) == 1
 
 
+SPACING = 0.005  # the link's minimum spacing of command frames (its default)
+
+
+def run_arrivals(link: Link, arrivals: list[float], end: float) -> list[tuple[float, tuple]]:
+    """The node's serial loop, sans-IO: a command arriving wakes it (set_command, then poll), else
+    it wakes at the link's next deadline. Command ``i`` is ``0.1 + 0.01 i`` rad/s on every wheel
+    (distinct on the wire). Returns (instant, speeds) of every command frame."""
+    sent: list[tuple[float, tuple]] = []
+    pending = list(arrivals)
+    t = 0.0
+    index = 0
+    while t <= end:
+        if pending and pending[0] <= link.next_deadline(t):
+            t = pending.pop(0)
+            assert link.set_command([0.1 + 0.01 * index] * 4, t)
+            index += 1
+        else:
+            t = link.next_deadline(t)
+        sent += [(t, m.speeds) for m in decode(link.poll(t)) if isinstance(m, SetWheelSpeeds)]
+    return sent
+
+
+def arrival_times(gaps: list[float]) -> list[float]:
+    return list(itertools.accumulate(gaps, initial=0.05))[1:]
+
+
+@settings(derandomize=True, deadline=None, max_examples=80)
+@given(st.lists(st.floats(0.0, 0.06), min_size=1, max_size=60))
+def test_every_new_command_goes_out_within_the_spacing_unless_superseded(gaps):
+    """At any arrival pattern: each new command is sent (as a new set point, in arrival order) no
+    later than the minimum spacing after it came, unless a newer one came before it could go
+    (coalesced, never queued); command frames are never closer than the spacing (the link budget)
+    and never further apart than one period (the board's watchdog is refreshed)."""
+    link, _ = ready_link(command_period=PERIOD, cmd_timeout=100.0, feedback_timeout=100.0)
+    arrivals = arrival_times(gaps)
+    sent = run_arrivals(link, arrivals, arrivals[-1] + 0.1)
+    speeds = [round(0.1 + 0.01 * i, 3) for i in range(len(arrivals))]
+    first_sent = {}
+    for t, values in sent:
+        first_sent.setdefault(values[0], t)
+    for i, arrival in enumerate(arrivals):
+        superseded = i + 1 < len(arrivals) and arrivals[i + 1] <= first_sent.get(speeds[i], math.inf)
+        assert superseded or speeds[i] in first_sent, f'command {i} of {arrival:.4f} never sent'
+        if speeds[i] in first_sent:
+            assert arrival <= first_sent[speeds[i]] <= arrival + SPACING + 1e-9
+    order = [v[0] for _, v in sent if v[0] in speeds]
+    assert order == sorted(order), 'an older command went out after a newer one'
+    instants = np.array([t for t, _ in sent])
+    assert np.all(np.diff(instants) >= SPACING - 1e-9), 'command frames closer than the spacing'
+    assert np.all(np.diff(instants) <= PERIOD + 1e-9), 'the refresh missed a period'
+    commands_sent = len(first_sent.keys() & set(speeds))
+    assert link.counters.fresh_commands_sent == commands_sent
+    assert link.counters.coalesced_commands == len(arrivals) - commands_sent
+
+
+@settings(derandomize=True, deadline=None, max_examples=60)
+@given(st.lists(st.floats(SPACING, 0.04), min_size=2, max_size=60), st.floats(0.0, PERIOD))
+def test_a_profile_published_on_another_timer_reaches_the_board_one_step_per_frame(gaps, phase):
+    """A stop profile from kinematics_node's own 50 Hz timer (jittered, any phase against the
+    link's tick): every step goes out, once, at its own instant or within the spacing of it, so no
+    frame carries two steps (the board's PID would follow the doubled step)."""
+    link, _ = ready_link(phase, command_period=PERIOD, cmd_timeout=100.0, feedback_timeout=100.0)
+    arrivals = arrival_times(gaps)
+    sent = run_arrivals(link, arrivals, arrivals[-1] + 0.01)
+    new = [(t, v[0]) for k, (t, v) in enumerate(sent) if k == 0 or v != sent[k - 1][1]]
+    new = [(t, v) for t, v in new if v != 0.0]
+    assert [v for _, v in new] == [round(0.1 + 0.01 * i, 3) for i in range(len(arrivals))]
+    lags = np.array([t for t, _ in new]) - np.array(arrivals)
+    assert np.all((lags >= 0.0) & (lags <= SPACING + 1e-9))
+
+
+def test_the_spacing_may_not_exceed_the_period():
+    with pytest.raises(ValueError, match='min_command_spacing'):
+        LinkConfig(command_period=0.002)
+    LinkConfig(command_period=0.002, min_command_spacing=0.002)
+
+
 def test_a_silent_board_is_handshaken_again_and_the_next_command_is_zero():
     link, _ = ready_link(feedback_timeout=0.3)
     link.set_command([2.0] * 4, 0.0)
