@@ -110,8 +110,8 @@ class LinkConfig:
     stop: StopConfig = field(default_factory=StopConfig)
 
     def __post_init__(self) -> None:
-        for name in ('command_period', 'min_command_spacing', 'cmd_timeout', 'hello_interval', 'mismatch_hello_interval',
-                     'feedback_timeout', 'backoff_initial', 'backoff_max'):
+        for name in ('command_period', 'min_command_spacing', 'cmd_timeout', 'hello_interval',
+                     'mismatch_hello_interval', 'feedback_timeout', 'backoff_initial', 'backoff_max'):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0.0):
                 raise ValueError(f'{name} must be a positive number of seconds, got {value!r}')
