@@ -182,6 +182,28 @@ def test_a_timeout_or_a_rejected_command_ramps_the_set_points_down_never_a_step(
     drive_until(pub, wheel_command(target), lambda: executed(board)[-1][1] == target, 'driving again')
 
 
+def test_each_new_command_reaches_the_board_on_arrival_not_at_the_refresh_tick(
+        processes, ros_probe, emulator):
+    """With a slow refresh (command_rate 5 Hz: a tick every 200 ms) a stream of distinct commands
+    at 40 Hz still reaches the board command by command, in order: each goes out when it arrives
+    (the driver's serial thread wakes on it), not with whatever is newest at the next tick."""
+    board = emulator()
+    joints, _ = start_driver(processes, ros_probe, board, 'fresh', '-p', 'command_rate:=5.0')
+    ros_probe.wait_for(lambda: len(joints) > 3, timeout=30.0, what='joint_states from the driver')
+    pub = ros_probe.node.create_publisher(JointState, '/fresh/wheel_commands', 10)
+    ros_probe.wait_for_subscribers(pub)
+    drive_until(pub, wheel_command([1.0] * 4), lambda: executed(board)[-1][1] == [1.0] * 4, 'driving')
+    since = len(executed(board))
+    stream = [round(1.0 + 0.02 * (i + 1), 3) for i in range(40)]
+    for speed in stream:  # 1 s of commands; the 5 Hz tick alone would carry about 5 of them
+        pub.publish(wheel_command([speed] * 4))
+        time.sleep(0.025)
+    ros_probe.wait_for(lambda: executed(board)[-1][1] == [stream[-1]] * 4, what='the last command')
+    seen = [speeds[0] for _, speeds, _ in executed(board)[since:] if speeds[0] in stream]
+    assert seen == sorted(seen), 'an older command reached the board after a newer one'
+    assert len(set(seen)) >= len(stream) // 2, f'only {len(set(seen))} of {len(stream)} commands sent'
+
+
 def test_wheel_and_encoder_signs_map_a_mirrored_kit(processes, ros_probe, emulator):
     board = emulator('--motor-signs', '1,-1,1,-1', '--encoder-signs', '1,-1,1,-1')
     joints, _ = start_driver(processes, ros_probe, board, 'signs', '-p', 'wheel_signs:=[1, -1, 1, -1]',
