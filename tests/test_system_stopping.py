@@ -57,17 +57,19 @@ def test_a_stop_through_the_emulator_never_reverses(stops, kind):
     assert 0.0 < result.distance < 1.5 and result.duration < 5.0
 
 
-# Known problem (README, Known issues): the board follows the set point staircase step by step, and
-# driver_node's own 50 Hz against kinematics_node's (and load) makes it uneven: on a loaded machine
-# the 20 kg vehicle peaked at up to 1.9 m/s^2 for a moment (with the rider the motors' current limit
-# keeps it near 0.6). The limit stands; for 20 kg the test is expected to fail now and then until the
-# loop is fixed (pinned exactly, offline, as a strict xfail in
+# Known problem (README, Known issues): the board follows the set point staircase step by step.
+# driver_node sends each new wheel command on arrival now (no longer two profile steps in one frame
+# of its own 50 Hz timer), but kinematics_node's timer and DDS delivery under load still bunch the
+# steps in time: the 20 kg vehicle peaked at 0.93-1.03 m/s^2 in 11 of 12 stops, 1.14 once (before:
+# up to 1.9 on a loaded machine; with the rider the motors' current limit keeps it near 0.6). The
+# limit stands; for 20 kg the test is expected to fail now and then until the board's loop takes the
+# staircase evenly (pinned exactly, offline, as a strict xfail in
 # nexus_emulator/test/test_stop_through_board.py).
 @pytest.mark.ros
 @pytest.mark.parametrize('kind', list(LIMITS))
 def test_a_stop_through_the_emulator_brakes_within_the_limit(stops, kind, request):
     if LOADS[request.node.callspec.params['stops']] is None:
-        request.applymarker(pytest.mark.xfail(strict=False, reason='known: an uneven set point staircase '
-                                              'through driver_node and the board'))
+        request.applymarker(pytest.mark.xfail(strict=False, reason='known: set point steps bunched in time '
+                                              'by load, followed step by step by the board'))
     result = stops[kind].result
     assert result.peak_decel <= LIMITS[kind] * 1.1, f'{kind}: peak {result.peak_decel:.2f} m/s^2'
