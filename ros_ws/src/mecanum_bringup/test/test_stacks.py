@@ -75,19 +75,27 @@ def test_sim_stack_survives_absurd_rates_set_at_run_time(processes, ros_probe):
 
 
 
+def drive_ahead(processes, ros_probe, namespace: str, speed: float, until_x: float, timeout: float,
+                what: str, *params: str) -> list:
+    """A sim_stack in ``namespace`` driven straight ahead at ``speed`` (a held teleop key) until ground
+    truth passes ``until_x``; its ground truth so far."""
+    processes.start('sim_stack', '--ros-args', '-r', f'__ns:=/{namespace}', '-p', 'cmd_timeout:=5.0', *params)
+    truth = ros_probe.collect(Odometry, f'/{namespace}/ground_truth')
+    pub = ros_probe.node.create_publisher(Twist, f'/{namespace}/cmd_vel', 10)
+    ros_probe.wait_for_subscribers(pub)
+    msg = Twist()
+    msg.linear.x = speed
+    with ros_probe.repeating(pub, msg):
+        ros_probe.wait_for(lambda: len(truth) > 0 and truth[-1].pose.pose.position.x > until_x,
+                           timeout=timeout, what=what)
+    return truth
+
+
 def test_sim_stack_cmd_vel_beyond_the_motors_gives_the_motors_speed(processes, ros_probe):
     """cmd_vel 1 m/s forward with the kinematics limit lifted (20 rad/s per wheel asked): the motors
     of Table 4.2 top out at their no-load speed, so ground truth moves at R * omega_0, not 1 m/s."""
-    processes.start('sim_stack', '--ros-args', '-r', '__ns:=/fast', '-p', 'max_wheel_speed:=30.0',
-                    '-p', 'real_time_factor:=2.0', '-p', 'cmd_timeout:=5.0')
-    truth = ros_probe.collect(Odometry, '/fast/ground_truth')
-    pub = ros_probe.node.create_publisher(Twist, '/fast/cmd_vel', 10)
-    ros_probe.wait_for_subscribers(pub)
-    msg = Twist()
-    msg.linear.x = 1.0
-    with ros_probe.repeating(pub, msg):
-        ros_probe.wait_for(lambda: len(truth) > 0 and truth[-1].pose.pose.position.x > 1.5,
-                           timeout=30, what='driving flat out')
+    truth = drive_ahead(processes, ros_probe, 'fast', 1.0, 1.5, 30, 'driving flat out',
+                        '-p', 'max_wheel_speed:=30.0', '-p', 'real_time_factor:=2.0')
     cruising = next(t for t in list(truth) if t.pose.pose.position.x > 1.5)
     top = GEOMETRY.wheel_radius * MotorParams().no_load_speed
     assert top < 0.9  # the command is beyond what the motors can do
@@ -118,15 +126,7 @@ def test_sim_stack_a_held_command_starts_within_the_acceleration_limit(processes
     """A held teleop key (0.5 m/s ahead) on sim_stack: before the start was jerk-limited the speed
     PIDs lagged kinematics_node's linear ramp and caught up faster than its 1.0 m/s^2 (measured over
     0.1 s: 1.17-1.58 m/s^2, and 9-11 mm/s past the command; now 0.92-1.16 and none)."""
-    processes.start('sim_stack', '--ros-args', '-r', '__ns:=/start', '-p', 'cmd_timeout:=5.0')
-    truth = ros_probe.collect(Odometry, '/start/ground_truth')
-    pub = ros_probe.node.create_publisher(Twist, '/start/cmd_vel', 10)
-    ros_probe.wait_for_subscribers(pub)
-    msg = Twist()
-    msg.linear.x = 0.5
-    with ros_probe.repeating(pub, msg):
-        ros_probe.wait_for(lambda: len(truth) > 0 and truth[-1].pose.pose.position.x > 0.8,
-                           timeout=60, what='driving at 0.5 m/s')
+    truth = drive_ahead(processes, ros_probe, 'start', 0.5, 0.8, 60, 'driving at 0.5 m/s')
     moving = [m for m in list(truth) if m.pose.pose.position.x <= 0.8]
     assert max(m.twist.twist.linear.x for m in moving) <= 0.5 + 3e-3  # never past the command
     # max_linear_accel 1.0 plus 25 %: a stall of the stack's process under load (the simulator
