@@ -15,18 +15,16 @@ the emulator, makes a vehicle whose parameters are the identified ones.
 Run time: about 60 + 30 s of excitation, plus start-up and the identification (2-3 min in all; a
 run broken by a gap is recorded again, up to 3 times).
 
-Strict: two unbroken runs through driver_node, mecanum_identify ends with 0 or 3, and its file read by
-the emulator makes exactly the identified vehicle. Not met yet (xfail at run time, with the numbers,
-after the strict part): the tolerances. Before driver_node stamped joint_states with the board's
-sample times and the bag held the duties the board ACKed, the identification refused the bags (gaps)
-or found no motor at all (G_u 0.04 N m: the recorded duty acted up to 2 s after its stamp on a loaded
-host). Since then, two runs on a host at load 9 on 2 cores (the emulator's process stalled beyond
-0.2 s 40-70 times, driver_node re-handshook 4-7 times, 150-260 samples of 3000 lost and bridged):
-com (0.037, -0.014) and (0.048, 0.007) m for (0.047, -0.032), yaw inertia 5.74 and 4.47 for 4.66
-kg m^2, G_u 2.36 and 1.40 for 2.93 N m (G_e + D_i low by the same factor), 2.4 and 2.5 times better
-on held-out data. Biased as on sim_node's bags with exact timing (tests/test_system_calibration.py),
-and scattered by the load: duties that acted at other times than recorded (the emulator reads late
-after a stall) are errors in the input, which pull the motor gain towards zero.
+Strict, all of it: two unbroken runs through driver_node, mecanum_identify ends with 0 or 3, its
+file read by the emulator makes exactly the identified vehicle, and every stated tolerance holds.
+What it took: driver_node stamps joint_states with the board's sample times and publishes the duties
+the board ACKed (wheel_duty_applied), which mecanum_excite records as the input (before, the
+identification refused the bags for gaps, or found no motor at all: G_u 0.04 N m, the recorded duty
+acting up to 2 s after its stamp on a loaded host); the emulator catches up short stalls of its
+process; the identification's low-pass passes twice the excitation band (the Coriolis products),
+which also ended the bias the sim test showed. A run in the full suite: com (0.0471, -0.0314) m for
+(0.0474, -0.0316), yaw inertia 4.73 for 4.66 kg m^2, G_u 2.910 for 2.932 N m, dry friction within
+2 %, 40 times better on the other run.
 """
 
 from __future__ import annotations
@@ -109,12 +107,11 @@ def test_identification_through_driver_node_recovers_the_emulated_vehicle(proces
                                '--validate', str(other_bag), '--tolerance-factor', '25')
     assert identify.wait(timeout=600) in (0, 3)
     report = processes.started[-1][1].read_text()
-    found = yaml.safe_load(output.read_text())['sim_node']['ros__parameters']
+    found = yaml.safe_load(output.read_text())['/**']['ros__parameters']
     print(report)
     assert_the_emulator_takes(output, found)
     missed = [f'{name} {got} for {want}' for name, got, want, ok in judged(found, report) if not ok]
-    if missed:  # the identification's own bias (as on sim_node's bags): see the module docstring
-        pytest.xfail('not within the stated tolerances: ' + '; '.join(missed))
+    assert not missed, 'not within the stated tolerances: ' + '; '.join(missed)
 
 
 def judged(found: dict, report: str) -> list[tuple[str, object, object, bool]]:

@@ -29,6 +29,7 @@
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <test_depend>rcl_interfaces</test_depend>
   <test_depend>nexus_driver</test_depend>
   <test_depend>nexus_emulator</test_depend>
 

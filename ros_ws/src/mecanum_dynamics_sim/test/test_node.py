@@ -157,7 +157,8 @@ def test_a_timeout_stops_along_the_profile_without_reverse_or_a_lurch(processes,
     ros_probe.wait_for_subscribers(pub)
     start = drive_then(ros_probe, pub, truth, lambda: None)  # the commands just stop
     judge_stop(ros_probe, truth, start, 1.0)
-    assert counter(diagnostics, 'lapse', 'timeouts') == 1
+    ros_probe.wait_for(lambda: counter(diagnostics, 'lapse', 'timeouts') == 1, timeout=20,
+                       what='the diagnostics count it')  # published at 1 Hz
 
 
 @pytest.mark.parametrize('bad', [wheel_msg([math.nan, 10.0, 10.0, 10.0]), wheel_msg([1e6] * 4),
@@ -171,7 +172,8 @@ def test_a_rejected_command_mid_drive_stops_along_the_profile_too(processes, ros
     ros_probe.wait_for_subscribers(pub)
     start = drive_then(ros_probe, pub, truth, lambda: pub.publish(bad))
     judge_stop(ros_probe, truth, start, 0.6)
-    assert counter(diagnostics, 'reject', 'rejected_wheel_commands') == 1
+    ros_probe.wait_for(lambda: counter(diagnostics, 'reject', 'rejected_wheel_commands') == 1, timeout=20,
+                       what='the diagnostics count it')  # published at 1 Hz
     assert counter(diagnostics, 'reject', 'timeouts') == 0
     with ros_probe.repeating(pub, wheel_msg([4.0] * 4)):
         ros_probe.wait_for(lambda: truth[-1].twist.twist.linear.x > 0.15, timeout=30, what='driving again')
@@ -186,7 +188,8 @@ def test_a_timeout_after_open_loop_duty_brakes_along_the_profile_from_the_measur
     ros_probe.wait_for_subscribers(pub)
     start = drive_then(ros_probe, pub, truth, lambda: None, wheel_msg([0.5] * 4, field='effort'))
     judge_stop(ros_probe, truth, start, 1.0)
-    assert counter(diagnostics, 'coast', 'timeouts') == 1
+    ros_probe.wait_for(lambda: counter(diagnostics, 'coast', 'timeouts') == 1, timeout=20,
+                       what='the diagnostics count it')  # published at 1 Hz
 
 
 def test_ctrl_c_mid_drive_plays_the_stop_out_before_the_node_exits(processes, ros_probe):
