@@ -151,11 +151,13 @@ class TrajectoryFollower(IntAsFloatNode):
             self._accept(builtin(get('trajectory'), get('speed')), fatal=True)
         if self.output == 'cmd_vel':
             self.cmd_pub = self.create_publisher(Twist, 'cmd_vel', 10)
+            self.output_pub = self.cmd_pub
         else:
             self.effort_pub = self.create_publisher(JointState, 'wheel_efforts', 10)
             # speed set points (computed_torque_speed) and, for either wheel-level output, the zero
             # wheel speeds at the end of a stop, which the speed loops hold
             self.speed_pub = self.create_publisher(JointState, 'wheel_commands', 10)
+            self.output_pub = self.effort_pub if self.output == 'wheel_efforts' else self.speed_pub
         # the reference at each feedback stamp: for plots and for judging the run (ATE against it)
         self.reference_pub = self.create_publisher(Odometry, 'reference', 10)
         self.create_subscription(Odometry, get('feedback_topic'), self._on_feedback, 10)
@@ -216,6 +218,12 @@ class TrajectoryFollower(IntAsFloatNode):
         if self.trajectory is None:
             return
         if self._start is None:
+            # the clock of a timed trajectory starts once the drive listens: commands sent before
+            # discovery matched its subscription are lost (cmd_vel is best effort), the run late
+            if self.output_pub.get_subscription_count() == 0:
+                self.get_logger().info(f'waiting for a subscriber on {self.output_pub.topic_name}',
+                                       throttle_duration_sec=THROTTLE_S)
+                return
             self._start = state.t
             self.trajectory = Anchored(self.trajectory, (state.x, state.y, state.psi))
         t = state.t - self._start

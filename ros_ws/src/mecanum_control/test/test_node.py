@@ -9,6 +9,8 @@ command is zero. A too fast trajectory ends it at start with one ``cannot start:
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 from geometry_msgs.msg import Twist
@@ -254,3 +256,36 @@ def test_lost_feedback_stops_the_wheels_along_the_profile_and_abandons_the_run(p
     linear = 0.05 * np.mean(np.abs(wheels), axis=1)  # m/s: straight ahead, every wheel at v / radius
     decel = -np.diff(linear) / np.diff(times)
     assert decel.max() <= 1.1 * STOP_DECEL, decel.max()
+
+
+def test_the_trajectory_clock_starts_only_once_the_drive_listens(processes, ros_probe):
+    """Feedback flows but nothing subscribes cmd_vel yet: the follower publishes no reference (its
+    clock has not started) instead of running the trajectory into the void; once a subscriber comes
+    the run starts at its beginning (the first reference is the start pose, at rest)."""
+    reference = ros_probe.collect(Odometry, 'reference')
+    feedback = ros_probe.node.create_publisher(Odometry, 'odom', 10)
+    processes.start('trajectory_follower', '--ros-args', '-p', 'trajectory:=curve')
+    log = processes.started[-1][1]
+    sent = [0]
+
+    def feed_until(condition, seconds: float, what: str) -> None:
+        """Feedback at rest at 50 Hz of stamps (the follower's clock) until ``condition`` holds."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            msg = Odometry()
+            msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(sent[0] * 20_000_000, 1_000_000_000)
+            msg.pose.pose.orientation.w = 1.0
+            feedback.publish(msg)
+            sent[0] += 1
+            with ros_probe.lock:
+                if condition():
+                    return
+            time.sleep(0.02)
+        raise AssertionError(f'timed out waiting for {what}')
+
+    feed_until(lambda: 'waiting for a subscriber on' in log.read_text(), 60, 'the follower holding its clock')
+    assert not reference, 'the trajectory started with nobody listening on cmd_vel'
+    commands = ros_probe.collect(Twist, 'cmd_vel')
+    feed_until(lambda: len(reference) > 5 and len(commands) > 5, 30, 'the run after a subscriber came')
+    first = reference[0].twist.twist
+    assert abs(first.linear.x) < 1e-6 and abs(first.linear.y) < 1e-6 and abs(first.angular.z) < 1e-6
