@@ -80,14 +80,19 @@ def test_handshake_then_command_gives_consistent_feedback(emulator, host_on):
     assert state['twist'] == pytest.approx([0.1, 0.0, -0.5], abs=0.05)
 
 
+def drive_for_half_a_second(host, speed: float, stream_ms: int) -> None:
+    """FEEDBACK every ``stream_ms``, then all four wheels commanded to ``speed`` every 20 ms for 0.5 s."""
+    host.send(SetStream(period_ms=stream_ms))
+    for _ in range(25):
+        host.send(SetWheelSpeeds((speed,) * 4))
+        host.pump(0.02)
+
+
 def test_host_silence_stops_the_wheels_within_250_ms_of_board_time(emulator, host_on):
     board = emulator()
     host = host_on(board.link)
     handshake(host)
-    host.send(SetStream(period_ms=10))
-    for _ in range(25):
-        host.send(SetWheelSpeeds((4.0, 4.0, 4.0, 4.0)))
-        host.pump(0.02)
+    drive_for_half_a_second(host, 4.0, stream_ms=10)
     host.pump(1.5)  # silence
     executed = board.control('executed')['executed']
     last_command_time = executed[-1][2]
@@ -222,10 +227,7 @@ def test_reboot_resets_counts_stops_the_stream_and_flags_booted(emulator, host_o
     board = emulator()
     host = host_on(board.link)
     handshake(host)
-    host.send(SetStream(period_ms=20))
-    for _ in range(25):
-        host.send(SetWheelSpeeds((5.0, 5.0, 5.0, 5.0)))
-        host.pump(0.02)
+    drive_for_half_a_second(host, 5.0, stream_ms=20)
     assert feedbacks(host)[-1].counts[0] > 400
     if how == 'signal':
         os.kill(board.process.pid, signal.SIGUSR1)
