@@ -5,24 +5,23 @@ Thin glue around ``drive.DrivenVehicle``: parameters and messages only.
     wheel_commands (JointState velocity, rad/s) -> PIDs -> motors -> dynamics
     wheel_efforts  (JointState effort, N m)     -> dynamics (moment mode, motors bypassed)
     wheel_duty     (JointState effort, duty)    -> motors -> dynamics (open-loop PWM, as SET_PWM)
-    (wheel_duty stamped ahead in simulated time takes effect at that time: excitation runs whose
-    record must say when each duty acted, whatever the pacing; see ``_timed``. While such a stream
-    runs, the simulation waits for it: see ``_duty_stream_allows``)
+    (wheel_duty stamped ahead in simulated time takes effect at that time, and while such a stream
+    runs the simulation waits for it: ``input_schedule``)
     -> odom (simulated encoders + WheelOdometry), ground_truth, joint_states, /clock, /tf,
        path (nav_msgs/Path of C), vehicle_marker (visualization_msgs/Marker), /diagnostics
 
 A command timeout, a rejected command and shutdown stop the wheels along the stop profile
 (mecanum_kinematics' ``WheelStop``, in simulated time): speed targets from the ones followed (or, after
 duty or moments, from the measured wheel speeds) down to zero, as driver_node does on the board.
+What drives the wheels and when the simulation may advance is ``input_schedule.InputSchedule``'s
+decision (a pure core); this node maps messages to its events and logs.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections import deque
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from collections.abc import Mapping
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped
@@ -33,7 +32,7 @@ from sensor_msgs.msg import JointState
 from visualization_msgs.msg import Marker
 
 from mecanum_kinematics import PARAMETER_RANGES, MecanumGeometry, Range, WheelOdometry
-from mecanum_kinematics.command import StopLimits, WheelStop, stop_parameter_specs
+from mecanum_kinematics.command import StopLimits, stop_parameter_specs
 from mecanum_kinematics.joint_commands import MAX_COMMAND_SPEED, pick_joints
 from mecanum_kinematics.odometry import ODOMETRY_PARAMETERS
 from mecanum_ros_common.diagnostics import OK, WARN, DiagnosticsPublisher
@@ -50,6 +49,7 @@ from mecanum_ros_common.start import (
 
 from .control import PidGains
 from .drive import DrivenVehicle
+from .input_schedule import DrivePlant, InputSchedule, MessageKind
 from .models import MODELS
 from .pacing import Pacer
 from .params import MassProperties
@@ -64,7 +64,6 @@ from .vehicle_config import (
 
 THROTTLE_S = 5.0
 SHUTDOWN_STOP_MAX_S = 5.0  # wall s: the stop played on shutdown is cut off after this
-MAX_LEAD_S = 1.0  # a wheel_duty stamped further ahead in simulated time than this is rejected
 # The physics rate the drive loop can run (25 us per step: 10 kHz is 4x slower than real time at most;
 # 1e12 Hz hung the process); the other bounds keep the models and timers finite.
 SIM_RANGES: dict[str, Range] = {
@@ -165,17 +164,6 @@ SIM_PARAMETERS: list[ParameterSpec] = [
 RUNTIME_PARAMETERS = [spec.name for spec in SIM_PARAMETERS if not spec.read_only]
 
 
-@dataclass
-class Counters:
-    wheel_commands: int = 0
-    rejected_wheel_commands: int = 0
-    wheel_efforts: int = 0
-    rejected_wheel_efforts: int = 0
-    wheel_duty: int = 0
-    rejected_wheel_duty: int = 0
-    timeouts: int = 0
-
-
 class SimNode(IntAsFloatNode):
     """The simulated Mecanum vehicle; see the module docstring and the README (mecanum_dynamics_sim)."""
 
@@ -200,20 +188,14 @@ class SimNode(IntAsFloatNode):
         self._encoder_step = 2.0 * math.pi / counts if counts > 0 else 0.0
         self.odometry = WheelOdometry(self.vehicle.geometry)
         self.odometry.reset(get('initial_x'), get('initial_y'), get('initial_yaw'))
-        self.counters = Counters()
         self._cached = {name: get(name) for name in RUNTIME_PARAMETERS}
-        self._stop_limits = StopLimits.from_parameters(self._cached)
-
-        self._last_command_wall: float | None = None
-        self._timed_out = True
-        self._stop: WheelStop | None = None  # the stop in progress (speed targets), None otherwise
-        self._closing = False  # shutting down: the stop plays out, no command is followed
+        self.schedule = InputSchedule(self.vehicle.geometry, DrivePlant(self.drive),
+                                      self._cached['cmd_timeout'], StopLimits.from_parameters(self._cached))
+        self.counters = self.schedule.counters
         self._wall_start = time.monotonic()
         self.pacer = Pacer(self._cached['publish_rate'], self._cached['real_time_factor'], self._wall_start)
         self._publishes = 0
         self._path = Path()
-        self._timed: deque[tuple[float, np.ndarray]] = deque()  # (sim time, duty) still to apply
-        self._newest_timed: float | None = None  # stamp of the last duty taken ahead (a stream runs)
 
         self.odom = OdometryPublisher(self)
         self.truth_pub = self.create_publisher(Odometry, 'ground_truth', 10)
@@ -247,7 +229,8 @@ class SimNode(IntAsFloatNode):
             self.drive.simulator.set_mass_properties(loaded)  # pose, twist, wheel angles unchanged
             self.get_logger().info(f'payload now {payload}: mass {loaded.mass:g} kg')
         self._cached = cached
-        self._stop_limits = StopLimits.from_parameters(cached)
+        self.schedule.cmd_timeout = cached['cmd_timeout']
+        self.schedule.stop_limits = StopLimits.from_parameters(cached)
         if 'publish_rate' in updates or 'real_time_factor' in updates:
             self.pacer.retune(self._cached['publish_rate'], self._cached['real_time_factor'])
             self._timer.cancel()
@@ -258,98 +241,28 @@ class SimNode(IntAsFloatNode):
         return self.setup.with_payload(payload_of(payload))
 
     # --- commands ---------------------------------------------------------------------------
-    def _reject(self, kind: str, reason: str) -> None:
-        """Counted, logged (throttled), and the wheels stop along the profile, as driver_node's."""
-        setattr(self.counters, f'rejected_{kind}', getattr(self.counters, f'rejected_{kind}') + 1)
-        self._begin_stop()
-        self.get_logger().warning(
-            f'{kind} rejected ({reason}); stopping along the stop profile '
-            f'[{getattr(self.counters, f"rejected_{kind}")} rejected so far]',
-            throttle_duration_sec=THROTTLE_S)
-
-    def _begin_stop(self) -> None:
-        """Stop from the speed targets followed (after duty or moments: the measured wheel speeds);
-        a stop in progress goes on, duties queued for later are dropped and their stream no longer
-        holds the simulation (the stop plays in simulated time at once)."""
-        self._timed.clear()
-        self._newest_timed = None
-        if self._stop is None:
-            drive = self.drive
-            start = drive.speed_targets if drive.mode == 'speed' else drive.state.wheel_speeds
-            self._stop = WheelStop(self.vehicle.geometry, start)
-            drive.set_speed_targets(self._stop.wheels)
-
     def _on_wheel_commands(self, msg: JointState) -> None:
-        self._take(msg, 'wheel_commands', 'velocity', 'max_command_speed',
-                   self._now_only(self.drive.set_speed_targets))
+        self._receive('wheel_commands', msg, 'velocity', 'max_command_speed')
 
     def _on_wheel_efforts(self, msg: JointState) -> None:
-        self._take(msg, 'wheel_efforts', 'effort', 'max_command_effort',
-                   self._now_only(self.drive.set_torques))
+        self._receive('wheel_efforts', msg, 'effort', 'max_command_effort')
 
     def _on_wheel_duty(self, msg: JointState) -> None:
         """Applied now, or at its stamp when that lies ahead in simulated time (an excitation run
         whose record says when each duty acted, however the simulation is paced)."""
         at = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-        now = self.drive.state.t
-        if at > now + MAX_LEAD_S or (self._timed and at < self._timed[-1][0]):
-            self.counters.wheel_duty += 1
-            self._reject('wheel_duty', f'stamp {at:.3f} s: more than {MAX_LEAD_S:g} s ahead of the '
-                                       f'simulated {now:.3f} s, or before a duty already queued')
-            return
-        if at == 0.0:  # unstamped: now
-            apply = self._now_only(self.drive.set_duty)
-        else:  # stamped: a stream, which holds the simulation from now on (``_duty_stream_allows``)
-            act_now = self._now_only(self.drive.set_duty)
+        self._receive('wheel_duty', msg, 'effort', 'max_command_duty', at)
 
-            def apply(values: np.ndarray) -> None:
-                if at < now - 1e-9:
-                    act_now(values)  # late: only before the stream held the simulation
-                else:
-                    self._timed.append((at, values))  # ahead or due now: from its physics step
-                self._newest_timed = at
-        self._take(msg, 'wheel_duty', 'effort', 'max_command_duty', apply)
-
-    def _now_only(self, apply: Callable[[np.ndarray], None]) -> Callable[[np.ndarray], None]:
-        """``apply`` after dropping the duties queued for later: the newest command rules."""
-        def now(values: np.ndarray) -> None:
-            self._timed.clear()
-            self._stop = None  # follow the command from wherever the stop had got to
-            self._newest_timed = None
-            apply(values)
-        return now
-
-    def _apply_due_duty(self) -> None:
-        while self._timed and self._timed[0][0] <= self.drive.state.t + 1e-9:
-            self._stop = None
-            self.drive.set_duty(self._timed.popleft()[1])
-
-    def _take(self, msg: JointState, kind: str, field: str, limit: str,
-              apply: Callable[[np.ndarray], None]) -> None:
-        """Count the message; apply its four values, or reject it (the stop begins)."""
-        setattr(self.counters, kind, getattr(self.counters, kind) + 1)
+    def _receive(self, kind: MessageKind, msg: JointState, field: str, limit: str,
+                 stamp: float = 0.0) -> None:
+        """The message's four values (or why not) to the schedule; a refusal logged (throttled)."""
         values = pick_joints(msg, field, self.joint_names, self._cached[limit])
-        if isinstance(values, str):
-            self._reject(kind, values)
-            return
-        if self._closing:
-            return
-        apply(values)
-        self._command_received()
-
-    def _command_received(self) -> None:
-        self._last_command_wall = time.monotonic()
-        self._timed_out = False
-
-    def _check_timeout(self, now: float) -> None:
-        if self._timed_out or self._last_command_wall is None:
-            return
-        age = now - self._last_command_wall
-        if age > self._cached['cmd_timeout']:
-            self._timed_out = True
-            self.counters.timeouts += 1
-            self._begin_stop()
-            self.get_logger().info(f'no wheel command for {age:.2f} s: stopping along the stop profile')
+        problem = self.schedule.receive(kind, values, time.monotonic(), stamp)
+        if problem is not None:
+            self.get_logger().warning(
+                f'{kind} rejected ({problem}); stopping along the stop profile '
+                f'[{getattr(self.counters, f"rejected_{kind}")} rejected so far]',
+                throttle_duration_sec=THROTTLE_S)
 
     # --- simulation -------------------------------------------------------------------------
     def _on_tick(self) -> None:
@@ -357,40 +270,13 @@ class SimNode(IntAsFloatNode):
         # After a stall of this process the tick runs before the commands queued meanwhile: judge
         # the timeout on the next, punctual tick, once those commands have been taken.
         if self.pacer.start_tick(now):
-            self._check_timeout(now)
+            age = self.schedule.judge_timeout(now)
+            if age is not None:
+                self.get_logger().info(f'no wheel command for {age:.2f} s: stopping along the stop profile')
         while self.pacer.chunk_due(time.monotonic()):
-            if not self._duty_stream_allows():
+            if not self.schedule.run_period(self.pacer.period):
                 break  # that period is dropped: the simulation runs slower, waiting for the stream
-            self._advance(self.pacer.period)
             self._publish_outputs()
-
-    def _duty_stream_allows(self) -> bool:
-        """False while a stream of duties stamped ahead runs and the simulation has passed its newest
-        stamp (it may run one period past it: the next sample is stamped a period later). The
-        commander sends each sample for a joint_states time plus its lead; a burst after a stall of
-        this process (up to ``MAX_CHUNKS_PER_TICK`` periods) would otherwise outrun the lead, and the
-        duties still in flight would act late while their stamps, which the recording keeps, say
-        otherwise. A stream that stops releases the
-        simulation after ``cmd_timeout`` (the timeout brakes the wheels)."""
-        if self._newest_timed is None or self._timed_out:
-            return True
-        return self.drive.state.t <= self._newest_timed + 1e-9
-
-    def _advance(self, period: float) -> None:
-        """One publish period; timed duties take effect on their physics step, a stop's targets
-        at its start."""
-        if self._stop is not None:
-            self.drive.set_speed_targets(self._stop.advance(period, self._stop_limits))
-            if self._stop.done:
-                self._stop = None
-        if not self._timed:
-            self.drive.advance(period)
-            return
-        end = self.drive.state.t + period
-        while self._timed and self._timed[0][0] < end - 1e-9:
-            self.drive.advance(max(0.0, self._timed[0][0] - self.drive.state.t))
-            self._apply_due_duty()
-        self.drive.advance(max(0.0, end - self.drive.state.t))
 
     def _encoder(self, angles: np.ndarray) -> np.ndarray:
         if self._encoder_step == 0.0:
@@ -457,13 +343,12 @@ class SimNode(IntAsFloatNode):
     def stop_for_shutdown(self, executor: SingleThreadedExecutor) -> None:
         """On shutdown: follow no command, play the stop out while ``executor`` spins (the simulation
         goes on; at most SHUTDOWN_STOP_MAX_S of wall time)."""
-        self._closing = True
-        self._begin_stop()
-        simulated = self._stop.profile.duration_bound(self._stop_limits, self.pacer.period)
+        self.schedule.close()
+        simulated = self.schedule.stop_duration(self.pacer.period)
         factor = self._cached['real_time_factor']  # 0: as fast as the machine can
         wall = simulated / factor if factor > 0.0 else 0.0
         deadline = time.monotonic() + min(SHUTDOWN_STOP_MAX_S, wall + 1.0)
-        while self._stop is not None and time.monotonic() < deadline and self.context.ok():
+        while self.schedule.stopping and time.monotonic() < deadline and self.context.ok():
             executor.spin_once(timeout_sec=0.05)
 
     # --- diagnostics ------------------------------------------------------------------------
@@ -474,8 +359,8 @@ class SimNode(IntAsFloatNode):
         rejected = c.rejected_wheel_commands + c.rejected_wheel_efforts + c.rejected_wheel_duty
         self.diagnostics.publish(
             WARN if rejected else OK,
-            'stopping along the stop profile' if self._stop is not None
-            else 'timed out, wheels stopped' if self._timed_out else f'{self.drive.mode} mode', {
+            'stopping along the stop profile' if self.schedule.stopping
+            else 'timed out, wheels stopped' if self.schedule.timed_out else f'{self.drive.mode} mode', {
                 'wheel_commands': c.wheel_commands, 'rejected_wheel_commands': c.rejected_wheel_commands,
                 'wheel_efforts': c.wheel_efforts, 'rejected_wheel_efforts': c.rejected_wheel_efforts,
                 'wheel_duty': c.wheel_duty, 'rejected_wheel_duty': c.rejected_wheel_duty,
