@@ -9,7 +9,8 @@ sim_node turns each message into one event here and hands the simulated drive ov
   progress ends, the timeout starts afresh. A duty stamped ahead in simulated time (at most
   ``MAX_LEAD_S``) waits in a queue and acts from the physics step of its stamp: an excitation run
   whose record must say when each duty acted, however the simulation is paced. A refused message
-  (or a stamp too far ahead, or before a duty already queued) is counted and the stop begins.
+  (or a stamp too far ahead, or before a duty already queued: an unstamped duty then too) is
+  counted and the stop begins.
 - ``judge_timeout(wall)``: no valid message for ``cmd_timeout`` wall seconds: the stop begins.
 - ``close()``: shutting down: the stop begins and no message is followed any more.
 - ``run_period(period)``: one publish period of simulated time, or False: hold. While a stream of

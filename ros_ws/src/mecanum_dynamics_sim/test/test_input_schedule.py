@@ -31,8 +31,8 @@ TOLERANCE = 1e-9
 
 @dataclass
 class FakePlant:
-    """Whole physics steps (a remainder carries over), wheels that follow their input at once-ish;
-    every input applied is kept with the time it was applied at."""
+    """Whole physics steps (a remainder carries over); wheels that approach their set points (or
+    12 rad/s per unit of duty), or accelerate under moments; every input kept with its time."""
 
     steps: int = 0
     debt: float = 0.0
