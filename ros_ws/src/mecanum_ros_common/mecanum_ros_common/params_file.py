@@ -36,6 +36,7 @@ import re
 import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
+from fractions import Fraction
 from pathlib import Path
 from typing import NamedTuple
 
@@ -304,7 +305,8 @@ def _parameters(mapping: _Mapping, entry: str, prefix: str = '') -> dict[str, Pa
         name = f'{prefix}.{key}' if prefix else key
         if isinstance(value, _Mapping):
             if not value.pairs:
-                raise _Refused(value.line, f'entry {entry!r}: parameter {name!r} is an empty mapping (no value)')
+                raise _Refused(value.line, f'entry {entry!r}: parameter {name!r} is an empty mapping '
+                                           '(no value)')
             out.update(_parameters(value, entry, name))
         elif isinstance(value, _Sequence):
             out[name] = _list(value, entry, name)
@@ -323,7 +325,8 @@ def _value(scalar: _Scalar, entry: str, name: str) -> bool | int | float | str:
 
 def _list(sequence: _Sequence, entry: str, name: str) -> list:
     if not sequence.items:
-        raise _Refused(sequence.line, f'entry {entry!r}: parameter {name!r} is an empty list (a ROS list has a type)')
+        raise _Refused(sequence.line, f'entry {entry!r}: parameter {name!r} is an empty list '
+                                      '(a ROS list has a type)')
     values = []
     for item in sequence.items:
         if not isinstance(item, _Scalar):
@@ -331,7 +334,8 @@ def _list(sequence: _Sequence, entry: str, name: str) -> list:
         values.append(_value(item, entry, name))
     types = sorted({type(v).__name__ for v in values})
     if len(types) > 1:
-        raise _Refused(sequence.line, f'entry {entry!r}: parameter {name!r} mixes types ({", ".join(types)}): '
+        raise _Refused(sequence.line, f'entry {entry!r}: parameter {name!r} mixes types '
+                                      f'({", ".join(types)}): '
                                       'a ROS list holds one type')
     return values
 
@@ -378,15 +382,26 @@ def _strtod(text: str) -> float | None:
         return -math.nan if negative else math.nan
     if match['inf'] is not None:
         return -math.inf if negative else math.inf
-    if match['hex'] is not None:
-        digits = body.lstrip('+-')
-        value = float.fromhex(digits if 'p' in digits.lower() else digits + 'p0')
-        value = -value if negative else value
-    else:
-        value = float(body)
-    mantissa = re.split('[pP]', match['hex'][2:])[0] if match['hex'] else re.split('[eE]', match['dec'])[0]
-    mantissa_zero = not any(c not in '0.' for c in mantissa)
-    if math.isinf(value) or (value != 0.0 and abs(value) < sys.float_info.min) or (
-            value == 0.0 and not mantissa_zero):
-        return None  # overflow or underflow: ERANGE, rcl takes the text as a string
-    return value
+    digits = body.lstrip('+-')
+    try:
+        value = float.fromhex(digits if 'p' in digits.lower() else digits + 'p0') if match['hex'] \
+            else float(digits)
+    except OverflowError:
+        return None
+    if math.isinf(value) or (abs(value) < sys.float_info.min and _inexact(digits, value)):
+        return None  # overflow, or underflow with a loss: glibc's ERANGE, and rcl takes the string
+    return -value if negative else value
+
+
+def _inexact(digits: str, value: float) -> bool:
+    """Whether a tiny result differs from the unsigned decimal or hexadecimal text it was read from."""
+    hexadecimal = digits[:2].lower() == '0x'
+    mantissa, _, exponent = digits[2:].lower().partition('p') if hexadecimal else \
+        digits.lower().partition('e')
+    whole, _, fraction = mantissa.partition('.')
+    if value == 0.0:
+        return (whole + fraction).strip('0') != ''  # no Fraction: 0e-999999999 would take forever
+    base = 16 if hexadecimal else 10
+    exact = Fraction(int(whole + fraction or '0', base), base ** len(fraction)) * \
+        Fraction(2 if hexadecimal else 10) ** int(exponent or 0)
+    return exact != Fraction(value)
