@@ -123,7 +123,7 @@ def test_a_hostile_file_is_a_value_error_naming_the_file_and_what(tmp_path, case
     text, what = HOSTILE[case]
     path = tmp_path / 'bad.yaml'
     path.write_text(text)
-    with pytest.raises(ValueError, match='bad.yaml') as refused:
+    with pytest.raises(ValueError, match=r'bad\.yaml') as refused:
         parameters_for(path, '/n')
     assert what in str(refused.value) and '\n' not in str(refused.value)
 
@@ -166,7 +166,7 @@ SCALAR = st.one_of(
     st.sampled_from(PLAIN),
     st.integers(-(2**70), 2**70).map(str),
     st.floats(allow_nan=False, width=64).map(repr),
-    st.sampled_from(PLAIN + ['', ' x ', 'it is']).map(lambda s: "'" + s + "'"))
+    st.sampled_from([*PLAIN, '', ' x ', 'it is']).map(lambda s: "'" + s + "'"))
 PARAM_NAME = st.sampled_from(['rate', 'mass', 'y', 'on', 'gains', 'names'])
 
 
