@@ -113,7 +113,7 @@ def parameters_for(source: Path | str, node: str = '/sim_node', *, bare_mapping:
     text (a str): the matching entries merged in file order; ValueError naming the file and the
     entry when rcl would refuse the file or it is hostile. ``bare_mapping``: a mapping of plain
     values (no entry, no ``ros__parameters``) is accepted as the parameters of every node."""
-    if not node.startswith('/') or node.endswith('/'):
+    if not node.startswith('/') or '*' in node or _name_problem(node):
         raise ValueError(f'{node!r} is not a fully qualified node name (/namespace/name)')
     entries = read_entries(source, bare_mapping=bare_mapping, label=label)
     parameters: dict[str, ParameterValue] = {}

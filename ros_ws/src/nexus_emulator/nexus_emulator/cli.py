@@ -26,8 +26,10 @@ and body twist). SIGUSR1 reboots, SIGUSR2 toggles silence.
 ``--never-ready`` (start only): a broken board that answers HELLO, then NAKs NOT_READY to everything.
 ``--params-file FILE``: the vehicle the board drives, in sim_node's parameter names (a params file
 as ``mecanum_identify`` writes or sim_node takes: payload, mass properties, losses, motor constants,
-geometry, slope); entries ``/**`` and ``[/namespace/]sim_node`` apply, in file order; sim_node's other
-parameters (PID gains, rates, ...) are named and ignored: the board has its own.
+geometry, slope), read as sim_node would read it (``mecanum_ros_common.params_file``: rcl's rules):
+the entries that match ``<--namespace>/sim_node`` (``/**``, ``sim_node``, ``/ns/*``, ...) apply, in
+file order; the other entries and sim_node's other parameters (PID gains, rates, ...) are named and
+ignored: the board has its own.
 """
 
 from __future__ import annotations
@@ -39,8 +41,7 @@ import signal
 import sys
 from pathlib import Path
 
-import yaml
-
+from mecanum_ros_common.params_file import fully_qualified, parameters_for
 from nexus_driver.protocol import PROTOCOL_VERSION
 
 from .board import COUNTS_PER_TURN, Board
@@ -64,27 +65,21 @@ def _probability(text: str) -> float:
     return value
 
 
-def vehicle_parameters(path: Path, node: str = 'sim_node') -> tuple[dict[str, object], list[str]]:
-    """The vehicle's parameters in a ROS params file (entries ``/**`` and ``[/ns/]<node>``, merged in
-    file order) and the names in them that are not the vehicle's; ValueError naming what is wrong."""
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, UnicodeError, yaml.YAMLError) as exc:
-        raise ValueError(f'{path}: not a readable params file ({type(exc).__name__})') from None
-    if not isinstance(data, dict):
-        raise ValueError(f'{path}: not a params file (<node>: {{ros__parameters: {{...}}}})')
-    merged: dict[str, object] = {}
-    for key, entry in data.items():
-        if str(key) != '/**' and str(key).rstrip('/').split('/')[-1] != node:
-            continue
-        values = entry.get('ros__parameters') if isinstance(entry, dict) else None
-        if not isinstance(values, dict):
-            raise ValueError(f'{path}: entry {key!r} has no ros__parameters mapping')
-        merged.update(values)
-    if not merged:
-        raise ValueError(f"{path}: no parameters for '/**' or '{node}'")
-    vehicle = {name: value for name, value in merged.items() if name in VEHICLE_PARAMETERS}
-    return vehicle, sorted(set(merged) - set(vehicle))
+def vehicle_parameters(path: Path, node: str = '/sim_node') -> tuple[dict[str, object], list[str]]:
+    """The vehicle's parameters in a ROS params file as the node ``node`` (sim_node's fully qualified
+    name) takes them, and the names in them that are not the vehicle's; ValueError naming what is
+    wrong."""
+    vehicle, ignored, _ = _vehicle_file(path, node)
+    return vehicle, ignored
+
+
+def _vehicle_file(path: Path, node: str) -> tuple[dict[str, object], list[str], tuple[str, ...]]:
+    """vehicle_parameters, and the file's entries that are not for ``node``."""
+    read = parameters_for(path, node)
+    if not read.applied:
+        raise ValueError(f'{path}: no entry for {node} (entries: {", ".join(read.ignored)})')
+    vehicle = {name: value for name, value in read.parameters.items() if name in VEHICLE_PARAMETERS}
+    return vehicle, sorted(set(read.parameters) - set(vehicle)), read.ignored
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -113,6 +108,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument('--seed', type=int, default=1, help='seed of the fault injection')
     parser.add_argument('--params-file', type=Path,
                         help="the vehicle in sim_node's parameter names (e.g. mecanum_identify's output)")
+    parser.add_argument('--namespace', default='/',
+                        help="the namespace of the sim_node whose entries of --params-file apply (default /)")
     args = parser.parse_args(argv)
     if not math.isfinite(args.delay_ms) or args.delay_ms < 0.0:
         parser.error('--delay-ms must be >= 0')
@@ -128,7 +125,11 @@ def main(argv: list[str] | None = None) -> int:
     parameters: dict[str, object] = {}
     try:
         if args.params_file is not None:
-            parameters, ignored = vehicle_parameters(args.params_file)
+            node = fully_qualified('sim_node', args.namespace)
+            parameters, ignored, other_entries = _vehicle_file(args.params_file, node)
+            if other_entries:
+                print(f'nexus_emulator: {args.params_file}: entries not for {node}, ignored: '
+                      f'{", ".join(other_entries)}', file=sys.stderr, flush=True)
             if ignored:
                 print(f'nexus_emulator: {args.params_file}: not the vehicle\'s, ignored: '
                       f'{", ".join(ignored)}', file=sys.stderr, flush=True)

@@ -31,14 +31,44 @@ other_node:
 def test_the_entries_for_every_node_and_for_sim_node_apply_in_file_order(tmp_path):
     path = tmp_path / 'calibrated.yaml'
     path.write_text(CALIBRATED)
-    vehicle, ignored = vehicle_parameters(path)
+    vehicle, ignored = vehicle_parameters(path, '/robot1/sim_node')
     assert vehicle == {'mass': 101.2, 'com_x': 0.045, 'dry_friction': [0.03, 0.045, 0.05, 0.035],
                        'payload_mass': 10.0}
     assert ignored == ['pid_kp']
 
 
+def test_the_emulator_takes_what_sim_node_would_take_from_the_file(tmp_path):
+    """rcl's rules (the old reader applied a namespaced sim_node's entry to every sim_node, ignored
+    /ns/*, read 1e3 as a string and took a list of mixed types that sim_node cannot start with)."""
+    path = tmp_path / 'calibrated.yaml'
+    path.write_text(CALIBRATED + "/robot2/*:\n  ros__parameters:\n    payload_mass: 1e2\n")
+    assert vehicle_parameters(path)[0] == {'mass': 101.2, 'com_x': 0.045,
+                                           'dry_friction': [0.03, 0.045, 0.05, 0.035]}
+    assert vehicle_parameters(path, '/robot2/sim_node')[0]['payload_mass'] == 100.0
+    path.write_text('sim_node:\n  ros__parameters:\n    dry_friction: [0.03, 0, 0.05, 0.035]\n')
+    with pytest.raises(ValueError, match='mixes types'):
+        vehicle_parameters(path)
+
+
+def test_the_entries_for_other_nodes_are_named_at_start(tmp_path):
+    path = tmp_path / 'calibrated.yaml'
+    path.write_text(CALIBRATED)
+    with subprocess.Popen([sys.executable, '-m', 'nexus_emulator.cli', '--params-file', str(path),
+                           '--namespace', 'robot1'], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                          text=True) as board:
+        try:
+            assert board.stdout.readline().startswith('/dev/')  # the pty: started
+        finally:
+            board.terminate()
+        err = board.communicate(timeout=60)[1]
+    assert 'entries not for /robot1/sim_node, ignored: other_node' in err
+    assert "not the vehicle's, ignored: pid_kp" in err and 'Traceback' not in err
+
+
 @pytest.mark.parametrize('text', ['{', '[1, 2]', 'other_node: {ros__parameters: {mass: 5.0}}',
-                                  'sim_node: [1]', '\udcff'])
+                                  'sim_node: [1]', '\udcff',
+                                  '/robot1/sim_node: {ros__parameters: {mass: 5.0}}',
+                                  'sim_node: {ros__parameters: {mass: 5.0, mass: 6.0}}'])
 def test_a_broken_or_foreign_file_is_refused(tmp_path, text):
     path = tmp_path / 'bad.yaml'
     path.write_bytes(text.encode('utf-8', 'surrogateescape'))
