@@ -108,7 +108,7 @@ def fully_qualified(name: str, namespace: str = '/') -> str:
 
 
 def parameters_for(source: Path | str, node: str = '/sim_node', *, bare_mapping: bool = False,
-                   label: str | None = None) -> NodeParameters:
+                   require_entry: bool = False, label: str | None = None) -> NodeParameters:
     """The parameters the node ``node`` (fully qualified) takes from a params file (a Path) or its
     text (a str): the matching entries merged in file order; ValueError naming the file and the
     entry when rcl would refuse the file or it is hostile. ``bare_mapping``: a mapping of plain
@@ -125,6 +125,8 @@ def parameters_for(source: Path | str, node: str = '/sim_node', *, bare_mapping:
             applied.append(entry)
         else:
             ignored.append(entry)
+    if require_entry and not applied:
+        raise ValueError(f'{_label(source, label)}: no entry for {node} (entries: {", ".join(ignored)})')
     return NodeParameters(parameters, tuple(applied), tuple(ignored))
 
 
@@ -142,7 +144,7 @@ def read_entries(source: Path | str, *, bare_mapping: bool = False,
     """Every entry of a params file (a Path) or its text (a str), in file order, with its flattened
     parameters; ValueError naming the file, the line and the entry for anything rcl refuses or this
     reader refuses beyond it (the module's docstring)."""
-    name = label or (str(source) if isinstance(source, Path) else '<params text>')
+    name = _label(source, label)
     text = _text(source, name)
     try:
         root = _document(text)
@@ -157,6 +159,11 @@ def read_entries(source: Path | str, *, bare_mapping: bool = False,
         where = f'line {mark.line + 1}: ' if mark is not None else ''
         problem = getattr(exc, 'problem', None) or type(exc).__name__
         raise ValueError(f'{name}: {where}not YAML ({problem})') from None
+
+
+def _label(source: Path | str, label: str | None) -> str:
+    """How messages name the file."""
+    return label or (str(source) if isinstance(source, Path) else '<params text>')
 
 
 def _text(source: Path | str, name: str) -> str:

@@ -23,10 +23,11 @@ from pathlib import Path
 
 from rclpy.serialization import serialize_message
 
+from mecanum_ros_common.params_file import fully_qualified
 from mocap_bridge.dtrack import parse_frames
 from mocap_bridge.messages import MARKER_NAMES_TOPIC, MessageBuilder, stamp_ns
 from mocap_bridge.node import MOCAP_PARAMETERS, validate_parameter
-from mocap_bridge.params_file import is_params_file, load_names, params_of
+from mocap_bridge.params_file import NODE, is_params_file, load_names, params_of
 from mocap_bridge.recording import Recording
 from mocap_bridge.sources import (
     MAX_STAMP,
@@ -46,10 +47,11 @@ NODE_DEFAULTS = {spec.name: [] if spec.default == [''] else spec.default
                  for spec in MOCAP_PARAMETERS if spec.name in SHAPING}
 
 
-def node_parameters(spec: str) -> dict:
-    """NODE_DEFAULTS with the values of a params YAML (``spec`` a path; a name list gives none)."""
+def node_parameters(spec: str, node: str = NODE) -> dict:
+    """NODE_DEFAULTS with the values a params YAML gives the node ``node`` (``spec`` a path; a name
+    list gives none)."""
     path = Path(spec) if spec else None
-    given = params_of(path) if path and is_params_file(path) else {}
+    given = params_of(path, node) if path and is_params_file(path) else {}
     out = {name: given.get(name, default) for name, default in NODE_DEFAULTS.items()}
     for name, value in out.items():
         # the types the node declares them with (a YAML 5 for a float is refused by the node too)
@@ -135,7 +137,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--stamp-source', default=None, choices=['dtrack', 'receive'], help='default dtrack')
     ap.add_argument('--start-time', type=float, default=0.0, help='stamp of t = 0 for c3d/trc/csv (s)')
     ap.add_argument('--namespace', default='/',
-                    help="namespace of the node the bag stands for (topics become /<ns>/mocap/...)")
+                    help="namespace of the node the bag stands for (topics become /<ns>/mocap/...; "
+                    "the entries of the --names file for <ns>/mocap_node apply)")
     ap.add_argument('--no-markers', action='store_true')
     ap.add_argument('--no-tf', action='store_true',
                     help='leave out /tf (written only where tf2_msgs imports, as the node does)')
@@ -156,8 +159,9 @@ def convert(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.start_time) and 0.0 <= args.start_time <= MAX_STAMP):
         raise MocapFileError(f'--start-time {args.start_time} is not a stamp (0 .. {MAX_STAMP:.0f} s)')
     fmt = detect_format(args.input) if args.format == 'auto' else args.format
-    names = load_names(args.names)
-    given = node_parameters(args.names)
+    node = fully_qualified('mocap_node', args.namespace)  # the node the bag stands for
+    names = load_names(args.names, node)
+    given = node_parameters(args.names, node)
     rec = None
     if fmt != 'dtrack':
         rec = read_recording(args.input, fmt)

@@ -75,9 +75,7 @@ def vehicle_parameters(path: Path, node: str = '/sim_node') -> tuple[dict[str, o
 
 def _vehicle_file(path: Path, node: str) -> tuple[dict[str, object], list[str], tuple[str, ...]]:
     """vehicle_parameters, and the file's entries that are not for ``node``."""
-    read = parameters_for(path, node)
-    if not read.applied:
-        raise ValueError(f'{path}: no entry for {node} (entries: {", ".join(read.ignored)})')
+    read = parameters_for(path, node, require_entry=True)
     vehicle = {name: value for name, value in read.parameters.items() if name in VEHICLE_PARAMETERS}
     return vehicle, sorted(set(read.parameters) - set(vehicle)), read.ignored
 
