@@ -5,7 +5,7 @@
   <version>0.1.0</version>
   <description>
     The ROS layer every node and tool of the suite shares and nothing vehicle-specific: rosbag2
-    reading and writing.
+    reading and writing, ROS 2 params files read as rcl reads them.
   </description>
   <maintainer email="dev@mecanum.local">Mecanum developers</maintainer>
   <license>Apache-2.0</license>

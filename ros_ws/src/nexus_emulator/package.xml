@@ -14,7 +14,7 @@
   <exec_depend>nexus_driver</exec_depend>
   <exec_depend>mecanum_dynamics_sim</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>mecanum_ros_common</exec_depend>  <!-- params_file: cli.py reads --params-file as rcl does -->
+  <exec_depend>mecanum_ros_common</exec_depend>  <!-- params_file: cli.py reads the params file as rcl does -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
