@@ -16,6 +16,7 @@ from mecanum_dynamics_sim.node import SIM_PARAMETERS
 from mecanum_kinematics import MecanumGeometry
 from mecanum_kinematics.node import KINEMATICS_PARAMETERS
 from mecanum_ros_common.parameter_spec import check_values, defaults, markdown_table
+from mecanum_ros_common.params_file import parameters_for
 from mocap_bridge.node import MOCAP_PARAMETERS
 from nexus_driver.node import DRIVER_PARAMETERS
 
@@ -74,7 +75,7 @@ def _the_same_type(value: object, default: object) -> bool:
 def _ros_parameters(path: Path) -> dict[str, object]:
     document = yaml.safe_load(path.read_text())
     assert list(document) == ['/**'], f'{path}: one /** section (every node of the process)'
-    return document['/**']['ros__parameters']
+    return dict(parameters_for(path, '/any_node').parameters)  # as rcl types the values
 
 
 @pytest.mark.parametrize(('package', 'path'), CONFIG_FILES, ids=[p.name for _, p in CONFIG_FILES])
