@@ -112,7 +112,9 @@ def parameters_for(source: Path | str, node: str = '/sim_node', *, bare_mapping:
     """The parameters the node ``node`` (fully qualified) takes from a params file (a Path) or its
     text (a str): the matching entries merged in file order; ValueError naming the file and the
     entry when rcl would refuse the file or it is hostile. ``bare_mapping``: a mapping of plain
-    values (no entry, no ``ros__parameters``) is accepted as the parameters of every node."""
+    values (no entry, no ``ros__parameters``) is accepted as the parameters of every node.
+    ``require_entry``: a file with no entry for the node is a ValueError too (a tool that takes
+    nothing from its file was given the wrong one)."""
     if not node.startswith('/') or '*' in node or _name_problem(node):
         raise ValueError(f'{node!r} is not a fully qualified node name (/namespace/name)')
     entries = read_entries(source, bare_mapping=bare_mapping, label=label)
@@ -133,9 +135,9 @@ def parameters_for(source: Path | str, node: str = '/sim_node', *, bare_mapping:
 def entry_matches(entry: str, node: str) -> bool:
     """Whether the entry (as written in a file) applies to the node of fully qualified name ``node``:
     rclpy's and rclcpp's rule, '/*' one token and '/**' any number of them."""
-    absolute = entry if entry.startswith('/') else '/' + entry
     token = '(/[A-Za-z0-9_]+)'
-    pattern = absolute.replace('/**', token + '*').replace('/*', token)
+    wildcards = {'*': token, '**': token + '*'}
+    pattern = ''.join(wildcards.get(t, '/' + re.escape(t)) for t in entry.lstrip('/').split('/'))
     return re.fullmatch(pattern, node) is not None
 
 
