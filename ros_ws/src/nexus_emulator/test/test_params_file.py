@@ -99,3 +99,16 @@ def test_a_value_out_of_range_ends_the_start_with_one_line(tmp_path):
     assert run.returncode == 2
     assert run.stderr.strip().splitlines()[-1].startswith('cannot start:')
     assert 'payload_mass' in run.stderr and 'Traceback' not in run.stderr
+
+
+@pytest.mark.parametrize(('text', 'args', 'reason'), [
+    ('sim_node:\n  ros__parameters:\n    dry_friction: [0.03, 0, 0.05, 0.035]\n', [], 'mixes types'),
+    ('/robot1/sim_node:\n  ros__parameters:\n    mass: 90.0\n', [], 'no entry for /sim_node'),
+    ('sim_node: {ros__parameters: {mass: 90.0}}', ['--namespace', 'a b'], 'not a fully qualified')])
+def test_a_file_sim_node_would_not_take_ends_the_start_with_one_line(tmp_path, text, args, reason):
+    path = tmp_path / 'v.yaml'
+    path.write_text(text)
+    run = subprocess.run([sys.executable, '-m', 'nexus_emulator.cli', '--params-file', str(path), *args],
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2 and run.stderr.count('\n') == 1, run.stderr
+    assert run.stderr.startswith('cannot start:') and reason in run.stderr
