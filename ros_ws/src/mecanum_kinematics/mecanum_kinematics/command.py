@@ -59,25 +59,32 @@ class StopLimits:
     @classmethod
     def from_parameters(cls, values: Mapping[str, object], prefix: str = 'stop') -> StopLimits:
         """The limits of a node's ``<prefix>_decel``, ``<prefix>_angular_decel``, ... parameters."""
-        return cls(**{field: float(values[f'{prefix}_{suffix}']) for suffix, field, _ in LIMIT_PARAMETERS})
+        return cls(**{field: float(values[f'{prefix}_{suffix}']) for suffix, field, *_ in LIMIT_PARAMETERS})
 
 
-# (parameter suffix, StopLimits field, description) of the stop limits, in StopLimits' order
+E_STOP_LIMITS = StopLimits(2.5, 5.0, 10.0, 20.0)  # an e-stop's: harder than a stop's
+
+# (parameter suffix, StopLimits field, meaning for a stop, for an e-stop) of the stop limits, in
+# StopLimits' order
 LIMIT_PARAMETERS = (
-    ('decel', 'linear_decel', 'deceleration limit of a stop (m/s^2)'),
-    ('angular_decel', 'angular_decel', 'yaw deceleration limit of a stop (rad/s^2)'),
-    ('jerk', 'linear_jerk', 'jerk limit of a stop (m/s^3)'),
-    ('angular_jerk', 'angular_jerk', 'yaw jerk limit of a stop (rad/s^3)'),
+    ('decel', 'linear_decel', 'deceleration limit of a stop (m/s^2)', 'deceleration of an e-stop (m/s^2)'),
+    ('angular_decel', 'angular_decel', 'yaw deceleration limit of a stop (rad/s^2)',
+     'yaw deceleration of an e-stop (rad/s^2)'),
+    ('jerk', 'linear_jerk', 'jerk limit of a stop (m/s^3)', 'jerk limit of an e-stop (m/s^3)'),
+    ('angular_jerk', 'angular_jerk', 'yaw jerk limit of a stop (rad/s^3)',
+     'yaw jerk limit of an e-stop (rad/s^3)'),
 )
-STOP_PARAMETER_NAMES = tuple(f'stop_{suffix}' for suffix, _, _ in LIMIT_PARAMETERS)
+STOP_PARAMETER_NAMES = tuple(f'stop_{suffix}' for suffix, *_ in LIMIT_PARAMETERS)
 
 
-def stop_parameter_specs() -> list[ParameterSpec]:
+def stop_parameter_specs(e_stop: bool = False) -> list[ParameterSpec]:
     """The stop limits of every node that stops along the profile: one set of names, defaults and
-    ranges (kinematics_node's, driver_node's, sim_node's)."""
-    defaults = StopLimits()
-    return [ParameterSpec(name, getattr(defaults, field), text, PARAMETER_RANGES[name])
-            for name, (_, field, text) in zip(STOP_PARAMETER_NAMES, LIMIT_PARAMETERS, strict=True)]
+    ranges (kinematics_node's, driver_node's, sim_node's, trajectory_follower's). ``e_stop``: the
+    harder limits of an e-stop instead, ``e_stop_*`` (kinematics_node's, trajectory_follower's)."""
+    prefix, limits = ('e_stop', E_STOP_LIMITS) if e_stop else ('stop', StopLimits())
+    return [ParameterSpec(f'{prefix}_{suffix}', getattr(limits, field), e_stop_text if e_stop else text,
+                          PARAMETER_RANGES[f'{prefix}_{suffix}'])
+            for suffix, field, text, e_stop_text in LIMIT_PARAMETERS]
 
 
 @dataclass(frozen=True)
@@ -93,7 +100,7 @@ class CommandLimits:
     max_angular_jerk: float = 6.0       # rad/s^3
     max_wheel_speed: float = 4.0 * math.pi  # rad/s; all wheels scale by one factor
     stop: StopLimits = StopLimits()
-    e_stop: StopLimits = StopLimits(2.5, 5.0, 10.0, 20.0)
+    e_stop: StopLimits = E_STOP_LIMITS
 
     @property
     def unlimited(self) -> bool:

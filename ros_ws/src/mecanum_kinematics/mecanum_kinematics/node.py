@@ -56,12 +56,7 @@ KINEMATICS_PARAMETERS: list[ParameterSpec] = [
                   'profile', R['cmd_timeout']),
     # Every stop (timeout, zero or bad command, shutdown) follows these; no reverse, ever.
     *stop_parameter_specs(),
-    ParameterSpec('e_stop_decel', 2.5, 'deceleration of an e-stop (m/s^2)', R['e_stop_decel']),
-    ParameterSpec('e_stop_angular_decel', 5.0, 'yaw deceleration of an e-stop (rad/s^2)',
-                  R['e_stop_angular_decel']),
-    ParameterSpec('e_stop_jerk', 10.0, 'jerk limit of an e-stop (m/s^3)', R['e_stop_jerk']),
-    ParameterSpec('e_stop_angular_jerk', 20.0, 'yaw jerk limit of an e-stop (rad/s^3)',
-                  R['e_stop_angular_jerk']),
+    *stop_parameter_specs(e_stop=True),
     ParameterSpec('publish_rate', 50.0, 'wheel_commands rate (Hz), also sent on each cmd_vel',
                   R['publish_rate']),
     ParameterSpec('cmd_vel_stamped', False, 'subscribe geometry_msgs/TwistStamped instead of Twist',

@@ -17,6 +17,7 @@ from mecanum_kinematics.command import (
 )
 from mecanum_kinematics.geometry import MecanumGeometry
 from mecanum_kinematics.limits import PARAMETER_RANGES
+from mecanum_ros_common.parameter_spec import defaults
 
 PERIOD = 0.02
 LIMITS = CommandLimits()
@@ -211,6 +212,15 @@ def test_stop_limits_must_be_positive():
     for bad in (0.0, -1.0, math.nan, math.inf):
         with pytest.raises(ValueError):
             StopLimits(linear_decel=bad)
+
+
+@pytest.mark.parametrize(('prefix', 'limits'), [('stop', CommandLimits().stop),
+                                               ('e_stop', CommandLimits().e_stop)])
+def test_the_stop_parameters_default_to_the_core_s_limits(prefix, limits):
+    """One definition of each stop's limits: the specs every node declares and the core's defaults."""
+    specs = stop_parameter_specs(e_stop=prefix == 'e_stop')
+    assert all(spec.name.startswith(f'{prefix}_') for spec in specs)
+    assert StopLimits.from_parameters(defaults(specs), prefix) == limits
 
 
 def limits_in_range(prefix: str = 'stop'):
