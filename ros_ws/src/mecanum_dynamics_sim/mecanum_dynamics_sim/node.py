@@ -50,6 +50,7 @@ from mecanum_ros_common.start import (
 
 from .control import PidGains
 from .drive import DrivenVehicle
+from .drive_parameters import motor_parameter_specs, pid_parameter_specs
 from .models import MODELS
 from .pacing import Pacer
 from .params import MassProperties
@@ -78,9 +79,6 @@ SIM_RANGES: dict[str, Range] = {
     'initial_yaw': Range(-1e3, 1e3, 'rad'),
     'max_command_speed': Range(0.1, 1000.0, 'rad/s'),
     'max_command_effort': Range(0.001, 1000.0, 'N m'),
-    'pid_kp': Range(0.0, 1000.0, 'duty per rad/s'),
-    'pid_ki': Range(0.0, 1000.0, 'duty per rad'),
-    'pid_kd': Range(0.0, 1000.0, 'duty s per rad'),
     'max_command_duty': Range(0.0, 1.0, '(duty fraction)'),
 }
 
@@ -95,7 +93,6 @@ def _one_or_four(name: str, value: object) -> None:
         raise ValueError(f'{name} must hold 1 value or 4 (FL FR RL RR), got {len(value)}')
 
 
-_VENDOR = PidGains.from_vendor()
 _D = VEHICLE_DEFAULTS
 # Every parameter of sim_node: declared, checked at start and on update, and the README's table.
 SIM_PARAMETERS: list[ParameterSpec] = [
@@ -124,9 +121,7 @@ SIM_PARAMETERS: list[ParameterSpec] = [
               'within it the PIDs clamp to the motor\'s 120 rpm'),
     _sim_spec('max_command_effort', 5.0, 'wheel_efforts beyond this (N m) are rejected'),
     _sim_spec('max_command_duty', 1.0, 'wheel_duty beyond this (duty fraction) is rejected'),
-    _sim_spec('pid_kp', _VENDOR.kp, 'speed PID kp (duty per rad/s); vendor Kc 0.31'),
-    _sim_spec('pid_ki', _VENDOR.ki, 'speed PID ki (duty per rad); vendor TauI 0.01 s'),
-    _sim_spec('pid_kd', _VENDOR.kd, 'speed PID kd (duty s per rad); vendor TauD 0'),
+    *pid_parameter_specs(),
     ParameterSpec('encoder_counts_per_rev', 768, 'encoder counts per wheel turn for odom and joint_states '
                   '(12 CPR x 64:1); 0: exact angles', read_only=True, check=non_negative),
     *replaced([spec for spec in ODOMETRY_PARAMETERS if 'covariance' not in spec.name],
@@ -154,11 +149,7 @@ SIM_PARAMETERS: list[ParameterSpec] = [
               '(FL FR RL RR)', read_only=True, check=_one_or_four),
     _sim_spec('dry_friction', [0.0], 'bearing dry friction fc (N m): 1 value or 4 (FL FR RL RR)',
               read_only=True, check=_one_or_four),
-    _sim_spec('motor_stall_torque', _D['motor_stall_torque'],
-              'G_u: wheel moment at full duty and standstill (N m), before the current limit',
-              read_only=True),
-    _sim_spec('motor_damping', _D['motor_damping'], 'G_e: back-EMF damping at the wheel (N m s/rad)',
-              read_only=True),
+    *motor_parameter_specs(),
     _sim_spec('slope_angle', 0.0, 'ground inclination (deg)', read_only=True),
     _sim_spec('slope_direction', 0.0, 'direction in odom in which the ground rises (rad)', read_only=True),
 ]
