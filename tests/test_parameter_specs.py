@@ -5,6 +5,7 @@ takes, a file that says it holds the defaults holds them, and the geometry is re
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -12,8 +13,10 @@ import yaml
 from syslib import REPO_ROOT
 
 from mecanum_control.node import FOLLOWER_PARAMETERS
+from mecanum_dynamics_sim.drive_parameters import motor_parameter_specs, pid_parameter_specs
 from mecanum_dynamics_sim.node import SIM_PARAMETERS
 from mecanum_kinematics import MecanumGeometry
+from mecanum_kinematics.command import stop_parameter_specs
 from mecanum_kinematics.node import KINEMATICS_PARAMETERS
 from mecanum_ros_common.parameter_spec import check_values, defaults, markdown_table
 from mocap_bridge.node import MOCAP_PARAMETERS
@@ -99,3 +102,32 @@ def test_a_params_file_that_says_it_holds_the_defaults_holds_them(package, path)
             assert math.isclose(value, default, rel_tol=1e-7), (name, value, default)
         else:
             assert value == default, (name, value, default)
+
+
+# The nodes whose specs trajectory_follower shares: the drive it models (computed_torque_speed's
+# set points go to sim_node's or the board's PI) and the stop limits it plays on wheel-level outputs.
+FOLLOWER_SHARES = {'mecanum_dynamics_sim': [*pid_parameter_specs(derivative=False), *motor_parameter_specs()],
+                   'mecanum_kinematics': [*stop_parameter_specs(), *stop_parameter_specs(e_stop=True)]}
+
+
+@pytest.mark.parametrize('package', sorted(FOLLOWER_SHARES))
+def test_the_follower_declares_the_drive_and_stop_specs_of_the_nodes_it_models(package):
+    """One definition of each: the owning node declares the shared spec itself, and the follower the
+    same spec (name, default, range, check, meaning), only fixed at start and its meaning prefixed with
+    why it has it. A copy of a name, default or range in the follower could drift from the drive."""
+    owner = NODE_SPECS[package]
+    follower = {spec.name: spec for spec in FOLLOWER_PARAMETERS}
+    for spec in FOLLOWER_SHARES[package]:
+        assert spec in owner, (package, spec.name)
+        mine = follower[spec.name]
+        assert mine.read_only and mine.description.endswith(f': {spec.description}'), mine
+        assert replace(mine, read_only=spec.read_only, description=spec.description) == spec
+
+
+@pytest.mark.parametrize('package', sorted(FOLLOWER_SHARES))
+def test_every_parameter_the_follower_names_like_a_node_it_models_is_that_nodes_spec(package):
+    """A name the follower shares with sim_node or kinematics_node means what it means there."""
+    owner = {spec.name: spec for spec in NODE_SPECS[package]}
+    for mine in (spec for spec in FOLLOWER_PARAMETERS if spec.name in owner):
+        spec = owner[mine.name]
+        assert replace(mine, read_only=spec.read_only, description=spec.description) == spec

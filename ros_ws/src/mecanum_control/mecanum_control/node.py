@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 from geometry_msgs.msg import Twist
@@ -39,16 +40,15 @@ from std_msgs.msg import Bool
 from std_srvs.srv import Trigger
 
 from mecanum_bringup.pathplot import yaw_of
+from mecanum_dynamics_sim.drive_parameters import motor_parameter_specs, pid_parameter_specs
 from mecanum_dynamics_sim.inverse_dynamics import InverseDynamics
-from mecanum_dynamics_sim.node import SIM_PARAMETERS
 from mecanum_dynamics_sim.params import Body, VehicleParams
 from mecanum_dynamics_sim.state import VehicleState
-from mecanum_kinematics.command import STOP_PARAMETER_NAMES, StopLimits
+from mecanum_kinematics.command import StopLimits, stop_parameter_specs
 from mecanum_kinematics.joint_commands import JOINT_NAMES
 from mecanum_kinematics.limits import limit_wheel_speeds
-from mecanum_kinematics.node import KINEMATICS_PARAMETERS
 from mecanum_ros_common.odometry_msgs import odometry_message
-from mecanum_ros_common.parameter_spec import ParameterSpec, one_of, replaced
+from mecanum_ros_common.parameter_spec import ParameterSpec, one_of
 from mecanum_ros_common.parameters import declare_parameters
 from mecanum_ros_common.ranges import Range
 from mecanum_ros_common.start import IntAsFloatNode, construct_or_exit, init_or_exit, run_until_shutdown
@@ -60,16 +60,16 @@ from .stopping import FollowerStop
 from .trajectories import BUILTIN, Anchored, SplineTrajectory, Trajectory, builtin
 
 NAME = 'trajectory_follower'
-# the drive the computed_torque_speed set points go to: sim_node's names and defaults (the board's)
-DRIVE_PARAMETERS = ('pid_kp', 'pid_ki', 'motor_stall_torque', 'motor_damping')
-E_STOP_PARAMETER_NAMES = tuple(f'e_{name}' for name in STOP_PARAMETER_NAMES)  # kinematics_node's e-stop
+# The drive the computed_torque_speed set points go to, as the PI it is by default (sim_node's and
+# the board's drive: the same specs), and the stop limits the wheel-level outputs play (kinematics_node's).
+DRIVE_PARAMETERS = [*pid_parameter_specs(derivative=False), *motor_parameter_specs()]
+STOP_PARAMETERS = [*stop_parameter_specs(), *stop_parameter_specs(e_stop=True)]
 
 
-def _borrowed(specs: list[ParameterSpec], names: tuple[str, ...], why: str) -> list[ParameterSpec]:
-    """Another node's parameter specs by name, read-only here, their meaning prefixed with ``why``."""
-    picked = [spec for spec in specs if spec.name in names]
-    return replaced(picked, **{spec.name: {'read_only': True, 'description': f'{why}: {spec.description}'}
-                               for spec in picked})
+def fixed_at_start(specs: list[ParameterSpec], why: str) -> list[ParameterSpec]:
+    """Specs shared with other nodes, read-only here (one run, one model), their meaning prefixed with
+    ``why``."""
+    return [replace(spec, read_only=True, description=f'{why}: {spec.description}') for spec in specs]
 
 
 # Every parameter of trajectory_follower, all fixed at start (one trajectory per run).
@@ -94,8 +94,8 @@ FOLLOWER_PARAMETERS: list[ParameterSpec] = [
                   read_only=True),
     ParameterSpec('rider_yaw_inertia', 0.0, "rider's yaw inertia about its own centre (kg m^2)",
                   Range(0.0, 100.0, 'kg m^2'), read_only=True),
-    *_borrowed(SIM_PARAMETERS, DRIVE_PARAMETERS, "computed_torque_speed, the drive's"),
-    *_borrowed(KINEMATICS_PARAMETERS, STOP_PARAMETER_NAMES + E_STOP_PARAMETER_NAMES, 'wheel-level output'),
+    *fixed_at_start(DRIVE_PARAMETERS, "computed_torque_speed, the drive's"),
+    *fixed_at_start(STOP_PARAMETERS, 'wheel-level output'),
 ]
 THROTTLE_S = 2.0
 SHUTDOWN_STOP_MAX_S = 10.0  # a stop on Ctrl-C is played out for at most this long (wall clock)
@@ -126,7 +126,7 @@ class TrajectoryFollower(IntAsFloatNode):
         rider = Body(get('rider_mass'), get('rider_x'), get('rider_y'), get('rider_yaw_inertia'))
         self.vehicle = VehicleParams(payload=rider if rider.mass > 0.0 else None)
         self.limits = Limits.of_motor()
-        loop = SpeedLoop(*(get(name) for name in DRIVE_PARAMETERS))
+        loop = SpeedLoop(get('pid_kp'), get('pid_ki'), get('motor_stall_torque'), get('motor_damping'))
         self.controller = make_controller(self.kind, self.vehicle, self.limits, loop)
         self.dynamics = InverseDynamics(self.vehicle)
         self.stop_limits = {False: StopLimits.from_parameters(values, 'stop'),
