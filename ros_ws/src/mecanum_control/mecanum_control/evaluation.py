@@ -11,6 +11,7 @@ the existing evaluation core (``mecanum_bringup.trajectory_eval``, no alignment:
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Literal
 
@@ -18,11 +19,13 @@ import numpy as np
 
 from mecanum_bringup.trajectory_eval import Evaluation, evaluate
 from mecanum_bringup.trajectory_eval import Trajectory as Poses
+from mecanum_dynamics_sim.control import PidGains
 from mecanum_dynamics_sim.drive import DrivenVehicle, with_rotor_inertia
 from mecanum_dynamics_sim.inverse_dynamics import InverseDynamics
 from mecanum_dynamics_sim.motor import MotorParams
 from mecanum_dynamics_sim.params import Body, VehicleParams
 from mecanum_dynamics_sim.state import VehicleState
+from mecanum_dynamics_sim.vehicle_config import vehicle_setup
 
 from .controllers import (
     ComputedTorqueController,
@@ -52,6 +55,15 @@ class Run:
     def evaluation(self, delta: float = 0.5) -> Evaluation:
         """ATE and RPE (pairs ``delta`` m of reference path apart) of the run against its reference."""
         return evaluate(self.actual, self.reference, align='none', delta=delta, unit='m')
+
+
+def drive_of(values: Mapping[str, object]) -> tuple[Limits, SpeedLoop]:
+    """The drive of a follower's parameters (``pid_kp``, ``pid_ki``, ``motor_stall_torque``,
+    ``motor_damping``): the limits of its motor, which every trajectory and command is held to, and
+    its speed PI. The motor is sim_node's of the same constants (``vehicle_setup``)."""
+    motor = vehicle_setup(values).motor
+    gains = PidGains(float(values['pid_kp']), float(values['pid_ki']))
+    return Limits.of_motor(motor), SpeedLoop.of(motor, gains)
 
 
 def make_controller(kind: ControllerKind, vehicle: VehicleParams, limits: Limits,

@@ -53,17 +53,12 @@ from mecanum_ros_common.parameters import declare_parameters
 from mecanum_ros_common.ranges import Range
 from mecanum_ros_common.start import IntAsFloatNode, construct_or_exit, init_or_exit, run_until_shutdown
 
-from .controllers import SpeedLoop
-from .evaluation import CONTROLLERS, OUTPUTS, make_controller
-from .feasibility import Limits, check
+from .evaluation import CONTROLLERS, OUTPUTS, drive_of, make_controller
+from .feasibility import check
 from .stopping import FollowerStop
 from .trajectories import BUILTIN, Anchored, SplineTrajectory, Trajectory, builtin
 
 NAME = 'trajectory_follower'
-# The drive the computed_torque_speed set points go to, as the PI it is by default (sim_node's and
-# the board's drive: the same specs), and the stop limits the wheel-level outputs play (kinematics_node's).
-DRIVE_PARAMETERS = [*pid_parameter_specs(derivative=False), *motor_parameter_specs()]
-STOP_PARAMETERS = [*stop_parameter_specs(), *stop_parameter_specs(e_stop=True)]
 
 
 def fixed_at_start(specs: list[ParameterSpec], why: str) -> list[ParameterSpec]:
@@ -94,8 +89,12 @@ FOLLOWER_PARAMETERS: list[ParameterSpec] = [
                   read_only=True),
     ParameterSpec('rider_yaw_inertia', 0.0, "rider's yaw inertia about its own centre (kg m^2)",
                   Range(0.0, 100.0, 'kg m^2'), read_only=True),
-    *fixed_at_start(DRIVE_PARAMETERS, "computed_torque_speed, the drive's"),
-    *fixed_at_start(STOP_PARAMETERS, 'wheel-level output'),
+    # the drive (sim_node's and the board's, the same specs): its PI, as it is by default, takes the
+    # computed_torque_speed set points; its motor bounds every trajectory and command
+    *fixed_at_start(pid_parameter_specs(derivative=False), "computed_torque_speed, the drive's"),
+    *fixed_at_start(motor_parameter_specs(), "the drive's motor (the limits of every run)"),
+    # the stops the wheel-level outputs play themselves (kinematics_node's specs)
+    *fixed_at_start([*stop_parameter_specs(), *stop_parameter_specs(e_stop=True)], 'wheel-level output'),
 ]
 THROTTLE_S = 2.0
 SHUTDOWN_STOP_MAX_S = 10.0  # a stop on Ctrl-C is played out for at most this long (wall clock)
@@ -125,8 +124,8 @@ class TrajectoryFollower(IntAsFloatNode):
         self.output = OUTPUTS[self.kind]
         rider = Body(get('rider_mass'), get('rider_x'), get('rider_y'), get('rider_yaw_inertia'))
         self.vehicle = VehicleParams(payload=rider if rider.mass > 0.0 else None)
-        self.limits = Limits.of_motor()
-        loop = SpeedLoop(get('pid_kp'), get('pid_ki'), get('motor_stall_torque'), get('motor_damping'))
+        # the motor declared, not the default one: a weaker motor must refuse what it cannot drive
+        self.limits, loop = drive_of(values)
         self.controller = make_controller(self.kind, self.vehicle, self.limits, loop)
         self.dynamics = InverseDynamics(self.vehicle)
         self.stop_limits = {False: StopLimits.from_parameters(values, 'stop'),

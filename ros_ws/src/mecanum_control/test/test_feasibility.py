@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mecanum_control.evaluation import OFF_CENTRE_RIDER
+from mecanum_control.evaluation import OFF_CENTRE_RIDER, drive_of
 from mecanum_control.feasibility import Limits, check
 from mecanum_control.trajectories import BUILTIN, builtin
 from mecanum_dynamics_sim.inverse_dynamics import InverseDynamics
@@ -45,3 +46,17 @@ def test_speed_verdict_follows_the_peak_wheel_speed(name, speed):
     assert speed_refused == (report.peak_wheel_speed > LIMITS.max_wheel_speed)
     # the peak grows with the speed factor: a slower run of the same trajectory needs less
     assert check(builtin(name, speed / 2), EMPTY, LIMITS).peak_wheel_speed < report.peak_wheel_speed
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(st.floats(0.05, 100.0), st.floats(0.01, 10.0))
+def test_the_limits_are_those_of_the_motor_the_follower_declares(stall_torque, damping):
+    """trajectory_follower checked every run against the kit's motor whatever motor_stall_torque and
+    motor_damping said: a weaker drive was sent what it cannot follow."""
+    values = {'pid_kp': 0.02, 'pid_ki': 2.0, 'motor_stall_torque': stall_torque, 'motor_damping': damping}
+    limits, loop = drive_of(values)
+    assert limits.max_wheel_speed == pytest.approx(0.9 * stall_torque / damping, rel=1e-9)
+    at_rest = limits.available_moments(np.ones(4), np.zeros(4))
+    np.testing.assert_allclose(at_rest, min(stall_torque, limits.motor.max_torque), rtol=1e-9)
+    assert (loop.kp, loop.ki) == (0.02, 2.0)
+    assert (loop.stall_torque, loop.damping) == pytest.approx((stall_torque, damping), rel=1e-9)

@@ -75,6 +75,16 @@ def test_an_infeasible_trajectory_is_refused_before_anything_moves(processes):
     assert log.count('cannot start:') == 1 and 'infeasible: wheel speed' in log and 'Traceback' not in log
 
 
+def test_a_trajectory_beyond_the_declared_motor_is_refused_before_anything_moves(processes):
+    """The circle is feasible for the kit's motor, not for one with 2 N m at stall: the follower
+    checked it against the kit's whatever motor_stall_torque said, and started."""
+    follower = processes.start('trajectory_follower', '--ros-args', '-p', 'trajectory:=circle',
+                               '-p', 'motor_stall_torque:=2.0')
+    assert follower.wait(timeout=60) == 2
+    log = processes.started[-1][1].read_text()
+    assert log.count('cannot start:') == 1 and 'infeasible: wheel speed' in log and 'Traceback' not in log
+
+
 def feedback(x: float, stamp_s: int) -> Odometry:
     msg = Odometry()
     msg.header.stamp.sec = stamp_s
