@@ -5,7 +5,8 @@ accepted, ACK/NAK, FEEDBACK streaming at the period set by SET_STREAM, the 250 m
 (status flag, then the set points ramp to zero along the firmware's stop profile and the motors
 stop), ESTOP/CLEAR, SET_PWM, SET_PID. The wheel side is ``nexus_driver.firmware_model`` (encoder
 phase, x4 decode, speed PID with its no-overshoot rule and its bumpless take-over from SET_PWM,
-runaway guard, the watchdog's stop); the motors and vehicle are any object with ``advance(dt)``,
+runaway guard, the watchdog's stop) behind the firmware's set-point ramp between two
+SET_WHEEL_SPEEDS (``mecanum_kinematics.setpoint``, main.c ``ramp_command``); the motors and vehicle are any object with ``advance(dt)``,
 ``set_duty(duty)`` and ``state`` (``plant.make_vehicle``), so this module needs no simulator.
 """
 
@@ -19,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from mecanum_kinematics.setpoint import SetpointRamp
 from nexus_driver.firmware_model import (
     CONTROL_PERIOD_S,
     COUNTS_PER_TURN,
@@ -133,7 +135,8 @@ class Board:
         self._seq = 0
         self._actions: deque[tuple[float, Callable[[], None]]] = deque()
         self._now = 0.0
-        self._targets = np.zeros(4)
+        self._targets = np.zeros(4)  # the last SET_WHEEL_SPEEDS (or the watchdog stop's set points)
+        self._ramp = SetpointRamp()  # the PID's set points, ramped towards _targets
         self._output = np.zeros(4)  # the firmware's last controller output per wheel
         self._loop_closed = False  # the speed PIDs run, at the physics' instant (mode is at the frames')
         self.next_control = CONTROL_PERIOD_S
@@ -240,7 +243,7 @@ class Board:
     def _begin_stop(self) -> None:
         """The watchdog's stop from the set points (speed mode) or the duties (PWM mode)."""
         pwm = self.mode == 'pwm'
-        self._stop = WatchdogStop(self._output if pwm else self._targets, pwm)
+        self._stop = WatchdogStop(self._output if pwm else self._ramp.setpoint, pwm)
         if self._stop.done:  # nothing turning: off at once
             self.mode = 'stopped'
             self._motors_off()
@@ -257,11 +260,18 @@ class Board:
         """The SET_PWM duties drive: PWM mode or the watchdog's stop from it (main.c open_loop_on)."""
         return self.mode == 'pwm' or (self.mode == 'stopping' and self._stop is not None and self._stop.pwm)
 
-    def _close_loop(self, from_duty: bool) -> None:
+    def _close_loop(self, from_duty: bool, now: float) -> None:
         """The speed PIDs take over; from open loop their integrals start at the duty in force
-        (main.c take_over_from_duty), else from zero."""
+        (main.c take_over_from_duty), else from zero; their set points start at the measured speeds
+        (main.c ramp_start)."""
         self.loop.reset(self._output if from_duty else None)
+        self._ramp.start(np.clip(self.measured_speeds(), -MAX_WHEEL_SPEED, MAX_WHEEL_SPEED), now)
         self._loop_closed = True
+
+    def _command_speeds(self, speeds: np.ndarray, now: float) -> None:
+        """SET_WHEEL_SPEEDS arrived at ``now``: the targets, towards which the set points ramp."""
+        self._targets = speeds
+        self._ramp.command(speeds, now)
 
     def _open_loop(self, duty: np.ndarray) -> None:
         self._loop_closed = False
@@ -272,6 +282,7 @@ class Board:
         self._stop = None
         self._loop_closed = False
         self._targets = np.zeros(4)
+        self._ramp.hold(self._targets)
         self._output = np.zeros(4)
         self.loop.reset()
         self.vehicle.set_duty(np.zeros(4))
@@ -282,8 +293,8 @@ class Board:
         self.vehicle.set_duty(self._duty_sign * np.clip(self._output, -MAX_DUTY, MAX_DUTY))
 
     def _control(self) -> None:
-        """The firmware's 10 ms control step: the watchdog's stop, speed PID on the measured speeds,
-        runaway guard."""
+        """The firmware's 10 ms control step: the watchdog's stop (or the set-point ramp), speed PID
+        on the measured speeds, runaway guard."""
         if self.mode == 'stopping' and self._stop is not None:
             values = self._stop.step()
             if values is None:  # the end of the profile: motors off
@@ -293,9 +304,11 @@ class Board:
                 self._drive(values)
             else:
                 self._targets = values
+                self._ramp.hold(values)  # the stop's set points are stepped every period already
         if not self._loop_closed:
             return
-        output, tripped = self.loop.update(self._targets, self.measured_speeds(),
+        setpoints = self._ramp.step(CONTROL_PERIOD_S)
+        output, tripped = self.loop.update(setpoints, self.measured_speeds(),
                                            self.measured_speeds(CONTROL_PERIOD_S))
         self._drive(output)
         if np.any(tripped):  # all four stop: the vehicle must not go on with three wheels
@@ -361,11 +374,12 @@ class Board:
                 return [self._nak(seq, NakError.RUNAWAY)]  # open-loop SET_PWM stays allowed
             self.stats.commands += 1
             self.executed.append((seq, tuple(float(v) for v in speeds), self._now))
+            now = self._now
             if not self._speed_loop_on():
                 from_duty = self._open_loop_on()
-                self._defer(lambda: self._close_loop(from_duty))
+                self._defer(lambda: self._close_loop(from_duty, now))
             self._motion_command('speed')
-            self._defer(lambda: setattr(self, '_targets', speeds))
+            self._defer(lambda: self._command_speeds(speeds, now))
             return [self._ack(seq)]
         if isinstance(message, SetPwm):
             duty = np.asarray(message.duty, dtype=float)

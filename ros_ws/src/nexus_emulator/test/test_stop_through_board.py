@@ -3,17 +3,15 @@ the vehicle), offline and exact: the pure Board takes the command core's wheel s
 SET_WHEEL_SPEEDS frames at the instants they are sent, the 20 kg platform from 0.5 m/s and from
 full speed (0.63 m/s, the wheels at their 4 pi rad/s limit).
 
-On time (every 20 ms) the stop keeps to the profile's 1 m/s^2. With the send instants off by up to
-15 ms the set point becomes an uneven staircase, which the PID follows step by step, and the 20 ms
-mean deceleration peaks 10-20 % above the limit now and then. On the stack the staircase is uneven
-by design: driver_node sends the latest wheel command on its own free-running 50 Hz timer
-(command_rate), so against kinematics_node's 50 Hz a frame now and then carries two profile steps at
-once (the board's ``executed`` log showed 0.7-1.0 rad/s steps against 0.4), and load adds
-kinematics_node's own tick jitter; bench_stopping measured up to 1.34 m/s^2 from full speed (where
-the profile holds its limit longest; command_rate 100 Hz: up to 1.13). Known problem, pinned here
-(strict xfail): the board follows each set point as a step; a fix belongs in the loop (e.g. the
-firmware ramping from one set point to the next over the command period, or driver_node sending each
-new command at once), not in the test.
+On time (every 20 ms) the stop keeps to the profile's 1 m/s^2. On the stack the commands come
+unevenly: load delays kinematics_node's ticks (each command is then the profile at its own uneven
+instant, a larger step after a longer wait) and DDS delivery bunches commands sent evenly. A board
+that took each SET_WHEEL_SPEEDS as a step followed that uneven staircase step by step, and the
+20 ms mean deceleration peaked 10-20 % above the limit now and then (1.16-1.21 m/s^2 below;
+bench_stopping measured up to 1.34 m/s^2 through the stack). The firmware ramps its set point from
+one command to the next (main.c ``ramp_command``, ``mecanum_kinematics.setpoint``) at the lesser of
+the step over the command period and the target's mean rate over four commands: both ways of
+jitter below stay within the limit + 10 %.
 
 With a 100 kg rider a pause of the command stream mid-stop reversed the vehicle (12-22 mm) while the
 firmware's integral, wound up braking, could push against a held set point; the firmware's PID now
@@ -40,28 +38,37 @@ LIMIT = CommandLimits().stop.linear_decel
 
 
 def stop_through_board(speed: float, jitter: float = 0.0, seed: int = 0, settle: float = 2.5,
-                       rider: float = 0.0, pause_at: float | None = None, pause: float = 0.0) -> StopResult:
+                       rider: float = 0.0, pause_at: float | None = None, pause: float = 0.0,
+                       delivery: float = 0.0) -> StopResult:
     """Drive at ``speed``, then zero commands (the stop profile); each send ``jitter`` s early/late;
-    ``rider`` kg at base_link (the drive then ramps up at 0.25 m/s^2, as stop_trial's); ``pause`` s
-    without a command ``pause_at`` s into the stop (the board holds the last set point)."""
+    each frame arriving up to ``delivery`` s after it was sent (in order); ``rider`` kg at base_link
+    (the drive then ramps up at 0.25 m/s^2, as stop_trial's); ``pause`` s without a command
+    ``pause_at`` s into the stop (the board holds the last set point)."""
     rng = np.random.default_rng(seed)
     payload = {'payload_mass': rider, 'payload_yaw_inertia': rider * 2 * 0.45**2 / 12.0}
     board = Board(make_vehicle(parameters=payload if rider else None))
     board.receive(encode_frame(Hello(), 0), 0.0)
     core = CommandCore(MecanumGeometry(), CommandLimits(max_linear_accel=0.25) if rider else None)
-    t, seq, samples = 0.0, 1, []
-    while t < settle + 3.5:
-        core.command((speed if t < settle else 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), t)
-        board.receive(encode_frame(SetWheelSpeeds(tuple(core.step(t, PERIOD))), seq & 0xFF), t)
-        seq += 1
-        end = t + PERIOD + (rng.uniform(-jitter, jitter) if jitter else 0.0)
-        if pause_at is not None and t >= settle + pause_at:
-            end, pause_at = t + pause, None
+    t, seq, samples, arrival = 0.0, 1, [], 0.0
+
+    def run_to(end: float) -> None:
         while board.t < end - 1e-9:
             board.advance(min(end, board.t + 1e-3))
             if board.t >= settle:
                 state = board.vehicle.state
                 samples.append((board.t, state.x, state.vx))
+
+    while t < settle + 3.5:
+        core.command((speed if t < settle else 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), t)
+        frame = encode_frame(SetWheelSpeeds(tuple(core.step(t, PERIOD))), seq & 0xFF)
+        arrival = max(arrival, t + (rng.uniform(0.0, delivery) if delivery else 0.0))
+        run_to(arrival)
+        board.receive(frame, arrival)
+        seq += 1
+        end = t + PERIOD + (rng.uniform(-jitter, jitter) if jitter else 0.0)
+        if pause_at is not None and t >= settle + pause_at:
+            end, pause_at = t + pause, None
+        run_to(end)
         t = end
     rows = np.array(samples)
     return stop_figures(rows[:, 0], rows[:, 1], rows[:, 2])
@@ -75,10 +82,18 @@ def test_the_stop_on_time_keeps_the_profile(speed):
     assert result.peak_decel <= LIMIT * 1.1
 
 
-@pytest.mark.xfail(strict=True, reason='known: the board follows an uneven set point staircase step by '
-                   'step; the deceleration peaks above the limit + 10 % now and then')
 def test_uneven_send_instants_stay_within_the_limit():
+    """kinematics_node's ticks +-15 ms off (each command the profile at its own instant): a board
+    stepping its set point peaked at 1.16 m/s^2 (limit 1.0 + 10 %); ramped, 1.00."""
     results = [stop_through_board(speed, 0.015, seed) for speed in (0.5, FULL) for seed in range(4)]
+    assert all(r.reverse_travel <= 1e-3 for r in results)
+    assert max(r.peak_decel for r in results) <= LIMIT * 1.1
+
+
+def test_commands_sent_evenly_and_delivered_unevenly_stay_within_the_limit():
+    """Sent every 20 ms, each delivered 0-30 ms late (in order; bunched as DDS and a busy reader
+    bunch them): a board stepping its set point peaked at 1.21 m/s^2; ramped, 1.03."""
+    results = [stop_through_board(speed, seed=seed, delivery=0.03) for speed in (0.5, FULL) for seed in range(4)]
     assert all(r.reverse_travel <= 1e-3 for r in results)
     assert max(r.peak_decel for r in results) <= LIMIT * 1.1
 
