@@ -20,6 +20,12 @@
 - **PWM -> speed hand-over** (``main.c`` ``take_over_from_duty``): from open-loop duties to the
   speed loop each integral starts at the duty in force (``SpeedLoop.reset(duty)``), so set points at
   the measured speeds keep that duty; with ki = 0 it starts at zero (P alone, not bumpless).
+- **Set-point ramp** (``main.c`` ``ramp_start``/``ramp_command``/``ramp_step``): the PID follows a
+  set point that ramps from one SET_WHEEL_SPEEDS to the next, never past it, at the lesser of the
+  step over the command period and the target's mean rate over four commands (at least finishing
+  in 80 ms); it starts at the measured speeds when the loop takes over. The law is
+  ``mecanum_kinematics.setpoint.SetpointRamp``, shared with sim_node's drives; config.h's
+  ``RAMP_*`` are its constants.
 - **The command watchdog's stop** (``main.c`` ``stop_begin``/``stop_step``): the set points (or
   SET_PWM duties) shrink by one factor along kinematics_node's stop profile law, the fastest wheel
   within ``STOP_DECEL`` and ``STOP_JERK``, then the motors stop.
@@ -34,6 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mecanum_kinematics.command import StopLimits, StopProfile
+from mecanum_kinematics.setpoint import SetpointRamp  # noqa: F401  (main.c ramp_*: the same law)
 
 # main.c quad_step[old << 2 | new] with a wheel's two pins read as s = B << 1 | A
 QUAD_STEP = (0, -1, 1, 0, 1, 0, 0, -1, -1, 0, 0, 1, 0, 1, -1, 0)

@@ -13,6 +13,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from mecanum_kinematics import setpoint
 from nexus_driver import firmware_model as fm
 from nexus_driver.signcheck import WHEELS, judge, suggested_signs
 
@@ -37,6 +38,11 @@ def test_model_is_the_firmware_source() -> None:
     assert version == fm.FIRMWARE_VERSION
     assert _c_define('STOP_DECEL_RAD_S2') == fm.STOP_DECEL and _c_define('STOP_JERK_RAD_S3') == fm.STOP_JERK
     assert _c_define('MOTOR_FULL_DUTY_RAD_S') == fm.MOTOR_FULL_DUTY_SPEED
+    ramp_ms = ('RAMP_START_PERIOD_MS', 'RAMP_MIN_PERIOD_MS', 'RAMP_MAX_PERIOD_MS', 'RAMP_CATCH_UP_MS')
+    ramp = (setpoint.START_PERIOD, setpoint.MIN_PERIOD, setpoint.MAX_PERIOD, setpoint.CATCH_UP)
+    assert tuple(_c_define(name) / 1000.0 for name in ramp_ms) == ramp
+    assert _c_define('RAMP_PERIOD_WEIGHT') == setpoint.PERIOD_WEIGHT
+    assert _c_define('RAMP_WINDOW') == setpoint.WINDOW
 
 
 @settings(max_examples=200, deadline=None, derandomize=True)

@@ -6,7 +6,7 @@ accepted, ACK/NAK, FEEDBACK streaming at the period set by SET_STREAM, the 250 m
 stop), ESTOP/CLEAR, SET_PWM, SET_PID. The wheel side is ``nexus_driver.firmware_model`` (encoder
 phase, x4 decode, speed PID with its no-overshoot rule and its bumpless take-over from SET_PWM,
 runaway guard, the watchdog's stop) behind the firmware's set-point ramp between two
-SET_WHEEL_SPEEDS (``mecanum_kinematics.setpoint``, main.c ``ramp_command``); the motors and
+SET_WHEEL_SPEEDS (``SetpointRamp``, main.c ``ramp_command``); the motors and
 vehicle are any object with ``advance(dt)``, ``set_duty(duty)`` and ``state``
 (``plant.make_vehicle``), so this module needs no simulator.
 """
@@ -21,11 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from mecanum_kinematics.setpoint import SetpointRamp
 from nexus_driver.firmware_model import (
     CONTROL_PERIOD_S,
     COUNTS_PER_TURN,
     QuadratureDecoder,
+    SetpointRamp,
     SpeedLoop,
     WatchdogStop,
 )

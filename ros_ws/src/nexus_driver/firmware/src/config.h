@@ -93,6 +93,29 @@
 #define MOTOR_FULL_DUTY_RAD_S 13.0f
 #endif
 
+/* The set-point ramp between two SET_WHEEL_SPEEDS (main.c ramp_command, the law of the host's
+ * mecanum_kinematics.setpoint): the set point moves to each new target at the lesser of its step
+ * over the command period and the target's mean rate over the last RAMP_WINDOW commands, and at
+ * least fast enough to be there RAMP_CATCH_UP_MS later. The period is an average of the commands'
+ * arrival intervals (weight RAMP_PERIOD_WEIGHT), a shorter one counted as RAMP_MIN_PERIOD_MS, a
+ * longer one than RAMP_MAX_PERIOD_MS (a pause) left out; RAMP_START_PERIOD_MS before any. */
+#ifndef RAMP_START_PERIOD_MS
+#define RAMP_START_PERIOD_MS 20u
+#endif
+#ifndef RAMP_MIN_PERIOD_MS
+#define RAMP_MIN_PERIOD_MS 5u
+#endif
+#ifndef RAMP_MAX_PERIOD_MS
+#define RAMP_MAX_PERIOD_MS 60u
+#endif
+#ifndef RAMP_PERIOD_WEIGHT
+#define RAMP_PERIOD_WEIGHT 0.03125f /* 1/32 */
+#endif
+#define RAMP_WINDOW 4u
+#ifndef RAMP_CATCH_UP_MS
+#define RAMP_CATCH_UP_MS 80u
+#endif
+
 /* Battery: the vendor pin-out uses all of PC0..PC5 for encoders, so a Duemilanove has no free
  * ADC input and the battery reads 0 (= not measured). Boards with ADC6/ADC7 (Nano, SMD 328P) can
  * wire a divider there: -DBATTERY_ADC_CHANNEL=6 -DBATTERY_DIVIDER=3.0 */

@@ -2,7 +2,8 @@
  *
  * - four quadrature encoders on pin-change interrupts (x4 decoding, 3072 counts per wheel turn)
  * - per-wheel speed PID every 10 ms (as the vendor's MotorWheel/PID_Beta6 library), PWM + DIR out;
- *   it never drives a stopping wheel through zero (integral_term)
+ *   it never drives a stopping wheel through zero (integral_term); its set point ramps from one
+ *   SET_WHEEL_SPEEDS to the next (ramp_command), so commands that arrive unevenly are no staircase
  * - the host protocol v1 (nx_codec.c, ../../docs/protocol.md) on UART0 at 115200 baud, received
  *   into a ring buffer by the RX interrupt and sent from a ring buffer by the UDRE interrupt
  * - command watchdog: no valid motion command for 250 ms -> WATCHDOG status flag, the set points
@@ -238,7 +239,8 @@ static void battery_poll(void)
 /* ---------------------------------------------------------------------------------- control */
 enum { MODE_STOPPED, MODE_SPEED, MODE_PWM, MODE_STOPPING };
 static uint8_t mode = MODE_STOPPED;
-static int16_t target_mrad[4];
+static int16_t target_mrad[4];   /* the last SET_WHEEL_SPEEDS (or the watchdog stop's set points) */
+static float setpoint[4];        /* rad/s: what the PID follows, ramped towards target_mrad */
 static int16_t duty_permille[4];
 static float kp = PID_KP, ki = PID_KI, kd = PID_KD;
 static float integ[4], prev_err[4], speed[4];
@@ -270,11 +272,94 @@ static void reset_controllers(void)
         runaway_restart(w);
 }
 
+/* ------------------------------------------------------------------------- set-point ramp */
+/* The law of mecanum_kinematics.setpoint (the host's simulator and emulator run the same): a
+ * SET_WHEEL_SPEEDS that changes a wheel's target sets the rate at which its set point moves there,
+ * never past it:
+ *   max(min(step / period, mean rate over the last RAMP_WINDOW commands), left / RAMP_CATCH_UP)
+ * The first is right for commands sent evenly that arrive unevenly, the second for commands that
+ * each sample a profile at their own uneven instant; the lesser never outruns a ramp sampled either
+ * way. The last finishes a lagging set point (or a step) in RAMP_CATCH_UP_MS. A command that leaves
+ * a wheel's target as it was keeps its rate. */
+static float ramp_rate[4];                       /* rad/s^2 */
+static float ramp_period = RAMP_START_PERIOD_MS * 1e-3f; /* s: the host's command period, kept */
+static int16_t ramp_past[RAMP_WINDOW][4];        /* the last RAMP_WINDOW targets, mrad/s */
+static uint32_t ramp_past_ms[RAMP_WINDOW];       /* and when they came */
+static uint8_t ramp_oldest;
+
+static void ramp_hold(void) /* set points at the targets, no ramp (the watchdog's stop steps them) */
+{
+    uint8_t w;
+    for (w = 0; w < 4; ++w) {
+        setpoint[w] = target_mrad[w] * 1e-3f;
+        ramp_rate[w] = 0.0f;
+    }
+}
+
+/* The loop takes over where the wheels are: set points and targets at the measured speeds, as if
+ * held there for RAMP_WINDOW commands one period apart. */
+static void ramp_start(uint32_t now)
+{
+    uint32_t period_ms = (uint32_t)(ramp_period * 1000.0f + 0.5f);
+    uint8_t w, k;
+    for (w = 0; w < 4; ++w) {
+        float v = speed[w];
+        if (v > NX_MAX_SPEED_MRAD * 1e-3f) v = NX_MAX_SPEED_MRAD * 1e-3f;
+        if (v < -NX_MAX_SPEED_MRAD * 1e-3f) v = -NX_MAX_SPEED_MRAD * 1e-3f;
+        target_mrad[w] = (int16_t)(v * 1000.0f);
+    }
+    ramp_hold();
+    for (k = 0; k < RAMP_WINDOW; ++k) {
+        memcpy(ramp_past[k], target_mrad, sizeof target_mrad);
+        ramp_past_ms[k] = now - (RAMP_WINDOW - k) * period_ms;
+    }
+    ramp_oldest = 0;
+}
+
+static void ramp_command(const int16_t *to, uint32_t now)
+{
+    uint32_t interval = now - ramp_past_ms[(ramp_oldest + RAMP_WINDOW - 1u) % RAMP_WINDOW];
+    float span = (float)(now - ramp_past_ms[ramp_oldest]) * 1e-3f;
+    uint8_t w;
+    if (interval <= RAMP_MAX_PERIOD_MS) /* a longer gap is a pause, not a period */
+        ramp_period += ((interval < RAMP_MIN_PERIOD_MS ? RAMP_MIN_PERIOD_MS : interval) * 1e-3f - ramp_period) *
+                       RAMP_PERIOD_WEIGHT;
+    if (span < RAMP_WINDOW * RAMP_MIN_PERIOD_MS * 1e-3f)
+        span = RAMP_WINDOW * RAMP_MIN_PERIOD_MS * 1e-3f;
+    for (w = 0; w < 4; ++w) {
+        float target = to[w] * 1e-3f, step = fabsf(target - target_mrad[w] * 1e-3f);
+        if (step > 0.0f) {
+            float own = step / ramp_period;
+            float mean = fabsf(target - ramp_past[ramp_oldest][w] * 1e-3f) / span;
+            float catch_up = fabsf(target - setpoint[w]) / (RAMP_CATCH_UP_MS * 1e-3f);
+            float rate = own < mean ? own : mean;
+            ramp_rate[w] = rate > catch_up ? rate : catch_up;
+        }
+        target_mrad[w] = to[w];
+    }
+    memcpy(ramp_past[ramp_oldest], target_mrad, sizeof target_mrad);
+    ramp_past_ms[ramp_oldest] = now;
+    ramp_oldest = (uint8_t)((ramp_oldest + 1u) % RAMP_WINDOW);
+}
+
+static void ramp_step(float dt) /* one control period: towards the targets, exactly there once in reach */
+{
+    uint8_t w;
+    for (w = 0; w < 4; ++w) {
+        float target = target_mrad[w] * 1e-3f, room = ramp_rate[w] * dt, gap = target - setpoint[w];
+        if (gap <= room && gap >= -room)
+            setpoint[w] = target;
+        else
+            setpoint[w] += gap > 0.0f ? room : -room;
+    }
+}
+
 static void stop_motors(void)
 {
     uint8_t w;
     mode = MODE_STOPPED;
     memset(target_mrad, 0, sizeof target_mrad);
+    ramp_hold();
     reset_controllers();
     for (w = 0; w < 4; ++w)
         motor_write(w, 0.0f);
@@ -312,6 +397,8 @@ static void stop_begin(uint8_t pwm)
     const int16_t *from = pwm ? duty_permille : target_mrad;
     float peak = 0.0f; /* rad/s of the fastest wheel */
     uint8_t w;
+    for (w = 0; w < 4 && !pwm; ++w) /* from the set points the PID follows (a ramp is done by now) */
+        target_mrad[w] = (int16_t)(setpoint[w] * 1000.0f);
     for (w = 0; w < 4; ++w) {
         float v = (float)(from[w] < 0 ? -from[w] : from[w]);
         stop_base[w] = from[w];
@@ -365,6 +452,8 @@ static void stop_step(float dt)
     }
     for (w = 0; w < 4; ++w)
         to[w] = (int16_t)((float)stop_base[w] * s); /* truncated toward zero, never across it */
+    if (!stop_pwm)
+        ramp_hold();
 }
 
 /* The rule that keeps a stop from overshooting zero (the simulator's SpeedPID follows the same):
@@ -431,6 +520,8 @@ static void control(void) /* every CONTROL_PERIOD_MS */
     uint8_t w, sat = 0, closed, open;
     if (mode == MODE_STOPPING)
         stop_step(dt);
+    else
+        ramp_step(dt);
     closed = speed_loop_on();
     open = open_loop_on();
     read_counts(counts);
@@ -440,10 +531,10 @@ static void control(void) /* every CONTROL_PERIOD_MS */
         float u = 0.0f;
         speed[w] = (float)delta * rad_per_count / (SPEED_WINDOW * dt);
         history[history_i][w] = counts[w];
-        if (target_mrad[w] != 0)
-            direction[w] = target_mrad[w] > 0 ? 1 : -1;
+        if (setpoint[w] != 0.0f)
+            direction[w] = setpoint[w] > 0.0f ? 1 : -1;
         if (closed && direction[w] != 0) { /* a wheel never driven since boot is left alone */
-            float target = target_mrad[w] * 1e-3f, err, deriv;
+            float target = setpoint[w], err, deriv;
             if (braking(w, target)) {
                 err = brake_error(w, (float)last * rad_per_count / dt);
             } else {
@@ -588,13 +679,15 @@ static void handle(const nx_frame_t *f, uint32_t now)
             for (w = 0; w < 4; ++w)
                 duty_permille[w] = q.v[w];
         } else {
+            uint8_t closing = !speed_loop_on();
             if (open_loop_on())
                 take_over_from_duty();
-            else if (!speed_loop_on())
+            else if (closing)
                 reset_controllers();
+            if (closing)
+                ramp_start(now);
             mode = MODE_SPEED;
-            for (w = 0; w < 4; ++w)
-                target_mrad[w] = q.v[w];
+            ramp_command(q.v, now);
         }
         last_command_ms = now;
         watchdog_tripped = 0;
