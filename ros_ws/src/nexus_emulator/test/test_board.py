@@ -217,3 +217,63 @@ def test_the_emulated_board_takes_over_from_any_duty_with_the_physics_behind(dut
     instant), so the PID takes over from the duty in force and no wheel moves more than 0.5 rad/s."""
     _, true = _emulated_hand_over(duty, lag)
     assert np.all(np.abs(true - true[0]) <= 0.5), np.max(np.abs(true - true[0]))
+
+
+RAMP_FROM = tuple(8.0 * s for s in (1.0, -0.6, 0.4, -1.0))
+
+
+def _step_and_ramp(t: float) -> tuple[float, ...]:
+    """The set points ``t`` s into the run: RAMP_FROM for 2 s (the board's period estimate settles
+    on 50 Hz), a step to 3/4 of it held for 0.3 s, then a ramp to 0 at 10 rad/s^2 on the fastest
+    wheel."""
+    factor = 1.0 if t < 2.0 else 0.75 if t < 2.3 else max(0.0, 0.75 - 10.0 * (t - 2.3) / 8.0)
+    return tuple(v * factor for v in RAMP_FROM)
+
+
+def _emulated_ramp(sent: list[tuple[float, p.SetWheelSpeeds]]) -> list[p.Feedback]:
+    """The emulator's board on the harness's motors: at RAMP_FROM (20 Hz for 1 s, as the harness's
+    settle), then the commands ``sent`` each 5 ms after the board time it was sent at (counted from
+    a FEEDBACK, as the firmware's were: after the FEEDBACK of that time came); its FEEDBACKs (10 ms)
+    from that one on."""
+    board, decoder, seq = Board(HarnessMotors()), p.FrameDecoder(), itertools.count()
+    hello = p.encode_frame(p.Hello(), next(seq)) + p.encode_frame(p.SetStream(10), next(seq))
+    frames = board.receive(hello, 0.0)
+    for k in range(20):
+        frames += board.advance(0.05 * k)
+        frames += board.receive(p.encode_frame(p.SetWheelSpeeds(RAMP_FROM), next(seq) % 256), 0.05 * k)
+    start = math.ceil(board.next_feedback * 1000.0 - 1e-6) / 1000.0  # the next FEEDBACK's board time
+    frames += board.advance(start - 0.005)
+    decoder.feed(b''.join(frames))  # the FEEDBACKs before that one
+    frames = []
+    for t, message in sent:
+        frames += board.advance(start + t + 0.005)
+        frames += board.receive(p.encode_frame(message, next(seq) % 256), start + t + 0.005)
+    frames += board.advance(start + 3.5)
+    return [f.message for f in decoder.feed(b''.join(frames)) if is_feedback(f)]
+
+
+def test_the_emulated_board_ramps_its_set_points_as_the_firmware(sim: SimBoard) -> None:
+    """A step and a ramp down commanded at 50 Hz from the host's clock (so they arrive as a loaded
+    host sends them): the firmware's set-point ramp (main.c ramp_command) and the emulator's
+    (SetpointRamp) on the same commands at about the same board times (each arrives 0-10 ms after
+    the FEEDBACK it was computed from, taken as 5 ms) agree FEEDBACK by FEEDBACK within 0.45 rad/s
+    from just before the step on: 0.22-0.36 measured, where a firmware taking each command as a
+    step was 0.58 off (0.3-0.4 all along the ramp, which it leads by a few periods)."""
+    start = at_speed(sim, RAMP_FROM, (0.05, 1.0, 0.0))
+    sent: list[tuple[float, p.SetWheelSpeeds]] = []
+
+    def command(t: float) -> p.SetWheelSpeeds | None:
+        if sent and int(t / 0.02) <= int(sent[-1][0] / 0.02):
+            return None  # 50 Hz on the board's clock
+        sent.append((t, p.SetWheelSpeeds(_step_and_ramp(t))))
+        return sent[-1][1]
+
+    firmware = command_until(sim, command, 3.4, start)
+    emulated = _emulated_ramp(sent)
+    fw_speeds = np.array([fb.speeds for fb in firmware[190:330]])
+    em_speeds = np.array([fb.speeds for fb in emulated[190:330]])
+    assert len(fw_speeds) == len(em_speeds) == 140
+    off = np.max(np.abs(fw_speeds - em_speeds), axis=1)
+    print(f'firmware vs emulator through a step and a commanded ramp: speeds within {np.max(off):.2f} rad/s')
+    assert np.max(off) <= 0.45
+    assert np.all(np.abs(fw_speeds[-5:]) <= 0.1) and np.all(np.abs(em_speeds[-5:]) <= 0.1)
