@@ -7,8 +7,8 @@ the rider the drive ramps up at 0.25 m/s^2 (stop_trial.RIDER_STACK_ARGS: on the 
 the firmware's runaway guard takes the wheel that falls behind its set point for a runaway).
 
 Stated limits: reverse travel <= 1 mm; peak deceleration (mean over 20 ms) <= the configured limit
-+ 10 % (stop_decel 1.0 m/s^2, e_stop_decel 2.5 m/s^2: kinematics_node's defaults). For 20 kg the
-deceleration is a known failure now and then (an expected failure, not strict: see below).
++ 10 % (stop_decel 1.0 m/s^2, e_stop_decel 2.5 m/s^2: kinematics_node's defaults), with and
+without the rider.
 
 Judged on the emulator's ground truth (its control socket's ``state``: the simulated vehicle's
 true pose and body twist on board time), not on driver_node's odom: odom is the encoders'
@@ -57,19 +57,13 @@ def test_a_stop_through_the_emulator_never_reverses(stops, kind):
     assert 0.0 < result.distance < 1.5 and result.duration < 5.0
 
 
-# Known problem (README, Known issues): the board follows the set point staircase step by step.
-# driver_node sends each new wheel command on arrival now (no longer two profile steps in one frame
-# of its own 50 Hz timer), but kinematics_node's timer and DDS delivery under load still bunch the
-# steps in time: the 20 kg vehicle peaked at 0.93-1.03 m/s^2 in 11 of 12 stops, 1.14 once (before:
-# up to 1.9 on a loaded machine; with the rider the motors' current limit keeps it near 0.6). The
-# limit stands; for 20 kg the test is expected to fail now and then until the board's loop takes the
-# staircase evenly (pinned exactly, offline, as a strict xfail in
-# nexus_emulator/test/test_stop_through_board.py).
+# The board's set point ramps from one command to the next (firmware main.c ramp_command, the
+# emulator's SetpointRamp): kinematics_node's ticks and DDS delivery bunch the profile's commands in
+# time under load, and a board that took each as a step followed that staircase and braked the
+# 20 kg vehicle at up to 1.14 m/s^2 (0.93-1.03 in 11 of 12 stops; with the rider the motors' current
+# limit keeps it near 0.6). Offline and exact: nexus_emulator/test/test_stop_through_board.py.
 @pytest.mark.ros
 @pytest.mark.parametrize('kind', list(LIMITS))
-def test_a_stop_through_the_emulator_brakes_within_the_limit(stops, kind, request):
-    if LOADS[request.node.callspec.params['stops']] is None:
-        request.applymarker(pytest.mark.xfail(strict=False, reason='known: set point steps bunched in time '
-                                              'by load, followed step by step by the board'))
+def test_a_stop_through_the_emulator_brakes_within_the_limit(stops, kind):
     result = stops[kind].result
     assert result.peak_decel <= LIMITS[kind] * 1.1, f'{kind}: peak {result.peak_decel:.2f} m/s^2'
