@@ -92,7 +92,7 @@ def test_uneven_send_instants_stay_within_the_limit():
 
 def test_commands_sent_evenly_and_delivered_unevenly_stay_within_the_limit():
     """Sent every 20 ms, each delivered 0-30 ms late (in order; bunched as DDS and a busy reader
-    bunch them): a board stepping its set point peaked at 1.21 m/s^2; ramped, 1.03."""
+    bunch them): a board stepping its set point peaked at 1.21 m/s^2; ramped, 1.01."""
     results = [stop_through_board(speed, seed=seed, delivery=0.03)
                for speed in (0.5, FULL) for seed in range(4)]
     assert all(r.reverse_travel <= 1e-3 for r in results)
