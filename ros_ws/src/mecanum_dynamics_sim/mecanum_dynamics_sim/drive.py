@@ -3,7 +3,9 @@
 Three ways to drive it, as the Nexus board can be driven:
 - ``set_speed_targets``: wheel speeds (rad/s); the per-wheel PID (``control.SpeedPID``) turns them
   into PWM duties every ``control_period``; the motors (``motor.MotorParams``) turn duty and wheel
-  speed into moments every physics step.
+  speed into moments every physics step. Given the time a command arrived (``at``), the PID's set
+  points ramp to it as the board's firmware ramps them (``mecanum_kinematics.setpoint``: commands
+  that arrive unevenly are no staircase); without, they step to it (a profile stepped every period).
 - ``set_duty``: open-loop PWM duties in [-1, 1] straight to the motors (PWM diagnostics).
 - ``set_torques``: wheel moments (N m) straight to the dynamics, the motors bypassed (the thesis's
   chapter-4 input).
@@ -21,6 +23,8 @@ from typing import Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from mecanum_kinematics.setpoint import SetpointRamp
 
 from .control import PidGains, SpeedPID
 from .motor import MotorParams
@@ -76,6 +80,7 @@ class DrivenVehicle:
         self.pid = SpeedPID(gains, period=control_period, speed_limit=self.motor.no_load_speed)
         self._mode: DriveMode = 'speed'
         self._targets = np.zeros(4)
+        self._ramp = SetpointRamp()  # the PID's set points (at the targets unless ramped)
         self._duty = np.zeros(4)
         self._torques = np.zeros(4)
         self._motor_torques = np.zeros(4)
@@ -89,14 +94,21 @@ class DrivenVehicle:
     def mode(self) -> DriveMode:
         return self._mode
 
-    def set_speed_targets(self, rad_s: ArrayLike) -> None:
-        """Wheel speed targets (rad/s, [FL, FR, RL, RR]) for the PIDs; raises ValueError on bad input."""
+    def set_speed_targets(self, rad_s: ArrayLike, at: float | None = None) -> None:
+        """Wheel speed targets (rad/s, [FL, FR, RL, RR]) for the PIDs; raises ValueError on bad input.
+        ``at``: the simulated time (s) this command arrived: the set points ramp to it (a command
+        stream); None: they are the targets at once."""
         targets = _four_finite('speed targets', rad_s)
         if self._mode != 'speed':  # from duty: the loop takes over from the duty in force, bumpless
             self.pid.reset(self.state.wheel_speeds, self._duty if self._mode == 'duty' else None)
             self._step_count = 0  # the next physics step runs the PID at once
+            self._ramp.start(self.state.wheel_speeds, self.state.t if at is None else at)
         self._targets = targets
         self._mode = 'speed'
+        if at is None:
+            self._ramp.hold(targets)
+        else:
+            self._ramp.command(targets, at)
 
     def set_duty(self, duty: ArrayLike) -> None:
         """Open-loop PWM duties in [-1, 1] (clipped) for the four motors."""
@@ -121,6 +133,7 @@ class DrivenVehicle:
         self._state = self.simulator.reset(state)
         self._mode = 'speed'
         self._targets = np.zeros(4)
+        self._ramp.hold(self._targets)
         self._duty = np.zeros(4)
         self._motor_torques = np.zeros(4)
         self._step_count = 0
@@ -147,6 +160,11 @@ class DrivenVehicle:
     def speed_targets(self) -> NDArray[np.float64]:
         return self._targets.copy()
 
+    @property
+    def setpoints(self) -> NDArray[np.float64]:
+        """The speed set points the PIDs follow (the targets, or on their ramp to them)."""
+        return self._ramp.setpoint.copy()
+
     # ---- time ---------------------------------------------------------------------------------
     def step(self) -> VehicleState:
         """One physics step (the PID runs first when a control period starts)."""
@@ -155,7 +173,7 @@ class DrivenVehicle:
             self._motor_torques = self._torques.copy()
         else:
             if self._mode == 'speed' and self._step_count % self._steps_per_control == 0:
-                self._duty = self.pid.update(self._targets, wheel_speeds)
+                self._duty = self.pid.update(self._ramp.step(self.control_period), wheel_speeds)
             self._motor_torques = np.array(self.motor.torque_floats(self._duty.tolist(),
                                                                     wheel_speeds.tolist()))
         self._step_count += 1

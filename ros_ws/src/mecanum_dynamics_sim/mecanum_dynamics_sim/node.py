@@ -275,13 +275,14 @@ class SimNode(IntAsFloatNode):
         self._newest_timed = None
         if self._stop is None:
             drive = self.drive
-            start = drive.speed_targets if drive.mode == 'speed' else drive.state.wheel_speeds
+            start = drive.setpoints if drive.mode == 'speed' else drive.state.wheel_speeds
             self._stop = WheelStop(self.vehicle.geometry, start)
             drive.set_speed_targets(self._stop.wheels)
 
     def _on_wheel_commands(self, msg: JointState) -> None:
+        # a stream: the set points ramp from one command to the next, as the board's firmware does
         self._take(msg, 'wheel_commands', 'velocity', 'max_command_speed',
-                   self._now_only(self.drive.set_speed_targets))
+                   self._now_only(lambda speeds: self.drive.set_speed_targets(speeds, at=self.drive.state.t)))
 
     def _on_wheel_efforts(self, msg: JointState) -> None:
         self._take(msg, 'wheel_efforts', 'effort', 'max_command_effort',

@@ -10,7 +10,9 @@ from mecanum_dynamics_sim.motor import MotorParams
 from mecanum_dynamics_sim.params import Slope, VehicleParams
 from mecanum_dynamics_sim.ramp import THESIS_RIDER
 from mecanum_dynamics_sim.stepper import VehicleSimulator
+from mecanum_dynamics_sim.stopping import StopResult, stop_figures
 from mecanum_kinematics import MecanumGeometry, se2_exp
+from mecanum_kinematics.command import CommandCore
 
 GEOMETRY = MecanumGeometry()
 
@@ -151,3 +153,36 @@ def test_on_the_9_deg_ramp_the_pids_hold_the_empty_vehicle_but_not_a_rider():
     loaded.stop()
     state = loaded.advance(3.0)
     assert state.x < -0.5 and np.allclose(np.abs(loaded.motor_torques), 0.9)
+
+
+def _stop_from_uneven_commands(speed: float, seed: int, how: str) -> StopResult:
+    """kinematics_node's stop profile from ``speed`` into the 20 kg drive as a command stream
+    (``at``: each set at its arrival): each command the profile at its own instant 5-35 ms after
+    the last ('samples', late ticks), or sent every 20 ms and arriving 0-30 ms late in order
+    ('delivery', sim_node's subscription on a loaded host)."""
+    rng = np.random.default_rng(seed)
+    drive, core, settle = DrivenVehicle(), CommandCore(GEOMETRY), 2.5
+    sent, arrival, samples = 0.0, 0.0, []
+    for k in range(1, 300):
+        sent = sent + 0.005 + 0.03 * rng.uniform() if how == 'samples' else 0.02 * k
+        core.command((speed if sent < settle else 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), sent)
+        speeds = core.step(sent, 0.02)
+        arrival = max(arrival, sent if how == 'samples' else sent + 0.03 * rng.uniform())
+        while drive.state.t < arrival - 1e-9:
+            drive.step()
+            if drive.state.t >= settle:
+                samples.append((drive.state.t, drive.state.x, drive.state.vx))
+        drive.set_speed_targets(speeds, at=drive.state.t)
+    rows = np.array(samples)
+    return stop_figures(rows[:, 0], rows[:, 1], rows[:, 2])
+
+
+@pytest.mark.parametrize('how', ['samples', 'delivery'])
+def test_a_stop_commanded_unevenly_keeps_the_profiles_deceleration(how):
+    """As the board's firmware, sim_node's drives ramp their set points from one wheel command to
+    the next (mecanum_kinematics.setpoint): the stop keeps within the profile's 1 m/s^2 + 10 %
+    (1.01 here), where set points stepped at each command peaked at 1.17-1.20 m/s^2."""
+    full = 4.0 * math.pi * GEOMETRY.wheel_radius  # the wheels at their 4 pi rad/s
+    results = [_stop_from_uneven_commands(speed, seed, how) for speed in (0.5, full) for seed in range(4)]
+    assert max(r.peak_decel for r in results) <= 1.1
+    assert max(r.reverse_travel for r in results) <= 1e-3
