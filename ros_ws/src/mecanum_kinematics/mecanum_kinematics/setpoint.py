@@ -12,8 +12,8 @@ command that changes a wheel's target its rate becomes
 - ``step / period``: this command's change over the estimated command period (an average of the
   arrival intervals, weight 1/32, within [MIN_PERIOD, MAX_PERIOD]; longer gaps are pauses, not
   periods, and are left out). Right when the commands are sent evenly and arrive unevenly. (An
-  average of the intervals of a stream delayed by up to d is off by up to weight * d: 1/8 was
-  19 % off at 30 ms of delivery jitter, 1/32 is 5 %.)
+  average of the intervals of a stream delayed by up to d can be off by weight * d: at 30 ms of
+  delivery jitter and 20 ms periods 19 % with weight 1/8, 5 % with 1/32.)
 - mean rate: the target's change over the last WINDOW commands divided by the time they took.
   Right when each command is a sample of the profile at its own (uneven) instant. The lesser of the
   two never outruns a ramp sampled either way, so the set point keeps the ramp's slope.
