@@ -76,6 +76,11 @@ class Plant(Protocol):
         """Measured wheel speeds (rad/s, FL FR RL RR)."""
         ...
 
+    @property
+    def setpoints(self) -> Sequence[float]:
+        """The speed set points the PIDs follow now (rad/s; on their ramp to the last command)."""
+        ...
+
     def advance(self, duration: float) -> None:
         """Simulate ``duration`` s (whole physics steps; a remainder carries over)."""
         ...
@@ -99,6 +104,10 @@ class DrivePlant:
     def wheel_speeds(self) -> Sequence[float]:
         return self.drive.state.wheel_speeds
 
+    @property
+    def setpoints(self) -> Sequence[float]:
+        return self.drive.setpoints
+
     def advance(self, duration: float) -> None:
         self.drive.advance(duration)
 
@@ -108,7 +117,10 @@ class DrivePlant:
             self.drive.set_torques(values)
         elif command.kind == 'duty':
             self.drive.set_duty(values)
-        else:
+        elif command.kind == 'speed':
+            # a stream: the set points ramp from one command to the next, as the board's firmware does
+            self.drive.set_speed_targets(values, at=self.drive.state.t)
+        else:  # the stop profile, stepped every period from where the set points are
             self.drive.set_speed_targets(values)
 
 
@@ -266,7 +278,7 @@ class InputSchedule:
         self._newest_stamp = None
         if self.stop is None:
             followed = self._followed
-            start = followed.values if followed.kind in ('speed', 'stop') else self.plant.wheel_speeds
+            start = self.plant.setpoints if followed.kind in ('speed', 'stop') else self.plant.wheel_speeds
             self.stop = WheelStop(self.geometry, start)
             self._apply(DriveInput('stop', tuple(self.stop.wheels)))
 

@@ -48,6 +48,11 @@ class FakePlant:
     def wheel_speeds(self) -> np.ndarray:
         return self.speeds.copy()
 
+    @property
+    def setpoints(self) -> tuple[float, ...]:
+        """No ramp here: the set points are the speeds last applied."""
+        return self.following.values if self.following is not None else (0.0,) * 4
+
     def apply(self, command: DriveInput) -> None:
         self.following = command
         self.applied.append((self.t, command))
