@@ -139,6 +139,42 @@ def play_and_record(processes, ros_probe, bag: Path, fixture: str | list[str], r
     return recorded
 
 
+@dataclass(frozen=True)
+class Identification:
+    """A finished mecanum_identify run: exit code, report (its output) and the params file it wrote."""
+    code: int
+    report: str
+    params_file: Path
+    validation_bag: Path
+
+    @property
+    def found(self) -> dict:
+        """The identified values: the params file's '/**' ros__parameters (read when asked: a run
+        that failed may have written none)."""
+        import yaml
+
+        return yaml.safe_load(self.params_file.read_text())['/**']['ros__parameters']
+
+    @property
+    def times_better(self) -> list[float]:
+        """How many times better the calibrated model tracks the validation bag, as reported."""
+        import re
+
+        pattern = rf'validation on .*{re.escape(self.validation_bag.name)}.*\(([\d.]+) times better\)'
+        return [float(x) for x in re.findall(pattern, self.report)]
+
+
+def identify(processes, fit_bag: Path, validation_bag: Path, mass: float, output: Path, *args: str,
+             timeout: float = 600.0) -> Identification:
+    """Run mecanum_identify on ``fit_bag`` (told the weighed ``mass`` only), validated on
+    ``validation_bag``, writing its params file to ``output``; ``args`` are further options."""
+    run = processes.start('mecanum_identify', str(fit_bag), '-o', str(output), '--mass', f'{mass}',
+                          '--validate', str(validation_bag), *args)
+    code = run.wait(timeout=timeout)
+    log = next(log for process, log in processes.started if process is run)
+    return Identification(code, log.read_text(), output, validation_bag)
+
+
 def command_times(recorded: list, t0_ns: int) -> list[tuple[float, tuple[float, float, float]]]:
     """[(stamp ns, Twist)] → [(t s since t0, (vx, vy, wz))]."""
     return [((s - t0_ns) * 1e-9, (m.linear.x, m.linear.y, m.angular.z)) for s, m in recorded]

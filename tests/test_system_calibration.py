@@ -26,10 +26,8 @@ At 4 times the band (2.4 Hz) a run measured: every value within 0.1 %, 0.3 mm an
 
 from __future__ import annotations
 
-import re
-
 import pytest
-import yaml
+from syslib import identify
 
 from mecanum_dynamics_sim import Body, MotorParams, VehicleParams
 
@@ -67,13 +65,10 @@ def test_identification_from_an_excitation_run_recovers_the_hidden_vehicle(proce
     fit_bag, other_bag = tmp_path / 'fit', tmp_path / 'other'
     excite(processes, 'hidden', fit_bag, seed=3, band=(0.03, 0.6), duration=60)
     excite(processes, 'hidden', other_bag, seed=11, band=(0.05, 0.8), duration=30)
-    output = tmp_path / 'calibrated.yaml'
-    identify = processes.start('mecanum_identify', str(fit_bag), '-o', str(output), '--mass', f'{TRUE.mass}',
-                               '--validate', str(other_bag))
-    code = identify.wait(timeout=600)
-    report = processes.started[-1][1].read_text()
-    assert code == 0, report  # every parameter determined
-    found = yaml.safe_load(output.read_text())['/**']['ros__parameters']
+    run = identify(processes, fit_bag, other_bag, TRUE.mass, tmp_path / 'calibrated.yaml')
+    report = run.report
+    assert run.code == 0, report  # every parameter determined
+    found = run.found
     assert found['com_x'] == pytest.approx(TRUE.com_x, abs=0.01), report
     assert found['com_y'] == pytest.approx(TRUE.com_y, abs=0.01), report
     assert found['yaw_inertia'] == pytest.approx(TRUE.yaw_inertia, rel=0.05), report
@@ -81,5 +76,5 @@ def test_identification_from_an_excitation_run_recovers_the_hidden_vehicle(proce
     damping = [found['motor_damping'] + d for d in found['viscous_friction']]
     assert damping == pytest.approx([MOTOR.damping + VISCOUS] * 4, rel=0.10), report
     assert found['dry_friction'] == pytest.approx(DRY, abs=0.015), report
-    better = [float(x) for x in re.findall(r'validation on .*other.*\(([\d.]+) times better\)', report)]
+    better = run.times_better
     assert better and better[0] >= 3.0, report

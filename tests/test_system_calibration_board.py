@@ -29,11 +29,9 @@ which also ended the bias the sim test showed. A run in the full suite: com (0.0
 
 from __future__ import annotations
 
-import re
-
 import pytest
 import yaml
-from syslib import wait_until
+from syslib import identify, wait_until
 from test_system_calibration import DRY, MOTOR, RIDER, TRUE, VISCOUS  # the sim test's hidden vehicle
 
 from nexus_driver.emulator_harness import control_request
@@ -102,25 +100,23 @@ def test_identification_through_driver_node_recovers_the_emulated_vehicle(proces
     fit_bag = excite(processes, tmp_path / 'fit', seed=3, band=(0.03, 0.6), duration=60)
     other_bag = excite(processes, tmp_path / 'other', seed=11, band=(0.05, 0.8), duration=30)
     print('emulator:', control_request(control, 'stats'))
-    output = tmp_path / 'calibrated.yaml'
-    identify = processes.start('mecanum_identify', str(fit_bag), '-o', str(output), '--mass', f'{TRUE.mass}',
-                               '--validate', str(other_bag), '--tolerance-factor', '25')
-    assert identify.wait(timeout=600) in (0, 3)
-    report = processes.started[-1][1].read_text()
-    found = yaml.safe_load(output.read_text())['/**']['ros__parameters']
-    print(report)
-    assert_the_emulator_takes(output, found)
-    missed = [f'{name} {got} for {want}' for name, got, want, ok in judged(found, report) if not ok]
+    run = identify(processes, fit_bag, other_bag, TRUE.mass, tmp_path / 'calibrated.yaml',
+                   '--tolerance-factor', '25')
+    assert run.code in (0, 3)
+    found = run.found
+    print(run.report)
+    assert_the_emulator_takes(run.params_file, found)
+    missed = [f'{name} {got} for {want}' for name, got, want, ok in judged(found, run.times_better) if not ok]
     assert not missed, 'not within the stated tolerances: ' + '; '.join(missed)
 
 
-def judged(found: dict, report: str) -> list[tuple[str, object, object, bool]]:
-    """(name, identified, true, within the stated tolerance) for every stated tolerance."""
+def judged(found: dict, better: list[float]) -> list[tuple[str, object, object, bool]]:
+    """(name, identified, true, within the stated tolerance) for every stated tolerance; ``better``:
+    how many times better the calibrated model tracked the other run (Identification.times_better)."""
     missing = object()
     get = lambda name: found.get(name, missing)  # noqa: E731 (not determined: not in the file)
     damping = ([get('motor_damping') + d for d in get('viscous_friction')]
                if get('motor_damping') is not missing and get('viscous_friction') is not missing else missing)
-    better = [float(x) for x in re.findall(r'validation on .*other.*\(([\d.]+) times better\)', report)]
     rows = [('com_x', get('com_x'), TRUE.com_x, pytest.approx(TRUE.com_x, abs=0.01)),
             ('com_y', get('com_y'), TRUE.com_y, pytest.approx(TRUE.com_y, abs=0.01)),
             ('yaw_inertia', get('yaw_inertia'), TRUE.yaw_inertia, pytest.approx(TRUE.yaw_inertia, rel=0.05)),
