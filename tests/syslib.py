@@ -93,6 +93,43 @@ def wait_until(condition, timeout: float, what: str) -> None:
     raise AssertionError(f'timed out after {timeout:.0f} s waiting for {what}')
 
 
+# Messages each ready topic must deliver before a drive starts: its node runs, not only exists.
+STREAM_MESSAGES = 25
+
+
+def wait_for_streams(ros_probe, topics: list[str], count: int = STREAM_MESSAGES,
+                     timeout: float = 60.0) -> None:
+    """Bounded wait until every topic in ``topics`` has delivered ``count`` messages to the probe.
+
+    A publisher exists once its node is constructed, before the node runs: sim_node publishes its
+    initial state at construction, and its first tick compiles the simulator's numba kernels, which
+    takes seconds where no compiled cache exists yet (a fresh clone; measured: the first tick 1 s
+    late under load, once 19 s). A drive started meanwhile loses its first commands: the simulated
+    world catches up that time with the wheels at rest, and the path ends short."""
+    from rclpy.qos import qos_profile_sensor_data
+
+    from mecanum_ros_common.msgtypes import import_message
+
+    node = ros_probe.node
+    types = dict(node.get_topic_names_and_types())
+    counts = dict.fromkeys(topics, 0)
+
+    def counter(topic: str):
+        def count_one(_data) -> None:
+            counts[topic] += 1
+        return count_one
+
+    # best effort matches reliable and best-effort publishers alike; raw: no deserialising
+    subscriptions = [node.create_subscription(import_message(types[t][0]), t, counter(t),
+                                              qos_profile_sensor_data, raw=True) for t in topics]
+    try:
+        wait_until(lambda: all(n >= count for n in counts.values()), timeout,
+                   f'{count} messages on each of {topics} (the nodes running)')
+    finally:
+        for subscription in subscriptions:
+            node.destroy_subscription(subscription)
+
+
 def play_and_record(processes, ros_probe, bag: Path, fixture: str | list[str], record: list[str], *,
                     ready_publishers: list[str], cmd_subscribers: dict[str, int],
                     play_args: tuple[str, ...] = (), during=None, between=None, settle: float = 1.5,
@@ -101,7 +138,7 @@ def play_and_record(processes, ros_probe, bag: Path, fixture: str | list[str], r
     bag_play, return the recorded bag as {topic: [(stamp ns, message)]}, plus '_play_starts': the
     wall-clock ns at which each bag_play was started (the recorder stamps with the same clock).
 
-    Waits (bounded) until every ``ready_publishers`` topic has a publisher, the recorder has
+    Waits (bounded) until every ``ready_publishers`` topic streams (``wait_for_streams``), the recorder has
     subscribed to all of them, and each ``cmd_subscribers`` topic has that many subscribers (the
     stack's plus the recorder's). ``during(player, k)`` runs while bag k plays (fault injection),
     ``between(k)`` after bag k ended and before the next one starts."""
@@ -112,6 +149,7 @@ def play_and_record(processes, ros_probe, bag: Path, fixture: str | list[str], r
     node = ros_probe.node
     wait_until(lambda: all(node.count_publishers(t) >= 1 for t in ready_publishers), timeout,
                f'publishers on {ready_publishers}')
+    wait_for_streams(ros_probe, ready_publishers, timeout=timeout)
     recorder = processes.start('bag_record', *record, '-o', str(bag))
     wait_until(lambda: all(node.count_subscribers(t) >= 1 for t in ready_publishers)
                and all(node.count_subscribers(t) >= n for t, n in cmd_subscribers.items()), timeout,
