@@ -6,7 +6,7 @@ are (publish of bytes = rmw publish_serialized). Message k goes out (t_k - t_0 -
 seconds after the start of a pass.
 
     bag_play BAG [-r RATE] [-l] [--start-offset S] [--remap old:=new ...] [--topics T ...]
-             [--wait-for-subscribers SECONDS [--min-subscribers N]]
+             [--wait-for-subscribers SECONDS [--min-subscribers N] [--settle SECONDS]]
              [--delay SECONDS] [--ros-args ...]
 """
 
@@ -26,7 +26,7 @@ from mecanum_ros_common.bagio import BagError, read_bag, recorded_qos, recover_b
 from mecanum_ros_common.msgtypes import import_message
 
 from .bagtool import Session, qos_profile, run_bag_tool
-from .playback import Scheduled, check_rate, parse_remaps, passes, schedule
+from .playback import DEFAULT_SETTLE_S, Scheduled, SubscriberWait, check_rate, parse_remaps, passes, schedule
 
 
 def publishing_qos(path: str) -> dict[str, QoSProfile]:
@@ -48,10 +48,13 @@ class Player:
                 self.publishers[item.topic] = node.create_publisher(cls, item.topic, profile)
         self.published = 0
 
-    def wait_for_subscribers(self, timeout: float, count: int = 1) -> bool:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if all(p.get_subscription_count() >= count for p in self.publishers.values()):
+    def wait_for_subscribers(self, timeout: float, count: int = 1, settle: float = DEFAULT_SETTLE_S) -> bool:
+        """Bounded: True once every topic has ``count`` subscribers and has kept them ``settle`` s
+        (``SubscriberWait``: the subscribers' side of the match comes a moment later)."""
+        wait = SubscriberWait(count, settle)
+        deadline = time.monotonic() + timeout + settle
+        while (now := time.monotonic()) < deadline:
+            if wait.ready(now, [p.get_subscription_count() for p in self.publishers.values()]):
                 return True
             time.sleep(0.05)
         return False
@@ -82,10 +85,15 @@ def parse_args(argv: Sequence[str]) -> argparse.Namespace:
                         help='before playing, wait (bounded) until every topic has a subscriber')
     parser.add_argument('--min-subscribers', type=int, default=1, metavar='N',
                         help='with --wait-for-subscribers: wait for N subscribers per topic')
+    parser.add_argument('--settle', type=float, default=DEFAULT_SETTLE_S, metavar='SECONDS',
+                        help='with --wait-for-subscribers: play once they have been matched this long '
+                             '(a subscriber matches a moment after the publisher does; a best-effort one '
+                             'loses what comes before)')
     parser.add_argument('--delay', type=float, default=0.0, help='sleep before playing (s)')
     args = parser.parse_args(argv)
     try:
         check_rate(args.rate)
+        SubscriberWait(args.min_subscribers, args.settle)
         args.remaps = parse_remaps(args.remap)
     except ValueError as error:
         parser.error(str(error))
@@ -115,7 +123,7 @@ def start_playing(node: Node, args: argparse.Namespace,
 
     def run(stop: threading.Event) -> None:
         if args.wait_for_subscribers > 0 and not player.wait_for_subscribers(
-                args.wait_for_subscribers, args.min_subscribers):
+                args.wait_for_subscribers, args.min_subscribers, args.settle):
             node.get_logger().warning('not every topic has a subscriber; playing anyway')
         stop.wait(max(0.0, args.delay))
         player.play(args.loop, stop)

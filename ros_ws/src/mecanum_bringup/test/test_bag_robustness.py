@@ -156,6 +156,9 @@ CASES = {
     'huge rate': ('mcap', None, ['-r', '1e300']),
     'start offset past the end': ('mcap', None, ['--start-offset', '1e300']),
     'no messages': ('mcap', 'empty', []),
+    'negative settle time': ('mcap', None, ['--settle', '-0.5']),
+    'settle time not a number': ('mcap', None, ['--settle', 'nan']),
+    'no subscriber to wait for': ('mcap', None, ['--wait-for-subscribers', '5', '--min-subscribers', '0']),
 }
 
 

@@ -11,8 +11,10 @@ from pathlib import Path
 import pytest
 import yaml
 from geometry_msgs.msg import Twist
+from hypothesis import given
+from hypothesis import strategies as st
 
-from mecanum_bringup.playback import parse_remaps, schedule
+from mecanum_bringup.playback import SubscriberWait, parse_remaps, schedule
 from mecanum_bringup.record_node import reception_stamp
 from mecanum_ros_common.bagcheck import twist_cdr
 from mecanum_ros_common.bagio import BagMessage, bag_topics, deserialize_all, write_bag
@@ -29,6 +31,28 @@ def test_schedule_keeps_timing_rate_offset_and_remaps():
         schedule(messages, rate=0.0)
     with pytest.raises(ValueError):
         parse_remaps(['nonsense'])
+
+
+def test_playing_waits_until_the_match_has_settled():
+    """The publisher counts a subscriber a moment before the subscriber has matched it: playing at
+    that first count lost a best-effort subscriber its first messages."""
+    wait = SubscriberWait(count=2, settle_s=0.5)
+    assert not wait.ready(10.0, [1])  # the recorder only
+    assert not wait.ready(10.1, [2])  # both counted: settling
+    assert not wait.ready(10.5, [2])
+    assert wait.ready(10.6, [2])
+
+
+@given(count=st.integers(1, 3), settle=st.floats(0.0, 2.0),
+       seen=st.lists(st.tuples(st.floats(0.0, 1.0), st.lists(st.integers(0, 4), min_size=2, max_size=2)),
+                     max_size=30))
+def test_playing_never_starts_before_every_topic_kept_its_subscribers_settle_s(count, settle, seen):
+    wait, now, since = SubscriberWait(count, settle), 0.0, None
+    for step, matched in seen:
+        now += step
+        everywhere = all(n >= count for n in matched)
+        since = (since if since is not None else now) if everywhere else None
+        assert wait.ready(now, matched) == (everywhere and now - since >= settle)
 
 
 def test_messages_are_stamped_with_their_reception_time():
