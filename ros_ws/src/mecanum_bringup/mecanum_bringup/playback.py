@@ -76,8 +76,8 @@ def passes(plan: Sequence[Scheduled], loop: bool) -> Iterator[Sequence[Scheduled
 # A subscriber matches a publisher a moment after the publisher has matched it (each side learns of
 # the other from its own discovery message), and a best-effort subscriber (kinematics_node's
 # cmd_vel) never says when: what is published in between is lost to it. Measured on 2 loaded cores:
-# 5 of 30 fresh best-effort subscribers missed the first 1-2 messages of a 100 Hz stream that began
-# as soon as the publisher counted them.
+# 9 of 60 fresh best-effort subscribers missed the first 1-2 messages of a 100 Hz stream that began
+# as soon as the publisher counted them; none of 60 after a 0.5 s settle.
 DEFAULT_SETTLE_S = 0.5
 
 
