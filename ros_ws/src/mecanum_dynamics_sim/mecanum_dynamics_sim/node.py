@@ -188,6 +188,9 @@ class SimNode(IntAsFloatNode):
         self._publishes = 0
         self._path = Path()
 
+        # compile the model's kernels now: a node that publishes and then stalls in its first tick
+        # looks ready to anyone waiting for its topics, and a drive played then is lost
+        self.drive.simulator.warm_up()
         self.odom = OdometryPublisher(self)
         self.truth_pub = self.create_publisher(Odometry, 'ground_truth', 10)
         self.joint_pub = self.create_publisher(JointState, 'joint_states', 10)

@@ -74,6 +74,12 @@ class VehicleSimulator:
         self._last = np.zeros(4)
         return self.state
 
+    def warm_up(self) -> None:
+        """Run one step on a copy of the state and discard it: the first call of a compiled kernel
+        compiles it (seconds without numba's cache, as in a fresh clone); do that before a node
+        announces itself, not in its first tick. The simulation is unchanged."""
+        self.model.rk4_step(self._y.copy(), np.zeros(4), self.dt)
+
     def step(self, torques: ArrayLike) -> VehicleState:
         """Advance one RK4 step of dt with the 4 wheel moments (N m) held; return the new state."""
         moments = _check_moments(torques)

@@ -186,3 +186,14 @@ def test_a_stop_commanded_unevenly_keeps_the_profiles_deceleration(how):
     results = [_stop_from_uneven_commands(speed, seed, how) for speed in (0.5, full) for seed in range(4)]
     assert max(r.peak_decel for r in results) <= 1.1
     assert max(r.reverse_travel for r in results) <= 1e-3
+
+
+def test_warming_up_the_simulator_leaves_its_state_as_it_was():
+    drive = DrivenVehicle(VehicleParams())
+    drive.set_speed_targets([3.0, -2.0, 1.0, 4.0])
+    drive.advance(0.3)
+    before = drive.simulator.state
+    drive.simulator.warm_up()
+    after = drive.simulator.state
+    for name in ('t', 'x', 'y', 'psi', 'vx', 'vy', 'wz', 'wheel_angles', 'wheel_speeds'):
+        np.testing.assert_array_equal(getattr(after, name), getattr(before, name), err_msg=name)

@@ -434,3 +434,42 @@ def test_bad_payload_updates_are_refused_and_the_vehicle_keeps_its_mass(processe
         ('payload_mass_', False)]
     ros_probe.wait_for(lambda: diagnostic(diagnostics, 'badload', 'mass') is not None, what='diagnostics')
     assert diagnostic(diagnostics, 'badload', 'mass') == '21.2'
+
+
+WARM_UP_PROBE = '''
+import json
+import rclpy
+from mecanum_dynamics_sim import _kernels
+from mecanum_dynamics_sim.node import SimNode
+compiled_at = {}
+create = SimNode.create_publisher
+def spy(self, msg_type, topic, *args, **kwargs):
+    compiled_at.setdefault(topic, len(_kernels.rk4_step.signatures))
+    return create(self, msg_type, topic, *args, **kwargs)
+SimNode.create_publisher = spy
+rclpy.init()
+node = SimNode()
+print(json.dumps(compiled_at))
+node.destroy_node()
+rclpy.shutdown()
+'''
+
+
+def test_the_model_is_compiled_before_any_topic_is_announced(tmp_path):
+    """In a fresh clone numba has no cache: the first step compiles the kernels for seconds. Done
+    in the first tick, sim_node had published once and then fell silent, so a drive played to a
+    stack that 'was there' ran while the simulator stood (a system test ended 9 cm short)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from mecanum_dynamics_sim._kernels import ACCELERATED
+    if not ACCELERATED:
+        pytest.skip('numba is not installed: nothing is compiled')
+    env = {**os.environ, 'NUMBA_CACHE_DIR': str(tmp_path)}  # an empty cache: as in a fresh clone
+    out = subprocess.run([sys.executable, '-c', WARM_UP_PROBE], env=env, capture_output=True,
+                         text=True, timeout=300, check=True).stdout
+    compiled_at = json.loads(out.strip().splitlines()[-1])
+    for topic in ('odom', 'ground_truth', 'joint_states', 'path'):
+        assert compiled_at[topic] >= 1, f'{topic} announced before the model was compiled: {compiled_at}'
