@@ -9,8 +9,10 @@
   forward motor backwards, and the speed loop below then runs away, as it would on the kit.
 - **Speed loop and runaway guard** (``main.c`` ``control``/``runaway_suspect``): per wheel every
   10 ms, u = kp e + integral (clamped to +-1) + kd de/dt; a wheel whose output is pegged toward its
-  set point while its error grows more than ``RUNAWAY_RISE`` above the least error of that pegged
-  run, ``RUNAWAY_PERIODS`` periods in a row, trips the guard.
+  set point while its measured speed falls back (against that sense) more than ``RUNAWAY_RISE``
+  from the furthest it got in that pegged run, ``RUNAWAY_PERIODS`` periods in a row, trips the
+  guard. Judged on the speed, not the error: a loaded wheel at its current limit lags a ramp, so its
+  error grows, but it still speeds up toward the set point; a runaway moves away from it.
 - **No overshoot at a stop** (``main.c`` ``braking``/``brake_error``/``integrated``, the rule of
   the simulator's ``SpeedPID``): at set point 0 while a wheel still turns the way of its last
   non-zero set point, P alone brakes it on the lesser of its 40 ms speed and its last period's (so
@@ -95,7 +97,7 @@ class SpeedLoop:
     period: float = CONTROL_PERIOD_S
     integral: NDArray[np.float64] = field(default_factory=lambda: np.zeros(4))
     previous_error: NDArray[np.float64] = field(default_factory=lambda: np.zeros(4))
-    least_error: NDArray[np.float64] = field(default_factory=lambda: np.full(4, math.inf))
+    least_lag: NDArray[np.float64] = field(default_factory=lambda: np.full(4, math.inf))
     suspect_periods: NDArray[np.int64] = field(default_factory=lambda: np.zeros(4, dtype=np.int64))
     direction: NDArray[np.float64] = field(default_factory=lambda: np.zeros(4))  # kept across resets
 
@@ -106,7 +108,7 @@ class SpeedLoop:
         hold the duty as a fixed offset."""
         self.integral[:] = 0.0 if duty is None or self.ki == 0.0 else np.clip(duty, -1.0, 1.0)
         self.previous_error[:] = 0.0
-        self.least_error[:] = math.inf
+        self.least_lag[:] = math.inf
         self.suspect_periods[:] = 0
 
     def set_gains(self, kp: float, ki: float, kd: float) -> None:
@@ -136,13 +138,13 @@ class SpeedLoop:
         # a wheel never driven since boot (no direction) is left alone at set point 0
         idle = self.direction == 0.0
         self.integral[idle], self.previous_error[idle], duty[idle] = 0.0, 0.0, 0.0
-        # runaway guard: pegged toward the set point while the error grows away from its least
-        # value; at set point 0 toward is the error's own sense (braking shrinks it)
+        # runaway guard: pegged toward the set point while the speed falls back against that sense
+        # from the furthest it got; at set point 0 toward is the error's own sense (braking)
         sense = np.where(target != 0.0, target, error)
-        toward = np.where(sense > 0.0, error, -error)
+        lag = np.where(sense > 0.0, -speed, speed)
         pegged = np.where(sense > 0.0, duty >= 1.0, duty <= -1.0) & ~idle
-        self.least_error = np.where(pegged, np.minimum(self.least_error, toward), math.inf)  # per run
-        suspect = pegged & (toward > self.least_error + RUNAWAY_RISE)
+        self.least_lag = np.where(pegged, np.minimum(self.least_lag, lag), math.inf)  # per run
+        suspect = pegged & (lag > self.least_lag + RUNAWAY_RISE)
         self.suspect_periods = np.where(suspect, self.suspect_periods + 1, 0)
         return duty, self.suspect_periods >= RUNAWAY_PERIODS
 

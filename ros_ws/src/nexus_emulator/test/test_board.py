@@ -217,3 +217,26 @@ def test_the_emulated_board_takes_over_from_any_duty_with_the_physics_behind(dut
     instant), so the PID takes over from the duty in force and no wheel moves more than 0.5 rad/s."""
     _, true = _emulated_hand_over(duty, lag)
     assert np.all(np.abs(true - true[0]) <= 0.5), np.max(np.abs(true - true[0]))
+
+
+@settings(max_examples=5, deadline=None, derandomize=True)
+@given(st.floats(90.0, 120.0), st.floats(0.58, 0.62), st.sampled_from(['forward', 'strafe', 'diagonal']))
+def test_a_loaded_start_on_the_default_ramp_never_trips_the_runaway_guard(mass, speed, way) -> None:
+    """A rider's start along kinematics_node's default ramp (1 m/s^2, jerk-limited) to near full
+    speed: the current limit leaves the wheels behind their set points at full duty, their errors
+    grow, but they still speed up toward them: no runaway trip, and the vehicle gets there."""
+    from mecanum_kinematics.command import CommandCore
+    from mecanum_kinematics.geometry import MecanumGeometry
+    twist = {'forward': (speed, 0.0), 'strafe': (0.0, speed),
+             'diagonal': (speed / 2.0, speed / 2.0)}[way]  # as fast wheels as the others
+    vehicle = DrivenVehicle(vehicle=VehicleParams(payload=Body(mass, x=0.05, y=0.03, yaw_inertia=8.0)),
+                            physics_dt=1e-3, control_period=0.01)
+    board, seq, core = Board(vehicle), itertools.count(), CommandCore(MecanumGeometry())
+    board.receive(p.encode_frame(p.Hello(), next(seq)), 0.0)
+    for k in range(175):  # 3.5 s at 50 Hz
+        t = 0.02 * k
+        board.advance(t)
+        core.command((*twist, 0.0, 0.0, 0.0, 0.0), t)
+        board.receive(p.encode_frame(p.SetWheelSpeeds(tuple(core.step(t, 0.02))), next(seq) % 256), t)
+        assert not board.runaway.any(), f'runaway guard tripped at {t:.2f} s: {board.runaway}'
+    assert math.hypot(vehicle.state.vx, vehicle.state.vy) >= 0.9 * math.hypot(*twist)

@@ -253,12 +253,12 @@ static uint8_t history_i;
 static uint8_t saturated;
 static uint8_t runaway;          /* bit w: wheel w tripped the runaway guard; latched until CLEAR */
 static uint8_t runaway_periods[4];
-static float runaway_least_err[4]; /* least error toward the set point in this run at full duty */
+static float runaway_least_lag[4]; /* least lag (speed against the drive) in this run at full duty */
 
 static void runaway_restart(uint8_t w) /* a new run: no error seen yet */
 {
     runaway_periods[w] = 0;
-    runaway_least_err[w] = 1e9f;
+    runaway_least_lag[w] = 1e9f;
 }
 
 static void reset_controllers(void)
@@ -404,23 +404,24 @@ static float integrated(uint8_t w, float target, float err, float dt)
 }
 
 /* Runaway guard, one wheel, one control period: 1 if its output is pegged at full duty toward the
- * set point while the error has grown more than RUNAWAY_RISE_RAD_S above its least value of this
- * pegged run, i.e. full drive makes the measured speed move away from the set point (or run the
- * wrong way): the signature of a motor/encoder sign error (positive feedback) or a lost encoder. A
- * wheel that accelerates, or holds a speed below the set point (a ramp, a stall), never grows its
- * error and never trips. At set point 0 "toward" is the error's own sense: braking shrinks it. */
+ * set point while its measured speed has fallen back against that sense more than
+ * RUNAWAY_RISE_RAD_S from the furthest it got in this pegged run, i.e. full drive makes the measured
+ * speed move away from the set point (or run the wrong way): the signature of a motor/encoder sign
+ * error (positive feedback). Judged on the speed, not the error: a loaded wheel at its current limit
+ * lags a ramp (its error grows) but still speeds up toward the set point; a wheel that accelerates,
+ * or holds a speed (a stall), never trips. At set point 0 "toward" is the error's own sense. */
 static uint8_t runaway_suspect(uint8_t w, float target, float err, float u)
 {
     float sense = target != 0.0f ? target : err;
-    float toward = sense > 0.0f ? err : -err; /* > 0: slower than the set point in its sense */
+    float lag = sense > 0.0f ? -speed[w] : speed[w]; /* grows as the speed moves against the drive */
     uint8_t pegged = sense > 0.0f ? u >= 1.0f : u <= -1.0f;
     if (!pegged) { /* the next pegged run starts afresh (a step that pegs at once is no runaway) */
-        runaway_least_err[w] = 1e9f;
+        runaway_least_lag[w] = 1e9f;
         return 0;
     }
-    if (toward < runaway_least_err[w])
-        runaway_least_err[w] = toward;
-    return toward > runaway_least_err[w] + RUNAWAY_RISE_RAD_S;
+    if (lag < runaway_least_lag[w])
+        runaway_least_lag[w] = lag;
+    return lag > runaway_least_lag[w] + RUNAWAY_RISE_RAD_S;
 }
 
 static void control(void) /* every CONTROL_PERIOD_MS */
