@@ -27,6 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mecanum_kinematics.limits import CurrentLimit
+
 VENDOR_KC = 0.31       # Nexus examples: Omni4WD.PIDEnable(0.31, 0.01, 0, 10)
 VENDOR_TAU_I = 0.01    # s
 VENDOR_TAU_D = 0.0     # s
@@ -64,10 +66,16 @@ class SpeedPID:
 
     ``update(target, measured)`` is one PID_Beta6 ``Compute()``: call it once per period. Targets
     beyond ``speed_limit`` (rad/s) are clamped as the vendor clamps its set point to the input span.
+
+    With a ``current_limit`` (the motors' constants) the output is clipped, per wheel and period, to
+    the duties that keep the moment within the driver's limit at the measured speed, and those are
+    the limits of the conditional integration: while the current limit holds a wheel back the
+    integral stops, as it does at full duty (without, it winds up and the wheel passes its target).
     """
 
     def __init__(self, gains: PidGains | None = None, period: float = VENDOR_PERIOD,
-                 output_limit: float = 1.0, speed_limit: float = WHEEL_SPEED_SPAN, n: int = 4) -> None:
+                 output_limit: float = 1.0, speed_limit: float = WHEEL_SPEED_SPAN, n: int = 4, *,
+                 current_limit: CurrentLimit | None = None) -> None:
         if not (math.isfinite(period) and period > 0.0):
             raise ValueError(f'period must be finite and positive, got {period!r}')
         if not (math.isfinite(output_limit) and output_limit > 0.0):
@@ -78,9 +86,12 @@ class SpeedPID:
         self.output_limit = float(output_limit)
         self.speed_limit = float(speed_limit)
         self.n = int(n)
+        self.current_limit = current_limit
         self._gains = gains if gains is not None else PidGains.from_vendor()
         self.integral = np.zeros(self.n)      # integral of the error, rad
         self.output = np.zeros(self.n)        # last duty
+        self._low = np.full(self.n, -self.output_limit)  # the last output's limits
+        self._high = np.full(self.n, self.output_limit)
         self._direction = np.zeros(self.n)    # sign of the last non-zero set point
         self._last_measured: NDArray[np.float64] | None = None
 
@@ -105,6 +116,7 @@ class SpeedPID:
         if output is not None and self._gains.ki != 0.0:
             self.output[:] = np.clip(np.asarray(output, dtype=float), -self.output_limit, self.output_limit)
             self.integral[:] = self.output / self._gains.ki
+        self._low[:], self._high[:] = -self.output_limit, self.output_limit
         self._direction[:] = 0.0
         self._last_measured = None if measured is None else np.array(measured, dtype=float)
 
@@ -116,8 +128,7 @@ class SpeedPID:
             raise ValueError(f'target and measured must have shape ({self.n},)')
         error = setpoint - speed
         # Conditional integration (PID_Beta6): not while pegged at a limit in the error's direction.
-        pegged = ((self.output >= self.output_limit) & (error > 0.0)) | (
-            (self.output <= -self.output_limit) & (error < 0.0))
+        pegged = ((self.output >= self._high) & (error > 0.0)) | ((self.output <= self._low) & (error < 0.0))
         # Stopping (a zero set point) while the wheel still turns the way it was driven: P alone
         # brakes it (a first-order loop, no overshoot). The integral would otherwise wind up while
         # braking and drive the wheel through zero into reverse, and what it held for driving on
@@ -134,6 +145,13 @@ class SpeedPID:
         slope = (speed - last) / self.period  # derivative on measurement
         g = self._gains
         raw = g.kp * error + g.ki * self.integral - g.kd * slope
-        self.output = np.clip(raw, -self.output_limit, self.output_limit)
+        self._low, self._high = self._output_limits(speed)
+        self.output = np.clip(raw, self._low, self._high)
         self._last_measured = speed.copy()
         return self.output.copy()
+
+    def _output_limits(self, speed: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """This period's duty limits per wheel: +-output_limit, narrowed to the current limit."""
+        if self.current_limit is None:
+            return np.full(self.n, -self.output_limit), np.full(self.n, self.output_limit)
+        return self.current_limit.duty_interval(speed, self.output_limit)

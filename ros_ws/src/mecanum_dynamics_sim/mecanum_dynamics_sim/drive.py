@@ -73,7 +73,8 @@ class DrivenVehicle:
         self._steps_per_control = int(ratio)
         self.simulator = VehicleSimulator(with_rotor_inertia(self.vehicle, self.motor), model=model,
                                           dt=physics_dt, initial_state=initial_state, slope=slope)
-        self.pid = SpeedPID(gains, period=control_period, speed_limit=self.motor.no_load_speed)
+        self.pid = SpeedPID(gains, period=control_period, speed_limit=self.motor.no_load_speed,
+                            current_limit=self.motor.current_limit)
         self._mode: DriveMode = 'speed'
         self._targets = np.zeros(4)
         self._duty = np.zeros(4)

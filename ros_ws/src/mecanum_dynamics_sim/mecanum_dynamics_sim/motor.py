@@ -41,6 +41,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mecanum_kinematics.limits import CurrentLimit
+
 RPM = 2.0 * math.pi / 60.0  # rad/s per rev/min
 
 
@@ -115,6 +117,11 @@ class MotorParams:
         """Back-EMF damping seen at the wheel, dM/d(omega_w) = -eta N^2 k_t k_e / R_a (N m s/rad)."""
         return (self.efficiency * self.gear_ratio ** 2 * self.torque_constant * self.back_emf_constant
                 / self.resistance)
+
+    @property
+    def current_limit(self) -> CurrentLimit:
+        """G_u, G_e and the moment limit: what a speed loop needs to keep within the current limit."""
+        return CurrentLimit(self.stall_torque, self.damping, self.max_torque)
 
     @property
     def reflected_inertia(self) -> float:

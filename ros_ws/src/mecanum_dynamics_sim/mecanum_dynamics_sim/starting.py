@@ -18,6 +18,7 @@ import numpy as np
 from mecanum_kinematics.command import CommandCore, CommandLimits, Twist3
 from mecanum_kinematics.geometry import MecanumGeometry
 
+from .control import PidGains
 from .drive import DrivenVehicle
 from .params import Body, VehicleParams
 from .stopping import COMMAND_PERIOD, DECEL_WINDOW, rider
@@ -33,6 +34,8 @@ class StartResult:
     overshoot_linear: float    # m/s: the furthest (vx, vy) went beyond the target along the change
     overshoot_angular: float   # rad/s: likewise wz
     rise_time: float           # s from the step until the twist stays within SETTLED of the target
+    peak_drive_torque: float   # N m: the most a duty asked of a motor along its wheel's motion (or
+    #                            from rest) before the driver's clamp: G_u duty - G_e omega
 
 
 def _beyond(values: np.ndarray, start: float, target: float) -> float:
@@ -44,21 +47,27 @@ def _beyond(values: np.ndarray, start: float, target: float) -> float:
 
 def measure_start(target: Twist3, start: Twist3 = (0.0, 0.0, 0.0), payload: Body | None = None,
                   limits: CommandLimits | None = None, settle: float = 3.0,
-                  after: float = 3.0) -> StartResult:
-    """Hold ``start`` for ``settle`` s (none from rest), step to ``target`` and watch ``after`` s."""
+                  after: float = 3.0, gains: PidGains | None = None) -> StartResult:
+    """Hold ``start`` for ``settle`` s (none from rest), step to ``target`` and watch ``after`` s;
+    ``gains``: the speed PIDs' (the vendor's by default)."""
     vehicle = VehicleParams().with_payload(payload) if payload is not None else VehicleParams()
-    car = DrivenVehicle(vehicle)
+    car = DrivenVehicle(vehicle, gains=gains)
+    motor = car.motor
     core = CommandCore(MecanumGeometry(), limits)
     steps = round(COMMAND_PERIOD / car.physics_dt)
     hold = 0.0 if start == (0.0, 0.0, 0.0) else settle
-    t, twists = 0.0, []
+    t, twists, drive = 0.0, [], 0.0
     for _ in range(round((hold + after) / COMMAND_PERIOD)):
         changed = t >= hold
         vx, vy, wz = target if changed else start
         core.command((vx, vy, 0.0, 0.0, 0.0, wz), t)
         car.set_speed_targets(core.step(t, COMMAND_PERIOD))
         for _ in range(steps):
+            before = car.state.wheel_speeds
             car.step()
+            asked = motor.stall_torque * car.duty - motor.damping * before
+            sense = np.where(before != 0.0, np.sign(before), np.sign(asked))
+            drive = max(drive, float(np.max(asked * sense)))
             if changed:
                 twists.append((car.state.vx, car.state.vy, car.state.wz))
         t += COMMAND_PERIOD
@@ -80,7 +89,8 @@ def measure_start(target: Twist3, start: Twist3 = (0.0, 0.0, 0.0), payload: Body
         peak_angular_accel=float(np.max(np.abs(accel[:, 2]))),
         overshoot_linear=linear_beyond,
         overshoot_angular=_beyond(v[:, 2], float(begin[2]), target[2]),
-        rise_time=float((outside[-1] + 1) * dt if outside.size else 0.0))
+        rise_time=float((outside[-1] + 1) * dt if outside.size else 0.0),
+        peak_drive_torque=drive)
 
 
 CASES: tuple[tuple[str, Twist3, Twist3], ...] = (

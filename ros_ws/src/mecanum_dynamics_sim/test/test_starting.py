@@ -9,6 +9,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from mecanum_dynamics_sim.control import PidGains
+from mecanum_dynamics_sim.motor import MotorParams
 from mecanum_dynamics_sim.starting import measure_start
 from mecanum_dynamics_sim.stopping import rider
 from mecanum_kinematics.command import CommandLimits
@@ -61,11 +63,33 @@ def test_with_a_rider_no_start_accelerates_beyond_the_limit(start, target, from_
     assert result.peak_angular_accel <= LIMITS.max_angular_accel * 1.1
 
 
-@pytest.mark.xfail(strict=True, reason='known: with a 100 kg rider the motors reach their torque '
-                   'limit (0.9 N m: about 0.6 m/s^2) below the 1 m/s^2 the command asks for; the PID '
-                   'cannot see that limit (its duty is not pegged) and its integral winds up while the '
-                   'wheels lag, so they pass the target by 32 mm/s. A fix is in the PID law (shared '
-                   'with the emulator and the firmware), not in the command')
+@settings(derandomize=True, deadline=None, max_examples=12)
+@given(twists(), twists(), st.booleans(), st.floats(0.0, 120.0))
+def test_no_start_asks_a_motor_beyond_its_current_limit(start, target, from_rest, mass):
+    """The speed PIDs clip their duties to the current limit at the measured speeds: whatever the
+    rider (none to 120 kg) and the change, no duty asks a motor for more than the driver's 0.9 N m
+    along its wheel's motion (it asked up to 3.6 N m, the stall moment, before)."""
+    start = (0.0, 0.0, 0.0) if from_rest else start
+    result = measure_start(target, start, rider(mass) if mass > 0.0 else None, settle=2.5, after=2.5)
+    assert result.peak_drive_torque <= MotorParams().max_torque * 1.02  # the speed moves within 10 ms
+
+
+@pytest.mark.xfail(strict=True, reason='known: with a 100 kg rider the start passes its target by '
+                   '27-33 mm/s with the vendor gains, with or without the current limit in the PID: '
+                   'the loop is under-damped with the rider (zeta about 0.2: kp is small next to ki) '
+                   'and its integral carries the acceleration moment to the target. Gains for the '
+                   'rider (kp 0.2, ki 0.8) with the current limit reach it from below at 60-120 kg '
+                   'but make the 20 kg vehicle oscillate on turns: the fix is gains by payload')
 def test_with_a_rider_the_start_does_not_pass_the_target():
     result = measure_start((0.5, 0.0, 0.0), payload=rider())
     assert result.overshoot_linear <= OVERSHOOT[0]
+
+
+def test_with_gains_for_a_rider_the_start_reaches_the_target_from_below():
+    """What the current limit in the PID does with gains damped for the rider's inertia: the start
+    reaches 0.5 m/s from below (without the limit the integral winds up at it: 4 mm/s at 120 kg)."""
+    gains = PidGains(0.2, 0.8)
+    for mass, twist in ((100.0, (0.5, 0.0, 0.0)), (120.0, (0.2, 0.0, 0.8)), (120.0, (0.0, 0.55, 0.0))):
+        result = measure_start(twist, payload=rider(mass), gains=gains)
+        assert result.overshoot_linear <= OVERSHOOT[0] and result.overshoot_angular <= OVERSHOOT[1]
+        assert result.peak_drive_torque <= MotorParams().max_torque * 1.02

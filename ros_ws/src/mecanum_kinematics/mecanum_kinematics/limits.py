@@ -1,10 +1,11 @@
-"""Speed and acceleration limits that keep the direction of motion, and the physical ranges of the
-nodes' parameters."""
+"""Speed and acceleration limits that keep the direction of motion, the duties within a motor's
+current limit, and the physical ranges of the nodes' parameters."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -58,6 +59,42 @@ def limit_body_acceleration(
         scale = min(scale, max_angular_accel * dt / angular)
     return now + scale * change
 
+
+
+
+@dataclass(frozen=True)
+class CurrentLimit:
+    """A wheel drive's DC motor as a speed loop sees it: M = G_u duty - G_e omega at the wheel
+    (``stall_torque`` G_u in N m, ``damping`` G_e in N m s/rad), the driver limiting |M| to
+    ``max_torque`` (N m). It is the motor model of the thesis's sec. 4.4 relation, whose moment is
+    proportional to the current that the thesis says must stay within the 0..0.9 N m range."""
+
+    stall_torque: float
+    damping: float
+    max_torque: float
+
+    def __post_init__(self) -> None:
+        for name in ('stall_torque', 'damping', 'max_torque'):
+            value = float(getattr(self, name))
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f'{name} must be finite and positive, got {value!r}')
+            object.__setattr__(self, name, value)
+
+    def duty_interval(self, wheel_speed: ArrayLike,
+                      duty_limit: float = 1.0) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The duties (low, high) per wheel that keep the moment within ``max_torque`` at the
+        measured ``wheel_speed`` (rad/s): [(-max_torque + G_e omega)/G_u, (max_torque + G_e omega)/G_u].
+
+        Intersected with [-duty_limit, duty_limit] and always widened to hold 0, so a loop clipped
+        to it only ever brings its duty nearer to 0: at speed the braking side is duty 0 (the
+        H-bridge's brake on the back-EMF, as with the motors off), never a duty along the motion,
+        which mis-set constants (an identified G_u/G_e below the true no-load speed) would turn from
+        braking into driving. Mis-set constants make the interval narrower (a slower start) or wider
+        (the driver's own limit holds) than the true one, never a duty further from 0."""
+        back_emf = self.damping * np.asarray(wheel_speed, dtype=float)
+        low = np.clip((back_emf - self.max_torque) / self.stall_torque, -duty_limit, 0.0)
+        high = np.clip((back_emf + self.max_torque) / self.stall_torque, 0.0, duty_limit)
+        return low, high
 
 # One rule per parameter, for the start values and run-time updates of every node that has it: the
 # geometry's, and bounds that keep the timers and limits sane.

@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mecanum_kinematics import (
@@ -13,6 +13,7 @@ from mecanum_kinematics import (
     limit_body_acceleration,
     limit_wheel_speeds,
 )
+from mecanum_kinematics.limits import CurrentLimit
 
 twists = st.tuples(st.floats(-5, 5), st.floats(-5, 5), st.floats(-10, 10))
 
@@ -125,3 +126,34 @@ def test_odometry_reset_puts_the_pose_and_forgets_the_last_sample():
 def test_without_limits_the_target_is_taken_whatever_the_step(target, current, dt):
     """Two commands in one instant of a clock standing still (sim time) are followed too."""
     np.testing.assert_array_equal(limit_body_acceleration(target, current, dt, 0.0, 0.0), target)
+
+
+STALL, DAMPING, LIMIT = 3.6, 3.6 / (4.0 * math.pi), 0.9  # the Table 4.2 drive at the wheel
+
+
+@settings(derandomize=True, deadline=None, max_examples=300)
+@given(st.floats(-16.0, 16.0), st.floats(-2.0, 2.0), st.floats(0.5, 2.0), st.floats(0.5, 2.0))
+def test_the_current_limit_only_brings_a_duty_nearer_to_zero_even_with_constants_set_wrong(
+        speed, duty, stall_factor, damping_factor):
+    """Clipped into the current limit's duties a speed loop's duty keeps its sign and never grows,
+    with the constants right or set anywhere from half to twice the true ones; with them right, a
+    duty it had to clip asks exactly the limit of the motor (or it is 0 or full duty)."""
+    limit = CurrentLimit(STALL * stall_factor, DAMPING * damping_factor, LIMIT)
+    low, high = limit.duty_interval(speed)
+    clipped = float(np.clip(duty, low, high))
+    assert low <= 0.0 <= high and low >= -1.0 and high <= 1.0
+    assert abs(clipped) <= abs(duty) and clipped * duty >= 0.0
+    low, high = CurrentLimit(STALL, DAMPING, LIMIT).duty_interval(speed)
+    clipped = float(np.clip(duty, low, high))
+    if clipped != duty and clipped not in (0.0, -1.0, 1.0):
+        assert abs(STALL * clipped - DAMPING * speed) == pytest.approx(LIMIT)
+    # beyond the limit only at duty 0: the back-EMF brake of a wheel turning faster the other way
+    assert STALL * high - DAMPING * speed <= LIMIT + 1e-9 or high == 0.0
+    assert STALL * low - DAMPING * speed >= -LIMIT - 1e-9 or low == 0.0
+
+
+def test_bad_motor_constants_are_refused_by_name():
+    for name, values in (('stall_torque', (0.0, 1.0, 1.0)), ('damping', (1.0, math.nan, 1.0)),
+                         ('max_torque', (1.0, 1.0, -0.9))):
+        with pytest.raises(ValueError, match=name):
+            CurrentLimit(*values)

@@ -8,11 +8,15 @@
   ``quad_step``) stepped edge by edge over them. A decoder or a phase with the wrong sign counts a
   forward motor backwards, and the speed loop below then runs away, as it would on the kit.
 - **Speed loop and runaway guard** (``main.c`` ``control``/``runaway_suspect``): per wheel every
-  10 ms, u = kp e + integral (clamped to +-1) + kd de/dt; a wheel whose output is pegged toward its
-  set point while its measured speed falls back (against that sense) more than ``RUNAWAY_RISE``
-  from the furthest it got in that pegged run, ``RUNAWAY_PERIODS`` periods in a row, trips the
-  guard. Judged on the speed, not the error: a loaded wheel at its current limit lags a ramp, so its
-  error grows, but it still speeds up toward the set point; a runaway moves away from it.
+  10 ms, u = kp e + integral (clamped to +-1) + kd de/dt, clipped to the duties that keep the
+  motor's moment within the driver's current limit at the measured speed (``current_limit``,
+  config.h ``MOTOR_*``); the integral does not integrate while u is held at that limit in the
+  error's direction (conditional integration: no windup while a loaded wheel lags). A wheel whose
+  output is held at a limit toward its set point (with some duty) while its measured speed falls
+  back (against that sense) more than ``RUNAWAY_RISE`` from the furthest it got in that run,
+  ``RUNAWAY_PERIODS`` periods in a row, trips the guard. Judged on the speed, not the error: a
+  loaded wheel at its current limit lags a ramp, so its error grows, but it still speeds up toward
+  the set point; a runaway moves away from it.
 - **No overshoot at a stop** (``main.c`` ``braking``/``brake_error``/``integrated``, the rule of
   the simulator's ``SpeedPID``): at set point 0 while a wheel still turns the way of its last
   non-zero set point, P alone brakes it on the lesser of its 40 ms speed and its last period's (so
@@ -36,6 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mecanum_kinematics.command import StopLimits, StopProfile
+from mecanum_kinematics.limits import CurrentLimit
 
 # main.c quad_step[old << 2 | new] with a wheel's two pins read as s = B << 1 | A
 QUAD_STEP = (0, -1, 1, 0, 1, 0, 0, -1, -1, 0, 0, 1, 0, 1, -1, 0)
@@ -53,6 +58,9 @@ RUNAWAY_RISE = 1.0  # rad/s, config.h RUNAWAY_RISE_RAD_S
 STOP_DECEL = 20.0  # rad/s^2, config.h STOP_DECEL_RAD_S2 (1 m/s^2 at the 0.05 m wheel)
 STOP_JERK = 40.0  # rad/s^3, config.h STOP_JERK_RAD_S3 (2 m/s^3)
 MOTOR_FULL_DUTY_SPEED = 13.0  # rad/s, config.h MOTOR_FULL_DUTY_RAD_S: a duty's speed for the stop
+# config.h MOTOR_STALL_TORQUE_NM, MOTOR_DAMPING_NMS, MOTOR_TORQUE_LIMIT_NM: the Table 4.2 drive (the
+# simulator's MotorParams defaults: G_u = 3.6 N m, no-load 4 pi rad/s, the driver's 0.9 N m)
+MOTOR_CURRENT_LIMIT = CurrentLimit(stall_torque=3.6, damping=0.2864789, max_torque=0.9)
 # the profile on the fastest wheel's speed as its only (linear) component
 _WHEEL_STOP = StopLimits(linear_decel=STOP_DECEL, linear_jerk=STOP_JERK)
 
@@ -100,6 +108,9 @@ class SpeedLoop:
     least_lag: NDArray[np.float64] = field(default_factory=lambda: np.full(4, math.inf))
     suspect_periods: NDArray[np.int64] = field(default_factory=lambda: np.zeros(4, dtype=np.int64))
     direction: NDArray[np.float64] = field(default_factory=lambda: np.zeros(4))  # kept across resets
+    current_limit: CurrentLimit = MOTOR_CURRENT_LIMIT
+    # +1 / -1: the last output was held at the current limit's high / low duty, 0: within it
+    pegged: NDArray[np.int64] = field(default_factory=lambda: np.zeros(4, dtype=np.int64))
 
     def reset(self, duty: ArrayLike | None = None) -> None:
         """Integrals, errors and runaway runs cleared; with ``duty`` (the duty in force, taking over
@@ -110,6 +121,7 @@ class SpeedLoop:
         self.previous_error[:] = 0.0
         self.least_lag[:] = math.inf
         self.suspect_periods[:] = 0
+        self.pegged[:] = 0
 
     def set_gains(self, kp: float, ki: float, kd: float) -> None:
         self.kp, self.ki, self.kd = float(kp), float(ki), float(kd)
@@ -117,8 +129,9 @@ class SpeedLoop:
 
     def update(self, targets: ArrayLike, measured: ArrayLike,
                recent: ArrayLike | None = None) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-        """Duty (unclamped: |u| >= 1 is saturated) and the wheels whose runaway guard trips now, from
-        the 40 ms speeds ``measured`` and the last period's ``recent`` (default: the same)."""
+        """Duty (within the current limit and +-1; |u| = 1 is saturated) and the wheels whose runaway
+        guard trips now, from the 40 ms speeds ``measured`` and the last period's ``recent``
+        (default: the same)."""
         target = np.asarray(targets, dtype=float)
         speed = np.asarray(measured, dtype=float)
         last = speed if recent is None else np.asarray(recent, dtype=float)
@@ -127,7 +140,8 @@ class SpeedLoop:
         braking = (target == 0.0) & (along > 0.0)
         brake_error = -self.direction * np.minimum(np.maximum(last * self.direction, 0.0), along)
         error = np.where(braking, brake_error, target - speed)
-        integral = np.clip(self.integral + self.ki * error * self.period, -1.0, 1.0)
+        integral = np.where(self._held_at_limit(error), self.integral,
+                            np.clip(self.integral + self.ki * error * self.period, -1.0, 1.0))
         integral = np.where(((target > 0.0) & (integral < 0.0)) | ((target < 0.0) & (integral > 0.0)),
                             0.0, integral)
         held = np.where(self.integral * self.direction > 0.0, 0.0, self.integral)
@@ -138,15 +152,31 @@ class SpeedLoop:
         # a wheel never driven since boot (no direction) is left alone at set point 0
         idle = self.direction == 0.0
         self.integral[idle], self.previous_error[idle], duty[idle] = 0.0, 0.0, 0.0
+        duty = self._within_current_limit(duty, speed)
+        self.pegged[idle] = 0
         # runaway guard: pegged toward the set point while the speed falls back against that sense
         # from the furthest it got; at set point 0 toward is the error's own sense (braking)
         sense = np.where(target != 0.0, target, error)
         lag = np.where(sense > 0.0, -speed, speed)
-        pegged = np.where(sense > 0.0, duty >= 1.0, duty <= -1.0) & ~idle
+        # held there with some drive: at duty 0 (a wheel too fast the other way) nothing drives it
+        pegged = np.where(sense > 0.0, self.pegged > 0, self.pegged < 0) & (duty != 0.0) & ~idle
         self.least_lag = np.where(pegged, np.minimum(self.least_lag, lag), math.inf)  # per run
         suspect = pegged & (lag > self.least_lag + RUNAWAY_RISE)
         self.suspect_periods = np.where(suspect, self.suspect_periods + 1, 0)
         return duty, self.suspect_periods >= RUNAWAY_PERIODS
+
+    def _held_at_limit(self, error: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """The wheels whose last output was held at the current limit in the error's direction: their
+        integral waits (main.c ``integrated``), as the wheel cannot go faster toward the set point."""
+        return ((self.pegged > 0) & (error > 0.0)) | ((self.pegged < 0) & (error < 0.0))
+
+    def _within_current_limit(self, duty: NDArray[np.float64],
+                              speed: NDArray[np.float64]) -> NDArray[np.float64]:
+        """The duty clipped into the current limit's duties at the measured speed (main.c
+        ``within_current_limit``); notes which wheels it held there (``pegged``)."""
+        low, high = self.current_limit.duty_interval(speed)
+        self.pegged = np.where(duty >= high, 1, np.where(duty <= low, -1, 0))
+        return np.clip(duty, low, high)
 
 
 class WatchdogStop:

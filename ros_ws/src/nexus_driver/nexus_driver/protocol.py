@@ -76,7 +76,7 @@ class StatusFlag(IntFlag):
     WATCHDOG = 0x01  # no valid motion command for COMMAND_TIMEOUT_MS: motors stopped
     ESTOP = 0x02  # e-stop latched (ESTOP received), cleared by CLEAR
     PWM_MODE = 0x04  # open-loop SET_PWM diagnostics active (speed PID off)
-    SATURATED = 0x08  # a wheel's PID output is at the duty limit
+    SATURATED = 0x08  # a wheel's output is at its limit: full duty or (speed loop) the current limit
     LOW_BATTERY = 0x10  # battery below the firmware's threshold
     RX_ERROR = 0x20  # the board dropped bad bytes/frames since the previous FEEDBACK
     BOOTED = 0x40  # set from reset until the first HELLO: a reboot shows up here

@@ -37,6 +37,9 @@ def test_model_is_the_firmware_source() -> None:
     assert version == fm.FIRMWARE_VERSION
     assert _c_define('STOP_DECEL_RAD_S2') == fm.STOP_DECEL and _c_define('STOP_JERK_RAD_S3') == fm.STOP_JERK
     assert _c_define('MOTOR_FULL_DUTY_RAD_S') == fm.MOTOR_FULL_DUTY_SPEED
+    limit = fm.MOTOR_CURRENT_LIMIT
+    assert (_c_define('MOTOR_STALL_TORQUE_NM'), _c_define('MOTOR_DAMPING_NMS'),
+            _c_define('MOTOR_TORQUE_LIMIT_NM')) == (limit.stall_torque, limit.damping, limit.max_torque)
 
 
 @settings(max_examples=200, deadline=None, derandomize=True)
@@ -72,7 +75,11 @@ class Motors:
         self.sign = sign
         self.speed = np.zeros(4) if start is None else start.copy()
         self.angle = np.zeros(4)
-        self.window: list[np.ndarray] = [np.zeros(4)] * 4
+        # the counts of the last 40 ms as if already turning at ``start`` (the firmware's window runs
+        # on: a window from zero would show a wheel speeding away from its reversed set point)
+        rad = 2 * math.pi / fm.COUNTS_PER_TURN
+        self.window: list[np.ndarray] = [np.floor(self.sign * self.speed * -0.01 * k / rad)
+                                         for k in (4, 3, 2, 1)]
 
     def measure(self) -> tuple[np.ndarray, np.ndarray]:
         counts = np.floor(self.sign * self.angle * fm.COUNTS_PER_TURN / (2 * math.pi))

@@ -182,7 +182,8 @@ class Board:
             flags |= StatusFlag.ESTOP
         if self.mode == 'pwm':
             flags |= StatusFlag.PWM_MODE
-        if self.mode != 'stopped' and np.any(np.abs(self._output) >= MAX_DUTY - 1e-9):
+        if self.mode != 'stopped' and (np.any(np.abs(self._output) >= MAX_DUTY - 1e-9) or (
+                self._loop_closed and np.any(self.loop.pegged != 0))):  # full duty or the current limit
             flags |= StatusFlag.SATURATED
         if 0 < self.battery_mv < LOW_BATTERY_MV:
             flags |= StatusFlag.LOW_BATTERY

@@ -79,6 +79,20 @@
 #define PID_KD 0.0f
 #endif
 
+/* The wheel drive as the speed loop knows it (main.c within_current_limit): M = G_u duty - G_e omega
+ * at the wheel, the driver limiting |M| to the torque limit. Table 4.2 motors (12 V, 17 W, 120 rpm
+ * at the wheel through 64:1): G_u 3.6 N m at full duty and standstill, G_e = G_u / (4 pi rad/s), and
+ * the thesis's 0.9 N m. Set them from an identification (mecanum_calibration) when it has run. */
+#ifndef MOTOR_STALL_TORQUE_NM
+#define MOTOR_STALL_TORQUE_NM 3.6f
+#endif
+#ifndef MOTOR_DAMPING_NMS
+#define MOTOR_DAMPING_NMS 0.2864789f
+#endif
+#ifndef MOTOR_TORQUE_LIMIT_NM
+#define MOTOR_TORQUE_LIMIT_NM 0.9f
+#endif
+
 /* The command watchdog's stop (main.c stop_profile_advance): the set points shrink by one common
  * factor with at most this deceleration and jerk on the fastest wheel, in wheel terms. They are
  * kinematics_node's stop_decel 1.0 m/s^2 and stop_jerk 2.0 m/s^3 at the Table 4.2 wheel radius

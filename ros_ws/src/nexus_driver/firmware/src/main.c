@@ -2,7 +2,8 @@
  *
  * - four quadrature encoders on pin-change interrupts (x4 decoding, 3072 counts per wheel turn)
  * - per-wheel speed PID every 10 ms (as the vendor's MotorWheel/PID_Beta6 library), PWM + DIR out;
- *   it never drives a stopping wheel through zero (integral_term)
+ *   it never drives a stopping wheel through zero (integral_term), and its duty keeps the motor's
+ *   moment within the driver's current limit (within_current_limit)
  * - the host protocol v1 (nx_codec.c, ../../docs/protocol.md) on UART0 at 115200 baud, received
  *   into a ring buffer by the RX interrupt and sent from a ring buffer by the UDRE interrupt
  * - command watchdog: no valid motion command for 250 ms -> WATCHDOG status flag, the set points
@@ -243,6 +244,7 @@ static int16_t duty_permille[4];
 static float kp = PID_KP, ki = PID_KI, kd = PID_KD;
 static float integ[4], prev_err[4], speed[4];
 static int8_t direction[4]; /* sign of each wheel's last non-zero set point (kept across resets) */
+static int8_t pegged[4];    /* +1 / -1: the last output was held at the current limit's high / low */
 /* The watchdog's stop: the set points (or SET_PWM duties) at the trip times a common factor that
  * goes from 1 to 0; its rate (-d factor/dt) and limits are per unit of the factor. */
 static uint8_t stop_pwm;
@@ -253,7 +255,7 @@ static uint8_t history_i;
 static uint8_t saturated;
 static uint8_t runaway;          /* bit w: wheel w tripped the runaway guard; latched until CLEAR */
 static uint8_t runaway_periods[4];
-static float runaway_least_lag[4]; /* least lag (speed against the drive) in this run at full duty */
+static float runaway_least_lag[4]; /* least lag (speed against the drive) in this run at the limit */
 
 static void runaway_restart(uint8_t w) /* a new run: no error seen yet */
 {
@@ -266,6 +268,7 @@ static void reset_controllers(void)
     uint8_t w;
     memset(integ, 0, sizeof integ);
     memset(prev_err, 0, sizeof prev_err);
+    memset(pegged, 0, sizeof pegged);
     for (w = 0; w < 4; ++w)
         runaway_restart(w);
 }
@@ -392,10 +395,14 @@ static float brake_error(uint8_t w, float recent)
 
 /* Otherwise the integral integrates (clamped to +-1 duty), and with a set point it never pushes
  * against it (a reversal starts from none); a wheel turning against the way it was driven (pushed
- * back) integrates as always and is held. */
+ * back) integrates as always and is held. While the last output was held at the current limit in
+ * the error's direction it waits: the wheel cannot go faster, winding up would pass the set point. */
 static float integrated(uint8_t w, float target, float err, float dt)
 {
-    float i = integ[w] + ki * err * dt;
+    float i = integ[w];
+    if ((pegged[w] > 0 && err > 0.0f) || (pegged[w] < 0 && err < 0.0f))
+        return i;
+    i += ki * err * dt;
     if (i > 1.0f) i = 1.0f;
     if (i < -1.0f) i = -1.0f;
     if ((target > 0.0f && i < 0.0f) || (target < 0.0f && i > 0.0f))
@@ -403,10 +410,29 @@ static float integrated(uint8_t w, float target, float err, float dt)
     return i;
 }
 
-/* Runaway guard, one wheel, one control period: 1 if its output is pegged at full duty toward the
- * set point while its measured speed has fallen back against that sense more than
- * RUNAWAY_RISE_RAD_S from the furthest it got in this pegged run, i.e. full drive makes the measured
- * speed move away from the set point (or run the wrong way): the signature of a motor/encoder sign
+/* The duty u clipped to the duties that keep the moment M = G_u u - G_e omega within the driver's
+ * limit at the measured speed (the DC motor of the thesis's sec. 4.4 relation, whose moment goes with
+ * the current it says must stay in the 0.9 N m range), and within +-1. The interval always holds 0:
+ * at speed its braking side is duty 0 (the back-EMF brake, as with the motors off), never a duty
+ * along the motion, which constants set too low would turn from braking into driving. Notes where
+ * it held the wheel (pegged) for the integral and the runaway guard. */
+static float within_current_limit(uint8_t w, float u)
+{
+    const float per_speed = MOTOR_DAMPING_NMS / MOTOR_STALL_TORQUE_NM;
+    const float margin = MOTOR_TORQUE_LIMIT_NM / MOTOR_STALL_TORQUE_NM;
+    float neutral = per_speed * speed[w], high = neutral + margin, low = neutral - margin;
+    if (high > 1.0f) high = 1.0f;
+    if (high < 0.0f) high = 0.0f;
+    if (low < -1.0f) low = -1.0f;
+    if (low > 0.0f) low = 0.0f;
+    pegged[w] = u >= high ? 1 : (u <= low ? -1 : 0);
+    return u >= high ? high : (u <= low ? low : u);
+}
+
+/* Runaway guard, one wheel, one control period: 1 if its output is held at its limit (full duty or
+ * the current limit: within_current_limit) toward the set point while its measured speed has fallen
+ * back against that sense more than RUNAWAY_RISE_RAD_S from the furthest it got in this pegged run,
+ * i.e. full drive makes the measured speed move away from the set point (or run the wrong way): the signature of a motor/encoder sign
  * error (positive feedback). Judged on the speed, not the error: a loaded wheel at its current limit
  * lags a ramp (its error grows) but still speeds up toward the set point; a wheel that accelerates,
  * or holds a speed (a stall), never trips. At set point 0 "toward" is the error's own sense. */
@@ -414,8 +440,9 @@ static uint8_t runaway_suspect(uint8_t w, float target, float err, float u)
 {
     float sense = target != 0.0f ? target : err;
     float lag = sense > 0.0f ? -speed[w] : speed[w]; /* grows as the speed moves against the drive */
-    uint8_t pegged = sense > 0.0f ? u >= 1.0f : u <= -1.0f;
-    if (!pegged) { /* the next pegged run starts afresh (a step that pegs at once is no runaway) */
+    /* held there with some drive: at duty 0 (a wheel too fast the other way) nothing drives it */
+    uint8_t held = (sense > 0.0f ? pegged[w] > 0 : pegged[w] < 0) && u != 0.0f;
+    if (!held) { /* the next pegged run starts afresh (a step that pegs at once is no runaway) */
         runaway_least_lag[w] = 1e9f;
         return 0;
     }
@@ -453,14 +480,14 @@ static void control(void) /* every CONTROL_PERIOD_MS */
             }
             deriv = (err - prev_err[w]) / dt;
             prev_err[w] = err;
-            u = kp * err + integ[w] + kd * deriv;
+            u = within_current_limit(w, kp * err + integ[w] + kd * deriv);
             runaway_periods[w] = runaway_suspect(w, target, err, u) ? runaway_periods[w] + 1u : 0u;
             if (runaway_periods[w] >= RUNAWAY_PERIODS)
                 runaway |= (uint8_t)(1u << w);
         } else if (open) {
             u = duty_permille[w] * 1e-3f;
         }
-        if (u >= 1.0f || u <= -1.0f)
+        if (u >= 1.0f || u <= -1.0f || (closed && pegged[w] != 0)) /* full duty or the current limit */
             sat = 1;
         motor_write(w, u);
     }
