@@ -240,3 +240,51 @@ def test_a_loaded_start_on_the_default_ramp_never_trips_the_runaway_guard(mass, 
         board.receive(p.encode_frame(p.SetWheelSpeeds(tuple(core.step(t, 0.02))), next(seq) % 256), t)
         assert not board.runaway.any(), f'runaway guard tripped at {t:.2f} s: {board.runaway}'
     assert math.hypot(vehicle.state.vx, vehicle.state.vy) >= 0.9 * math.hypot(*twist)
+
+
+START_TARGETS = (9.0, -6.0, 4.0, -9.0)  # rad/s from rest: every wheel held at its current limit
+
+
+def _emulated_start(targets: tuple[float, ...]) -> list[p.Feedback]:
+    """The emulator's board on the harness's motors: SET_WHEEL_SPEEDS ``targets`` from rest at 50 Hz
+    for 0.6 s; its FEEDBACKs (10 ms)."""
+    board, decoder, frames = Board(HarnessMotors()), p.FrameDecoder(), []
+    frames += board.receive(p.encode_frame(p.Hello(), 0) + p.encode_frame(p.SetStream(10), 1), 0.0)
+    for k in range(30):
+        frames += board.advance(0.02 * k)
+        frames += board.receive(p.encode_frame(p.SetWheelSpeeds(targets), (2 + k) % 256), 0.02 * k)
+    frames += board.advance(0.6)
+    return [f.message for f in decoder.feed(b''.join(frames)) if is_feedback(f)]
+
+
+def _from_motion(feedbacks: list[p.Feedback], n: int) -> np.ndarray:
+    """The speeds of ``n`` FEEDBACKs from the one before the first that shows motion."""
+    first = next(i for i, fb in enumerate(feedbacks) if any(abs(v) > 0.0 for v in fb.speeds))
+    return np.array([fb.speeds for fb in feedbacks[max(0, first - 1):][:n]])
+
+
+def _shifted(speeds: np.ndarray, shift: float) -> np.ndarray:
+    """Samples 1..len-2 of ``speeds`` moved by ``shift`` samples (-1..1), linearly interpolated."""
+    k = np.arange(1, len(speeds) - 1)
+    step = 1 if shift >= 0.0 else -1
+    return (1.0 - abs(shift)) * speeds[k] + abs(shift) * speeds[k + step]
+
+
+def test_the_emulated_board_starts_at_the_current_limit_as_the_firmware(sim: SimBoard) -> None:
+    """A start from rest that the current limit holds back (the harness's motors reach it at a
+    quarter duty from rest): the emulator's board and the compiled firmware clip alike, FEEDBACK by
+    FEEDBACK within 0.4 rad/s once aligned within one stream period (the two start their streams at
+    different instants), and both flag SATURATED while it holds."""
+    emulated = _emulated_start(START_TARGETS)
+    handshake(sim, stream_ms=10)
+    command = p.SetWheelSpeeds(START_TARGETS)
+    firmware = command_until(sim, lambda t: command, 0.6, sim.wait_for(is_feedback, 'FEEDBACK').message)
+    em, fw = _from_motion(emulated, 40), _from_motion(firmware, 40)
+    assert len(em) == len(fw) == 40
+    worst = min(float(np.max(np.abs(fw[1:39] - _shifted(em, s)))) for s in np.linspace(-1.0, 1.0, 21))
+    print(f'firmware vs emulator through a start at the current limit: speeds within {worst:.2f} rad/s')
+    assert worst <= 0.4
+    for feedbacks in (emulated, firmware):
+        assert any(fb.status & p.StatusFlag.SATURATED for fb in feedbacks[:20])
+        assert not any(any(fb.runaway) for fb in feedbacks)
+    np.testing.assert_allclose(fw[-1], START_TARGETS, atol=0.3)
