@@ -13,9 +13,8 @@ allow 1 mm):
   50 Hz into DrivenVehicle at 1 kHz, offline);
 - emulator: hardware_stack (kinematics_node + driver_node) on a real pty to nexus_emulator (the
   firmware's 10 ms speed PID, the vehicle carrying the rider from a params file), driven on cmd_vel
-  in real time and judged on the emulator's ground truth (``mecanum_bringup.stop_trial``). With a
-  rider the drive ramps up at 0.25 m/s^2 (stop_trial.RIDER_STACK_ARGS: faster, the firmware's
-  runaway guard trips on a wheel that falls behind).
+  in real time and judged on the emulator's ground truth (``mecanum_bringup.stop_trial``), on
+  kinematics_node's default ramps with a rider too.
 
 About two minutes (18 real-time runs through the emulator); ``--sim-only`` takes seconds.
 

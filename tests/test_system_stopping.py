@@ -3,8 +3,8 @@ profile -> driver_node -> the serial protocol on a real pty) and nexus_emulator 
 10 ms speed PID, the motors and the vehicle, in real time), for the 20 kg platform and with a 100 kg
 rider 0.1 m ahead and 0.08 m left of base_link. From 0.5 m/s straight ahead: the stop when the
 commands end (cmd_timeout) and the e-stop (``e_stop`` true while the drive command goes on). With
-the rider the drive ramps up at 0.25 m/s^2 (stop_trial.RIDER_STACK_ARGS: on the default 1.0 m/s^2
-the firmware's runaway guard takes the wheel that falls behind its set point for a runaway).
+the rider too the drive ramps up at kinematics_node's default 1.0 m/s^2: its wheels fall behind at
+the current limit, which the firmware's runaway guard tells from a runaway (it judges the speed).
 
 Stated limits: reverse travel <= 1 mm; peak deceleration (mean over 20 ms) <= the configured limit
 + 10 % (stop_decel 1.0 m/s^2, e_stop_decel 2.5 m/s^2: kinematics_node's defaults). For 20 kg the

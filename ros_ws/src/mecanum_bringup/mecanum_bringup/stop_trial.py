@@ -31,12 +31,6 @@ from nexus_driver.emulator_harness import EmulatorProcess, control_request
 STOP_KINDS = ('cmd_timeout', 'zero', 'e_stop')
 COMMAND_PERIOD = 0.05  # s: a teleop client's 20 Hz
 POLL_PERIOD = 0.004    # s between two ground-truth requests (the socket's round trip adds ~1 ms)
-# With a 100 kg rider the motors' current limit gives the vehicle about 0.59 m/s^2: on
-# kinematics_node's default 1.0 m/s^2 ramp a wheel falls behind its set point at full duty and the
-# firmware's runaway guard takes that for a runaway (all wheels stop); at 0.4 m/s^2 it still did now
-# and then near full speed, where the back-EMF leaves little torque. So loaded drives ramp up at
-# 0.25 m/s^2; the stop's limits stay the defaults.
-RIDER_STACK_ARGS = ('-p', 'max_linear_accel:=0.25')
 WHEELS = ('FL', 'FR', 'RL', 'RR')
 
 
@@ -54,10 +48,9 @@ def params_file(path: Path, payload: Body | None) -> Path:
 
 def start_loaded_stack(processes: Any, folder: Path, payload: Body | None,
                        *stack_args: str) -> EmulatorProcess:
-    """The emulator carrying ``payload`` and hardware_stack on its pty (RIDER_STACK_ARGS with a
-    payload); ``processes`` is the repository's process harness (``start(name, *args)``)."""
-    if payload is not None and payload.mass > 0.0:
-        stack_args = (*RIDER_STACK_ARGS, *stack_args)
+    """The emulator carrying ``payload`` and hardware_stack on its pty, kinematics_node's default
+    ramps (a rider's wheels lag them at the current limit; the firmware's runaway guard tells that
+    from a runaway); ``processes`` is the repository's process harness (``start(name, *args)``)."""
     folder.mkdir(parents=True, exist_ok=True)
     board = EmulatorProcess(processes, folder, '--params-file',
                             str(params_file(folder / 'vehicle.yaml', payload)))

@@ -42,13 +42,13 @@ LIMIT = CommandLimits().stop.linear_decel
 def stop_through_board(speed: float, jitter: float = 0.0, seed: int = 0, settle: float = 2.5,
                        rider: float = 0.0, pause_at: float | None = None, pause: float = 0.0) -> StopResult:
     """Drive at ``speed``, then zero commands (the stop profile); each send ``jitter`` s early/late;
-    ``rider`` kg at base_link (the drive then ramps up at 0.25 m/s^2, as stop_trial's); ``pause`` s
+    ``rider`` kg at base_link (kinematics_node's default ramp); ``pause`` s
     without a command ``pause_at`` s into the stop (the board holds the last set point)."""
     rng = np.random.default_rng(seed)
     payload = {'payload_mass': rider, 'payload_yaw_inertia': rider * 2 * 0.45**2 / 12.0}
     board = Board(make_vehicle(parameters=payload if rider else None))
     board.receive(encode_frame(Hello(), 0), 0.0)
-    core = CommandCore(MecanumGeometry(), CommandLimits(max_linear_accel=0.25) if rider else None)
+    core = CommandCore(MecanumGeometry())
     t, seq, samples = 0.0, 1, []
     while t < settle + 3.5:
         core.command((speed if t < settle else 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), t)
