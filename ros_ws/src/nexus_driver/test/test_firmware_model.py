@@ -161,6 +161,7 @@ def test_bringup_judges_every_wiring(motor, encoder, duty) -> None:
 
 REVERSE_BOUND = 9  # counts: 1 mm at the rim of a 50 mm wheel (3072 counts per turn)
 INTEGRAL_HEAVY = (0.1, 5.0, 0.0)
+STIFF = (0.3, 2.0, 0.0)  # a P brake that crosses zero within one period, but for the current limit
 
 
 def _furthest_back(angles: list[np.ndarray], senses: np.ndarray) -> float:
@@ -171,13 +172,14 @@ def _furthest_back(angles: list[np.ndarray], senses: np.ndarray) -> float:
 
 @settings(max_examples=40, deadline=None, derandomize=True)
 @given(st.tuples(speeds, speeds, speeds, speeds), st.sampled_from(['step', 'ramp']),
-       st.floats(20.0, 300.0), st.sampled_from([fm.DEFAULT_GAINS, INTEGRAL_HEAVY]))
+       st.floats(20.0, 300.0), st.sampled_from([fm.DEFAULT_GAINS, INTEGRAL_HEAVY, STIFF]))
 def test_a_stop_never_drives_a_wheel_through_zero(targets, how, decel, gains) -> None:
     """The rule (main.c braking/integrated): from any speeds, a step or a ramp of set points to zero
     (one factor, the fastest wheel at ``decel`` rad/s^2) never turns a wheel back more than 1 mm at
-    the rim, with the default tuning and with one whose integral winds up; and the wheels come to
-    rest. (A P gain so stiff that the brake crosses zero within one 10 ms period, kp 0.3, can go
-    back about 1.2 mm: the sampled loop's limit, README.)"""
+    the rim, with the default tuning, with one whose integral winds up and with a P gain so stiff
+    (kp 0.3) that its brake would cross zero within one 10 ms period: the current limit holds the
+    brake's duty to what stops the wheel within it (it went back 1.2 mm before); the wheels come to
+    rest."""
     target = np.array(targets)
     loop = fm.SpeedLoop(*gains)
     motors = Motors(np.ones(4))

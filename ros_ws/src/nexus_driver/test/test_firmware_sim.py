@@ -314,8 +314,8 @@ def _ramp(targets: tuple[float, ...], decel: float) -> Callable[[float], p.Messa
     return lambda t: p.SetWheelSpeeds(tuple(v * max(0.0, 1.0 - decel * t / peak) for v in targets))
 
 
-@pytest.mark.parametrize('gains', [p.SetPid(0.05, 1.0, 0.0), p.SetPid(*INTEGRAL_HEAVY)],
-                         ids=['default gains', 'integral-heavy gains'])
+@pytest.mark.parametrize('gains', [p.SetPid(0.05, 1.0, 0.0), p.SetPid(*INTEGRAL_HEAVY), p.SetPid(0.3, 2.0, 0.0)],
+                         ids=['default gains', 'integral-heavy gains', 'stiff P gain'])
 @pytest.mark.parametrize('how', ['step', 'ramp'])
 @pytest.mark.parametrize('speed', [4.0, 8.0, 12.0])
 def test_a_wheel_commanded_to_zero_never_turns_backwards(board: SimBoard, speed: float, how: str,
@@ -323,7 +323,9 @@ def test_a_wheel_commanded_to_zero_never_turns_backwards(board: SimBoard, speed:
     """The firmware's PID at a stop (set point 0 or a ramp to it): P brakes the wheel, an integral
     that pushes on is dropped, and no wheel goes back more than REVERSE_BOUND counts (1 mm at the rim)
     from its furthest point. Both senses of both motor mountings; an integral-heavy tuning too,
-    whose integral, wound up by the braking, used to drive the wheels through zero on a ramp."""
+    whose integral, wound up by the braking, used to drive the wheels through zero on a ramp; and a
+    P gain so stiff (kp 0.3) that its brake would cross zero within a period, but for the current
+    limit."""
     targets = (speed, -speed, speed / 2, -speed / 2)
     start = at_speed(board, targets, (gains.kp, gains.ki, gains.kd))
     command = (lambda t: p.SetWheelSpeeds((0.0,) * 4)) if how == 'step' else _ramp(targets, 100.0)
