@@ -314,7 +314,8 @@ def _ramp(targets: tuple[float, ...], decel: float) -> Callable[[float], p.Messa
     return lambda t: p.SetWheelSpeeds(tuple(v * max(0.0, 1.0 - decel * t / peak) for v in targets))
 
 
-@pytest.mark.parametrize('gains', [p.SetPid(0.05, 1.0, 0.0), p.SetPid(*INTEGRAL_HEAVY), p.SetPid(0.3, 2.0, 0.0)],
+@pytest.mark.parametrize('gains', [p.SetPid(0.05, 1.0, 0.0), p.SetPid(*INTEGRAL_HEAVY),
+                                   p.SetPid(0.3, 2.0, 0.0)],
                          ids=['default gains', 'integral-heavy gains', 'stiff P gain'])
 @pytest.mark.parametrize('how', ['step', 'ramp'])
 @pytest.mark.parametrize('speed', [4.0, 8.0, 12.0])
