@@ -12,9 +12,11 @@
   motor's moment within the driver's current limit at the measured speed (``current_limit``,
   config.h ``MOTOR_*``); the integral does not integrate while u is held at that limit in the
   error's direction (conditional integration: no windup while a loaded wheel lags). A wheel whose
-  output is held at a limit toward its set point (with some duty) while its measured speed falls
-  back (against that sense) more than ``RUNAWAY_RISE`` from the furthest it got in that run,
-  ``RUNAWAY_PERIODS`` periods in a row, trips the guard. Judged on the speed, not the error: a
+  output is held at a limit toward its set point while its measured speed falls back (against that
+  sense) more than ``RUNAWAY_RISE`` from the furthest it got since the output pushed that way (the
+  current limit caps a wrong sign's runaway at a slow creep, so the run counts from the first push;
+  a set point coming back toward the wheel restarts it), ``RUNAWAY_PERIODS`` periods in a row,
+  trips the guard. Judged on the speed, not the error: a
   loaded wheel at its current limit lags a ramp, so its error grows, but it still speeds up toward
   the set point; a runaway moves away from it.
 - **No overshoot at a stop** (``main.c`` ``braking``/``brake_error``/``integrated``, the rule of
@@ -106,6 +108,8 @@ class SpeedLoop:
     integral: NDArray[np.float64] = field(default_factory=lambda: np.zeros(4))
     previous_error: NDArray[np.float64] = field(default_factory=lambda: np.zeros(4))
     least_lag: NDArray[np.float64] = field(default_factory=lambda: np.full(4, math.inf))
+    guard_target: NDArray[np.float64] = field(default_factory=lambda: np.zeros(4))  # last period's
+    guard_sense: NDArray[np.float64] = field(default_factory=lambda: np.zeros(4))  # and its sense
     suspect_periods: NDArray[np.int64] = field(default_factory=lambda: np.zeros(4, dtype=np.int64))
     direction: NDArray[np.float64] = field(default_factory=lambda: np.zeros(4))  # kept across resets
     current_limit: CurrentLimit = MOTOR_CURRENT_LIMIT
@@ -154,14 +158,20 @@ class SpeedLoop:
         self.integral[idle], self.previous_error[idle], duty[idle] = 0.0, 0.0, 0.0
         duty = self._within_current_limit(duty, speed)
         self.pegged[idle] = 0
-        # runaway guard: pegged toward the set point while the speed falls back against that sense
-        # from the furthest it got; at set point 0 toward is the error's own sense (braking)
+        # runaway guard: held at the limit toward the set point while the speed falls back against
+        # that sense from the furthest it got since the output pushed that way (a run restarts when
+        # the set point comes back toward the wheel); at set point 0 toward is the error's sense
         sense = np.where(target != 0.0, target, error)
         lag = np.where(sense > 0.0, -speed, speed)
-        # held there with some drive: at duty 0 (a wheel too fast the other way) nothing drives it
-        pegged = np.where(sense > 0.0, self.pegged > 0, self.pegged < 0) & (duty != 0.0) & ~idle
-        self.least_lag = np.where(pegged, np.minimum(self.least_lag, lag), math.inf)  # per run
-        suspect = pegged & (lag > self.least_lag + RUNAWAY_RISE)
+        pushing = np.where(sense > 0.0, duty > 0.0, duty < 0.0) & ~idle
+        sign = np.where(sense > 0.0, 1.0, -1.0)
+        eased = (sign != self.guard_sense) | np.where(sign > 0.0, target < self.guard_target,
+                                                       target > self.guard_target)
+        self.guard_target, self.guard_sense = target.copy(), sign
+        run = pushing & ~eased
+        self.least_lag = np.where(run, np.minimum(self.least_lag, lag), math.inf)
+        held = np.where(sense > 0.0, self.pegged > 0, self.pegged < 0)
+        suspect = run & held & (lag > self.least_lag + RUNAWAY_RISE)
         self.suspect_periods = np.where(suspect, self.suspect_periods + 1, 0)
         return duty, self.suspect_periods >= RUNAWAY_PERIODS
 

@@ -255,7 +255,9 @@ static uint8_t history_i;
 static uint8_t saturated;
 static uint8_t runaway;          /* bit w: wheel w tripped the runaway guard; latched until CLEAR */
 static uint8_t runaway_periods[4];
-static float runaway_least_lag[4]; /* least lag (speed against the drive) in this run at the limit */
+static float runaway_least_lag[4]; /* least lag (speed against the drive) since the output pushed */
+static float runaway_target[4];    /* the set point the guard saw last period */
+static int8_t runaway_sense[4];    /* and the sense it judged by */
 
 static void runaway_restart(uint8_t w) /* a new run: no error seen yet */
 {
@@ -431,24 +433,33 @@ static float within_current_limit(uint8_t w, float u)
 
 /* Runaway guard, one wheel, one control period: 1 if its output is held at its limit (full duty or
  * the current limit: within_current_limit) toward the set point while its measured speed has fallen
- * back against that sense more than RUNAWAY_RISE_RAD_S from the furthest it got in this pegged run,
- * i.e. full drive makes the measured speed move away from the set point (or run the wrong way): the signature of a motor/encoder sign
- * error (positive feedback). Judged on the speed, not the error: a loaded wheel at its current limit
- * lags a ramp (its error grows) but still speeds up toward the set point; a wheel that accelerates,
- * or holds a speed (a stall), never trips. At set point 0 "toward" is the error's own sense. */
+ * back against that sense more than RUNAWAY_RISE_RAD_S from the furthest it got while the output
+ * pushed that way, i.e. drive at the limit makes the measured speed move away from the set point
+ * (or run the wrong way): the signature of a motor/encoder sign error (positive feedback), which the
+ * current limit caps at a slow creep (about 1.4 rad/s), so the run is counted from the first push,
+ * not from the first period at the limit. Judged on the speed, not the error: a loaded wheel at its
+ * current limit lags a ramp (its error grows) but still speeds up toward the set point; a wheel that
+ * accelerates, or holds a speed (a stall), never trips. A set point that comes back toward the wheel
+ * (a ramp down, a stop) starts the run afresh: the wheel then slows as it should. At set point 0
+ * "toward" is the error's own sense. */
 static uint8_t runaway_suspect(uint8_t w, float target, float err, float u)
 {
     float sense = target != 0.0f ? target : err;
     float lag = sense > 0.0f ? -speed[w] : speed[w]; /* grows as the speed moves against the drive */
-    /* held there with some drive: at duty 0 (a wheel too fast the other way) nothing drives it */
-    uint8_t held = (sense > 0.0f ? pegged[w] > 0 : pegged[w] < 0) && u != 0.0f;
-    if (!held) { /* the next pegged run starts afresh (a step that pegs at once is no runaway) */
+    int8_t sign = sense > 0.0f ? 1 : -1;
+    uint8_t pushing = sign > 0 ? u > 0.0f : u < 0.0f;
+    /* a new run when the drive's sense turns or the set point comes back toward the wheel */
+    uint8_t eased = sign != runaway_sense[w] ||
+                    (sign > 0 ? target < runaway_target[w] : target > runaway_target[w]);
+    runaway_target[w] = target;
+    runaway_sense[w] = sign;
+    if (!pushing || eased) { /* the next run starts afresh (a step that pegs at once is no runaway) */
         runaway_least_lag[w] = 1e9f;
         return 0;
     }
     if (lag < runaway_least_lag[w])
         runaway_least_lag[w] = lag;
-    return lag > runaway_least_lag[w] + RUNAWAY_RISE_RAD_S;
+    return (sign > 0 ? pegged[w] > 0 : pegged[w] < 0) && lag > runaway_least_lag[w] + RUNAWAY_RISE_RAD_S;
 }
 
 static void control(void) /* every CONTROL_PERIOD_MS */
