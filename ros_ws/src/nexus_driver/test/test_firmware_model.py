@@ -43,6 +43,9 @@ def test_model_is_the_firmware_source() -> None:
     assert tuple(_c_define(name) / 1000.0 for name in ramp_ms) == ramp
     assert _c_define('RAMP_PERIOD_WEIGHT') == setpoint.PERIOD_WEIGHT
     assert _c_define('RAMP_WINDOW') == setpoint.WINDOW
+    limit = fm.MOTOR_CURRENT_LIMIT
+    assert (_c_define('MOTOR_STALL_TORQUE_NM'), _c_define('MOTOR_DAMPING_NMS'),
+            _c_define('MOTOR_TORQUE_LIMIT_NM')) == (limit.stall_torque, limit.damping, limit.max_torque)
 
 
 @settings(max_examples=200, deadline=None, derandomize=True)
@@ -78,7 +81,11 @@ class Motors:
         self.sign = sign
         self.speed = np.zeros(4) if start is None else start.copy()
         self.angle = np.zeros(4)
-        self.window: list[np.ndarray] = [np.zeros(4)] * 4
+        # the counts of the last 40 ms as if already turning at ``start`` (the firmware's window runs
+        # on: a window from zero would show a wheel speeding away from its reversed set point)
+        rad = 2 * math.pi / fm.COUNTS_PER_TURN
+        self.window: list[np.ndarray] = [np.floor(self.sign * self.speed * -0.01 * k / rad)
+                                         for k in (4, 3, 2, 1)]
 
     def measure(self) -> tuple[np.ndarray, np.ndarray]:
         counts = np.floor(self.sign * self.angle * fm.COUNTS_PER_TURN / (2 * math.pi))
@@ -160,6 +167,7 @@ def test_bringup_judges_every_wiring(motor, encoder, duty) -> None:
 
 REVERSE_BOUND = 9  # counts: 1 mm at the rim of a 50 mm wheel (3072 counts per turn)
 INTEGRAL_HEAVY = (0.1, 5.0, 0.0)
+STIFF = (0.3, 2.0, 0.0)  # a P brake that crosses zero within one period, but for the current limit
 
 
 def _furthest_back(angles: list[np.ndarray], senses: np.ndarray) -> float:
@@ -170,13 +178,14 @@ def _furthest_back(angles: list[np.ndarray], senses: np.ndarray) -> float:
 
 @settings(max_examples=40, deadline=None, derandomize=True)
 @given(st.tuples(speeds, speeds, speeds, speeds), st.sampled_from(['step', 'ramp']),
-       st.floats(20.0, 300.0), st.sampled_from([fm.DEFAULT_GAINS, INTEGRAL_HEAVY]))
+       st.floats(20.0, 300.0), st.sampled_from([fm.DEFAULT_GAINS, INTEGRAL_HEAVY, STIFF]))
 def test_a_stop_never_drives_a_wheel_through_zero(targets, how, decel, gains) -> None:
     """The rule (main.c braking/integrated): from any speeds, a step or a ramp of set points to zero
     (one factor, the fastest wheel at ``decel`` rad/s^2) never turns a wheel back more than 1 mm at
-    the rim, with the default tuning and with one whose integral winds up; and the wheels come to
-    rest. (A P gain so stiff that the brake crosses zero within one 10 ms period, kp 0.3, can go
-    back about 1.2 mm: the sampled loop's limit, README.)"""
+    the rim, with the default tuning, with one whose integral winds up and with a P gain so stiff
+    (kp 0.3) that its brake would cross zero within one 10 ms period: the current limit holds the
+    brake's duty to what stops the wheel within it (it went back 1.2 mm before); the wheels come to
+    rest."""
     target = np.array(targets)
     loop = fm.SpeedLoop(*gains)
     motors = Motors(np.ones(4))
