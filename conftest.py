@@ -18,13 +18,14 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
-from hypothesis import settings
+from hypothesis import HealthCheck, settings
 
 REPO_ROOT = Path(__file__).resolve().parent
 
-# Property tests judge values, never time: no per-example deadline (a loaded CI machine would
-# turn a slow example into a failure), and a fixed database-free run.
-settings.register_profile('project', deadline=None, database=None, derandomize=True)
+# Property tests judge values, never time: no per-example deadline and no "too slow" health check
+# (a loaded CI machine would turn a slow example into a failure), and a fixed database-free run.
+settings.register_profile('project', deadline=None, database=None, derandomize=True,
+                          suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile('project')
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
