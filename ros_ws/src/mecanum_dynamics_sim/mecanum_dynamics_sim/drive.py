@@ -92,8 +92,11 @@ class DrivenVehicle:
     def set_speed_targets(self, rad_s: ArrayLike) -> None:
         """Wheel speed targets (rad/s, [FL, FR, RL, RR]) for the PIDs; raises ValueError on bad input."""
         targets = _four_finite('speed targets', rad_s)
-        if self._mode != 'speed':  # from duty: the loop takes over from the duty in force, bumpless
-            self.pid.reset(self.state.wheel_speeds, self._duty if self._mode == 'duty' else None)
+        if self._mode != 'speed':  # the loop takes over from the duty in force, bumpless; after
+            # moments from the duty that gives them (from none the motor would brake at once)
+            held = self._duty if self._mode == 'duty' else self.motor.duty_for(self._torques,
+                                                                                self.state.wheel_speeds)
+            self.pid.reset(self.state.wheel_speeds, held)
             self._step_count = 0  # the next physics step runs the PID at once
         self._targets = targets
         self._mode = 'speed'

@@ -142,6 +142,12 @@ class MotorParams:
         return [min(max(gain * (min(max(d, -1.0), 1.0) * volts - emf * w), -limit), limit)
                 for d, w in zip(duty, wheel_speed, strict=True)]
 
+    def duty_for(self, torque: ArrayLike, wheel_speed: ArrayLike) -> NDArray[np.float64]:
+        """The duty (clipped to [-1, 1]) at which the motor gives ``torque`` (N m) at ``wheel_speed``
+        (rad/s): (M + G_e omega) / G_u, the inverse of ``torque`` within the current limit."""
+        moment = np.asarray(torque, dtype=float) + self.damping * np.asarray(wheel_speed, dtype=float)
+        return np.clip(moment / self.stall_torque, -1.0, 1.0)
+
     def steady_speed(self, duty: float, torque: float) -> float:
         """Wheel speed (rad/s) at which the motor gives ``torque`` (N m) at ``duty`` (no current limit)."""
         return (float(np.clip(duty, -1.0, 1.0)) * self.no_load_speed - torque / self.damping)

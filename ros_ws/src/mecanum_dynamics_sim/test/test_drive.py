@@ -70,6 +70,23 @@ def test_speed_targets_at_the_measured_speeds_take_over_from_duty_without_a_jump
     np.testing.assert_allclose(drive.duty, np.clip(duty, -1.0, 1.0), atol=0.02)
 
 
+@pytest.mark.parametrize('moment', [0.0, 0.15, -0.3, -0.8])
+def test_speed_targets_at_the_measured_speeds_take_over_from_moments_without_a_jump(moment):
+    """From wheel moments to the speed loop (sim_node's stop after wheel_efforts, a follower's stop
+    on wheel_commands): the loop starts from the duty that gives the moment in force, so the wheel
+    moment carries on unchanged (from zero duty the back-EMF braked the wheels at the current
+    limit, far beyond any stop's deceleration)."""
+    drive = DrivenVehicle()
+    drive.set_torques(np.full(4, 0.3))
+    drive.advance(0.5)  # rolling forward
+    drive.set_torques(np.full(4, moment))
+    before = drive.advance(0.01).wheel_speeds.copy()
+    assert np.all(before > 1.0)
+    drive.set_speed_targets(before)
+    drive.step()
+    np.testing.assert_allclose(drive.motor_torques, moment, atol=1e-9)
+
+
 def test_torque_mode_is_the_bare_simulator():
     drive = DrivenVehicle()
     bare = VehicleSimulator(VehicleParams())
