@@ -34,6 +34,7 @@ from dataclasses import replace
 import numpy as np
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry, Path
+from rclpy.duration import Duration
 from rclpy.executors import Executor, SingleThreadedExecutor
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool
@@ -98,6 +99,7 @@ FOLLOWER_PARAMETERS: list[ParameterSpec] = [
 ]
 THROTTLE_S = 2.0
 SHUTDOWN_STOP_MAX_S = 10.0  # a stop on Ctrl-C is played out for at most this long (wall clock)
+ACK_WAIT_S = 1.0  # the last zero command: wait this long at most for its subscribers to take it
 
 
 class InfeasibleTrajectory(ValueError):
@@ -299,38 +301,37 @@ class TrajectoryFollower(IntAsFloatNode):
         self._step_stop()
 
     def _step_stop(self) -> None:
-        """One step of the stop being played (a timer at ``rate`` Hz), then zero wheel speeds."""
+        """One step of the stop being played (a timer at ``rate`` Hz) as wheel speed set points,
+        then zero wheel speeds."""
         if self.stop is None:
             return
         now = self.get_clock().now().nanoseconds * 1e-9
         dt = self.period if self._last_stop_step is None else min(max(now - self._last_stop_step, 0.0),
                                                                   2.0 * self.period)
         self._last_stop_step = now
-        twist, rate = self.stop.advance(dt)
+        twist, _ = self.stop.advance(dt)
         if self.stop.done:
             self.stop = None
             for _ in range(3):
                 self.publish_zero()
             self.ended = not self.e_stopped
             return
-        if self.output == 'wheel_commands':
-            self._publish_speeds(limit_wheel_speeds(self.vehicle.geometry.inverse(*twist),
-                                                    self.limits.max_wheel_speed))
-            return
-        state = self.state if self.state is not None else VehicleState(0.0, 0.0, 0.0, 0.0)
-        moving = VehicleState.trusted(state.t, state.x, state.y, state.psi, *(float(v) for v in twist),
-                                      np.zeros(4), self.vehicle.geometry.inverse(*twist))
-        self._publish_efforts(limit_wheel_speeds(self.dynamics.body_moments(moving, rate),
-                                                 self.limits.motor.max_torque))
+        # On either wheel-level output the stop is speed set points: the drive's own speed loop
+        # closes it. Open-loop moments of the profile's deceleration, held by the drive past their
+        # time (this node starved, or gone), would drive the vehicle backwards.
+        self._publish_speeds(limit_wheel_speeds(self.vehicle.geometry.inverse(*twist),
+                                                self.limits.max_wheel_speed))
 
     def stop_for_shutdown(self, executor: Executor) -> None:
         """Ctrl-C or SIGTERM: the stop played out while ``executor`` spins (at most
-        SHUTDOWN_STOP_MAX_S), then the last zero command."""
+        SHUTDOWN_STOP_MAX_S), then the last zero command, delivered before the process ends (at
+        most ACK_WAIT_S): a drive left with an older command holds it until its own timeout."""
         self.begin_stop('shutdown')
         deadline = time.monotonic() + SHUTDOWN_STOP_MAX_S
         while self.stop is not None and time.monotonic() < deadline and self.context.ok():
             executor.spin_once(timeout_sec=self.period)
         self.publish_zero()
+        self._zero_pub().wait_for_all_acked(Duration(seconds=ACK_WAIT_S))
 
     # ---- outputs ----------------------------------------------------------------------------
     def _publish_twist(self, twist: np.ndarray) -> None:
@@ -353,6 +354,9 @@ class TrajectoryFollower(IntAsFloatNode):
         msg = self._joints()
         msg.velocity = [float(w) for w in speeds]
         self.speed_pub.publish(msg)
+
+    def _zero_pub(self):
+        return self.cmd_pub if self.output == 'cmd_vel' else self.speed_pub
 
     def publish_zero(self) -> None:
         """Zero twist, or zero wheel speeds (which the speed loops brake to and hold)."""

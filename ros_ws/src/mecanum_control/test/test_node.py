@@ -238,27 +238,36 @@ def test_ctrl_c_mid_run_ends_the_follower_cleanly_every_time(processes, ros_prob
                            what=f'run {run}: zero wheel speeds at the end')
 
 
-def test_lost_feedback_stops_the_wheels_along_the_profile_and_abandons_the_run(processes, ros_probe):
+@pytest.mark.parametrize('controller', ['computed_torque_speed', 'computed_torque'])
+def test_lost_feedback_stops_the_wheels_along_the_profile_and_abandons_the_run(processes, ros_probe,
+                                                                               controller):
     """Feedback says 0.3 m/s forward, then falls silent: after feedback_timeout the follower plays
     the stop profile on wheel_commands from that speed (each wheel shrinking to zero, never through
-    it, no faster than stop_decel), then ends with status 1."""
+    it, no faster than stop_decel), then ends with status 1. On wheel moments too: the stop is the
+    drive's speed loop, never a moment (the follower cannot see the wheels; open-loop braking
+    moments held past standstill drove the vehicle backwards)."""
     commands = ros_probe.collect(JointState, 'wheel_commands')
+    efforts = ros_probe.collect(JointState, 'wheel_efforts')
     follower = processes.start('trajectory_follower', '--ros-args', '-p', 'trajectory:=circle',
-                               '-p', 'controller:=computed_torque_speed', '-p', 'feedback_topic:=fb',
+                               '-p', f'controller:={controller}', '-p', 'feedback_topic:=fb',
                                '-p', f'stop_decel:={STOP_DECEL}')
     publisher = ros_probe.node.create_publisher(Odometry, 'fb', 10)
     ros_probe.wait_for_subscribers(publisher, timeout=60)
     moving = feedback(0.0, 1)
     moving.twist.twist.linear.x = 0.3
+    followed = commands if controller == 'computed_torque_speed' else efforts
     with ros_probe.repeating(publisher, moving):
-        ros_probe.wait_for(lambda: len(commands) > 0, timeout=60, what='a first set point')
+        ros_probe.wait_for(lambda: len(followed) > 0, timeout=60, what='a first command')
     assert follower.wait(timeout=60) == 1
     log = processes.started[-1][1].read_text()
     assert 'no feedback for' in log and 'Traceback' not in log
     with ros_probe.lock:
-        stop = [np.array(c.velocity) for c in commands[1:]]
-        times = np.array([stamp(c) for c in commands[1:]])
-    wheels = np.array(stop)
+        # the feedback's stamp stands still: one following set point, or none on moments
+        stop = commands[1:] if controller == 'computed_torque_speed' else list(commands)
+        wheels = np.array([c.velocity for c in stop])
+        times = np.array([stamp(c) for c in stop])
+        last_effort = max((stamp(e) for e in efforts), default=-np.inf)
+    assert len(stop) > 10 and last_effort < times[0]  # no moment once the stop has begun
     start = wheels[0]
     assert np.all(np.abs(start) > 0.9 * 0.3 / 0.05)  # it began from the moving twist (wheel radius 0.05 m)
     assert np.all(wheels * np.sign(start) >= 0.0) and np.all(wheels[-1] == 0.0)
