@@ -11,7 +11,11 @@ sim_node turns each message into one event here and hands the simulated drive ov
   whose record must say when each duty acted, however the simulation is paced. A refused message
   (or a stamp too far ahead, or before a duty already queued: an unstamped duty then too) is
   counted and the stop begins.
-- ``judge_timeout(wall)``: no valid message for ``cmd_timeout`` wall seconds: the stop begins.
+- ``judge_timeout(wall)``: no valid message for ``cmd_timeout`` wall seconds: the stop begins. And
+  a wheel moment held longer than ``effort_timeout`` after its message (much shorter: a moment is
+  right only for the moment it was meant for; held on, a braking moment drives the vehicle
+  backwards once it stands, an accelerating one runs away) begins the stop too, from the measured
+  speeds, as a current-mode drive with its own freshness limit does. The next message rules again.
 - ``close()``: shutting down: the stop begins and no message is followed any more.
 - ``run_period(period)``: one publish period of simulated time, or False: hold. While a stream of
   stamped duties runs, the simulation waits for it: it starts no period once past the newest stamp
@@ -41,6 +45,7 @@ from mecanum_kinematics.geometry import MecanumGeometry
 from .drive import DrivenVehicle
 
 MAX_LEAD_S = 1.0  # a wheel_duty stamped further ahead in simulated time than this is refused
+DEFAULT_EFFORT_TIMEOUT_S = 0.1  # wall s: five periods of a 50 Hz commander (sim_node's effort_timeout)
 STAMP_TOLERANCE_S = 1e-9  # simulated s: a stamp this close to the drive's time is due now
 
 MessageKind = Literal['wheel_commands', 'wheel_efforts', 'wheel_duty']
@@ -123,6 +128,7 @@ class Counters:
     wheel_duty: int = 0
     rejected_wheel_duty: int = 0
     timeouts: int = 0
+    effort_timeouts: int = 0
 
     def count(self, name: str) -> int:
         """One more of ``name``; the count now."""
@@ -135,10 +141,11 @@ class InputSchedule:
     module docstring. ``wall`` times are one monotonic clock (s), stamps simulated time (s)."""
 
     def __init__(self, geometry: MecanumGeometry, plant: Plant, cmd_timeout: float,
-                 stop_limits: StopLimits) -> None:
+                 stop_limits: StopLimits, effort_timeout: float = DEFAULT_EFFORT_TIMEOUT_S) -> None:
         self.geometry = geometry
         self.plant = plant
         self.cmd_timeout = cmd_timeout  # (s, wall) the node's parameters: changeable at run time
+        self.effort_timeout = effort_timeout
         self.stop_limits = stop_limits
         self.counters = Counters()
         self.timed_out = True  # no message yet counts as timed out
@@ -147,6 +154,7 @@ class InputSchedule:
         self._queue: deque[tuple[float, DriveInput]] = deque()  # (stamp, duty) still to act
         self._newest_stamp: float | None = None  # of the last stamped duty taken: a stream runs
         self._last_valid_wall: float | None = None
+        self._last_effort_wall = 0.0  # of the wheel_efforts message whose moments the plant holds
         self._followed = AT_REST  # what the plant follows (a stop starts from its set points)
         self.plant.apply(AT_REST)
 
@@ -167,6 +175,8 @@ class InputSchedule:
         if self.closing:
             return None
         command = DriveInput(INPUT_OF[kind], tuple(float(v) for v in values))
+        if command.kind == 'effort':
+            self._last_effort_wall = wall
         if stamp == 0.0:
             self._follow_now(command)
         else:
@@ -174,6 +184,18 @@ class InputSchedule:
         self._last_valid_wall = wall
         self.timed_out = False
         return None
+
+    def judge_effort_age(self, wall: float) -> float | None:
+        """The stop when the wheel moments the plant holds are older than ``effort_timeout``; returns
+        their age when they were just given up, else None."""
+        if self._followed.kind != 'effort':
+            return None
+        age = wall - self._last_effort_wall
+        if age <= self.effort_timeout:
+            return None
+        self.counters.count('effort_timeouts')
+        self._begin_stop()
+        return age
 
     def judge_timeout(self, wall: float) -> float | None:
         """The stop when the last valid message is older than ``cmd_timeout``; returns its age when

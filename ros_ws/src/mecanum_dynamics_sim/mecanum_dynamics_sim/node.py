@@ -50,7 +50,7 @@ from mecanum_ros_common.start import (
 from .control import PidGains
 from .drive import DrivenVehicle
 from .drive_parameters import motor_parameter_specs, pid_parameter_specs
-from .input_schedule import DrivePlant, InputSchedule, MessageKind
+from .input_schedule import DEFAULT_EFFORT_TIMEOUT_S, DrivePlant, InputSchedule, MessageKind
 from .models import MODELS
 from .pacing import Pacer
 from .params import MassProperties
@@ -78,6 +78,7 @@ SIM_RANGES: dict[str, Range] = {
     'initial_yaw': Range(-1e3, 1e3, 'rad'),
     'max_command_speed': Range(0.1, 1000.0, 'rad/s'),
     'max_command_effort': Range(0.001, 1000.0, 'N m'),
+    'effort_timeout': Range(0.005, 600.0, 's'),
     'max_command_duty': Range(0.0, 1.0, '(duty fraction)'),
 }
 
@@ -119,6 +120,9 @@ SIM_PARAMETERS: list[ParameterSpec] = [
     _sim_spec('max_command_speed', MAX_COMMAND_SPEED, 'wheel_commands beyond this (rad/s) are rejected; '
               'within it the PIDs clamp to the motor\'s 120 rpm'),
     _sim_spec('max_command_effort', 5.0, 'wheel_efforts beyond this (N m) are rejected'),
+    _sim_spec('effort_timeout', DEFAULT_EFFORT_TIMEOUT_S, 'a wheel moment held this long (s, wall clock) '
+              'after its wheel_efforts message: the wheels stop along the stop profile from the '
+              'measured speeds (a held braking moment reverses the vehicle)'),
     _sim_spec('max_command_duty', 1.0, 'wheel_duty beyond this (duty fraction) is rejected'),
     *pid_parameter_specs(),
     ParameterSpec('encoder_counts_per_rev', 768, 'encoder counts per wheel turn for odom and joint_states '
@@ -181,7 +185,8 @@ class SimNode(IntAsFloatNode):
         self.odometry.reset(get('initial_x'), get('initial_y'), get('initial_yaw'))
         self._cached = {name: get(name) for name in RUNTIME_PARAMETERS}
         self.schedule = InputSchedule(self.vehicle.geometry, DrivePlant(self.drive),
-                                      self._cached['cmd_timeout'], StopLimits.from_parameters(self._cached))
+                                      self._cached['cmd_timeout'], StopLimits.from_parameters(self._cached),
+                                      self._cached['effort_timeout'])
         self.counters = self.schedule.counters
         self._wall_start = time.monotonic()
         self.pacer = Pacer(self._cached['publish_rate'], self._cached['real_time_factor'], self._wall_start)
@@ -221,6 +226,7 @@ class SimNode(IntAsFloatNode):
             self.get_logger().info(f'payload now {payload}: mass {loaded.mass:g} kg')
         self._cached = cached
         self.schedule.cmd_timeout = cached['cmd_timeout']
+        self.schedule.effort_timeout = cached['effort_timeout']
         self.schedule.stop_limits = StopLimits.from_parameters(cached)
         if 'publish_rate' in updates or 'real_time_factor' in updates:
             self.pacer.retune(self._cached['publish_rate'], self._cached['real_time_factor'])
@@ -264,6 +270,11 @@ class SimNode(IntAsFloatNode):
             age = self.schedule.judge_timeout(now)
             if age is not None:
                 self.get_logger().info(f'no wheel command for {age:.2f} s: stopping along the stop profile')
+            held = self.schedule.judge_effort_age(now)
+            if held is not None:
+                self.get_logger().warning(
+                    f'wheel moments held {held:.3f} s, beyond effort_timeout: stopping along the stop '
+                    f'profile [{self.counters.effort_timeouts} so far]', throttle_duration_sec=THROTTLE_S)
         while self.pacer.chunk_due(time.monotonic()):
             if not self.schedule.run_period(self.pacer.period):
                 break  # that period is dropped: the simulation runs slower, waiting for the stream
@@ -355,7 +366,8 @@ class SimNode(IntAsFloatNode):
                 'wheel_commands': c.wheel_commands, 'rejected_wheel_commands': c.rejected_wheel_commands,
                 'wheel_efforts': c.wheel_efforts, 'rejected_wheel_efforts': c.rejected_wheel_efforts,
                 'wheel_duty': c.wheel_duty, 'rejected_wheel_duty': c.rejected_wheel_duty,
-                'timeouts': c.timeouts, 'odometry_rejected_samples': self.odometry.rejected,
+                'timeouts': c.timeouts, 'effort_timeouts': c.effort_timeouts,
+                'odometry_rejected_samples': self.odometry.rejected,
                 'mass': f'{self.drive.simulator.mass_properties.mass:g}',
                 'sim_time': f'{state.t:.3f}',
                 'real_time_factor_achieved': f'{state.t / wall:.3f}' if wall > 0 else 'n/a',

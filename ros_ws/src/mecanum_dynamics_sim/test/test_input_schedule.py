@@ -138,6 +138,26 @@ def test_a_stop_starts_from_the_set_points_followed_or_after_moments_from_the_me
     assert s.stop is stop and s.counters.rejected_wheel_duty == 1
 
 
+def test_moments_held_beyond_effort_timeout_stop_from_the_measured_speeds_until_the_next_message():
+    """A moment is right for the moment it was meant for: held on (its commander starved or gone), a
+    braking one drives the vehicle backwards once it stands. After effort_timeout (much shorter
+    than cmd_timeout) the stop begins from the measured speeds; the next message rules again."""
+    s = schedule()
+    assert s.effort_timeout < s.cmd_timeout
+    s.receive('wheel_efforts', [0.3] * 4, 1.0)
+    run_periods(s, 5)
+    assert s.judge_effort_age(1.0 + 0.9 * s.effort_timeout) is None and last(s).kind == 'effort'
+    measured = s.plant.wheel_speeds
+    assert s.judge_effort_age(1.0 + s.effort_timeout + 0.01) == pytest.approx(s.effort_timeout + 0.01)
+    assert last(s) == DriveInput('stop', tuple(measured)) and s.counters.effort_timeouts == 1
+    assert not s.timed_out  # not a command timeout: the commander may be merely late
+    assert s.judge_effort_age(5.0) is None and s.counters.effort_timeouts == 1  # judged once
+    s.receive('wheel_efforts', [-0.1] * 4, 1.2)
+    assert not s.stopping and last(s) == DriveInput('effort', (-0.1,) * 4)
+    s.receive('wheel_commands', [2.0] * 4, 1.3)
+    assert s.judge_effort_age(9.0) is None and last(s).kind == 'speed'  # set points are not moments
+
+
 def test_a_duty_too_far_ahead_before_a_queued_one_or_unstamped_during_a_stream_is_refused():
     s = schedule()
     assert 'more than 1 s ahead' in s.receive('wheel_duty', [0.1] * 4, 0.0, stamp=MAX_LEAD_S + 0.01)
@@ -216,7 +236,8 @@ EVENT = st.one_of(
     *[st.tuples(st.just('stream'), duties, st.integers(1, 25), st.integers(-3, 15),
                 st.sampled_from([0.0, 0.0031, 0.0105, 0.0175]))] * 3,
     st.tuples(st.just('far'), duties),  # stamped beyond MAX_LEAD_S: refused
-    st.tuples(st.just('wait'), st.floats(0.0, 1.5)),  # wall time passes, the timeout is judged
+    st.tuples(st.just('wait'), st.floats(0.0, 1.5)),  # wall time passes, the timeouts are judged
+    st.tuples(st.just('wait'), st.floats(0.0, 0.15)),  # ... around effort_timeout
     st.tuples(st.just('periods'), st.integers(1, 40)),
 )
 SEQUENCES = st.tuples(st.lists(EVENT, max_size=30), st.booleans()).map(
@@ -236,6 +257,8 @@ class Record:
     taken: bool = False  # a message followed (not refused, not while closing)
     stamp: float = 0.0  # of a stamped duty
     duty: DriveInput | None = None  # a stamped duty's values (unique in a run)
+    wall: float = 0.0  # wall time after it
+    following: DriveInput | None = None  # what the plant follows after it
 
 
 def play(events: list[tuple], limits: StopLimits = LIMITS) -> list[Record]:
@@ -245,12 +268,18 @@ def play(events: list[tuple], limits: StopLimits = LIMITS) -> list[Record]:
     s = schedule(plant, limits)
     wall, records = 0.0, []
 
+    def judge(now: float) -> float | None:  # as sim_node's tick: the command timeout, the moments' age
+        age = s.judge_timeout(now)
+        s.judge_effort_age(now)
+        return age
+
     def record(what: str, act, *args, **extra) -> None:
         before, closing, count = plant.t, s.closing, len(plant.applied)
         speeds = plant.wheel_speeds
         result = act(*args)
         taken = what in MESSAGES and result is None and not closing
-        records.append(Record(what, speeds, before, plant.applied[count:], result, taken, **extra))
+        records.append(Record(what, speeds, before, plant.applied[count:], result, taken, wall=wall,
+                              following=plant.following, **extra))
 
     def stamped(what: str, values: list[float], stamp: float) -> None:
         # unique values, so that the test knows which sample acted
@@ -267,7 +296,7 @@ def play(events: list[tuple], limits: StopLimits = LIMITS) -> list[Record]:
             stamped(what, event[1], plant.t + MAX_LEAD_S + 0.5)
         elif what == 'wait':
             wall += event[1]
-            record(what, s.judge_timeout, wall)
+            record(what, judge, wall)
         elif what == 'periods':
             for _ in range(event[1]):
                 record(what, s.run_period, PERIOD)
@@ -356,3 +385,16 @@ def test_a_refused_message_never_moves_a_wheel(events):
         if refused_since:
             assert all(c.kind == 'stop' for _, c in r.applied), r
         assert not refused & {c for _, c in r.applied}
+
+
+@settings(max_examples=400)
+@given(SEQUENCES)
+def test_a_moment_is_never_applied_longer_than_effort_timeout_after_its_message(events):
+    """Whatever came before: at every judgement (sim_node's tick) the plant holds wheel moments only
+    if their message is at most effort_timeout old (wall clock); else the stop has begun."""
+    effort_wall = None
+    for r in play(events):
+        if r.taken and r.what == 'wheel_efforts':
+            effort_wall = r.wall
+        if r.what == 'wait' and r.following.kind == 'effort':
+            assert r.wall - effort_wall <= schedule().effort_timeout, (r.wall, effort_wall)
