@@ -18,8 +18,10 @@ Every stop (the end of the run, no feedback for ``feedback_timeout``, a non-fini
 e-stop, Ctrl-C or SIGTERM) follows the bounded stop profile and never reverses: on cmd_vel a zero
 twist, which kinematics_node profiles (it takes the same e_stop too); on wheel_efforts or
 wheel_commands the follower plays the profile itself (``stopping.FollowerStop``, on this node's
-clock: set use_sim_time with a simulator not at real time) and then hands over to zero wheel speeds
-on wheel_commands (the speed loops hold the vehicle; zero moments alone would let it coast). A stop
+clock: set use_sim_time with a simulator not at real time) as wheel speed set points on
+wheel_commands, then zero ones: the drive's speed loop closes the stop and holds the vehicle. Never
+as moments: a drive holds the last moment it got, and a braking one held past standstill (this node
+starved, or gone) drives the vehicle backwards. A stop
 ends the run and the process: status 0 after the trajectory or Ctrl-C, 1 when the run was abandoned
 (no or bad feedback; an e-stop, which stays latched until e_stop_release). A new run is a new start.
 The process ends through ``run_until_shutdown`` only: no callback shuts rclpy down under the executor.
@@ -32,6 +34,7 @@ import time
 from dataclasses import replace
 
 import numpy as np
+from builtin_interfaces.msg import Time as TimeMsg
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry, Path
 from rclpy.duration import Duration
@@ -100,6 +103,9 @@ FOLLOWER_PARAMETERS: list[ParameterSpec] = [
 THROTTLE_S = 2.0
 SHUTDOWN_STOP_MAX_S = 10.0  # a stop on Ctrl-C is played out for at most this long (wall clock)
 ACK_WAIT_S = 1.0  # the last zero command: wait this long at most for its subscribers to take it
+# The stop's set points come this often at least: each one steps the drive's set point, and its P
+# term kicks at each step; finer steps, beating against the drive's own period, jitter less
+STOP_STEP_S = 0.005
 
 
 class InfeasibleTrajectory(ValueError):
@@ -133,6 +139,7 @@ class TrajectoryFollower(IntAsFloatNode):
         self.stop_limits = {False: StopLimits.from_parameters(values, 'stop'),
                             True: StopLimits.from_parameters(values, 'e_stop')}
         self.period, self.timeout = 1.0 / get('rate'), get('feedback_timeout')
+        self.stop_period = min(self.period, STOP_STEP_S)
         self.settle = get('settle_time')
         self.trajectory: Trajectory | None = None
         self.rejected = {'feedback': 0, 'path': 0}
@@ -146,6 +153,7 @@ class TrajectoryFollower(IntAsFloatNode):
         self._last_t = -math.inf
         self._last_feedback_wall: float | None = None
         self._last_stop_step: float | None = None
+        self._stop_timer = None  # steps the stop (made when the first stop begins)
         if get('trajectory') == 'path':
             self.create_subscription(Path, 'reference_path', self._on_path, 1)
         else:
@@ -165,7 +173,6 @@ class TrajectoryFollower(IntAsFloatNode):
         self.create_subscription(Bool, 'e_stop', self._on_e_stop, 10)
         self.create_service(Trigger, 'e_stop_release', self._on_e_stop_release)
         self.create_timer(0.1, self._watchdog)
-        self.create_timer(self.period, self._step_stop)
 
     def _accept(self, trajectory: Trajectory, fatal: bool) -> None:
         report = check(trajectory, self.dynamics, self.limits)
@@ -296,20 +303,26 @@ class TrajectoryFollower(IntAsFloatNode):
             return
         twist = self.stop.profile.twist if self.stop is not None else (
             (self.state.vx, self.state.vy, self.state.wz) if self.state is not None else (0.0, 0.0, 0.0))
+        if self.stop is None:
+            self._last_stop_step = None  # a fresh stop; an e-stop taking over goes on in its time
         self.stop = FollowerStop(twist, self.stop_limits[self.e_stopped])
-        self._last_stop_step = None
+        if self._stop_timer is None:
+            self._stop_timer = self.create_timer(self.stop_period, self._step_stop)
         self._step_stop()
 
     def _step_stop(self) -> None:
-        """One step of the stop being played (a timer at ``rate`` Hz) as wheel speed set points,
-        then zero wheel speeds."""
+        """One step of the stop being played (a timer every ``stop_period``) as wheel speed set
+        points, then zero wheel speeds."""
         if self.stop is None:
             return
-        now = self.get_clock().now().nanoseconds * 1e-9
-        dt = self.period if self._last_stop_step is None else min(max(now - self._last_stop_step, 0.0),
-                                                                  2.0 * self.period)
+        clock = self.get_clock().now()  # the profile's time, and the stamp of its set point
+        now = clock.nanoseconds * 1e-9
+        # a stalled step advances the profile by two control periods at most: a late set point
+        # never jumps (the stop then takes longer, never harder)
+        dt = self.stop_period if self._last_stop_step is None else min(max(now - self._last_stop_step, 0.0),
+                                                                       2.0 * self.period)
         self._last_stop_step = now
-        twist, _ = self.stop.advance(dt)
+        twist = self.stop.advance(dt)
         if self.stop.done:
             self.stop = None
             for _ in range(3):
@@ -320,7 +333,7 @@ class TrajectoryFollower(IntAsFloatNode):
         # closes it. Open-loop moments of the profile's deceleration, held by the drive past their
         # time (this node starved, or gone), would drive the vehicle backwards.
         self._publish_speeds(limit_wheel_speeds(self.vehicle.geometry.inverse(*twist),
-                                                self.limits.max_wheel_speed))
+                                                self.limits.max_wheel_speed), clock.to_msg())
 
     def stop_for_shutdown(self, executor: Executor) -> None:
         """Ctrl-C or SIGTERM: the stop played out while ``executor`` spins (at most
@@ -339,9 +352,9 @@ class TrajectoryFollower(IntAsFloatNode):
         msg.linear.x, msg.linear.y, msg.angular.z = (float(v) for v in twist)
         self.cmd_pub.publish(msg)
 
-    def _joints(self) -> JointState:
+    def _joints(self, stamp: TimeMsg | None = None) -> JointState:
         msg = JointState()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = stamp if stamp is not None else self.get_clock().now().to_msg()
         msg.name = list(JOINT_NAMES)
         return msg
 
@@ -350,8 +363,8 @@ class TrajectoryFollower(IntAsFloatNode):
         msg.effort = [float(m) for m in moments]
         self.effort_pub.publish(msg)
 
-    def _publish_speeds(self, speeds: np.ndarray) -> None:
-        msg = self._joints()
+    def _publish_speeds(self, speeds: np.ndarray, stamp: TimeMsg | None = None) -> None:
+        msg = self._joints(stamp)
         msg.velocity = [float(w) for w in speeds]
         self.speed_pub.publish(msg)
 

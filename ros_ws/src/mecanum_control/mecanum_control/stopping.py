@@ -4,9 +4,10 @@ On ``cmd_vel`` kinematics_node plays the stop profile itself (a zero twist start
 ``wheel_efforts`` or ``wheel_commands`` nothing downstream does, so the follower plays the same
 profile, ``mecanum_kinematics.command.StopProfile``: the body twist shrinks by one common factor
 from the vehicle's twist to zero, within the deceleration and jerk limits, each component going
-monotonically to zero, never through it (no reverse). Per step it gives the twist and its body-frame
-rate of change: wheel speed set points are the twist's wheel speeds; wheel moments are the model's
-inverse dynamics for that rate (``body_moments``), so the moment drive follows the profile too.
+monotonically to zero, never through it (no reverse). Per step it gives the twist, whose wheel
+speeds are the stop's set points on either output: the drive's own speed loop closes the stop. Not
+moments: open-loop braking moments are right only for as long as they were meant to act, and a
+drive holds the last one it got (the follower starved, or gone) past standstill into reverse.
 """
 
 from __future__ import annotations
@@ -30,9 +31,6 @@ class FollowerStop:
     def done(self) -> bool:
         return self.profile.done
 
-    def advance(self, dt: float) -> tuple[Array, Array]:
-        """One step of ``dt`` s: the body twist after it and its rate (vxd, vyd, wzd) during it."""
-        before = self.profile.scale
-        twist = np.array(self.profile.advance(dt, self.limits))
-        # the change of scale over the step (the profile's own rate is 0 once it is done)
-        return twist, (self.profile.scale - before) / dt * np.array(self.profile.start)
+    def advance(self, dt: float) -> Array:
+        """One step of ``dt`` s (none for ``dt`` <= 0): the body twist after it."""
+        return np.array(self.profile.advance(dt, self.limits))
