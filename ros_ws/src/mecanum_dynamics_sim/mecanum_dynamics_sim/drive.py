@@ -100,8 +100,11 @@ class DrivenVehicle:
         ``at``: the simulated time (s) this command arrived: the set points ramp to it (a command
         stream); None: they are the targets at once."""
         targets = _four_finite('speed targets', rad_s)
-        if self._mode != 'speed':  # from duty: the loop takes over from the duty in force, bumpless
-            self.pid.reset(self.state.wheel_speeds, self._duty if self._mode == 'duty' else None)
+        if self._mode != 'speed':  # the loop takes over from the duty in force, bumpless; after
+            # moments from the duty that gives them (from none the motor would brake at once)
+            held = self._duty if self._mode == 'duty' else self.motor.duty_for(self._torques,
+                                                                                self.state.wheel_speeds)
+            self.pid.reset(self.state.wheel_speeds, held)
             self._step_count = 0  # the next physics step runs the PID at once
             self._ramp.start(self.state.wheel_speeds, self.state.t if at is None else at)
         self._targets = targets
