@@ -78,6 +78,7 @@ from .throttle import EventThrottle as EventThrottle  # the node's log throttle,
 
 CommandKind = Literal['speed', 'duty']
 SEQ_MODULO = 256  # the frame's sequence number is one byte
+CLOCK_TIE_S = 1e-10  # s: two instants closer than this are one (float rounding of sums of periods)
 
 
 class LinkState(str, Enum):
@@ -373,7 +374,9 @@ class Link:
     def _fresh_due(self) -> float:
         """When a new command may go out: the minimum spacing after the last command frame."""
         last = self._last_command_frame
-        return -math.inf if last is None else last + self.config.min_command_spacing
+        # less a rounding's worth: a command arriving the instant it may go (a float tie with the
+        # refresh just before it) goes then, not coalesced with the next into a doubled step
+        return -math.inf if last is None else last + self.config.min_command_spacing - CLOCK_TIE_S
 
     def next_deadline(self, now: float) -> float:
         """Monotonic time of the next thing ``poll`` will do (for the caller's select timeout)."""

@@ -9,7 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from mecanum_kinematics.command import StopLimits
@@ -328,6 +328,7 @@ def test_every_new_command_goes_out_within_the_spacing_unless_superseded(gaps):
 
 @settings(derandomize=True, deadline=None, max_examples=60)
 @given(st.lists(st.floats(SPACING, 0.04), min_size=2, max_size=60), st.floats(0.0, PERIOD))
+@example(gaps=[0.01, 0.005], phase=0.0)  # the second arrives the instant the first may go (a tie)
 def test_a_profile_published_on_another_timer_reaches_the_board_one_step_per_frame(gaps, phase):
     """A stop profile from kinematics_node's own 50 Hz timer (jittered, any phase against the
     link's tick): every step goes out, once, at its own instant or within the spacing of it, so no
