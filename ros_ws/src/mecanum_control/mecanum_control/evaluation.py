@@ -19,8 +19,8 @@ import numpy as np
 
 from mecanum_bringup.trajectory_eval import Evaluation, evaluate
 from mecanum_bringup.trajectory_eval import Trajectory as Poses
-from mecanum_dynamics_sim.control import PidGains
-from mecanum_dynamics_sim.drive import DrivenVehicle, with_rotor_inertia
+from mecanum_dynamics_sim.control import PidGains, payload_gains
+from mecanum_dynamics_sim.drive import DrivenVehicle, default_gains, with_rotor_inertia
 from mecanum_dynamics_sim.inverse_dynamics import InverseDynamics
 from mecanum_dynamics_sim.motor import MotorParams
 from mecanum_dynamics_sim.params import Body, VehicleParams
@@ -60,16 +60,19 @@ class Run:
 def drive_of(values: Mapping[str, object]) -> tuple[Limits, SpeedLoop]:
     """The drive of a follower's parameters (``pid_kp``, ``pid_ki``, ``motor_stall_torque``,
     ``motor_damping``): the limits of its motor, which every trajectory and command is held to, and
-    its speed PI. The motor is sim_node's of the same constants (``vehicle_setup``)."""
+    its speed PI, scheduled by ``rider_mass`` as sim_node schedules it by payload_mass
+    (``payload_gains``). The motor is sim_node's of the same constants (``vehicle_setup``)."""
     motor = vehicle_setup(values).motor
-    gains = PidGains(float(values['pid_kp']), float(values['pid_ki']))
+    gains = payload_gains(PidGains(float(values['pid_kp']), float(values['pid_ki'])),
+                          float(values.get('rider_mass', 0.0)))
     return Limits.of_motor(motor), SpeedLoop.of(motor, gains)
 
 
 def make_controller(kind: ControllerKind, vehicle: VehicleParams, limits: Limits,
                     loop: SpeedLoop | None = None):
     """A fresh controller ``kind`` (computed_torque_speed keeps state: one per run); ``loop`` is the
-    drive's speed loop (default: ``limits``' motor with the vendor PI)."""
+    drive's speed loop (default: ``limits``' motor with the vendor PI scheduled by the payload, as
+    DrivenVehicle's)."""
     if kind == 'kinematic':
         return KinematicController(vehicle.geometry, limits.max_wheel_speed)
     if kind == 'computed_torque':
@@ -77,7 +80,8 @@ def make_controller(kind: ControllerKind, vehicle: VehicleParams, limits: Limits
     if kind == 'computed_torque_speed':
         return SpeedComputedTorqueController(KinematicController(vehicle.geometry, limits.max_wheel_speed),
                                              InverseDynamics(vehicle),
-                                             loop if loop is not None else SpeedLoop.of(limits.motor),
+                                             loop if loop is not None else SpeedLoop.of(
+                                                 limits.motor, default_gains(vehicle)),
                                              limits.motor.max_torque)
     raise ValueError(f'controller is one of {", ".join(CONTROLLERS)}, got {kind!r}')
 

@@ -27,6 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mecanum_kinematics import gains as schedule
+from mecanum_kinematics.gains import RIDER_GAINS_FROM  # noqa: F401  (re-exported with RIDER_GAINS)
 from mecanum_kinematics.limits import CurrentLimit
 
 VENDOR_KC = 0.31       # Nexus examples: Omni4WD.PIDEnable(0.31, 0.01, 0, 10)
@@ -60,6 +62,15 @@ class PidGains:
         ki = 0.0 if tau_i == 0.0 else kc / (tau_i * span)
         return cls(kp=kc / span, ki=ki, kd=kc * tau_d / span)
 
+
+
+RIDER_GAINS = PidGains(*schedule.RIDER_GAINS)  # (mecanum_kinematics.gains: why and from which mass)
+
+
+def payload_gains(empty: PidGains, payload_mass: float) -> PidGains:
+    """The speed PID's gains with ``payload_mass`` kg aboard (``mecanum_kinematics.gains``): ``empty``
+    (the vehicle's own) at none, RIDER_GAINS from RIDER_GAINS_FROM on, linear in between."""
+    return PidGains(*schedule.payload_gains((empty.kp, empty.ki, empty.kd), payload_mass))
 
 class SpeedPID:
     """``n`` independent wheel-speed PIDs sampled every ``period`` seconds (vectorised).

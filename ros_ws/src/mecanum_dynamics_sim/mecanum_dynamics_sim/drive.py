@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from mecanum_kinematics.setpoint import SetpointRamp
 
-from .control import PidGains, SpeedPID
+from .control import PidGains, SpeedPID, payload_gains
 from .motor import MotorParams
 from .params import Slope, VehicleParams
 from .state import VehicleState
@@ -54,6 +54,12 @@ def with_rotor_inertia(vehicle: VehicleParams, motor: MotorParams) -> VehiclePar
     return dataclasses.replace(vehicle, J1=vehicle.J1 + motor.reflected_inertia)
 
 
+def default_gains(vehicle: VehicleParams) -> PidGains:
+    """The speed PIDs' gains by default: the vendor's, scheduled by the payload aboard."""
+    mass = vehicle.payload.mass if vehicle.payload is not None else 0.0
+    return payload_gains(PidGains.from_vendor(), mass)
+
+
 class DrivenVehicle:
     """A simulated vehicle with four motors and speed loops; see the module docstring."""
 
@@ -77,7 +83,8 @@ class DrivenVehicle:
         self._steps_per_control = int(ratio)
         self.simulator = VehicleSimulator(with_rotor_inertia(self.vehicle, self.motor), model=model,
                                           dt=physics_dt, initial_state=initial_state, slope=slope)
-        self.pid = SpeedPID(gains, period=control_period, speed_limit=self.motor.no_load_speed,
+        self.pid = SpeedPID(gains if gains is not None else default_gains(self.vehicle),
+                            period=control_period, speed_limit=self.motor.no_load_speed,
                             current_limit=self.motor.current_limit)
         self._mode: DriveMode = 'speed'
         self._targets = np.zeros(4)

@@ -47,7 +47,7 @@ from mecanum_ros_common.start import (
     run_until_shutdown,
 )
 
-from .control import PidGains
+from .control import PidGains, payload_gains
 from .drive import DrivenVehicle
 from .drive_parameters import motor_parameter_specs, pid_parameter_specs
 from .input_schedule import DEFAULT_EFFORT_TIMEOUT_S, DrivePlant, InputSchedule, MessageKind
@@ -159,6 +159,13 @@ SIM_PARAMETERS: list[ParameterSpec] = [
 RUNTIME_PARAMETERS = [spec.name for spec in SIM_PARAMETERS if not spec.read_only]
 
 
+def scheduled_gains(values: Mapping[str, object]) -> PidGains:
+    """The speed PIDs' gains: pid_kp/ki/kd are the empty vehicle's, scheduled by payload_mass
+    (``control.payload_gains``: a rider's start reaches its target from below)."""
+    empty = PidGains(*(float(values[n]) for n in ('pid_kp', 'pid_ki', 'pid_kd')))
+    return payload_gains(empty, float(values['payload_mass']))
+
+
 class SimNode(IntAsFloatNode):
     """The simulated Mecanum vehicle; see the module docstring and the README (mecanum_dynamics_sim)."""
 
@@ -174,7 +181,7 @@ class SimNode(IntAsFloatNode):
         self.drive = DrivenVehicle(
             self.vehicle, self.setup.motor, model=get('model'),
             physics_dt=1.0 / physics_rate, control_period=1.0 / control_rate,
-            gains=PidGains(get('pid_kp'), get('pid_ki'), get('pid_kd')),
+            gains=scheduled_gains(values),
             initial_state=VehicleState(x=get('initial_x'), y=get('initial_y'), psi=get('initial_yaw')),
             slope=self.setup.slope)
         self.drive.simulator.set_mass_properties(self.setup.loaded)
@@ -222,8 +229,8 @@ class SimNode(IntAsFloatNode):
         cached = {**self._cached, **{k: v for k, v in updates.items() if k in self._cached}}
         payload = {name: cached[name] for name in PAYLOAD_PARAMETERS}
         loaded = self._loaded(payload)  # ValueError on an invalid payload, before any change
-        if any(name in updates for name in ('pid_kp', 'pid_ki', 'pid_kd')):  # refused before any change
-            self.drive.pid.set_gains(PidGains(*(cached[n] for n in ('pid_kp', 'pid_ki', 'pid_kd'))))
+        if any(name in updates for name in ('pid_kp', 'pid_ki', 'pid_kd', 'payload_mass')):
+            self.drive.pid.set_gains(scheduled_gains(cached))  # (refused before any change)
         if payload != {name: self._cached[name] for name in PAYLOAD_PARAMETERS}:
             self.drive.simulator.set_mass_properties(loaded)  # pose, twist, wheel angles unchanged
             self.get_logger().info(f'payload now {payload}: mass {loaded.mass:g} kg')

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mecanum_dynamics_sim.control import PidGains
+from mecanum_dynamics_sim.control import RIDER_GAINS, RIDER_GAINS_FROM, PidGains, payload_gains
 from mecanum_dynamics_sim.motor import MotorParams
 from mecanum_dynamics_sim.starting import measure_start
 from mecanum_dynamics_sim.stopping import rider
@@ -74,21 +74,37 @@ def test_no_start_asks_a_motor_beyond_its_current_limit(start, target, from_rest
     assert result.peak_drive_torque <= MotorParams().max_torque * 1.02  # the speed moves within 10 ms
 
 
-@pytest.mark.xfail(strict=True, reason='known: with a 100 kg rider the start passes its target by '
-                   '27-33 mm/s with the vendor gains, with or without the current limit in the PID: '
-                   'the loop is under-damped with the rider (zeta about 0.2: kp is small next to ki) '
-                   'and its integral carries the acceleration moment to the target. Gains for the '
-                   'rider (kp 0.2, ki 0.8) with the current limit reach it from below at 60-120 kg '
-                   'but make the 20 kg vehicle oscillate on turns: the fix is gains by payload')
-def test_with_a_rider_the_start_does_not_pass_the_target():
+@settings(derandomize=True, deadline=None, max_examples=12)
+@given(twists(), st.floats(0.0, 120.0))
+def test_with_any_rider_the_start_does_not_pass_the_target(target, mass):
+    """The gains scheduled by the payload (``control.payload_gains``): with a rider the vendor's
+    gains are under-damped and a start from rest passed 0.5 m/s by 26-33 mm/s; now no rider (none
+    to 120 kg) and no target is passed by more than the empty vehicle may."""
+    result = measure_start(target, payload=rider(mass) if mass > 0.0 else None, after=3.0)
+    assert result.overshoot_linear <= OVERSHOOT[0] and result.overshoot_angular <= OVERSHOOT[1]
+
+
+def test_with_a_100_kg_rider_the_start_to_half_a_metre_per_second_does_not_pass_it():
     result = measure_start((0.5, 0.0, 0.0), payload=rider())
     assert result.overshoot_linear <= OVERSHOOT[0]
+
+
+def test_the_gains_move_from_the_vehicles_own_to_the_riders_with_the_payload():
+    empty = PidGains.from_vendor()
+    assert payload_gains(empty, 0.0) == empty
+    assert payload_gains(empty, RIDER_GAINS_FROM) == payload_gains(empty, 120.0) == RIDER_GAINS
+    half = payload_gains(empty, RIDER_GAINS_FROM / 2.0)
+    assert half.kp == pytest.approx((empty.kp + RIDER_GAINS.kp) / 2.0)
+    assert half.ki == pytest.approx((empty.ki + RIDER_GAINS.ki) / 2.0)
+    for bad in (-1.0, math.nan, math.inf):
+        with pytest.raises(ValueError):
+            payload_gains(empty, bad)
 
 
 def test_with_gains_for_a_rider_the_start_reaches_the_target_from_below():
     """What the current limit in the PID does with gains damped for the rider's inertia: the start
     reaches 0.5 m/s from below (without the limit the integral winds up at it: 4 mm/s at 120 kg)."""
-    gains = PidGains(0.2, 0.8)
+    gains = RIDER_GAINS
     for mass, twist in ((100.0, (0.5, 0.0, 0.0)), (120.0, (0.2, 0.0, 0.8)), (120.0, (0.0, 0.55, 0.0))):
         result = measure_start(twist, payload=rider(mass), gains=gains)
         assert result.overshoot_linear <= OVERSHOOT[0] and result.overshoot_angular <= OVERSHOOT[1]
