@@ -55,6 +55,7 @@ from mecanum_kinematics.geometry import MecanumGeometry
 from .feedback import CountUnwrapper, WheelFeedback, runaway_names
 from .protocol import (
     DELIMITER,
+    MAX_PID_GAIN,
     MAX_WHEEL_SPEED,
     PROTOCOL_VERSION,
     Ack,
@@ -66,6 +67,7 @@ from .protocol import (
     MsgType,
     Nak,
     NakError,
+    SetPid,
     SetPwm,
     SetStream,
     SetWheelSpeeds,
@@ -110,8 +112,15 @@ class LinkConfig:
     backoff_initial: float = 0.1  # s before the first reconnect attempt or repeated re-handshake
     backoff_max: float = 0.5  # s, cap of the doubling backoff
     stop: StopConfig = field(default_factory=StopConfig)
+    # kp, ki, kd sent with SET_PID after every handshake (None: the board keeps its own), e.g. the
+    # gains scheduled by the payload (mecanum_kinematics.gains): a reset board starts from its own
+    pid_gains: tuple[float, float, float] | None = None
 
     def __post_init__(self) -> None:
+        if self.pid_gains is not None and not (
+                len(self.pid_gains) == 3
+                and all(math.isfinite(g) and 0.0 <= g <= MAX_PID_GAIN for g in self.pid_gains)):
+            raise ValueError(f'pid_gains must be three gains in 0..{MAX_PID_GAIN:g}, got {self.pid_gains!r}')
         for name in ('command_period', 'min_command_spacing', 'cmd_timeout', 'hello_interval',
                      'mismatch_hello_interval', 'feedback_timeout', 'backoff_initial', 'backoff_max'):
             value = getattr(self, name)
@@ -531,7 +540,9 @@ class Link:
         self._watchdog_flag = False
         self._event('info', f'board ready: firmware {".".join(map(str, message.firmware_version))}, '
                             f'protocol {message.protocol_version}, {message.counts_per_turn} counts per turn')
-        out = [self._frame(SetStream(period_ms=int(self.config.feedback_period_ms)))]
+        gains = self.config.pid_gains
+        out = [] if gains is None else [self._frame(SetPid(*gains))]
+        out.append(self._frame(SetStream(period_ms=int(self.config.feedback_period_ms))))
         out.append(self._command_frame(now))  # zero, the first command of every session
         self._next_command = now + self.config.command_period
         return out

@@ -36,6 +36,7 @@ from sensor_msgs.msg import JointState
 
 from mecanum_kinematics import PARAMETER_RANGES, MecanumGeometry, WheelOdometry, limit_wheel_speeds
 from mecanum_kinematics.command import STOP_PARAMETER_NAMES, StopLimits, stop_parameter_specs
+from mecanum_kinematics.gains import payload_gains
 from mecanum_kinematics.joint_commands import MAX_COMMAND_SPEED, checked_values, pick_joints
 from mecanum_kinematics.odometry import ODOMETRY_PARAMETERS
 from mecanum_ros_common.diagnostics import ERROR, OK, WARN, DiagnosticsPublisher
@@ -51,6 +52,7 @@ from mecanum_ros_common.start import (
 )
 
 from .feedback import SampleClock
+from .firmware_model import DEFAULT_GAINS
 from .link import (
     EventThrottle,
     Link,
@@ -111,7 +113,16 @@ DRIVER_PARAMETERS: list[ParameterSpec] = [
     ParameterSpec('max_duty', DEFAULT_MAX_DUTY, 'wheel_duty beyond this duty fraction is rejected (speed '
                   'set points from the measured speeds down to zero)',
                   Range(0.0, MAX_DUTY, '(duty fraction)')),
+    # the board's speed loop: its gains for the rider aboard (mecanum_kinematics.gains)
+    ParameterSpec('payload_mass', 0.0, "payload (rider) mass (kg): above 0 the board's speed-loop gains "
+                  "are scheduled by it (SET_PID after every handshake), at 0 it keeps its own",
+                  Range(0.0, 300.0, 'kg'), read_only=True),
 ]
+
+
+def board_gains(payload_mass: float) -> tuple[float, float, float] | None:
+    """The board's speed-loop gains for ``payload_mass`` kg aboard (None: none aboard, its own)."""
+    return payload_gains(DEFAULT_GAINS, payload_mass) if payload_mass > 0.0 else None
 
 
 class SerialPort:
@@ -156,7 +167,8 @@ class DriverNode(IntAsFloatNode):
             min_command_spacing=min(MIN_COMMAND_SPACING, command_period),
             cmd_timeout=self._cached['cmd_timeout'],
             feedback_period_ms=max(1, round(1000.0 / self.get_parameter('feedback_rate').value)),
-            stop=self._stop_config()))
+            stop=self._stop_config(),
+            pid_gains=board_gains(self.get_parameter('payload_mass').value)))
 
         # 2 s of history: a recorder on a loaded host that falls behind for a moment loses nothing
         self.joint_pub = self.create_publisher(JointState, 'joint_states', RECORD_DEPTH)

@@ -13,9 +13,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from mecanum_kinematics.command import StopLimits
+from mecanum_kinematics.gains import payload_gains
 from mecanum_kinematics.geometry import MecanumGeometry
-from nexus_driver.firmware_model import COUNTS_PER_TURN, FIRMWARE_VERSION
+from nexus_driver.firmware_model import COUNTS_PER_TURN, DEFAULT_GAINS, FIRMWARE_VERSION
 from nexus_driver.link import CountUnwrapper, Link, LinkConfig, LinkState, StopConfig
+from nexus_driver.node import board_gains
 from nexus_driver.protocol import (
     PROTOCOL_VERSION,
     Ack,
@@ -24,6 +26,7 @@ from nexus_driver.protocol import (
     Hello,
     Nak,
     NakError,
+    SetPid,
     SetPwm,
     SetStream,
     SetWheelSpeeds,
@@ -374,6 +377,23 @@ def test_booted_flag_means_the_board_rebooted_and_triggers_a_new_handshake():
     # Positions continue across the reboot instead of jumping back to the board's new zero.
     assert link.last_feedback.counts == (54, 54, 54, 54)
 
+
+def test_gains_for_the_payload_go_to_the_board_first_after_every_handshake_a_reset_included():
+    """A reset board starts from its own gains (under-damped with a rider): the link sends the
+    payload's with SET_PID before the stream and the first command of every session."""
+    gains = payload_gains(DEFAULT_GAINS, 100.0)
+    link, sent = ready_link(feedback_period_ms=10, pid_gains=gains)
+    assert sent[2:4] == [SetStream(10), SetWheelSpeeds((0.0, 0.0, 0.0, 0.0))]
+    assert (sent[1].kp, sent[1].ki, sent[1].kd) == pytest.approx(gains)  # (float32 on the wire)
+    link.receive(encode_frame(feedback(5, status=StatusFlag.BOOTED), 1), 0.1)
+    again = decode(link.receive(encode_frame(VERSION, 0), 0.15))[0]
+    assert isinstance(again, SetPid) and (again.kp, again.ki, again.kd) == pytest.approx(gains)
+    assert board_gains(0.0) is None and board_gains(100.0) == gains
+    _, sent = ready_link()  # none aboard: the board keeps its own
+    assert not any(isinstance(m, SetPid) for m in sent)
+    for bad in ((1.0, math.nan, 0.0), (-0.1, 1.0, 0.0), (1.0, 2e3, 0.0), (1.0, 1.0)):
+        with pytest.raises(ValueError, match='pid_gains'):
+            LinkConfig(pid_gains=bad)
 
 def test_nak_not_ready_means_the_board_rebooted_and_triggers_a_new_handshake():
     link, _ = ready_link()

@@ -302,6 +302,34 @@ def test_a_loaded_start_on_the_default_ramp_never_trips_the_runaway_guard(mass, 
     assert math.hypot(vehicle.state.vx, vehicle.state.vy) >= 0.9 * math.hypot(*twist)
 
 
+@settings(max_examples=8, deadline=None, derandomize=True)
+@given(st.floats(0.0, 120.0), st.sampled_from([(0.5, 0.0, 0.0), (0.0, 0.55, 0.0), (0.2, 0.0, 0.8),
+                                                (0.0, 0.0, 1.5), (-0.3, 0.2, -0.6)]))
+def test_with_the_gains_for_its_payload_no_start_through_the_board_passes_the_target(mass, twist):
+    """driver_node's SET_PID for its payload (``board_gains``): on the firmware's own gains a 100 kg
+    rider's start to 0.5 m/s passed it by 33 mm/s; with any rider (none to 120 kg) no start along
+    kinematics_node's default ramp passes its target by more than 3 mm/s or 0.01 rad/s."""
+    from mecanum_kinematics.command import CommandCore
+    from mecanum_kinematics.geometry import MecanumGeometry
+    from nexus_driver.node import board_gains
+    payload = Body(mass, yaw_inertia=mass * 2 * 0.45**2 / 12.0) if mass > 0.0 else None
+    vehicle = DrivenVehicle(vehicle=VehicleParams(payload=payload), physics_dt=1e-3, control_period=0.01)
+    board, seq, core = Board(vehicle), itertools.count(), CommandCore(MecanumGeometry())
+    board.receive(p.encode_frame(p.Hello(), next(seq)), 0.0)
+    gains = board_gains(mass)
+    if gains is not None:
+        board.receive(p.encode_frame(p.SetPid(*gains), next(seq)), 0.0)
+    twists = []
+    for k in range(200):  # 4 s at 50 Hz
+        t = 0.02 * k
+        board.advance(t)
+        core.command((twist[0], twist[1], 0.0, 0.0, 0.0, twist[2]), t)
+        board.receive(p.encode_frame(p.SetWheelSpeeds(tuple(core.step(t, 0.02))), next(seq) % 256), t)
+        twists.append((vehicle.state.vx, vehicle.state.vy, vehicle.state.wz))
+    beyond = (np.array(twists) - twist) * np.sign(twist)  # past the target along the change
+    assert np.max(beyond[:, :2]) <= 3e-3 and np.max(beyond[:, 2]) <= 0.01
+    assert not board.runaway.any()
+
 START_TARGETS = (9.0, -6.0, 4.0, -9.0)  # rad/s from rest: every wheel held at its current limit
 
 
