@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 
 from mecanum_dynamics_sim.drive import DrivenVehicle
 from mecanum_dynamics_sim.params import Body, VehicleParams
+from mecanum_kinematics.gains import RIDER_GAINS
 from nexus_driver import protocol as p
 from nexus_driver.firmware_harness import (
     SimBoard,
@@ -333,11 +334,14 @@ def test_with_the_gains_for_its_payload_no_start_through_the_board_passes_the_ta
 START_TARGETS = (9.0, -6.0, 4.0, -9.0)  # rad/s from rest: every wheel held at its current limit
 
 
-def _emulated_start(targets: tuple[float, ...]) -> list[p.Feedback]:
-    """The emulator's board on the harness's motors: SET_WHEEL_SPEEDS ``targets`` from rest at 50 Hz
-    for 0.6 s; its FEEDBACKs (10 ms)."""
+def _emulated_start(targets: tuple[float, ...], gains: tuple[float, float, float] | None = None
+                    ) -> list[p.Feedback]:
+    """The emulator's board on the harness's motors (with SET_PID ``gains``, or its own):
+    SET_WHEEL_SPEEDS ``targets`` from rest at 50 Hz for 0.6 s; its FEEDBACKs (10 ms)."""
     board, decoder, frames = Board(HarnessMotors()), p.FrameDecoder(), []
     frames += board.receive(p.encode_frame(p.Hello(), 0) + p.encode_frame(p.SetStream(10), 1), 0.0)
+    if gains is not None:
+        frames += board.receive(p.encode_frame(p.SetPid(*gains), 2), 0.0)
     for k in range(30):
         frames += board.advance(0.02 * k)
         frames += board.receive(p.encode_frame(p.SetWheelSpeeds(targets), (2 + k) % 256), 0.02 * k)
@@ -358,13 +362,18 @@ def _shifted(speeds: np.ndarray, shift: float) -> np.ndarray:
     return (1.0 - abs(shift)) * speeds[k] + abs(shift) * speeds[k + step]
 
 
-def test_the_emulated_board_starts_at_the_current_limit_as_the_firmware(sim: SimBoard) -> None:
+@pytest.mark.parametrize('gains', [None, RIDER_GAINS], ids=["the board's own gains", "a rider's"])
+def test_the_emulated_board_starts_at_the_current_limit_as_the_firmware(sim: SimBoard, gains) -> None:
     """A start from rest that the current limit holds back (the harness's motors reach it at a
     quarter duty from rest): the emulator's board and the compiled firmware clip alike, FEEDBACK by
     FEEDBACK within 0.4 rad/s once aligned within one stream period (the two start their streams at
-    different instants), and both flag SATURATED while it holds."""
-    emulated = _emulated_start(START_TARGETS)
+    different instants), and both flag SATURATED while it holds; on the board's own gains and on
+    the rider's that driver_node sends for a payload (``board_gains``)."""
+    emulated = _emulated_start(START_TARGETS, gains)
     handshake(sim, stream_ms=10)
+    if gains is not None:
+        seq = sim.send(p.SetPid(*gains))
+        assert sim.reply_to(seq) == p.Ack(seq)
     command = p.SetWheelSpeeds(START_TARGETS)
     firmware = command_until(sim, lambda t: command, 0.6, sim.wait_for(is_feedback, 'FEEDBACK').message)
     em, fw = _from_motion(emulated, 40), _from_motion(firmware, 40)
@@ -375,4 +384,5 @@ def test_the_emulated_board_starts_at_the_current_limit_as_the_firmware(sim: Sim
     for feedbacks in (emulated, firmware):
         assert any(fb.status & p.StatusFlag.SATURATED for fb in feedbacks[:20])
         assert not any(any(fb.runaway) for fb in feedbacks)
-    np.testing.assert_allclose(fw[-1], START_TARGETS, atol=0.3)
+    if gains is None:  # (the rider's smaller ki closes the rest later on the harness's light motors)
+        np.testing.assert_allclose(fw[-1], START_TARGETS, atol=0.3)
