@@ -48,13 +48,16 @@ def params_file(path: Path, payload: Body | None) -> Path:
 
 def start_loaded_stack(processes: Any, folder: Path, payload: Body | None,
                        *stack_args: str) -> EmulatorProcess:
-    """The emulator carrying ``payload`` and hardware_stack on its pty, kinematics_node's default
+    """The emulator carrying ``payload`` and hardware_stack on its pty (driver_node told the
+    payload's mass: the board's speed loop on the gains for it), kinematics_node's default
     ramps (a rider's wheels lag them at the current limit; the firmware's runaway guard tells that
     from a runaway); ``processes`` is the repository's process harness (``start(name, *args)``)."""
     folder.mkdir(parents=True, exist_ok=True)
     board = EmulatorProcess(processes, folder, '--params-file',
                             str(params_file(folder / 'vehicle.yaml', payload)))
-    processes.start('hardware_stack', '--ros-args', '-p', f'port:={board.link}', *stack_args)
+    # driver_node gives the board the speed-loop gains for the payload it carries, as a kit's would
+    aboard = ('-p', f'payload_mass:={float(payload.mass)}') if payload is not None else ()
+    processes.start('hardware_stack', '--ros-args', '-p', f'port:={board.link}', *aboard, *stack_args)
     return board
 
 
