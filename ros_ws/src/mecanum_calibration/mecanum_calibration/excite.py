@@ -272,15 +272,21 @@ class Run:
         return self._time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
-def _wait_for_start(executor, run: Run, timeout: float) -> str | None:
-    """None when joint_states flow and the input has a subscriber; else why not."""
+def _wait_for_start(executor, run: Run, timeout: float, recorded: Callable[[], int]) -> str | None:
+    """None when joint_states flow, into the bag too (``recorded``: how many it holds; the
+    recorder subscribes on discovery and can match later than the run's own subscription, and
+    the run's first seconds would be missing from the bag), and the input has a subscriber; else
+    why not."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.05)
-        if run.joint_states >= START_SAMPLES and run.input.get_subscription_count() > 0:
+        if (run.joint_states >= START_SAMPLES and recorded() > 0
+                and run.input.get_subscription_count() > 0):
             return None
     if run.joint_states < START_SAMPLES:
         return f'{run.joint_states} joint_states within {timeout:g} s (the measurement does not flow)'
+    if recorded() == 0:
+        return f'joint_states flow but none reached the bag within {timeout:g} s'
     return f'nobody subscribes to {INPUT_TOPICS[run.args.mode]} within {timeout:g} s'
 
 
@@ -335,7 +341,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     run = Run(node, args, plan, lambda msg: writer.write(input_topic, time.time_ns(), serialize_message(msg)))
     recorder = Recorder(node, writer, ['joint_states', APPLIED_DUTY_TOPIC, *TRUTH_TOPICS])
     try:
-        problem = _wait_for_start(executor, run, args.start_timeout)
+        problem = _wait_for_start(executor, run, args.start_timeout,
+                                  lambda: writer.counts.get('/joint_states', 0))
         if problem is not None and not received:
             run.stop(EXIT_START, f'cannot start: {problem}')
         run.last_joint_wall = time.monotonic()

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -20,6 +21,7 @@ from mecanum_calibration.excite import (
     EXIT_SPEED,
     EXIT_START,
     GapWatch,
+    _wait_for_start,
     board_estopped,
     checked_args,
     make_plan,
@@ -102,6 +104,28 @@ def messages(bag, topic):
 def excite(processes, namespace, bag, *options):
     return processes.start('mecanum_excite', '--output', str(bag), *options,
                            '--ros-args', '-r', f'__ns:=/{namespace}')
+
+
+class _Spins:
+    """An executor that only counts its spins."""
+
+    def __init__(self) -> None:
+        self.spins = 0
+
+    def spin_once(self, timeout_sec: float) -> None:
+        self.spins += 1
+
+
+def test_the_run_starts_only_once_joint_states_reach_the_bag():
+    """The recorder subscribes on discovery and can match after the run's own subscription: under
+    load a CI run's bag missed its first 0.6 s of joint_states (3.42 s recorded of a 4 s run)."""
+    run = SimpleNamespace(joint_states=10, input=SimpleNamespace(get_subscription_count=lambda: 1),
+                          args=SimpleNamespace(mode='duty'))
+    executor = _Spins()
+    assert _wait_for_start(executor, run, 30.0, lambda: 1 if executor.spins >= 5 else 0) is None
+    assert executor.spins == 5
+    why = _wait_for_start(_Spins(), run, 0.2, lambda: 0)
+    assert why is not None and 'none reached the bag' in why
 
 
 @pytest.mark.ros
