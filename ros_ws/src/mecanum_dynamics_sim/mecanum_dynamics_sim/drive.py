@@ -87,8 +87,7 @@ class DrivenVehicle:
                             period=control_period, speed_limit=self.motor.no_load_speed,
                             current_limit=self.motor.current_limit)
         self._mode: DriveMode = 'speed'
-        self._targets = np.zeros(4)
-        self._ramp = SetpointRamp()  # the PID's set points (at the targets unless ramped)
+        self._ramp = SetpointRamp()  # the speed targets and the PID's set points (ramped to them)
         self._duty = np.zeros(4)
         self._torques = np.zeros(4)
         self._motor_torques = np.zeros(4)
@@ -114,7 +113,6 @@ class DrivenVehicle:
             self.pid.reset(self.state.wheel_speeds, held)
             self._step_count = 0  # the next physics step runs the PID at once
             self._ramp.start(self.state.wheel_speeds, self.state.t if at is None else at)
-        self._targets = targets
         self._mode = 'speed'
         if at is None:
             self._ramp.hold(targets)
@@ -143,8 +141,7 @@ class DrivenVehicle:
         """Back to ``state`` (or the initial state) with the drives at rest."""
         self._state = self.simulator.reset(state)
         self._mode = 'speed'
-        self._targets = np.zeros(4)
-        self._ramp.hold(self._targets)
+        self._ramp.hold(np.zeros(4))
         self._duty = np.zeros(4)
         self._motor_torques = np.zeros(4)
         self._step_count = 0
@@ -169,7 +166,7 @@ class DrivenVehicle:
 
     @property
     def speed_targets(self) -> NDArray[np.float64]:
-        return self._targets.copy()
+        return self._ramp.target.copy()
 
     @property
     def setpoints(self) -> NDArray[np.float64]:

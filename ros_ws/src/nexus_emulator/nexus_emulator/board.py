@@ -136,8 +136,7 @@ class Board:
         self._seq = 0
         self._actions: deque[tuple[float, Callable[[], None]]] = deque()
         self._now = 0.0
-        self._targets = np.zeros(4)  # the last SET_WHEEL_SPEEDS (or the watchdog stop's set points)
-        self._ramp = SetpointRamp()  # the PID's set points, ramped towards _targets
+        self._ramp = SetpointRamp()  # the last SET_WHEEL_SPEEDS (target) and the PID's set points
         self._output = np.zeros(4)  # the firmware's last controller output per wheel
         self._loop_closed = False  # the speed PIDs run, at the physics' instant (mode is at the frames')
         self.next_control = CONTROL_PERIOD_S
@@ -272,7 +271,6 @@ class Board:
 
     def _command_speeds(self, speeds: np.ndarray, now: float) -> None:
         """SET_WHEEL_SPEEDS arrived at ``now``: the targets, towards which the set points ramp."""
-        self._targets = speeds
         self._ramp.command(speeds, now)
 
     def _open_loop(self, duty: np.ndarray) -> None:
@@ -283,8 +281,7 @@ class Board:
         """Targets zero, PWM 0, integrators reset (the H-bridges then brake on the back-EMF)."""
         self._stop = None
         self._loop_closed = False
-        self._targets = np.zeros(4)
-        self._ramp.hold(self._targets)
+        self._ramp.hold(np.zeros(4))
         self._output = np.zeros(4)
         self.loop.reset()
         self.vehicle.set_duty(np.zeros(4))
@@ -305,7 +302,6 @@ class Board:
             elif self._stop.pwm:
                 self._drive(values)
             else:
-                self._targets = values
                 self._ramp.hold(values)  # the stop's set points are stepped every period already
         if not self._loop_closed:
             return
