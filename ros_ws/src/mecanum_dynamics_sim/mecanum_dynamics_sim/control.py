@@ -63,7 +63,6 @@ class PidGains:
         return cls(kp=kc / span, ki=ki, kd=kc * tau_d / span)
 
 
-
 RIDER_GAINS = PidGains(*schedule.RIDER_GAINS)  # (mecanum_kinematics.gains: why and from which mass)
 
 
@@ -71,6 +70,7 @@ def payload_gains(empty: PidGains, payload_mass: float) -> PidGains:
     """The speed PID's gains with ``payload_mass`` kg aboard (``mecanum_kinematics.gains``): ``empty``
     (the vehicle's own) at none, RIDER_GAINS from RIDER_GAINS_FROM on, linear in between."""
     return PidGains(*schedule.payload_gains((empty.kp, empty.ki, empty.kd), payload_mass))
+
 
 class SpeedPID:
     """``n`` independent wheel-speed PIDs sampled every ``period`` seconds (vectorised).

@@ -60,8 +60,6 @@ def limit_body_acceleration(
     return now + scale * change
 
 
-
-
 @dataclass(frozen=True)
 class CurrentLimit:
     """A wheel drive's DC motor as a speed loop sees it: M = G_u duty - G_e omega at the wheel
@@ -95,6 +93,7 @@ class CurrentLimit:
         low = np.clip((back_emf - self.max_torque) / self.stall_torque, -duty_limit, 0.0)
         high = np.clip((back_emf + self.max_torque) / self.stall_torque, 0.0, duty_limit)
         return low, high
+
 
 # One rule per parameter, for the start values and run-time updates of every node that has it: the
 # geometry's, and bounds that keep the timers and limits sane.
