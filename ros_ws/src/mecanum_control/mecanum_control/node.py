@@ -163,8 +163,8 @@ class TrajectoryFollower(IntAsFloatNode):
             self.output_pub = self.cmd_pub
         else:
             self.effort_pub = self.create_publisher(JointState, 'wheel_efforts', 10)
-            # speed set points (computed_torque_speed) and, for either wheel-level output, the zero
-            # wheel speeds at the end of a stop, which the speed loops hold
+            # speed set points (computed_torque_speed) and, for either wheel-level output, every stop:
+            # its set points, then zero wheel speeds, which the speed loops hold
             self.speed_pub = self.create_publisher(JointState, 'wheel_commands', 10)
             self.output_pub = self.effort_pub if self.output == 'wheel_efforts' else self.speed_pub
         # the reference at each feedback stamp: for plots and for judging the run (ATE against it)
